@@ -1,0 +1,35 @@
+"""Write and read the renderer's EXR files with the OpenEXR module (3.x API).
+
+Channels: R, G, B, A (premultiplied), Z (view depth where transmittance first drops
+below 1/2, 1e10 for background), T (transmittance). float32, rows top-down, as EXR stores.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+
+def write_exr(path, image, compression="ZIP", extra_header=None):
+    import OpenEXR  # bundled wheel; imported here so sph_volume loads without it
+
+    rgba = np.asarray(image.rgba, dtype=np.float32)
+    channels = {c: np.ascontiguousarray(rgba[..., i]) for i, c in enumerate("RGBA")}
+    channels["Z"] = np.ascontiguousarray(image.depth, dtype=np.float32)
+    channels["T"] = np.ascontiguousarray(image.transmittance, dtype=np.float32)
+    comp = {"ZIP": OpenEXR.ZIP_COMPRESSION, "NONE": OpenEXR.NO_COMPRESSION}[compression]
+    header = {"compression": comp, "type": OpenEXR.scanlineimage}
+    header.update(extra_header or {})
+    # a temporary name and a rename: an interrupted write never leaves a half file
+    tmp = f"{path}.part{os.getpid()}"
+    with OpenEXR.File(header, channels) as f:
+        f.write(tmp)
+    os.replace(tmp, path)
+
+
+def read_exr(path):
+    """{channel name: (H, W) float32 array} of an EXR file."""
+    import OpenEXR
+
+    with OpenEXR.File(str(path), separate_channels=True) as f:
+        return {name: np.array(ch.pixels) for name, ch in f.channels().items()}

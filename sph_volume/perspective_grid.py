@@ -1,0 +1,134 @@
+"""The perspective grid of Fraedrich et al. 2010: a voxel grid fixed to the view frustum.
+
+Grid coordinates s = (s_x, s_y, s_z) run over [0, res) per axis, voxel i covering
+[i, i+1) with its centre at i + 1/2:
+
+    s_x(x, z) = (x / (z tan_x) + 1) res_x / 2        (tan_x = aspect tan(fov_y / 2))
+    s_y(y, z) = (y / (z tan_y) + 1) res_y / 2
+    s_z(z)    = m ln(z / n) / ln(f / n),   m = res_y / (2 tan_y) ln(f / n) / depth_scale
+
+With depth_scale = 1 a voxel is as deep as it is wide at every depth (dz = z * 2 tan_y /
+res_y = voxel width). res_z = ceil(m) and the far plane is pushed out to the edge of the
+last slice, so the spacing stays exact rather than rounded.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PerspectiveGrid:
+    res_x: int
+    res_y: int
+    res_z: int
+    tan_x: float
+    tan_y: float
+    near: float
+    far: float          # far edge of the last slice (>= the camera's far)
+
+    @staticmethod
+    def from_camera(camera, res_x, res_y, depth_scale=1.0, max_slices=None):
+        """Grid for ``camera`` (near/far already fitted) at res_x x res_y columns.
+
+        ``max_slices`` caps res_z (coarser depth spacing, voxels deeper than wide)."""
+        res_x, res_y = int(res_x), int(res_y)
+        dlog = 2.0 * camera.tan_y / res_y * depth_scale   # ln-depth step per slice
+        m = np.log(camera.far / camera.near) / dlog
+        res_z = max(1, int(np.ceil(m - 1e-9)))
+        if max_slices is not None and res_z > max_slices:
+            res_z = int(max_slices)
+            dlog = np.log(camera.far / camera.near) / res_z
+        far = camera.near * np.exp(res_z * dlog)
+        return PerspectiveGrid(res_x, res_y, res_z, camera.tan_x, camera.tan_y,
+                               float(camera.near), float(far))
+
+    # -- basic quantities -----------------------------------------------------------------
+    @property
+    def shape(self):
+        """Array shape of the grid as stored: (res_z, res_y, res_x)."""
+        return (self.res_z, self.res_y, self.res_x)
+
+    @property
+    def log_step(self):
+        """ln(z_{k+1} / z_k): the constant log-depth thickness of a slice."""
+        return np.log(self.far / self.near) / self.res_z
+
+    @property
+    def m(self):
+        """The slope m of s_z = m ln(z/n) / ln(f/n) (equals res_z)."""
+        return float(self.res_z)
+
+    # -- the mapping and its inverse ------------------------------------------------------
+    def s_x(self, x, z):
+        return (np.asarray(x) / (np.asarray(z) * self.tan_x) + 1.0) * (0.5 * self.res_x)
+
+    def s_y(self, y, z):
+        return (np.asarray(y) / (np.asarray(z) * self.tan_y) + 1.0) * (0.5 * self.res_y)
+
+    def s_z(self, z):
+        return np.log(np.asarray(z, dtype=np.float64) / self.near) / self.log_step
+
+    def depth(self, s_z):
+        """Inverse of s_z: view depth of grid coordinate s_z."""
+        return self.near * np.exp(np.asarray(s_z, dtype=np.float64) * self.log_step)
+
+    def x(self, s_x, z):
+        return (np.asarray(s_x) / (0.5 * self.res_x) - 1.0) * np.asarray(z) * self.tan_x
+
+    def y(self, s_y, z):
+        return (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * np.asarray(z) * self.tan_y
+
+    def to_grid(self, view):
+        """View points (N, 3) = (x, y, depth) to grid coordinates (N, 3)."""
+        view = np.asarray(view, dtype=np.float64)
+        z = view[..., 2]
+        return np.stack([self.s_x(view[..., 0], z), self.s_y(view[..., 1], z), self.s_z(z)], -1)
+
+    def to_view(self, s):
+        s = np.asarray(s, dtype=np.float64)
+        z = self.depth(s[..., 2])
+        return np.stack([self.x(s[..., 0], z), self.y(s[..., 1], z), z], -1)
+
+    # -- voxel geometry -------------------------------------------------------------------
+    def slice_centres(self):
+        """Depth of the centre plane of each slice (where voxels are sampled)."""
+        return self.depth(np.arange(self.res_z) + 0.5)
+
+    def slice_edges(self):
+        return self.depth(np.arange(self.res_z + 1))
+
+    def voxel_width(self, z):
+        """Voxel edge length across the view at depth z (the y edge; x is the same for
+        square pixels)."""
+        return 2.0 * np.asarray(z) * self.tan_y / self.res_y
+
+    def voxel_centres(self):
+        """View-space centres of every voxel, shape (res_z, res_y, res_x, 3)."""
+        k, j, i = np.meshgrid(np.arange(self.res_z), np.arange(self.res_y),
+                              np.arange(self.res_x), indexing="ij")
+        return self.to_view(np.stack([i + 0.5, j + 0.5, k + 0.5], -1))
+
+    def ray_length_factor(self, s_x, s_y):
+        """Length along a pixel's ray per unit of depth: |(x/z, y/z, 1)|."""
+        ax = (np.asarray(s_x) / (0.5 * self.res_x) - 1.0) * self.tan_x
+        ay = (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * self.tan_y
+        return np.sqrt(1.0 + ax * ax + ay * ay)
+
+    def slice_ranges(self, depth, radius):
+        """First and last slice (inclusive) whose centre plane cuts each sphere.
+
+        A particle is splatted into exactly these slices; an empty range has last < first."""
+        depth = np.asarray(depth, dtype=np.float64)
+        radius = np.asarray(radius, dtype=np.float64)
+        zmin = np.maximum(depth - radius, self.near * 1e-300)
+        zmax = depth + radius
+        with np.errstate(divide="ignore"):
+            first = np.ceil(self.s_z(zmin) - 0.5)
+            last = np.floor(self.s_z(zmax) - 0.5)
+        # a centre plane exactly at distance r is outside the open support: step off it
+        first = np.clip(first, 0, self.res_z - 1).astype(np.int64)
+        last = np.minimum(last, self.res_z - 1).astype(np.int64)
+        last = np.where(zmax <= self.near, -1, last)
+        return first, last

@@ -1,0 +1,113 @@
+"""The exact CPU reference: the SPH field at any points, and a ray caster of a grid.
+
+Everything the GPU computes is tested against these, in float64.
+
+    A(r) = sum_j A_j m_j / rho_j W(|r - r_j|, h_j)
+
+Grids here use the storage layout of PerspectiveGrid.shape: (res_z, res_y, res_x), row j = 0
+at the bottom of the view (s_y grows upward). Images are returned top-down (row 0 = top),
+the way EXR stores them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import get_kernel
+from .neighbours import sph_sum
+from .transfer import corrected_opacity
+
+#: Channels of a resampled grid, on the GPU and here alike.
+GRID_CHANNELS = ("field", "weight")   # sum A m/rho W, and the Shepard sum m/rho W
+
+#: Depth written for a pixel whose transmittance never falls to DEPTH_OPACITY.
+BACKGROUND_DEPTH = 1e10
+DEPTH_TRANSMITTANCE = 0.5
+
+
+def particle_weights(particles, field):
+    """Per-particle weights of the grid channels: (A m / rho, m / rho)."""
+    vol = particles.volume
+    return np.column_stack([particles.scalar(field) * vol, vol])
+
+
+def field_at(particles, field, points, kernel="cubic_spline"):
+    """Exact SPH sums at world ``points`` (P, 3): array (P, 2) of GRID_CHANNELS."""
+    k = get_kernel(kernel) if isinstance(kernel, str) else kernel
+    return sph_sum(particles.positions, particles.smoothing_length,
+                   particle_weights(particles, field), np.asarray(points, dtype=np.float64), k)
+
+
+def reference_grid(particles, field, camera, grid, kernel="cubic_spline"):
+    """GRID_CHANNELS at every voxel centre of ``grid``: array (res_z, res_y, res_x, 2).
+
+    Evaluated in view space (camera-relative, so large coordinates lose nothing)."""
+    k = get_kernel(kernel) if isinstance(kernel, str) else kernel
+    view = camera.to_view(particles.positions)
+    centres = grid.voxel_centres().reshape(-1, 3)
+    out = sph_sum(view, particles.smoothing_length, particle_weights(particles, field),
+                  centres, k)
+    return out.reshape(grid.shape + (2,))
+
+
+def sample_columns(grid, values, image_width, image_height):
+    """Bilinear samples (clamp to edge) of every slice at the image's pixel centres.
+
+    Returns (res_z, image_height, image_width) bottom-up, and the pixel centres in grid
+    coordinates. With the image at grid resolution this is the grid itself, exactly."""
+    sx = (np.arange(image_width) + 0.5) * (grid.res_x / image_width)
+    sy = (np.arange(image_height) + 0.5) * (grid.res_y / image_height)
+
+    def weights(s, n):
+        x = np.clip(s - 0.5, 0.0, n - 1)
+        i0 = np.minimum(np.floor(x).astype(np.int64), max(n - 2, 0))
+        f = x - i0
+        return i0, np.minimum(i0 + 1, n - 1), f
+
+    x0, x1, fx = weights(sx, grid.res_x)
+    y0, y1, fy = weights(sy, grid.res_y)
+    v = values[:, :, x0] * (1 - fx) + values[:, :, x1] * fx
+    v = v[:, y0, :] * (1 - fy)[:, None] + v[:, y1, :] * fy[:, None]
+    return v, sx, sy
+
+
+@dataclass
+class Image:
+    rgba: np.ndarray           # (H, W, 4) premultiplied, top-down
+    depth: np.ndarray          # (H, W) view depth where transmittance first < 1/2
+    transmittance: np.ndarray  # (H, W)
+
+
+def raycast_grid(grid, values, tf, image_width=None, image_height=None):
+    """Front-to-back emission-absorption through the slices of ``values`` (res_z, res_y, res_x).
+
+    Each slice is one ray segment from its front edge to its back edge, sampled at its centre
+    plane; the opacity is corrected for the segment's length along the ray."""
+    w = grid.res_x if image_width is None else int(image_width)
+    h = grid.res_y if image_height is None else int(image_height)
+    cols, sx, sy = sample_columns(grid, np.asarray(values, dtype=np.float64), w, h)
+    length = grid.ray_length_factor(sx[None, :], sy[:, None])     # (h, w)
+    edges = grid.slice_edges()
+    centres = grid.slice_centres()
+    colour = np.zeros((h, w, 3))
+    trans = np.ones((h, w))
+    depth = np.full((h, w), BACKGROUND_DEPTH)
+    for k in range(grid.res_z):
+        rgba = tf.lookup(tf.normalise(cols[k]))
+        alpha = corrected_opacity(rgba[..., 3], (edges[k + 1] - edges[k]) * length,
+                                  tf.unit_length)
+        colour += (trans * alpha)[..., None] * rgba[..., :3]
+        trans *= 1.0 - alpha
+        hit = (depth == BACKGROUND_DEPTH) & (trans < DEPTH_TRANSMITTANCE)
+        depth[hit] = centres[k]
+    rgba = np.concatenate([colour, (1.0 - trans)[..., None]], axis=-1)
+    return Image(rgba[::-1].copy(), depth[::-1].copy(), trans[::-1].copy())
+
+
+def column_integral(grid, values, s_x, s_y):
+    """Midpoint-rule integral of ``values`` along the ray of grid column (s_x, s_y)."""
+    edges = grid.slice_edges()
+    length = grid.ray_length_factor(s_x, s_y)
+    i, j = int(np.floor(s_x)), int(np.floor(s_y))
+    return float(np.sum(values[:, j, i] * np.diff(edges) * length))

@@ -1,0 +1,79 @@
+"""Transfer functions: field value -> (colour, opacity), shared by the GPU and CPU ray casters.
+
+A value v is scaled to t in [0, 1] (linear or log10 between vmin and vmax, clamped; v <= 0
+under log scaling maps to 0), then looked up in an N-entry RGBA table by linear
+interpolation at t (N - 1). RGB is the emitted colour; A is the opacity of a path of length
+``unit_length`` (world units). A ray segment of length ds gets the corrected opacity
+alpha = 1 - (1 - A)^(ds / unit_length), which is what makes the log-spaced slices (deeper,
+hence longer, far away) composite to the same image as a fine uniform sampling would.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SCALINGS = ("linear", "log")
+
+
+@dataclass
+class TransferFunction:
+    lut: np.ndarray            # (N, 4) RGBA, float32 values in [0, 1]
+    vmin: float
+    vmax: float
+    scaling: str = "log"
+    unit_length: float = 1.0
+
+    def __post_init__(self):
+        self.lut = np.ascontiguousarray(self.lut, dtype=np.float32).reshape(-1, 4)
+        if self.scaling not in SCALINGS:
+            raise ValueError(f"scaling must be one of {SCALINGS}, got {self.scaling!r}")
+        if not (self.vmax > self.vmin) or (self.scaling == "log" and self.vmin <= 0):
+            raise ValueError(f"bad value range [{self.vmin}, {self.vmax}] for {self.scaling} scaling")
+        if not self.unit_length > 0:
+            raise ValueError(f"unit_length must be > 0, got {self.unit_length}")
+
+    # the two numbers the shader needs to scale: t = v * scale + offset (of log10 v for log)
+    @property
+    def scale_offset(self):
+        if self.scaling == "log":
+            lo, hi = np.log10(self.vmin), np.log10(self.vmax)
+        else:
+            lo, hi = self.vmin, self.vmax
+        return 1.0 / (hi - lo), -lo / (hi - lo)
+
+    def normalise(self, v):
+        v = np.asarray(v, dtype=np.float64)
+        scale, offset = self.scale_offset
+        if self.scaling == "log":
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)) * scale + offset, 0.0)
+        else:
+            t = v * scale + offset
+        return np.clip(t, 0.0, 1.0)
+
+    def lookup(self, t):
+        """RGBA (…, 4) at normalised t by linear interpolation of the table."""
+        x = np.asarray(t, dtype=np.float64) * (len(self.lut) - 1)
+        i0 = np.clip(np.floor(x).astype(np.int64), 0, len(self.lut) - 2)
+        f = (x - i0)[..., None]
+        lut = self.lut.astype(np.float64)
+        return lut[i0] * (1.0 - f) + lut[i0 + 1] * f
+
+    @staticmethod
+    def preset(name, vmin, vmax, scaling="log", unit_length=1.0, n=256, max_opacity=0.9):
+        """A ready-made table: 'fire' (black-red-yellow-white) or 'grey'; opacity ramps with t."""
+        t = np.linspace(0.0, 1.0, n)
+        if name == "fire":
+            rgb = np.stack([np.clip(3 * t, 0, 1), np.clip(3 * t - 1, 0, 1), np.clip(3 * t - 2, 0, 1)], 1)
+        elif name == "grey":
+            rgb = np.stack([t, t, t], 1)
+        else:
+            raise ValueError(f"unknown preset '{name}'")
+        alpha = max_opacity * t ** 1.5
+        return TransferFunction(np.column_stack([rgb, alpha]), vmin, vmax, scaling, unit_length)
+
+
+def corrected_opacity(alpha_unit, ds, unit_length):
+    """Opacity of a segment of length ds when alpha_unit is the opacity of unit_length."""
+    return 1.0 - np.power(np.maximum(1.0 - alpha_unit, 0.0), ds / unit_length)
