@@ -1,0 +1,52 @@
+"""Make sure Blender's gpu module has a context, also under `blender -b` and the bpy module.
+
+In background mode every gpu call raises SystemError until something has created a GPU
+context. Blender 5.3 has gpu.init() for that; before it, one tiny Workbench render of a throw-away scene does, and the context then stays
+for the rest of the process (see shared notes, "Getting a GPU context").
+"""
+import bpy
+import gpu
+
+_ready = False
+
+
+def gpu_available():
+    try:
+        gpu.platform.renderer_get()
+        gpu.types.GPUTexture((1, 1), format="RGBA8")
+        return True
+    except SystemError:
+        return False
+
+
+def ensure_gpu_context():
+    global _ready
+    if _ready or gpu_available():
+        _ready = True
+        return
+    if hasattr(gpu, "init"):  # Blender 5.3+: an explicit initialiser for background use
+        try:
+            gpu.init()
+        except SystemError:
+            pass
+        if gpu_available():
+            _ready = True
+            return
+    scene = bpy.data.scenes.new("sph_volume_gpu_init")
+    cam_data = bpy.data.cameras.new("sph_volume_gpu_init")
+    cam = bpy.data.objects.new("sph_volume_gpu_init", cam_data)
+    try:
+        scene.collection.objects.link(cam)
+        scene.camera = cam
+        scene.render.engine = "BLENDER_WORKBENCH"
+        scene.render.resolution_x = scene.render.resolution_y = 4
+        scene.render.resolution_percentage = 100
+        with bpy.context.temp_override(scene=scene):
+            bpy.ops.render.render(write_still=False, scene=scene.name)
+    finally:
+        bpy.data.objects.remove(cam)
+        bpy.data.cameras.remove(cam_data)
+        bpy.data.scenes.remove(scene)
+    if not gpu_available():
+        raise RuntimeError("could not create a GPU context for the gpu module")
+    _ready = True

@@ -1,0 +1,17 @@
+/* Dimensionless SPH kernels w(q), q = r / h, support 2h; twins of sph_volume/kernels.py.
+ * The 1/h^3 factor is folded into each particle's weight on the CPU (in float64), so tiny or
+ * huge h never overflows float32 here. KERNEL is a define: 0 = M4 cubic spline, 1 = Wendland C2. */
+float kernel_w(float q)
+{
+#if KERNEL == 0
+  if (q < 1.0) {
+    return (1.0 - 1.5 * q * q + 0.75 * q * q * q) * 0.3183098861837907;
+  }
+  float t = max(2.0 - q, 0.0);
+  return 0.25 * t * t * t * 0.3183098861837907;
+#else
+  float t = max(1.0 - 0.5 * q, 0.0);
+  float t2 = t * t;
+  return 0.4177817256162589 * t2 * t2 * (1.0 + 2.0 * q);
+#endif
+}

@@ -1,0 +1,68 @@
+"""Compile the GLSL sources in glsl/ into gpu shaders (cached per set of defines)."""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import gpu
+
+GLSL = Path(__file__).with_name("glsl")
+
+
+def source(name):
+    return (GLSL / name).read_text()
+
+
+def _defines(info, defines):
+    for key, value in defines:
+        info.define(key, str(value))
+
+
+@lru_cache(maxsize=None)
+def resample_shader(kernel_id, support, tex_width):
+    iface = gpu.types.GPUStageInterfaceInfo("sph_resample_iface")
+    iface.flat("VEC3", "v_centre")
+    iface.flat("VEC2", "v_weights")
+    iface.flat("FLOAT", "v_inv_h")
+    iface.flat("FLOAT", "v_slice_depth")
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
+                    ("TEX_WIDTH", tex_width)))
+    info.vertex_in(0, "VEC2", "corner")
+    info.vertex_out(iface)
+    info.sampler(0, "FLOAT_2D", "pairs")
+    info.sampler(1, "FLOAT_2D", "particle_view")
+    info.sampler(2, "FLOAT_2D", "particle_weight")
+    info.push_constant("VEC2", "grid_res")
+    info.push_constant("VEC2", "tan_xy")
+    info.push_constant("FLOAT", "near")
+    info.push_constant("FLOAT", "log_step")
+    info.push_constant("INT", "pair_base")
+    info.fragment_out(0, "VEC4", "frag_sum")
+    info.vertex_source(source("resample_vert.glsl"))
+    info.fragment_source(source("kernels.glsl") + source("resample_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+@lru_cache(maxsize=None)
+def raycast_shader(log_scale, lut_size, background_depth, depth_transmittance):
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, (("LOG_SCALE", int(bool(log_scale))), ("LUT_SIZE", int(lut_size)),
+                    ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
+                    ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance)))))
+    info.vertex_in(0, "VEC2", "corner")
+    info.sampler(0, "FLOAT_3D", "grid")
+    info.sampler(1, "FLOAT_1D", "lut")
+    info.push_constant("VEC2", "image_res")
+    info.push_constant("VEC2", "tan_xy")
+    info.push_constant("FLOAT", "near")
+    info.push_constant("FLOAT", "log_step")
+    info.push_constant("FLOAT", "slice_growth")
+    info.push_constant("FLOAT", "unit_length")
+    info.push_constant("FLOAT", "value_scale")
+    info.push_constant("FLOAT", "value_offset")
+    info.fragment_out(0, "VEC4", "frag_colour")
+    info.fragment_out(1, "VEC4", "frag_aux")
+    info.vertex_source(source("fullscreen_vert.glsl"))
+    info.fragment_source(source("raycast_frag.glsl"))
+    return gpu.shader.create_from_info(info)

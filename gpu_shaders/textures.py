@@ -1,0 +1,57 @@
+"""Small helpers between NumPy arrays and gpu textures (and the traps around them)."""
+from __future__ import annotations
+
+import gpu
+import numpy as np
+
+
+def data_texture(rows, tex_width, fmt="RGBA32F"):
+    """Pack (N, C) float32 rows into a 2D float texture tex_width wide, row-major."""
+    rows = np.asarray(rows, dtype=np.float32)
+    channels = {"RGBA32F": 4, "RG32F": 2}[fmt]
+    n = max(len(rows), 1)
+    height = -(-n // tex_width)
+    width = tex_width if height > 1 else n
+    packed = np.zeros((height * width, channels), np.float32)
+    packed[:len(rows), :rows.shape[1]] = rows[:, :channels]
+    buf = gpu.types.Buffer("FLOAT", packed.size, packed.ravel())
+    return gpu.types.GPUTexture((width, height), format=fmt, data=buf)
+
+
+def lut_texture(lut):
+    lut = np.ascontiguousarray(lut, dtype=np.float32)
+    return gpu.types.GPUTexture(len(lut), format="RGBA32F",
+                                data=gpu.types.Buffer("FLOAT", lut.size, lut.ravel()))
+
+
+def layer_framebuffer(texture, layer):
+    """A framebuffer whose colour slot is one layer of a 3D texture.
+
+    bpy 4.5 reads the attachment dict's "texture" and "layer" values swapped (measured:
+    {"texture": tex, "layer": k} raises TypeError there); try the documented form first."""
+    try:
+        return gpu.types.GPUFrameBuffer(color_slots={"texture": texture, "layer": layer})
+    except TypeError:
+        return gpu.types.GPUFrameBuffer(color_slots={"texture": layer, "layer": texture})
+
+
+def read_pixels(framebuffer, width, height, channels=4, slot=0):
+    """(height, width, channels) float32, bottom-up as the GPU stores rows.
+
+    Reads into our own flat Buffer: np.asarray on the multi-dimensional Buffer that
+    read_color returns by default has Fortran strides and scrambles pixels."""
+    buf = gpu.types.Buffer("FLOAT", width * height * channels)
+    with framebuffer.bind():
+        framebuffer.read_color(0, 0, width, height, channels, slot, "FLOAT", data=buf)
+    return np.array(buf, dtype=np.float32).reshape(height, width, channels)
+
+
+def read_3d(texture, shape, channels):
+    """All layers of a 3D texture: (res_z, res_y, res_x, channels) float32, row 0 at bottom.
+
+    texture.read() returns layer 0 only, so each layer goes through a framebuffer."""
+    res_z, res_y, res_x = shape
+    out = np.empty((res_z, res_y, res_x, channels), np.float32)
+    for k in range(res_z):
+        out[k] = read_pixels(layer_framebuffer(texture, k), res_x, res_y, channels)
+    return out

@@ -1,0 +1,52 @@
+"""Render settings: every knob a user turns, with what it costs and buys (tooltips reuse these)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from .transfer import TransferFunction
+
+TOOLTIPS = {
+    "field": "Scalar field to render, summed as A(r) = sum A_j m_j/rho_j W(|r - r_j|, h_j)",
+    "kernel": "SPH kernel used to resample the particles (use the one the simulation used)",
+    "grid_scale": "Grid columns per image pixel. 1 = one grid column per pixel (exact at pixel "
+                  "centres); 0.5 = 4x fewer columns and about 4x faster resampling, values "
+                  "between columns are interpolated bilinearly",
+    "depth_scale": "Depth of a voxel relative to its width. 1 = cubic voxels (the paper's choice); "
+                   "2 = half the slices, about 2x faster, coarser along the view",
+    "max_slices": "Upper bound on the number of depth slices (GPU memory); above it the slices "
+                  "get deeper than wide",
+}
+
+
+@dataclass
+class RenderSettings:
+    field: str = "density"
+    kernel: str = "cubic_spline"
+    grid_scale: float = 1.0
+    depth_scale: float = 1.0
+    max_slices: Optional[int] = 1024
+    transfer: Optional[TransferFunction] = None   # None: chosen from the data (auto_transfer)
+
+
+def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=None,
+                  scaling="log", extent=1.0):
+    """A transfer function fitted to the field's particle values.
+
+    Log scaling over [vmin, vmax] = the 0.1 and 99.9 percentiles of the positive values;
+    unit_length defaults to 1/20 of the data extent so a typical cloud is semi-opaque."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=np.float64)
+    pos = v[v > 0]
+    if scaling == "log" and len(pos):
+        lo, hi = np.quantile(pos, [1 - positive_fraction, positive_fraction])
+        if not hi > lo:
+            lo, hi = pos.min() * 0.5, pos.max() * 2.0
+    else:
+        lo, hi = (float(v.min()), float(v.max())) if len(v) else (0.0, 1.0)
+        if not hi > lo:
+            lo, hi = lo - 0.5, lo + 0.5
+        scaling = "linear"
+    return TransferFunction.preset(preset, float(lo), float(hi), scaling,
+                                   unit_length or extent / 20.0)

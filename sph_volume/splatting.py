@@ -1,0 +1,77 @@
+"""Plan the GPU resampling: which particle goes into which slices, with what weights.
+
+Pure NumPy; the GPU driver (gpu_shaders/resample.py) only uploads what this returns.
+Coordinates are camera-relative view space computed in float64 and only then rounded to
+float32, so data far from the origin keeps its small features.
+
+Grid channel weights per particle (see reference.GRID_CHANNELS), with the kernel's 1/h^3
+folded in here in float64 and everything divided by one common ``field_scale`` so that
+float32 on the GPU never over- or underflows for fields spanning many decades:
+
+    weight_field  = A m / rho / h^3 / field_scale
+    weight_volume = m / rho / h^3 / volume_scale
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import in_frustum
+
+#: Width of the float textures that carry particle and pair data to the shaders.
+TEX_WIDTH = 4096
+#: Pair indices travel as float32: exact below 2^24.
+MAX_PARTICLES = 1 << 24
+
+
+@dataclass
+class SplatPlan:
+    view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
+    weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above)
+    pairs: np.ndarray         # (P, 2) float32: particle index, slice index
+    field_scale: float        # grid field channel x field_scale = sum A m/rho W
+    volume_scale: float       # grid weight channel x volume_scale = sum m/rho W
+    n_input: int              # particles handed in
+    n_visible: int            # particles that touch at least one slice centre plane
+
+    @property
+    def n_pairs(self):
+        return len(self.pairs)
+
+
+def _common_scale(values):
+    peak = float(np.max(np.abs(values))) if len(values) else 0.0
+    return peak if peak > 0 and np.isfinite(peak) else 1.0
+
+
+def plan_splats(particles, field, camera, grid, kernel):
+    view = camera.to_view(particles.positions)
+    h = particles.smoothing_length
+    radius = kernel.support * h
+    visible = in_frustum(camera, view, radius)
+    first, last = grid.slice_ranges(view[:, 2], radius)
+    visible &= last >= first
+    idx = np.flatnonzero(visible)
+    if len(idx) > MAX_PARTICLES:
+        raise ValueError(f"{len(idx)} particles in view; one GPU batch holds {MAX_PARTICLES}")
+    h_vis = h[idx]
+    inv_h3 = 1.0 / h_vis ** 3
+    vol = particles.volume[idx]
+    wf = particles.scalar(field)[idx] * vol * inv_h3
+    wv = vol * inv_h3
+    fs, vs = _common_scale(wf), _common_scale(wv)
+
+    counts = (last[idx] - first[idx] + 1).astype(np.int64)
+    local = np.repeat(np.arange(len(idx)), counts)
+    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    slices = first[idx][local] + offsets
+
+    v4 = np.empty((len(idx), 4), np.float32)
+    v4[:, :3] = view[idx]
+    v4[:, 3] = h_vis
+    w4 = np.zeros((len(idx), 4), np.float32)
+    w4[:, 0] = wf / fs
+    w4[:, 1] = wv / vs
+    pairs = np.column_stack([local, slices]).astype(np.float32)
+    return SplatPlan(v4, w4, pairs, fs, vs, len(particles), len(idx))
