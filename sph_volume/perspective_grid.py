@@ -127,8 +127,8 @@ class PerspectiveGrid:
         with np.errstate(divide="ignore"):
             first = np.ceil(self.s_z(zmin) - 0.5)
             last = np.floor(self.s_z(zmax) - 0.5)
-        # a centre plane exactly at distance r is outside the open support: step off it
+        beyond = first > self.res_z - 1          # the whole support lies past the far edge
         first = np.clip(first, 0, self.res_z - 1).astype(np.int64)
         last = np.minimum(last, self.res_z - 1).astype(np.int64)
-        last = np.where(zmax <= self.near, -1, last)
+        last = np.where((zmax <= self.near) | beyond, -1, last)
         return first, last

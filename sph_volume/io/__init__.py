@@ -1,4 +1,144 @@
-"""Readers: one module per format family, each returning sph_volume.Particles.
+"""Readers: one module per format family, each returning :class:`sph_volume.Particles`.
 
-``read(path)`` picks the reader from the file's extension (and magic bytes where the
-extension is ambiguous)."""
+``read(path)`` picks the reader from the file's extension and its magic bytes (HDF5
+files are told apart by their groups: Phantom's ``particles/`` vs GADGET-style
+``PartType0/``); ``read(path, format="npz")`` forces one. ``FORMATS`` lists every format
+(name, extensions, reader, description) for menus such as Blender's File > Import.
+
+Every failure is a :class:`sph_volume.ReaderError` naming the file and the field.
+Heavy optional dependencies (h5py, meshio) are imported inside the readers.
+"""
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Tuple
+
+from ..errors import ReaderError
+from ._common import GZIP_MAGIC, HDF5_MAGIC, NPY_MAGIC, ZIP_MAGIC, check_file, read_head
+from .npz import read_npz, write_npz
+from .phantom_hdf5 import read_phantom_hdf5
+
+
+@dataclass(frozen=True)
+class Format:
+    """One readable format: ``name`` is what ``read(..., format=name)`` takes."""
+
+    name: str
+    extensions: Tuple[str, ...]
+    reader: Callable
+    description: str
+    label: str = ""
+    options: Tuple[str, ...] = field(default_factory=tuple)  # keyword options of reader
+
+    @property
+    def filter_glob(self):
+        """``*.h5;*.hdf5`` style pattern for file browsers."""
+        return ";".join(f"*{e}" for e in self.extensions) or "*"
+
+
+FORMATS = [
+    Format("phantom_hdf5", (".h5", ".hdf5"), read_phantom_hdf5,
+           "Phantom HDF5 dump (header/, particles/); gas by default, h as stored, "
+           "rho = m (hfact/h)^3", "Phantom HDF5", ("types", "fields", "drop_dead")),
+    Format("npz", (".npz",), read_npz,
+           "sph_volume .npz layout (positions, smoothing_length, mass, optional density, "
+           "hfact, h_convention, any other per-particle array as a field)",
+           "SPH NumPy archive (.npz)", ("hfact", "h_convention", "fields")),
+]
+
+
+def _register(fmt):
+    FORMATS.append(fmt)
+
+
+def formats_by_name():
+    return {f.name: f for f in FORMATS}
+
+
+def get_format(name):
+    try:
+        return formats_by_name()[name]
+    except KeyError:
+        raise ReaderError("<format>", f"unknown format {name!r}; known: "
+                                      f"{', '.join(f.name for f in FORMATS)}",
+                          field="format") from None
+
+
+def _lower_suffixes(path):
+    name = Path(path).name.lower()
+    return name
+
+
+def sniff(path):
+    """The format name for ``path`` from its magic bytes and extension (ReaderError if none)."""
+    path = check_file(path)
+    head = read_head(path, 512)
+    name = _lower_suffixes(path)
+    known = formats_by_name()
+    if head.startswith(HDF5_MAGIC):
+        return _sniff_hdf5(path)
+    if head.startswith(ZIP_MAGIC):
+        return "npz"
+    if head.startswith(NPY_MAGIC) and "npy" in known:
+        return "npy"
+    if (head.startswith(b"Bgeo") or name.endswith((".bgeo", ".bgeo.gz", ".geo"))) \
+            and "bgeo" in known:
+        return "bgeo"
+    if head.startswith(GZIP_MAGIC) and name.endswith((".bgeo", ".bgeo.gz")) and "bgeo" in known:
+        return "bgeo"
+    if head.startswith(b"# vtk DataFile") and "vtk" in known:
+        return "vtk"
+    if (b"<VTKFile" in head or name.endswith(".vtu")) and "vtu" in known:
+        return "vtu"
+    if "gadget" in known:
+        from .gadget import looks_like_gadget
+        if looks_like_gadget(head):
+            return "gadget"
+    # no magic matched: fall back to the extension, and let that reader report the mismatch
+    for fmt in FORMATS:
+        if any(name.endswith(e) for e in fmt.extensions):
+            return fmt.name
+    raise ReaderError(path, "unknown format: no reader recognises the extension or the "
+                            f"first bytes {head[:16]!r}; known formats: "
+                            f"{', '.join(f.name for f in FORMATS)}", field="format")
+
+
+def _sniff_hdf5(path):
+    from ._common import wrap_errors
+    import h5py
+    with wrap_errors(path, field="file", what="open as HDF5 (truncated or corrupt?)"):
+        with h5py.File(path, "r") as f:
+            keys = set(f.keys())
+    if "particles" in keys and "header" in keys:
+        return "phantom_hdf5"
+    if any(k.startswith("PartType") for k in keys) or "Header" in keys:
+        if "gadget_hdf5" in formats_by_name():
+            return "gadget_hdf5"
+    raise ReaderError(path, "HDF5 file of unknown layout: expected Phantom's header/ and "
+                            "particles/ groups or GADGET-style Header/ and PartType0/; "
+                            f"found groups {sorted(keys)}", field="format")
+
+
+def read(path, format=None, **options):
+    """Read one SPH snapshot into Particles.
+
+    ``format``: a name from ``FORMATS`` (None: detect from magic bytes and extension);
+    ``options`` go to that format's reader (see each reader's docstring).
+    """
+    if format is None:
+        format = sniff(path)
+    else:
+        check_file(path)
+    fmt = get_format(format)
+    try:
+        inspect.signature(fmt.reader).bind(path, **options)
+    except TypeError as exc:  # a wrong option name
+        raise ReaderError(path, f"bad option for format {format!r}: {exc}; options: "
+                                f"{', '.join(fmt.options)}", field="options") from None
+    return fmt.reader(path, **options)
+
+
+__all__ = ["FORMATS", "Format", "read", "sniff", "get_format", "formats_by_name",
+           "read_npz", "write_npz", "read_phantom_hdf5"]

@@ -1,0 +1,167 @@
+"""Helpers shared by the readers: error wrapping, magic sniffing, building Particles.
+
+Every reader funnels its arrays through :func:`make_particles`, which turns the core's
+``ParticleDataError`` (NaN/Inf, h <= 0, rho <= 0, wrong shape) into a ``ReaderError``
+that names the file and the field *as the file calls it* (``h``, ``particles/xyz``,
+``PartType0/SmoothingLength``), so the user knows what to fix in which file.
+"""
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParticleDataError, ReaderError
+from ..particles import Particles
+
+HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
+ZIP_MAGIC = b"PK\x03\x04"
+NPY_MAGIC = b"\x93NUMPY"
+GZIP_MAGIC = b"\x1f\x8b"
+
+
+def check_file(path):
+    """The path as a Path; ReaderError if it does not exist, is not a file or is empty."""
+    p = Path(os.fspath(path))
+    if not p.exists():
+        raise ReaderError(p, "no such file", field="file")
+    if not p.is_file():
+        raise ReaderError(p, "not a regular file (a folder? give a file, or use io.series)",
+                          field="file")
+    try:
+        size = p.stat().st_size
+    except OSError as exc:  # pragma: no cover - permissions races
+        raise ReaderError(p, f"cannot stat: {exc}", field="file") from None
+    if size == 0:
+        raise ReaderError(p, "file is empty (0 bytes): truncated or never written",
+                          field="file")
+    return p
+
+
+def read_head(path, n=64):
+    """The first ``n`` bytes of the file (ReaderError instead of OSError)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(n)
+    except OSError as exc:
+        raise ReaderError(path, f"cannot open: {exc}", field="file") from None
+
+
+def is_hdf5(head):
+    return head.startswith(HDF5_MAGIC)
+
+
+@contextmanager
+def wrap_errors(path, field=None, what="read"):
+    """Turn any library exception (OSError, KeyError, ValueError, ...) into ReaderError.
+
+    ReaderError and ParticleDataError pass through unchanged.
+    """
+    try:
+        yield
+    except (ReaderError, ParticleDataError):
+        raise
+    except MemoryError:
+        raise ReaderError(path, f"cannot {what}: sizes in the file need more memory than "
+                                "there is (corrupt header?)", field=field) from None
+    except Exception as exc:  # noqa: BLE001 - library errors of every kind become ours
+        raise ReaderError(path, f"cannot {what}: {type(exc).__name__}: {exc}",
+                          field=field) from None
+
+
+def require_finite(path, field, arr):
+    """ReaderError naming ``field`` if ``arr`` holds NaN or Inf."""
+    arr = np.asarray(arr)
+    if arr.dtype.kind not in "fc":
+        return
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        flat = np.flatnonzero(bad.reshape(len(arr), -1).any(axis=1)) if arr.ndim else [0]
+        i = int(flat[0])
+        raise ReaderError(path, f"non-finite value at index {i}: {arr[i]!r} "
+                                "(expected finite numbers)", field=field)
+
+
+def require_positive(path, field, arr, strict=True):
+    arr = np.asarray(arr)
+    bad = (arr <= 0) if strict else (arr < 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad.reshape(-1))[0])
+        rule = "> 0" if strict else ">= 0"
+        raise ReaderError(path, f"must be {rule}; index {i} holds {arr.reshape(-1)[i]!r}",
+                          field=field)
+
+
+def as_float64_1d(path, field, arr, n):
+    """A (n,) float64 array or ReaderError naming ``field``."""
+    a = np.asarray(arr)
+    if a.dtype.kind not in "biuf":
+        raise ReaderError(path, f"expected numbers, got dtype {a.dtype}", field=field)
+    a = a.astype(np.float64, copy=False)
+    if a.shape != (n,):
+        raise ReaderError(path, f"expected shape ({n},), got {a.shape}", field=field)
+    return a
+
+
+def make_particles(path, positions, h, mass, density, fields=None, attributes=None,
+                   names=None):
+    """Validate and build Particles; every problem becomes ReaderError(path, field=...).
+
+    ``names`` maps the Particles names (positions, smoothing_length, mass, density, or a
+    field name) to the names used in the file, for the error messages.
+    """
+    names = dict(names or {})
+    fields = dict(fields or {})
+    path = str(path)
+
+    def fname(key):
+        return names.get(key, key)
+
+    pos = np.asarray(positions)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ReaderError(path, f"expected shape (N, 3), got {pos.shape}",
+                          field=fname("positions"))
+    n = pos.shape[0]
+    if n == 0:
+        raise ReaderError(path, "no particles (expected at least one)",
+                          field=fname("positions"))
+    require_finite(path, fname("positions"), pos)
+    cols = {}
+    for key, value in (("smoothing_length", h), ("mass", mass), ("density", density)):
+        arr = np.asarray(value, dtype=np.float64) if np.ndim(value) == 0 else value
+        if np.ndim(arr) == 0:
+            arr = np.full(n, float(arr))
+        arr = as_float64_1d(path, fname(key), arr, n)
+        require_finite(path, fname(key), arr)
+        require_positive(path, fname(key), arr, strict=(key != "mass"))
+        cols[key] = arr
+    for key, value in list(fields.items()):
+        arr = as_float64_1d(path, fname(key), value, n)
+        require_finite(path, fname(key), arr)
+        fields[key] = arr
+    try:
+        return Particles(pos, cols["smoothing_length"], cols["mass"], cols["density"],
+                         fields, source=path, attributes=dict(attributes or {}))
+    except ParticleDataError as exc:  # anything we did not foresee above
+        raise ReaderError(path, str(exc), field=fname(exc.field or "")) from None
+
+
+def vector_to_fields(name, arr, fields, magnitude=None):
+    """Split an (N, 3) vector dataset into scalar fields ``<name>x, <name>y, <name>z``.
+
+    ``magnitude`` names the extra |v| field (None: ``<name>_magnitude``; "" for none).
+    """
+    arr = np.asarray(arr, dtype=np.float64)
+    for i, c in enumerate("xyz"):
+        fields[f"{name}{c}"] = arr[:, i]
+    if magnitude != "":
+        fields[magnitude or f"{name}_magnitude"] = np.sqrt(np.einsum("ij,ij->i", arr, arr))
+
+
+def file_size(path):
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0

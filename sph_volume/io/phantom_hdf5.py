@@ -1,0 +1,327 @@
+"""Phantom HDF5 dumps (``*.h5`` written by Phantom with HDF5 output switched on).
+
+Layout read (Phantom >= 1.x, the same one plonk and sarracen read)::
+
+    header/      scalars: time, gamma, hfact, udist, umass, utime, umagfd, nparttot,
+                 fileident, ...; arrays npartoftype (ntypes+), massoftype (ntypes+)
+    particles/   xyz (N,3), h (N,) float32, itype (N,) int8, and per-particle extras:
+                 vxyz (N,3), u, alpha, divv, dustfrac, Bxyz, ...; rarely a mass array
+    sinks/       sink particles (not SPH particles: counted, not read)
+
+Conversions to :class:`sph_volume.Particles`:
+
+* Smoothing length: Phantom's h is already the *support 2h* convention (the M4 cubic
+  spline reaches zero at 2h), so h is taken as stored.
+* Mass: a per-particle ``m``/``mass`` dataset if present, else ``massoftype[itype-1]``
+  from the header (Phantom's ``itype`` is 1-based).
+* Density: Phantom stores none; rho = m (hfact / h)^3 (Phantom's own h-rho closure).
+* Dead and accreted particles: Phantom keeps them in the arrays and marks them by h:
+  ``h < 0`` accreted (onto a sink), ``h == 0`` killed (``isdead_or_accreted`` in Phantom's
+  part.F90 is ``h < tiny(h)``). They are dropped (``drop_dead=True``) and counted in
+  ``attributes["n_accreted"]`` / ``attributes["n_dead"]``; with ``drop_dead=False`` they
+  are an error (h <= 0).
+* Vector datasets become scalar fields: ``vxyz`` -> ``vx, vy, vz`` and ``speed``;
+  any other ``<p>xyz`` -> ``<p>x, <p>y, <p>z`` and ``<p>_magnitude`` (``Bxyz`` -> Bx, By,
+  Bz, B_magnitude); other (N, k) arrays -> ``<name>_0 .. <name>_{k-1}``; 1-D per-particle
+  datasets (u, alpha, divv, ...) are fields under their own names; ``itype`` is kept as a
+  field when more than one type is read.
+* Attributes: code "Phantom", fileident, time, gamma, hfact, ieos, units (udist, umass,
+  utime, umagfd: code unit -> cgs), particle types read, counts per type, dropped counts.
+
+Particle types: ``types=1`` (gas, the default), a name (``"gas"``, ``"boundary"``,
+``"star"``, ``"darkmatter"``, ``"bulge"``, ``"dust"``, ``"dustbound"``), a list of these,
+or ``"all"`` (every type present). Asking for a type with no particles is an error.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ReaderError
+from ..particles import density_from_h
+from ._common import (check_file, file_size, is_hdf5, make_particles, read_head,
+                      require_finite, vector_to_fields, wrap_errors)
+
+#: Phantom's particle type numbers (part.F90); dust numbers come from the header.
+PHANTOM_TYPES = {"gas": 1, "boundary": 3, "star": 4, "darkmatter": 5, "bulge": 6,
+                 "dust": 7, "dustbound": 8}
+
+_UNIT_KEYS = ("udist", "umass", "utime", "umagfd")
+_SCALAR_KEYS = ("time", "gamma", "hfact", "ieos", "polyk2", "qfacdisc", "rhozero",
+                "nparttot", "ntypes", "nptmass", "ndustsmall", "ndustlarge", "isink",
+                "majorv", "minorv", "microv")
+
+
+def is_phantom_hdf5(h5file):
+    """True if an open h5py.File looks like a Phantom dump."""
+    return ("particles" in h5file and "header" in h5file
+            and "xyz" in h5file["particles"] and "massoftype" in h5file["header"])
+
+
+def _type_names(path, header):
+    names = dict(PHANTOM_TYPES)
+    for key in ("idust", "idustbound"):
+        v = _header_scalar(path, header, key)
+        if isinstance(v, (int, np.integer)) and v > 0:
+            names[key[1:]] = int(v)
+    return names
+
+
+def _resolve_types(path, types, names, present):
+    if isinstance(types, str) and types.lower() == "all":
+        return sorted(int(t) for t in present)
+    if isinstance(types, (int, np.integer, str)):
+        types = [types]
+    out = []
+    for t in types:
+        if isinstance(t, str):
+            key = t.lower()
+            if key not in names:
+                raise ReaderError(path, f"unknown particle type {t!r}; known: "
+                                        f"{', '.join(sorted(names))} or 'all'", field="itype")
+            out.append(names[key])
+        else:
+            out.append(int(t))
+    return out
+
+
+def read_phantom_hdf5(path, types=1, fields=None, drop_dead=True):
+    """Read a Phantom HDF5 dump into Particles.
+
+    Parameters
+    ----------
+    path : str or Path
+    types : int, str, sequence or "all"
+        Phantom particle types to read (1 = gas, the default).
+    fields : None or iterable of str
+        Which per-particle datasets to read as fields (names as in the file, e.g. ``u``,
+        ``vxyz``); None reads all of them. Positions, h, itype and masses are always read.
+    drop_dead : bool
+        Drop particles with h <= 0 (accreted or killed; see module docstring).
+    """
+    path = check_file(path)
+    head = read_head(path, 8)
+    if not is_hdf5(head):
+        raise ReaderError(path, f"wrong magic {head!r}: expected the HDF5 signature "
+                                "(\\x89HDF\\r\\n\\x1a\\n); not an HDF5 file",
+                          field="magic")
+    import h5py  # optional dependency, only needed here
+
+    with wrap_errors(path, field="file", what="open as HDF5 (truncated or corrupt?)"):
+        f = h5py.File(path, "r")
+    with f:
+        return _read(path, f, types, fields, drop_dead)
+
+
+def _dataset(path, group, name, gname):
+    import h5py
+    key = f"{gname}/{name}"
+    with wrap_errors(path, field=key, what="open dataset"):
+        if name not in group:
+            raise ReaderError(path, "required dataset missing", field=key)
+        ds = group[name]
+        if not isinstance(ds, h5py.Dataset):
+            raise ReaderError(path, "expected a dataset, found a group", field=key)
+    return ds
+
+
+def _load(path, ds, key, nmax_bytes=None):
+    with wrap_errors(path, field=key, what="read dataset"):
+        if ds.dtype.kind not in "biuf":
+            raise ReaderError(path, f"expected numbers, got dtype {ds.dtype}", field=key)
+        nbytes = int(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
+        if nmax_bytes is not None and nbytes > nmax_bytes and not ds.compression:
+            raise ReaderError(path, f"dataset claims {nbytes} bytes, more than the file "
+                                    "holds (corrupt header?)", field=key)
+        return ds[()]
+
+
+def _header_scalar(path, header, key, default=None):
+    if key not in header:
+        return default
+    with wrap_errors(path, field=f"header/{key}", what="read header value"):
+        v = header[key][()]
+        if isinstance(v, bytes):
+            return v.decode("utf-8", "replace").strip()
+        v = np.asarray(v)
+        if v.ndim != 0:
+            return None
+        return v.item()
+
+
+def _read(path, f, types, fields, drop_dead):
+    import h5py
+    for g in ("header", "particles"):
+        with wrap_errors(path, field=g, what="open group"):
+            ok = g in f and isinstance(f[g], h5py.Group)
+        if not ok:
+            raise ReaderError(path, "required group missing: not a Phantom HDF5 dump "
+                                    "(expected groups header/ and particles/)", field=g)
+    header, parts = f["header"], f["particles"]
+    limit = 4 * file_size(path) + 1024
+
+    xyz = _load(path, _dataset(path, parts, "xyz", "particles"), "particles/xyz", limit)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ReaderError(path, f"expected shape (N, 3), got {xyz.shape}",
+                          field="particles/xyz")
+    n = xyz.shape[0]
+    if n == 0:
+        raise ReaderError(path, "no particles in the file", field="particles/xyz")
+
+    def per_particle(name, required=True):
+        key = f"particles/{name}"
+        if name not in parts:
+            if required:
+                raise ReaderError(path, "required dataset missing", field=key)
+            return None
+        arr = _load(path, _dataset(path, parts, name, "particles"), key, limit)
+        if arr.ndim == 0 or arr.shape[0] != n:
+            raise ReaderError(path, f"expected {n} values (one per particle, as in "
+                                    f"particles/xyz), got shape {arr.shape}", field=key)
+        return arr
+
+    h = per_particle("h").astype(np.float64)
+    if h.ndim != 1:
+        raise ReaderError(path, f"expected shape ({n},), got {h.shape}", field="particles/h")
+    require_finite(path, "particles/h", h)
+    itype = per_particle("itype", required=False)
+    if itype is None:
+        itype = np.ones(n, dtype=np.int64)  # a gas-only dump written without itype
+    if itype.ndim != 1 or itype.dtype.kind not in "iu":
+        raise ReaderError(path, f"expected integer types of shape ({n},), got "
+                                f"{itype.dtype} {itype.shape}", field="particles/itype")
+    itype = itype.astype(np.int64)
+
+    massoftype = None
+    if "massoftype" in header:
+        massoftype = np.asarray(_load(path, header["massoftype"], "header/massoftype"),
+                                dtype=np.float64).reshape(-1)
+    npartoftype = None
+    if "npartoftype" in header:
+        npartoftype = np.asarray(_load(path, header["npartoftype"], "header/npartoftype"))
+        npartoftype = npartoftype.reshape(-1).astype(np.int64)
+    hfact = _header_scalar(path, header, "hfact")
+    if hfact is None:
+        raise ReaderError(path, "required header value missing (needed for "
+                                "rho = m (hfact/h)^3)", field="header/hfact")
+    hfact = float(hfact)
+    if not np.isfinite(hfact) or hfact <= 0:
+        raise ReaderError(path, f"must be a finite number > 0, got {hfact!r}",
+                          field="header/hfact")
+
+    names = _type_names(path, header)
+    present, counts = np.unique(itype, return_counts=True)
+    wanted = _resolve_types(path, types, names, present[present > 0])
+    if not wanted:
+        raise ReaderError(path, "no particle types to read", field="itype")
+    counts_in_file = {int(t): int(c) for t, c in zip(present, counts)}
+    for t in wanted:
+        if counts_in_file.get(t, 0) == 0:
+            label = next((k for k, v in names.items() if v == t), f"type {t}")
+            raise ReaderError(path, f"particle type {t} ({label}) is empty: no particle "
+                                    f"has this itype (types present: "
+                                    f"{sorted(counts_in_file)})", field="itype")
+
+    sel = np.isin(itype, wanted)
+    dead = sel & (h == 0)
+    accreted = sel & (h < 0)
+    if (dead.any() or accreted.any()) and not drop_dead:
+        i = int(np.flatnonzero(dead | accreted)[0])
+        raise ReaderError(path, f"must be > 0; index {i} holds {h[i]!r} (a dead or "
+                                "accreted particle; use drop_dead=True)", field="particles/h")
+    keep = sel & (h > 0)
+    if not keep.any():
+        raise ReaderError(path, f"every particle of type(s) {wanted} is dead or accreted "
+                                "(h <= 0): nothing to read", field="particles/h")
+
+    # mass: per particle if stored, else the header's mass of each type
+    mass_ds = next((k for k in ("m", "mass") if k in parts), None)
+    if mass_ds is not None:
+        mass = per_particle(mass_ds).astype(np.float64)[keep]
+        mass_name = f"particles/{mass_ds}"
+    else:
+        if massoftype is None:
+            raise ReaderError(path, "required header array missing (no per-particle mass "
+                                    "either)", field="header/massoftype")
+        t = itype[keep]
+        if t.min() < 1 or t.max() > len(massoftype):
+            raise ReaderError(path, f"itype outside 1..{len(massoftype)}",
+                              field="particles/itype")
+        mass = massoftype[t - 1]
+        mass_name = "header/massoftype"
+        require_finite(path, mass_name, mass)
+        zero = mass <= 0
+        if zero.any():
+            bad = int(t[np.flatnonzero(zero)[0]])
+            raise ReaderError(path, f"massoftype[{bad - 1}] (type {bad}) is "
+                                    f"{massoftype[bad - 1]!r}: expected > 0",
+                              field=mass_name)
+
+    hk = h[keep]
+    density = density_from_h(mass, hk, hfact)
+
+    out_fields = {}
+    skip = {"xyz", "h", "itype", "m", "mass"}
+    with wrap_errors(path, field="particles", what="list datasets"):
+        keys = list(parts.keys())
+    wanted_fields = None if fields is None else set(fields)
+    for name in keys:
+        if name in skip or (wanted_fields is not None and name not in wanted_fields):
+            continue
+        with wrap_errors(path, field=f"particles/{name}", what="open dataset"):
+            ds = parts[name]
+            if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "biuf":
+                continue
+        arr = per_particle(name)[keep]
+        key = f"particles/{name}"
+        if arr.ndim == 1:
+            out_fields[name] = arr
+        elif arr.ndim == 2 and arr.shape[1] == 3 and name.endswith("xyz"):
+            prefix = name[:-3]
+            vector_to_fields(prefix, arr, out_fields,
+                             magnitude="speed" if prefix == "v" else None)
+        elif arr.ndim == 2:
+            for j in range(arr.shape[1]):
+                out_fields[f"{name}_{j}"] = arr[:, j]
+        else:
+            raise ReaderError(path, f"unexpected shape {arr.shape}", field=key)
+    if len(wanted) > 1:
+        out_fields["itype"] = itype[keep]
+
+    attrs = {"code": "Phantom", "format": "phantom_hdf5", "h_convention": "support_2h",
+             "types": wanted, "hfact": hfact,
+             "npart_by_type": {int(t): int(np.count_nonzero(itype[keep] == t))
+                               for t in wanted},
+             "n_accreted": int(np.count_nonzero(accreted)),
+             "n_dead": int(np.count_nonzero(dead)),
+             "units": {}}
+    for k in _SCALAR_KEYS:
+        v = _header_scalar(path, header, k)
+        if v is not None:
+            attrs[k] = v
+    fid = _header_scalar(path, header, "fileident")
+    if fid is not None:
+        attrs["fileident"] = fid
+    for k in _UNIT_KEYS:
+        v = _header_scalar(path, header, k)
+        if v is not None:
+            attrs["units"][k] = float(v)
+    nt = attrs.get("ntypes")
+    nt = int(nt) if isinstance(nt, (int, np.integer)) and 0 < nt else None
+    if massoftype is not None:
+        attrs["massoftype"] = massoftype[:nt].tolist()
+    if npartoftype is not None:
+        attrs["npartoftype"] = npartoftype[:nt].tolist()
+    if "sinks" in f:
+        with wrap_errors(path, field="sinks", what="read sinks"):
+            s = f["sinks"]
+            attrs["n_sinks"] = int(s["xyz"].shape[0]) if isinstance(s, h5py.Group) \
+                and "xyz" in s else 0
+
+    return make_particles(path, xyz[keep], hk, mass, density, out_fields, attrs,
+                          names={"positions": "particles/xyz",
+                                 "smoothing_length": "particles/h",
+                                 "mass": mass_name, "density": "density (from h)",
+                                 **{k: f"particles/{k}" for k in out_fields}})
+
+
+read = read_phantom_hdf5
