@@ -43,12 +43,14 @@ class RenderResult:
 def frame_grid(particles, camera, width, height, settings):
     """Fitted camera and perspective grid for one view (pure CPU)."""
     kernel = get_kernel(settings.kernel)
-    cam, _ = fit_near_far(camera, particles.positions,
-                          kernel.support * particles.smoothing_length)
+    cam, visible = fit_near_far(camera, particles.positions,
+                                kernel.support * particles.smoothing_length)
     gx = max(1, int(round(width * settings.grid_scale)))
     gy = max(1, int(round(height * settings.grid_scale)))
+    if not visible.any():   # nothing to see: one slice, no resampling work
+        return cam, PerspectiveGrid.from_camera(cam, gx, gy, max_slices=1), visible
     grid = PerspectiveGrid.from_camera(cam, gx, gy, settings.depth_scale, settings.max_slices)
-    return cam, grid
+    return cam, grid, visible
 
 
 def render(particles, camera, width, height, settings=None, keep_grid=False):
@@ -58,7 +60,7 @@ def render(particles, camera, width, height, settings=None, keep_grid=False):
     ensure_gpu_context()
     kernel = get_kernel(settings.kernel)
     t0 = time.perf_counter()
-    cam, grid = frame_grid(particles, camera, width, height, settings)
+    cam, grid, _ = frame_grid(particles, camera, width, height, settings)
     plan = plan_splats(particles, settings.field, cam, grid, kernel)
     tf = settings.transfer or auto_transfer(
         particles.scalar(settings.field),

@@ -122,11 +122,12 @@ class PerspectiveGrid:
         A particle is splatted into exactly these slices; an empty range has last < first."""
         depth = np.asarray(depth, dtype=np.float64)
         radius = np.asarray(radius, dtype=np.float64)
-        zmin = np.maximum(depth - radius, self.near * 1e-300)
+        tiny = self.near * 1e-300
+        zmin = np.maximum(depth - radius, tiny)
         zmax = depth + radius
         with np.errstate(divide="ignore"):
             first = np.ceil(self.s_z(zmin) - 0.5)
-            last = np.floor(self.s_z(zmax) - 0.5)
+            last = np.floor(self.s_z(np.maximum(zmax, tiny)) - 0.5)
         beyond = first > self.res_z - 1          # the whole support lies past the far edge
         first = np.clip(first, 0, self.res_z - 1).astype(np.int64)
         last = np.minimum(last, self.res_z - 1).astype(np.int64)

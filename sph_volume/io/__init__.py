@@ -19,6 +19,7 @@ from ..errors import ReaderError
 from ._common import GZIP_MAGIC, HDF5_MAGIC, NPY_MAGIC, ZIP_MAGIC, check_file, read_head
 from .npz import read_npz, write_npz
 from .phantom_hdf5 import read_phantom_hdf5
+from .gadget import read_gadget, write_gadget
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,9 @@ FORMATS = [
            "sph_volume .npz layout (positions, smoothing_length, mass, optional density, "
            "hfact, h_convention, any other per-particle array as a field)",
            "SPH NumPy archive (.npz)", ("hfact", "h_convention", "fields")),
+    Format("gadget", (".gadget", ".g2", ".snap"), read_gadget,
+           "GADGET format 1/2 binary snapshot (either byte order), gas; h = HSML/2",
+           "GADGET binary", ("hsml_convention", "hfact", "fields", "types")),
 ]
 
 
@@ -141,4 +145,4 @@ def read(path, format=None, **options):
 
 
 __all__ = ["FORMATS", "Format", "read", "sniff", "get_format", "formats_by_name",
-           "read_npz", "write_npz", "read_phantom_hdf5"]
+           "read_npz", "write_npz", "read_phantom_hdf5", "read_gadget", "write_gadget"]

@@ -1,0 +1,108 @@
+"""The GPU path against the exact CPU reference (headless bpy, llvmpipe).
+
+Tolerances. The GPU works in float32: view-space positions are rounded to 2^-24 relative
+(about 3e-7 of the depth), the kernel weights to 2^-24, and each voxel sums up to a few
+hundred contributions in float32 blending. Kernel slopes |dw/dq| / w_max < 2 turn a position
+error dx into a relative weight error 2 dx / h, so with depth/h <= 40 here the grid may differ
+from the float64 reference by 40 * 2 * 3e-7 = 2.4e-5 of its peak; we allow 3e-5 of the peak.
+The ray caster's compositing in float32 over <= 200 slices gives <= 200 * 6e-8 = 1.2e-5 of
+full scale; we allow 2e-5 absolute in RGBA (values are in [0, 1]).
+"""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+
+from gpu_shaders.render import render
+from sph_volume.camera import Camera
+from sph_volume.demo import clustered_cloud
+from sph_volume.kernels import get_kernel
+from sph_volume.particles import Particles
+from sph_volume.reference import column_integral, raycast_grid, reference_grid
+from sph_volume.settings import RenderSettings
+from sph_volume.transfer import TransferFunction
+
+GRID_TOL = 3e-5
+IMAGE_TOL = 2e-5
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    return clustered_cloud(n=3000, seed=4)
+
+
+def view_camera(offset=np.zeros(3), distance=4.0):
+    return Camera.look_at(offset + (0.3, -distance, 0.8), offset, fov_y=np.radians(45),
+                          near=1e-3, far=1e3)
+
+
+def shifted(p, offset):
+    return Particles(p.positions + offset, p.smoothing_length, p.mass, p.density, p.fields)
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+def test_gpu_grid_equals_reference_at_voxel_centres(cloud, kernel):
+    settings = RenderSettings(field="temperature", kernel=kernel)
+    res = render(cloud, view_camera(), 40, 32, settings, keep_grid=True)
+    gpu_grid = res.read_grid()
+    ref = reference_grid(cloud, "temperature", res.camera, res.grid, kernel)
+    for c in range(2):
+        err = np.abs(gpu_grid[..., c] - ref[..., c]).max() / ref[..., c].max()
+        assert err < GRID_TOL, (c, err)
+    assert res.plan.n_visible > 0.95 * len(cloud)
+
+
+def test_far_from_origin_data_resamples_like_data_at_the_origin(cloud):
+    # 1e7 units away a float32 world position keeps ~1 unit; we recentre in float64 first
+    offset = np.array([1e7, -3e7, 2e7])
+    near = render(cloud, view_camera(), 32, 24, keep_grid=True)
+    far = render(shifted(cloud, offset), view_camera(offset), 32, 24, keep_grid=True)
+    a, b = near.read_grid()[..., 0], far.read_grid()[..., 0]
+    assert np.abs(a - b).max() < GRID_TOL * a.max()
+
+
+@pytest.mark.parametrize("scaling", ["log", "linear"])
+@pytest.mark.parametrize("grid_scale", [1.0, 0.5])
+def test_gpu_image_equals_cpu_raycast_of_the_gpu_grid(cloud, scaling, grid_scale):
+    rho = cloud.density
+    lo, hi = (np.quantile(rho, 0.05), rho.max()) if scaling == "log" else (0.0, np.quantile(rho, 0.7))
+    tf = TransferFunction.preset("fire", lo, hi, scaling, unit_length=0.1)
+    settings = RenderSettings(transfer=tf, grid_scale=grid_scale)
+    res = render(cloud, view_camera(), 40, 30, settings, keep_grid=True)
+    cpu = raycast_grid(res.grid, res.read_grid()[..., 0], tf, 40, 30)
+    gpu = res.image
+    assert gpu.rgba[..., 3].max() > 0.3, "the test scene must be visibly opaque somewhere"
+    assert np.abs(gpu.rgba - cpu.rgba).max() < IMAGE_TOL
+    assert np.abs(gpu.transmittance - cpu.transmittance).max() < IMAGE_TOL
+    # depth: equal wherever the T = 1/2 crossing is not within float rounding of a slice
+    same = np.isclose(gpu.depth, cpu.depth, rtol=1e-5)
+    assert same.mean() > 0.99
+
+
+@pytest.mark.parametrize("h_voxels", [4.0, 12.0])
+def test_column_of_one_particle_matches_the_analytic_column_density(h_voxels):
+    kernel = get_kernel("cubic_spline")
+    cam = Camera.look_at((0, -10, 0), (0, 0, 0), fov_y=np.radians(30), near=1e-3, far=1e3)
+    w = hgt = 64
+    voxel = 2 * 10 * np.tan(np.radians(15)) / hgt
+    h = h_voxels * voxel
+    p = Particles(np.zeros((1, 3)), [h], [1.0], [1.0])
+    res = render(p, cam, w, hgt, keep_grid=True)
+    grid = res.read_grid()[..., 1]   # volume channel: m/rho W = W
+    g = res.grid
+    for i, j in [(32, 32), (36, 33), (40, 30)]:
+        s_x, s_y = i + 0.5, j + 0.5
+        # impact parameter of this pixel's ray from the particle at the eye's distance 10
+        d = np.array([g.x(s_x, 1.0), g.y(s_y, 1.0), 1.0])
+        b = 10 * np.linalg.norm(np.cross(d / np.linalg.norm(d), (0, 0, 1)))
+        expect = kernel.column(b, h)[0]
+        got = column_integral(g, grid, s_x, s_y)
+        # midpoint rule over >= 2 * 2h / voxel slices: relative error ~ (voxel / h)^2 / 24 * |w''/w|
+        assert abs(got - expect) <= 2e-3 * kernel.column(0.0, h)[0], (i, j, got, expect)
+
+
+def test_nothing_in_view_renders_empty_and_finite(cloud):
+    cam = Camera.look_at((0, -40, 0), (0, -80, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
+    res = render(cloud, cam, 16, 16)
+    assert res.plan.n_visible == 0
+    assert np.all(res.image.rgba == 0) and np.all(res.image.transmittance == 1)
