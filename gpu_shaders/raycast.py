@@ -5,7 +5,7 @@ import gpu
 import numpy as np
 from gpu_extras.batch import batch_for_shader
 
-from sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
+from ..sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
 
 from .shaders import raycast_shader
 from .textures import lut_texture, read_pixels
@@ -20,10 +20,11 @@ def shader_value_mapping(tf, field_scale):
     return scale * field_scale, offset
 
 
-def raycast(grid_texture, grid, tf, width, height, field_scale):
+def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0):
     """Image (top-down) of the grid texture as seen through ``tf`` at width x height pixels."""
-    shader = raycast_shader(tf.scaling == "log", len(tf.lut), BACKGROUND_DEPTH,
-                            DEPTH_TRANSMITTANCE)
+    same_res = (grid.res_x, grid.res_y) == (width, height)
+    shader = raycast_shader(tf.scaling == "log", len(tf.lut), tf.lut[0, 3] == 0.0, same_res,
+                            BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, terminate_transmittance)
     colour = gpu.types.GPUTexture((width, height), format="RGBA32F")
     aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
     framebuffer = gpu.types.GPUFrameBuffer(color_slots=(colour, aux))

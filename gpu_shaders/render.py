@@ -10,11 +10,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sph_volume.camera import fit_near_far
-from sph_volume.kernels import get_kernel
-from sph_volume.perspective_grid import PerspectiveGrid
-from sph_volume.settings import RenderSettings, auto_transfer
-from sph_volume.splatting import plan_splats
+from ..sph_volume.camera import fit_near_far
+from ..sph_volume.kernels import get_kernel
+from ..sph_volume.perspective_grid import PerspectiveGrid
+from ..sph_volume.settings import RenderSettings, auto_transfer, slice_cap
+from ..sph_volume.splatting import plan_splats
 
 from .context import ensure_gpu_context
 from .raycast import raycast
@@ -49,7 +49,8 @@ def frame_grid(particles, camera, width, height, settings):
     gy = max(1, int(round(height * settings.grid_scale)))
     if not visible.any():   # nothing to see: one slice, no resampling work
         return cam, PerspectiveGrid.from_camera(cam, gx, gy, max_slices=1), visible
-    grid = PerspectiveGrid.from_camera(cam, gx, gy, settings.depth_scale, settings.max_slices)
+    grid = PerspectiveGrid.from_camera(cam, gx, gy, settings.depth_scale,
+                                       slice_cap(settings, gx, gy))
     return cam, grid, visible
 
 
@@ -68,7 +69,8 @@ def render(particles, camera, width, height, settings=None, keep_grid=False):
     t1 = time.perf_counter()
     texture = resample(plan, grid, kernel)
     t2 = time.perf_counter()
-    image = raycast(texture, grid, tf, int(width), int(height), plan.field_scale)
+    image = raycast(texture, grid, tf, int(width), int(height), plan.field_scale,
+                    settings.terminate_transmittance)
     t3 = time.perf_counter()
     timings = {"plan": t1 - t0, "resample": t2 - t1, "raycast": t3 - t2}
     return RenderResult(image, cam, grid, plan, tf, timings, texture if keep_grid else None)

@@ -8,7 +8,7 @@ import gpu
 import numpy as np
 from gpu_extras.batch import batch_for_shader
 
-from sph_volume.splatting import TEX_WIDTH
+from ..sph_volume.splatting import TEX_WIDTH
 
 from .shaders import resample_shader
 from .textures import data_texture

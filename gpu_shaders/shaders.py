@@ -45,9 +45,13 @@ def resample_shader(kernel_id, support, tex_width):
 
 
 @lru_cache(maxsize=None)
-def raycast_shader(log_scale, lut_size, background_depth, depth_transmittance):
+def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, background_depth,
+                   depth_transmittance, terminate_transmittance):
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("LOG_SCALE", int(bool(log_scale))), ("LUT_SIZE", int(lut_size)),
+                    ("LUT_ZERO_TRANSPARENT", int(bool(lut_zero_transparent))),
+                    ("SAME_RES", int(bool(same_res))),
+                    ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance)))))
     info.vertex_in(0, "VEC2", "corner")

@@ -99,3 +99,20 @@ def fit_near_far(camera, positions, support_radius, min_near_ratio=1e-6):
     if near >= far:
         near = far * 0.5
     return camera.with_clip(near, far), visible
+
+
+def fov_y_from_lens(lens, sensor_width, sensor_height, sensor_fit, width, height):
+    """Vertical field of view of a Blender camera (perspective, square pixels).
+
+    sensor_fit 'AUTO' fits sensor_width to the larger image side, 'HORIZONTAL' to the
+    width, 'VERTICAL' fits sensor_height to the height (as Blender does)."""
+    aspect = float(width) / float(height)
+    if sensor_fit == "VERTICAL":
+        tan_y = sensor_height / (2.0 * lens)
+    elif sensor_fit == "HORIZONTAL" or (sensor_fit == "AUTO" and width >= height):
+        tan_y = sensor_width / (2.0 * lens) / aspect
+    elif sensor_fit == "AUTO":
+        tan_y = sensor_width / (2.0 * lens)
+    else:
+        raise ValueError(f"unknown sensor fit {sensor_fit!r}")
+    return 2.0 * float(np.arctan(tan_y))

@@ -13,7 +13,7 @@ from .neighbours import sph_sum
 from .particles import Particles
 
 
-def clustered_cloud(n=20000, clumps=6, seed=1, hfact=1.2, iterations=4, total_mass=1.0):
+def clustered_cloud(n=20000, clumps=6, seed=1, hfact=1.2, iterations=3, total_mass=1.0):
     rng = np.random.default_rng(seed)
     n_halo = n // 5
     n_clump = n - n_halo
@@ -30,7 +30,13 @@ def clustered_cloud(n=20000, clumps=6, seed=1, hfact=1.2, iterations=4, total_ma
     pos = np.vstack([clump_pos, halo_pos])
     m = np.full(n, total_mass / n)
     kernel = get_kernel("cubic_spline")
-    h = np.full(n, hfact * (8.0 / n) ** (1 / 3))   # start from the mean spacing in a 2^3 box
+    # start from the analytic density of the mixture (Plummer clumps + Gaussian halo), so
+    # the SPH iterations begin near the fixed point and stay cheap
+    mass_clump = np.bincount(which, minlength=clumps) * m[0]
+    d2 = ((pos[:, None, :] - centres[None]) ** 2).sum(-1) / scales ** 2
+    rho0 = (3 * mass_clump / (4 * np.pi * scales ** 3) * (1 + d2) ** -2.5).sum(1)
+    rho0 += n_halo * m[0] * np.exp(-0.5 * (pos ** 2).sum(1) / 0.81) / (2 * np.pi * 0.81) ** 1.5
+    h = hfact * (m / rho0) ** (1.0 / 3.0)
     for _ in range(iterations):
         rho = sph_sum(pos, h, m, pos, kernel)
         h = hfact * (m / rho) ** (1.0 / 3.0)

@@ -1,10 +1,11 @@
 """Vectorised fixed-radius neighbour search for particles whose radii span many decades.
 
 Particles are split into classes of support radius R in [2^c, 2^(c+1)); each class gets a
-uniform hash grid whose cell (2^(c+1)) is at least every R in it, so a query point meets all
+uniform hash grid whose cell is the largest R in it, so a query point meets all
 particles that can reach it in its own cell and the 26 around it. Cells are hashed to int64
-(wrapping arithmetic) and every candidate's true cell is compared again, so a hash collision
-can never count a particle twice. No Python loop runs per particle or per query point.
+(wrapping arithmetic); a looked-up cell must match the occupied cell's true coordinates (or,
+if two occupied cells ever share a hash, every candidate's), so a hash collision can never
+count a particle twice. No Python loop runs per particle or per query point.
 """
 from __future__ import annotations
 
@@ -38,41 +39,50 @@ def pairs_within(centres, radius, points, max_pairs=4_000_000):
     cls = np.floor(np.log2(radius)).astype(np.int64)
     for c in np.unique(cls):
         members = np.flatnonzero(cls == c)
-        cell = 2.0 ** (c + 1)
+        cell = float(radius[members].max())   # >= every radius in the class
         pcell = _cells(centres[members], origin, cell)
         keys = _hash(pcell)
         order = np.argsort(keys, kind="stable")
         keys, members, pcell = keys[order], members[order], pcell[order]
-        # only points within the class's cell-padded box can have neighbours here
+        # occupied cells: one entry per distinct hash, with its particle range
+        ukeys, ustart, ucount = np.unique(keys, return_index=True, return_counts=True)
+        ucell = pcell[ustart]
+        # two occupied cells sharing a hash: fall back to checking every candidate's cell
+        clash = bool(np.any(np.any(pcell != ucell[np.repeat(np.arange(len(ukeys)), ucount)],
+                                   axis=1)))
         lo = centres[members].min(axis=0) - cell
         hi = centres[members].max(axis=0) + cell
         near = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
         if len(near) == 0:
             continue
         qcell_all = _cells(points[near], origin, cell)
-        per_query = max(1, 27 * len(members) // max(1, len(np.unique(keys))))
+        r2 = radius[members] ** 2
+        per_query = max(1, 27 * len(members) // len(ukeys))
         step = max(1, max_pairs // per_query)
         for s in range(0, len(near), step):
             q = near[s:s + step]
+            qpos = points[q]
             qcell = qcell_all[s:s + step]
             for off in _OFFSETS:
                 target = qcell + off
                 tk = _hash(target)
-                a = np.searchsorted(keys, tk, side="left")
-                b = np.searchsorted(keys, tk, side="right")
-                counts = b - a
+                u = np.minimum(np.searchsorted(ukeys, tk), len(ukeys) - 1)
+                found = ukeys[u] == tk
+                if not clash:   # a hash hit on an unoccupied cell is a collision: drop it
+                    found &= np.all(ucell[u] == target, axis=1)
+                counts = np.where(found, ucount[u], 0)
                 total = int(counts.sum())
                 if total == 0:
                     continue
                 qi = np.repeat(np.arange(len(q)), counts)
-                start = np.repeat(a - np.cumsum(counts) + counts, counts)
-                ci = start + np.arange(total)
-                same = np.all(pcell[ci] == target[qi], axis=1)  # undo hash collisions
-                qi, ci = qi[same], ci[same]
-                pid = members[ci]
-                d = np.linalg.norm(points[q[qi]] - centres[pid], axis=1)
-                hit = d < radius[pid]
-                yield q[qi[hit]], pid[hit], d[hit]
+                ci = np.repeat(ustart[u] - np.cumsum(counts) + counts, counts) + np.arange(total)
+                if clash:
+                    same = np.all(pcell[ci] == target[qi], axis=1)
+                    qi, ci = qi[same], ci[same]
+                diff = qpos[qi] - centres[members[ci]]
+                d2 = np.einsum("ij,ij->i", diff, diff)
+                hit = d2 < r2[ci]
+                yield q[qi[hit]], members[ci[hit]], np.sqrt(d2[hit])
 
 
 def sph_sum(centres, h, weights, points, kernel):

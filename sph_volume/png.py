@@ -7,9 +7,14 @@ import zlib
 import numpy as np
 
 
-def to_srgb8(rgba_linear):
-    """Premultiplied linear RGBA floats -> 8-bit sRGB RGBA over transparent."""
+def to_srgb8(rgba_linear, background=None):
+    """Premultiplied linear RGBA floats -> 8-bit sRGB RGBA: transparent where the volume is,
+    or, with ``background`` (linear RGB), composited over it and opaque."""
     rgba = np.clip(np.asarray(rgba_linear, dtype=np.float64), 0.0, 1.0)
+    if background is not None:
+        a = rgba[..., 3:4]
+        rgba = np.concatenate([rgba[..., :3] + (1 - a) * np.asarray(background, float),
+                               np.ones_like(a)], -1)
     a = rgba[..., 3:4]
     with np.errstate(invalid="ignore", divide="ignore"):
         straight = np.where(a > 0, rgba[..., :3] / np.where(a > 0, a, 1), 0.0)

@@ -79,11 +79,13 @@ class Image:
     transmittance: np.ndarray  # (H, W)
 
 
-def raycast_grid(grid, values, tf, image_width=None, image_height=None):
+def raycast_grid(grid, values, tf, image_width=None, image_height=None,
+                 terminate_transmittance=0.0):
     """Front-to-back emission-absorption through the slices of ``values`` (res_z, res_y, res_x).
 
     Each slice is one ray segment from its front edge to its back edge, sampled at its centre
-    plane; the opacity is corrected for the segment's length along the ray."""
+    plane; the opacity is corrected for the segment's length along the ray. A ray stops (adds
+    nothing more) once its transmittance is below ``terminate_transmittance``."""
     w = grid.res_x if image_width is None else int(image_width)
     h = grid.res_y if image_height is None else int(image_height)
     cols, sx, sy = sample_columns(grid, np.asarray(values, dtype=np.float64), w, h)
@@ -97,6 +99,7 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None):
         rgba = tf.lookup(tf.normalise(cols[k]))
         alpha = corrected_opacity(rgba[..., 3], (edges[k + 1] - edges[k]) * length,
                                   tf.unit_length)
+        alpha = np.where(trans < terminate_transmittance, 0.0, alpha)
         colour += (trans * alpha)[..., None] * rgba[..., :3]
         trans *= 1.0 - alpha
         hit = (depth == BACKGROUND_DEPTH) & (trans < DEPTH_TRANSMITTANCE)

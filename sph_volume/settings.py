@@ -14,6 +14,11 @@ TOOLTIPS = {
                   "between columns are interpolated bilinearly",
     "depth_scale": "Depth of a voxel relative to its width. 1 = cubic voxels (the paper's choice); "
                    "2 = half the slices, about 2x faster, coarser along the view",
+    "terminate_transmittance": "Stop a ray once this little light gets through: the rest of the "
+                               "ray could change the pixel by at most this much. 0 = never stop "
+                               "(exact); 1e-4 (default) is below 8-bit and half-float precision",
+    "memory_budget_mb": "GPU memory for the resampled grid (8 bytes per voxel). A grid that "
+                        "would need more gets fewer, deeper slices until depth slabs land",
     "max_slices": "Upper bound on the number of depth slices (GPU memory); above it the slices "
                   "get deeper than wide",
 }
@@ -26,6 +31,8 @@ class RenderSettings:
     grid_scale: float = 1.0
     depth_scale: float = 1.0
     max_slices: Optional[int] = 1024
+    memory_budget_mb: float = 1024.0
+    terminate_transmittance: float = 1e-4
     transfer: Optional[TransferFunction] = None   # None: chosen from the data (auto_transfer)
 
 
@@ -50,3 +57,10 @@ def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=No
         scaling = "linear"
     return TransferFunction.preset(preset, float(lo), float(hi), scaling,
                                    unit_length or extent / 20.0)
+
+
+def slice_cap(settings, res_x, res_y, bytes_per_voxel=8):
+    """The most slices the settings allow for a res_x x res_y grid (max_slices and memory)."""
+    by_memory = int(settings.memory_budget_mb * 2 ** 20 // (res_x * res_y * bytes_per_voxel))
+    cap = max(1, by_memory)
+    return cap if settings.max_slices is None else max(1, min(cap, int(settings.max_slices)))

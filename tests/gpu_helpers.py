@@ -3,6 +3,6 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="headless bpy is not installed; run tools/test.sh")
 
-from gpu_shaders.context import ensure_gpu_context  # noqa: E402
+from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
 
 ensure_gpu_context()

@@ -13,14 +13,14 @@ import pytest
 
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 
-from gpu_shaders.render import render
-from sph_volume.camera import Camera
-from sph_volume.demo import clustered_cloud
-from sph_volume.kernels import get_kernel
-from sph_volume.particles import Particles
-from sph_volume.reference import column_integral, raycast_grid, reference_grid
-from sph_volume.settings import RenderSettings
-from sph_volume.transfer import TransferFunction
+from sph_volume_render.gpu_shaders.render import render
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.kernels import get_kernel
+from sph_volume_render.sph_volume.particles import Particles
+from sph_volume_render.sph_volume.reference import column_integral, raycast_grid, reference_grid
+from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.transfer import TransferFunction
 
 GRID_TOL = 3e-5
 IMAGE_TOL = 2e-5
@@ -69,7 +69,8 @@ def test_gpu_image_equals_cpu_raycast_of_the_gpu_grid(cloud, scaling, grid_scale
     tf = TransferFunction.preset("fire", lo, hi, scaling, unit_length=0.1)
     settings = RenderSettings(transfer=tf, grid_scale=grid_scale)
     res = render(cloud, view_camera(), 40, 30, settings, keep_grid=True)
-    cpu = raycast_grid(res.grid, res.read_grid()[..., 0], tf, 40, 30)
+    cpu = raycast_grid(res.grid, res.read_grid()[..., 0], tf, 40, 30,
+                       settings.terminate_transmittance)
     gpu = res.image
     assert gpu.rgba[..., 3].max() > 0.3, "the test scene must be visibly opaque somewhere"
     assert np.abs(gpu.rgba - cpu.rgba).max() < IMAGE_TOL
@@ -106,3 +107,15 @@ def test_nothing_in_view_renders_empty_and_finite(cloud):
     res = render(cloud, cam, 16, 16)
     assert res.plan.n_visible == 0
     assert np.all(res.image.rgba == 0) and np.all(res.image.transmittance == 1)
+
+
+def test_early_ray_termination_costs_at_most_its_threshold(cloud):
+    tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
+                                 "log", unit_length=0.005)
+    exact = render(cloud, view_camera(), 32, 24, RenderSettings(transfer=tf,
+                                                                terminate_transmittance=0.0))
+    fast = render(cloud, view_camera(), 32, 24, RenderSettings(transfer=tf,
+                                                               terminate_transmittance=1e-2))
+    assert (exact.image.transmittance < 1e-2).mean() > 0.2, "scene must have opaque pixels"
+    # what is dropped is at most T_stop x (the brightest emission, 1): bound 1e-2 + float eps
+    assert np.abs(exact.image.rgba - fast.image.rgba).max() <= 1e-2 + IMAGE_TOL

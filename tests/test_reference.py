@@ -83,3 +83,16 @@ def test_opacity_correction_composes():
     one = corrected_opacity(a, 1.0, 1.0)
     half = corrected_opacity(a, 0.5, 1.0)
     assert np.allclose(1 - (1 - half) ** 2, one) and np.allclose(one, a)
+
+
+def test_hash_collisions_never_double_count(monkeypatch):
+    import sph_volume.neighbours as nb
+    # a hash that sends cells with equal ix+iy+iz to one key: collisions everywhere
+    monkeypatch.setattr(nb, "_P", np.ones(3, dtype=np.int64))
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(0, 3, (800, 3))
+    h = rng.uniform(0.1, 0.3, 800)
+    pts = rng.uniform(0, 3, (400, 3))
+    k = get_kernel("cubic_spline")
+    got = nb.sph_sum(pos, h, np.ones(800), pts, k)
+    assert np.allclose(got, brute_force(pos, h, np.ones(800), pts, k), rtol=1e-12, atol=0)

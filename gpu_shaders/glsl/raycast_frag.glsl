@@ -2,7 +2,8 @@
  * Front to back over the slices; each slice is the ray segment between its edges, sampled
  * at its centre plane (bilinear in x and y from texel fetches, exact at voxel centres),
  * mapped through the transfer function and composited with the opacity corrected for the
- * segment's length. Twin of sph_volume.reference.raycast_grid. */
+ * segment's length; the ray stops once the transmittance is below
+ * TERMINATE_TRANSMITTANCE. Twin of sph_volume.reference.raycast_grid. */
 vec4 lut_lookup(float t)
 {
   float x = clamp(t, 0.0, 1.0) * float(LUT_SIZE - 1);
@@ -22,6 +23,10 @@ float scale_value(float v)
 
 float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int k)
 {
+#if SAME_RES
+  /* image pixel = grid column: the voxel itself (what bilinear gives at its centre) */
+  return texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).x;
+#endif
   float a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).x;
   float b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).x;
   float c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).x;
@@ -44,14 +49,23 @@ void main()
   float trans = 1.0;
   float depth = BACKGROUND_DEPTH;
   for (int k = 0; k < res.z; k++) {
+    float t = scale_value(fetch_column(i0, i1, f, k));
+#if LUT_ZERO_TRANSPARENT
+    if (t <= 0.0) {
+      continue; /* below the range and the table starts transparent: nothing to add */
+    }
+#endif
     float z_front = near * exp(float(k) * log_step);
     float ds = z_front * slice_growth * length_factor;
-    vec4 rgba = lut_lookup(scale_value(fetch_column(i0, i1, f, k)));
+    vec4 rgba = lut_lookup(t);
     float alpha = 1.0 - pow(max(1.0 - rgba.a, 0.0), ds / unit_length);
     colour += trans * alpha * rgba.rgb;
     trans *= 1.0 - alpha;
     if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
       depth = near * exp((float(k) + 0.5) * log_step);
+    }
+    if (trans < TERMINATE_TRANSMITTANCE) {
+      break; /* early ray termination: what is left changes the pixel by < trans */
     }
   }
   frag_colour = vec4(colour, 1.0 - trans);

@@ -20,6 +20,9 @@ from ._common import GZIP_MAGIC, HDF5_MAGIC, NPY_MAGIC, ZIP_MAGIC, check_file, r
 from .npz import read_npz, write_npz
 from .phantom_hdf5 import read_phantom_hdf5
 from .gadget import read_gadget, write_gadget
+from .gadget_hdf5 import read_gadget_hdf5
+from .bgeo import read_bgeo
+from .points import read_csv, read_npy, read_vtk, read_vtu
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,8 @@ class Format:
         return ";".join(f"*{e}" for e in self.extensions) or "*"
 
 
+_FLUID = ("particle_radius", "rest_density", "knn", "knn_hfact", "fields")
+
 FORMATS = [
     Format("phantom_hdf5", (".h5", ".hdf5"), read_phantom_hdf5,
            "Phantom HDF5 dump (header/, particles/); gas by default, h as stored, "
@@ -47,9 +52,28 @@ FORMATS = [
            "sph_volume .npz layout (positions, smoothing_length, mass, optional density, "
            "hfact, h_convention, any other per-particle array as a field)",
            "SPH NumPy archive (.npz)", ("hfact", "h_convention", "fields")),
+    Format("gadget_hdf5", (".hdf5", ".h5"), read_gadget_hdf5,
+           "GADGET-3/4, AREPO, GIZMO, EAGLE, SWIFT HDF5 snapshot (PartType0 = gas); each "
+           "code's smoothing-length convention converted", "GADGET/SWIFT/EAGLE HDF5",
+           ("types", "code", "hfact", "fields", "physical")),
     Format("gadget", (".gadget", ".g2", ".snap"), read_gadget,
            "GADGET format 1/2 binary snapshot (either byte order), gas; h = HSML/2",
            "GADGET binary", ("hsml_convention", "hfact", "fields", "types")),
+    Format("bgeo", (".bgeo", ".bgeo.gz"), read_bgeo,
+           "Houdini/partio .bgeo points (SPlisHSPlasH); h and mass from particle_radius "
+           "and rest_density, or h from k-nearest-neighbour spacing", "SPlisHSPlasH/partio "
+           "(.bgeo)", _FLUID),
+    Format("vtk", (".vtk",), read_vtk,
+           "legacy VTK point data (SPlisHSPlasH, DualSPHysics), through meshio",
+           "VTK legacy points (.vtk)", _FLUID + ("h_convention",)),
+    Format("vtu", (".vtu",), read_vtu, "VTK XML unstructured grid point data, through meshio",
+           "VTK XML points (.vtu)", _FLUID + ("h_convention",)),
+    Format("csv", (".csv", ".txt"), read_csv,
+           "CSV with a header row: x, y, z and any columns (DualSPHysics ';' CSV too)",
+           "CSV points", _FLUID + ("h_convention", "delimiter")),
+    Format("npy", (".npy",), read_npy,
+           "NumPy .npy: structured array with named columns, or (N, 3..6) x y z [h m rho]",
+           "NumPy array (.npy)", _FLUID + ("h_convention",)),
 ]
 
 
@@ -61,16 +85,17 @@ def formats_by_name():
     return {f.name: f for f in FORMATS}
 
 
-def get_format(name):
+def get_format(name, path="<format>"):
+    """The Format called ``name`` (ReaderError naming ``path`` if there is none)."""
     try:
         return formats_by_name()[name]
     except KeyError:
-        raise ReaderError("<format>", f"unknown format {name!r}; known: "
+        raise ReaderError(path, f"unknown format {name!r}; known: "
                                       f"{', '.join(f.name for f in FORMATS)}",
                           field="format") from None
 
 
-def _lower_suffixes(path):
+def _lower_name(path):
     name = Path(path).name.lower()
     return name
 
@@ -79,7 +104,7 @@ def sniff(path):
     """The format name for ``path`` from its magic bytes and extension (ReaderError if none)."""
     path = check_file(path)
     head = read_head(path, 512)
-    name = _lower_suffixes(path)
+    name = _lower_name(path)
     known = formats_by_name()
     if head.startswith(HDF5_MAGIC):
         return _sniff_hdf5(path)
@@ -135,7 +160,7 @@ def read(path, format=None, **options):
         format = sniff(path)
     else:
         check_file(path)
-    fmt = get_format(format)
+    fmt = get_format(format, path)
     try:
         inspect.signature(fmt.reader).bind(path, **options)
     except TypeError as exc:  # a wrong option name
@@ -145,4 +170,5 @@ def read(path, format=None, **options):
 
 
 __all__ = ["FORMATS", "Format", "read", "sniff", "get_format", "formats_by_name",
-           "read_npz", "write_npz", "read_phantom_hdf5", "read_gadget", "write_gadget"]
+           "read_npz", "write_npz", "read_phantom_hdf5", "read_gadget", "write_gadget", "read_gadget_hdf5",
+           "read_bgeo", "read_vtk", "read_vtu", "read_csv", "read_npy"]

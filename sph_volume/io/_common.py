@@ -165,3 +165,16 @@ def file_size(path):
         return os.path.getsize(path)
     except OSError:
         return 0
+
+
+def reader_entry(func):
+    """Decorator for every public reader: NumPy floating-point warnings off (values are
+    checked explicitly), and any exception a library lets slip becomes ReaderError."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(path, *args, **kwargs):
+        with np.errstate(all="ignore"), wrap_errors(path, field="file", what="read"):
+            return func(path, *args, **kwargs)
+
+    return wrapper

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import check_file, file_size, make_particles, vector_to_fields, wrap_errors
+from ._common import reader_entry, check_file, file_size, make_particles, vector_to_fields, wrap_errors
 
 HEADER_SIZE = 256
 _GAS_LABEL_NAMES = {"U": "u", "RHO": "density", "HSML": "hsml", "NE": "ne", "NH": "nh",
@@ -134,6 +134,7 @@ def _read_array(path, fh, block, dtype, count, what):
     return a
 
 
+@reader_entry
 def read_gadget(path, hsml_convention="support_h", hfact=1.2, fields=None, types=0):
     """Read the gas particles of a GADGET format 1/2 binary snapshot (one file)."""
     path = check_file(path)

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (ZIP_MAGIC, check_file, make_particles, read_head, require_finite,
+from ._common import (reader_entry, ZIP_MAGIC, check_file, make_particles, read_head, require_finite,
                       wrap_errors)
 
 RESERVED = ("positions", "smoothing_length", "mass", "density", "hfact", "h_convention",
@@ -51,6 +51,7 @@ def _scalar_string(path, key, arr):
     return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
 
 
+@reader_entry
 def read_npz(path, hfact=None, h_convention=None, fields=None):
     """Read an ``.npz`` in the layout above.
 

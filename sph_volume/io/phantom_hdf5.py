@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (check_file, file_size, is_hdf5, make_particles, read_head,
+from ._common import (reader_entry, check_file, file_size, is_hdf5, make_particles, read_head,
                       require_finite, vector_to_fields, wrap_errors)
 
 #: Phantom's particle type numbers (part.F90); dust numbers come from the header.
@@ -84,6 +84,7 @@ def _resolve_types(path, types, names, present):
     return out
 
 
+@reader_entry
 def read_phantom_hdf5(path, types=1, fields=None, drop_dead=True):
     """Read a Phantom HDF5 dump into Particles.
 

@@ -1,0 +1,157 @@
+"""Fuzz the readers with mutated real files: bit flips, truncation, swapped blocks.
+
+Each case must either read (Particles) or raise the readers' own errors (ReaderError or
+ParticleDataError); anything else -- another exception, a crash, a hang -- is a bug.
+
+    python benchmarks/fuzz_readers.py [--cases 20000] [--seed 1] [--out report.json]
+
+tests/test_readers_fuzz.py runs a few thousand cases through :func:`run`.
+"""
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import os
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from sph_volume.errors import ParticleDataError, ReaderError  # noqa: E402
+
+
+def seed_files(workdir):
+    """(name, bytes, format, options) of the files to mutate: the real ones in
+    ../shared/data plus files our writers make (npz, GADGET binary)."""
+    from sph_volume import io as sio
+    out = []
+    ph = SHARED / "phantom" / "adiabatic_00000.h5"
+    sp = SHARED / "splishsplash"
+    fluid = {"particle_radius": 0.025}
+    if ph.exists():
+        out.append(("phantom.h5", ph.read_bytes(), "phantom_hdf5", {}))
+        p = sio.read_phantom_hdf5(ph, types="all")
+        sub = p.subset(slice(0, 2000))
+        npz = Path(workdir) / "seed.npz"
+        sio.write_npz(npz, sub, compressed=False)
+        out.append(("seed.npz", npz.read_bytes(), "npz", {}))
+        g = Path(workdir) / "seed.g2"
+        for fmt, endian in ((2, "<"), (1, ">")):
+            sio.write_gadget(g, sub.positions, np.column_stack([sub.fields[c] for c in
+                                                                 ("vx", "vy", "vz")]),
+                             np.arange(len(sub)), masses=sub.mass, u=sub.fields["u"],
+                             rho=sub.density, hsml=2 * sub.smoothing_length, fmt=fmt,
+                             endian=endian)
+            out.append((f"seed_f{fmt}{endian}.g2", g.read_bytes(), "gadget", {}))
+    if (sp / "dam_break_frame_9_6859_particles.bgeo").exists():
+        raw = (sp / "dam_break_frame_9_6859_particles.bgeo").read_bytes()
+        out.append(("dam.bgeo", raw, "bgeo", fluid))
+        out.append(("dam_raw.bgeo", gzip.decompress(raw), "bgeo", fluid))
+    if (sp / "double_dam_break_frame_01_4732_particles.vtk").exists():
+        out.append(("dam.vtk", (sp / "double_dam_break_frame_01_4732_particles.vtk")
+                    .read_bytes(), "vtk", fluid))
+    if (sp / "fluid_250_particles.vtu").exists():
+        out.append(("fluid.vtu", (sp / "fluid_250_particles.vtu").read_bytes(), "vtu", fluid))
+    return out
+
+
+def mutate(data, rng):
+    """One random mutation: (kind, bytes)."""
+    b = bytearray(data)
+    n = len(b)
+    kind = rng.choice(["flip", "flip", "flip", "truncate", "swap", "zero", "head_flip"])
+    if kind in ("flip", "head_flip"):
+        lim = min(n, 4096) if kind == "head_flip" else n  # headers hold the structure
+        for _ in range(int(rng.integers(1, 9))):
+            i = int(rng.integers(0, lim))
+            b[i] ^= 1 << int(rng.integers(0, 8))
+    elif kind == "truncate":
+        b = b[: int(rng.integers(0, n))]
+    elif kind == "swap":
+        size = int(rng.integers(1, max(2, n // 8)))
+        i, j = sorted(int(x) for x in rng.integers(0, max(1, n - size), 2))
+        if j - i >= size:
+            b[i:i + size], b[j:j + size] = b[j:j + size], b[i:i + size]
+    else:
+        i = int(rng.integers(0, n))
+        size = int(rng.integers(1, 64))
+        b[i:i + size] = bytes(len(b[i:i + size]))
+    return kind, bytes(b)
+
+
+def run(n_cases=3000, seed=1, seeds=None, workdir=None, time_budget=None, verbose=False):
+    """Run ``n_cases`` mutations spread over the seed files; returns a report dict.
+
+    ``report["failures"]`` lists every case that raised something other than the
+    readers' own errors.
+    """
+    from sph_volume import io as sio
+    rng = np.random.default_rng(seed)
+    tmp = tempfile.mkdtemp(prefix="sph_fuzz_") if workdir is None else str(workdir)
+    seeds = seed_files(tmp) if seeds is None else seeds
+    if not seeds:
+        raise RuntimeError(f"no seed files (is {SHARED} there?)")
+    stats = {"ok": 0, "reader_error": 0, "particle_error": 0}
+    failures, slowest = [], (0.0, None)
+    t0 = time.perf_counter()
+    done = 0
+    for k in range(n_cases):
+        if time_budget is not None and time.perf_counter() - t0 > time_budget:
+            break
+        name, data, fmt, opts = seeds[k % len(seeds)]
+        kind, blob = mutate(data, rng)
+        path = os.path.join(tmp, f"case_{name}")
+        with open(path, "wb") as fh:
+            fh.write(blob)
+        use_fmt = fmt if k % 2 == 0 else None  # half by name, half sniffed
+        t = time.perf_counter()
+        try:
+            sio.read(path, format=use_fmt, **(opts if use_fmt else {}))
+            stats["ok"] += 1
+        except ReaderError:
+            stats["reader_error"] += 1
+        except ParticleDataError:
+            stats["particle_error"] += 1
+        except Exception as exc:  # noqa: BLE001 - this is what we hunt
+            failures.append({"case": k, "seed_file": name, "mutation": kind,
+                             "format": use_fmt, "error": f"{type(exc).__name__}: {exc}",
+                             "traceback": traceback.format_exc(limit=4)})
+            if verbose:
+                print(failures[-1]["traceback"], file=sys.stderr)
+        dt = time.perf_counter() - t
+        if dt > slowest[0]:
+            slowest = (dt, f"{name} {kind}")
+        done += 1
+    return {"cases": done, "seconds": time.perf_counter() - t0, **stats,
+            "failures": failures, "slowest_case": {"seconds": slowest[0], "what": slowest[1]}}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=20000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default=None, help="write the report as JSON here")
+    ap.add_argument("--verbose", action="store_true")
+    a = ap.parse_args(argv)
+    rep = run(a.cases, a.seed, verbose=a.verbose)
+    brief = {k: v for k, v in rep.items() if k != "failures"}
+    brief["n_failures"] = len(rep["failures"])
+    print(json.dumps(brief, indent=2))
+    for f in rep["failures"][:20]:
+        print(f"case {f['case']} {f['seed_file']} {f['mutation']}: {f['error']}")
+    if a.out:
+        Path(a.out).write_text(json.dumps(rep, indent=2))
+    return 1 if rep["failures"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,102 @@
+"""The scripting API: what the operators do, callable from `blender -b -P script.py` or bpy.
+
+    import bpy
+    bpy.ops.sph_volume.import_file(filepath="dump_00000.h5")
+    bpy.ops.sph_volume.render_exr(filepath="/tmp/frame.exr")
+
+or, from Python, ``render_to_exr(path, scene, obj)`` below, which returns the timings.
+"""
+import os
+import time
+
+import bpy
+import numpy as np
+
+from ..gpu_shaders.render import render
+from ..sph_volume.camera import Camera, fov_y_from_lens
+from ..sph_volume.errors import SPHVolumeError
+from ..sph_volume.exr import write_exr
+from ..sph_volume.png import to_srgb8, write_png
+from ..sph_volume.settings import RenderSettings, auto_transfer
+from ..sph_volume.transfer import TransferFunction
+from .datasets import create_dataset_object, dataset_objects, dataset_particles
+
+
+def import_dataset(filepath, fmt=None, context=None, name=None):
+    """Read an SPH file and link one dataset object for it; returns the object."""
+    return create_dataset_object(context or bpy.context, filepath, fmt, name)
+
+
+def scene_resolution(scene):
+    r = scene.render
+    pct = r.resolution_percentage / 100.0
+    return max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct))
+
+
+def camera_from_scene(scene, width, height):
+    cam_obj = scene.camera
+    if cam_obj is None:
+        raise SPHVolumeError("the scene has no camera")
+    data = cam_obj.data
+    if data.type != "PERSP":
+        raise SPHVolumeError(f"camera '{cam_obj.name}' is {data.type}; only perspective cameras "
+                             "are supported")
+    m = np.array(cam_obj.matrix_world, dtype=np.float64)
+    rot = m[:3, :3] / np.linalg.norm(m[:3, :3], axis=0)
+    fov_y = fov_y_from_lens(data.lens, data.sensor_width, data.sensor_height, data.sensor_fit,
+                            width, height)
+    return Camera(m[:3, 3], rot, fov_y, width / height, data.clip_start, data.clip_end)
+
+
+def render_settings(obj, particles):
+    s = obj.sph_volume
+    values = particles.scalar(s.field)
+    extent = float(np.linalg.norm(np.subtract(*particles.bounds()[::-1])))
+    unit = s.unit_length if s.unit_length > 0 else extent / 20.0
+    if s.auto_range:
+        tf = auto_transfer(values, preset=s.colormap, scaling=s.scaling, unit_length=unit)
+    else:
+        tf = TransferFunction.preset(s.colormap, s.range_min, s.range_max, s.scaling, unit)
+    tf.lut[:, 3] *= s.max_opacity / 0.9      # presets peak at 0.9
+    return RenderSettings(field=s.field, kernel=s.kernel, grid_scale=s.grid_scale,
+                          depth_scale=s.depth_scale, max_slices=s.max_slices, transfer=tf)
+
+
+def find_dataset(scene, obj=None):
+    if obj is not None and obj.sph_volume.is_dataset:
+        return obj
+    found = dataset_objects(scene)
+    if not found:
+        raise SPHVolumeError("no SPH dataset in the scene: import one with File > Import")
+    return found[0]
+
+
+def render_dataset(scene=None, obj=None):
+    """Render the dataset from the scene camera at the scene resolution: (RenderResult, timings)."""
+    scene = scene or bpy.context.scene
+    obj = find_dataset(scene, obj)
+    t0 = time.perf_counter()
+    particles = dataset_particles(obj)
+    t1 = time.perf_counter()
+    width, height = scene_resolution(scene)
+    result = render(particles, camera_from_scene(scene, width, height), width, height,
+                    render_settings(obj, particles))
+    timings = {"read": t1 - t0, **result.timings}
+    return result, timings
+
+
+def render_to_exr(filepath=None, scene=None, obj=None, png=None):
+    """Render and write the EXR (and a PNG preview); returns {stage: seconds, 'exr': path}."""
+    scene = scene or bpy.context.scene
+    path = bpy.path.abspath(filepath or scene.sph_volume.output_path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
+    result, timings = render_dataset(scene, obj)
+    t0 = time.perf_counter()
+    write_exr(path, result.image)
+    out = {"exr": path}
+    if scene.sph_volume.write_preview if png is None else png:
+        out["png"] = os.path.splitext(path)[0] + ".png"
+        write_png(out["png"], to_srgb8(result.image.rgba, background=(0.0, 0.0, 0.0)))
+    timings["write"] = time.perf_counter() - t0
+    out.update(timings)
+    return out

@@ -1,0 +1,81 @@
+"""Dataset objects: one Empty per SPH file, and the particles it stands for (cached).
+
+Never one Blender vertex per particle: the particles live in NumPy, keyed by file; the Empty
+only carries the file path, the render settings and a transform."""
+import os
+
+import bpy
+import numpy as np
+
+from ..sph_volume.io import read
+from ..sph_volume.particles import Particles
+
+_cache = {}   # (abs path, format, mtime_ns, size) -> Particles
+
+
+def _key(filepath, fmt):
+    path = os.path.abspath(bpy.path.abspath(filepath))
+    st = os.stat(path)
+    return (path, fmt, st.st_mtime_ns, st.st_size)
+
+
+def load_particles(filepath, fmt=None):
+    """Particles of a file, read once per file version (path, size and mtime)."""
+    key = _key(filepath, fmt)
+    if key not in _cache:
+        for old in [k for k in _cache if k[:2] == key[:2]]:
+            del _cache[old]            # an older version of the same file
+        _cache[key] = read(key[0], format=fmt)
+    return _cache[key]
+
+
+def clear_cache():
+    _cache.clear()
+
+
+def create_dataset_object(context, filepath, fmt=None, name=None):
+    """Read the file, then (only if that worked) link one Empty that stands for it."""
+    particles = load_particles(filepath, fmt)
+    lo, hi = particles.bounds()
+    centre, half = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1e-30)
+    obj = bpy.data.objects.new(name or os.path.splitext(os.path.basename(filepath))[0], None)
+    obj.empty_display_type = "CUBE"
+    obj.location = centre
+    obj.scale = half
+    settings = obj.sph_volume
+    settings.is_dataset = True
+    settings.filepath = filepath
+    settings.format = fmt or particles.attributes.get("format", "")
+    settings.n_particles = len(particles)
+    settings.fields = ",".join(particles.field_names())
+    context.collection.objects.link(obj)
+    # matrix_world is only updated on depsgraph evaluation; store the one we just set
+    obj.matrix_world = _matrix(centre, half)
+    settings.import_matrix = [v for row in _matrix(centre, half) for v in row]
+    return obj
+
+
+def _matrix(centre, half):
+    m = np.diag([half[0], half[1], half[2], 1.0])
+    m[:3, 3] = centre
+    return m.tolist()
+
+
+def dataset_particles(obj):
+    """The object's particles in world space (the object's moves since import applied)."""
+    s = obj.sph_volume
+    particles = load_particles(s.filepath, s.format or None)
+    m0 = np.array(s.import_matrix, dtype=np.float64).reshape(4, 4)
+    m = np.array(obj.matrix_world, dtype=np.float64)
+    rel = m @ np.linalg.inv(m0)
+    if np.allclose(rel, np.eye(4), rtol=0, atol=1e-6):
+        return particles             # untouched: exact file coordinates, no float32 round trip
+    lin = rel[:3, :3]
+    scale = abs(np.linalg.det(lin)) ** (1.0 / 3.0)
+    return Particles(particles.positions @ lin.T + rel[:3, 3], particles.smoothing_length * scale,
+                     particles.mass, particles.density / scale ** 3, particles.fields,
+                     source=particles.source, attributes=particles.attributes)
+
+
+def dataset_objects(scene):
+    return [o for o in scene.objects if o.sph_volume.is_dataset]

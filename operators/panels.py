@@ -1,0 +1,45 @@
+"""Object properties panel of a dataset: its file and fields, and the render settings."""
+import bpy
+
+
+class SPHVOLUME_PT_dataset(bpy.types.Panel):
+    bl_label = "SPH Volume"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "object"
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.sph_volume.is_dataset
+
+    def draw(self, context):
+        s = context.object.sph_volume
+        layout = self.layout
+        box = layout.box()
+        box.label(text=bpy.path.basename(s.filepath), icon="FILE")
+        box.label(text=f"{s.n_particles:,} particles, format {s.format or 'auto'}")
+        box.label(text="Fields: " + s.fields.replace(",", ", "))
+        col = layout.column()
+        col.prop(s, "field")
+        col.prop(s, "kernel")
+        col.prop(s, "scaling")
+        col.prop(s, "auto_range")
+        row = col.row(align=True)
+        row.enabled = not s.auto_range
+        row.prop(s, "range_min")
+        row.prop(s, "range_max")
+        col.prop(s, "colormap")
+        col.prop(s, "max_opacity")
+        col.prop(s, "unit_length")
+        col.separator()
+        col.prop(s, "grid_scale")
+        col.prop(s, "depth_scale")
+        col.prop(s, "max_slices")
+        col.separator()
+        scene = context.scene.sph_volume
+        col.prop(scene, "output_path")
+        col.prop(scene, "write_preview")
+        col.operator("sph_volume.render_exr", icon="RENDER_STILL")
+
+
+CLASSES = (SPHVOLUME_PT_dataset,)

@@ -1,0 +1,78 @@
+"""Blender properties: the settings a dataset object carries, and the scene's output path.
+
+Tooltips state what each knob costs and buys (texts shared with sph_volume.settings)."""
+import bpy
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty,
+                       IntProperty, PointerProperty, StringProperty)
+
+from ..sph_volume.kernels import KERNELS
+from ..sph_volume.settings import TOOLTIPS
+
+# Blender keeps only pointers to dynamic enum strings: hold them here so they stay alive
+_field_items = {}
+
+
+def _fields_of(self, context):
+    names = [n for n in self.fields.split(",") if n] or ["density"]
+    items = _field_items.setdefault(self.fields, [(n, n, f"Render the SPH field of '{n}'")
+                                                  for n in names])
+    return items
+
+
+class SPHVolumeDataset(bpy.types.PropertyGroup):
+    is_dataset: BoolProperty(default=False, options={"HIDDEN"})
+    filepath: StringProperty(name="File", subtype="FILE_PATH",
+                             description="The SPH snapshot this object stands for")
+    format: StringProperty(name="Format", description="Reader used for the file")
+    n_particles: IntProperty(name="Particles", description="Particles read from the file")
+    fields: StringProperty(name="Fields", description="Scalar fields in the file (comma separated)")
+    import_matrix: FloatVectorProperty(size=16, options={"HIDDEN"},
+                                       description="Object matrix at import: moving the object "
+                                                   "moves the data relative to it")
+
+    field: EnumProperty(name="Field", items=_fields_of, description=TOOLTIPS["field"])
+    kernel: EnumProperty(name="Kernel", items=[(k, k.replace("_", " ").title(), "")
+                                               for k in KERNELS],
+                         description=TOOLTIPS["kernel"])
+    scaling: EnumProperty(name="Scaling", items=[
+        ("log", "Log", "log10 of the field between the range's ends (for data spanning decades)"),
+        ("linear", "Linear", "The field itself between the range's ends")], default="log")
+    auto_range: BoolProperty(name="Auto Range", default=True,
+                             description="Range from the 0.1 and 99.9 percentiles of the "
+                                         "particles' values of the field")
+    range_min: FloatProperty(name="Min", default=1e-3, description="Field value mapped to the "
+                             "start of the transfer function")
+    range_max: FloatProperty(name="Max", default=1.0, description="Field value mapped to its end")
+    colormap: EnumProperty(name="Colours", items=[("fire", "Fire", "black, red, yellow, white"),
+                                                  ("grey", "Grey", "black to white")])
+    max_opacity: FloatProperty(name="Opacity", default=0.9, min=0.0, max=1.0,
+                               description="Opacity at the top of the range, per unit length")
+    unit_length: FloatProperty(name="Opacity Length", default=0.0, min=0.0, unit="LENGTH",
+                               description="Path length over which the opacity applies; "
+                                           "0 = 1/20 of the data's extent")
+    grid_scale: FloatProperty(name="Grid Scale", default=1.0, min=0.05, max=2.0,
+                              description=TOOLTIPS["grid_scale"])
+    depth_scale: FloatProperty(name="Depth Scale", default=1.0, min=0.25, max=16.0,
+                               description=TOOLTIPS["depth_scale"])
+    max_slices: IntProperty(name="Max Slices", default=1024, min=1, max=2048,
+                            description=TOOLTIPS["max_slices"])
+
+
+class SPHVolumeScene(bpy.types.PropertyGroup):
+    output_path: StringProperty(name="Output", default="//sph_volume.exr", subtype="FILE_PATH",
+                                description="EXR file the render is written to (RGBA, Z, T)")
+    write_preview: BoolProperty(name="PNG Preview", default=True,
+                                description="Also write an 8-bit sRGB PNG beside the EXR")
+
+
+CLASSES = (SPHVolumeDataset, SPHVolumeScene)
+
+
+def register_properties():
+    bpy.types.Object.sph_volume = PointerProperty(type=SPHVolumeDataset)
+    bpy.types.Scene.sph_volume = PointerProperty(type=SPHVolumeScene)
+
+
+def unregister_properties():
+    del bpy.types.Object.sph_volume
+    del bpy.types.Scene.sph_volume

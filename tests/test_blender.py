@@ -1,0 +1,130 @@
+"""The Blender layer in headless bpy: register cycles, import, render operator, script API."""
+import numpy as np
+import pytest
+
+from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
+
+import sph_volume_render as ext
+from sph_volume_render.gpu_shaders.render import render
+from sph_volume_render.operators.api import camera_from_scene, render_settings
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.exr import read_exr
+from sph_volume_render.sph_volume.io.npz import write_npz
+
+
+def our_classes():
+    """Every type of ours Blender knows (operators show up as SPH_VOLUME_OT_*)."""
+    return {name for name in dir(bpy.types)
+            if name.startswith(("SPHVOLUME_", "SPH_VOLUME_", "SPHVolume"))}
+
+
+def all_classes():
+    from sph_volume_render import operators
+    return [cls for module in operators._MODULES for cls in module.CLASSES]
+
+
+def handler_counts():
+    return {name: len(getattr(bpy.app.handlers, name)) for name in dir(bpy.app.handlers)
+            if not name.startswith("_") and isinstance(getattr(bpy.app.handlers, name), list)}
+
+
+def import_menu_funcs():
+    return list(getattr(bpy.types.TOPBAR_MT_file_import.draw, "_draw_funcs", []))
+
+
+@pytest.fixture
+def registered():
+    ext.register()
+    yield
+    ext.unregister()
+
+
+def test_register_unregister_register_leaves_nothing_behind():
+    before_classes, before_handlers = our_classes(), handler_counts()
+    before_menu = len(import_menu_funcs())
+    ext.register()
+    assert {"SPH_VOLUME_OT_import_file", "SPH_VOLUME_OT_render_exr",
+            "SPHVOLUME_PT_dataset"} <= our_classes()
+    assert all(cls.is_registered for cls in all_classes())
+    assert hasattr(bpy.types.Object, "sph_volume") and len(import_menu_funcs()) == before_menu + 1
+    ext.unregister()
+    assert our_classes() == before_classes and handler_counts() == before_handlers
+    assert not any(cls.is_registered for cls in all_classes())
+    assert not hasattr(bpy.types.Object, "sph_volume") and len(import_menu_funcs()) == before_menu
+    ext.register()
+    ext.unregister()
+    assert our_classes() == before_classes and len(import_menu_funcs()) == before_menu
+
+
+@pytest.fixture(scope="module")
+def cloud_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "cloud.npz"
+    write_npz(path, clustered_cloud(n=2000, seed=9))
+    return path
+
+
+def test_import_creates_one_object_and_a_bad_file_creates_none(registered, cloud_file, tmp_path):
+    scene = empty_scene()
+    assert bpy.ops.sph_volume.import_file(filepath=str(cloud_file)) == {"FINISHED"}
+    objs = list(scene.objects)
+    assert len(objs) == 1 and objs[0].type == "EMPTY"
+    s = objs[0].sph_volume
+    assert s.is_dataset and s.n_particles == 2000 and "temperature" in s.fields.split(",")
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(cloud_file.read_bytes()[:500])     # truncated
+    with pytest.raises(RuntimeError, match="bad.npz"):  # the operator's ERROR report
+        bpy.ops.sph_volume.import_file(filepath=str(bad))
+    assert len(scene.objects) == 1 and len(bpy.data.objects) == 1
+
+
+def test_blender_camera_maps_to_our_camera(registered):
+    scene = empty_scene()
+    set_resolution(scene, 64, 40)
+    cam = add_camera(scene, (1.0, -6.0, 2.0), (0.0, 0.0, 0.0), lens=35.0)
+    ours = camera_from_scene(scene, 64, 40)
+    # a point on the camera's view axis lands at the image centre, in front
+    axis = np.array(cam.matrix_world)[:3, 2]
+    v = ours.to_view(np.array([[1.0, -6.0, 2.0]]) - 5 * axis)
+    assert np.allclose(v[0, :2], 0, atol=1e-6) and np.isclose(v[0, 2], 5)
+    # AUTO sensor fit, landscape: sensor width 36 mm spans the width
+    assert np.isclose(np.tan(ours.fov_y / 2) * 64 / 40, 18 / 35)
+
+
+def test_render_operator_writes_the_direct_render(registered, cloud_file, tmp_path):
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    obj = scene.objects[0]
+    obj.sph_volume.field = "density"
+    set_resolution(scene, 40, 30)
+    add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
+    out = tmp_path / "frame.exr"
+    assert bpy.ops.sph_volume.render_exr(filepath=str(out)) == {"FINISHED"}
+    ch = read_exr(out)
+    from sph_volume_render.operators.datasets import dataset_particles
+    particles = dataset_particles(obj)
+    direct = render(particles, camera_from_scene(scene, 40, 30), 40, 30,
+                    render_settings(obj, particles))
+    for i, c in enumerate("RGBA"):
+        assert np.array_equal(ch[c], direct.image.rgba[..., i])
+    assert np.array_equal(ch["T"], direct.image.transmittance)
+    assert ch["A"].max() > 0.1 and out.with_suffix(".png").exists()
+
+
+def test_moving_the_object_moves_the_data(registered, cloud_file):
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    obj = scene.objects[0]
+    from sph_volume_render.operators.datasets import dataset_particles
+    before = dataset_particles(obj).positions.copy()
+    obj.location.x += 2.0
+    bpy.context.view_layer.update()
+    after = dataset_particles(obj).positions
+    assert np.allclose(after - before, [2.0, 0, 0], atol=1e-5)
+
+
+def test_render_without_camera_is_a_report_not_a_crash(registered, cloud_file):
+    empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    with pytest.raises(RuntimeError, match="no camera"):
+        bpy.ops.sph_volume.render_exr(filepath="/tmp/never.exr")

@@ -1,0 +1,438 @@
+"""The other readers: GADGET binary, GADGET-style HDF5 (GADGET-4, GIZMO, EAGLE, SWIFT,
+AREPO layouts), SPlisHSPlasH .bgeo / VTK / VTU (real files), CSV, .npy, and time series."""
+from __future__ import annotations
+
+import gzip
+import struct
+
+import numpy as np
+import pytest
+
+from shared_data import shared_data
+from sph_volume import ReaderError
+from sph_volume import io as sio
+from sph_volume.io import read
+from sph_volume.io.gadget import write_gadget
+from sph_volume.io.series import Series
+
+h5py = pytest.importorskip("h5py")
+RNG = np.random.default_rng(7)
+N = 64
+X = RNG.random((N, 3))
+V = RNG.normal(size=(N, 3))
+HS = RNG.uniform(0.1, 0.2, N)
+M = RNG.uniform(1, 2, N)
+U = RNG.random(N)
+RHO = RNG.uniform(1, 2, N)
+
+
+def err(path, field, **kw):
+    with pytest.raises(ReaderError) as e:
+        read(path, **kw)
+    assert str(path) in str(e.value), str(e.value)
+    assert e.value.field == field, (e.value.field, str(e.value))
+    return e.value
+
+
+# -- GADGET binary -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fmt", [1, 2])
+@pytest.mark.parametrize("endian", ["<", ">"])
+@pytest.mark.parametrize("double", [False, True])
+def test_gadget_round_trip(tmp_path, fmt, endian, double):
+    p = tmp_path / "snap_000"
+    write_gadget(p, X, V, np.arange(N), masses=M, u=U, rho=RHO, hsml=HS, fmt=fmt,
+                 endian=endian, double=double, time=0.5, redshift=1.0)
+    q = read(p)
+    tol = 1e-15 if double else 1e-7
+    np.testing.assert_allclose(q.positions, X, rtol=tol)
+    np.testing.assert_allclose(q.smoothing_length, HS / 2, rtol=tol)  # HSML = full support
+    np.testing.assert_allclose(q.mass, M, rtol=tol)
+    np.testing.assert_allclose(q.density, RHO, rtol=tol)
+    np.testing.assert_allclose(q.fields["u"], U, rtol=tol)
+    np.testing.assert_allclose(q.fields["vx"], V[:, 0], rtol=tol)
+    a = q.attributes
+    assert a["format"] == f"gadget{fmt}" and a["time"] == 0.5 and a["redshift"] == 1.0
+    assert a["byte_order"] == ("little" if endian == "<" else "big")
+    q2 = read(p, hsml_convention="support_2h")
+    np.testing.assert_allclose(q2.smoothing_length, HS, rtol=tol)
+
+
+def test_gadget_mass_table_and_other_types(tmp_path):
+    # 64 gas + 10 dark matter, mass table for gas, per-particle masses for dm
+    nd = 10
+    xa = np.vstack([X, RNG.random((nd, 3))])
+    va = np.vstack([V, RNG.random((nd, 3))])
+    p = tmp_path / "mix.g2"
+    write_gadget(p, xa, va, np.arange(N + nd), masses=RNG.uniform(5, 6, nd),
+                 mass_table=[3.0, 0, 0, 0, 0, 0], u=U, rho=RHO, hsml=HS, fmt=1,
+                 npart=[N, nd, 0, 0, 0, 0])
+    q = read(p)
+    assert len(q) == N
+    np.testing.assert_array_equal(q.mass, 3.0)
+    np.testing.assert_allclose(q.positions, X, rtol=1e-7)
+    np.testing.assert_allclose(q.fields["vx"], V[:, 0], rtol=1e-7)
+
+
+def test_gadget_density_from_hsml(tmp_path):
+    p = tmp_path / "nohsml.g2"
+    write_gadget(p, X, V, np.arange(N), mass_table=[2.0, 0, 0, 0, 0, 0], u=U, hsml=HS,
+                 fmt=2)
+    q = read(p, format="gadget", hfact=1.0)
+    np.testing.assert_allclose(q.density, 2.0 * (2 / HS) ** 3, rtol=1e-6)
+
+
+def test_gadget_bad_inputs(tmp_path):
+    p = tmp_path / "g.g2"
+    write_gadget(p, X, V, np.arange(N), masses=M, u=U, rho=RHO, hsml=HS, fmt=2)
+    data = bytearray(p.read_bytes())
+    # truncated
+    t = tmp_path / "t.g2"
+    t.write_bytes(bytes(data[:-100]))
+    err(t, "HSML")
+    # mismatched end marker of the POS block
+    bad = bytearray(data)
+    pos_end = 16 + 264 + 16 + 4 + 12 * N
+    bad[pos_end:pos_end + 4] = struct.pack("<i", 12 * N + 4)
+    b = tmp_path / "b.g2"
+    b.write_bytes(bytes(bad))
+    e = err(b, "POS")
+    assert "markers differ" in str(e)
+    # wrong magic
+    w = tmp_path / "w.g2"
+    w.write_bytes(b"\x00" * 400)
+    err(w, "magic", format="gadget")
+    # NaN in HSML
+    hs = HS.copy()
+    hs[5] = np.nan
+    write_gadget(tmp_path / "n.g2", X, V, np.arange(N), masses=M, u=U, rho=RHO, hsml=hs)
+    err(tmp_path / "n.g2", "HSML")
+    # empty gas
+    write_gadget(tmp_path / "e.g2", X, V, np.arange(N), masses=M, npart=[0, N, 0, 0, 0, 0])
+    err(tmp_path / "e.g2", "HEAD/npart[0]")
+    # no HSML, no RHO (initial conditions)
+    write_gadget(tmp_path / "ic.g2", X, V, np.arange(N), masses=M, u=U)
+    err(tmp_path / "ic.g2", "HSML")
+
+
+# -- GADGET-style HDF5 ------------------------------------------------------------------------
+
+def write_gadget_hdf5(path, code, with_mass=True, with_rho=True, with_h=True, n=N,
+                      kernel="Cubic spline (M4)"):
+    with h5py.File(path, "w") as f:
+        hd = f.create_group("Header")
+        hd.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0], np.int32)
+        hd.attrs["MassTable"] = np.array([2.5, 0, 0, 0, 0, 0])
+        hd.attrs["Time"] = 0.5
+        hd.attrs["Redshift"] = 1.0
+        hd.attrs["BoxSize"] = 10.0
+        hd.attrs["HubbleParam"] = 0.7
+        g = f.create_group("PartType0")
+        hname, dname, uname = "SmoothingLength", "Density", "InternalEnergy"
+        if code == "swift":
+            hname, dname, uname = "SmoothingLengths", "Densities", "InternalEnergies"
+            f.create_group("Code").attrs["Code"] = np.bytes_("SWIFT")
+            f.create_group("HydroScheme").attrs["Kernel function"] = np.bytes_(kernel)
+            un = f.create_group("Units")
+            un.attrs["Unit length in cgs (U_L)"] = np.array([3.086e24])
+        if code == "eagle":
+            f.create_group("Constants")
+            f.create_group("RuntimePars")
+        if code == "gizmo":
+            hd.attrs["GIZMO_version"] = 2022
+        if code == "gadget4":
+            f.create_group("Parameters").attrs["UnitLength_in_cm"] = 3.085678e21
+            f.create_group("Config")
+        c = g.create_dataset("Coordinates", data=X[:n])
+        c.attrs["aexp-scale-exponent"] = 1.0
+        c.attrs["h-scale-exponent"] = -1.0
+        g["Velocities"] = V[:n]
+        g["ParticleIDs"] = np.arange(n)
+        if with_mass:
+            g["Masses"] = M[:n]
+        if with_h:
+            g[hname] = HS[:n]
+        if with_rho:
+            g[dname] = RHO[:n]
+        g[uname] = U[:n]
+        g["ElementAbundance"] = RNG.random((n, 4))
+
+
+@pytest.mark.parametrize("code,factor", [("gadget", 0.5), ("gadget4", 0.5), ("gizmo", 0.5),
+                                         ("eagle", 0.5), ("swift", 1.825742 / 2)])
+def test_gadget_hdf5_codes(tmp_path, code, factor):
+    p = tmp_path / f"snap_{code}.hdf5"
+    write_gadget_hdf5(p, code)
+    assert sio.sniff(p) == "gadget_hdf5"
+    q = read(p)
+    expect = "gadget" if code == "gadget4" else code
+    assert q.attributes["code"] == expect
+    np.testing.assert_array_equal(q.positions, X)
+    np.testing.assert_allclose(q.smoothing_length, HS * factor, rtol=1e-15)
+    np.testing.assert_array_equal(q.mass, M)
+    np.testing.assert_array_equal(q.density, RHO)
+    np.testing.assert_array_equal(q.fields["u"], U)
+    np.testing.assert_array_equal(q.fields["vz"], V[:, 2])
+    assert "ElementAbundance_3" in q.fields and "ParticleIDs" not in q.fields
+    assert q.attributes["scale_factor"] == pytest.approx(0.5)
+    assert q.attributes["field_units"]["Coordinates"] == {"a_exp": 1.0, "h_exp": -1.0}
+    phys = read(p, physical=True)
+    np.testing.assert_allclose(phys.positions, X * 0.5 / 0.7, rtol=1e-15)
+
+
+def test_swift_wendland_gamma(tmp_path):
+    p = tmp_path / "w.hdf5"
+    write_gadget_hdf5(p, "swift", kernel="Wendland C2")
+    np.testing.assert_allclose(read(p).smoothing_length, HS * 1.936492 / 2, rtol=1e-15)
+
+
+def test_gadget_hdf5_mass_table_and_arepo(tmp_path):
+    p = tmp_path / "mt.hdf5"
+    write_gadget_hdf5(p, "gadget", with_mass=False, with_rho=False)
+    q = read(p, hfact=1.0)
+    np.testing.assert_array_equal(q.mass, 2.5)
+    np.testing.assert_allclose(q.density, 2.5 * (1 / (HS / 2)) ** 3, rtol=1e-14)
+    a = tmp_path / "arepo.hdf5"
+    write_gadget_hdf5(a, "arepo", with_h=False)
+    q = read(a)
+    assert q.attributes["code"] == "arepo"
+    np.testing.assert_allclose(q.smoothing_length, 1.2 * (M / RHO) ** (1 / 3), rtol=1e-14)
+
+
+def test_gadget_hdf5_bad(tmp_path):
+    p = tmp_path / "e.hdf5"
+    write_gadget_hdf5(p, "gadget")
+    with h5py.File(p, "a") as f:
+        f["Header"].attrs["NumPart_ThisFile"] = np.zeros(6, np.int32)
+    err(p, "PartType0")
+    p = tmp_path / "noh.hdf5"
+    write_gadget_hdf5(p, "gadget", with_h=False, with_rho=False)
+    err(p, "PartType0/SmoothingLength")
+    p = tmp_path / "nan.hdf5"
+    write_gadget_hdf5(p, "gadget")
+    with h5py.File(p, "a") as f:
+        d = f["PartType0/Density"][()]
+        d[3] = np.inf
+        del f["PartType0/Density"]
+        f["PartType0/Density"] = d
+    err(p, "PartType0/Density")
+    p = tmp_path / "zero.hdf5"
+    write_gadget_hdf5(p, "swift")
+    with h5py.File(p, "a") as f:
+        f["PartType0/SmoothingLengths"][0] = 0.0
+    err(p, "PartType0/SmoothingLengths")
+    p = tmp_path / "nomass.hdf5"
+    write_gadget_hdf5(p, "gadget", with_mass=False)
+    with h5py.File(p, "a") as f:
+        f["Header"].attrs["MassTable"] = np.zeros(6)
+    err(p, "PartType0/Masses")
+
+
+# -- fluids: real SPlisHSPlasH files ------------------------------------------------------------
+
+def test_bgeo_real():
+    p = shared_data("splishsplash/dam_break_frame_9_6859_particles.bgeo")
+    q = read(p)
+    assert len(q) == 6859 and sio.sniff(p) == "bgeo"
+    assert {"vx", "vy", "vz", "speed"} <= set(q.fields)
+    assert q.attributes["density_from"] == "file field 'density'"
+    assert 1000 < q.density.max() < 1100  # water; the free surface has lower SPH density
+    # the splashsurf example renders this file with particle radius 0.025
+    assert np.median(q.smoothing_length) == pytest.approx(0.05, rel=0.05)
+    r = read(p, particle_radius=0.015, rest_density=1000.0)
+    np.testing.assert_array_equal(r.smoothing_length, 0.03)
+    np.testing.assert_allclose(r.mass, 0.027 * 0.001 * 1000, rtol=1e-12)  # 1000 (2r)^3
+
+
+def write_bgeo(path, pos, density, vel, compress=True):
+    out = [b"BgeoV", struct.pack(">i", 5),
+           struct.pack(">8i", len(pos), 0, 0, 0, 2, 0, 0, 0)]
+    for name, size, typ in ((b"density", 1, 0), (b"velocity", 3, 5)):
+        out += [struct.pack(">h", len(name)), name, struct.pack(">hi", size, typ),
+                b"\0" * 4 * size]
+    rec = np.zeros(len(pos), dtype=[("P", ">f4", 4), ("d", ">f4"), ("v", ">f4", 3)])
+    rec["P"][:, :3], rec["P"][:, 3], rec["d"], rec["v"] = pos, 1.0, density, vel
+    out += [rec.tobytes(), b"\x00\xff"]
+    data = b"".join(out)
+    path.write_bytes(gzip.compress(data) if compress else data)
+
+
+@pytest.mark.parametrize("compress", [True, False])
+def test_bgeo_round_trip(tmp_path, compress):
+    p = tmp_path / "f.bgeo"
+    write_bgeo(p, X, RHO * 1000, V, compress)
+    q = read(p, particle_radius=0.01)
+    np.testing.assert_allclose(q.positions, X, rtol=1e-7)
+    np.testing.assert_allclose(q.density, RHO * 1000, rtol=1e-7)
+    np.testing.assert_allclose(q.fields["vy"], V[:, 1], rtol=1e-6)
+    t = tmp_path / "t.bgeo"
+    t.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2])
+    with pytest.raises(ReaderError) as e:
+        read(t)
+    assert e.value.field in ("file", "points")
+    w = tmp_path / "w.bgeo"
+    w.write_bytes(b"NotBgeo" * 20)
+    err(w, "magic")
+
+
+def test_vtk_real():
+    p = shared_data("splishsplash/double_dam_break_frame_01_4732_particles.vtk")
+    q = read(p, particle_radius=0.025)
+    assert len(q) == 4732 and sio.sniff(p) == "vtk"
+    assert "id" not in q.fields and {"vx", "speed"} <= set(q.fields)
+    np.testing.assert_array_equal(q.smoothing_length, 0.05)
+    np.testing.assert_array_equal(q.density, 1000.0)  # no density in this file
+
+
+def test_vtu_real():
+    p = shared_data("splishsplash/fluid_250_particles.vtu")
+    q = read(p)
+    assert len(q) == 250 and sio.sniff(p) == "vtu"
+    assert "pressure" in q.fields and q.attributes["density_from"] == "file field 'density'"
+
+
+def test_vtk_bgeo_agree_on_positions(tmp_path):
+    """The .bgeo and a VTK written by meshio from it hold the same points (writer check)."""
+    meshio = pytest.importorskip("meshio")
+    p = shared_data("splishsplash/dam_break_frame_9_6859_particles.bgeo")
+    q = read(p, particle_radius=0.025)
+    out = tmp_path / "from_bgeo.vtk"
+    meshio.write(out, meshio.Mesh(q.positions.astype(np.float32),
+                                  [("vertex", np.arange(len(q))[:, None])],
+                                  point_data={"density": q.density.astype(np.float32),
+                                              "velocity": np.column_stack(
+                                                  [q.fields[c] for c in ("vx", "vy", "vz")])}),
+                 binary=True)
+    r = read(out, particle_radius=0.025)
+    np.testing.assert_array_equal(r.positions, q.positions)
+    np.testing.assert_array_equal(r.density, q.density)
+    np.testing.assert_array_equal(r.fields["speed"], q.fields["speed"])
+
+
+@pytest.mark.parametrize("ext", ["vtk", "vtu"])
+def test_meshio_written_round_trip(tmp_path, ext):
+    meshio = pytest.importorskip("meshio")
+    mesh = meshio.Mesh(X, [("vertex", np.arange(N)[:, None])],
+                       point_data={"density": RHO, "velocity": V, "mass": M,
+                                   "temperature": U})
+    p = tmp_path / f"m.{ext}"
+    meshio.write(p, mesh, binary=True)
+    q = read(p, particle_radius=0.05)
+    np.testing.assert_allclose(q.positions, X, rtol=1e-15)
+    np.testing.assert_array_equal(q.mass, M)
+    np.testing.assert_array_equal(q.density, RHO)
+    np.testing.assert_array_equal(q.fields["temperature"], U)
+
+
+def test_vtk_mass_copy_of_density_ignored(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    mesh = meshio.Mesh(X, [("vertex", np.arange(N)[:, None])],
+                       point_data={"density": RHO, "mass": RHO.copy()})
+    p = tmp_path / "trap.vtk"
+    meshio.write(p, mesh, binary=True)
+    q = read(p, particle_radius=0.05, rest_density=1000.0)
+    assert "mass_ignored" in q.attributes
+    np.testing.assert_allclose(q.mass, 1000.0 * 0.1 ** 3)
+
+
+def test_knn_estimate_on_lattice():
+    from sph_volume.io.fluid import _knn_hashgrid, knn_distance
+    g = np.stack(np.meshgrid(*[np.arange(8) * 0.1] * 3), -1).reshape(-1, 3)
+    g = g + np.random.default_rng(0).normal(0, 1e-3, g.shape)
+    np.testing.assert_allclose(_knn_hashgrid(g, 6), knn_distance(g, 6), rtol=1e-12)
+
+
+# -- CSV and .npy -------------------------------------------------------------------------------
+
+def test_csv_dualsphysics_style(tmp_path):
+    p = tmp_path / "part.csv"
+    lines = ["Pos.x [m];Pos.y [m];Pos.z [m];Idp;Vel.x [m/s];Vel.y [m/s];Vel.z [m/s];"
+             "Rhop [kg/m^3];Type"]
+    for i in range(N):
+        lines.append(";".join(f"{v:.17g}" for v in (*X[i], i, *V[i], RHO[i] * 1000))
+                     + ";fluid")
+    p.write_text("\n".join(lines) + "\n")
+    q = read(p, particle_radius=0.02)
+    np.testing.assert_array_equal(q.positions, X)
+    np.testing.assert_array_equal(q.density, RHO * 1000)
+    np.testing.assert_array_equal(q.fields["vx"], V[:, 0])
+    assert "Idp" in q.fields
+
+
+def test_csv_plain_and_bad(tmp_path):
+    p = tmp_path / "p.csv"
+    rows = ["x,y,z,h,mass,temperature"] + [
+        ",".join(f"{v:.17g}" for v in (*X[i], HS[i], M[i], U[i])) for i in range(N)]
+    p.write_text("\n".join(rows))
+    q = read(p)
+    np.testing.assert_array_equal(q.smoothing_length, HS)
+    np.testing.assert_array_equal(q.mass, M)
+    np.testing.assert_array_equal(q.fields["temperature"], U)
+    p.write_text("\n".join(rows[:-1] + ["1,2"]))
+    err(p, "row")
+    p.write_text("a,b,c\n1,2,3\n")
+    err(p, "x")
+    p.write_text("x,y,z,h\n1,2,3,-1\n4,5,6,1\n")
+    err(p, "h")
+
+
+def test_npy_plain_and_structured(tmp_path):
+    p = tmp_path / "a.npy"
+    np.save(p, np.column_stack([X, HS, M, RHO]))
+    q = read(p)
+    np.testing.assert_array_equal(q.positions, X)
+    np.testing.assert_array_equal(q.smoothing_length, HS)
+    np.testing.assert_array_equal(q.density, RHO)
+    s = np.zeros(N, dtype=[("pos", "f8", 3), ("h", "f8"), ("T", "f4")])
+    s["pos"], s["h"], s["T"] = X, HS, U
+    np.save(p, s)
+    q = read(p)
+    np.testing.assert_array_equal(q.positions, X)
+    np.testing.assert_allclose(q.fields["T"], U.astype(np.float32))
+    np.save(p, np.zeros((N, 2)))
+    err(p, "array")
+
+
+# -- time series ------------------------------------------------------------------------------
+
+def write_steps(folder, numbers):
+    folder.mkdir(exist_ok=True)
+    for i in numbers:
+        np.savez(folder / f"snap_{i:04d}.npz", positions=X + i, smoothing_length=HS, mass=M)
+
+
+def test_series_pattern_and_frames(tmp_path):
+    write_steps(tmp_path / "run", [0, 1, 2, 3])
+    s = Series(str(tmp_path / "run" / "snap_####.npz"), start_frame=10, frames_per_step=2)
+    assert len(s) == 4 and s.end_frame == 16
+    assert [s.step_for_frame(f) for f in (1, 10, 11, 12, 13, 16, 99)] == [0, 0, 0, 1, 1, 3, 3]
+    np.testing.assert_array_equal(s.read_frame(13).positions, X + 1)
+    assert s.read_frame(12) is s.read_frame(13)  # current step cached
+    n = Series(str(tmp_path / "run" / "snap_%04d.npz"), start_frame=10, frames_per_step=2,
+               mode="nearest")
+    assert [n.step_for_frame(f) for f in (10, 11, 12, 14, 15)] == [0, 1, 1, 2, 3]
+    assert len(Series(str(tmp_path / "run" / "snap_*.npz"))) == 4
+    f = Series(tmp_path / "run", fields=[])
+    assert len(f) == 4 and f.read_step(2).fields == {}
+
+
+def test_series_missing_step(tmp_path):
+    write_steps(tmp_path / "gap", [0, 2, 4, 8])  # stride 2: number 6 is missing
+    s = Series(str(tmp_path / "gap" / "snap_{:04d}.npz"))
+    assert len(s) == 5 and s.missing_steps() == [3]
+    with pytest.raises(ReaderError) as e:
+        s.read_step(3)
+    assert e.value.field == "step" and "snap_0006.npz" in str(e.value)
+    lst = Series([tmp_path / "gap" / "snap_0000.npz", tmp_path / "gap" / "nope.npz"])
+    with pytest.raises(ReaderError):
+        lst.read_frame(2)
+
+
+def test_series_prefetch(tmp_path):
+    write_steps(tmp_path / "pf", range(5))
+    s = Series(tmp_path / "pf", prefetch=True, start_frame=0)
+    try:
+        for fr in range(5):
+            np.testing.assert_array_equal(s.read_frame(fr).positions, X + fr)
+    finally:
+        s.close()
