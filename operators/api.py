@@ -52,7 +52,7 @@ def render_settings(obj, particles):
     s = obj.sph_volume
     values = particles.scalar(s.field)
     extent = float(np.linalg.norm(np.subtract(*particles.bounds()[::-1])))
-    unit = s.unit_length if s.unit_length > 0 else extent / 20.0
+    unit = s.unit_length if s.unit_length > 0 else extent / 10.0
     if s.auto_range:
         tf = auto_transfer(values, preset=s.colormap, scaling=s.scaling, unit_length=unit)
     else:

@@ -49,7 +49,7 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                description="Opacity at the top of the range, per unit length")
     unit_length: FloatProperty(name="Opacity Length", default=0.0, min=0.0, unit="LENGTH",
                                description="Path length over which the opacity applies; "
-                                           "0 = 1/20 of the data's extent")
+                                           "0 = 1/10 of the data's extent")
     grid_scale: FloatProperty(name="Grid Scale", default=1.0, min=0.05, max=2.0,
                               description=TOOLTIPS["grid_scale"])
     depth_scale: FloatProperty(name="Depth Scale", default=1.0, min=0.25, max=16.0,

@@ -41,7 +41,7 @@ def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=No
     """A transfer function fitted to the field's particle values.
 
     Log scaling over [vmin, vmax] = the 0.1 and 99.9 percentiles of the positive values;
-    unit_length defaults to 1/20 of the data extent so a typical cloud is semi-opaque."""
+    unit_length defaults to 1/10 of the data extent so a typical cloud is semi-opaque."""
     import numpy as np
 
     v = np.asarray(values, dtype=np.float64)
@@ -56,7 +56,7 @@ def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=No
             lo, hi = lo - 0.5, lo + 0.5
         scaling = "linear"
     return TransferFunction.preset(preset, float(lo), float(hi), scaling,
-                                   unit_length or extent / 20.0)
+                                   unit_length or extent / 10.0)
 
 
 def slice_cap(settings, res_x, res_y, bytes_per_voxel=8):

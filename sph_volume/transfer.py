@@ -70,7 +70,7 @@ class TransferFunction:
             rgb = np.stack([t, t, t], 1)
         else:
             raise ValueError(f"unknown preset '{name}'")
-        alpha = max_opacity * t ** 1.5
+        alpha = max_opacity * t ** 3   # faint gas stays see-through, dense gas glows
         return TransferFunction(np.column_stack([rgb, alpha]), vmin, vmax, scaling, unit_length)
 
 

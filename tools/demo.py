@@ -47,10 +47,16 @@ def main():
     bpy.ops.sph_volume.import_file(filepath=str(data))
     dataset = scene.objects[0]
     dataset.sph_volume.field = "density"
+    # the halo below the range stays clear; the clumps glow
+    import numpy as np
+    rho = np.load(data)["density"]
+    dataset.sph_volume.auto_range = False
+    dataset.sph_volume.range_min, dataset.sph_volume.range_max = np.quantile(rho, [0.3, 0.999])
+    dataset.sph_volume.unit_length = 0.3    # world units over which the opacity applies
     cam_data = bpy.data.cameras.new("Camera")
     cam = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(cam)
-    cam.location = (2.2, -4.2, 1.6)
+    cam.location = (1.8, -3.4, 1.3)
     cam.rotation_euler = (Vector((0, 0, 0)) - cam.location).to_track_quat("-Z", "Y").to_euler()
     scene.camera = cam
     scene.render.resolution_x, scene.render.resolution_y = args.width, args.height
