@@ -22,9 +22,12 @@ from ..sph_volume.transfer import TransferFunction
 from .datasets import create_dataset_object, dataset_objects, dataset_particles
 
 
-def import_dataset(filepath, fmt=None, context=None, name=None):
-    """Read an SPH file and link one dataset object for it; returns the object."""
-    return create_dataset_object(context or bpy.context, filepath, fmt, name)
+def import_dataset(filepath, fmt=None, context=None, name=None, series=False, start_frame=1,
+                   frames_per_step=1.0, mode="hold"):
+    """Read an SPH file (or, with ``series``, the numbered files beside it as time steps)
+    and link one dataset object for it; returns the object."""
+    return create_dataset_object(context or bpy.context, filepath, fmt, name, series,
+                                 start_frame, frames_per_step, mode)
 
 
 def scene_resolution(scene):
@@ -76,7 +79,7 @@ def render_dataset(scene=None, obj=None):
     scene = scene or bpy.context.scene
     obj = find_dataset(scene, obj)
     t0 = time.perf_counter()
-    particles = dataset_particles(obj)
+    particles = dataset_particles(obj, scene.frame_current)
     t1 = time.perf_counter()
     width, height = scene_resolution(scene)
     result = render(particles, camera_from_scene(scene, width, height), width, height,

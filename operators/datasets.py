@@ -8,9 +8,11 @@ import bpy
 import numpy as np
 
 from ..sph_volume.io import read
+from ..sph_volume.io.series import Series, numbered_pattern
 from ..sph_volume.particles import Particles
 
 _cache = {}   # (abs path, format, mtime_ns, size) -> Particles
+_series = {}  # (source, format, start, frames per step, mode) -> Series (reads one step at a time)
 
 
 def _key(filepath, fmt):
@@ -31,11 +33,32 @@ def load_particles(filepath, fmt=None):
 
 def clear_cache():
     _cache.clear()
+    for series in _series.values():
+        series.close()
+    _series.clear()
 
 
-def create_dataset_object(context, filepath, fmt=None, name=None):
-    """Read the file, then (only if that worked) link one Empty that stands for it."""
-    particles = load_particles(filepath, fmt)
+def open_series(settings):
+    key = (os.path.abspath(bpy.path.abspath(settings.series)), settings.format or None,
+           settings.start_frame, settings.frames_per_step, settings.series_mode)
+    if key not in _series:
+        _series[key] = Series(key[0], start_frame=key[2], frames_per_step=key[3], mode=key[4],
+                              format=key[1], prefetch=True)
+    return _series[key]
+
+
+def create_dataset_object(context, filepath, fmt=None, name=None, series=False,
+                          start_frame=1, frames_per_step=1.0, mode="hold"):
+    """Read the file (or the series' first step), then (only if that worked) link one Empty
+    that stands for it. With ``series`` the file's numbered siblings are the time steps."""
+    if series:
+        source = numbered_pattern(filepath) if not os.path.isdir(filepath) else filepath
+        steps = Series(source, start_frame=start_frame, frames_per_step=frames_per_step,
+                       mode=mode, format=fmt)
+        missing = steps.missing_steps()
+        particles = steps.read_step(0)
+    else:
+        particles = load_particles(filepath, fmt)
     lo, hi = particles.bounds()
     centre, half = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1e-30)
     obj = bpy.data.objects.new(name or os.path.splitext(os.path.basename(filepath))[0], None)
@@ -48,6 +71,12 @@ def create_dataset_object(context, filepath, fmt=None, name=None):
     settings.format = fmt or particles.attributes.get("format", "")
     settings.n_particles = len(particles)
     settings.fields = ",".join(particles.field_names())
+    if series:
+        settings.series = source
+        settings.n_steps = len(steps)
+        settings.start_frame, settings.frames_per_step = start_frame, frames_per_step
+        settings.series_mode = mode
+        settings.n_missing = len(missing)
     context.collection.objects.link(obj)
     # matrix_world is only updated on depsgraph evaluation; store the one we just set
     obj.matrix_world = _matrix(centre, half)
@@ -61,10 +90,15 @@ def _matrix(centre, half):
     return m.tolist()
 
 
-def dataset_particles(obj):
-    """The object's particles in world space (the object's moves since import applied)."""
+def dataset_particles(obj, frame=None):
+    """The object's particles in world space (the object's moves since import applied);
+    for a series, the step mapped to ``frame`` (default: the scene's current frame)."""
     s = obj.sph_volume
-    particles = load_particles(s.filepath, s.format or None)
+    if s.series:
+        scene_frame = bpy.context.scene.frame_current if frame is None else frame
+        particles = open_series(s).read_frame(scene_frame)
+    else:
+        particles = load_particles(s.filepath, s.format or None)
     m0 = np.array(s.import_matrix, dtype=np.float64).reshape(4, 4)
     m = np.array(obj.matrix_world, dtype=np.float64)
     rel = m @ np.linalg.inv(m0)

@@ -1,6 +1,6 @@
 """File > Import entries for every format sph_volume.io reads."""
 import bpy
-from bpy.props import EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from ..sph_volume.errors import SPHVolumeError
@@ -21,11 +21,21 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
                                                          for e in f.extensions})),
                                 options={"HIDDEN"})
     format: EnumProperty(name="Format", items=_FORMAT_ITEMS, default="AUTO")
+    series: BoolProperty(name="Time Series", default=False,
+                         description="Import the numbered files beside this one (snap_0000, "
+                                     "snap_0001, ...) as the steps of one animated dataset")
+    start_frame: IntProperty(name="Start Frame", default=1,
+                             description="Frame that shows the series' first step")
+    frames_per_step: FloatProperty(name="Frames per Step", default=1.0, min=1e-3)
+    series_mode: EnumProperty(name="Between Steps", items=[
+        ("hold", "Hold", "Show the last step that started"),
+        ("nearest", "Nearest", "Show the step whose start frame is nearest")])
 
     def execute(self, context):
         try:
             obj = import_dataset(self.filepath, None if self.format == "AUTO" else self.format,
-                                 context)
+                                 context, series=self.series, start_frame=self.start_frame,
+                                 frames_per_step=self.frames_per_step, mode=self.series_mode)
         except (SPHVolumeError, OSError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -33,7 +43,11 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
             o.select_set(False)
         obj.select_set(True)
         context.view_layer.objects.active = obj
-        self.report({"INFO"}, f"Imported {obj.sph_volume.n_particles} particles as '{obj.name}'")
+        s = obj.sph_volume
+        steps = f" in the first of {s.n_steps} steps" if s.series else ""
+        self.report({"INFO"}, f"Imported {s.n_particles} particles{steps} as '{obj.name}'")
+        if s.n_missing:
+            self.report({"WARNING"}, f"{s.n_missing} steps of the series are missing")
         return {"FINISHED"}
 
 

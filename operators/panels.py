@@ -19,6 +19,12 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         box.label(text=bpy.path.basename(s.filepath), icon="FILE")
         box.label(text=f"{s.n_particles:,} particles, format {s.format or 'auto'}")
         box.label(text="Fields: " + s.fields.replace(",", ", "))
+        if s.series:
+            box.label(text=f"Series: {s.n_steps} steps, {bpy.path.basename(s.series)}")
+            row = box.row(align=True)
+            row.prop(s, "start_frame")
+            row.prop(s, "frames_per_step")
+            box.prop(s, "series_mode")
         col = layout.column()
         col.prop(s, "field")
         col.prop(s, "kernel")

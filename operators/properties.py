@@ -25,6 +25,18 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                              description="The SPH snapshot this object stands for")
     format: StringProperty(name="Format", description="Reader used for the file")
     n_particles: IntProperty(name="Particles", description="Particles read from the file")
+    series: StringProperty(name="Series", subtype="FILE_PATH",
+                           description="Numbered pattern (snap_####.h5) or folder of a time "
+                                       "series; empty = the single file")
+    n_steps: IntProperty(name="Steps", description="Time steps in the series")
+    n_missing: IntProperty(name="Missing Steps", description="Steps whose file does not exist")
+    start_frame: IntProperty(name="Start Frame", default=1,
+                             description="Frame at which the series' first step is shown")
+    frames_per_step: FloatProperty(name="Frames per Step", default=1.0, min=1e-3,
+                                   description="Frames between consecutive steps")
+    series_mode: EnumProperty(name="Between Steps", items=[
+        ("hold", "Hold", "Show the last step that started (no step is shown early)"),
+        ("nearest", "Nearest", "Show the step whose start frame is nearest")])
     fields: StringProperty(name="Fields", description="Scalar fields in the file (comma separated)")
     import_matrix: FloatVectorProperty(size=16, options={"HIDDEN"},
                                        description="Object matrix at import: moving the object "

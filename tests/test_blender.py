@@ -128,3 +128,31 @@ def test_render_without_camera_is_a_report_not_a_crash(registered, cloud_file):
     bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
     with pytest.raises(RuntimeError, match="no camera"):
         bpy.ops.sph_volume.render_exr(filepath="/tmp/never.exr")
+
+
+def test_series_import_maps_steps_to_frames(registered, tmp_path):
+    from sph_volume_render.operators.datasets import dataset_particles
+    for i, n in enumerate((100, 200, 300)):
+        write_npz(tmp_path / f"snap_{i:04d}.npz", clustered_cloud(n=n, seed=i))
+    scene = empty_scene()
+    assert bpy.ops.sph_volume.import_file(filepath=str(tmp_path / "snap_0001.npz"), series=True,
+                                          start_frame=10, frames_per_step=2.0) == {"FINISHED"}
+    obj = scene.objects[0]
+    assert obj.sph_volume.n_steps == 3 and obj.sph_volume.series.endswith("snap_####.npz")
+    counts = {f: len(dataset_particles(obj, f)) for f in (1, 10, 11, 12, 14, 99)}
+    assert counts == {1: 100, 10: 100, 11: 100, 12: 200, 14: 300, 99: 300}
+    scene.frame_set(12)
+    assert len(dataset_particles(obj)) == 200
+
+
+def test_series_with_a_missing_step_is_a_clear_error(registered, tmp_path):
+    from sph_volume_render.operators.datasets import dataset_particles
+    from sph_volume_render.sph_volume.errors import ReaderError
+    for i in (0, 1, 3):
+        write_npz(tmp_path / f"s_{i:02d}.npz", clustered_cloud(n=50, seed=i))
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(tmp_path / "s_00.npz"), series=True)
+    obj = scene.objects[0]
+    assert obj.sph_volume.n_steps == 4 and obj.sph_volume.n_missing == 1
+    with pytest.raises(ReaderError, match="s_02.npz.*missing"):
+        dataset_particles(obj, 3)

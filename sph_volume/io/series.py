@@ -191,3 +191,18 @@ class Series:
 def open_series(source, **kw):
     """A :class:`Series` (same arguments)."""
     return Series(source, **kw)
+
+
+def numbered_pattern(path):
+    """The '####' pattern of a numbered file: out/snap_0042.h5 -> out/snap_####.h5.
+
+    The last run of digits in the file name is the step number (same width); a name
+    without digits raises ReaderError."""
+    name = os.path.basename(os.fspath(path))
+    runs = list(re.finditer(r"\d+", name))
+    if not runs:
+        raise ReaderError(path, "file name has no step number to build a series from",
+                          field="step")
+    m = runs[-1]
+    return os.path.join(os.path.dirname(os.fspath(path)),
+                        name[:m.start()] + "#" * len(m.group(0)) + name[m.end():])
