@@ -115,7 +115,7 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, time_budget=None, verbos
         use_fmt = fmt if k % 2 == 0 else None  # half by name, half sniffed
         t = time.perf_counter()
         try:
-            sio.read(path, format=use_fmt, **(opts if use_fmt else {}))
+            sio.read(path, format=use_fmt, **opts)  # fluid files: radius given, no k-NN
             stats["ok"] += 1
         except ReaderError:
             stats["reader_error"] += 1

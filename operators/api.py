@@ -17,9 +17,10 @@ from ..sph_volume.camera import Camera, fov_y_from_lens
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.exr import write_exr
 from ..sph_volume.png import to_srgb8, write_png
-from ..sph_volume.settings import RenderSettings, auto_transfer
+from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.transfer import TransferFunction
-from .datasets import create_dataset_object, dataset_objects, dataset_particles
+from .datasets import (create_dataset_object, dataset_objects, dataset_particles,
+                       file_particles, object_motion, particle_hierarchy, similarity_parts)
 
 
 def import_dataset(filepath, fmt=None, context=None, name=None, series=False, start_frame=1,
@@ -54,7 +55,7 @@ def camera_from_scene(scene, width, height):
 def render_settings(obj, particles):
     s = obj.sph_volume
     values = particles.scalar(s.field)
-    extent = float(np.linalg.norm(np.subtract(*particles.bounds()[::-1])))
+    extent = data_extent(particles)
     unit = s.unit_length if s.unit_length > 0 else extent / 10.0
     if s.auto_range:
         tf = auto_transfer(values, preset=s.colormap, scaling=s.scaling, unit_length=unit)
@@ -62,7 +63,8 @@ def render_settings(obj, particles):
         tf = TransferFunction.preset(s.colormap, s.range_min, s.range_max, s.scaling, unit)
     tf.lut[:, 3] *= s.max_opacity / 0.9      # presets peak at 0.9
     return RenderSettings(field=s.field, kernel=s.kernel, grid_scale=s.grid_scale,
-                          depth_scale=s.depth_scale, max_slices=s.max_slices, transfer=tf)
+                          depth_scale=s.depth_scale, max_slices=s.max_slices,
+                          lod_threshold=s.lod_threshold, transfer=tf)
 
 
 def find_dataset(scene, obj=None):
@@ -74,17 +76,37 @@ def find_dataset(scene, obj=None):
     return found[0]
 
 
+def camera_in_file_space(camera, rel):
+    """The camera seen from the data: world camera mapped back by the object's similarity
+    motion ``rel`` (rotation R, uniform scale s, translation t): x_file = R^T (x - t) / s."""
+    rot, scale, shift = similarity_parts(rel)
+    return Camera(rot.T @ (camera.position - shift) / scale, rot.T @ camera.rotation,
+                  camera.fov_y, camera.aspect, camera.near / scale, camera.far / scale)
+
+
 def render_dataset(scene=None, obj=None):
-    """Render the dataset from the scene camera at the scene resolution: (RenderResult, timings)."""
+    """Render the dataset from the scene camera at the scene resolution: (RenderResult, timings).
+
+    The render happens in the file's coordinates whenever the object was only moved,
+    rotated or uniformly scaled (the camera is mapped instead of the particles), so the
+    cached particles and their LOD hierarchy are reused as they are."""
     scene = scene or bpy.context.scene
     obj = find_dataset(scene, obj)
     t0 = time.perf_counter()
-    particles = dataset_particles(obj, scene.frame_current)
-    t1 = time.perf_counter()
     width, height = scene_resolution(scene)
-    result = render(particles, camera_from_scene(scene, width, height), width, height,
-                    render_settings(obj, particles))
-    timings = {"read": t1 - t0, **result.timings}
+    camera = camera_from_scene(scene, width, height)
+    rel = object_motion(obj)
+    if similarity_parts(rel) is not None:
+        particles = file_particles(obj, scene.frame_current)
+        camera = camera_in_file_space(camera, rel)
+    else:
+        particles = dataset_particles(obj, scene.frame_current)
+    settings = render_settings(obj, particles)
+    t1 = time.perf_counter()
+    hierarchy = particle_hierarchy(particles) if settings.lod_threshold > 0 else None
+    t2 = time.perf_counter()
+    result = render(particles, camera, width, height, settings, hierarchy=hierarchy)
+    timings = {"read": t1 - t0, "hierarchy": t2 - t1, **result.timings}
     return result, timings
 
 

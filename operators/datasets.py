@@ -7,6 +7,7 @@ import os
 import bpy
 import numpy as np
 
+from ..sph_volume.hierarchy import build as build_hierarchy
 from ..sph_volume.io import read
 from ..sph_volume.io.series import Series, numbered_pattern
 from ..sph_volume.particles import Particles
@@ -33,6 +34,7 @@ def load_particles(filepath, fmt=None):
 
 def clear_cache():
     _cache.clear()
+    _hierarchies.clear()
     for series in _series.values():
         series.close()
     _series.clear()
@@ -90,25 +92,58 @@ def _matrix(centre, half):
     return m.tolist()
 
 
-def dataset_particles(obj, frame=None):
-    """The object's particles in world space (the object's moves since import applied);
-    for a series, the step mapped to ``frame`` (default: the scene's current frame)."""
+def file_particles(obj, frame=None):
+    """The object's particles in the file's own coordinates (cached per file version); for a
+    series, the step mapped to ``frame`` (default: the scene's current frame)."""
     s = obj.sph_volume
     if s.series:
         scene_frame = bpy.context.scene.frame_current if frame is None else frame
-        particles = open_series(s).read_frame(scene_frame)
-    else:
-        particles = load_particles(s.filepath, s.format or None)
-    m0 = np.array(s.import_matrix, dtype=np.float64).reshape(4, 4)
-    m = np.array(obj.matrix_world, dtype=np.float64)
-    rel = m @ np.linalg.inv(m0)
-    if np.allclose(rel, np.eye(4), rtol=0, atol=1e-6):
+        return open_series(s).read_frame(scene_frame)
+    return load_particles(s.filepath, s.format or None)
+
+
+def object_motion(obj):
+    """4x4 float64 map from file coordinates to world: the object's moves since import."""
+    m0 = np.array(obj.sph_volume.import_matrix, dtype=np.float64).reshape(4, 4)
+    rel = np.array(obj.matrix_world, dtype=np.float64) @ np.linalg.inv(m0)
+    return np.eye(4) if np.allclose(rel, np.eye(4), rtol=0, atol=1e-6) else rel
+
+
+def similarity_parts(rel):
+    """(rotation, uniform scale, translation) when rel is a rotation times a uniform scale
+    plus a translation, else None (shear or non-uniform scale)."""
+    lin = rel[:3, :3]
+    scale = abs(np.linalg.det(lin)) ** (1.0 / 3.0)
+    rot = lin / scale
+    if scale > 0 and np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) and np.linalg.det(rot) > 0:
+        return rot, scale, rel[:3, 3]
+    return None
+
+
+def dataset_particles(obj, frame=None):
+    """The object's particles in world space (the object's moves since import applied)."""
+    particles = file_particles(obj, frame)
+    rel = object_motion(obj)
+    if np.array_equal(rel, np.eye(4)):
         return particles             # untouched: exact file coordinates, no float32 round trip
     lin = rel[:3, :3]
     scale = abs(np.linalg.det(lin)) ** (1.0 / 3.0)
     return Particles(particles.positions @ lin.T + rel[:3, 3], particles.smoothing_length * scale,
                      particles.mass, particles.density / scale ** 3, particles.fields,
                      source=particles.source, attributes=particles.attributes)
+
+
+_hierarchies = {}   # id(Particles) -> (Particles, Hierarchy): one per file version or step
+
+
+def particle_hierarchy(particles):
+    """The LOD hierarchy of a cached Particles object, built once (about 2 s per million)."""
+    entry = _hierarchies.get(id(particles))
+    if entry is None or entry[0] is not particles:
+        if len(_hierarchies) > 4:   # a few steps of a series, not the whole series
+            _hierarchies.clear()
+        entry = _hierarchies[id(particles)] = (particles, build_hierarchy(particles))
+    return entry[1]
 
 
 def dataset_objects(scene):

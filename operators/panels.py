@@ -38,6 +38,7 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "max_opacity")
         col.prop(s, "unit_length")
         col.separator()
+        col.prop(s, "lod_threshold")
         col.prop(s, "grid_scale")
         col.prop(s, "depth_scale")
         col.prop(s, "max_slices")

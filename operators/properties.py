@@ -66,6 +66,8 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                               description=TOOLTIPS["grid_scale"])
     depth_scale: FloatProperty(name="Depth Scale", default=1.0, min=0.25, max=16.0,
                                description=TOOLTIPS["depth_scale"])
+    lod_threshold: FloatProperty(name="LOD Threshold", default=1.0, min=0.0, max=16.0,
+                                 description=TOOLTIPS["lod_threshold"])
     max_slices: IntProperty(name="Max Slices", default=1024, min=1, max=2048,
                             description=TOOLTIPS["max_slices"])
 

@@ -22,8 +22,8 @@ class SPHVOLUME_OT_render_exr(bpy.types.Operator):
         except (SPHVolumeError, OSError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        stages = ", ".join(f"{k} {out[k]:.2f} s" for k in ("read", "plan", "resample", "raycast",
-                                                            "write"))
+        stages = ", ".join(f"{k} {out[k]:.2f} s" for k in ("read", "hierarchy", "select", "plan",
+                                                            "resample", "raycast", "write"))
         self.report({"INFO"}, f"Wrote {out['exr']} ({stages})")
         return {"FINISHED"}
 

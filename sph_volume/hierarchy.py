@@ -51,16 +51,18 @@ particles) is available as field_weighting="mass"; then the field integral is no
 
 Storage
 -------
-All items live in one set of arrays: first the N originals in Morton order
-(``order[i]`` = index in the input), then the reps of all nodes, level 0 first, each node's
-rep contiguous and in node order. Nodes are stored level by level (root = 0), children of a
-node contiguous. Everything is plain NumPy arrays, saved and memory-mapped by
-hierarchy_cache.py.
+All items live in one (N + R, 7 + F) float64 array ``records``, one row per item
+(x y z h m rho n_members fields...; ``positions``, ``mass``, ... are views of its columns):
+first the N originals in Morton order (``order[i]`` = index in the input), then the reps,
+level by level from the deepest up (the order they are built in, written in place), each
+node's rep contiguous, the nodes of a level in node order. Nodes are stored level by
+level (root = 0), children of a node contiguous. Everything is plain NumPy arrays, saved
+and memory-mapped by hierarchy_cache.py.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Dict, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -68,10 +70,14 @@ from .particles import Particles
 
 #: Bits per axis of the Morton keys (3 x 21 = 63 bits in a uint64).
 MORTON_BITS = 21
+_CHUNK = 1 << 20            # items per step of the level loop (node-aligned)
+_RESERVE = (2.6, 1.6)       # item rows reserved per original (tried in turn); grown if short
 #: Bump when the layout or the merging rule changes: old caches are then rebuilt.
 FORMAT_VERSION = 1
 
 _U = np.uint64
+# columns of the item records: x y z h m rho n_members fields...
+_X, _H, _M, _RHO, _NM, _F = slice(0, 3), 3, 4, 5, 6, 7
 
 
 @dataclass(frozen=True)
@@ -105,27 +111,40 @@ class HierarchySettings:
 
 
 # -- Morton keys -------------------------------------------------------------------------
+_SPREAD = ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+           (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249))
+
+
 def _spread3(v):
-    """The low 21 bits of v (uint64) moved to every third bit."""
-    v = v.astype(_U) & _U(0x1FFFFF)
-    v = (v | (v << _U(32))) & _U(0x1F00000000FFFF)
-    v = (v | (v << _U(16))) & _U(0x1F0000FF0000FF)
-    v = (v | (v << _U(8))) & _U(0x100F00F00F00F00F)
-    v = (v | (v << _U(4))) & _U(0x10C30C30C30C30C3)
-    v = (v | (v << _U(2))) & _U(0x1249249249249249)
+    """The low 21 bits of v (uint64) moved to every third bit (in place on a copy)."""
+    v = v.astype(_U)
+    v &= _U(0x1FFFFF)
+    t = np.empty_like(v)
+    for shift, mask in _SPREAD:
+        np.left_shift(v, _U(shift), out=t)
+        v |= t
+        v &= _U(mask)
     return v
 
 
 def quantise(positions, lo, size):
     """Integer cell (0 .. 2^21-1 per axis) of each position in the root cube."""
     scale = float(1 << MORTON_BITS) / size
-    q = np.floor((positions - lo) * scale)
-    return np.clip(q, 0, (1 << MORTON_BITS) - 1).astype(np.int64)
+    q = positions - lo
+    q *= scale
+    np.maximum(q, 0.0, out=q)
+    np.minimum(q, float((1 << MORTON_BITS) - 1), out=q)
+    return q.astype(np.int64)          # truncation = floor, q >= 0
 
 
 def morton_keys(q):
     """63-bit Morton keys of integer cells q (N, 3); x is the most significant axis."""
-    return (_spread3(q[:, 0]) << _U(2)) | (_spread3(q[:, 1]) << _U(1)) | _spread3(q[:, 2])
+    k = _spread3(q[:, 0])
+    k <<= _U(1)
+    k |= _spread3(q[:, 1])
+    k <<= _U(1)
+    k |= _spread3(q[:, 2])
+    return k
 
 
 def _bit_length(x):
@@ -162,13 +181,9 @@ class Hierarchy:
     hfact: float                   # eta actually used
     n_original: int
     field_names: tuple
-    # items (N originals in Morton order, then reps)
-    positions: np.ndarray          # (N + R, 3)
-    smoothing_length: np.ndarray   # (N + R,)
-    mass: np.ndarray
-    density: np.ndarray
-    fields: np.ndarray             # (N + R, F)
-    n_members: np.ndarray          # (N + R,) originals each item stands for
+    # items (N originals in Morton order, then reps), one row each:
+    # x y z h m rho n_members field_0 ... field_{F-1}; see the views positions ... below
+    records: np.ndarray            # (N + R, 7 + F) float64
     order: np.ndarray              # (N,) input index of original i
     # nodes, level by level
     level: np.ndarray              # (K,) int8
@@ -186,10 +201,37 @@ class Hierarchy:
     source: Optional[str] = None
     attributes: Optional[dict] = None
 
+    # -- views of the item records -------------------------------------------------------
+    @property
+    def positions(self):
+        return self.records[:, _X]
+
+    @property
+    def smoothing_length(self):
+        return self.records[:, _H]
+
+    @property
+    def mass(self):
+        return self.records[:, _M]
+
+    @property
+    def density(self):
+        return self.records[:, _RHO]
+
+    @property
+    def n_members(self):
+        """Originals each item stands for (1 for an original)."""
+        return self.records[:, _NM].astype(np.int64)
+
+    @property
+    def fields(self):
+        """(N + R, F): column i is field_names[i]."""
+        return self.records[:, _F:]
+
     # -- derived ------------------------------------------------------------------------
     @property
     def n_items(self):
-        return self.positions.shape[0]
+        return self.records.shape[0]
 
     @property
     def n_nodes(self):
@@ -209,9 +251,18 @@ class Hierarchy:
     def items(self, index):
         """Particles holding the items ``index`` (original and/or merged)."""
         index = np.asarray(index)
-        fields = {name: self.fields[index, i] for i, name in enumerate(self.field_names)}
-        return Particles(self.positions[index], self.smoothing_length[index],
-                         self.mass[index], self.density[index], fields,
+        m = len(index)
+        pos = np.empty((m, 3))
+        cols = [np.empty(m) for _ in range(3 + len(self.field_names))]
+        which = [_H, _M, _RHO] + [_F + i for i in range(len(self.field_names))]
+        step = 1 << 18      # row gathers in chunks small enough for malloc to recycle
+        for c in range(0, m, step):
+            rec = self.records[index[c:c + step]]
+            pos[c:c + step] = rec[:, _X]
+            for out, j in zip(cols, which):
+                out[c:c + step] = rec[:, j]
+        fields = dict(zip(self.field_names, cols[3:]))
+        return Particles(pos, cols[0], cols[1], cols[2], fields,
                          source=self.source, attributes=dict(self.attributes or {}))
 
     def originals(self):
@@ -238,18 +289,22 @@ class Hierarchy:
         return out
 
 
-_ARRAYS = ("lo", "positions", "smoothing_length", "mass", "density", "fields", "n_members",
+_ARRAYS = ("lo", "records",
            "order", "level", "parent", "child_start", "child_count", "orig_start", "orig_end",
            "rep_start", "rep_end", "bound_lo", "bound_hi", "level_start")
 
 
-def estimate_hfact(particles):
-    """Geometric mean of h / V^(1/3) over particles with V > 0 (1.2 when there are none)."""
-    v = particles.volume
+def estimate_hfact(particles, max_sample=1_000_000):
+    """Geometric mean of h / V^(1/3) over particles with V > 0 (1.2 when there are none);
+    from an evenly strided sample of at most ``max_sample`` particles."""
+    step = max(1, len(particles) // max_sample)
+    m, rho = particles.mass[::step], particles.density[::step]
+    h = particles.smoothing_length[::step]
+    v = m / rho
     ok = v > 0
     if not ok.any():
         return 1.2
-    return float(np.exp(np.mean(np.log(particles.smoothing_length[ok]) - np.log(v[ok]) / 3.0)))
+    return float(np.exp(np.mean(np.log(h[ok]) - np.log(v[ok]) / 3.0)))
 
 
 def _build_tree(keys, max_leaf, depth_limit):
@@ -289,6 +344,111 @@ def _build_tree(keys, max_leaf, depth_limit):
     return starts, ends, parents
 
 
+
+
+class _Records:
+    """The growing (rows, cols) float64 store of all items; rows are handed out in order.
+
+    Capacity is reserved up front (untouched pages cost no memory) and grown by copying
+    if a build needs more, so the levels are written in place instead of concatenated."""
+
+    def __init__(self, rows, cols=None, dtype=np.float64):
+        self.used = 0
+        self.buf = None
+        self.tail = () if cols is None else (cols,)
+        for cap in (int(rows * f) + 1024 for f in _RESERVE):
+            try:
+                self.buf = np.empty((cap,) + self.tail, dtype=dtype)
+                break
+            except MemoryError:
+                continue
+        if self.buf is None:
+            self.buf = np.empty((rows + 1024,) + self.tail, dtype=dtype)
+
+    def take(self, count):
+        """(start, view) of the next ``count`` rows."""
+        if self.used + count > len(self.buf):
+            grown = np.empty((max(int(len(self.buf) * 1.5), self.used + count),) + self.tail,
+                             dtype=self.buf.dtype)
+            grown[:self.used] = self.buf[:self.used]
+            self.buf = grown
+        start = self.used
+        self.used += count
+        return start, self.buf[start:self.used]
+
+    def rows(self, start, count):
+        return self.buf[start:start + count]
+
+
+def _merge_level(rec, key, item_node, b, shift, support, hfact, weighting, store, keystore):
+    """Merge items of one level (records sorted by node, then by bin) into new rows of
+    ``store`` (their keys into ``keystore``, row for row).
+    Returns (first row, row count, slot of every input item, new-slot mask)."""
+    m_items = len(rec)
+    small = support * rec[:, _H] < b
+    sidx = np.flatnonzero(small)
+    new_slot = ~small
+    if len(sidx):
+        bk = key[sidx] >> shift
+        sn = item_node[sidx]
+        first = np.ones(len(sidx), bool)
+        first[1:] = (bk[1:] != bk[:-1]) | (sn[1:] != sn[:-1])
+        gstart = np.flatnonzero(first)
+        new_slot[sidx[gstart]] = True
+    slot = np.cumsum(new_slot) - 1
+    n_out = int(slot[-1]) + 1 if m_items else 0
+    big = np.flatnonzero(~small)
+    out_start, out = store.take(n_out)
+    _, out_key = keystore.take(n_out)
+    sb = slot[big]
+    out[sb] = rec[big]
+    out_key[sb] = key[big]
+    if len(sidx):
+        group = np.cumsum(first) - 1
+        g0 = sidx[gstart]                          # first item of each group
+        gs = slot[g0]
+        slot[sidx] = gs[group]
+        gsize = np.diff(np.append(gstart, len(sidx)))
+        r = rec[sidx]
+        m_s = r[:, _M]
+        v_s = m_s / r[:, _RHO]
+        m_g = np.add.reduceat(m_s, gstart)
+        v_g = np.add.reduceat(v_s, gstart)
+        # centre of mass, relative to the group's first item (keeps precision)
+        x_ref = r[gstart, _X]
+        dx = r[:, _X] - np.repeat(x_ref, gsize, axis=0)
+        has_m = m_g > 0
+        w_pos = np.where(np.repeat(has_m, gsize), m_s, v_s)
+        w_sum = np.where(has_m, m_g, v_g)
+        ok = w_sum > 0
+        com = x_ref + np.add.reduceat(dx * w_pos[:, None], gstart) / np.where(ok, w_sum, 1.0)[:, None]
+        if not ok.all():                            # all members weightless: plain mean
+            plain = x_ref + np.add.reduceat(dx, gstart) / gsize[:, None]
+            com[~ok] = plain[~ok]
+        g = np.empty((len(gstart), rec.shape[1]))
+        g[:, _X] = com
+        g[:, _M] = m_g
+        okv = v_g > 0
+        g[:, _RHO] = m_g / np.where(okv, v_g, 1.0)
+        if not okv.all():
+            g[~okv, _RHO] = (np.add.reduceat(r[:, _RHO], gstart) / gsize)[~okv]
+        g[:, _NM] = np.add.reduceat(r[:, _NM], gstart)
+        if rec.shape[1] > _F:
+            wf, wf_sum = (v_s, v_g) if weighting == "volume" else (m_s, m_g)
+            okf = wf_sum > 0
+            g[:, _F:] = np.add.reduceat(r[:, _F:] * wf[:, None], gstart) / np.where(
+                okf, wf_sum, 1.0)[:, None]
+            if not okf.all():
+                g[~okf, _F:] = (np.add.reduceat(r[:, _F:], gstart) / gsize[:, None])[~okf]
+        h_g = hfact * np.cbrt(v_g)
+        single = gsize == 1                         # a lone small item keeps its own h
+        h_g[single] = r[gstart[single], _H]
+        g[:, _H] = np.maximum(h_g, b / support)     # grown to the bin size
+        out[gs] = g
+        out_key[gs] = key[g0]
+    return out_start, n_out, slot, new_slot
+
+
 def build(particles, settings=None, keep_membership=False):
     """Build the Hierarchy of ``particles`` (a Particles). Vectorised per octree level.
 
@@ -303,197 +463,146 @@ def build(particles, settings=None, keep_membership=False):
     hfact = float(settings.hfact) if settings.hfact is not None else estimate_hfact(particles)
     field_names = tuple(particles.fields)
     nf = len(field_names)
+    ncol = _F + nf
 
     pos_in = particles.positions
     lo = pos_in.min(axis=0)
     extent = float(np.max(pos_in.max(axis=0) - lo))
     size = extent * (1.0 + 1e-9) if extent > 0 else 1.0
     size = max(size, np.abs(lo).max() * 1e-12 + 1e-300)
-    keys = morton_keys(quantise(pos_in, lo, size))
-    order = np.argsort(keys, kind="stable")
-    keys = keys[order]
+    # in chunks: small temporaries are recycled by malloc instead of page-faulted afresh
+    # (fresh pages are expensive), here and in the level loop below
+    raw = np.empty(n, dtype=_U)
+    for c in range(0, n, _CHUNK):
+        raw[c:c + _CHUNK] = morton_keys(quantise(pos_in[c:c + _CHUNK], lo, size))
+    order = np.argsort(raw)
+    keystore = _Records(n, dtype=_U)      # Morton key of every item row (build only)
+    _, keys = keystore.take(n)
+    np.take(raw, order, out=keys)
+    del raw
 
     starts, ends, parents = _build_tree(keys, settings.max_leaf_size, settings.depth_limit)
     depth = len(starts) - 1
     counts = [len(s) for s in starts]
     level_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
 
-    # originals in Morton order
-    o_pos = pos_in[order]
-    o_h = particles.smoothing_length[order]
-    o_m = particles.mass[order]
-    o_rho = particles.density[order]
-    o_f = (np.column_stack([particles.fields[k][order] for k in field_names]) if nf
-           else np.zeros((n, 0)))
+    # originals in Morton order, gathered in chunks
+    store = _Records(n, ncol)
+    _, orec = store.take(n)
+    cols = [(_H, particles.smoothing_length), (_M, particles.mass),
+            (_RHO, particles.density)] + [(_F + i, particles.fields[name])
+                                          for i, name in enumerate(field_names)]
+    for c in range(0, n, _CHUNK):
+        idx = order[c:c + _CHUNK]
+        orec[c:c + _CHUNK, _X] = pos_in[idx]
+        for j, arr in cols:
+            orec[c:c + _CHUNK, j] = arr[idx]
+    orec[:, _NM] = 1.0
 
-    # per level (deepest first) results
-    reps = [None] * (depth + 1)
+    level_off = [None] * (depth + 1)     # first row of each level's reps
     node_lo = [None] * (depth + 1)
     node_hi = [None] * (depth + 1)
     rep_count = [None] * (depth + 1)
-    feeds_child = [None] * (depth + 1)   # for level d+1 rep items: local slot at level d
+    feeds_child = [None] * (depth + 1)   # for level d+1 rep items: level-local slot at d
     feeds_orig = np.full(n, -1, dtype=np.int64) if keep_membership else None
     feeds_orig_level = np.full(n, -1, dtype=np.int64) if keep_membership else None
 
-    prev = None           # rep items of level d+1 (dict of arrays), in node order
-    prev_node = None      # level-local node of each prev item
     for d in range(depth, -1, -1):
         s, e = starts[d], ends[d]
         k = len(s)
-        is_inner = np.zeros(k, bool)
-        if d < depth:
-            is_inner[np.unique(parents[d + 1])] = True
-        leaf = np.flatnonzero(~is_inner)
-        leaf_counts = e[leaf] - s[leaf]
-        oidx = _range_index(s[leaf], leaf_counts)
-        # number of items per node, and where each source lands
-        n_items_node = np.zeros(k, dtype=np.int64)
-        n_items_node[leaf] = leaf_counts
-        if prev is not None:
-            n_items_node += np.bincount(parents[d + 1][prev_node], minlength=k)
-        node_off = np.cumsum(n_items_node) - n_items_node
-        m_items = int(n_items_node.sum())
-        item_node = np.repeat(np.arange(k), n_items_node)
-        dest_o = _range_index(node_off[leaf], leaf_counts)
-        src = {}
-        src["pos"] = np.empty((m_items, 3))
-        src["h"] = np.empty(m_items)
-        src["m"] = np.empty(m_items)
-        src["rho"] = np.empty(m_items)
-        src["f"] = np.empty((m_items, nf))
-        src["key"] = np.empty(m_items, dtype=np.uint64)
-        src["nm"] = np.empty(m_items, dtype=np.int64)
-        src["pos"][dest_o] = o_pos[oidx]
-        src["h"][dest_o] = o_h[oidx]
-        src["m"][dest_o] = o_m[oidx]
-        src["rho"][dest_o] = o_rho[oidx]
-        src["f"][dest_o] = o_f[oidx]
-        src["key"][dest_o] = keys[oidx]
-        src["nm"][dest_o] = 1
-        if prev is not None:
-            par = parents[d + 1][prev_node]
-            # items of an inner node: its children's reps in order (children are in order)
-            per_parent = np.bincount(par, minlength=k)
-            within = np.arange(len(par)) - (np.cumsum(per_parent) - per_parent)[par]
-            dest_p = node_off[par] + within
-            for key in src:
-                src[key][dest_p] = prev[key]
-        else:
-            dest_p = None
-
-        # -- merge ------------------------------------------------------------------------
         b = size / 2.0 ** (d + nbin)
         shift = _U(3 * max(MORTON_BITS - d - nbin, 0))
-        small = support * src["h"] < b
-        binkey = src["key"] >> shift
-        sidx = np.flatnonzero(small)
-        new_slot = ~small
-        if len(sidx):
-            bk = binkey[sidx]
-            sn = item_node[sidx]
-            first = np.ones(len(sidx), bool)
-            first[1:] = (bk[1:] != bk[:-1]) | (sn[1:] != sn[:-1])
-            gstart = np.flatnonzero(first)
-            new_slot[sidx[gstart]] = True
-        slot = np.cumsum(new_slot) - 1
-        n_out = int(slot[-1]) + 1 if m_items else 0
-        if len(sidx):
-            group = np.cumsum(first) - 1
-            gslot = slot[sidx[gstart]]
-            slot[sidx] = gslot[group]
-        out = {"pos": np.empty((n_out, 3)), "h": np.empty(n_out), "m": np.empty(n_out),
-               "rho": np.empty(n_out), "f": np.empty((n_out, nf)),
-               "key": np.empty(n_out, dtype=np.uint64), "nm": np.empty(n_out, dtype=np.int64)}
-        big = np.flatnonzero(~small)
-        for key in out:
-            out[key][slot[big]] = src[key][big]
-        if len(sidx):
-            gsize = np.diff(np.append(gstart, len(sidx)))
-            m_s = src["m"][sidx]
-            v_s = m_s / src["rho"][sidx]
-            m_g = np.add.reduceat(m_s, gstart)
-            v_g = np.add.reduceat(v_s, gstart)
-            x_s = src["pos"][sidx]
-            x_ref = x_s[gstart]
-            dx = x_s - np.repeat(x_ref, gsize, axis=0)
-            has_m = m_g > 0
-            w_pos = np.where(np.repeat(has_m, gsize), m_s, v_s)
-            w_sum = np.where(has_m, m_g, v_g)
-            w_sum_safe = np.where(w_sum > 0, w_sum, 1.0)
-            com = x_ref + np.add.reduceat(dx * w_pos[:, None], gstart) / w_sum_safe[:, None]
-            com = np.where((w_sum > 0)[:, None], com,
-                           x_ref + np.add.reduceat(dx, gstart) / gsize[:, None])
-            rho_s = src["rho"][sidx]
-            rho_mean = np.add.reduceat(rho_s, gstart) / gsize
-            rho_g = np.where(v_g > 0, m_g / np.where(v_g > 0, v_g, 1.0), rho_mean)
-            if nf:
-                f_s = src["f"][sidx]
-                if settings.field_weighting == "volume":
-                    wf, wf_sum = v_s, v_g
-                else:
-                    wf, wf_sum = m_s, m_g
-                ok = wf_sum > 0
-                f_g = np.add.reduceat(f_s * wf[:, None], gstart) / np.where(ok, wf_sum, 1.0)[:, None]
-                f_plain = np.add.reduceat(f_s, gstart) / gsize[:, None]
-                f_g = np.where(ok[:, None], f_g, f_plain)
+        is_inner = np.zeros(k, bool)
+        n_items_node = e - s
+        if d < depth:                    # children reps of the inner nodes (level d+1)
+            is_inner[parents[d + 1]] = True
+            child_reps = np.bincount(parents[d + 1], weights=rep_count[d + 1],
+                                     minlength=k).astype(np.int64)
+            n_items_node = np.where(is_inner, child_reps, e - s)
+            prev_first = level_off[d + 1] + np.cumsum(child_reps) - child_reps  # per node
+        node_cum = np.cumsum(n_items_node)
+        cuts = np.unique(np.searchsorted(node_cum, np.arange(_CHUNK, node_cum[-1], _CHUNK),
+                                         side="left") + 1)
+        bounds_k = np.concatenate([[0], cuts[cuts < k], [k]])
+        blo = np.empty((k, 3))
+        bhi = np.empty((k, 3))
+        rc = np.zeros(k, dtype=np.int64)
+        level_first = store.used
+        fc = [] if (keep_membership and d < depth) else None
+        for k0, k1 in zip(bounds_k[:-1], bounds_k[1:]):
+            nodes = np.arange(k0, k1)
+            inner_c = is_inner[k0:k1]
+            leaf = nodes[~inner_c]
+            leaf_counts = e[leaf] - s[leaf]
+            oidx = _range_index(s[leaf], leaf_counts)
+            cnt = n_items_node[k0:k1]
+            item_node = np.repeat(nodes, cnt)
+            if not inner_c.any():                        # only leaves: their originals
+                rec, key = store.rows(0, n)[oidx], keys[oidx]
+                dest_o = np.arange(len(oidx))
+                p0 = p1 = 0
             else:
-                f_g = np.zeros((len(gstart), 0))
-            h_g = hfact * np.cbrt(v_g)
-            single = gsize == 1
-            h_g[single] = src["h"][sidx[gstart[single]]]
-            h_g = np.maximum(h_g, b / support)          # grow to the bin size
-            gs = slot[sidx[gstart]]
-            out["pos"][gs] = com
-            out["h"][gs] = h_g
-            out["m"][gs] = m_g
-            out["rho"][gs] = rho_g
-            out["f"][gs] = f_g
-            out["key"][gs] = src["key"][sidx[gstart]]
-            out["nm"][gs] = np.add.reduceat(src["nm"][sidx], gstart)
-
-        out_node = item_node[np.flatnonzero(new_slot)] if m_items else np.zeros(0, np.int64)
-        rep_count[d] = np.bincount(out_node, minlength=k)
-        if keep_membership:
-            if len(oidx):
-                feeds_orig[oidx] = slot[dest_o]
-                feeds_orig_level[oidx] = d
-            if dest_p is not None:
-                feeds_child[d + 1] = slot[dest_p]
-
-        # -- bounds: own rep supports, leaf originals, children ----------------------------
-        r_out = support * out["h"]
-        rep_off = np.cumsum(rep_count[d]) - rep_count[d]
-        blo = np.minimum.reduceat(out["pos"] - r_out[:, None], rep_off, axis=0)
-        bhi = np.maximum.reduceat(out["pos"] + r_out[:, None], rep_off, axis=0)
-        if len(leaf):
-            ro = support * o_h[oidx]
-            loff = np.cumsum(leaf_counts) - leaf_counts
-            blo[leaf] = np.minimum(blo[leaf], np.minimum.reduceat(
-                o_pos[oidx] - ro[:, None], loff, axis=0))
-            bhi[leaf] = np.maximum(bhi[leaf], np.maximum.reduceat(
-                o_pos[oidx] + ro[:, None], loff, axis=0))
+                inn = nodes[inner_c]
+                p0 = int(prev_first[inn[0]])
+                p1 = int(prev_first[inn[-1]] + n_items_node[inn[-1]])
+                if len(leaf) == 0:                       # only inner: one run of prev rows
+                    rec, key = store.rows(p0, p1 - p0), keystore.rows(p0, p1 - p0)
+                    dest_o = np.zeros(0, dtype=np.int64)
+                else:
+                    off = np.cumsum(cnt) - cnt
+                    dest_o = _range_index(off[~inner_c], leaf_counts)
+                    dest_p = _range_index(off[inner_c], cnt[inner_c])
+                    rec = np.empty((int(cnt.sum()), ncol))
+                    key = np.empty(len(rec), dtype=_U)
+                    rec[dest_o], key[dest_o] = store.rows(0, n)[oidx], keys[oidx]
+                    rec[dest_p] = store.rows(p0, p1 - p0)
+                    key[dest_p] = keystore.rows(p0, p1 - p0)
+            out_start, n_out, slot, new_slot = _merge_level(
+                rec, key, item_node, b, shift, support, hfact, settings.field_weighting,
+                store, keystore)
+            keys = keystore.rows(0, n)                   # (the stores may have grown)
+            out = store.rows(out_start, n_out)
+            out_node = item_node[new_slot]
+            rcc = np.bincount(out_node - k0, minlength=k1 - k0)
+            rc[k0:k1] = rcc
+            if keep_membership:
+                local = slot + (out_start - level_first)
+                if len(oidx):
+                    feeds_orig[oidx] = local[dest_o]
+                    feeds_orig_level[oidx] = d
+                if fc is not None and p1 > p0:
+                    if len(leaf) == 0:
+                        fc.append(local)
+                    else:
+                        fc.append(local[dest_p])
+            # bounds: box of the centres widened by the largest support, over the node's
+            # rep (and a leaf's originals); children are folded in after the level
+            rep_off = np.cumsum(rcc) - rcc
+            rmax = support * np.maximum.reduceat(out[:, _H], rep_off)
+            blo[k0:k1] = np.minimum.reduceat(out[:, _X], rep_off, axis=0) - rmax[:, None]
+            bhi[k0:k1] = np.maximum.reduceat(out[:, _X], rep_off, axis=0) + rmax[:, None]
+            if len(leaf):
+                lr = rec[dest_o]
+                loff = np.cumsum(leaf_counts) - leaf_counts
+                ro = support * np.maximum.reduceat(lr[:, _H], loff)[:, None]
+                blo[leaf] = np.minimum(blo[leaf], np.minimum.reduceat(lr[:, _X], loff, axis=0) - ro)
+                bhi[leaf] = np.maximum(bhi[leaf], np.maximum.reduceat(lr[:, _X], loff, axis=0) + ro)
+            rec = key = out = None
         if d < depth:
-            par = parents[d + 1]
             inner = np.flatnonzero(is_inner)
-            coff = np.searchsorted(par, inner)
+            coff = np.searchsorted(parents[d + 1], inner)
             blo[inner] = np.minimum(blo[inner], np.minimum.reduceat(node_lo[d + 1], coff, axis=0))
             bhi[inner] = np.maximum(bhi[inner], np.maximum.reduceat(node_hi[d + 1], coff, axis=0))
+            if fc is not None:
+                feeds_child[d + 1] = np.concatenate(fc) if fc else np.zeros(0, np.int64)
         node_lo[d], node_hi[d] = blo, bhi
-        reps[d] = out
-        prev, prev_node = out, out_node
-        src = None
+        level_off[d] = level_first
+        rep_count[d] = rc
+    del keystore, keys
 
     # -- assemble -------------------------------------------------------------------------
-    rep_level_count = np.array([len(reps[d]["h"]) for d in range(depth + 1)], dtype=np.int64)
-    rep_level_off = n + np.concatenate([[0], np.cumsum(rep_level_count)])
-    total = int(rep_level_off[-1])
-    positions = np.concatenate([o_pos] + [reps[d]["pos"] for d in range(depth + 1)])
-    h_all = np.concatenate([o_h] + [reps[d]["h"] for d in range(depth + 1)])
-    m_all = np.concatenate([o_m] + [reps[d]["m"] for d in range(depth + 1)])
-    rho_all = np.concatenate([o_rho] + [reps[d]["rho"] for d in range(depth + 1)])
-    f_all = np.concatenate([o_f] + [reps[d]["f"] for d in range(depth + 1)])
-    nm_all = np.concatenate([np.ones(n, dtype=np.int64)] + [reps[d]["nm"] for d in range(depth + 1)])
-
+    total = store.used
+    records = store.buf[:total]      # a view: the unused reserve is never touched
     level = np.concatenate([np.full(c, d, dtype=np.int8) for d, c in enumerate(counts)])
     parent = np.concatenate([np.array([-1])] + [parents[d] + level_start[d - 1]
                                                 for d in range(1, depth + 1)]).astype(np.int64)
@@ -504,22 +613,22 @@ def build(particles, settings=None, keep_membership=False):
     child_start[has] = 1 + (np.cumsum(child_count) - child_count)[has]
     orig_start = np.concatenate(starts).astype(np.int64)
     orig_end = np.concatenate(ends).astype(np.int64)
-    rc = np.concatenate(rep_count).astype(np.int64)
-    rep_start = n + np.cumsum(rc) - rc
-    rep_end = rep_start + rc
+    rep_start = np.concatenate([level_off[d] + np.cumsum(rep_count[d]) - rep_count[d]
+                                for d in range(depth + 1)]).astype(np.int64)
+    rep_end = rep_start + np.concatenate(rep_count).astype(np.int64)
     bound_lo = np.concatenate(node_lo)
     bound_hi = np.concatenate(node_hi)
 
     feeds = None
     if keep_membership:
         feeds = np.full(total, -1, dtype=np.int64)
-        feeds[:n] = rep_level_off[feeds_orig_level] + feeds_orig
+        lo_arr = np.array(level_off, dtype=np.int64)
+        feeds[:n] = lo_arr[feeds_orig_level] + feeds_orig
         for d in range(1, depth + 1):
-            feeds[rep_level_off[d]:rep_level_off[d + 1]] = rep_level_off[d - 1] + feeds_child[d]
+            feeds[level_off[d]:level_off[d] + len(feeds_child[d])] = level_off[d - 1] + feeds_child[d]
 
     return Hierarchy(settings=settings, lo=lo, size=float(size), hfact=hfact, n_original=n,
-                     field_names=field_names, positions=positions, smoothing_length=h_all,
-                     mass=m_all, density=rho_all, fields=f_all, n_members=nm_all, order=order,
+                     field_names=field_names, records=records, order=order,
                      level=level, parent=parent, child_start=child_start,
                      child_count=child_count, orig_start=orig_start, orig_end=orig_end,
                      rep_start=rep_start, rep_end=rep_end, bound_lo=bound_lo,

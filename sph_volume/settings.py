@@ -19,6 +19,10 @@ TOOLTIPS = {
                                "(exact); 1e-4 (default) is below 8-bit and half-float precision",
     "memory_budget_mb": "GPU memory for the resampled grid (8 bytes per voxel). A grid that "
                         "would need more gets fewer, deeper slices until depth slabs land",
+    "lod_threshold": "Level of detail, in voxels: far from the camera, particles smaller than "
+                     "this are replaced by merged ones (mass and volume kept). 0 = every "
+                     "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
+                     "aliasing, detail below a voxel smoothed); larger = faster and coarser",
     "max_slices": "Upper bound on the number of depth slices (GPU memory); above it the slices "
                   "get deeper than wide",
 }
@@ -33,7 +37,22 @@ class RenderSettings:
     max_slices: Optional[int] = 1024
     memory_budget_mb: float = 1024.0
     terminate_transmittance: float = 1e-4
+    lod_threshold: float = 1.0
     transfer: Optional[TransferFunction] = None   # None: chosen from the data (auto_transfer)
+
+
+def data_extent(particles, support=2.0):
+    """Diameter of the sphere about the centroid that holds every particle's support.
+
+    Unlike a bounding box's diagonal it does not change when the data is rotated, so the
+    automatic opacity length of a dataset is the same however its object is turned."""
+    import numpy as np
+
+    if len(particles) == 0:
+        return 1.0
+    p = particles.positions
+    r = np.linalg.norm(p - p.mean(axis=0), axis=1) + support * particles.smoothing_length
+    return float(2.0 * r.max())
 
 
 def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=None,

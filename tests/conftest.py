@@ -18,3 +18,19 @@ sys.path.insert(0, str(ROOT / "tools"))
 import load_extension  # noqa: E402
 
 load_extension.load()
+
+# bpy can hang at process exit (a C++ static destructor waits on its GPU worker threads,
+# seen with bpy 4.5 on llvmpipe). Once pytest has reported, leave without running them.
+_exit_status = None
+
+
+def pytest_sessionfinish(session, exitstatus):
+    global _exit_status
+    _exit_status = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    if "bpy" in sys.modules and _exit_status is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_exit_status)

@@ -156,3 +156,25 @@ def test_series_with_a_missing_step_is_a_clear_error(registered, tmp_path):
     assert obj.sph_volume.n_steps == 4 and obj.sph_volume.n_missing == 1
     with pytest.raises(ReaderError, match="s_02.npz.*missing"):
         dataset_particles(obj, 3)
+
+
+def test_a_moved_object_renders_like_moved_particles(registered, cloud_file):
+    """Rendering maps the camera into the file's frame; that must equal moving the data."""
+    from sph_volume_render.operators.api import render_dataset
+    from sph_volume_render.operators.datasets import dataset_particles
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    obj = scene.objects[0]
+    obj.sph_volume.field = "density"
+    obj.sph_volume.lod_threshold = 0.0
+    obj.location = (obj.location.x + 0.7, obj.location.y - 0.2, obj.location.z + 0.4)
+    obj.rotation_euler = (0.3, -0.2, 0.9)
+    obj.scale = [2.0 * v for v in obj.scale]
+    set_resolution(scene, 32, 24)
+    add_camera(scene, (1.0, -9.0, 2.0), (0.7, -0.2, 0.4))
+    bpy.context.view_layer.update()
+    mapped, _ = render_dataset(scene, obj)
+    world = dataset_particles(obj)
+    direct = render(world, camera_from_scene(scene, 32, 24), 32, 24, render_settings(obj, world))
+    assert mapped.image.rgba[..., 3].max() > 0.05
+    assert np.abs(mapped.image.rgba - direct.image.rgba).max() < 1e-4

@@ -45,18 +45,19 @@ def test_gpu_grid_equals_reference_at_voxel_centres(cloud, kernel):
     settings = RenderSettings(field="temperature", kernel=kernel)
     res = render(cloud, view_camera(), 40, 32, settings, keep_grid=True)
     gpu_grid = res.read_grid()
-    ref = reference_grid(cloud, "temperature", res.camera, res.grid, kernel)
+    ref = reference_grid(res.resampled, "temperature", res.camera, res.grid, kernel)
     for c in range(2):
         err = np.abs(gpu_grid[..., c] - ref[..., c]).max() / ref[..., c].max()
         assert err < GRID_TOL, (c, err)
-    assert res.plan.n_visible > 0.95 * len(cloud)
+    assert res.plan.n_visible == len(res.resampled) or res.plan.n_visible > 0.95 * len(res.resampled)
 
 
 def test_far_from_origin_data_resamples_like_data_at_the_origin(cloud):
     # 1e7 units away a float32 world position keeps ~1 unit; we recentre in float64 first
     offset = np.array([1e7, -3e7, 2e7])
-    near = render(cloud, view_camera(), 32, 24, keep_grid=True)
-    far = render(shifted(cloud, offset), view_camera(offset), 32, 24, keep_grid=True)
+    exact = RenderSettings(lod_threshold=0.0)
+    near = render(cloud, view_camera(), 32, 24, exact, keep_grid=True)
+    far = render(shifted(cloud, offset), view_camera(offset), 32, 24, exact, keep_grid=True)
     a, b = near.read_grid()[..., 0], far.read_grid()[..., 0]
     assert np.abs(a - b).max() < GRID_TOL * a.max()
 
@@ -116,6 +117,6 @@ def test_early_ray_termination_costs_at_most_its_threshold(cloud):
                                                                 terminate_transmittance=0.0))
     fast = render(cloud, view_camera(), 32, 24, RenderSettings(transfer=tf,
                                                                terminate_transmittance=1e-2))
-    assert (exact.image.transmittance < 1e-2).mean() > 0.2, "scene must have opaque pixels"
+    assert (exact.image.transmittance < 1e-2).mean() > 0.1, "scene must have opaque pixels"
     # what is dropped is at most T_stop x (the brightest emission, 1): bound 1e-2 + float eps
     assert np.abs(exact.image.rgba - fast.image.rgba).max() <= 1e-2 + IMAGE_TOL

@@ -65,7 +65,9 @@ INSTALL_SCRIPT = textwrap.dedent("""
     bpy.context.scene.render.resolution_x = 24
     bpy.context.scene.render.resolution_y = 16
     assert bpy.ops.sph_volume.render_exr(filepath=exr_path) == {"FINISHED"}
-    print("INSTALLED-AND-RENDERED", OpenEXR.__file__)
+    print("INSTALLED-AND-RENDERED", OpenEXR.__file__, flush=True)
+    import os
+    os._exit(0)   # bpy may hang in its exit-time destructors (see tests/conftest.py)
 """)
 
 

@@ -68,7 +68,8 @@ def main():
     print(f"demo dataset: {args.particles} particles {'made' if made else 'reused'}: {data} "
           f"({t_make:.2f} s)")
     print("time split (s): " + ", ".join(f"{k} {result[k]:.3f}" for k in
-                                          ("read", "plan", "resample", "raycast", "write")))
+                                          ("read", "hierarchy", "select", "plan", "resample",
+                                           "raycast", "write")))
     print(f"EXR: {result['exr']}")
     print(f"PNG: {result['png']}")
     ext.unregister()
@@ -76,3 +77,6 @@ def main():
 
 if __name__ == "__main__":
     main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)   # bpy may hang in its exit-time destructors (GPU worker threads)
