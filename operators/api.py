@@ -20,7 +20,8 @@ from ..sph_volume.png import to_srgb8, write_png
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.transfer import TransferFunction
 from .datasets import (create_dataset_object, dataset_objects, dataset_particles,
-                       file_particles, object_motion, particle_hierarchy, similarity_parts)
+                       file_particles, object_motion, particle_hierarchy, particles_source,
+                       similarity_parts)
 
 
 def import_dataset(filepath, fmt=None, context=None, name=None, series=False, start_frame=1,
@@ -96,14 +97,18 @@ def render_dataset(scene=None, obj=None):
     width, height = scene_resolution(scene)
     camera = camera_from_scene(scene, width, height)
     rel = object_motion(obj)
+    source = None                      # the file whose content keys the hierarchy cache
     if similarity_parts(rel) is not None:
         particles = file_particles(obj, scene.frame_current)
         camera = camera_in_file_space(camera, rel)
-    else:
+        source = particles_source(obj, scene.frame_current)
+    else:                              # sheared: particles in world space, built in memory
         particles = dataset_particles(obj, scene.frame_current)
     settings = render_settings(obj, particles)
     t1 = time.perf_counter()
-    hierarchy = particle_hierarchy(particles) if settings.lod_threshold > 0 else None
+    hierarchy = None
+    if settings.lod_threshold > 0:
+        hierarchy = particle_hierarchy(particles, source, extra={"format": obj.sph_volume.format})
     t2 = time.perf_counter()
     result = render(particles, camera, width, height, settings, hierarchy=hierarchy)
     timings = {"read": t1 - t0, "hierarchy": t2 - t1, **result.timings}

@@ -3,11 +3,13 @@
 Never one Blender vertex per particle: the particles live in NumPy, keyed by file; the Empty
 only carries the file path, the render settings and a transform."""
 import os
+import tempfile
 
 import bpy
 import numpy as np
 
 from ..sph_volume.hierarchy import build as build_hierarchy
+from ..sph_volume.hierarchy_cache import HierarchyCache
 from ..sph_volume.io import read
 from ..sph_volume.io.series import Series, numbered_pattern
 from ..sph_volume.particles import Particles
@@ -136,14 +138,43 @@ def dataset_particles(obj, frame=None):
 _hierarchies = {}   # id(Particles) -> (Particles, Hierarchy): one per file version or step
 
 
-def particle_hierarchy(particles):
-    """The LOD hierarchy of a cached Particles object, built once (about 2 s per million)."""
+def hierarchy_cache_dir():
+    """Where built hierarchies are kept between sessions: the extension's user folder
+    (Blender's place for an extension's own data), or the temp folder outside one."""
+    package = __package__.rsplit(".", 1)[0]
+    try:
+        return bpy.utils.extension_path_user(package, path="hierarchies", create=True)
+    except (ValueError, AttributeError):   # not installed as an extension (tests, scripts)
+        path = os.path.join(bpy.app.tempdir or tempfile.gettempdir(), "sph_volume_hierarchies")
+        os.makedirs(path, exist_ok=True)
+        return path
+
+
+def particle_hierarchy(particles, source_path=None, extra=None):
+    """The LOD hierarchy of a cached Particles object: from memory, else from the disk cache
+    (memory-mapped; keyed by the file's content and the build settings), else built
+    (about 2 s per million particles) and stored."""
     entry = _hierarchies.get(id(particles))
     if entry is None or entry[0] is not particles:
         if len(_hierarchies) > 4:   # a few steps of a series, not the whole series
             _hierarchies.clear()
-        entry = _hierarchies[id(particles)] = (particles, build_hierarchy(particles))
+        if source_path and os.path.isfile(source_path):
+            hierarchy, _ = HierarchyCache(hierarchy_cache_dir()).get_or_build(
+                source_path, particles=particles, extra=extra)
+        else:
+            hierarchy = build_hierarchy(particles)
+        entry = _hierarchies[id(particles)] = (particles, hierarchy)
     return entry[1]
+
+
+def particles_source(obj, frame=None):
+    """The file the object's particles for ``frame`` come from (a series' step file)."""
+    s = obj.sph_volume
+    if s.series:
+        series = open_series(s)
+        frame = bpy.context.scene.frame_current if frame is None else frame
+        return os.fspath(series.paths[series.step_for_frame(frame)])
+    return os.path.abspath(bpy.path.abspath(s.filepath))
 
 
 def dataset_objects(scene):

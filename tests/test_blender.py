@@ -178,3 +178,21 @@ def test_a_moved_object_renders_like_moved_particles(registered, cloud_file):
     direct = render(world, camera_from_scene(scene, 32, 24), 32, 24, render_settings(obj, world))
     assert mapped.image.rgba[..., 3].max() > 0.05
     assert np.abs(mapped.image.rgba - direct.image.rgba).max() < 1e-4
+
+
+def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, monkeypatch):
+    from sph_volume_render.operators import datasets
+    from sph_volume_render.operators.api import render_dataset
+    from sph_volume_render.sph_volume import hierarchy_cache
+    builds = []
+    real_build = hierarchy_cache._h.build
+    monkeypatch.setattr(hierarchy_cache._h, "build", lambda *a, **k: builds.append(1) or real_build(*a, **k))
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    set_resolution(scene, 16, 12)
+    add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
+    for _ in range(2):
+        datasets.clear_cache()           # a new session: memory caches gone, disk cache kept
+        result, _ = render_dataset(scene)
+        assert result.lod["resampled"] <= result.lod["represented"]
+    assert len(builds) <= 1              # built at most once (zero if an earlier test built it)
