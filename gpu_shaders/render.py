@@ -2,7 +2,8 @@
 
 The stages and their timings (seconds) are kept apart so callers can report them:
 select (level of detail in the particle hierarchy; CPU), plan (near/far fit, grid, splat
-list; CPU), resample (GPU), raycast (GPU, with read-back).
+list, slab layout; CPU), then per depth slab, front to back: resample (GPU), raycast (GPU),
+and every few slabs cull (opacity mipmap of what is already opaque; CPU).
 """
 from __future__ import annotations
 
@@ -16,13 +17,15 @@ from ..sph_volume.hierarchy import build as build_hierarchy
 from ..sph_volume.kernels import get_kernel
 from ..sph_volume.lod import select
 from ..sph_volume.perspective_grid import PerspectiveGrid
-from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent, slice_cap
+from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.splatting import plan_splats
 
 from .context import ensure_gpu_context
-from .raycast import raycast
-from .resample import GRID_FORMAT, resample
-from .textures import read_3d
+from ..sph_volume.occlusion import occluded, opacity_mipmap, screen_circles
+from ..sph_volume.slabs import SlabLayout, SlabPairs
+from .raycast import SlabRayCaster
+from .resample import BYTES_PER_VOXEL, SlabResampler
+from .textures import layer_framebuffer, read_pixels
 
 
 @dataclass
@@ -33,13 +36,14 @@ class RenderResult:
     plan: object                  # SplatPlan
     transfer: object              # TransferFunction used
     timings: dict = field(default_factory=dict)
-    grid_texture: object = None   # kept only with keep_grid=True
+    grid_values: object = None    # (res_z, res_y, res_x, 2) float32, only with keep_grid=True
     resampled: object = None      # the Particles that were splatted (the LOD selection)
-    lod: dict = field(default_factory=dict)   # counts from the selection
+    lod: dict = field(default_factory=dict)     # counts from the selection
+    stats: dict = field(default_factory=dict)   # slabs, pairs drawn, particles culled
 
     def read_grid(self):
         """The resampled grid in true units: (res_z, res_y, res_x, 2) float64."""
-        raw = read_3d(self.grid_texture, self.grid.shape, 2).astype(np.float64)
+        raw = self.grid_values.astype(np.float64)
         raw[..., 0] *= self.plan.field_scale
         raw[..., 1] *= self.plan.volume_scale
         return raw
@@ -54,8 +58,7 @@ def frame_grid(particles, camera, width, height, settings):
     gy = max(1, int(round(height * settings.grid_scale)))
     if not visible.any():   # nothing to see: one slice, no resampling work
         return cam, PerspectiveGrid.from_camera(cam, gx, gy, max_slices=1), visible
-    grid = PerspectiveGrid.from_camera(cam, gx, gy, settings.depth_scale,
-                                       slice_cap(settings, gx, gy))
+    grid = PerspectiveGrid.from_camera(cam, gx, gy, settings.depth_scale, settings.max_slices)
     return cam, grid, visible
 
 
@@ -71,6 +74,10 @@ def level_of_detail(particles, camera, grid_res_y, settings, hierarchy=None):
 
 
 def render(particles, camera, width, height, settings=None, keep_grid=False, hierarchy=None):
+    """One frame through depth slabs, front to back, with occlusion culling.
+
+    keep_grid: also read back every slab's core slices into ``RenderResult.grid_values``
+    (tests and benchmarks; costs a read-back per slice)."""
     settings = settings or RenderSettings()
     # the image decides the aspect; the camera's vertical field of view is kept
     camera = replace(camera, aspect=float(width) / float(height))
@@ -84,13 +91,44 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     plan = plan_splats(resampled, settings.field, cam, grid, kernel)
     tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
                                             extent=data_extent(particles))
+    layout = SlabLayout.from_budget(grid.res_x, grid.res_y, grid.res_z,
+                                    settings.memory_budget_mb * 2 ** 20, BYTES_PER_VOXEL)
+    slab_pairs = SlabPairs(plan.pairs)
+    circles = screen_circles(plan.view.astype(np.float64), kernel.support * plan.view[:, 3],
+                             grid.tan_x, grid.tan_y, int(width), int(height))
     t1 = time.perf_counter()
-    texture = resample(plan, grid, kernel)
-    t2 = time.perf_counter()
-    image = raycast(texture, grid, tf, int(width), int(height), plan.field_scale,
-                    settings.terminate_transmittance)
+    resampler = SlabResampler(plan, grid, kernel, layout.texture_depth)
+    caster = SlabRayCaster(grid, tf, width, height, plan.field_scale,
+                           settings.terminate_transmittance)
+    culled = np.zeros(plan.n_visible, bool)
+    grid_values = np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
+    t_resample = t_raycast = t_cull = 0.0
+    slabs_done = 0
+    for i in range(layout.n_slabs):
+        ta = time.perf_counter()
+        texture = resampler.resample(slab_pairs.for_slab(layout, i, culled), layout.layer_base(i))
+        tb = time.perf_counter()
+        k0, k1 = layout.core(i)
+        caster.composite(texture, k0, k1, layout.layer_base(i))
+        tc = time.perf_counter()
+        t_resample, t_raycast = t_resample + tb - ta, t_raycast + tc - tb
+        slabs_done += 1
+        if keep_grid:
+            for k in range(k0, k1):
+                layer = layer_framebuffer(texture, k - layout.layer_base(i))
+                grid_values[k] = read_pixels(layer, grid.res_x, grid.res_y, 2)
+        last = i == layout.n_slabs - 1
+        if settings.occlusion_transmittance > 0 and not last and (i + 1) % settings.cull_every == 0:
+            levels = opacity_mipmap(caster.transmittance(), settings.occlusion_transmittance)
+            if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
+                break
+            culled |= occluded(levels, *circles)
+            t_cull += time.perf_counter() - tc
+    image = caster.image()
     t3 = time.perf_counter()
-    timings = {"select": t_select - t0, "plan": t1 - t_select, "resample": t2 - t1,
-               "raycast": t3 - t2}
-    return RenderResult(image, cam, grid, plan, tf, timings, texture if keep_grid else None,
-                        resampled, lod)
+    timings = {"select": t_select - t0, "plan": t1 - t_select, "resample": t_resample,
+               "raycast": t_raycast + (t3 - tc), "cull": t_cull}
+    stats = {"slabs": layout.n_slabs, "slabs_rendered": slabs_done,
+             "slab_slices": layout.slab_slices, "pairs": plan.n_pairs,
+             "pairs_drawn": resampler.pairs_drawn, "particles_culled": int(culled.sum())}
+    return RenderResult(image, cam, grid, plan, tf, timings, grid_values, resampled, lod, stats)

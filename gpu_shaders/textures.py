@@ -3,6 +3,14 @@ from __future__ import annotations
 
 import gpu
 import numpy as np
+from gpu_extras.batch import batch_for_shader
+
+QUAD_CORNERS = [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+
+
+def unit_quad(shader):
+    """A two-triangle strip over [-1, 1]^2 (attribute ``corner``)."""
+    return batch_for_shader(shader, "TRI_STRIP", {"corner": QUAD_CORNERS})
 
 
 def data_texture(rows, tex_width, fmt="RGBA32F"):
@@ -44,14 +52,3 @@ def read_pixels(framebuffer, width, height, channels=4, slot=0):
     with framebuffer.bind():
         framebuffer.read_color(0, 0, width, height, channels, slot, "FLOAT", data=buf)
     return np.array(buf, dtype=np.float32).reshape(height, width, channels)
-
-
-def read_3d(texture, shape, channels):
-    """All layers of a 3D texture: (res_z, res_y, res_x, channels) float32, row 0 at bottom.
-
-    texture.read() returns layer 0 only, so each layer goes through a framebuffer."""
-    res_z, res_y, res_x = shape
-    out = np.empty((res_z, res_y, res_x, channels), np.float32)
-    for k in range(res_z):
-        out[k] = read_pixels(layer_framebuffer(texture, k), res_x, res_y, channels)
-    return out

@@ -17,8 +17,15 @@ TOOLTIPS = {
     "terminate_transmittance": "Stop a ray once this little light gets through: the rest of the "
                                "ray could change the pixel by at most this much. 0 = never stop "
                                "(exact); 1e-4 (default) is below 8-bit and half-float precision",
-    "memory_budget_mb": "GPU memory for the resampled grid (8 bytes per voxel). A grid that "
-                        "would need more gets fewer, deeper slices until depth slabs land",
+    "memory_budget_mb": "GPU memory for the reused slab texture (8 bytes per voxel). Less "
+                        "memory means more, thinner depth slabs: the same image, a little "
+                        "more overhead per slab",
+    "cull_every": "Slabs between updates of the opacity map used for occlusion culling "
+                  "(fewer = culls sooner, more read-backs)",
+    "occlusion_transmittance": "A pixel counts as opaque once less than this much light gets "
+                               "through; particles seen only through opaque pixels are not "
+                               "resampled. The image changes by less than this value "
+                               "(0 = culling off, exact)",
     "lod_threshold": "Level of detail, in voxels: far from the camera, particles smaller than "
                      "this are replaced by merged ones (mass and volume kept). 0 = every "
                      "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
@@ -35,7 +42,9 @@ class RenderSettings:
     grid_scale: float = 1.0
     depth_scale: float = 1.0
     max_slices: Optional[int] = 1024
-    memory_budget_mb: float = 1024.0
+    memory_budget_mb: float = 256.0
+    cull_every: int = 1
+    occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
     transfer: Optional[TransferFunction] = None   # None: chosen from the data (auto_transfer)
@@ -78,8 +87,3 @@ def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=No
                                    unit_length or extent / 10.0)
 
 
-def slice_cap(settings, res_x, res_y, bytes_per_voxel=8):
-    """The most slices the settings allow for a res_x x res_y grid (max_slices and memory)."""
-    by_memory = int(settings.memory_budget_mb * 2 ** 20 // (res_x * res_y * bytes_per_voxel))
-    cap = max(1, by_memory)
-    return cap if settings.max_slices is None else max(1, min(cap, int(settings.max_slices)))

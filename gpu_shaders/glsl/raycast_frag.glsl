@@ -1,4 +1,6 @@
-/* Direct volume rendering along one pixel's column of the perspective grid.
+/* Direct volume rendering along one pixel's column of the perspective grid, one depth slab
+ * at a time: colour, transmittance and depth so far come in from the previous slab
+ * (prev_colour, prev_aux), slices [slice_begin, slice_end) are added, the sum goes out.
  * Front to back over the slices; each slice is the ray segment between its edges, sampled
  * at its centre plane (bilinear in x and y from texel fetches, exact at voxel centres),
  * mapped through the transfer function and composited with the opacity corrected for the
@@ -21,8 +23,9 @@ float scale_value(float v)
 #endif
 }
 
-float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int k)
+float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice)
 {
+  int k = slice - layer_base;
 #if SAME_RES
   /* image pixel = grid column: the voxel itself (what bilinear gives at its centre) */
   return texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).x;
@@ -45,10 +48,13 @@ void main()
 
   vec2 a = (s / (0.5 * vec2(res.xy)) - 1.0) * tan_xy;
   float length_factor = sqrt(1.0 + dot(a, a));
-  vec3 colour = vec3(0.0);
-  float trans = 1.0;
-  float depth = BACKGROUND_DEPTH;
-  for (int k = 0; k < res.z; k++) {
+  ivec2 pixel = ivec2(gl_FragCoord.xy);
+  vec3 colour = texelFetch(prev_colour, pixel, 0).rgb;
+  vec4 aux = texelFetch(prev_aux, pixel, 0);
+  float depth = aux.x;
+  float trans = aux.y;
+  int begin = trans < TERMINATE_TRANSMITTANCE ? slice_end : slice_begin;
+  for (int k = begin; k < slice_end; k++) {
     float t = scale_value(fetch_column(i0, i1, f, k));
 #if LUT_ZERO_TRANSPARENT
     if (t <= 0.0) {

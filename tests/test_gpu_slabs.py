@@ -1,0 +1,70 @@
+"""Depth slabs and occlusion culling on the GPU (headless bpy, llvmpipe).
+
+Slabs change only where the work happens: every voxel is still the float32 sum of the same
+particles' weights, so the grid is equal to float rounding (same pairs, same order within a
+slice) and the image to the compositing rounding (IMAGE_TOL, see test_gpu_render.py)."""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+
+from sph_volume_render.gpu_shaders.render import render
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.transfer import TransferFunction
+
+IMAGE_TOL = 2e-5
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    return clustered_cloud(n=3000, seed=5)
+
+
+def camera():
+    return Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
+
+
+def settings(cloud, unit_length=0.02, **kw):
+    tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.2), cloud.density.max(),
+                                 "log", unit_length=unit_length)
+    base = dict(transfer=tf, lod_threshold=0.0, terminate_transmittance=0.0,
+                occlusion_transmittance=0.0)
+    base.update(kw)
+    return RenderSettings(**base)
+
+
+def test_many_slabs_render_what_one_slab_renders(cloud):
+    one = render(cloud, camera(), 32, 24, settings(cloud), keep_grid=True)
+    per_slice = 32 * 24 * 8
+    # a budget smaller than one slab of the grid: 7 slices per slab, borders everywhere
+    many = render(cloud, camera(), 32, 24, settings(cloud, memory_budget_mb=7 * per_slice / 2**20),
+                  keep_grid=True)
+    assert one.stats["slabs"] == 1 and many.stats["slabs"] == -(-one.grid.res_z // 7)
+    assert np.array_equal(one.grid_values, many.grid_values)
+    assert np.abs(one.image.rgba - many.image.rgba).max() < IMAGE_TOL
+    assert np.abs(one.image.transmittance - many.image.transmittance).max() < IMAGE_TOL
+    assert np.array_equal(one.image.depth, many.image.depth)
+
+
+def test_one_slice_per_slab_still_renders_the_same_image(cloud):
+    one = render(cloud, camera(), 24, 18, settings(cloud))
+    thin = render(cloud, camera(), 24, 18, settings(cloud, memory_budget_mb=1e-9))
+    assert thin.stats["slab_slices"] == 1 and thin.stats["slabs"] == thin.grid.res_z
+    assert np.abs(one.image.rgba - thin.image.rgba).max() < IMAGE_TOL
+
+
+@pytest.mark.parametrize("threshold", [1e-3, 1e-2])
+def test_culling_changes_the_image_by_less_than_its_threshold(cloud, threshold):
+    per_slice = 40 * 30 * 8
+    kw = dict(memory_budget_mb=12 * per_slice / 2**20, unit_length=0.001)  # dense: opaque
+    exact = render(cloud, camera(), 40, 30, settings(cloud, **kw))
+    culled = render(cloud, camera(), 40, 30,
+                    settings(cloud, occlusion_transmittance=threshold, **kw))
+    assert (exact.image.transmittance < threshold).mean() > 0.05, "need opaque pixels"
+    assert culled.stats["particles_culled"] > 0 and \
+        culled.stats["pairs_drawn"] < exact.stats["pairs_drawn"]
+    # skipped particles only sit behind pixels passing < threshold of the light, and light
+    # emitted there is at most 1 per channel: the bound is the threshold itself
+    assert np.abs(exact.image.rgba - culled.image.rgba).max() <= threshold + IMAGE_TOL
