@@ -23,12 +23,24 @@ def shader_value_mapping(tf, field_scale):
 
 
 class SlabRayCaster:
-    def __init__(self, grid, tf, width, height, field_scale, terminate_transmittance=0.0):
+    """Composites slabs into the image; ``iso`` = (values, RGBA colours) of iso-surfaces in
+    true field units, ``dvr`` whether the volume itself is drawn."""
+
+    def __init__(self, grid, tf, width, height, field_scale, terminate_transmittance=0.0,
+                 dvr=True, iso=((), ())):
         self.grid, self.tf, self.width, self.height = grid, tf, int(width), int(height)
+        self.dvr = dvr
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
+        iso_values, iso_colours = iso
         self.shader = raycast_shader(tf.scaling == "log", len(tf.lut), tf.lut[0, 3] == 0.0,
                                      same_res, BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE,
-                                     terminate_transmittance)
+                                     terminate_transmittance, dvr, len(iso_values))
+        self.iso_table = None
+        if len(iso_values):   # texel 2n: (value in grid units, 0, 0, 0); 2n + 1: RGBA
+            table = np.zeros((2 * len(iso_values), 4), np.float32)
+            table[0::2, 0] = np.asarray(iso_values, np.float64) / field_scale
+            table[1::2] = iso_colours
+            self.iso_table = lut_texture(table)
         # buffer 0 starts as "nothing yet": no colour, background depth, transmittance 1
         zeros = np.zeros((self.height, self.width, 4), np.float32)
         aux0 = zeros.copy()
@@ -60,17 +72,20 @@ class SlabRayCaster:
             gpu.state.depth_test_set("NONE")
             shader.bind()
             shader.uniform_sampler("grid", slab_texture)
-            shader.uniform_sampler("lut", self.lut)
             shader.uniform_sampler("prev_colour", src[0])
             shader.uniform_sampler("prev_aux", src[1])
             shader.uniform_float("image_res", (float(self.width), float(self.height)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
             shader.uniform_float("near", grid.near)
             shader.uniform_float("log_step", grid.log_step)
-            shader.uniform_float("slice_growth", float(np.expm1(grid.log_step)))
-            shader.uniform_float("unit_length", self.tf.unit_length)
-            shader.uniform_float("value_scale", float(self.value_scale))
-            shader.uniform_float("value_offset", float(self.value_offset))
+            if self.dvr:   # (uniforms a shader does not use are optimised away)
+                shader.uniform_sampler("lut", self.lut)
+                shader.uniform_float("slice_growth", float(np.expm1(grid.log_step)))
+                shader.uniform_float("unit_length", self.tf.unit_length)
+                shader.uniform_float("value_scale", float(self.value_scale))
+                shader.uniform_float("value_offset", float(self.value_offset))
+            if self.iso_table is not None:
+                shader.uniform_sampler("iso_table", self.iso_table)
             shader.uniform_int("slice_begin", int(slice_begin))
             shader.uniform_int("slice_end", int(slice_end))
             shader.uniform_int("layer_base", int(layer_base))

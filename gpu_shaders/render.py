@@ -91,15 +91,18 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     plan = plan_splats(resampled, settings.field, cam, grid, kernel)
     tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
                                             extent=data_extent(particles))
+    iso = settings.iso_table()
+    # iso normals reach two slices across a slab border: keep them resident as ghosts
     layout = SlabLayout.from_budget(grid.res_x, grid.res_y, grid.res_z,
-                                    settings.memory_budget_mb * 2 ** 20, BYTES_PER_VOXEL)
+                                    settings.memory_budget_mb * 2 ** 20, BYTES_PER_VOXEL,
+                                    overlap=2 if iso[0] else 0)
     slab_pairs = SlabPairs(plan.pairs)
     circles = screen_circles(plan.view.astype(np.float64), kernel.support * plan.view[:, 3],
                              grid.tan_x, grid.tan_y, int(width), int(height))
     t1 = time.perf_counter()
     resampler = SlabResampler(plan, grid, kernel, layout.texture_depth)
     caster = SlabRayCaster(grid, tf, width, height, plan.field_scale,
-                           settings.terminate_transmittance)
+                           settings.terminate_transmittance, settings.mode != "iso", iso)
     culled = np.zeros(plan.n_visible, bool)
     grid_values = np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
     t_resample = t_raycast = t_cull = 0.0

@@ -47,9 +47,11 @@ def resample_shader(kernel_id, support, tex_width):
 
 @lru_cache(maxsize=None)
 def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, background_depth,
-                   depth_transmittance, terminate_transmittance):
+                   depth_transmittance, terminate_transmittance, dvr=True, iso_count=0,
+                   ambient=0.3):
     info = gpu.types.GPUShaderCreateInfo()
-    _defines(info, (("LOG_SCALE", int(bool(log_scale))), ("LUT_SIZE", int(lut_size)),
+    _defines(info, (("DVR", int(bool(dvr))), ("ISO_COUNT", int(iso_count)),
+                    ("AMBIENT", repr(float(ambient))),("LOG_SCALE", int(bool(log_scale))), ("LUT_SIZE", int(lut_size)),
                     ("LUT_ZERO_TRANSPARENT", int(bool(lut_zero_transparent))),
                     ("SAME_RES", int(bool(same_res))),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
@@ -60,6 +62,8 @@ def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, backgrou
     info.sampler(1, "FLOAT_1D", "lut")
     info.sampler(2, "FLOAT_2D", "prev_colour")
     info.sampler(3, "FLOAT_2D", "prev_aux")
+    if iso_count:   # (an unused sampler is optimised away, and binding it then fails)
+        info.sampler(4, "FLOAT_1D", "iso_table")
     info.push_constant("VEC2", "image_res")
     info.push_constant("VEC2", "tan_xy")
     info.push_constant("FLOAT", "near")

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Optional, Sequence, Tuple
 
 from .transfer import TransferFunction
 
@@ -30,9 +30,16 @@ TOOLTIPS = {
                      "this are replaced by merged ones (mass and volume kept). 0 = every "
                      "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
                      "aliasing, detail below a voxel smoothed); larger = faster and coarser",
+    "mode": "DVR: the field as a glowing, absorbing volume. Iso: opaque or translucent "
+            "surfaces where the field equals the iso values, shaded by its gradient. Hybrid: "
+            "both, each surface inside the volume in depth order",
     "max_slices": "Upper bound on the number of depth slices (GPU memory); above it the slices "
                   "get deeper than wide",
 }
+
+
+MODES = ("dvr", "iso", "hybrid")
+MAX_ISO = 4
 
 
 @dataclass
@@ -47,6 +54,25 @@ class RenderSettings:
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
+    mode: str = "dvr"                      # "dvr", "iso" or "hybrid"
+    iso_values: Sequence[float] = ()       # field values of the surfaces (up to MAX_ISO)
+    iso_colours: Sequence[Tuple[float, float, float, float]] = ()   # RGBA per surface
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.mode != "dvr" and not 0 < len(self.iso_values) <= MAX_ISO:
+            raise ValueError(f"iso and hybrid modes need 1 to {MAX_ISO} iso values")
+        if self.iso_colours and len(self.iso_colours) != len(self.iso_values):
+            raise ValueError("give one RGBA colour per iso value")
+
+    def iso_table(self):
+        """(values ascending, RGBA colours) of the surfaces to draw (none in DVR mode)."""
+        if self.mode == "dvr":
+            return [], []
+        colours = list(self.iso_colours) or [(0.8, 0.8, 0.85, 1.0)] * len(self.iso_values)
+        pairs = sorted(zip(self.iso_values, colours), key=lambda p: p[0])
+        return [float(v) for v, _ in pairs], [tuple(map(float, c)) for _, c in pairs]
     transfer: Optional[TransferFunction] = None   # None: chosen from the data (auto_transfer)
 
 

@@ -5,7 +5,14 @@
  * at its centre plane (bilinear in x and y from texel fetches, exact at voxel centres),
  * mapped through the transfer function and composited with the opacity corrected for the
  * segment's length; the ray stops once the transmittance is below
- * TERMINATE_TRANSMITTANCE. Twin of sph_volume.reference.raycast_grid. */
+ * TERMINATE_TRANSMITTANCE. Twin of sph_volume.reference.raycast_grid.
+ *
+ * DVR (0/1) and ISO_COUNT (0..4) select direct volume rendering, iso-surfaces or both
+ * (hybrid: each surface is composited where the ray crosses it, in depth order with the
+ * volume). A crossing is found between consecutive samples and refined linearly; its
+ * normal is the view-space gradient: central differences across the grid in x and y, and
+ * along the column in depth over the true distance between the log-spaced slices, turned
+ * into d/dz at fixed x, y by the chain rule (the column is a ray: x = a_x z). */
 vec4 lut_lookup(float t)
 {
   float x = clamp(t, 0.0, 1.0) * float(LUT_SIZE - 1);
@@ -37,6 +44,37 @@ float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice)
   return mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y);
 }
 
+#if ISO_COUNT > 0
+float value_at(vec2 s, int slice)
+{
+  /* bilinear (clamped) at grid coordinates s of a resident slice (ghosts included) */
+  ivec3 res = textureSize(grid, 0);
+  int k = clamp(slice - layer_base, 0, res.z - 1);
+  vec2 x = clamp(s - 0.5, vec2(0.0), vec2(res.xy - 1));
+  ivec2 i0 = min(ivec2(floor(x)), max(res.xy - 2, ivec2(0)));
+  ivec2 i1 = min(i0 + 1, res.xy - 1);
+  vec2 f = x - vec2(i0);
+  float a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).x;
+  float b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).x;
+  float c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).x;
+  float d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).x;
+  return mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y);
+}
+
+vec3 view_gradient(vec2 s, int k, vec2 slope)
+{
+  vec2 res = vec2(textureSize(grid, 0).xy);
+  float z = near * exp((float(k) + 0.5) * log_step);
+  vec2 width = 2.0 * z * tan_xy / res;                      /* voxel size across, at z */
+  float gx = (value_at(s + vec2(1.0, 0.0), k) - value_at(s - vec2(1.0, 0.0), k)) / (2.0 * width.x);
+  float gy = (value_at(s + vec2(0.0, 1.0), k) - value_at(s - vec2(0.0, 1.0), k)) / (2.0 * width.y);
+  float z_prev = near * exp((float(k) - 0.5) * log_step);
+  float z_next = near * exp((float(k) + 1.5) * log_step);
+  float along = (value_at(s, k + 1) - value_at(s, k - 1)) / (z_next - z_prev);
+  return vec3(gx, gy, along - gx * slope.x - gy * slope.y);
+}
+#endif
+
 void main()
 {
   ivec3 res = textureSize(grid, 0);
@@ -54,8 +92,37 @@ void main()
   float depth = aux.x;
   float trans = aux.y;
   int begin = trans < TERMINATE_TRANSMITTANCE ? slice_end : slice_begin;
+#if ISO_COUNT > 0
+  vec3 ray_dir = normalize(vec3(a, 1.0));
+  float previous = fetch_column(i0, i1, f, max(begin - 1, 0));
+#endif
   for (int k = begin; k < slice_end; k++) {
-    float t = scale_value(fetch_column(i0, i1, f, k));
+    float v = fetch_column(i0, i1, f, k);
+#if ISO_COUNT > 0
+    if (k > 0 && v != previous) {
+      bool rising = v > previous;
+      for (int m = 0; m < ISO_COUNT; m++) {
+        int n = rising ? m : ISO_COUNT - 1 - m;   /* crossings in the order the ray meets them */
+        float iso = texelFetch(iso_table, 2 * n, 0).x;
+        if ((previous - iso) * (v - iso) > 0.0 || (previous == iso)) {
+          continue;
+        }
+        float frac = (iso - previous) / (v - previous);
+        int k_near = frac < 0.5 ? k - 1 : k;
+        vec3 normal = normalize(-view_gradient(s, k_near, a));
+        vec4 surface = texelFetch(iso_table, 2 * n + 1, 0);
+        float light = AMBIENT + (1.0 - AMBIENT) * abs(dot(normal, ray_dir));
+        colour += trans * surface.a * surface.rgb * light;
+        trans *= 1.0 - surface.a;
+        if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
+          depth = near * exp((float(k) - 0.5 + frac) * log_step);
+        }
+      }
+    }
+    previous = v;
+#endif
+#if DVR
+    float t = scale_value(v);
 #if LUT_ZERO_TRANSPARENT
     if (t <= 0.0) {
       continue; /* below the range and the table starts transparent: nothing to add */
@@ -70,6 +137,7 @@ void main()
     if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
       depth = near * exp((float(k) + 0.5) * log_step);
     }
+#endif
     if (trans < TERMINATE_TRANSMITTANCE) {
       break; /* early ray termination: what is left changes the pixel by < trans */
     }
