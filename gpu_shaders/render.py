@@ -18,7 +18,7 @@ from ..sph_volume.kernels import get_kernel
 from ..sph_volume.lod import select
 from ..sph_volume.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
-from ..sph_volume.splatting import plan_splats
+from ..sph_volume.splatting import plan_splats, with_min_footprint
 
 from .context import ensure_gpu_context
 from ..sph_volume.occlusion import occluded, opacity_mipmap, screen_circles
@@ -87,6 +87,8 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     grid_res_y = max(1, int(round(height * settings.grid_scale)))
     resampled, lod = level_of_detail(particles, camera, grid_res_y, settings, hierarchy)
     t_select = time.perf_counter()
+    resampled = with_min_footprint(resampled, camera, grid_res_y, settings.min_footprint_voxels,
+                                   settings.depth_scale)
     cam, grid, _ = frame_grid(resampled, camera, width, height, settings)
     plan = plan_splats(resampled, settings.field, cam, grid, kernel)
     tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
@@ -124,6 +126,7 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
         if settings.occlusion_transmittance > 0 and not last and (i + 1) % settings.cull_every == 0:
             levels = opacity_mipmap(caster.transmittance(), settings.occlusion_transmittance)
             if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
+                culled[slab_pairs.particles_from(layout.core(i + 1)[0])] = True
                 break
             culled |= occluded(levels, *circles)
             t_cull += time.perf_counter() - tc

@@ -30,6 +30,10 @@ TOOLTIPS = {
                      "this are replaced by merged ones (mass and volume kept). 0 = every "
                      "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
                      "aliasing, detail below a voxel smoothed); larger = faster and coarser",
+    "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
+                            "size so their mass still lands on the grid (to 0.2% at 1). "
+                            "0 = exact point samples of the SPH sum, which lose sub-voxel "
+                            "particles between voxel centres",
     "mode": "DVR: the field as a glowing, absorbing volume. Iso: opaque or translucent "
             "surfaces where the field equals the iso values, shaded by its gradient. Hybrid: "
             "both, each surface inside the volume in depth order",
@@ -54,6 +58,7 @@ class RenderSettings:
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
+    min_footprint_voxels: float = 1.0
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"
     iso_values: Sequence[float] = ()       # field values of the surfaces (up to MAX_ISO)
     iso_colours: Sequence[Tuple[float, float, float, float]] = ()   # RGBA per surface

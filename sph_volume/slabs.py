@@ -68,6 +68,11 @@ class SlabPairs:
         self.pairs = pairs[self.order]
         self.slices = self.pairs[:, 1].astype(np.int64)
 
+    def particles_from(self, slice_index):
+        """Particles with a pair in slice ``slice_index`` or behind it."""
+        start = np.searchsorted(self.slices, slice_index, side="left")
+        return np.unique(self.pairs[start:, 0].astype(np.int64))
+
     def for_slab(self, layout, i, culled=None):
         a, b = layout.resident(i)
         lo, hi = np.searchsorted(self.slices, [a, b], side="left")

@@ -75,3 +75,26 @@ def plan_splats(particles, field, camera, grid, kernel):
     w4[:, 1] = wv / vs
     pairs = np.column_stack([local, slices]).astype(np.float32)
     return SplatPlan(v4, w4, pairs, fs, vs, len(particles), len(idx))
+
+
+def with_min_footprint(particles, camera, grid_res_y, min_voxels, depth_scale=1.0):
+    """Particles whose h is at least ``min_voxels`` voxel widths at their depth.
+
+    A particle much smaller than a voxel would touch no voxel centre and its mass would
+    vanish from the grid (the peers lose up to all of it). Widening its kernel keeps its
+    integral (mass, and A m / rho for any field A) and spreads it over the voxels around
+    it: with h >= 1 voxel the grid holds each particle's integral to 0.2% (the kernel's
+    lattice sum). 0 turns this off (exact point samples of the SPH sum)."""
+    if min_voxels <= 0 or len(particles) == 0:
+        return particles
+    # a voxel at depth z is 2 z tan(fov_y / 2) / res_y wide (and as deep): no need to know
+    # near and far yet, which are fitted afterwards to the widened supports
+    depth = np.maximum(camera.to_view(particles.positions)[:, 2], camera.near)
+    floor = min_voxels * 2.0 * depth * camera.tan_y / grid_res_y * max(1.0, depth_scale)
+    h = particles.smoothing_length
+    if not np.any(h < floor):
+        return particles
+    from .particles import Particles
+    return Particles(particles.positions, np.maximum(h, floor), particles.mass,
+                     particles.density, particles.fields, source=particles.source,
+                     attributes=particles.attributes)

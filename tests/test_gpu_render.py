@@ -120,3 +120,23 @@ def test_early_ray_termination_costs_at_most_its_threshold(cloud):
     assert (exact.image.transmittance < 1e-2).mean() > 0.1, "scene must have opaque pixels"
     # what is dropped is at most T_stop x (the brightest emission, 1): bound 1e-2 + float eps
     assert np.abs(exact.image.rgba - fast.image.rgba).max() <= 1e-2 + IMAGE_TOL
+
+
+@pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.3, 1.0, 4.0])
+def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
+    """Sum over voxels of (grid density x voxel volume) = the particle's mass, for h from
+    1e-4 to 4 voxels. Sub-voxel particles are widened to one voxel (min footprint), whose
+    lattice sum holds the mass to 0.2%; we allow 0.5% (the grid's voxels are not exactly
+    cubic and the particle is placed off the voxel centres)."""
+    cam = Camera.look_at((0.0, -10.0, 0.0), (0, 0, 0), fov_y=np.radians(30), near=1e-3, far=1e3)
+    voxel = 2 * 10 * np.tan(np.radians(15)) / 32
+    rng = np.random.default_rng(int(h_voxels * 1e4) + 1)
+    pos = rng.uniform(-3, 3, (5, 3)) * voxel
+    p = Particles(pos, np.full(5, h_voxels * voxel), [1.0, 2.0, 3.0, 4.0, 5.0], np.ones(5))
+    res = render(p, cam, 32, 32, RenderSettings(lod_threshold=0.0), keep_grid=True)
+    g = res.grid
+    edges = g.slice_edges()
+    z = g.slice_centres()
+    cell = (2 * z * g.tan_x / g.res_x) * (2 * z * g.tan_y / g.res_y) * np.diff(edges)
+    mass = (res.read_grid()[..., 0] * cell[:, None, None]).sum()
+    assert abs(mass / 15.0 - 1) < 5e-3, mass / 15.0

@@ -55,16 +55,37 @@ def test_one_slice_per_slab_still_renders_the_same_image(cloud):
     assert np.abs(one.image.rgba - thin.image.rgba).max() < IMAGE_TOL
 
 
+@pytest.fixture(scope="module")
+def wall_and_cloud(cloud):
+    """An opaque wall over the left part of the view, and the cloud, half hidden behind it."""
+    from sph_volume_render.sph_volume.particles import Particles
+    u = np.linspace(-3, 3, 61)
+    x, z = np.meshgrid(np.linspace(-3, 0.0, 31), u)
+    wall = np.column_stack([x.ravel(), np.full(x.size, -1.5), z.ravel()])
+    behind = cloud.positions * 0.5 + (0, 1.0, 0)
+    pos = np.vstack([wall, behind])
+    n_wall = len(wall)
+    h = np.concatenate([np.full(n_wall, 0.1), cloud.smoothing_length * 0.5])
+    rho = np.concatenate([np.full(n_wall, cloud.density.max()), cloud.density])
+    # the wall's field ~ m / (spacing^2 x thickness): at the top of the transfer function
+    m = np.concatenate([np.full(n_wall, 0.01 * cloud.density.max()), cloud.mass])
+    return Particles(pos, h, m, rho), n_wall
+
+
 @pytest.mark.parametrize("threshold", [1e-3, 1e-2])
-def test_culling_changes_the_image_by_less_than_its_threshold(cloud, threshold):
+def test_culling_changes_the_image_by_less_than_its_threshold(cloud, wall_and_cloud, threshold):
+    scene, n_wall = wall_and_cloud
     per_slice = 40 * 30 * 8
-    kw = dict(memory_budget_mb=12 * per_slice / 2**20, unit_length=0.001)  # dense: opaque
-    exact = render(cloud, camera(), 40, 30, settings(cloud, **kw))
-    culled = render(cloud, camera(), 40, 30,
+    kw = dict(memory_budget_mb=12 * per_slice / 2**20, unit_length=0.01)
+    exact = render(scene, camera(), 40, 30, settings(cloud, **kw))
+    culled = render(scene, camera(), 40, 30,
                     settings(cloud, occlusion_transmittance=threshold, **kw))
-    assert (exact.image.transmittance < threshold).mean() > 0.05, "need opaque pixels"
-    assert culled.stats["particles_culled"] > 0 and \
-        culled.stats["pairs_drawn"] < exact.stats["pairs_drawn"]
+    assert (exact.image.transmittance < threshold).mean() > 0.3, "the wall must be opaque"
+    # part of the cloud hides behind the wall and is not resampled; the rest still is
+    n_cloud = len(scene) - n_wall
+    assert culled.stats["slabs_rendered"] == culled.stats["slabs"]
+    assert culled.stats["particles_culled"] > 0.05 * n_cloud
+    assert culled.stats["pairs_drawn"] < exact.stats["pairs_drawn"]
     # skipped particles only sit behind pixels passing < threshold of the light, and light
     # emitted there is at most 1 per channel: the bound is the threshold itself
     assert np.abs(exact.image.rgba - culled.image.rgba).max() <= threshold + IMAGE_TOL
