@@ -45,7 +45,9 @@ def main():
             p = Particles(cloud.positions + offset, cloud.smoothing_length, cloud.mass, cloud.density)
             cam = Camera.look_at(offset + (1.8, -3.4, 1.3), offset, fov_y=np.radians(40),
                                  near=0.1, far=100)
-            settings = RenderSettings(kernel=kernel, transfer=tf, terminate_transmittance=0.0)
+            # LOD and the minimum footprint off: this measures the GPU against the exact sum
+            settings = RenderSettings(kernel=kernel, transfer=tf, terminate_transmittance=0.0,
+                                      lod_threshold=0.0, min_footprint_voxels=0.0)
             res = render(p, cam, w, h, settings, keep_grid=True)
             grid = res.read_grid()[..., 0]
             t = time.perf_counter()
