@@ -140,3 +140,20 @@ def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
     cell = (2 * z * g.tan_x / g.res_x) * (2 * z * g.tan_y / g.res_y) * np.diff(edges)
     mass = (res.read_grid()[..., 0] * cell[:, None, None]).sum()
     assert abs(mass / 15.0 - 1) < 5e-3, mass / 15.0
+
+
+def test_gpu_image_equals_the_exact_reference_image_on_a_window(cloud):
+    """Ray casting through the exact field (no grid) at the same samples: the GPU image
+    differs only by its float32 field (GRID_TOL of the peak), which the transfer function
+    turns into < 1e-4 in RGBA here (log scaling: d t = d v / (v ln 10 (log range)))."""
+    from sph_volume_render.sph_volume.reference_image import reference_image
+    tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
+                                 "log", unit_length=0.1)
+    settings = RenderSettings(transfer=tf, lod_threshold=0.0, min_footprint_voxels=0.0,
+                              terminate_transmittance=0.0)
+    res = render(cloud, view_camera(), 40, 30, settings)
+    window = (12, 8, 20, 14)
+    ref = reference_image(cloud, "density", res.camera, res.grid, tf, 40, 30, window)
+    gpu = res.image.rgba[8:14, 12:20]
+    assert ref.rgba[..., 3].max() > 0.2
+    assert np.abs(gpu - ref.rgba).max() < 1e-4
