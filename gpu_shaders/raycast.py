@@ -27,14 +27,16 @@ class SlabRayCaster:
     true field units, ``dvr`` whether the volume itself is drawn."""
 
     def __init__(self, grid, tf, width, height, field_scale, terminate_transmittance=0.0,
-                 dvr=True, iso=((), ())):
+                 dvr=True, iso=((), ()), weight_scale=None):
         self.grid, self.tf, self.width, self.height = grid, tf, int(width), int(height)
         self.dvr = dvr
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
         iso_values, iso_colours = iso
         self.shader = raycast_shader(tf.scaling == "log", len(tf.lut), tf.lut[0, 3] == 0.0,
                                      same_res, BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE,
-                                     terminate_transmittance, dvr, len(iso_values))
+                                     terminate_transmittance, dvr, len(iso_values),
+                                     normalise=weight_scale is not None)
+        self.weight_scale = weight_scale   # Shepard normalisation when given (volume_scale)
         self.iso_table = None
         if len(iso_values):   # texel 2n: (value in grid units, 0, 0, 0); 2n + 1: RGBA
             table = np.zeros((2 * len(iso_values), 4), np.float32)
@@ -86,6 +88,8 @@ class SlabRayCaster:
                 shader.uniform_float("value_offset", float(self.value_offset))
             if self.iso_table is not None:
                 shader.uniform_sampler("iso_table", self.iso_table)
+            if self.weight_scale is not None:
+                shader.uniform_float("weight_scale", float(self.weight_scale))
             shader.uniform_int("slice_begin", int(slice_begin))
             shader.uniform_int("slice_end", int(slice_end))
             shader.uniform_int("layer_base", int(layer_base))

@@ -104,7 +104,8 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     t1 = time.perf_counter()
     resampler = SlabResampler(plan, grid, kernel, layout.texture_depth)
     caster = SlabRayCaster(grid, tf, width, height, plan.field_scale,
-                           settings.terminate_transmittance, settings.mode != "iso", iso)
+                           settings.terminate_transmittance, settings.mode != "iso", iso,
+                           plan.volume_scale if settings.normalise else None)
     culled = np.zeros(plan.n_visible, bool)
     grid_values = np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
     t_resample = t_raycast = t_cull = 0.0

@@ -48,9 +48,10 @@ def resample_shader(kernel_id, support, tex_width):
 @lru_cache(maxsize=None)
 def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, background_depth,
                    depth_transmittance, terminate_transmittance, dvr=True, iso_count=0,
-                   ambient=0.3):
+                   ambient=0.3, normalise=False):
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("DVR", int(bool(dvr))), ("ISO_COUNT", int(iso_count)),
+                    ("NORMALISE", int(bool(normalise))),
                     ("AMBIENT", repr(float(ambient))),("LOG_SCALE", int(bool(log_scale))), ("LUT_SIZE", int(lut_size)),
                     ("LUT_ZERO_TRANSPARENT", int(bool(lut_zero_transparent))),
                     ("SAME_RES", int(bool(same_res))),
@@ -72,6 +73,8 @@ def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, backgrou
     info.push_constant("FLOAT", "unit_length")
     info.push_constant("FLOAT", "value_scale")
     info.push_constant("FLOAT", "value_offset")
+    if normalise:
+        info.push_constant("FLOAT", "weight_scale")
     info.push_constant("INT", "slice_begin")
     info.push_constant("INT", "slice_end")
     info.push_constant("INT", "layer_base")

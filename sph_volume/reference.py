@@ -108,6 +108,13 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
     return Image(rgba[::-1].copy(), depth[::-1].copy(), trans[::-1].copy())
 
 
+def shepard(grid_channels):
+    """Field / weight sum of a grid of GRID_CHANNELS (0 where no particle reaches)."""
+    field, weight = grid_channels[..., 0], grid_channels[..., 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(weight > 0, field / np.where(weight > 0, weight, 1.0), 0.0)
+
+
 def column_integral(grid, values, s_x, s_y):
     """Midpoint-rule integral of ``values`` along the ray of grid column (s_x, s_y)."""
     edges = grid.slice_edges()

@@ -34,6 +34,10 @@ TOOLTIPS = {
                             "size so their mass still lands on the grid (to 0.2% at 1). "
                             "0 = exact point samples of the SPH sum, which lose sub-voxel "
                             "particles between voxel centres",
+    "normalise": "Shepard normalisation: divide the field by the kernel-weight sum "
+                 "(sum m/rho W). Removes the fall-off at free surfaces and sparse edges, "
+                 "changes the values inside where the weights do not sum to 1. Off = the "
+                 "plain SPH sum",
     "mode": "DVR: the field as a glowing, absorbing volume. Iso: opaque or translucent "
             "surfaces where the field equals the iso values, shaded by its gradient. Hybrid: "
             "both, each surface inside the volume in depth order",
@@ -59,6 +63,7 @@ class RenderSettings:
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
     min_footprint_voxels: float = 1.0
+    normalise: bool = False
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"
     iso_values: Sequence[float] = ()       # field values of the surfaces (up to MAX_ISO)
     iso_colours: Sequence[Tuple[float, float, float, float]] = ()   # RGBA per surface

@@ -157,3 +157,16 @@ def test_gpu_image_equals_the_exact_reference_image_on_a_window(cloud):
     gpu = res.image.rgba[8:14, 12:20]
     assert ref.rgba[..., 3].max() > 0.2
     assert np.abs(gpu - ref.rgba).max() < 1e-4
+
+
+def test_shepard_normalised_image_equals_cpu_raycast_of_the_normalised_grid(cloud):
+    from sph_volume_render.sph_volume.reference import shepard
+    tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
+                                 "log", unit_length=0.1)
+    settings = RenderSettings(transfer=tf, normalise=True, terminate_transmittance=0.0)
+    res = render(cloud, view_camera(), 40, 30, settings, keep_grid=True)
+    cpu = raycast_grid(res.grid, shepard(res.read_grid()), tf, 40, 30)
+    assert np.abs(res.image.rgba - cpu.rgba).max() < IMAGE_TOL * 5
+    plain = render(cloud, view_camera(), 40, 30, RenderSettings(transfer=tf,
+                                                                terminate_transmittance=0.0))
+    assert np.abs(res.image.rgba - plain.image.rgba).max() > 0.01   # it does change the image

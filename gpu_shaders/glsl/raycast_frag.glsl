@@ -30,18 +30,28 @@ float scale_value(float v)
 #endif
 }
 
+float field_value(vec2 sums)
+{
+#if NORMALISE
+  /* Shepard: the field divided by the kernel-weight sum (grid units: field / field_scale) */
+  return sums.y > 0.0 ? sums.x / (sums.y * weight_scale) : 0.0;
+#else
+  return sums.x;
+#endif
+}
+
 float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice)
 {
   int k = slice - layer_base;
 #if SAME_RES
   /* image pixel = grid column: the voxel itself (what bilinear gives at its centre) */
-  return texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).x;
+  return field_value(texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).xy);
 #endif
-  float a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).x;
-  float b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).x;
-  float c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).x;
-  float d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).x;
-  return mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y);
+  vec2 a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).xy;
+  vec2 b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).xy;
+  vec2 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xy;
+  vec2 d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
+  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y));
 }
 
 #if ISO_COUNT > 0
@@ -54,11 +64,11 @@ float value_at(vec2 s, int slice)
   ivec2 i0 = min(ivec2(floor(x)), max(res.xy - 2, ivec2(0)));
   ivec2 i1 = min(i0 + 1, res.xy - 1);
   vec2 f = x - vec2(i0);
-  float a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).x;
-  float b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).x;
-  float c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).x;
-  float d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).x;
-  return mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y);
+  vec2 a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).xy;
+  vec2 b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).xy;
+  vec2 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xy;
+  vec2 d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
+  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y));
 }
 
 vec3 view_gradient(vec2 s, int k, vec2 slope)
