@@ -66,7 +66,7 @@ def level_of_detail(particles, camera, grid_res_y, settings, hierarchy=None):
     """(particles to resample, selection counts): the hierarchy's per-view selection, or
     the particles themselves when LOD is off. ``hierarchy`` is built here if not given
     (callers that render a dataset more than once pass a cached one)."""
-    if settings.lod_threshold <= 0:
+    if settings.lod_threshold <= 0 or len(particles) == 0:
         return particles, {"resampled": len(particles), "represented": len(particles)}
     hierarchy = hierarchy if hierarchy is not None else build_hierarchy(particles)
     selection = select(hierarchy, camera, grid_res_y, settings.lod_threshold)
