@@ -31,7 +31,8 @@ from sph_volume.errors import ParticleDataError, ReaderError  # noqa: E402
 
 def seed_files(workdir):
     """(name, bytes, format, options) of the files to mutate: the real ones in
-    ../shared/data plus files our writers make (npz, GADGET binary)."""
+    ../shared/data plus files our writers make (npz, GADGET binary, Phantom binary in
+    Phantom's layout) and PySPH layouts (.npz with its pickled dicts, .hdf5)."""
     from sph_volume import io as sio
     out = []
     ph = SHARED / "phantom" / "adiabatic_00000.h5"
@@ -52,6 +53,18 @@ def seed_files(workdir):
                              rho=sub.density, hsml=2 * sub.smoothing_length, fmt=fmt,
                              endian=endian)
             out.append((f"seed_f{fmt}{endian}.g2", g.read_bytes(), "gadget", {}))
+        vel = np.column_stack([sub.fields[c] for c in ("vx", "vy", "vz")])
+        for double, endian, nblocks in ((True, "<", 2), (False, ">", 1)):
+            pb = Path(workdir) / "seed_00000"
+            sio.write_phantom_binary(pb, sub.positions, sub.smoothing_length,
+                                     massoftype=p.attributes["massoftype"],
+                                     hfact=p.attributes["hfact"], itype=sub.fields["itype"],
+                                     vxyz=vel, u=sub.fields["u"], double=double,
+                                     endian=endian, nblocks=nblocks,
+                                     sinks=np.ones((2, 4)) if nblocks > 1 else None)
+            out.append((f"phantom_{'r8' if double else 'r4'}{endian}_00000", pb.read_bytes(),
+                        "phantom_binary", {"types": "all"}))
+        out.extend(_pysph_seeds(workdir, sub, vel))
     if (sp / "dam_break_frame_9_6859_particles.bgeo").exists():
         raw = (sp / "dam_break_frame_9_6859_particles.bgeo").read_bytes()
         out.append(("dam.bgeo", raw, "bgeo", fluid))
@@ -61,6 +74,35 @@ def seed_files(workdir):
                     .read_bytes(), "vtk", fluid))
     if (sp / "fluid_250_particles.vtu").exists():
         out.append(("fluid.vtu", (sp / "fluid_250_particles.vtu").read_bytes(), "vtu", fluid))
+    return out
+
+
+def _pysph_seeds(workdir, sub, vel):
+    """The same particles in PySPH's two output layouts (pysph/solver/output.py)."""
+    props = {"x": sub.positions[:, 0], "y": sub.positions[:, 1], "z": sub.positions[:, 2],
+             "h": sub.smoothing_length, "m": sub.mass, "rho": sub.density,
+             "u": vel[:, 0], "v": vel[:, 1], "w": vel[:, 2]}
+    info = {k: {"name": k, "type": "double", "default": 0.0, "stride": 1, "data": None}
+            for k in props}
+    solver = {"t": 0.0, "dt": 1e-3, "count": 0}
+    npz = Path(workdir) / "seed_pysph.npz"
+    np.savez(npz, version=2, solver_data=solver,
+             particles={"fluid": {"properties": info, "constants": {}, "arrays": props,
+                                  "output_property_arrays": list(props)}})
+    out = [("pysph.npz", npz.read_bytes(), "pysph", {})]
+    try:
+        import h5py
+    except ImportError:
+        return out
+    h5 = Path(workdir) / "seed_pysph.hdf5"
+    with h5py.File(h5, "w") as f:
+        f.create_group("solver_data").attrs.update(solver)
+        arrays = f.create_group("particles/fluid/arrays")
+        f.create_group("particles/fluid/constants")
+        for k, v in props.items():
+            ds = arrays.create_dataset(k, data=v)
+            ds.attrs.update({"stored": True, "stride": 1, "name": k, "type": "double"})
+    out.append(("pysph.hdf5", h5.read_bytes(), "pysph", {}))
     return out
 
 

@@ -1,10 +1,15 @@
-"""The Blender layer: properties, import and render operators, the panel. Thin by design:
-every decision is made in sph_volume/ or gpu_shaders/; these modules translate."""
+"""The Blender layer: properties, import and render operators, the render engine, the frame
+handler, the viewport preview, the panel. Thin by design: every decision is made in
+sph_volume/ or gpu_shaders/; these modules translate.
+
+Each module lists its classes in CLASSES; a module with more to hook up (handlers, draw
+handlers, panels of other engines) also has register() / unregister()."""
 import bpy
 
-from . import import_ops, panels, properties, render_ops
+from . import (handlers, import_ops, panels, properties, render_engine, render_ops,
+               viewport)
 
-_MODULES = (properties, import_ops, render_ops, panels)
+_MODULES = (properties, import_ops, render_ops, render_engine, handlers, viewport, panels)
 
 
 def register():
@@ -14,9 +19,15 @@ def register():
     properties.register_properties()
     for menu, func in import_ops.MENUS:
         menu.append(func)
+    for module in _MODULES:
+        if hasattr(module, "register"):
+            module.register()
 
 
 def unregister():
+    for module in reversed(_MODULES):
+        if hasattr(module, "unregister"):
+            module.unregister()
     for menu, func in import_ops.MENUS:
         menu.remove(func)
     properties.unregister_properties()

@@ -38,10 +38,13 @@ def scene_resolution(scene):
     return max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct))
 
 
-def camera_from_scene(scene, width, height):
+def camera_from_scene(scene, width, height, depsgraph=None):
+    """The scene camera as our Camera (for ``depsgraph``: its evaluated pose at that frame)."""
     cam_obj = scene.camera
     if cam_obj is None:
         raise SPHVolumeError("the scene has no camera")
+    if depsgraph is not None:
+        cam_obj = cam_obj.evaluated_get(depsgraph)
     data = cam_obj.data
     if data.type != "PERSP":
         raise SPHVolumeError(f"camera '{cam_obj.name}' is {data.type}; only perspective cameras "
@@ -85,34 +88,50 @@ def camera_in_file_space(camera, rel):
                   camera.fov_y, camera.aspect, camera.near / scale, camera.far / scale)
 
 
-def render_dataset(scene=None, obj=None):
+def render_dataset(scene=None, obj=None, frame=None, depsgraph=None):
     """Render the dataset from the scene camera at the scene resolution: (RenderResult, timings).
+
+    ``frame`` picks the time step of a series (default: the scene's current frame);
+    ``depsgraph`` (what a RenderEngine is given) supplies the evaluated camera and object
+    poses of that frame, for renders whose frame the window's depsgraph has not evaluated.
 
     The render happens in the file's coordinates whenever the object was only moved,
     rotated or uniformly scaled (the camera is mapped instead of the particles), so the
     cached particles and their LOD hierarchy are reused as they are."""
     scene = scene or bpy.context.scene
     obj = find_dataset(scene, obj)
+    frame = scene.frame_current if frame is None else frame
     t0 = time.perf_counter()
     width, height = scene_resolution(scene)
-    camera = camera_from_scene(scene, width, height)
-    rel = object_motion(obj)
-    source = None                      # the file whose content keys the hierarchy cache
-    if similarity_parts(rel) is not None:
-        particles = file_particles(obj, scene.frame_current)
-        camera = camera_in_file_space(camera, rel)
-        source = particles_source(obj, scene.frame_current)
-    else:                              # sheared: particles in world space, built in memory
-        particles = dataset_particles(obj, scene.frame_current)
+    camera = camera_from_scene(scene, width, height, depsgraph)
+    posed = obj.evaluated_get(depsgraph) if depsgraph is not None else obj
+    particles, camera, source = dataset_view(obj, posed, camera, frame)
     settings = render_settings(obj, particles)
     t1 = time.perf_counter()
-    hierarchy = None
-    if settings.lod_threshold > 0:
-        hierarchy = particle_hierarchy(particles, source, extra={"format": obj.sph_volume.format})
+    hierarchy = dataset_hierarchy(obj, particles, source, settings)
     t2 = time.perf_counter()
     result = render(particles, camera, width, height, settings, hierarchy=hierarchy)
     timings = {"read": t1 - t0, "hierarchy": t2 - t1, **result.timings}
     return result, timings
+
+
+def dataset_view(obj, posed, camera, frame):
+    """(particles, camera, source file or None) for a render of ``obj`` at ``frame`` by a
+    world camera; ``posed`` is the object whose matrix_world counts (an evaluated copy).
+    A similarity move maps the camera into the file's frame (cached particles, source
+    file keys the hierarchy cache); a shear moves the particles instead."""
+    rel = object_motion(posed)
+    if similarity_parts(rel) is not None:
+        return (file_particles(obj, frame), camera_in_file_space(camera, rel),
+                particles_source(obj, frame))
+    return dataset_particles(posed, frame), camera, None   # sheared: built in memory
+
+
+def dataset_hierarchy(obj, particles, source, settings):
+    """The LOD hierarchy for the render (None when LOD is off)."""
+    if settings.lod_threshold <= 0:
+        return None
+    return particle_hierarchy(particles, source, extra={"format": obj.sph_volume.format})
 
 
 def render_to_exr(filepath=None, scene=None, obj=None, png=None):
@@ -129,4 +148,85 @@ def render_to_exr(filepath=None, scene=None, obj=None, png=None):
         write_png(out["png"], to_srgb8(result.image.rgba, background=(0.0, 0.0, 0.0)))
     timings["write"] = time.perf_counter() - t0
     out.update(timings)
+    return out
+
+
+# -- animations ------------------------------------------------------------------------
+
+DEFAULT_FRAME_NAME = "frame_####.exr"
+
+
+def frame_path(directory_or_pattern, frame):
+    """The EXR path of ``frame``: a pattern's last run of '#' becomes the zero-padded frame
+    number ("//out/cloud_####.exr" -> ".../cloud_0042.exr"); anything else is a folder that
+    gets frame_0042.exr. Blender's "//" (relative to the .blend) is resolved."""
+    path = bpy.path.abspath(os.fspath(directory_or_pattern))
+    head, name = os.path.split(path)
+    if "#" not in name:
+        head, name = path, DEFAULT_FRAME_NAME
+    end = name.rindex("#") + 1
+    start = end
+    while start > 0 and name[start - 1] == "#":
+        start -= 1
+    name = f"{name[:start]}{frame:0{end - start}d}{name[end:]}"
+    return os.path.join(head, name)
+
+
+def iter_render_animation(directory_or_pattern, scene=None, obj=None, frame_start=None,
+                          frame_end=None, skip_existing=True):
+    """Render frames one at a time; yields {'frame', 'exr', 'skipped', stage timings} after
+    each. Each frame is a complete EXR (written to a temporary name, then renamed), so
+    stopping between two yields, or an error in a frame, leaves every earlier frame whole.
+    The scene's frame is restored when the generator ends or is closed."""
+    scene = scene or bpy.context.scene
+    obj = find_dataset(scene, obj)
+    frame_start = scene.frame_start if frame_start is None else int(frame_start)
+    frame_end = scene.frame_end if frame_end is None else int(frame_end)
+    original = scene.frame_current
+    try:
+        for frame in range(frame_start, frame_end + 1):
+            path = frame_path(directory_or_pattern, frame)
+            if skip_existing and os.path.exists(path):
+                yield {"frame": frame, "exr": path, "skipped": True}
+                continue
+            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+            scene.frame_set(frame)      # poses, frame handlers (the step shown), drivers
+            result, timings = render_dataset(scene, obj, frame)
+            t0 = time.perf_counter()
+            write_exr(path, result.image)
+            timings["write"] = time.perf_counter() - t0
+            yield {"frame": frame, "exr": path, "skipped": False, **timings}
+    finally:
+        if scene.frame_current != original:
+            scene.frame_set(original)
+
+
+def render_animation(directory_or_pattern, scene=None, obj=None, frame_start=None,
+                     frame_end=None, skip_existing=True, should_stop=None):
+    """Render frame_start..frame_end (default: the scene's range) to one EXR per frame
+    (RGBA, Z, T); see ``frame_path`` for the names. Frames whose file exists are skipped
+    when ``skip_existing``. ``should_stop()`` is asked between frames. Progress goes to the
+    window manager's status bar where there is one. Returns {'written': [paths],
+    'skipped': [paths], 'stopped': bool, 'frames': [per-frame dicts]}."""
+    scene = scene or bpy.context.scene
+    start = scene.frame_start if frame_start is None else int(frame_start)
+    end = scene.frame_end if frame_end is None else int(frame_end)
+    wm = getattr(bpy.context, "window_manager", None)
+    out = {"written": [], "skipped": [], "stopped": False, "frames": []}
+    if wm is not None:
+        wm.progress_begin(0, max(1, end - start + 1))
+    frames = iter_render_animation(directory_or_pattern, scene, obj, start, end, skip_existing)
+    try:
+        for i, info in enumerate(frames):
+            out["frames"].append(info)
+            out["skipped" if info["skipped"] else "written"].append(info["exr"])
+            if wm is not None:
+                wm.progress_update(i + 1)
+            if should_stop is not None and should_stop():
+                out["stopped"] = True
+                break
+    finally:
+        frames.close()
+        if wm is not None:
+            wm.progress_end()
     return out

@@ -82,8 +82,11 @@ def create_dataset_object(context, filepath, fmt=None, name=None, series=False,
         settings.series_mode = mode
         settings.n_missing = len(missing)
     context.collection.objects.link(obj)
-    # matrix_world is only updated on depsgraph evaluation; store the one we just set
-    obj.matrix_world = _matrix(centre, half)
+    # matrix_world is only updated on depsgraph evaluation; store the one we just set.
+    # A Matrix, not nested lists: bpy reads a nested list as columns, which put the
+    # translation in the bottom row and reset the location to the origin.
+    from mathutils import Matrix
+    obj.matrix_world = Matrix(_matrix(centre, half))
     settings.import_matrix = [v for row in _matrix(centre, half) for v in row]
     return obj
 

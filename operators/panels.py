@@ -21,6 +21,10 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         box.label(text="Fields: " + s.fields.replace(",", ", "))
         if s.series:
             box.label(text=f"Series: {s.n_steps} steps, {bpy.path.basename(s.series)}")
+            box.label(text=f"Step {s.current_step + 1} of {s.n_steps} at frame "
+                           f"{context.scene.frame_current}")
+            if s.step_error:
+                box.label(text=s.step_error, icon="ERROR")
             row = box.row(align=True)
             row.prop(s, "start_frame")
             row.prop(s, "frames_per_step")
@@ -47,6 +51,18 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(scene, "output_path")
         col.prop(scene, "write_preview")
         col.operator("sph_volume.render_exr", icon="RENDER_STILL")
+        col.separator()
+        col.prop(scene, "animation_output")
+        col.prop(scene, "skip_existing")
+        op = col.operator("sph_volume.render_animation", icon="RENDER_ANIMATION")
+        op.skip_existing = scene.skip_existing
+        col.separator()
+        col.prop(scene, "viewport_preview")
+        sub = col.column()
+        sub.enabled = scene.viewport_preview
+        sub.prop(scene, "viewport_scale")
+        sub.prop(scene, "moving_scale")
+        sub.prop(scene, "viewport_depth_test")
 
 
 CLASSES = (SPHVOLUME_PT_dataset,)

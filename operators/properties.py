@@ -30,6 +30,10 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                        "series; empty = the single file")
     n_steps: IntProperty(name="Steps", description="Time steps in the series")
     n_missing: IntProperty(name="Missing Steps", description="Steps whose file does not exist")
+    current_step: IntProperty(name="Step", description="Time step shown at the current frame "
+                                                      "(0-based; updated on every frame change)")
+    step_error: StringProperty(name="Step Error", description="Why the current frame's step "
+                                                              "could not be read")
     start_frame: IntProperty(name="Start Frame", default=1,
                              description="Frame at which the series' first step is shown")
     frames_per_step: FloatProperty(name="Frames per Step", default=1.0, min=1e-3,
@@ -77,6 +81,32 @@ class SPHVolumeScene(bpy.types.PropertyGroup):
                                 description="EXR file the render is written to (RGBA, Z, T)")
     write_preview: BoolProperty(name="PNG Preview", default=True,
                                 description="Also write an 8-bit sRGB PNG beside the EXR")
+    animation_output: StringProperty(
+        name="Frames", default="//sph_frames/frame_####.exr", subtype="FILE_PATH",
+        description="EXR per frame of an animation: #### becomes the frame number; a folder "
+                    "gets frame_####.exr. Each file is written whole (temporary name, then "
+                    "renamed), so an interrupted animation keeps every finished frame")
+    skip_existing: BoolProperty(
+        name="Skip Existing", default=True,
+        description="Do not render frames whose EXR already exists (resume an interrupted "
+                    "animation); off = render and overwrite every frame")
+    viewport_preview: BoolProperty(
+        name="Viewport Preview", default=False,
+        description="Draw the volume in perspective 3D viewports. Costs one resampling per "
+                    "view change (coarse while the view moves, refined when it settles) and "
+                    "one ray cast per transfer-function change")
+    viewport_scale: FloatProperty(
+        name="Preview Resolution", default=0.5, min=0.05, max=1.0, subtype="FACTOR",
+        description="Preview pixels per viewport pixel once the view settles. 1 = sharp, "
+                    "0.5 = 4x fewer pixels and columns to resample")
+    moving_scale: FloatProperty(
+        name="While Moving", default=0.25, min=0.05, max=1.0, subtype="FACTOR",
+        description="Fraction of the preview resolution drawn while the view moves: lower = "
+                    "more responsive, blurrier until the view settles")
+    viewport_depth_test: BoolProperty(
+        name="Depth Test", default=True,
+        description="Hide the volume behind scene geometry (at the depth where the volume "
+                    "reaches half opacity); off = draw it over everything")
 
 
 CLASSES = (SPHVolumeDataset, SPHVolumeScene)

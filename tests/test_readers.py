@@ -99,10 +99,12 @@ def test_formats_table():
     names = [f.name for f in sio.FORMATS]
     assert len(names) == len(set(names))
     assert {"phantom_hdf5", "npz"} <= set(names)
+    assert {"phantom_binary", "pysph"} <= set(names)
     for f in sio.FORMATS:
-        assert f.extensions and all(e.startswith(".") for e in f.extensions)
+        # name suffixes: extensions, or a glob for extension-less names (Phantom's dumps)
+        assert f.extensions and all(e.startswith((".", "_")) for e in f.extensions)
         assert callable(f.reader) and f.description
-        assert f.filter_glob.startswith("*.")
+        assert f.filter_glob.startswith(("*.", "*_"))
 
 
 # -- Phantom: dead / accreted particles, synthetic files -----------------------------------

@@ -2,8 +2,12 @@
 
 ``read(path)`` picks the reader from the file's extension and its magic bytes (HDF5
 files are told apart by their groups: Phantom's ``particles/`` vs GADGET-style
-``PartType0/``); ``read(path, format="npz")`` forces one. ``FORMATS`` lists every format
+``PartType0/`` vs PySPH's ``particles/`` + ``solver_data``; zip archives by their members:
+PySPH's ``solver_data`` vs ours); ``read(path, format="npz")`` forces one. ``FORMATS`` lists every format
 (name, extensions, reader, description) for menus such as Blender's File > Import.
+Extensions are name suffixes that may hold glob classes (Phantom's binary dumps have no
+extension: ``*_[0-9][0-9][0-9][0-9][0-9]`` matches ``disc_00042``); see
+:func:`matches_extension`.
 
 Every failure is a :class:`sph_volume.ReaderError` naming the file and the field.
 Heavy optional dependencies (h5py, meshio) are imported inside the readers.
@@ -16,9 +20,12 @@ from pathlib import Path
 from typing import Callable, Tuple
 
 from ..errors import ReaderError
-from ._common import GZIP_MAGIC, HDF5_MAGIC, NPY_MAGIC, ZIP_MAGIC, check_file, read_head
+from ._common import (GZIP_MAGIC, HDF5_MAGIC, NPY_MAGIC, ZIP_MAGIC, check_file,
+                      matches_extension, read_head)
 from .npz import read_npz, write_npz
 from .phantom_hdf5 import read_phantom_hdf5
+from .phantom_binary import read_phantom_binary, write_phantom_binary
+from .pysph import read_pysph
 from .gadget import read_gadget, write_gadget
 from .gadget_hdf5 import read_gadget_hdf5
 from .bgeo import read_bgeo
@@ -48,6 +55,10 @@ FORMATS = [
     Format("phantom_hdf5", (".h5", ".hdf5"), read_phantom_hdf5,
            "Phantom HDF5 dump (header/, particles/); gas by default, h as stored, "
            "rho = m (hfact/h)^3", "Phantom HDF5", ("types", "fields", "drop_dead")),
+    Format("phantom_binary", ("_[0-9][0-9][0-9][0-9][0-9]",), read_phantom_binary,
+           "Phantom native binary dump (tagged format, Phantom >= 2016; single or double "
+           "precision, either byte order, MPI blocks); gas by default, h as stored, "
+           "rho = m (hfact/h)^3", "Phantom binary dump", ("types", "fields", "drop_dead")),
     Format("npz", (".npz",), read_npz,
            "sph_volume .npz layout (positions, smoothing_length, mass, optional density, "
            "hfact, h_convention, any other per-particle array as a field)",
@@ -74,6 +85,11 @@ FORMATS = [
     Format("npy", (".npy",), read_npy,
            "NumPy .npy: structured array with named columns, or (N, 3..6) x y z [h m rho]",
            "NumPy array (.npy)", _FLUID + ("h_convention",)),
+    Format("pysph", (".hdf5", ".npz"), read_pysph,
+           "PySPH output (solver dump, .hdf5 or .npz): the 'fluid' particle array by "
+           "default; x y z h m rho, u v w as vx vy vz, every other property a field; "
+           "h as stored (CubicSpline support 2h; radius_scale for 3h kernels)",
+           "PySPH output", ("arrays", "fields", "radius_scale", "hfact")),
 ]
 
 
@@ -109,6 +125,10 @@ def sniff(path):
     if head.startswith(HDF5_MAGIC):
         return _sniff_hdf5(path)
     if head.startswith(ZIP_MAGIC):
+        if "pysph" in known:
+            from .pysph import is_pysph_npz
+            if is_pysph_npz(path):
+                return "pysph"
         return "npz"
     if head.startswith(NPY_MAGIC) and "npy" in known:
         return "npy"
@@ -121,13 +141,17 @@ def sniff(path):
         return "vtk"
     if (b"<VTKFile" in head or name.endswith(".vtu")) and "vtu" in known:
         return "vtu"
+    if "phantom_binary" in known:
+        from .phantom_binary import looks_like_phantom
+        if looks_like_phantom(head):
+            return "phantom_binary"
     if "gadget" in known:
         from .gadget import looks_like_gadget
         if looks_like_gadget(head):
             return "gadget"
     # no magic matched: fall back to the extension, and let that reader report the mismatch
     for fmt in FORMATS:
-        if any(name.endswith(e) for e in fmt.extensions):
+        if matches_extension(name, fmt.extensions):
             return fmt.name
     raise ReaderError(path, "unknown format: no reader recognises the extension or the "
                             f"first bytes {head[:16]!r}; known formats: "
@@ -142,11 +166,14 @@ def _sniff_hdf5(path):
             keys = set(f.keys())
     if "particles" in keys and "header" in keys:
         return "phantom_hdf5"
+    if "particles" in keys and "solver_data" in keys and "pysph" in formats_by_name():
+        return "pysph"
     if any(k.startswith("PartType") for k in keys) or "Header" in keys:
         if "gadget_hdf5" in formats_by_name():
             return "gadget_hdf5"
     raise ReaderError(path, "HDF5 file of unknown layout: expected Phantom's header/ and "
-                            "particles/ groups or GADGET-style Header/ and PartType0/; "
+                            "particles/ groups, GADGET-style Header/ and PartType0/, or "
+                            "PySPH's particles/ and solver_data/; "
                             f"found groups {sorted(keys)}", field="format")
 
 
@@ -170,5 +197,6 @@ def read(path, format=None, **options):
 
 
 __all__ = ["FORMATS", "Format", "read", "sniff", "get_format", "formats_by_name",
-           "read_npz", "write_npz", "read_phantom_hdf5", "read_gadget", "write_gadget", "read_gadget_hdf5",
+           "read_npz", "write_npz", "read_phantom_hdf5", "read_phantom_binary",
+           "write_phantom_binary", "read_pysph", "matches_extension", "read_gadget", "write_gadget", "read_gadget_hdf5",
            "read_bgeo", "read_vtk", "read_vtu", "read_csv", "read_npy"]

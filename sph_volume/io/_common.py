@@ -49,6 +49,22 @@ def read_head(path, n=64):
         raise ReaderError(path, f"cannot open: {exc}", field="file") from None
 
 
+def matches_extension(name, extensions):
+    """True if the file name ends with one of ``extensions`` (case-insensitive name
+    suffixes that may hold glob classes such as ``_[0-9][0-9][0-9][0-9][0-9]``)."""
+    import fnmatch
+    low = os.path.basename(os.fspath(name)).lower()
+    for e in extensions:
+        if not e:
+            continue
+        if any(c in e for c in "*?["):
+            if fnmatch.fnmatchcase(low, "*" + e.lower()):
+                return True
+        elif low.endswith(e.lower()):
+            return True
+    return False
+
+
 def is_hdf5(head):
     return head.startswith(HDF5_MAGIC)
 

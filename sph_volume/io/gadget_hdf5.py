@@ -30,10 +30,18 @@ under its own name; ``Velocities`` -> vx, vy, vz, speed; other (N, 3) datasets -
 ``<name>_x/_y/_z`` and ``<name>_magnitude``; (N, k) -> ``<name>_0..``.
 
 Units and cosmology: values are read as stored (comoving, with the code's h-factors).
-The header's scale factor, redshift, Hubble parameter, unit system (GADGET-4 / EAGLE /
-SWIFT unit attributes) and each dataset's declared scaling exponents and CGS factor go
-into ``attributes`` (``units``, ``field_units``). ``physical=True`` multiplies every
-dataset that declares them by a^a_exp h^h_exp (physical, h-free code units).
+The header's scale factor (``Scale-factor``, ``ExpansionFactor``, else 1/(1+Redshift),
+else 1), Hubble parameter (``HubbleParam``, ``Cosmology/h``, ``Parameters/HubbleParam``,
+else 1), unit system (GADGET-4 / EAGLE / SWIFT unit attributes) and each dataset's
+declared scaling exponents and CGS factor go into ``attributes`` (``units``,
+``field_units``). ``physical=True`` multiplies every dataset that declares them
+(EAGLE ``aexp-scale-exponent``/``h-scale-exponent``, SWIFT ``a-scale exponent``/
+``h-scale exponent``, GADGET-4 ``a_scaling``/``h_scaling``) by a^a_exp h^h_exp: positions,
+masses, smoothing lengths, densities and every field, so h and rho stay consistent
+(rho from h is computed after the scaling). The header MassTable has no attributes: it is
+taken as h^-1 when the coordinates scale with h (GADGET/EAGLE units), else as is.
+Datasets that declare no exponents are left as stored and listed in
+``attributes["physical_unscaled"]`` (no exponents are guessed from the code).
 """
 from __future__ import annotations
 
@@ -56,6 +64,7 @@ _A_EXP = ("aexp-scale-exponent", "a-scale exponent", "a_scaling")
 _H_EXP = ("h-scale-exponent", "h-scale exponent", "h_scaling")
 _CGS = ("CGSConversionFactor",
         "Conversion factor to CGS (not including cosmological corrections)", "to_cgs")
+_PHYS_CGS = "Conversion factor to physical CGS (including cosmological corrections)"
 
 
 def _attr(obj, key, default=None):
@@ -88,6 +97,13 @@ def detect_code(f, group):
             if isinstance(c, str) and "swift" in c.lower():
                 return "swift"
     if "SmoothingLengths" in group:
+        return "swift"
+    # SWIFT's own unit names (swiftsimio's older Writer writes SmoothingLength, no Code)
+    units = f.get("Units")
+    if units is not None and "Unit length in cgs (U_L)" in units.attrs:
+        return "swift"
+    coords = group.get("Coordinates")
+    if coords is not None and "a-scale exponent" in coords.attrs:
         return "swift"
     if ("Constants" in f and "RuntimePars" in f):
         return "eagle"
@@ -194,6 +210,7 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
     hub = float(np.asarray(hub).reshape(-1)[0]) if hub is not None else 1.0
 
     field_units = {}
+    unscaled = []  # datasets that declare no exponents: left as stored under physical=True
 
     def scaled(name, arr, ds):
         info = {}
@@ -204,11 +221,27 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
             info["h_exp"] = float(np.asarray(he).reshape(-1)[0])
         if cgs is not None:
             info["to_cgs"] = float(np.asarray(cgs).reshape(-1)[0])
+        phys = _attr(ds, _PHYS_CGS)
+        if phys is not None and "to_cgs" in info and 0 < a != 1:
+            # SWIFT also writes the physical CGS factor, to_cgs * a^a_exp: where the two
+            # disagree (swiftsimio's Writer writes "a-scale exponent" 1 for every a^0
+            # quantity) the factor, which is what converts the values, wins
+            try:
+                ratio = float(np.asarray(phys).reshape(-1)[0]) / info["to_cgs"]
+                a_from = float(np.log(ratio) / np.log(a)) if ratio > 0 else None
+            except (TypeError, ValueError, ZeroDivisionError):
+                a_from = None
+            if a_from is not None and np.isfinite(a_from) \
+                    and abs(a_from - info.get("a_exp", a_from)) > 1e-3:
+                info["a_exp_declared"] = info["a_exp"]
+                info["a_exp"] = round(a_from, 6) + 0.0
         if info:
             field_units[name] = info
         arr = np.asarray(arr, dtype=np.float64)
         if physical and ("a_exp" in info or "h_exp" in info):
             arr = arr * (a ** info.get("a_exp", 0.0)) * (hub ** info.get("h_exp", 0.0))
+        elif physical:
+            unscaled.append(name)
         return arr
 
     def per_particle(name):
@@ -232,6 +265,13 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
                               field=f"{gname}/Masses")
         mass = np.full(n, mt[ptype])
         mass_field = "Header/MassTable"
+        # the MassTable carries no attributes: in a file whose lengths scale with h
+        # (GADGET/EAGLE "per h" units) its masses are per h too (h^-1), never with a
+        h_units = field_units.get(cname, {}).get("h_exp", 0.0) != 0.0
+        field_units["MassTable"] = {"a_exp": 0.0, "h_exp": -1.0 if h_units else 0.0,
+                                    "assumed": True}
+        if physical and h_units:
+            mass = mass / hub
     require_finite(path, mass_field, mass)
     require_positive(path, mass_field, mass, strict=False)
 
@@ -284,6 +324,10 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
 
     out, names = {}, {}
     skip = {cname, mname, dname, hname}
+    for kind, used in (("coordinates", cname), ("mass", mname), ("density", dname),
+                       ("hsml", hname)):
+        if used is not None:  # the other spelling is a link to the same data (SWIFT)
+            skip.update(_ALIASES[kind])
     want = None if fields is None else set(fields)
     with wrap_errors(path, field=gname, what="list datasets"):
         keys = list(g.keys())
@@ -293,6 +337,8 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
         name = _FIELD_RENAME.get(key, key)
         if want is not None and key not in want and name not in want:
             continue
+        if isinstance(g.get(key, getlink=True), h5py.SoftLink):
+            continue  # an alias of another dataset (SWIFT's InternalEnergy(ies), ...)
         ds = g[key]
         if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "biuf":
             continue
@@ -315,6 +361,8 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
                 out[f"{name}_{j}"] = arr[:, j]
                 names[f"{name}_{j}"] = f"{gname}/{key}"
     attrs["field_units"] = field_units
+    if physical:
+        attrs["physical_unscaled"] = unscaled
     return make_particles(path, pos, h, mass, density, out, attrs,
                           names={"positions": f"{gname}/{cname}", "smoothing_length": h_name,
                                  "mass": mass_field, "density": d_name, **names})

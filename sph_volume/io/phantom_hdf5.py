@@ -28,6 +28,10 @@ Conversions to :class:`sph_volume.Particles`:
 * Attributes: code "Phantom", fileident, time, gamma, hfact, ieos, units (udist, umass,
   utime, umagfd: code unit -> cgs), particle types read, counts per type, dropped counts.
 
+Everything after reading the arrays (types, dead particles, masses, density,
+attributes) is :func:`build_phantom_particles`, shared with the native binary reader
+(:mod:`sph_volume.io.phantom_binary`).
+
 Particle types: ``types=1`` (gas, the default), a name (``"gas"``, ``"boundary"``,
 ``"star"``, ``"darkmatter"``, ``"bulge"``, ``"dust"``, ``"dustbound"``), a list of these,
 or ``"all"`` (every type present). Asking for a type with no particles is an error.
@@ -55,15 +59,6 @@ def is_phantom_hdf5(h5file):
     """True if an open h5py.File looks like a Phantom dump."""
     return ("particles" in h5file and "header" in h5file
             and "xyz" in h5file["particles"] and "massoftype" in h5file["header"])
-
-
-def _type_names(path, header):
-    names = dict(PHANTOM_TYPES)
-    for key in ("idust", "idustbound"):
-        v = _header_scalar(path, header, key)
-        if isinstance(v, (int, np.integer)) and v > 0:
-            names[key[1:]] = int(v)
-    return names
 
 
 def _resolve_types(path, types, names, present):
@@ -183,33 +178,115 @@ def _read(path, f, types, fields, drop_dead):
     h = per_particle("h").astype(np.float64)
     if h.ndim != 1:
         raise ReaderError(path, f"expected shape ({n},), got {h.shape}", field="particles/h")
-    require_finite(path, "particles/h", h)
     itype = per_particle("itype", required=False)
-    if itype is None:
-        itype = np.ones(n, dtype=np.int64)  # a gas-only dump written without itype
-    if itype.ndim != 1 or itype.dtype.kind not in "iu":
+    if itype is not None and (itype.ndim != 1 or itype.dtype.kind not in "iu"):
         raise ReaderError(path, f"expected integer types of shape ({n},), got "
                                 f"{itype.dtype} {itype.shape}", field="particles/itype")
-    itype = itype.astype(np.int64)
 
     massoftype = None
     if "massoftype" in header:
-        massoftype = np.asarray(_load(path, header["massoftype"], "header/massoftype"),
-                                dtype=np.float64).reshape(-1)
+        massoftype = _load(path, header["massoftype"], "header/massoftype")
     npartoftype = None
     if "npartoftype" in header:
-        npartoftype = np.asarray(_load(path, header["npartoftype"], "header/npartoftype"))
-        npartoftype = npartoftype.reshape(-1).astype(np.int64)
-    hfact = _header_scalar(path, header, "hfact")
+        npartoftype = _load(path, header["npartoftype"], "header/npartoftype")
+
+    mass_ds = next((k for k in ("m", "mass") if k in parts), None)
+    mass = per_particle(mass_ds) if mass_ds is not None else None
+    apr = per_particle("apr_level") if "apr_level" in parts else None
+
+    skip = {"xyz", "h", "itype", "m", "mass"}
+    with wrap_errors(path, field="particles", what="list datasets"):
+        keys = list(parts.keys())
+    wanted_fields = None if fields is None else set(fields)
+
+    def load_fields(keep):
+        out_fields, names = {}, {}
+        for name in keys:
+            if name in skip or (wanted_fields is not None and name not in wanted_fields):
+                continue
+            with wrap_errors(path, field=f"particles/{name}", what="open dataset"):
+                ds = parts[name]
+                if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "biuf":
+                    continue
+            arr = per_particle(name)[keep]
+            key = f"particles/{name}"
+            before = set(out_fields)
+            if arr.ndim == 1:
+                out_fields[name] = arr
+            elif arr.ndim == 2 and arr.shape[1] == 3 and name.endswith("xyz"):
+                prefix = name[:-3]
+                vector_to_fields(prefix, arr, out_fields,
+                                 magnitude="speed" if prefix == "v" else None)
+            elif arr.ndim == 2:
+                for j in range(arr.shape[1]):
+                    out_fields[f"{name}_{j}"] = arr[:, j]
+            else:
+                raise ReaderError(path, f"unexpected shape {arr.shape}", field=key)
+            names.update({k: key for k in set(out_fields) - before})
+        return out_fields, names
+
+    def header_value(key):
+        return _header_scalar(path, header, key)
+
+    attrs = {}
+    if "sinks" in f:
+        with wrap_errors(path, field="sinks", what="read sinks"):
+            s = f["sinks"]
+            attrs["n_sinks"] = int(s["xyz"].shape[0]) if isinstance(s, h5py.Group) \
+                and "xyz" in s else 0
+
+    return build_phantom_particles(
+        path, fmt="phantom_hdf5", xyz=xyz, h=h, itype=itype,
+        hfact=header_value("hfact"), massoftype=massoftype, npartoftype=npartoftype,
+        header_value=header_value, types=types, drop_dead=drop_dead,
+        mass=mass, mass_name=None if mass_ds is None else f"particles/{mass_ds}",
+        apr_level=apr, load_fields=load_fields, extra_attrs=attrs,
+        labels={"xyz": "particles/xyz", "h": "particles/h", "itype": "particles/itype",
+                "massoftype": "header/massoftype", "hfact": "header/hfact",
+                "apr_level": "particles/apr_level"})
+
+
+def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npartoftype,
+                            header_value, types, drop_dead, load_fields, labels, mass=None,
+                            mass_name=None, apr_level=None, extra_attrs=None):
+    """The Phantom conventions shared by the HDF5 and the native binary readers.
+
+    ``xyz`` (N, 3), ``h`` (N,) as stored, ``itype`` (N,) integers or None (all gas),
+    ``hfact`` the header value (None: missing), ``massoftype`` / ``npartoftype`` header
+    arrays or None, ``header_value(tag)`` a header scalar or None, ``mass`` a per-particle
+    mass array or None, ``apr_level`` Phantom's adaptive-resolution level per particle or
+    None (mass = massoftype / 2^(apr_level - 1)), ``load_fields(keep)`` ->
+    (fields, {field: name in file}) for the kept particles, ``labels`` the names the file
+    uses for xyz, h, itype, massoftype, hfact, apr_level (for error messages).
+    Selects the types, drops dead/accreted particles, computes masses and rho = m
+    (hfact/h)^3, gathers the attributes and returns Particles.
+    """
+    n = len(h)
+    require_finite(path, labels["h"], h)
     if hfact is None:
         raise ReaderError(path, "required header value missing (needed for "
-                                "rho = m (hfact/h)^3)", field="header/hfact")
-    hfact = float(hfact)
+                                "rho = m (hfact/h)^3)", field=labels["hfact"])
+    try:
+        hfact = float(hfact)
+    except (TypeError, ValueError):
+        raise ReaderError(path, f"expected a number, got {hfact!r}",
+                          field=labels["hfact"]) from None
     if not np.isfinite(hfact) or hfact <= 0:
         raise ReaderError(path, f"must be a finite number > 0, got {hfact!r}",
-                          field="header/hfact")
+                          field=labels["hfact"])
+    if itype is None:
+        itype = np.ones(n, dtype=np.int64)  # a gas-only dump written without itype
+    itype = np.asarray(itype).astype(np.int64)
+    if massoftype is not None:
+        massoftype = np.asarray(massoftype, dtype=np.float64).reshape(-1)
+    if npartoftype is not None:
+        npartoftype = np.asarray(npartoftype).reshape(-1).astype(np.int64)
 
-    names = _type_names(path, header)
+    names = dict(PHANTOM_TYPES)
+    for key in ("idust", "idustbound"):
+        v = header_value(key)
+        if isinstance(v, (int, np.integer)) and v > 0:
+            names[key[1:]] = int(v)
     present, counts = np.unique(itype, return_counts=True)
     wanted = _resolve_types(path, types, names, present[present > 0])
     if not wanted:
@@ -228,27 +305,25 @@ def _read(path, f, types, fields, drop_dead):
     if (dead.any() or accreted.any()) and not drop_dead:
         i = int(np.flatnonzero(dead | accreted)[0])
         raise ReaderError(path, f"must be > 0; index {i} holds {h[i]!r} (a dead or "
-                                "accreted particle; use drop_dead=True)", field="particles/h")
+                                "accreted particle; use drop_dead=True)", field=labels["h"])
     keep = sel & (h > 0)
     if not keep.any():
         raise ReaderError(path, f"every particle of type(s) {wanted} is dead or accreted "
-                                "(h <= 0): nothing to read", field="particles/h")
+                                "(h <= 0): nothing to read", field=labels["h"])
 
     # mass: per particle if stored, else the header's mass of each type
-    mass_ds = next((k for k in ("m", "mass") if k in parts), None)
-    if mass_ds is not None:
-        mass = per_particle(mass_ds).astype(np.float64)[keep]
-        mass_name = f"particles/{mass_ds}"
+    if mass is not None:
+        mass = np.asarray(mass).astype(np.float64)[keep]
     else:
+        mass_name = labels["massoftype"]
         if massoftype is None:
             raise ReaderError(path, "required header array missing (no per-particle mass "
-                                    "either)", field="header/massoftype")
+                                    "either)", field=mass_name)
         t = itype[keep]
         if t.min() < 1 or t.max() > len(massoftype):
             raise ReaderError(path, f"itype outside 1..{len(massoftype)}",
-                              field="particles/itype")
+                              field=labels["itype"])
         mass = massoftype[t - 1]
-        mass_name = "header/massoftype"
         require_finite(path, mass_name, mass)
         zero = mass <= 0
         if zero.any():
@@ -256,39 +331,21 @@ def _read(path, f, types, fields, drop_dead):
             raise ReaderError(path, f"massoftype[{bad - 1}] (type {bad}) is "
                                     f"{massoftype[bad - 1]!r}: expected > 0",
                               field=mass_name)
+        if apr_level is not None:
+            lev = np.asarray(apr_level)[keep]
+            if lev.dtype.kind not in "iu" or lev.min() < 1 or lev.max() > 60:
+                raise ReaderError(path, "expected integer levels 1..60",
+                                  field=labels["apr_level"])
+            mass = mass / 2.0 ** (lev.astype(np.float64) - 1.0)
+            mass_name = f"{mass_name} / 2^(apr_level-1)"
 
     hk = h[keep]
     density = density_from_h(mass, hk, hfact)
-
-    out_fields = {}
-    skip = {"xyz", "h", "itype", "m", "mass"}
-    with wrap_errors(path, field="particles", what="list datasets"):
-        keys = list(parts.keys())
-    wanted_fields = None if fields is None else set(fields)
-    for name in keys:
-        if name in skip or (wanted_fields is not None and name not in wanted_fields):
-            continue
-        with wrap_errors(path, field=f"particles/{name}", what="open dataset"):
-            ds = parts[name]
-            if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "biuf":
-                continue
-        arr = per_particle(name)[keep]
-        key = f"particles/{name}"
-        if arr.ndim == 1:
-            out_fields[name] = arr
-        elif arr.ndim == 2 and arr.shape[1] == 3 and name.endswith("xyz"):
-            prefix = name[:-3]
-            vector_to_fields(prefix, arr, out_fields,
-                             magnitude="speed" if prefix == "v" else None)
-        elif arr.ndim == 2:
-            for j in range(arr.shape[1]):
-                out_fields[f"{name}_{j}"] = arr[:, j]
-        else:
-            raise ReaderError(path, f"unexpected shape {arr.shape}", field=key)
+    out_fields, field_names = load_fields(keep)
     if len(wanted) > 1:
         out_fields["itype"] = itype[keep]
 
-    attrs = {"code": "Phantom", "format": "phantom_hdf5", "h_convention": "support_2h",
+    attrs = {"code": "Phantom", "format": fmt, "h_convention": "support_2h",
              "types": wanted, "hfact": hfact,
              "npart_by_type": {int(t): int(np.count_nonzero(itype[keep] == t))
                                for t in wanted},
@@ -296,33 +353,32 @@ def _read(path, f, types, fields, drop_dead):
              "n_dead": int(np.count_nonzero(dead)),
              "units": {}}
     for k in _SCALAR_KEYS:
-        v = _header_scalar(path, header, k)
+        v = header_value(k)
         if v is not None:
             attrs[k] = v
-    fid = _header_scalar(path, header, "fileident")
+    fid = header_value("fileident")
     if fid is not None:
         attrs["fileident"] = fid
     for k in _UNIT_KEYS:
-        v = _header_scalar(path, header, k)
+        v = header_value(k)
         if v is not None:
-            attrs["units"][k] = float(v)
+            try:
+                attrs["units"][k] = float(v)
+            except (TypeError, ValueError):
+                pass
     nt = attrs.get("ntypes")
     nt = int(nt) if isinstance(nt, (int, np.integer)) and 0 < nt else None
     if massoftype is not None:
         attrs["massoftype"] = massoftype[:nt].tolist()
     if npartoftype is not None:
         attrs["npartoftype"] = npartoftype[:nt].tolist()
-    if "sinks" in f:
-        with wrap_errors(path, field="sinks", what="read sinks"):
-            s = f["sinks"]
-            attrs["n_sinks"] = int(s["xyz"].shape[0]) if isinstance(s, h5py.Group) \
-                and "xyz" in s else 0
+    attrs.update(extra_attrs or {})
 
     return make_particles(path, xyz[keep], hk, mass, density, out_fields, attrs,
-                          names={"positions": "particles/xyz",
-                                 "smoothing_length": "particles/h",
+                          names={"positions": labels["xyz"],
+                                 "smoothing_length": labels["h"],
                                  "mass": mass_name, "density": "density (from h)",
-                                 **{k: f"particles/{k}" for k in out_fields}})
+                                 **field_names})
 
 
 read = read_phantom_hdf5

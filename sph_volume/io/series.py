@@ -94,6 +94,7 @@ class Series:
     # -- building the list of steps ----------------------------------------------------
     def _resolve(self, source):
         from . import FORMATS
+        from ._common import matches_extension
         if isinstance(source, (list, tuple)):
             return [Path(p) for p in source]
         s = os.fspath(source)
@@ -103,7 +104,7 @@ class Series:
             for p in files:
                 name = p.name.lower()
                 for fmt in FORMATS:
-                    if fmt.extensions and name.endswith(fmt.extensions):
+                    if fmt.extensions and matches_extension(name, fmt.extensions):
                         by_fmt.setdefault(fmt.extensions, []).append(p)
                         break
             if not by_fmt:
