@@ -66,9 +66,17 @@ def render_settings(obj, particles):
     else:
         tf = TransferFunction.preset(s.colormap, s.range_min, s.range_max, s.scaling, unit)
     tf.lut[:, 3] *= s.max_opacity / 0.9      # presets peak at 0.9
+    iso = [v for v in s.iso_values if v != 0.0] if s.mode != "dvr" else []
+    if s.mode != "dvr" and not iso:
+        raise SPHVolumeError(f"'{obj.name}': iso and hybrid modes need at least one non-zero "
+                             "iso value")
     return RenderSettings(field=s.field, kernel=s.kernel, grid_scale=s.grid_scale,
                           depth_scale=s.depth_scale, max_slices=s.max_slices,
-                          lod_threshold=s.lod_threshold, transfer=tf)
+                          lod_threshold=s.lod_threshold, memory_budget_mb=s.memory_budget_mb,
+                          occlusion_transmittance=s.occlusion_transmittance,
+                          cull_every=s.cull_every, min_footprint_voxels=s.min_footprint_voxels,
+                          normalise=s.normalise, mode=s.mode, iso_values=iso,
+                          iso_colours=[tuple(s.iso_colour)] * len(iso), transfer=tf)
 
 
 def find_dataset(scene, obj=None):

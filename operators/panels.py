@@ -46,6 +46,16 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "grid_scale")
         col.prop(s, "depth_scale")
         col.prop(s, "max_slices")
+        col.prop(s, "memory_budget_mb")
+        col.prop(s, "occlusion_transmittance")
+        col.prop(s, "cull_every")
+        col.prop(s, "min_footprint_voxels")
+        col.prop(s, "normalise")
+        col.separator()
+        col.prop(s, "mode")
+        if s.mode != "dvr":
+            col.prop(s, "iso_values")
+            col.prop(s, "iso_colour")
         col.separator()
         scene = context.scene.sph_volume
         col.prop(scene, "output_path")

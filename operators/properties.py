@@ -72,8 +72,28 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                description=TOOLTIPS["depth_scale"])
     lod_threshold: FloatProperty(name="LOD Threshold", default=1.0, min=0.0, max=16.0,
                                  description=TOOLTIPS["lod_threshold"])
-    max_slices: IntProperty(name="Max Slices", default=1024, min=1, max=2048,
+    max_slices: IntProperty(name="Max Slices", default=1024, min=1, max=100000,
                             description=TOOLTIPS["max_slices"])
+    memory_budget_mb: FloatProperty(name="Slab Memory (MiB)", default=256.0, min=0.01,
+                                    description=TOOLTIPS["memory_budget_mb"])
+    occlusion_transmittance: FloatProperty(name="Occlusion Threshold", default=1e-3, min=0.0,
+                                           max=0.5, precision=4,
+                                           description=TOOLTIPS["occlusion_transmittance"])
+    cull_every: IntProperty(name="Cull Every", default=1, min=1, max=64,
+                            description=TOOLTIPS["cull_every"])
+    min_footprint_voxels: FloatProperty(name="Min Footprint", default=1.0, min=0.0, max=4.0,
+                                        description=TOOLTIPS["min_footprint_voxels"])
+    normalise: BoolProperty(name="Shepard Normalisation", default=False,
+                            description=TOOLTIPS["normalise"])
+    mode: EnumProperty(name="Mode", description=TOOLTIPS["mode"], items=[
+        ("dvr", "Volume", "Direct volume rendering"),
+        ("iso", "Iso-surfaces", "Surfaces at the iso values"),
+        ("hybrid", "Hybrid", "Surfaces inside the volume")])
+    iso_values: FloatVectorProperty(name="Iso Values", size=4, default=(0.0, 0.0, 0.0, 0.0),
+                                    description="Field values of up to 4 surfaces (0 = unused)")
+    iso_colour: FloatVectorProperty(name="Iso Colour", size=4, subtype="COLOR", min=0.0,
+                                    max=1.0, default=(0.8, 0.8, 0.85, 1.0),
+                                    description="Colour and opacity of the surfaces")
 
 
 class SPHVolumeScene(bpy.types.PropertyGroup):

@@ -196,3 +196,22 @@ def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, mo
         result, _ = render_dataset(scene)
         assert result.lod["resampled"] <= result.lod["represented"]
     assert len(builds) <= 1              # built at most once (zero if an earlier test built it)
+
+
+def test_panel_settings_reach_the_renderer(registered, cloud_file):
+    from sph_volume_render.operators.datasets import dataset_particles
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    obj = scene.objects[0]
+    s = obj.sph_volume
+    s.mode, s.iso_values, s.memory_budget_mb, s.normalise = "hybrid", (2.0, 0.0, 5.0, 0.0), 8.0, True
+    s.occlusion_transmittance, s.min_footprint_voxels, s.lod_threshold = 0.01, 0.5, 2.0
+    rs = render_settings(obj, dataset_particles(obj))
+    assert (rs.mode, list(rs.iso_values), rs.memory_budget_mb, rs.normalise) == \
+        ("hybrid", [2.0, 5.0], 8.0, True)
+    assert (rs.occlusion_transmittance, rs.min_footprint_voxels, rs.lod_threshold) == \
+        (pytest.approx(0.01), 0.5, 2.0)
+    s.iso_values = (0.0, 0.0, 0.0, 0.0)
+    from sph_volume_render.sph_volume.errors import SPHVolumeError
+    with pytest.raises(SPHVolumeError, match="iso value"):
+        render_settings(obj, dataset_particles(obj))
