@@ -51,9 +51,16 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         return {"FINISHED"}
 
 
+def menu_label_extensions(fmt):
+    """'.h5, .hdf5' for ordinary extensions; a name pattern (Phantom's dump_00042) shown as
+    an example instead of its glob."""
+    shown = [e if e.startswith(".") else "name_00000" for e in fmt.extensions]
+    return ", ".join(dict.fromkeys(shown))
+
+
 def menu_import(self, context):
     for f in FORMATS:
-        exts = ", ".join(f.extensions)
+        exts = menu_label_extensions(f)
         op = self.layout.operator(SPHVOLUME_OT_import_file.bl_idname,
                                   text=f"SPH: {f.label or f.name} ({exts})")
         op.format = f.name
