@@ -91,3 +91,18 @@ def test_no_particles_with_every_default_setting():
     tf = TransferFunction.preset("grey", 1e-3, 10.0, "log", unit_length=0.1)
     res = render(p, cam(), 16, 12, RenderSettings(transfer=tf))
     assert res.image.rgba.max() == 0 and np.all(res.image.transmittance == 1)
+
+
+def test_features_1e_3_wide_centred_1e7_from_the_origin(cloud):
+    # float32 world coordinates would round 1e7 to a step of 1: everything is recentred on
+    # the camera in float64 first, so the 1e-3-wide clumps keep their shape
+    offset = np.array([1e7, -1e7, 3e6])
+    s = 1e-3
+    p = Particles(cloud.positions * s + offset, cloud.smoothing_length * s, cloud.mass * s ** 3,
+                  cloud.density)
+    res = check(p, cam(eye=offset + (0, -5 * s, 0), target=offset, near=1e-9, far=1.0))
+    near = check(Particles(cloud.positions * s, cloud.smoothing_length * s, cloud.mass * s ** 3,
+                           cloud.density), cam(eye=(0, -5 * s, 0), target=(0, 0, 0), near=1e-9,
+                                               far=1.0))
+    assert res.image.rgba[..., 3].max() > 0.01
+    assert np.abs(res.image.rgba - near.image.rgba).max() < 1e-4
