@@ -110,13 +110,23 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     grid_values = np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
     t_resample = t_raycast = t_cull = 0.0
     slabs_done = 0
+    # in pure DVR with a transfer function that starts transparent, slices no particle
+    # reaches add nothing: the ray caster skips them (iso crossings need every slice)
+    skip_empty = settings.mode == "dvr" and tf.lut[0, 3] == 0.0
     for i in range(layout.n_slabs):
         ta = time.perf_counter()
-        texture = resampler.resample(slab_pairs.for_slab(layout, i, culled), layout.layer_base(i))
+        pairs = slab_pairs.for_slab(layout, i, culled)
+        texture = resampler.resample(pairs, layout.layer_base(i))
         tb = time.perf_counter()
         k0, k1 = layout.core(i)
-        caster.composite(texture, k0, k1, layout.layer_base(i))
+        if skip_empty:
+            occupied = pairs[:, 1] if len(pairs) else np.zeros(0)
+            k0, k1 = (max(k0, int(occupied.min())), min(k1, int(occupied.max()) + 1)) \
+                if len(occupied) else (k0, k0)
+        if k1 > k0:
+            caster.composite(texture, k0, k1, layout.layer_base(i))
         tc = time.perf_counter()
+        k0, k1 = layout.core(i)
         t_resample, t_raycast = t_resample + tb - ta, t_raycast + tc - tb
         slabs_done += 1
         if keep_grid:
