@@ -89,3 +89,24 @@ def test_culling_changes_the_image_by_less_than_its_threshold(cloud, wall_and_cl
     # skipped particles only sit behind pixels passing < threshold of the light, and light
     # emitted there is at most 1 per channel: the bound is the threshold itself
     assert np.abs(exact.image.rgba - culled.image.rgba).max() <= threshold + IMAGE_TOL
+
+
+def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(cloud):
+    """Vulkan and Metal get one single-layer attachment per slice instead of gl_Layer; the
+    pairs and their order per slice are the same, so the sums are bit for bit the same."""
+    from sph_volume_render.gpu_shaders.render import frame_grid
+    from sph_volume_render.gpu_shaders.resample import SlabResampler
+    from sph_volume_render.gpu_shaders.textures import layer_framebuffer, read_pixels
+    from sph_volume_render.sph_volume.kernels import get_kernel
+    from sph_volume_render.sph_volume.slabs import SlabPairs
+    from sph_volume_render.sph_volume.splatting import plan_splats
+    kernel = get_kernel("cubic_spline")
+    cam, grid, _ = frame_grid(cloud, camera(), 24, 18, RenderSettings(max_slices=40))
+    plan = plan_splats(cloud, "density", cam, grid, kernel)
+    pairs = SlabPairs(plan.pairs).pairs
+    grids = []
+    for layered in (True, False):
+        tex = SlabResampler(plan, grid, kernel, grid.res_z, layered=layered).resample(pairs, 0)
+        grids.append(np.stack([read_pixels(layer_framebuffer(tex, k), 24, 18, 2)
+                               for k in range(grid.res_z)]))
+    assert grids[0].max() > 0 and np.array_equal(grids[0], grids[1])
