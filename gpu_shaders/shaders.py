@@ -83,3 +83,24 @@ def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, backgrou
     info.vertex_source(source("fullscreen_vert.glsl"))
     info.fragment_source(source("raycast_frag.glsl"))
     return gpu.shader.create_from_info(info)
+
+
+@lru_cache(maxsize=None)
+def composite_shader():
+    """Blends a rendered volume (colour + depth textures) into a viewport framebuffer."""
+    iface = gpu.types.GPUStageInterfaceInfo("sph_volume_composite_iface")
+    iface.smooth("VEC2", "uv")
+    info = gpu.types.GPUShaderCreateInfo()
+    info.vertex_in(0, "VEC2", "corner")
+    info.vertex_out(iface)
+    info.sampler(0, "FLOAT_2D", "image")
+    info.sampler(1, "FLOAT_2D", "depth_image")
+    info.push_constant("FLOAT", "depth_unit")
+    info.push_constant("FLOAT", "p22")
+    info.push_constant("FLOAT", "p23")
+    info.push_constant("INT", "use_depth")
+    info.fragment_out(0, "VEC4", "frag_colour")
+    info.depth_write("ANY")
+    info.vertex_source(source("composite_vert.glsl"))
+    info.fragment_source(source("composite_frag.glsl"))
+    return gpu.shader.create_from_info(info)

@@ -16,10 +16,11 @@ import dataclasses
 import bpy
 import gpu
 import numpy as np
-from gpu_extras.batch import batch_for_shader
 
 from ..gpu_shaders.raycast import raycast
 from ..gpu_shaders.render import render
+from ..gpu_shaders.shaders import composite_shader
+from ..gpu_shaders.textures import unit_quad
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.viewport import Refinement, camera_from_matrices, scaled_size, view_key
 from .api import camera_in_file_space, dataset_hierarchy, render_settings
@@ -161,60 +162,12 @@ class VolumeCache:
         return self._textures[1], self._textures[2]
 
 
-_VERT = """
-void main()
-{
-  uv = corner * 0.5 + 0.5;
-  gl_Position = vec4(corner, 0.0, 1.0);
-}
-"""
-
-# premultiplied colour, bilinear when the preview is coarser than the viewport; depth at
-# the volume's half-opacity depth (background: the far plane) mapped through P
-_FRAG = """
-void main()
-{
-  frag_colour = texture(image, uv);
-  ivec2 size = textureSize(depth_image, 0);
-  ivec2 texel = clamp(ivec2(uv * vec2(size)), ivec2(0), size - 1);
-  float z = texelFetch(depth_image, texel, 0).x * depth_unit;
-  gl_FragDepth = use_depth != 0 ? clamp(0.5 * (-p22 + p23 / max(z, 1e-30)) + 0.5, 0.0, 1.0)
-                                : 0.0;
-}
-"""
-
-_shader = None
-
-
-def composite_shader():
-    global _shader
-    if _shader is None:
-        iface = gpu.types.GPUStageInterfaceInfo("sph_volume_composite_iface")
-        iface.smooth("VEC2", "uv")
-        info = gpu.types.GPUShaderCreateInfo()
-        info.vertex_in(0, "VEC2", "corner")
-        info.vertex_out(iface)
-        info.sampler(0, "FLOAT_2D", "image")
-        info.sampler(1, "FLOAT_2D", "depth_image")
-        info.push_constant("FLOAT", "depth_unit")
-        info.push_constant("FLOAT", "p22")
-        info.push_constant("FLOAT", "p23")
-        info.push_constant("INT", "use_depth")
-        info.fragment_out(0, "VEC4", "frag_colour")
-        info.depth_write("ANY")
-        info.vertex_source(_VERT)
-        info.fragment_source(_FRAG)
-        _shader = gpu.shader.create_from_info(info)
-    return _shader
-
-
 def composite(colour, depth, projection_matrix, depth_unit=1.0, depth_test=True):
     """Blend a premultiplied colour texture over the bound framebuffer's whole viewport,
     depth-tested (LESS_EQUAL, no depth writes) when ``depth_test``."""
     shader = composite_shader()
     p = np.asarray(projection_matrix, dtype=np.float64).reshape(4, 4)
-    batch = batch_for_shader(shader, "TRI_STRIP",
-                             {"corner": [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]})
+    batch = unit_quad(shader)
     saved = (gpu.state.blend_get(), gpu.state.depth_test_get(), gpu.state.depth_mask_get())
     try:
         gpu.state.blend_set("ALPHA_PREMULT")
