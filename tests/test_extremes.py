@@ -106,3 +106,13 @@ def test_features_1e_3_wide_centred_1e7_from_the_origin(cloud):
                                                far=1.0))
     assert res.image.rgba[..., 3].max() > 0.01
     assert np.abs(res.image.rgba - near.image.rgba).max() < 1e-4
+
+
+def test_a_particle_a_thousand_voxels_wide():
+    # the camera sits deep inside one huge kernel: the grid is a tiny part of its support
+    voxel = 2 * 5 * np.tan(np.radians(20)) / 18
+    p = Particles([[0.0, 0.0, 0.0], [0.1, 0.2, 0.0]], [1e3 * voxel, 0.05], [1.0, 1e-6],
+                  [1.0, 1.0])
+    tf = TransferFunction.preset("grey", 1e-12, 1e-2, "log", unit_length=0.5)
+    res = check(p, cam(), transfer=tf)
+    assert res.plan.n_visible == 2
