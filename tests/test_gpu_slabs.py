@@ -91,22 +91,55 @@ def test_culling_changes_the_image_by_less_than_its_threshold(cloud, wall_and_cl
     assert np.abs(exact.image.rgba - culled.image.rgba).max() <= threshold + IMAGE_TOL
 
 
-def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(cloud):
+FALLBACK_SCRIPT = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+import load_extension
+load_extension.load()
+import bpy
+import numpy as np
+from sph_volume_render.gpu_shaders.context import ensure_gpu_context
+from sph_volume_render.gpu_shaders.render import frame_grid
+from sph_volume_render.gpu_shaders.resample import SlabResampler
+from sph_volume_render.gpu_shaders.textures import layer_framebuffer, read_pixels
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.kernels import get_kernel
+from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.slabs import SlabPairs
+from sph_volume_render.sph_volume.splatting import plan_splats
+ensure_gpu_context()
+cloud = clustered_cloud(n=1500, seed=5)
+camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
+kernel = get_kernel("cubic_spline")
+cam, grid, _ = frame_grid(cloud, camera, 24, 18, RenderSettings(max_slices=40))
+plan = plan_splats(cloud, "density", cam, grid, kernel)
+pairs = SlabPairs(plan.pairs).pairs
+grids = []
+for layered in (True, False):
+    tex = SlabResampler(plan, grid, kernel, grid.res_z, layered=layered).resample(pairs, 0)
+    grids.append(np.stack([read_pixels(layer_framebuffer(tex, k), 24, 18, 2)
+                           for k in range(grid.res_z)]))
+print("SAME" if grids[0].max() > 0 and np.array_equal(grids[0], grids[1]) else "DIFFERENT",
+      flush=True)
+os._exit(0)
+"""
+
+
+def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(tmp_path):
     """Vulkan and Metal get one single-layer attachment per slice instead of gl_Layer; the
-    pairs and their order per slice are the same, so the sums are bit for bit the same."""
-    from sph_volume_render.gpu_shaders.render import frame_grid
-    from sph_volume_render.gpu_shaders.resample import SlabResampler
-    from sph_volume_render.gpu_shaders.textures import layer_framebuffer, read_pixels
-    from sph_volume_render.sph_volume.kernels import get_kernel
-    from sph_volume_render.sph_volume.slabs import SlabPairs
-    from sph_volume_render.sph_volume.splatting import plan_splats
-    kernel = get_kernel("cubic_spline")
-    cam, grid, _ = frame_grid(cloud, camera(), 24, 18, RenderSettings(max_slices=40))
-    plan = plan_splats(cloud, "density", cam, grid, kernel)
-    pairs = SlabPairs(plan.pairs).pairs
-    grids = []
-    for layered in (True, False):
-        tex = SlabResampler(plan, grid, kernel, grid.res_z, layered=layered).resample(pairs, 0)
-        grids.append(np.stack([read_pixels(layer_framebuffer(tex, k), 24, 18, 2)
-                               for k in range(grid.res_z)]))
-    assert grids[0].max() > 0 and np.array_equal(grids[0], grids[1])
+    pairs and their order per slice are the same, so the sums are bit for bit the same.
+
+    Run in a fresh process: forcing the fallback on OpenGL and then rendering through a
+    RenderEngine's own GPU context in the same process gave empty engine renders
+    (seen with bpy 4.5 and 5.3 on llvmpipe; on OpenGL the fallback is never chosen)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = tmp_path / "fallback.py"
+    script.write_text(FALLBACK_SCRIPT)
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ))
+    assert "SAME" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
