@@ -80,10 +80,3 @@ class SlabResampler:
                 shader.uniform_int("pair_base", 0)
                 self.batch.draw_instanced(shader, instance_count=len(chunk))
             gpu.state.blend_set("NONE")
-
-
-def resample(plan, grid, kernel, layered=None):
-    """The whole grid in one new 3D texture (one slab as deep as the grid)."""
-    resampler = SlabResampler(plan, grid, kernel, grid.res_z, layered)
-    order = np.argsort(plan.pairs[:, 1], kind="stable")
-    return resampler.resample(plan.pairs[order], 0)
