@@ -176,6 +176,38 @@ def vector_to_fields(name, arr, fields, magnitude=None):
         fields[magnitude or f"{name}_magnitude"] = np.sqrt(np.einsum("ij,ij->i", arr, arr))
 
 
+VELOCITY_NAMES = frozenset({"velocity", "vel", "v", "velocities"})
+
+
+def add_array_fields(name, arr, fields, names, source, key=None):
+    """Add a per-particle array of the file as scalar fields: a column as ``key(name)``
+    (default: the name itself), a velocity-like (N, 3) as vx, vy, vz, speed, another (N, 3)
+    as <name>_x, _y, _z, _magnitude, other (N, k) as <name>_0.. ; ``names`` records which
+    dataset of the file (``source``) each field came from. Non-numeric arrays are skipped."""
+    arr = np.asarray(arr)
+    if arr.dtype.kind not in "biuf":
+        return
+    arr = arr.astype(np.float64)
+    if arr.ndim == 2 and arr.shape[1] == 1:
+        arr = arr[:, 0]
+    if arr.ndim == 1:
+        k = key(name) if key else name
+        fields[k] = arr
+        names[k] = source
+    elif arr.ndim == 2 and arr.shape[1] == 3:
+        if name.lower() in VELOCITY_NAMES:
+            vector_to_fields("v", arr, fields, magnitude="speed")
+            new = ("vx", "vy", "vz", "speed")
+        else:
+            vector_to_fields(name + "_", arr, fields)
+            new = tuple(f"{name}_{c}" for c in ("x", "y", "z", "_magnitude"))
+        names.update({k: source for k in new})
+    elif arr.ndim == 2:
+        for j in range(arr.shape[1]):
+            fields[f"{name}_{j}"] = arr[:, j]
+            names[f"{name}_{j}"] = source
+
+
 def file_size(path):
     try:
         return os.path.getsize(path)

@@ -25,7 +25,7 @@ import zlib
 import numpy as np
 
 from ..errors import ReaderError
-from ._common import reader_entry, GZIP_MAGIC, check_file, read_head, vector_to_fields, wrap_errors
+from ._common import reader_entry, GZIP_MAGIC, check_file, read_head, add_array_fields, wrap_errors
 from .fluid import DEFAULT_KNN, DEFAULT_REST_DENSITY, complete_fluid
 
 _MAX_BYTES = 1 << 34  # refuse a decompressed size beyond 16 GiB (corrupt sizes)
@@ -130,22 +130,7 @@ def read_bgeo(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn
     for name, a in raw.items():
         if name == "id" and (fields is None or "id" not in fields):
             continue
-        a = np.asarray(a, dtype=np.float64)
-        if a.ndim == 1:
-            flds[name] = a
-            names[name] = name
-        elif a.shape[1] == 3:
-            if name in ("velocity", "v"):
-                vector_to_fields("v", a, flds, magnitude="speed")
-                new = ("vx", "vy", "vz", "speed")
-            else:
-                vector_to_fields(name + "_", a, flds)
-                new = tuple(f"{name}_{c}" for c in ("x", "y", "z", "_magnitude"))
-            names.update({k: name for k in new})
-        else:
-            for j in range(a.shape[1]):
-                flds[f"{name}_{j}"] = a[:, j]
-                names[f"{name}_{j}"] = name
+        add_array_fields(name, a, flds, names, name)
     attrs = {"code": "partio/bgeo (SPlisHSPlasH)", "format": "bgeo", **info}
     keep = None
     if fields is not None:

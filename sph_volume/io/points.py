@@ -25,13 +25,12 @@ import re
 import numpy as np
 
 from ..errors import ReaderError
-from ._common import reader_entry, NPY_MAGIC, check_file, read_head, vector_to_fields, wrap_errors
+from ._common import reader_entry, NPY_MAGIC, check_file, read_head, add_array_fields, wrap_errors
 from .fluid import DEFAULT_KNN, DEFAULT_REST_DENSITY, complete_fluid
 
 _DENSITY = {"density", "rho", "rhop", "densities"}
 _MASS = {"mass", "m", "masses"}
 _H = {"smoothing_length", "h", "hsml", "smoothinglength"}
-_VEL = {"velocity", "vel", "v", "velocities"}
 _COMP = re.compile(r"^(.*?)(?:[._:\- ]?)(x|y|z|0|1|2)$", re.IGNORECASE)
 
 
@@ -51,28 +50,7 @@ def _canonical(name):
 
 
 def _add_array(name, arr, flds, names, source):
-    arr = np.asarray(arr)
-    if arr.dtype.kind not in "biuf":
-        return
-    arr = arr.astype(np.float64)
-    if arr.ndim == 2 and arr.shape[1] == 1:
-        arr = arr[:, 0]
-    if arr.ndim == 1:
-        key = _canonical(name)
-        flds[key] = arr
-        names[key] = source
-    elif arr.ndim == 2 and arr.shape[1] == 3:
-        if name.lower() in _VEL:
-            vector_to_fields("v", arr, flds, magnitude="speed")
-            new = ("vx", "vy", "vz", "speed")
-        else:
-            vector_to_fields(name + "_", arr, flds)
-            new = tuple(f"{name}_{c}" for c in ("x", "y", "z", "_magnitude"))
-        names.update({k: source for k in new})
-    elif arr.ndim == 2:
-        for j in range(arr.shape[1]):
-            flds[f"{name}_{j}"] = arr[:, j]
-            names[f"{name}_{j}"] = source
+    add_array_fields(name, arr, flds, names, source, key=_canonical)
 
 
 def _finish(path, pos, flds, names, attrs, particle_radius, rest_density, knn, knn_hfact,
