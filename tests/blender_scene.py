@@ -3,6 +3,9 @@ import numpy as np
 
 from tests.gpu_helpers import bpy
 
+#: Particles in the shared small dataset of the Blender-layer tests (conftest's cloud_file).
+CLOUD_PARTICLES = 2000
+
 
 def empty_scene():
     bpy.ops.wm.read_factory_settings(use_empty=True)

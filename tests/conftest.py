@@ -19,6 +19,29 @@ import load_extension  # noqa: E402
 
 load_extension.load()
 
+import pytest  # noqa: E402
+
+@pytest.fixture
+def registered():
+    """The extension registered in headless bpy for one test (and unregistered after)."""
+    from tests.gpu_helpers import bpy  # noqa: F401  (skips without bpy; sets up the GPU)
+    import sph_volume_render as ext
+    ext.register()
+    yield
+    ext.unregister()
+
+
+@pytest.fixture(scope="session")
+def cloud_file(tmp_path_factory):
+    """A small clustered cloud written in the .npz layout, shared by the Blender tests."""
+    from sph_volume.demo import clustered_cloud
+    from sph_volume.io.npz import write_npz
+    from tests.blender_scene import CLOUD_PARTICLES
+    path = tmp_path_factory.mktemp("data") / "cloud.npz"
+    write_npz(path, clustered_cloud(n=CLOUD_PARTICLES, seed=9))
+    return path
+
+
 # bpy can hang at process exit (a C++ static destructor waits on its GPU worker threads,
 # seen with bpy 4.5 on llvmpipe). Once pytest has reported, leave without running them.
 _exit_status = None

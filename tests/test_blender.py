@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
+from tests.blender_scene import CLOUD_PARTICLES, add_camera, bpy, empty_scene, set_resolution
 
 import sph_volume_render as ext
 from sph_volume_render.gpu_shaders.render import render
@@ -33,13 +33,6 @@ def import_menu_funcs():
     return list(getattr(bpy.types.TOPBAR_MT_file_import.draw, "_draw_funcs", []))
 
 
-@pytest.fixture
-def registered():
-    ext.register()
-    yield
-    ext.unregister()
-
-
 def test_register_unregister_register_leaves_nothing_behind():
     before_classes, before_handlers = our_classes(), handler_counts()
     before_menu = len(import_menu_funcs())
@@ -57,20 +50,13 @@ def test_register_unregister_register_leaves_nothing_behind():
     assert our_classes() == before_classes and len(import_menu_funcs()) == before_menu
 
 
-@pytest.fixture(scope="module")
-def cloud_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("data") / "cloud.npz"
-    write_npz(path, clustered_cloud(n=2000, seed=9))
-    return path
-
-
 def test_import_creates_one_object_and_a_bad_file_creates_none(registered, cloud_file, tmp_path):
     scene = empty_scene()
     assert bpy.ops.sph_volume.import_file(filepath=str(cloud_file)) == {"FINISHED"}
     objs = list(scene.objects)
     assert len(objs) == 1 and objs[0].type == "EMPTY"
     s = objs[0].sph_volume
-    assert s.is_dataset and s.n_particles == 2000 and "temperature" in s.fields.split(",")
+    assert s.is_dataset and s.n_particles == CLOUD_PARTICLES and "temperature" in s.fields.split(",")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(cloud_file.read_bytes()[:500])     # truncated
     with pytest.raises(RuntimeError, match="bad.npz"):  # the operator's ERROR report

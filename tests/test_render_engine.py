@@ -19,20 +19,6 @@ from sph_volume_render.sph_volume.io.npz import write_npz
 W, H = 40, 30
 
 
-@pytest.fixture
-def registered():
-    ext.register()
-    yield
-    ext.unregister()
-
-
-@pytest.fixture(scope="module")
-def cloud_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("engine") / "cloud.npz"
-    write_npz(path, clustered_cloud(n=1500, seed=9))
-    return path
-
-
 @pytest.fixture(scope="module")
 def series_dir(tmp_path_factory):
     """Three steps of 300, 600 and 900 particles (different images and counts)."""

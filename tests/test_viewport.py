@@ -105,23 +105,6 @@ def blender():
     return bpy
 
 
-@pytest.fixture
-def registered(blender):
-    import sph_volume_render as ext
-    ext.register()
-    yield
-    ext.unregister()
-
-
-@pytest.fixture(scope="module")
-def cloud_file(tmp_path_factory):
-    from sph_volume_render.sph_volume.demo import clustered_cloud
-    from sph_volume_render.sph_volume.io.npz import write_npz
-    path = tmp_path_factory.mktemp("viewport") / "cloud.npz"
-    write_npz(path, clustered_cloud(n=1500, seed=9))
-    return path
-
-
 def _scene(bpy, path):
     from tests.blender_scene import add_camera, empty_scene, set_resolution
     scene = empty_scene()
