@@ -79,6 +79,36 @@ class Image:
     transmittance: np.ndarray  # (H, W)
 
 
+class FrontToBack:
+    """Emission-absorption compositing of ray segments, front to back, for a set of rays.
+
+    The one rule every CPU ray caster here shares (and the GPU shader mirrors): a segment of
+    length ds with table opacity A adds alpha = 1 - (1 - A)^(ds / unit_length); a ray whose
+    transmittance is already below ``terminate`` adds nothing more; the depth is the first
+    segment after which the transmittance is below DEPTH_TRANSMITTANCE."""
+
+    def __init__(self, shape, tf, terminate=0.0):
+        self.tf, self.terminate = tf, terminate
+        self.colour = np.zeros(tuple(shape) + (3,))
+        self.trans = np.ones(shape)
+        self.depth = np.full(shape, BACKGROUND_DEPTH)
+
+    def add(self, values, ds, depth):
+        """Composite one segment per ray: field ``values``, path length ``ds``, at ``depth``."""
+        rgba = self.tf.lookup(self.tf.normalise(values))
+        alpha = corrected_opacity(rgba[..., 3], ds, self.tf.unit_length)
+        alpha = np.where(self.trans < self.terminate, 0.0, alpha)
+        self.colour += (self.trans * alpha)[..., None] * rgba[..., :3]
+        self.trans *= 1.0 - alpha
+        hit = (self.depth == BACKGROUND_DEPTH) & (self.trans < DEPTH_TRANSMITTANCE)
+        self.depth[hit] = depth
+
+    def image(self, flip_rows=False):
+        rgba = np.concatenate([self.colour, (1.0 - self.trans)[..., None]], axis=-1)
+        rows = slice(None, None, -1) if flip_rows else slice(None)
+        return Image(rgba[rows].copy(), self.depth[rows].copy(), self.trans[rows].copy())
+
+
 def raycast_grid(grid, values, tf, image_width=None, image_height=None,
                  terminate_transmittance=0.0):
     """Front-to-back emission-absorption through the slices of ``values`` (res_z, res_y, res_x).
@@ -92,20 +122,10 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
     length = grid.ray_length_factor(sx[None, :], sy[:, None])     # (h, w)
     edges = grid.slice_edges()
     centres = grid.slice_centres()
-    colour = np.zeros((h, w, 3))
-    trans = np.ones((h, w))
-    depth = np.full((h, w), BACKGROUND_DEPTH)
+    rays = FrontToBack((h, w), tf, terminate_transmittance)
     for k in range(grid.res_z):
-        rgba = tf.lookup(tf.normalise(cols[k]))
-        alpha = corrected_opacity(rgba[..., 3], (edges[k + 1] - edges[k]) * length,
-                                  tf.unit_length)
-        alpha = np.where(trans < terminate_transmittance, 0.0, alpha)
-        colour += (trans * alpha)[..., None] * rgba[..., :3]
-        trans *= 1.0 - alpha
-        hit = (depth == BACKGROUND_DEPTH) & (trans < DEPTH_TRANSMITTANCE)
-        depth[hit] = centres[k]
-    rgba = np.concatenate([colour, (1.0 - trans)[..., None]], axis=-1)
-    return Image(rgba[::-1].copy(), depth[::-1].copy(), trans[::-1].copy())
+        rays.add(cols[k], (edges[k + 1] - edges[k]) * length, centres[k])
+    return rays.image(flip_rows=True)   # grid rows are bottom-up, images top-down
 
 
 def shepard(grid_channels):

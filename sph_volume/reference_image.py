@@ -13,8 +13,7 @@ import numpy as np
 
 from .kernels import get_kernel
 from .neighbours import sph_sum
-from .reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image, particle_weights
-from .transfer import corrected_opacity
+from .reference import FrontToBack, particle_weights
 
 
 def reference_image(particles, field, camera, grid, tf, width, height, window=None,
@@ -37,18 +36,9 @@ def reference_image(particles, field, camera, grid, tf, width, height, window=No
     ds = np.diff(edges)
     view = camera.to_view(particles.positions)
     weights = particle_weights(particles, field)[:, 0]
-    colour = np.zeros(SX.shape + (3,))
-    trans = np.ones(SX.shape)
-    depth = np.full(SX.shape, BACKGROUND_DEPTH)
+    rays = FrontToBack(SX.shape, tf, terminate_transmittance)
     for i in range(len(s_z)):
         pts = np.stack([grid.x(SX, z[i]), grid.y(SY, z[i]), np.full(SX.shape, z[i])], -1)
         value = sph_sum(view, particles.smoothing_length, weights, pts.reshape(-1, 3), k)
-        rgba = tf.lookup(tf.normalise(value.reshape(SX.shape)))
-        alpha = corrected_opacity(rgba[..., 3], ds[i] * length, tf.unit_length)
-        alpha = np.where(trans < terminate_transmittance, 0.0, alpha)
-        colour += (trans * alpha)[..., None] * rgba[..., :3]
-        trans *= 1.0 - alpha
-        hit = (depth == BACKGROUND_DEPTH) & (trans < DEPTH_TRANSMITTANCE)
-        depth[hit] = z[i]
-    rgba = np.concatenate([colour, (1.0 - trans)[..., None]], -1)
-    return Image(rgba, depth, trans)
+        rays.add(value.reshape(SX.shape), ds[i] * length, z[i])
+    return rays.image()
