@@ -99,8 +99,10 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
                                     settings.memory_budget_mb * 2 ** 20, BYTES_PER_VOXEL,
                                     overlap=2 if iso[0] else 0)
     slab_pairs = SlabPairs(plan.pairs)
-    circles = screen_circles(plan.view.astype(np.float64), kernel.support * plan.view[:, 3],
-                             grid.tan_x, grid.tan_y, int(width), int(height))
+    culling = settings.occlusion_transmittance > 0 and layout.n_slabs > 1
+    if culling:   # screen footprints, only needed to test particles against opaque pixels
+        circles = screen_circles(plan.view.astype(np.float64), kernel.support * plan.view[:, 3],
+                                 grid.tan_x, grid.tan_y, int(width), int(height))
     t1 = time.perf_counter()
     resampler = SlabResampler(plan, grid, kernel, layout.texture_depth)
     caster = SlabRayCaster(grid, tf, width, height, plan.field_scale,
@@ -134,7 +136,7 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
                 layer = layer_framebuffer(texture, k - layout.layer_base(i))
                 grid_values[k] = read_pixels(layer, grid.res_x, grid.res_y, 2)
         last = i == layout.n_slabs - 1
-        if settings.occlusion_transmittance > 0 and not last and (i + 1) % settings.cull_every == 0:
+        if culling and not last and (i + 1) % settings.cull_every == 0:
             levels = opacity_mipmap(caster.transmittance(), settings.occlusion_transmittance)
             if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
                 culled[slab_pairs.particles_from(layout.core(i + 1)[0])] = True
