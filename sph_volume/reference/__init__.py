@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels import get_kernel
-from .neighbours import sph_sum
-from .transfer import corrected_opacity
+from ..kernels import get_kernel
+from ..neighbours import sph_sum
+from ..transfer import corrected_opacity
 
 #: Channels of a resampled grid, on the GPU and here alike.
 GRID_CHANNELS = ("field", "weight")   # sum A m/rho W, and the Shepard sum m/rho W
