@@ -143,6 +143,7 @@ def test_interrupted_animation_keeps_finished_frames_and_rerun_skips_them(
     direct, _ = real(scene, obj, 3)
     assert np.array_equal(_rgba(ch), direct.image.rgba)
     assert np.array_equal(ch["T"], direct.image.transmittance)
+    assert np.array_equal(ch["Z"], direct.image.depth) and (ch["Z"] < 1e9).any()
 
 
 def test_animation_operator_runs_and_stops_between_frames(registered, series_dir, tmp_path):
@@ -231,22 +232,37 @@ def test_example_script_renders_a_series_and_resumes(tmp_path):
     assert again.returncode == 0 and "1 written, 2 skipped" in again.stdout
 
 
+def _depth_through_the_compositor(scene, folder):
+    """Blender 5.x writes only the composited image into a still's multilayer EXR; a pass
+    reaches a file through the compositor: Render Layers' Depth into a File Output node."""
+    tree = bpy.data.node_groups.new("depth", "CompositorNodeTree")
+    scene.compositing_node_group = tree
+    layers = tree.nodes.new("CompositorNodeRLayers")
+    out = tree.nodes.new("CompositorNodeOutputFile")
+    out.directory, out.file_name = str(folder) + os.sep, "depth"
+    out.format.color_depth = "32"
+    out.file_output_items.new("FLOAT", "Depth")
+    tree.links.new(layers.outputs["Depth"], out.inputs["Depth"])
+    return folder / "depth.exr", "Depth.V"
+
+
 def test_depth_pass_holds_z_when_the_view_layer_asks(registered, cloud_file, tmp_path):
     scene, obj = _scene_with(cloud_file)
     _exr_output(scene, tmp_path / "layers.exr")
     bpy.context.view_layer.use_pass_z = True
-    s = scene.render.image_settings
-    try:
-        s.file_format = "OPEN_EXR_MULTILAYER"               # 4.5
-    except TypeError:
-        s.media_type = "MULTI_LAYER_IMAGE"                  # 5.x
-        s.file_format = "OPEN_EXR_MULTILAYER"
-    s.color_depth = "32"
-    bpy.ops.render.render(write_still=True)
-    ch = read_exr(tmp_path / "layers.exr")
-    depth = [k for k in ch if k.endswith("Depth.Z")]
-    if not depth:
-        pytest.skip(f"this Blender ({bpy.app.version_string}) writes no Depth pass for a "
-                    "Python render engine")
+    if bpy.app.version >= (5, 0, 0):
+        path, channel = _depth_through_the_compositor(scene, tmp_path / "compositor")
+    else:   # 4.5: the multilayer EXR of the still holds every pass
+        s = scene.render.image_settings
+        s.file_format, s.color_depth = "OPEN_EXR_MULTILAYER", "32"
+        path, channel = tmp_path / "layers.exr", "ViewLayer.Depth.Z"
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    depth = read_exr(path)[channel]
     direct, _ = render_dataset(scene, obj)
-    assert np.array_equal(ch[depth[0]], direct.image.depth)
+    expected = direct.image.depth
+    # the scene has both background (1e10) and volume depths (T < 1/2 on 80 of the 1200
+    # pixels), not symmetric top to bottom: a missing pass, a pass of zeros or flipped rows
+    # cannot pass
+    assert (expected < 1e9).sum() > 40 and (expected >= 1e9).any()
+    assert np.abs(expected - expected[::-1]).max() > 0.1
+    assert np.array_equal(depth, expected)
