@@ -64,17 +64,39 @@ def test_import_creates_one_object_and_a_bad_file_creates_none(registered, cloud
     assert len(scene.objects) == 1 and len(bpy.data.objects) == 1
 
 
-def test_blender_camera_maps_to_our_camera(registered):
+@pytest.mark.parametrize("size,roll,fit", [((64, 40), 0.0, "AUTO"), ((40, 64), 0.0, "AUTO"),
+                                           ((64, 40), 0.7, "VERTICAL")])
+def test_blender_camera_maps_to_our_camera(registered, size, roll, fit):
+    """The four corners of Blender's own camera frame (camera.data.view_frame, in the
+    camera's local axes, x right and y up) land on the four corners of our image: a mirror,
+    a roll, a wrong up vector or a wrong sensor fit moves at least one of them."""
+    from mathutils import Matrix
+    width, height = size
     scene = empty_scene()
-    set_resolution(scene, 64, 40)
+    set_resolution(scene, width, height)
     cam = add_camera(scene, (1.0, -6.0, 2.0), (0.0, 0.0, 0.0), lens=35.0)
-    ours = camera_from_scene(scene, 64, 40)
+    cam.data.sensor_fit = fit
+    cam.matrix_world = cam.matrix_world @ Matrix.Rotation(roll, 4, "Z")   # roll about the axis
+    bpy.context.view_layer.update()
+    ours = camera_from_scene(scene, width, height)
+    world = np.array(cam.matrix_world)
+    frame = np.array([tuple(c) for c in cam.data.view_frame(scene=scene)])   # local, z < 0
+    assert len(frame) == 4 and np.all(frame[:, 2] < 0)
+    v = ours.to_view(frame @ world[:3, :3].T + world[:3, 3])
+    # pixel coordinates in our image (x from the left, y from the top, 0 .. width/height)
+    px = (v[:, 0] / v[:, 2] / ours.tan_x + 1) * width / 2
+    py = (1 - v[:, 1] / v[:, 2] / ours.tan_y) * height / 2
+    want_x = np.where(frame[:, 0] > 0, width, 0)
+    want_y = np.where(frame[:, 1] > 0, 0, height)
+    assert sorted(zip(want_x, want_y)) == [(0, 0), (0, height), (width, 0), (width, height)]
+    # mathutils matrices are float32 (2^-24 ~ 6e-8 relative): measured corner error 3.3e-6
+    # pixel (5e-8 of the image width); we allow 3e-5 pixel
+    assert np.abs(px - want_x).max() < 3e-5 and np.abs(py - want_y).max() < 3e-5
+    assert np.all(v[:, 2] > 0)
     # a point on the camera's view axis lands at the image centre, in front
-    axis = np.array(cam.matrix_world)[:3, 2]
-    v = ours.to_view(np.array([[1.0, -6.0, 2.0]]) - 5 * axis)
-    assert np.allclose(v[0, :2], 0, atol=1e-6) and np.isclose(v[0, 2], 5)
-    # AUTO sensor fit, landscape: sensor width 36 mm spans the width
-    assert np.isclose(np.tan(ours.fov_y / 2) * 64 / 40, 18 / 35)
+    axis = world[:3, 2]
+    c = ours.to_view(np.array([world[:3, 3]]) - 5 * axis)
+    assert np.allclose(c[0, :2], 0, atol=1e-5) and np.isclose(c[0, 2], 5)
 
 
 def test_render_operator_writes_the_direct_render(registered, cloud_file, tmp_path):
@@ -82,6 +104,7 @@ def test_render_operator_writes_the_direct_render(registered, cloud_file, tmp_pa
     bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
     obj = scene.objects[0]
     obj.sph_volume.field = "density"
+    obj.sph_volume.unit_length = 0.5     # opaque enough that Z (T = 1/2) is set somewhere
     set_resolution(scene, 40, 30)
     add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
     out = tmp_path / "frame.exr"
@@ -94,6 +117,8 @@ def test_render_operator_writes_the_direct_render(registered, cloud_file, tmp_pa
     for i, c in enumerate("RGBA"):
         assert np.array_equal(ch[c], direct.image.rgba[..., i])
     assert np.array_equal(ch["T"], direct.image.transmittance)
+    assert np.array_equal(ch["Z"], direct.image.depth)
+    assert (ch["Z"] < 1e9).any() and (ch["Z"] >= 1e9).any()   # volume and background depths
     assert ch["A"].max() > 0.1 and out.with_suffix(".png").exists()
 
 
@@ -166,22 +191,57 @@ def test_a_moved_object_renders_like_moved_particles(registered, cloud_file):
     assert np.abs(mapped.image.rgba - direct.image.rgba).max() < 1e-4
 
 
-def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, monkeypatch):
+def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, monkeypatch,
+                                                      tmp_path):
+    """A fresh cache folder: the first session builds the hierarchy exactly once and stores
+    one entry for this file's content; the next session (memory caches gone) builds
+    nothing and loads that entry. Every route to a build is counted (the cache's own, the
+    dataset layer's and the renderer's fallback), so a bypassed cache or a skipped LOD fails."""
+    import json
+
+    from sph_volume_render.gpu_shaders import render as render_module
     from sph_volume_render.operators import datasets
     from sph_volume_render.operators.api import render_dataset
-    from sph_volume_render.sph_volume import hierarchy_cache
+    from sph_volume_render.sph_volume import hierarchy, hierarchy_cache
+    folder = tmp_path / "hierarchies"
+    monkeypatch.setattr(datasets, "hierarchy_cache_dir", lambda: str(folder))
     builds = []
-    real_build = hierarchy_cache._h.build
-    monkeypatch.setattr(hierarchy_cache._h, "build", lambda *a, **k: builds.append(1) or real_build(*a, **k))
+    real_build = hierarchy.build
+
+    def counting_build(*a, **k):
+        builds.append(1)
+        return real_build(*a, **k)
+
+    for module, name in ((hierarchy, "build"), (hierarchy_cache._h, "build"),
+                         (datasets, "build_hierarchy"), (render_module, "build_hierarchy")):
+        monkeypatch.setattr(module, name, counting_build)
+    loads = []
+    real_load = hierarchy_cache.load
+    monkeypatch.setattr(hierarchy_cache, "load", lambda *a, **k: loads.append(a[0]) or
+                        real_load(*a, **k))
     scene = empty_scene()
     bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    scene.objects[0].sph_volume.lod_threshold = 1.0
     set_resolution(scene, 16, 12)
     add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
-    for _ in range(2):
+    results = []
+    for session in range(2):
         datasets.clear_cache()           # a new session: memory caches gone, disk cache kept
+        datasets._hierarchies.clear()
         result, _ = render_dataset(scene)
-        assert result.lod["resampled"] <= result.lod["represented"]
-    assert len(builds) <= 1              # built at most once (zero if an earlier test built it)
+        results.append(result)
+        assert len(builds) == 1, (session, len(builds))    # built in session 0 only
+        entries = [m.parent for m in folder.glob("*/meta.json")]
+        assert len(entries) == 1
+        meta = json.loads((entries[0] / "meta.json").read_text())
+        assert meta["source_path"] == str(cloud_file.resolve())
+        assert meta["n_original"] == CLOUD_PARTICLES
+        assert entries[0].name.endswith(meta["key"])
+    assert len(loads) == 2 and all(p == entries[0] for p in loads)   # each session read it
+    # at 16x12 the far particles merge: the LOD really used the hierarchy
+    for result in results:
+        assert result.lod["resampled"] < result.lod["represented"] == CLOUD_PARTICLES
+    assert np.array_equal(results[0].image.rgba, results[1].image.rgba)
 
 
 def test_panel_settings_reach_the_renderer(registered, cloud_file):
