@@ -25,7 +25,6 @@ from ..sph_volume.occlusion import occluded, opacity_mipmap, screen_circles
 from ..sph_volume.slabs import SlabLayout, SlabPairs
 from .raycast import SlabRayCaster
 from .resample import BYTES_PER_VOXEL, SlabResampler
-from .textures import layer_framebuffer, read_pixels
 
 
 @dataclass
@@ -132,9 +131,8 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
         t_resample, t_raycast = t_resample + tb - ta, t_raycast + tc - tb
         slabs_done += 1
         if keep_grid:
-            for k in range(k0, k1):
-                layer = layer_framebuffer(texture, k - layout.layer_base(i))
-                grid_values[k] = read_pixels(layer, grid.res_x, grid.res_y, 2)
+            base = layout.layer_base(i)
+            grid_values[k0:k1] = resampler.read_layers(k0 - base, k1 - base)
         last = i == layout.n_slabs - 1
         if culling and not last and (i + 1) % settings.cull_every == 0:
             levels = opacity_mipmap(caster.transmittance(), settings.occlusion_transmittance)

@@ -1,8 +1,14 @@
-"""GPU resampling: splat (particle, slice) pairs into the resident slab's 3D texture.
+"""GPU resampling: splat (particle, slice) pairs into the resident slab's 2D-array texture.
 
-All pairs of a slab go out in instanced draws of one quad, layered with gl_Layer into the
-whole 3D texture (layer = slice - layer_base), blended additively (ONE, ONE) in float32.
-Particle data is uploaded once per frame; each slab uploads only its own pair list."""
+The slab is a 2D-array texture (one layer per slice), not a 3D texture: a single-layer
+attachment of a 2D array is a valid view on OpenGL, Vulkan and Metal, and a per-layer
+framebuffer reads back the right layer on all of them (3D-texture layers read layer 0 on
+Vulkan). Where the backend's self-test says gl_Layer works (capabilities.py), all pairs of
+a slab go out in instanced draws layered into the whole array (layer = slice -
+layer_base); elsewhere each slice is drawn into its own single-layer attachment. Either
+way the pairs of a slice are drawn in the same order, blended additively (ONE, ONE) in
+float32, so both paths give the same sums bit for bit. Particle data is uploaded once per
+frame; each slab uploads only its own pair list."""
 from __future__ import annotations
 
 import gpu
@@ -10,8 +16,9 @@ import numpy as np
 
 from ..sph_volume.splatting import TEX_WIDTH
 
+from .capabilities import capabilities
 from .shaders import resample_shader
-from .textures import data_texture, layer_framebuffer, unit_quad
+from .textures import data_texture, layer_framebuffer, read_layers, unit_quad
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
@@ -19,12 +26,22 @@ BYTES_PER_VOXEL = 8
 PAIRS_PER_DRAW = TEX_WIDTH * 1024
 
 
-def layered_rendering_supported():
-    """Whether gl_Layer written by the vertex shader routes into a whole-3D-texture target.
+def slab_texture(res_x, res_y, depth):
+    """A cleared RG32F 2D-array texture of ``depth`` layers (one per resident slice)."""
+    texture = gpu.types.GPUTexture((res_x, res_y), layers=depth, format=GRID_FORMAT)
+    clear(texture)
+    return texture
 
-    Measured on Blender's OpenGL backend; on Vulkan and Metal the renderer draws each slice
-    into a single-layer attachment instead (same pairs, same order: the same grid)."""
-    return gpu.platform.backend_type_get() == "OPENGL"
+
+def clear(texture):
+    """Zero every layer (a framebuffer clear on Vulkan touches layer 0 only)."""
+    texture.clear(format="FLOAT", value=(0.0, 0.0))
+
+
+def check_float_blending(caps):
+    if not caps.float_blending:
+        raise RuntimeError(f"this GPU backend ({caps.describe()}) does not add float32 "
+                           "values with blending; SPH resampling needs it")
 
 
 class SlabResampler:
@@ -33,10 +50,14 @@ class SlabResampler:
     def __init__(self, plan, grid, kernel, depth, layered=None):
         self.grid = grid
         self.depth = depth
-        self.layered = layered_rendering_supported() if layered is None else layered
-        self.texture = gpu.types.GPUTexture((grid.res_x, grid.res_y, depth), format=GRID_FORMAT)
-        self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,))
-        self.shader = resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH)
+        caps = capabilities()
+        check_float_blending(caps)
+        self.layered = caps.layered if layered is None else layered
+        self.texture = slab_texture(grid.res_x, grid.res_y, depth)
+        self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
+            if self.layered else None
+        self._layer_framebuffers = None
+        self.shader = resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH, self.layered)
         self.batch = unit_quad(self.shader)
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
@@ -45,23 +66,35 @@ class SlabResampler:
     def resample(self, pairs, layer_base):
         """Clear the texture and splat ``pairs`` (P, 2), sorted by slice, whose slices are
         resident (layer = slice - layer_base)."""
+        clear(self.texture)
         if self.layered:
             self._draw(self.framebuffer, pairs, layer_base)
-        else:   # one single-layer attachment per slice; gl_Layer is then always 0
+        else:   # one single-layer attachment per slice that has pairs
             slices = pairs[:, 1].astype(np.int64)
-            for layer in range(self.depth):
-                lo, hi = np.searchsorted(slices, [layer_base + layer, layer_base + layer + 1])
-                self._draw(layer_framebuffer(self.texture, layer), pairs[lo:hi],
-                           layer_base + layer)
+            bounds = np.searchsorted(slices, layer_base + np.arange(self.depth + 1))
+            for layer in np.flatnonzero(np.diff(bounds)):
+                lo, hi = bounds[layer], bounds[layer + 1]
+                self._draw(self.layer_framebuffers()[layer], pairs[lo:hi])
         self.pairs_drawn += len(pairs)
         return self.texture
 
-    def _draw(self, framebuffer, pairs, layer_base):
+    def layer_framebuffers(self):
+        """One framebuffer per layer, made once and reused by every slab."""
+        if self._layer_framebuffers is None:
+            self._layer_framebuffers = [layer_framebuffer(self.texture, k)
+                                        for k in range(self.depth)]
+        return self._layer_framebuffers
+
+    def read_layers(self, first, stop):
+        """Layers [first, stop) of the slab texture: (stop - first, res_y, res_x, 2)."""
+        return read_layers(self.layer_framebuffers()[first:stop], self.grid.res_x,
+                           self.grid.res_y, 2)
+
+    def _draw(self, framebuffer, pairs, layer_base=0):
         grid, shader = self.grid, self.shader
+        if len(pairs) == 0:
+            return
         with framebuffer.bind():
-            framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0))
-            if len(pairs) == 0:
-                return
             gpu.state.viewport_set(0, 0, grid.res_x, grid.res_y)
             gpu.state.blend_set("ADDITIVE_PREMULT")
             gpu.state.depth_test_set("NONE")
@@ -72,7 +105,8 @@ class SlabResampler:
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
             shader.uniform_float("near", grid.near)
             shader.uniform_float("log_step", grid.log_step)
-            shader.uniform_int("layer_base", int(layer_base))
+            if self.layered:   # (per slice, the attachment picks the layer)
+                shader.uniform_int("layer_base", int(layer_base))
             for start in range(0, len(pairs), PAIRS_PER_DRAW):
                 chunk = pairs[start:start + PAIRS_PER_DRAW]
                 pair_tex = data_texture(chunk, TEX_WIDTH, fmt="RG32F")

@@ -19,7 +19,9 @@ def _defines(info, defines):
 
 
 @lru_cache(maxsize=None)
-def resample_shader(kernel_id, support, tex_width):
+def resample_shader(kernel_id, support, tex_width, layered):
+    """The splatting shader; ``layered`` builds the gl_Layer variant (only where the backend's
+    self-test showed it works: Metal's declares no layer output for Python shaders)."""
     iface = gpu.types.GPUStageInterfaceInfo("sph_resample_iface")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
@@ -27,7 +29,7 @@ def resample_shader(kernel_id, support, tex_width):
     iface.flat("FLOAT", "v_slice_depth")
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
-                    ("TEX_WIDTH", tex_width)))
+                    ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered)))))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     info.sampler(0, "FLOAT_2D", "pairs")
@@ -38,7 +40,8 @@ def resample_shader(kernel_id, support, tex_width):
     info.push_constant("FLOAT", "near")
     info.push_constant("FLOAT", "log_step")
     info.push_constant("INT", "pair_base")
-    info.push_constant("INT", "layer_base")
+    if layered:
+        info.push_constant("INT", "layer_base")
     info.fragment_out(0, "VEC4", "frag_sum")
     info.vertex_source(source("resample_vert.glsl"))
     info.fragment_source(source("kernels.glsl") + source("resample_frag.glsl"))
@@ -59,7 +62,7 @@ def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, backgrou
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance)))))
     info.vertex_in(0, "VEC2", "corner")
-    info.sampler(0, "FLOAT_3D", "grid")
+    info.sampler(0, "FLOAT_2D_ARRAY", "grid")   # one layer per resident slice
     info.sampler(1, "FLOAT_1D", "lut")
     info.sampler(2, "FLOAT_2D", "prev_colour")
     info.sampler(3, "FLOAT_2D", "prev_aux")

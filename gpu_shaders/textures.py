@@ -32,8 +32,20 @@ def lut_texture(lut):
                                 data=gpu.types.Buffer("FLOAT", lut.size, lut.ravel()))
 
 
+def array_texture(values, fmt="RG32F"):
+    """A 2D-array texture holding ``values`` (layers, height, width, channels) float32."""
+    values = np.ascontiguousarray(values, dtype=np.float32)
+    layers, height, width = values.shape[:3]
+    flat = values.ravel()
+    return gpu.types.GPUTexture((width, height), layers=layers, format=fmt,
+                                data=gpu.types.Buffer("FLOAT", flat.size, flat))
+
+
 def layer_framebuffer(texture, layer):
-    """A framebuffer whose colour slot is one layer of a 3D texture.
+    """A framebuffer whose colour slot is one layer of a 2D-array texture.
+
+    (Of a 2D array, not a 3D texture: on Vulkan, read_color of a 3D-texture layer reads
+    layer 0, and such single-layer views are not valid on strict drivers.)
 
     bpy 4.5 reads the attachment dict's "texture" and "layer" values swapped (measured:
     {"texture": tex, "layer": k} raises TypeError there); try the documented form first."""
@@ -41,6 +53,15 @@ def layer_framebuffer(texture, layer):
         return gpu.types.GPUFrameBuffer(color_slots={"texture": texture, "layer": layer})
     except TypeError:
         return gpu.types.GPUFrameBuffer(color_slots={"texture": layer, "layer": texture})
+
+
+def read_layers(framebuffers, width, height, channels):
+    """(layers, height, width, channels) float32 of each framebuffer's first slot: one
+    read per layer (texture.read() of a 2D array returns layer 0 only), into one array."""
+    out = np.empty((len(framebuffers), height, width, channels), np.float32)
+    for i, framebuffer in enumerate(framebuffers):
+        out[i] = read_pixels(framebuffer, width, height, channels)
+    return out
 
 
 def read_pixels(framebuffer, width, height, channels=4, slot=0):

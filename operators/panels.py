@@ -1,6 +1,8 @@
 """Object properties panel of a dataset: its file and fields, and the render settings."""
 import bpy
 
+from ..gpu_shaders.capabilities import cached_capabilities
+
 
 class SPHVOLUME_PT_dataset(bpy.types.Panel):
     bl_label = "SPH Volume"
@@ -73,6 +75,9 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         sub.prop(scene, "viewport_scale")
         sub.prop(scene, "moving_scale")
         sub.prop(scene, "viewport_depth_test")
+        caps = cached_capabilities()   # probed by the first render; drawing must not probe
+        col.label(text=caps.describe() if caps else "GPU path: known after the first render",
+                  icon="INFO")
 
 
 CLASSES = (SPHVOLUME_PT_dataset,)

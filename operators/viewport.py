@@ -20,7 +20,7 @@ import numpy as np
 from ..gpu_shaders.raycast import raycast
 from ..gpu_shaders.render import render
 from ..gpu_shaders.shaders import composite_shader
-from ..gpu_shaders.textures import unit_quad
+from ..gpu_shaders.textures import array_texture, unit_quad
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.viewport import Refinement, camera_from_matrices, scaled_size, view_key
 from .api import camera_in_file_space, dataset_hierarchy, render_settings
@@ -133,7 +133,7 @@ class VolumeCache:
 
     @staticmethod
     def _kept_grid(result):
-        """The whole grid as one RG32F 3D texture for raycast(), or None when it is not
+        """The whole grid as one RG32F 2D-array texture for raycast(), or None when it is not
         complete (occlusion culling skipped particles or slabs behind opaque pixels: a
         less opaque transfer function would show the holes) or there is none."""
         values = getattr(result, "grid_values", None)
@@ -141,10 +141,7 @@ class VolumeCache:
         if values is None or stats.get("particles_culled", 0) \
                 or stats.get("slabs_rendered", 1) < stats.get("slabs", 1):
             return None
-        grid = result.grid
-        flat = np.ascontiguousarray(values, dtype=np.float32).ravel()
-        return gpu.types.GPUTexture((grid.res_x, grid.res_y, grid.res_z), format="RG32F",
-                                    data=gpu.types.Buffer("FLOAT", flat.size, flat))
+        return array_texture(values)
 
     def textures(self, image):
         """(colour, depth) GPU textures of ``image``, uploaded once per image (bottom-up)."""

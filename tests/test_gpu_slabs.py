@@ -127,8 +127,9 @@ os._exit(0)
 
 
 def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(tmp_path):
-    """Vulkan and Metal get one single-layer attachment per slice instead of gl_Layer; the
-    pairs and their order per slice are the same, so the sums are bit for bit the same.
+    """Backends whose self-test finds no working gl_Layer (Metal's Python shaders) get one
+    single-layer attachment of the 2D-array slab per slice; the pairs and their order per
+    slice are the same, so the sums are bit for bit the same.
 
     Run in a fresh process: forcing the fallback on OpenGL and then rendering through a
     RenderEngine's own GPU context in the same process gave empty engine renders

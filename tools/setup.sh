@@ -24,6 +24,16 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1'; then
   fi
 fi
 
+# Vulkan through lavapipe (Mesa's CPU Vulkan): bpy 5.3 picks Vulkan wherever a Vulkan driver
+# is installed, as on users' machines, so the tests run on it too (tools/test.sh)
+if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 && [ -z "${SPH_VOLUME_LVP_ICD:-}" ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers
+  else
+    echo "warning: mesa-vulkan-drivers missing; the Vulkan test run will fail" >&2
+  fi
+fi
+
 make_env() {   # make_env DIR PYTHON_VERSION REQUIREMENTS
   local dir=$1 py; py=$(find_python "$2")
   [ -x "$dir/bin/python" ] || $py -m venv "$dir"

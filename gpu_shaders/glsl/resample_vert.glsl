@@ -1,6 +1,7 @@
 /* One instance = one (particle, slice) pair: a quad that covers the circle where the
  * particle's support sphere cuts the slice's centre plane, routed to that slice with
- * gl_Layer (relative to the resident slab). Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide. */
+ * gl_Layer (relative to the resident slab) where LAYERED is 1; where it is 0 the draw's
+ * framebuffer is that one slice's layer. Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide. */
 ivec2 texel_of(int index)
 {
   return ivec2(index % TEX_WIDTH, index / TEX_WIDTH);
@@ -28,5 +29,7 @@ void main()
   vec2 extent = radius * to_grid + 1.0;
   vec2 s = centre + corner * extent;
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
+#if LAYERED
   gl_Layer = k - layer_base; /* the slab's texture holds slices layer_base... */
+#endif
 }
