@@ -1,0 +1,207 @@
+"""The continuous reference image: emission and absorption integrated along each pixel-centre
+ray through the exact float64 SPH field, with steps of its own (no render grid at all).
+
+The model is the one the GPU discretises (raycast_frag.glsl, reference.raycast_grid): a
+field value v maps through the transfer function to an emitted colour c(v) and an opacity
+A(v) per ``unit_length`` L, i.e. an extinction kappa = -ln(1 - A) / L. Along the ray
+
+    T(t) = exp(-int_0^t kappa dt'),   colour = int T kappa c dt,   alpha = 1 - T(end),
+
+which is what the GPU's alpha = 1 - (1 - A)^(ds / L) per slice composites to as its slices
+get thin. Here each step (sph_volume.reference.samples) adds tau = kappa ds of optical depth
+at its midpoint and colour T (1 - e^-tau) c, so a step of constant field is exact and the
+error is the midpoint rule's: O(step^2), or about O(step^4) where the integrand is smooth
+and vanishes smoothly at the supports' ends, where the steps begin (Euler-Maclaurin). ``continuous_image`` halves the step until the
+estimated error is below a tolerance and reports the convergence.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field as dc_field
+
+import numpy as np
+
+from ..kernels import get_kernel
+from . import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image, particle_weights
+from .rays import pixel_bounds, pixel_rays, ray_pairs
+from .samples import cost, field_at_samples, place_samples
+
+#: optical depth beyond which a step is opaque (e^-50 ~ 2e-22); keeps inf out of the sums
+TAU_OPAQUE = 50.0
+#: kernel evaluations (and candidate pairs) held in memory at once
+WORK_BUDGET = 3_000_000
+
+
+def composite(values, samples, n_rays, tf, terminate=0.0):
+    """Front-to-back emission-absorption of the samples of each ray, in optical depth.
+
+    Returns colour (n_rays, 3), transmittance (n_rays,) and the depth-less ray distance at
+    which T first falls below DEPTH_TRANSMITTANCE (inf where it never does). Rays stop, as
+    on the GPU, once T < ``terminate``: later samples add nothing."""
+    rgba = tf.lookup(tf.normalise(values))
+    with np.errstate(divide="ignore"):
+        kappa = -np.log1p(-np.minimum(rgba[:, 3], 1.0)) / tf.unit_length
+    tau = np.minimum(kappa * samples.ds, TAU_OPAQUE)
+    # exclusive running sum per ray: samples are grouped by ray, so subtract each ray's
+    # start; the rounding this costs is 2^-52 of the chunk's total optical depth
+    run = np.cumsum(tau) - tau
+    start = np.searchsorted(samples.ray, np.arange(n_rays))
+    run -= np.concatenate([run, [0.0]])[start][samples.ray]
+    t_before = np.exp(-run)
+    live = t_before >= terminate
+    gain = np.where(live, t_before * -np.expm1(-tau), 0.0)
+    colour = np.stack([np.bincount(samples.ray, weights=gain * rgba[:, c], minlength=n_rays)
+                       for c in range(3)], axis=1)
+    trans = np.exp(-np.bincount(samples.ray, weights=np.where(live, tau, 0.0), minlength=n_rays))
+    return colour, trans, _half_depth(samples, t_before, tau, kappa, live, n_rays)
+
+
+def _half_depth(samples, t_before, tau, kappa, live, n_rays):
+    """Ray distance where T crosses DEPTH_TRANSMITTANCE, exact within the step."""
+    out = np.full(n_rays, np.inf)
+    cross = np.flatnonzero(live & (t_before * np.exp(-tau) < DEPTH_TRANSMITTANCE))
+    rays, first = np.unique(samples.ray[cross], return_index=True)
+    s = cross[first]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        into = np.where(kappa[s] > 0, np.log(t_before[s] / DEPTH_TRANSMITTANCE) / kappa[s], 0.0)
+    out[rays] = samples.t[s] - 0.5 * samples.ds[s] + np.minimum(into, samples.ds[s])
+    return out
+
+
+def _bands(bounds, window, budget):
+    """Row bands of ``window`` holding about ``budget`` candidate (ray, particle) pairs each."""
+    x0, y0, x1, y1 = window
+    c_lo, c_hi, r_lo, r_hi = bounds
+    nx = np.maximum(c_hi - c_lo + 1, 0)
+    ok = (nx > 0) & (r_hi >= r_lo)
+    per_row = np.zeros(y1 - y0 + 1)
+    np.add.at(per_row, r_lo[ok] - y0, nx[ok])
+    np.add.at(per_row, r_hi[ok] - y0 + 1, -nx[ok])
+    load = np.cumsum(np.cumsum(per_row)[:-1])
+    cuts = np.searchsorted(load, np.arange(1, int(load[-1] // budget) + 1) * budget)
+    edges = np.unique(np.concatenate([[0], np.maximum(cuts, 1), [y1 - y0]]))
+    return [(y0 + a, y0 + b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+@dataclass
+class Scene:
+    """What one image needs, in view space."""
+    view: np.ndarray
+    h: np.ndarray
+    radius: np.ndarray
+    weights: np.ndarray
+    kernel: object
+    camera: object
+    normalise: bool
+
+
+def _scene(particles, field, camera, kernel, normalise):
+    k = get_kernel(kernel) if isinstance(kernel, str) else kernel
+    h = np.asarray(particles.smoothing_length, dtype=np.float64)
+    return Scene(camera.to_view(particles.positions), h, k.support * h,
+                 particle_weights(particles, field), k, camera, normalise)
+
+
+def _render_rays(sc, rays, pairs, tf, samples_per_h, terminate):
+    """Colour, transmittance, depth of ``rays`` (all of them), in chunks of whole rays."""
+    n = len(rays.length)
+    colour, trans, dist = np.zeros((n, 3)), np.ones(n), np.full(n, np.inf)
+    load = np.cumsum(cost(pairs, sc.h, n, samples_per_h))
+    bounds = np.searchsorted(load, np.arange(WORK_BUDGET, load[-1] + WORK_BUDGET, WORK_BUDGET)) if n else []
+    edges = np.unique(np.concatenate([[0], np.minimum(np.asarray(bounds, int) + 1, n), [n]]))
+    for a, b in zip(edges[:-1], edges[1:]):
+        p0, p1 = np.searchsorted(pairs.ray, [a, b])
+        sub = type(pairs)(pairs.ray[p0:p1] - a, *(x[p0:p1] for x in (
+            pairs.particle, pairs.t_mid, pairs.b2, pairs.lo, pairs.hi)))
+        length = rays.length[a:b]
+        smp = place_samples(sub, sc.h, b - a, sc.camera.near * length, sc.camera.far * length,
+                            samples_per_h)
+        sums = field_at_samples(sub, smp, sc.h, sc.weights, sc.kernel)
+        values = _field(sums, sc.normalise)
+        colour[a:b], trans[a:b], dist[a:b] = composite(values, smp, b - a, tf, terminate)
+    return colour, trans, dist
+
+
+def _field(sums, normalise):
+    if not normalise:
+        return sums[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sums[:, 1] > 0, sums[:, 0] / np.where(sums[:, 1] > 0, sums[:, 1], 1.0), 0.0)
+
+
+def render_level(sc, tf, width, height, window, samples_per_h, terminate=0.0):
+    """One continuous image of ``window`` at a fixed step (h_min / samples_per_h)."""
+    x0, y0, x1, y1 = window
+    bounds = pixel_bounds(sc.camera, sc.view, sc.radius, width, height, window)
+    rgba = np.zeros((y1 - y0, x1 - x0, 4))
+    depth = np.full((y1 - y0, x1 - x0), BACKGROUND_DEPTH)
+    for r0, r1 in _bands(bounds, window, WORK_BUDGET):
+        rays = pixel_rays(sc.camera, width, height, (x0, r0, x1, r1))
+        pairs = ray_pairs(rays, sc.view, sc.radius, bounds, sc.camera.near, sc.camera.far)
+        colour, trans, dist = _render_rays(sc, rays, pairs, tf, samples_per_h, terminate)
+        shape = rays.shape
+        rgba[r0 - y0:r1 - y0] = np.concatenate([colour, (1.0 - trans)[:, None]], 1).reshape(shape + (4,))
+        z = np.where(np.isfinite(dist), dist / rays.length, BACKGROUND_DEPTH)
+        depth[r0 - y0:r1 - y0] = z.reshape(shape)
+    return Image(rgba, depth, 1.0 - rgba[..., 3])
+
+
+@dataclass
+class Convergence:
+    """How the image changed as the step was halved (max over pixels and RGBA)."""
+    samples_per_h: list = dc_field(default_factory=list)   # per level
+    change: list = dc_field(default_factory=list)          # max |I_k - I_(k-1)|, from level 1
+    order: list = dc_field(default_factory=list)           # log2 of successive change ratios
+    error_estimate: float = np.inf   # of the returned image: change / (2^p - 1), p in [1, 2]
+    converged: bool = False
+    seconds: float = 0.0
+
+    def summary(self):
+        steps = ", ".join(f"{s:g}" for s in self.samples_per_h)
+        ch = ", ".join(f"{c:.1e}" for c in self.change)
+        od = ", ".join(f"{p:.2f}" for p in self.order)
+        return (f"samples per h_min {steps}; max change {ch}; order {od}; error estimate "
+                f"{self.error_estimate:.1e} ({'converged' if self.converged else 'NOT converged'}, "
+                f"{self.seconds:.1f} s)")
+
+
+def _estimate(conv):
+    """Richardson-style error of the finest level: its change over 2^p - 1, with the order p
+    measured from the last two changes, bounded to [1, 2] (the midpoint rule's order is 2;
+    a smaller measured order gives a larger, safer estimate)."""
+    p = 1.0
+    if conv.order and np.isfinite(conv.order[-1]):
+        p = float(np.clip(conv.order[-1], 1.0, 2.0))
+    return conv.change[-1] / (2.0 ** p - 1.0)
+
+
+def continuous_image(particles, field, camera, tf, width, height, window=None,
+                     kernel="cubic_spline", normalise=False, terminate_transmittance=0.0,
+                     tol=1e-5, start_samples_per_h=2.0, max_levels=7):
+    """The converged continuous image of ``window`` = (x0, y0, x1, y1) (default: all).
+
+    ``camera`` gives the rays and clips them to [near, far] depth, as Blender's clip start
+    and end do; pass the camera of the render to compare with. Returns (Image, Convergence):
+    the image of the finest level, top-down rows, RGBA premultiplied, depth = view depth
+    where T first falls below 1/2; the step halves until the error estimate is <= ``tol``
+    (absolute, RGBA in [0, 1]) or ``max_levels`` levels are done."""
+    import time
+
+    t0 = time.perf_counter()
+    window = tuple(int(v) for v in (window or (0, 0, width, height)))
+    sc = _scene(particles, field, camera, kernel, normalise)
+    conv, image, sph = Convergence(), None, float(start_samples_per_h)
+    for _ in range(max_levels):
+        finer = render_level(sc, tf, width, height, window, sph, terminate_transmittance)
+        conv.samples_per_h.append(sph)
+        if image is not None:
+            conv.change.append(float(np.abs(finer.rgba - image.rgba).max()))
+            if len(conv.change) > 1:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    conv.order.append(float(np.log2(conv.change[-2] / conv.change[-1])))
+            conv.error_estimate = _estimate(conv)
+        image, sph = finer, 2.0 * sph
+        if conv.error_estimate <= tol and len(conv.change) >= 2:
+            conv.converged = True
+            break
+    conv.seconds = time.perf_counter() - t0
+    return image, conv
