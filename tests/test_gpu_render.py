@@ -81,26 +81,58 @@ def test_gpu_image_equals_cpu_raycast_of_the_gpu_grid(cloud, scaling, grid_scale
     assert same.mean() > 0.99
 
 
+#: column of one particle vs the analytic column, relative to the central column (derivation
+#: in the docstring of test_column_of_one_particle_matches_the_analytic_column_density)
+COLUMN_TOL = 5e-5
+
+
 @pytest.mark.parametrize("h_voxels", [4.0, 12.0])
-def test_column_of_one_particle_matches_the_analytic_column_density(h_voxels):
+@pytest.mark.parametrize("place", ["on_axis", "off_axis"])
+def test_column_of_one_particle_matches_the_analytic_column_density(h_voxels, place):
+    """The midpoint rule over the log-spaced slices against the analytic column.
+
+    Error budget, relative to the central column C0 = 1.5 w(0) h of the cubic spline:
+    - quadrature: slices are Delta = z * log_step deep and sampled at their geometric centre
+      z_k = sqrt(z_front z_back), which sits Delta^2 / (8 z) before the arithmetic midpoint.
+      The plain midpoint error -sum Delta^3 f'' / 24 ~ -(log_step^2 / 12) int f dz and the
+      offset term sum f' (z_k - z_mid) Delta ~ +(log_step^2 / 8) int f dz (both by parts;
+      the cubic spline is C2 so the end terms vanish) leave log_step^2 / 24 of the column:
+      log_step = 2 tan(15 deg) / 64 = 8.4e-3 gives 2.9e-6. The kernel's third derivative
+      jumps at r = 0, h, 2h, which adds an O((voxel / h)^4) term: the same midpoint sum in
+      float64 at these samples is off by 1.4e-5 at h = 4 voxels and 2.9e-6 at h = 12;
+    - float32 grid: each voxel within 2 * 2^-24 * depth/h of the peak (module docstring),
+      <= 3.6e-6 at h = 4 voxels; summed over the 4h of the column and divided by C0, at
+      most 4 / 1.5 * 3.6e-6 = 1e-5 if every voxel erred the same way.
+    Sum 2.4e-5; we allow 5e-5 (measured 1.5e-5 at h = 4, 2.6e-6 at h = 12). Dropping the
+    oblique length factor |(x/z, y/z, 1)| costs 1.3e-3 near the axis and 1.5% to 3.6% at the
+    off-axis pixels (|a| = 0.17 to 0.27)."""
     kernel = get_kernel("cubic_spline")
     cam = Camera.look_at((0, -10, 0), (0, 0, 0), fov_y=np.radians(30), near=1e-3, far=1e3)
     w = hgt = 64
-    voxel = 2 * 10 * np.tan(np.radians(15)) / hgt
+    tan = np.tan(np.radians(15))
+    voxel = 2 * 10 * tan / hgt
     h = h_voxels * voxel
-    p = Particles(np.zeros((1, 3)), [h], [1.0], [1.0])
-    res = render(p, cam, w, hgt, keep_grid=True)
+    # view x = world x, view y = world z, depth = world y + 10; off axis: ray slope (0.2, 0.18)
+    a = np.array([0.0, 0.0]) if place == "on_axis" else np.array([0.2, 0.18])
+    p = Particles([[10 * a[0], 0.0, 10 * a[1]]], [h], [1.0], [1.0])
+    res = render(p, cam, w, hgt, RenderSettings(lod_threshold=0.0), keep_grid=True)
     grid = res.read_grid()[..., 1]   # volume channel: m/rho W = W
     g = res.grid
-    for i, j in [(32, 32), (36, 33), (40, 30)]:
+    centre = np.array([10 * a[0], 10 * a[1], 10.0])              # view space
+    ci, cj = (a / tan + 1) * 32                                   # its pixel coordinates
+    # pixels out to 0.9 h from the particle's centre, in several directions
+    for fi, fj in [(0, 0), (0.5, 0.2), (-0.5, -0.4), (0.2, -0.6), (-0.9, 0.3)]:
+        i, j = int(ci + fi * h_voxels), int(cj + fj * h_voxels)
         s_x, s_y = i + 0.5, j + 0.5
-        # impact parameter of this pixel's ray from the particle at the eye's distance 10
         d = np.array([g.x(s_x, 1.0), g.y(s_y, 1.0), 1.0])
-        b = 10 * np.linalg.norm(np.cross(d / np.linalg.norm(d), (0, 0, 1)))
+        b = np.linalg.norm(np.cross(d / np.linalg.norm(d), centre))  # impact parameter
         expect = kernel.column(b, h)[0]
         got = column_integral(g, grid, s_x, s_y)
-        # midpoint rule over >= 2 * 2h / voxel slices: relative error ~ (voxel / h)^2 / 24 * |w''/w|
-        assert abs(got - expect) <= 2e-3 * kernel.column(0.0, h)[0], (i, j, got, expect)
+        assert expect > 0.1 * kernel.column(0.0, h)[0]
+        if place == "off_axis":
+            assert g.ray_length_factor(s_x, s_y) > 1.015
+        err = abs(got - expect) / kernel.column(0.0, h)[0]
+        assert err <= COLUMN_TOL, (i, j, got, expect, err)
 
 
 def test_nothing_in_view_renders_empty_and_finite(cloud):
@@ -111,15 +143,33 @@ def test_nothing_in_view_renders_empty_and_finite(cloud):
 
 
 def test_early_ray_termination_costs_at_most_its_threshold(cloud):
+    """Rays stop once T < T_stop: what they leave out is at most T_stop in RGBA, and they
+    really stop, with the transmittance of the CPU ray cast that stops at the same slice
+    (a termination that does nothing leaves T far below T_stop on the same pixels)."""
+    stop = 1e-2
     tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
                                  "log", unit_length=0.005)
     exact = render(cloud, view_camera(), 32, 24, RenderSettings(transfer=tf,
                                                                 terminate_transmittance=0.0))
     fast = render(cloud, view_camera(), 32, 24, RenderSettings(transfer=tf,
-                                                               terminate_transmittance=1e-2))
-    assert (exact.image.transmittance < 1e-2).mean() > 0.1, "scene must have opaque pixels"
+                                                               terminate_transmittance=stop),
+                  keep_grid=True)
+    values = fast.read_grid()[..., 0]
+    cpu_stop = raycast_grid(fast.grid, values, tf, 32, 24, stop)
+    cpu_full = raycast_grid(fast.grid, values, tf, 32, 24, 0.0)
+    stopped = fast.image.transmittance < stop
+    assert stopped.mean() > 0.1, "scene must have opaque pixels"
+    # the GPU's stopped rays keep the transmittance of the slice where they stopped
+    assert np.abs(fast.image.transmittance - cpu_stop.transmittance).max() < IMAGE_TOL
+    assert np.abs(fast.image.rgba - cpu_stop.rgba).max() < IMAGE_TOL
+    # ... which going on would have lowered a lot: measured, on 67% of the 137 stopped pixels
+    # the ray that goes on ends below a tenth of where the stopped one stopped (median ratio
+    # 1.1e-2); so a termination that does nothing fails the comparison above on them
+    far_below = cpu_full.transmittance < 0.1 * fast.image.transmittance
+    assert (far_below & stopped).sum() > 0.5 * stopped.sum()
+    assert np.all(fast.image.transmittance[stopped] >= exact.image.transmittance[stopped])
     # what is dropped is at most T_stop x (the brightest emission, 1): bound 1e-2 + float eps
-    assert np.abs(exact.image.rgba - fast.image.rgba).max() <= 1e-2 + IMAGE_TOL
+    assert np.abs(exact.image.rgba - fast.image.rgba).max() <= stop + IMAGE_TOL
 
 
 @pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.3, 1.0, 4.0])
