@@ -1,0 +1,1 @@
+"""Render farms and clusters: the Flamenco job type and the Dask frame renderer (docs/farm.md)."""

@@ -1,0 +1,209 @@
+"""Render a series' frames on Dask workers, each with its own headless Blender.
+
+    from dask.distributed import Client, LocalCluster
+    from farm.dask_frames import FrameJob, render_frames
+
+    job = FrameJob(["--data", "/data/snap_0000.h5", "--series",
+                    "--out", "/data/frames/snap_####.exr", "--resolution", "960", "540"])
+    with LocalCluster(n_workers=2, threads_per_worker=1) as cluster, Client(cluster) as client:
+        report = render_frames(client, job, range(1, 241))
+
+The arguments are those of tools/example_render_script.py. One task per frame; the first
+task a worker runs starts a Blender (farm/frame_server.py) that stays up for the worker's
+later frames of the same job, so Blender's start, the GPU context and the import are paid
+once per worker. Frames are whole EXR files (temporary name, then rename), so:
+
+* a worker that dies loses only the frame it was rendering; Dask gives that task to another
+  worker, and the frames already written stay as they are;
+* ``render_frames`` submits only the frames whose file is missing, so a re-run after an
+  interruption renders exactly what is missing (``overwrite=True`` renders everything).
+
+Dask is the scheduler; this module only says what one task is. On SLURM or PBS, make the
+Client from dask-jobqueue (docs/farm.md). Workers need one thread each (Blender renders one
+frame at a time) and this repository on their PYTHONPATH.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence
+
+ROOT = Path(__file__).resolve().parents[1]
+SERVER = ROOT / "farm" / "frame_server.py"
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """What to render: tools/example_render_script.py's arguments (the part after "--").
+
+    ``blender``: a Blender executable to run the frames in (the extension installed there),
+    with ``blendfile`` opened first; by default the workers' own Python runs them with the
+    ``bpy`` module and this checkout's extension."""
+    script_args: Sequence[str]
+    blender: Optional[str] = None
+    blendfile: Optional[str] = None
+
+    def __post_init__(self):     # hashable: a worker keeps one Blender per job
+        object.__setattr__(self, "script_args", tuple(str(a) for a in self.script_args))
+
+    def command(self):
+        args = list(self.script_args)
+        if self.blender is None:
+            return [sys.executable, str(SERVER), "--", *args]
+        blend = [self.blendfile] if self.blendfile else []
+        return [self.blender, "-b", *blend, "--python-exit-code", "1", "--python",
+                str(SERVER), "--", *args]
+
+    def parsed(self):
+        """The arguments as the render script reads them (its own parser)."""
+        sys.path.insert(0, str(ROOT / "tools"))
+        import example_render_script
+        saved = sys.argv
+        sys.argv = ["render", "--", *self.script_args]
+        try:
+            return example_render_script.script_args()
+        finally:
+            sys.argv = saved
+
+    def frame_file(self, frame):
+        """The EXR of ``frame``, as operators.api.frame_path names it (without bpy: a
+        pattern's last run of '#' becomes the zero-padded frame, a folder gets
+        frame_####.exr, '//' is the blend file's folder)."""
+        out = self.parsed().out
+        if out.startswith("//"):
+            base = os.path.dirname(os.path.abspath(self.blendfile)) if self.blendfile else ""
+            out = os.path.join(base, out[2:])
+        head, name = os.path.split(os.path.abspath(out))
+        if "#" not in name:
+            head, name = os.path.join(head, name), "frame_####.exr"
+        end = name.rindex("#") + 1
+        start = len(name[:end].rstrip("#"))
+        return os.path.join(head, f"{name[:start]}{frame:0{end - start}d}{name[end:]}")
+
+    def frames(self):
+        """The frame range the script itself would render, where the arguments say it:
+        --frames, or the steps of a --series (read from the file names, not the data)."""
+        args = self.parsed()
+        if args.frames:
+            return range(args.frames[0], args.frames[1] + 1)
+        if args.series and args.data:
+            from sph_volume.io.series import Series, numbered_pattern
+            data = args.data if os.path.isdir(args.data) else numbered_pattern(args.data)
+            s = Series(data, start_frame=args.start_frame, frames_per_step=args.frames_per_step)
+            return range(s.start_frame, int(round(s.end_frame)) + 1)
+        raise ValueError("say which frames: pass frames=..., or --frames or --series")
+
+
+class FrameServer:
+    """A farm/frame_server.py child of this worker process, kept for later frames."""
+
+    def __init__(self, job: FrameJob):
+        self.proc = subprocess.Popen(job.command(), stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, bufsize=1)
+        hello = self._answer()
+        if hello.get("status") != "ready":
+            self.close()
+            raise RuntimeError(f"the frame server did not start: {hello.get('error')}\n"
+                               f"{hello.get('traceback', '')}")
+
+    def alive(self):
+        return self.proc.poll() is None
+
+    def _answer(self):
+        # The server writes only JSON lines on this pipe; its chatter goes to stderr.
+        line = self.proc.stdout.readline()
+        if not line:
+            code = self.proc.wait()
+            return {"status": "failed", "error": f"the frame server exited ({code})"}
+        return json.loads(line)
+
+    def render(self, frame):
+        self.proc.stdin.write(f"{int(frame)}\n")
+        self.proc.stdin.flush()
+        reply = self._answer()
+        if reply.get("status") != "done":
+            raise RuntimeError(f"frame {frame}: {reply.get('error')}\n"
+                               f"{reply.get('traceback', '')}")
+        return reply
+
+    def close(self):
+        if self.alive():
+            self.proc.stdin.close()      # the server leaves at the end of its input
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+# One server per job in each worker process; a lock because a worker with several threads
+# must still hand one Blender one frame at a time.
+_servers: dict = {}
+_lock = threading.Lock()
+_KEEP = 2      # servers kept per worker (a few jobs sharing workers), the oldest closed first
+_order: deque = deque()
+
+
+def _server_for(job):
+    server = _servers.get(job)
+    if server is not None and not server.alive():
+        del _servers[job]
+        server = None
+    if server is None:
+        server = _servers[job] = FrameServer(job)
+        _order.append(job)
+        while len(_order) > _KEEP:
+            old = _order.popleft()
+            if old in _servers:
+                _servers.pop(old).close()
+    return server
+
+
+def render_frame(job: FrameJob, frame: int) -> dict:
+    """A Dask task: render one frame in this worker's Blender for ``job``."""
+    with _lock:
+        server = _server_for(job)
+        reply = server.render(frame)
+    return {**reply, "worker_pid": os.getpid()}
+
+
+def missing_frames(job: FrameJob, frames):
+    return [f for f in frames if not os.path.exists(job.frame_file(f))]
+
+
+def render_frames(client, job: FrameJob, frames=None, overwrite=False, on_frame=None):
+    """Render ``frames`` (default: ``job.frames()``) on the client's workers. Returns
+    {'rendered': frames this run rendered, 'found': frames a task found written when it
+    came to them (by another run, or by the Blender of a worker killed just after it
+    finished them), 'existing': frames not submitted because their file existed,
+    'results': per-frame dicts, 'seconds': wall time}. ``on_frame(result)`` is called as
+    each frame comes back."""
+    from dask.distributed import as_completed
+
+    frames = list(job.frames() if frames is None else frames)
+    todo = frames if overwrite or job.parsed().overwrite else missing_frames(job, frames)
+    todo_set = set(todo)
+    t0 = time.perf_counter()
+    # fresh keys: a frame is a side effect (a file), never a result to reuse from a
+    # previous run that the scheduler may still remember
+    run = uuid.uuid4().hex[:8]
+    futures = [client.submit(render_frame, job, f, key=f"sph-frame-{run}-{f}", pure=False)
+               for f in todo]
+    results = []
+    for future in as_completed(futures):
+        result = future.result()
+        results.append(result)
+        if on_frame is not None:
+            on_frame(result)
+    results.sort(key=lambda r: r["frame"])
+    return {"rendered": [r["frame"] for r in results if not r["skipped"]],
+            "found": [r["frame"] for r in results if r["skipped"]],
+            "existing": [f for f in frames if f not in todo_set],
+            "results": results, "seconds": time.perf_counter() - t0}

@@ -1,0 +1,118 @@
+"""One headless Blender that renders frames on request: the bpy side of farm/dask_frames.py.
+
+    python farm/frame_server.py -- <tools/example_render_script.py arguments>
+    blender -b scene.blend --python-exit-code 1 -P farm/frame_server.py -- <same arguments>
+
+It sets the scene up once, the way tools/example_render_script.py does (import, field,
+range, resolution, camera), then reads frame numbers from stdin, one per line, and renders
+each with the scripting API's ``render_animation`` (one whole EXR per frame, written under a
+temporary name and renamed; an existing frame is skipped unless --overwrite). It answers on
+stdout with one JSON line per request; everything else Blender or the extension prints goes
+to stderr, so those lines stay parseable. It exits at the end of stdin, and also when the
+process that started it is gone (a killed Dask worker must not leave a Blender behind,
+holding a GPU, rendering frames nobody asked for any more).
+
+Keeping one Blender per worker for many frames pays Blender's start, the GPU context, the
+import and the hierarchy build once, not per frame.
+"""
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+import example_render_script as script  # noqa: E402  (its argument parser and helpers)
+
+READY = "ready"
+
+
+def leave_when_orphaned(parent, poll_s=0.5):
+    """Exit at once if ``parent`` stops being our parent (it died; we were re-parented)."""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(3)
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def prepare(args):
+    """The scene of tools/example_render_script.py's main(), up to its first render:
+    (api module, scene, dataset object). Mirrors that script line for line, so frames made
+    here are the frames that script makes (tests/test_farm_dask.py compares the bytes)."""
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="sph_farm_"))
+    import bpy
+    api = script.extension_api()
+    scene = bpy.context.scene
+    if args.data:
+        obj = api.import_dataset(args.data, series=args.series, start_frame=args.start_frame,
+                                 frames_per_step=args.frames_per_step)
+    else:
+        obj = api.find_dataset(scene)
+    s = obj.sph_volume
+    s.field, s.scaling = args.field, args.scaling
+    if args.range:
+        s.auto_range = False
+        s.range_min, s.range_max = args.range
+    if args.resolution:
+        scene.render.resolution_x, scene.render.resolution_y = args.resolution
+        scene.render.resolution_percentage = 100
+    script.ensure_camera(scene, obj)
+    return api, scene, obj
+
+
+def serve(answer):
+    args = script.script_args()
+    api, scene, obj = prepare(args)
+    answer({"status": READY, "pid": os.getpid()})
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        frame = int(line)
+        t0 = time.perf_counter()
+        try:
+            out = api.render_animation(args.out, scene, obj, frame, frame,
+                                       skip_existing=not args.overwrite)
+        except Exception as exc:   # report it and stay up: the next frame may be fine
+            answer({"status": "error", "frame": frame, "error": f"{type(exc).__name__}: {exc}",
+                    "traceback": traceback.format_exc()})
+            continue
+        info = out["frames"][0]
+        answer({"status": "done", "frame": frame, "exr": info["exr"],
+                "skipped": info["skipped"], "seconds": time.perf_counter() - t0,
+                "pid": os.getpid()})
+
+
+def main():
+    # Answers go to the real stdout; fd 1 itself is pointed at stderr for everything else
+    # (Blender's C code prints to fd 1 too, and a half line of it would spoil a JSON line).
+    answers = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+    leave_when_orphaned(os.getppid())
+
+    def answer(message):
+        try:
+            answers.write(json.dumps(message) + "\n")
+            answers.flush()
+        except OSError:           # nobody reads any more: the worker is gone
+            os._exit(3)
+
+    try:
+        serve(answer)
+    except BaseException as exc:    # set-up failed: say why before leaving
+        answer({"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc()})
+        status = 1
+    else:
+        status = 0
+    answers.flush()
+    sys.stderr.flush()
+    os._exit(status)    # the bpy module can hang at exit (GPU worker threads)
+
+
+if __name__ == "__main__":
+    main()
