@@ -119,3 +119,81 @@ def sph_sum(centres, h, weights, points, kernel):
         for c in range(weights.shape[1]):
             out[:, c] += np.bincount(qi, weights=w * weights[pid, c], minlength=len(points))
     return out[:, 0] if squeeze else out
+
+
+# -- k nearest neighbours -----------------------------------------------------------------
+
+def knn_distances(points, k):
+    """(N, k) distances from each point to its k nearest *other* points, ascending.
+
+    pykdtree's k-d tree where installed (bundled with the extension): its cost follows the
+    points, not their bounding box, so one particle a million units away costs nothing.
+    Else a NumPy search over hashed cells that grows each point's radius until it holds k
+    neighbours (also independent of the bounding box, only slower).
+    """
+    x = np.ascontiguousarray(points, dtype=np.float64)
+    n = len(x)
+    k = int(k)
+    if not 1 <= k < n:
+        raise ValueError(f"need 1 <= k < number of points ({n}), got k = {k}")
+    return _kdtree_query(x, x, k + 1)[:, 1:]
+
+
+def _kdtree_query(data, queries, k):
+    """(len(queries), k) distances from each query to its k nearest data points (a query
+    that is itself a data point finds itself first, at distance 0)."""
+    data = np.ascontiguousarray(data, dtype=np.float64)
+    queries = np.ascontiguousarray(queries, dtype=np.float64)
+    try:
+        from pykdtree.kdtree import KDTree
+    except ImportError:
+        return _knn_numpy(data, queries, k)
+    d, _ = KDTree(data).query(queries, k=k)
+    return np.asarray(d, dtype=np.float64).reshape(len(queries), k)
+
+
+def _start_radius(x, k):
+    """A radius that holds about k points in the bulk: from the box of the central 50% of
+    the points on each axis (quantiles, so outliers do not inflate it), divided by 4 so
+    dense regions are resolved before any candidate list grows large."""
+    q1, q3 = np.percentile(x, [25, 75], axis=0)
+    extent = q3 - q1
+    scale = max(float(extent.max()), 1e-300)
+    vol = float(np.prod(np.maximum(extent, 1e-6 * scale)))
+    return 0.25 * (3.0 * vol * (k + 1) / (4.0 * np.pi * 0.125 * len(x))) ** (1.0 / 3.0)
+
+
+def knn_distances_numpy(x, k):
+    """NumPy-only :func:`knn_distances` (the fallback without pykdtree)."""
+    return _knn_numpy(x, x, k + 1)[:, 1:]
+
+
+def _knn_numpy(x, queries, k, max_rounds=200):
+    """NumPy-only :func:`_kdtree_query`: each round finds, for the queries still without k
+    data points, every data point within r (hashed cells of size r, so empty space costs
+    nothing), then doubles r for those still short."""
+    n = len(x)
+    out = np.full((len(queries), k), np.nan)
+    todo = np.arange(len(queries))
+    r = _start_radius(x, k)
+    for _ in range(max_rounds):
+        qs, ds = [], []
+        for qi, _, d in pairs_within(x, np.full(n, r), queries[todo]):
+            qs.append(qi)
+            ds.append(d)
+        q = np.concatenate(qs) if qs else np.zeros(0, np.int64)
+        d = np.concatenate(ds) if ds else np.zeros(0)
+        counts = np.bincount(q, minlength=len(todo))
+        ok = counts >= k
+        if ok.any():
+            order = np.lexsort((d, q))
+            q, d = q[order], d[order]
+            start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            sel = np.flatnonzero(ok)
+            out[todo[sel]] = d[start[sel][:, None] + np.arange(k)]
+        todo = todo[~ok]
+        if len(todo) == 0:
+            return out
+        r *= 2.0
+    raise ValueError("k-nearest-neighbour search did not converge (coordinates spanning "
+                     "more than 2^200?)")

@@ -335,11 +335,22 @@ def test_vtk_mass_copy_of_density_ignored(tmp_path):
     np.testing.assert_allclose(q.mass, 1000.0 * 0.1 ** 3)
 
 
-def test_knn_estimate_on_lattice():
-    from sph_volume.io.fluid import _knn_hashgrid, knn_distance
+@pytest.mark.parametrize("path", ["kdtree", "numpy"])
+def test_knn_estimate_on_lattice(path):
+    """Known answers of a cubic lattice of spacing 0.1: an interior point's 6 nearest
+    neighbours are at 0.1, the next 12 at 0.1 sqrt(2); and a brute-force np.partition."""
+    from sph_volume.neighbours import knn_distances, knn_distances_numpy
     g = np.stack(np.meshgrid(*[np.arange(8) * 0.1] * 3), -1).reshape(-1, 3)
     g = g + np.random.default_rng(0).normal(0, 1e-3, g.shape)
-    np.testing.assert_allclose(_knn_hashgrid(g, 6), knn_distance(g, 6), rtol=1e-12)
+    knn = knn_distances if path == "kdtree" else knn_distances_numpy
+    d = knn(g, 18)
+    inner = np.all((g > 0.05) & (g < 0.65), axis=1)
+    # jitter sigma 1e-3 per coordinate moves a distance by at most ~2 x 4.5 sigma
+    np.testing.assert_allclose(d[inner, :6], 0.1, atol=1e-2)
+    np.testing.assert_allclose(d[inner, 6:18], 0.1 * np.sqrt(2), atol=1e-2)
+    full = np.sqrt(((g[:, None] - g[None]) ** 2).sum(-1))
+    brute = np.sort(np.partition(full, 18, axis=1)[:, :19], axis=1)[:, 1:]
+    np.testing.assert_allclose(d, brute, rtol=1e-12)
 
 
 # -- CSV and .npy -------------------------------------------------------------------------------
