@@ -29,10 +29,12 @@ def built_zip(tmp_path_factory):
 def test_zip_bundles_wheels_for_every_platform_and_python(built_zip):
     names = zipfile.ZipFile(built_zip).namelist()
     wheels = [n for n in names if n.endswith(".whl")]
-    for package in ("openexr", "h5py"):
+    for package in ("openexr", "h5py", "pykdtree"):
         for py in ("cp311", "cp313"):
-            for platform in ("manylinux", "win_amd64", "macosx_11_0_arm64", "x86_64"):
-                assert any(w.startswith(f"wheels/{package}-") and py in w and platform in w
+            for platform in (("manylinux", "x86_64"), ("win_amd64",), ("macosx", "arm64"),
+                             ("macosx", "x86_64")):
+                assert any(w.startswith(f"wheels/{package}-") and py in w
+                           and all(t in w for t in platform)
                            for w in wheels), (package, py, platform)
     assert "blender_manifest.toml" in names and "gpu_shaders/glsl/raycast_frag.glsl" in names
     assert not any(n.startswith(("tests/", ".venv", "tools/")) for n in names)
@@ -51,7 +53,7 @@ INSTALL_SCRIPT = textwrap.dedent("""
     import glob, os
     site = bpy.utils.user_resource("EXTENSIONS", path=".local")
     unpacked = [os.path.basename(p) for p in glob.glob(site + "/lib/python3*/site-packages/*")]
-    assert "h5py" in unpacked and "meshio" in unpacked, unpacked
+    assert "h5py" in unpacked and "meshio" in unpacked and "pykdtree" in unpacked, unpacked
     assert any(n.startswith("OpenEXR") for n in unpacked), unpacked
     import OpenEXR, h5py
     for obj in list(bpy.data.objects):   # (factory settings would disable the extension)

@@ -20,7 +20,10 @@ def fetch(path):
     cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps",
            "--only-binary=:all:", "-d", str(path.parent), f"{name}=={version}"]
     if platform != "any":   # a compiled wheel: ask for exactly its interpreter and platform
-        cmd += ["--platform", platform, "--implementation", "cp",
+        # a compressed tag set (manylinux2014_x86_64.manylinux_2_17_x86_64) is one
+        # --platform per tag
+        cmd += [a for tag in platform.split(".") for a in ("--platform", tag)]
+        cmd += ["--implementation", "cp",
                 "--python-version", py[2] + "." + py[3:], "--abi", abi]
     subprocess.run(cmd, check=True)
     if not path.exists():
