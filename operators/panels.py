@@ -51,6 +51,7 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "memory_budget_mb")
         col.prop(s, "occlusion_transmittance")
         col.prop(s, "cull_every")
+        col.prop(s, "terminate_transmittance")
         col.prop(s, "min_footprint_voxels")
         col.prop(s, "normalise")
         col.separator()

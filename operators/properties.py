@@ -6,7 +6,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
                        IntProperty, PointerProperty, StringProperty)
 
 from ..sph_volume.kernels import KERNELS
-from ..sph_volume.settings import TOOLTIPS
+from ..sph_volume.settings import TOOLTIPS, RenderSettings
 
 # Blender keeps only pointers to dynamic enum strings: hold them here so they stay alive
 _field_items = {}
@@ -79,6 +79,10 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
     occlusion_transmittance: FloatProperty(name="Occlusion Threshold", default=1e-3, min=0.0,
                                            max=0.5, precision=4,
                                            description=TOOLTIPS["occlusion_transmittance"])
+    terminate_transmittance: FloatProperty(name="Ray Termination", min=0.0, max=0.5,
+                                           default=RenderSettings.terminate_transmittance,
+                                           precision=5, step=0.001,
+                                           description=TOOLTIPS["terminate_transmittance"])
     cull_every: IntProperty(name="Cull Every", default=1, min=1, max=64,
                             description=TOOLTIPS["cull_every"])
     min_footprint_voxels: FloatProperty(name="Min Footprint", default=1.0, min=0.0, max=4.0,
