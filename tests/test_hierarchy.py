@@ -344,12 +344,22 @@ def test_particle_outside_the_frustum_reaching_into_it_is_kept(cloud):
 
 def test_lod_field_close_to_exact_at_voxel_centres():
     """Threshold 1 on a jittered 40^3 lattice seen from far enough that the originals are
-    smaller than the voxels (64000 -> 4096 particles). Tolerances, with the values measured
-    in brackets: RMS relative error of the field and weight channels <= 0.2 over the grid
-    [0.14-0.15] and max error <= 0.5 of the channel's maximum [0.26-0.41], both set by the
-    cloud's edge, where merged particles (support 2.4 bins) reach further out than the
-    originals; inside the cloud RMS <= 0.08 against the exact field [0.05-0.06] and the
-    LOD density within RMS 0.06 of the true density 1 [0.031; the exact SPH sum: 0.041]."""
+    smaller than the voxels (64000 -> 4096 particles, merged h = 0.09 = 3 x the originals').
+    Errors are relative to the channel's maximum, measured values in brackets.
+
+    Inside the cloud (0.15 from its faces): the merged particles sit on a 3-bin lattice with
+    the same h / spacing (1.2) as the originals, so their field is as good an SPH estimate
+    as the original sum is: on this jittered lattice the exact SPH density itself strays up
+    to 0.14 from the true density 1. Max error <= 0.2 [0.13-0.14], RMS <= 0.08 [0.05-0.06],
+    LOD density within RMS 0.06 of 1 [0.031; the exact SPH sum: 0.041].
+
+    At the cloud's edge the merged supports (2h = 0.18) smear the faces three times wider
+    than the originals' (0.06). Across one face of a uniform half-space the two profiles
+    (the kernel's 1D projection, integrated) differ by up to 0.25; along an edge of the cube,
+    the product of two such profiles, by 0.41. That is the max error anywhere [0.41, at an
+    edge]; we allow 0.45. (At a corner the difference would reach 0.53, but only within
+    0.03 of the corner, and the voxels here are 0.07 wide.) RMS over the grid <= 0.2
+    [0.14-0.15]. A selection that loses or doubles particles breaks the inside bounds."""
     p = lattice_cloud(40)
     hier = build(p)
     cam = Camera.look_at((0.5, -2.5, 0.5), (0.5, 0.5, 0.5), (0, 0, 1), np.radians(50), 1.0,
@@ -367,8 +377,10 @@ def test_lod_field_close_to_exact_at_voxel_centres():
         lod = reference_grid(q, field, cam, grid)
         for c in range(2):
             e, l = ex[..., c], lod[..., c]
+            peak = np.abs(e).max()
             assert np.sqrt(np.mean((l - e) ** 2) / np.mean(e ** 2)) <= 0.2
-            assert np.abs(l - e).max() / np.abs(e).max() <= 0.5
+            assert np.abs(l - e).max() / peak <= 0.45
+            assert np.abs(l - e)[inner].max() / peak <= 0.2
             assert np.sqrt(np.mean((l - e)[inner] ** 2) / np.mean(e[inner] ** 2)) <= 0.08
         if field == "density":
             assert np.sqrt(np.mean((lod[..., 0][inner] - 1.0) ** 2)) <= 0.06
