@@ -157,9 +157,16 @@ def make_particles(path, positions, h, mass, density, fields=None, attributes=No
         arr = as_float64_1d(path, fname(key), value, n)
         require_finite(path, fname(key), arr)
         fields[key] = arr
+    from .plausible import check_plausible
+    attrs = dict(attributes or {})
+    warnings = list(attrs.get("warnings", [])) + check_plausible(
+        path, pos, cols["smoothing_length"], cols["mass"],
+        {k: fname(k) for k in ("smoothing_length", "mass")})
+    if warnings:
+        attrs["warnings"] = warnings
     try:
         return Particles(pos, cols["smoothing_length"], cols["mass"], cols["density"],
-                         fields, source=path, attributes=dict(attributes or {}))
+                         fields, source=path, attributes=attrs)
     except ParticleDataError as exc:  # anything we did not foresee above
         raise ReaderError(path, str(exc), field=fname(exc.field or "")) from None
 

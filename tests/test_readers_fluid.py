@@ -1,0 +1,113 @@
+"""Fluid files without h and mass: the particle radius estimate, outliers, speed.
+
+Known answers: the splashsurf dam-break frame is SPlisHSPlasH's DamBreakModel at particle
+radius 0.025 (19^3 = 6859 particles; splashsurf reconstructs it with r = 0.025), written
+by a SPlisHSPlasH whose masses are 0.8 rho0 (2r)^3 (FluidModel::initMasses); lattices
+whose densities the test sums itself, by brute force, the way SPlisHSPlasH does."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from shared_data import shared_data
+from sph_volume.io import read
+from sph_volume.io.fluid import estimate_radius
+from test_readers_formats import write_bgeo
+
+BGEO = "splishsplash/dam_break_frame_9_6859_particles.bgeo"
+R_DAM = 0.025
+
+
+def splishsplash_density(x, r, rho0=1000.0, c=1.0):
+    """Brute-force SPlisHSPlasH density: m sum_j W(|x_i - x_j|, support 4r), W its cubic
+    spline 8/(pi H^3) (6q^3 - 6q^2 + 1 | 2 (1-q)^3), m = c rho0 (2r)^3."""
+    H = 4.0 * r
+    q = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1)) / H
+    w = np.where(q <= 0.5, 6 * q ** 3 - 6 * q ** 2 + 1, np.where(q <= 1, 2 * (1 - q) ** 3, 0))
+    return c * rho0 * (2 * r) ** 3 * (8 / (np.pi * H ** 3) * w).sum(1)
+
+
+def test_radius_and_mass_of_a_real_splishsplash_frame():
+    q = read(shared_data(BGEO))
+    r = q.attributes["particle_radius_estimate"]
+    # measured 0.0249787 (-0.09%); 0.5% leaves room for the 2000-particle sample
+    assert r == pytest.approx(R_DAM, rel=5e-3), q.attributes["h_from"]
+    assert "m = 0.8 rho0" in q.attributes["h_from"]
+    np.testing.assert_array_equal(q.smoothing_length, 2 * r)  # support 4r = our 2h
+    # mass 0.8 x 1000 x 0.05^3 = 0.1; error 3 x that of r
+    np.testing.assert_allclose(q.mass, 0.1, rtol=1.5e-2)
+
+
+@pytest.mark.parametrize("c", [1.0, 0.8])
+def test_radius_from_density_on_a_jittered_lattice(c):
+    """A block at spacing 2r = 0.04 with densities from the brute-force sum: the estimate
+    gives r back and finds the volume factor c."""
+    g = np.stack(np.meshgrid(*[np.arange(12) * 0.04] * 3), -1).reshape(-1, 3)
+    g = g + np.random.default_rng(3).normal(0, 2e-3, g.shape)
+    rho = splishsplash_density(g, 0.02, c=c)
+    r, c_found, how = estimate_radius("lattice", g, rho, 1000.0)
+    assert c_found == c, how
+    assert r == pytest.approx(0.02, rel=1e-4), how  # bisection and sample: 2e-6; 50x
+
+
+def test_radius_without_density_from_the_spacing(tmp_path):
+    """No stored density: the bulk spacing. On the real frame it gives 0.976 r (the
+    frame is compressed by the 0.8 mass factor: 0.8^(1/3) = 0.93 at rest)."""
+    q = read(shared_data(BGEO), particle_radius=R_DAM)
+    p = tmp_path / "nodensity.bgeo"
+    write_bgeo(p, q.positions, np.ones(len(q)), np.zeros((len(q), 3)))
+    s = read(p)
+    assert "spacing" in s.attributes["h_from"]
+    assert s.attributes["particle_radius_estimate"] == pytest.approx(R_DAM, rel=3e-2)
+
+
+def test_an_outlier_costs_nothing_and_changes_no_other_h(tmp_path):
+    q = read(shared_data(BGEO), particle_radius=R_DAM)
+    x = np.vstack([q.positions, [[1e6, 0.0, 0.0]]])   # the issue's case
+    rho = np.append(q.density, 1000.0)
+    p = tmp_path / "outlier.bgeo"
+    write_bgeo(p, x, rho, np.zeros((len(x), 3)))
+    t = time.perf_counter()
+    o = read(p)
+    assert time.perf_counter() - t < 5.0   # was 35-50 s and a MemoryError; now ~0.3 s
+    assert o.attributes["particle_radius_estimate"] == pytest.approx(R_DAM, rel=5e-3)
+    # per-particle k-NN: the outlier's own h is huge, everyone else's is bit-identical
+    ref = read(shared_data(BGEO), knn=32).smoothing_length
+    np.testing.assert_array_equal(read(p, knn=32).smoothing_length[:-1], ref)
+
+
+def test_a_million_particles_read_with_their_estimate_in_about_a_second(tmp_path):
+    n = 100
+    g = np.stack(np.meshgrid(*[np.arange(n) * 0.02] * 3), -1).reshape(-1, 3)
+    g = g + np.random.default_rng(0).normal(0, 1e-3, g.shape)
+    p = tmp_path / "big.bgeo"
+    write_bgeo(p, g, np.full(len(g), 1000.0), np.zeros_like(g), compress=False)
+    t = time.perf_counter()
+    q = read(p)
+    dt = time.perf_counter() - t
+    # target 1 s per million on one idle core (measured 1.06 s); this machine's 2 cores are
+    # shared by several jobs, hence 4x
+    assert dt < 4.0, dt
+    assert q.attributes["particle_radius_estimate"] == pytest.approx(0.01, rel=3e-2)
+
+
+def test_absurd_values_are_errors_or_warnings(tmp_path):
+    """Issue 12 item 8: h = 4.9e37 and mass = 1.3e-157 are errors naming the field; a
+    particle 1e9 away (beyond 1e6 x the extent) is a warning in the attributes."""
+    from sph_volume import ReaderError
+    rng = np.random.default_rng(1)
+    x, h, m = rng.random((50, 3)), np.full(50, 0.1), np.ones(50)
+    p = tmp_path / "a.npz"
+    for key, arr, field in (("smoothing_length", h.copy(), "smoothing_length"),
+                            ("mass", m.copy(), "mass")):
+        arr[7] = 4.9e37 if key == "smoothing_length" else 1.3e-157
+        np.savez(p, **{"positions": x, "smoothing_length": h, "mass": m, key: arr})
+        with pytest.raises(ReaderError) as e:
+            read(p)
+        assert e.value.field == field and str(p) in str(e.value), str(e.value)
+    x[3] = [1e9, 0, 0]
+    np.savez(p, positions=x, smoothing_length=h, mass=m)
+    w = read(p).attributes["warnings"]
+    assert len(w) == 1 and "index 3" in w[0], w
