@@ -115,7 +115,7 @@ def write_phantom(path, n=10, itype=None, h=None, massoftype=1e-3, hfact=1.2, dr
     with h5py.File(path, "w") as f:
         hd = f.create_group("header")
         mt = np.zeros(8)
-        mt[0] = mt[2] = massoftype
+        mt[0] = mt[2] = mt[6] = massoftype
         hd["massoftype"] = mt
         it = np.ones(n, np.int8) if itype is None else np.asarray(itype, np.int8)
         hd["npartoftype"] = np.bincount(it, minlength=9)[1:].astype(np.int32)
@@ -153,6 +153,33 @@ def test_phantom_per_particle_mass(tmp_path):
     p = read_phantom_hdf5(tmp_path / "m.h5")
     np.testing.assert_array_equal(p.mass, np.linspace(1, 2, 10))
     assert "m" not in p.fields
+
+
+def test_phantom_dust_mixture_and_dust_particles(tmp_path):
+    """Issue 12 item 1: a multigrain dump's per-species arrays, as Phantom's HDF5 writer
+    lays them out (Fortran deltav(3, ndust, N) reads as (N, ndust, 3)), one field per
+    species and component; and two-fluid dust particles read with types="dust"."""
+    n, nd = 40, 6
+    rng = np.random.default_rng(4)
+    frac, dv = rng.random((n, nd)), rng.normal(size=(n, nd, 3))
+    it = np.where(np.arange(n) < 30, 1, 7)
+    write_phantom(tmp_path / "dust.h5", n=n, itype=it,
+                  extra={"dustfrac": frac, "deltavxyz": dv, "tstop": rng.random((n, nd))})
+    gas = read(tmp_path / "dust.h5")
+    assert len(gas) == 30
+    for j in range(nd):
+        np.testing.assert_array_equal(gas.fields[f"dustfrac_{j}"], frac[:30, j])
+        for i, c in enumerate("xyz"):
+            np.testing.assert_array_equal(gas.fields[f"deltav{c}_{j}"], dv[:30, j, i])
+        np.testing.assert_allclose(gas.fields[f"deltav_magnitude_{j}"],
+                                   np.linalg.norm(dv[:30, j], axis=1), rtol=1e-15)
+    dust = read(tmp_path / "dust.h5", types="dust")
+    assert len(dust) == 10 and dust.attributes["types"] == [7]
+    assert len(read(tmp_path / "dust.h5", types="all")) == n
+    write_phantom(tmp_path / "bad.h5", n=n, extra={"deltavxyz": rng.normal(size=(n, 2, 4))})
+    with pytest.raises(ReaderError) as e:
+        read(tmp_path / "bad.h5")
+    assert e.value.field == "particles/deltavxyz" and "(N, ndust, 3)" in str(e.value)
 
 
 # -- .npz layout ------------------------------------------------------------------------------

@@ -22,7 +22,10 @@ Conversions to :class:`sph_volume.Particles`:
   are an error (h <= 0).
 * Vector datasets become scalar fields: ``vxyz`` -> ``vx, vy, vz`` and ``speed``;
   any other ``<p>xyz`` -> ``<p>x, <p>y, <p>z`` and ``<p>_magnitude`` (``Bxyz`` -> Bx, By,
-  Bz, B_magnitude); other (N, k) arrays -> ``<name>_0 .. <name>_{k-1}``; 1-D per-particle
+  Bz, B_magnitude); other (N, k) arrays, such as a dust mixture's per-species
+  ``dustfrac`` and ``tstop`` (N, ndust), -> ``<name>_0 .. <name>_{k-1}``; per-species
+  vectors (N, ndust, 3), the multigrain ``deltavxyz``, -> ``deltavx_0, deltavy_0,
+  deltavz_0, deltav_magnitude_0, ...``; 1-D per-particle
   datasets (u, alpha, divv, ...) are fields under their own names; ``itype`` is kept as a
   field when more than one type is read.
 * Attributes: code "Phantom", fileident, time, gamma, hfact, ieos, units (udist, umass,
@@ -220,8 +223,11 @@ def _read(path, f, types, fields, drop_dead):
             elif arr.ndim == 2:
                 for j in range(arr.shape[1]):
                     out_fields[f"{name}_{j}"] = arr[:, j]
+            elif arr.ndim == 3 and arr.shape[2] == 3:
+                species_vectors(name, arr, out_fields)
             else:
-                raise ReaderError(path, f"unexpected shape {arr.shape}", field=key)
+                raise ReaderError(path, f"unexpected shape {arr.shape}: expected (N,), "
+                                        "(N, k) or (N, ndust, 3)", field=key)
             names.update({k: key for k in set(out_fields) - before})
         return out_fields, names
 
@@ -244,6 +250,18 @@ def _read(path, f, types, fields, drop_dead):
         labels={"xyz": "particles/xyz", "h": "particles/h", "itype": "particles/itype",
                 "massoftype": "header/massoftype", "hfact": "header/hfact",
                 "apr_level": "particles/apr_level"})
+
+
+def species_vectors(name, arr, out):
+    """A per-dust-species vector (N, ndust, 3), e.g. multigrain ``deltavxyz`` (Phantom
+    writes Fortran deltav(3, ndust, N)): fields ``deltavx_0, deltavy_0, deltavz_0,
+    deltav_magnitude_0`` for species 0, and so on."""
+    prefix = name[:-3] if name.endswith("xyz") else name + "_"
+    for j in range(arr.shape[1]):
+        v = np.asarray(arr[:, j, :], dtype=np.float64)
+        for i, c in enumerate("xyz"):
+            out[f"{prefix}{c}_{j}"] = v[:, i]
+        out[f"{prefix}_magnitude_{j}"] = np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
 def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npartoftype,
