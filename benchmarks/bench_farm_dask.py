@@ -11,7 +11,7 @@ real job does. All runs' frames are compared byte for byte with the baseline's.
 On a machine without a GPU every Blender draws through llvmpipe, which already spreads one
 frame over all cores (LP_NUM_THREADS); two workers then share the cores rather than adding
 any. The "2 workers, 1 llvmpipe thread each" row shows that split. The load average
-printed beside each row is the machine's, other processes included.
+printed is the machine's, other processes included.
 """
 import argparse
 import os
@@ -66,6 +66,7 @@ def main():
     ap.add_argument("--frames", type=int, default=16, help="frames in the series")
     ap.add_argument("--particles", type=int, default=20_000, help="per step")
     ap.add_argument("--size", type=int, nargs=2, default=(160, 120))
+    ap.add_argument("--repeat", type=int, default=2, help="rounds of all runs")
     opt = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="bench_farm_"))
@@ -77,27 +78,40 @@ def main():
                 *map(str, opt.size)]
         print(f"{opt.steps} steps x {opt.particles} particles, {opt.frames} frames at "
               f"{opt.size[0]}x{opt.size[1]}; {os.cpu_count()} CPUs; times include start-up\n")
-        rows = []
         base = work / "one_process"
-        load = os.getloadavg()[0]
-        seconds = one_process(args, base)
+        one_process(args, base)
         reference = frames_of(base)
         assert len(reference) == opt.frames, len(reference)
-        rows.append(("one process, no Dask", seconds, opt.frames, 1, load, True))
-        for label, workers, env in [("1 worker", 1, {}), ("2 workers", 2, {}),
-                                    ("2 workers, 1 llvmpipe thread each", 2,
-                                     {"LP_NUM_THREADS": "1"})]:
-            out = work / label.replace(" ", "_").replace(",", "")
-            load = os.getloadavg()[0]
-            seconds, rendered, used = on_dask(args, out, workers, env)
-            rows.append((label, seconds, rendered, used, load, frames_of(out) == reference))
-        one = rows[1][1]
-        print("| run | frames | workers that rendered | wall s | frames / min | vs 1 worker "
-              "| load avg before | bytes = one process |")
-        print("|---|---:|---:|---:|---:|---:|---:|---|")
-        for label, seconds, n, used, load, same in rows:
-            print(f"| {label} | {n} | {used} | {seconds:.1f} | {60 * n / seconds:.1f} | "
-                  f"{one / seconds:.2f}x | {load:.1f} | {'yes' if same else 'NO'} |")
+        runs = [("one process, no Dask", None, {}), ("1 worker", 1, {}), ("2 workers", 2, {}),
+                ("2 workers, 1 llvmpipe thread each", 2, {"LP_NUM_THREADS": "1"})]
+        times = {label: [] for label, _, _ in runs}
+        loads, same, used = [], {}, {}
+        # rounds of every configuration in turn, so a burst of load from other processes
+        # falls on all of them; the best of the rounds is the least disturbed
+        for _ in range(opt.repeat):
+            for label, workers, env in runs:
+                out = work / "run"
+                shutil.rmtree(out, ignore_errors=True)
+                loads.append(os.getloadavg()[0])
+                if workers is None:
+                    times[label].append(one_process(args, out))
+                    used[label] = 1
+                else:
+                    seconds, rendered, used[label] = on_dask(args, out, workers, env)
+                    assert rendered == opt.frames, rendered
+                    times[label].append(seconds)
+                same[label] = same.get(label, True) and frames_of(out) == reference
+        print(f"{opt.repeat} rounds; load average before the runs: {min(loads):.1f} to "
+              f"{max(loads):.1f}\n")
+        one = min(times["1 worker"])
+        print("| run | workers that rendered | best wall s | all wall s | frames / min (best) "
+              "| vs 1 worker | bytes = one process |")
+        print("|---|---:|---:|---|---:|---:|---|")
+        for label, _, _ in runs:
+            best = min(times[label])
+            print(f"| {label} | {used[label]} | {best:.1f} | "
+                  f"{', '.join(f'{t:.1f}' for t in times[label])} | {60 * opt.frames / best:.1f} "
+                  f"| {one / best:.2f}x | {'yes' if same[label] else 'NO'} |")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
