@@ -1,9 +1,11 @@
 """The renderer at the numerical extremes: every case gives finite output, and the GPU grid
 stays within the float32 bound of the exact reference for the particles it resampled
-(GRID_TOL of the peak, derived in test_gpu_render.py)."""
+(GRID_TOL of the peak, derived in test_gpu_render.py); where the values span many decades,
+per voxel (tests.cpu_expect.voxel_error_bound)."""
 import numpy as np
 import pytest
 
+from tests.cpu_expect import POINT_SAMPLING, voxel_error_bound
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 
 from sph_volume_render.gpu_shaders.render import render
@@ -18,7 +20,8 @@ GRID_TOL = 3e-5
 
 
 def check(particles, camera, field="density", w=24, h=18, tol=GRID_TOL, **kw):
-    settings = RenderSettings(field=field, lod_threshold=0.0, terminate_transmittance=0.0, **kw)
+    settings = RenderSettings(field=field, lod_threshold=0.0, terminate_transmittance=0.0,
+                              **{**POINT_SAMPLING, **kw})
     res = render(particles, camera, w, h, settings, keep_grid=True)
     img = res.image
     assert np.isfinite(img.rgba).all() and np.isfinite(img.transmittance).all()
@@ -44,12 +47,25 @@ def cloud():
 
 
 def test_a_field_spanning_30_decades_with_log_scaling(cloud):
+    """Judged voxel by voxel where the exact field is non-zero: relative to the peak, 86% of
+    these voxels lie below 3e-5 of it and would never be looked at."""
     rng = np.random.default_rng(0)
     f = 10.0 ** rng.uniform(-15, 15, len(cloud))
     p = Particles(cloud.positions, cloud.smoothing_length, cloud.mass, cloud.density, {"f": f})
     tf = TransferFunction.preset("fire", 1e-15, 1e15, "log", unit_length=0.2)
     res = check(p, cam(), field="f", transfer=tf)
     assert res.image.rgba[..., 3].max() > 0.01
+    grid = res.read_grid()[..., 0]
+    ref = reference_grid(res.resampled, "f", res.camera, res.grid)[..., 0]
+    nonzero = ref != 0
+    assert nonzero.sum() > 0.9 * ref.size
+    assert (ref[nonzero] < 3e-5 * ref.max()).mean() > 0.8     # the values the peak hides
+    bound = voxel_error_bound(res.resampled, "f", res.camera, res.grid)
+    err = np.abs(grid - ref)
+    # measured: the worst voxel reaches 0.71 of its bound, the median 0.024
+    assert np.all(err[nonzero] <= bound[nonzero]), (err / np.where(nonzero, bound, 1)).max()
+    # and the typical voxel: median relative error <= 1e-5 (measured 1.9e-6)
+    assert np.median(err[nonzero] / ref[nonzero]) <= 1e-5
 
 
 def test_near_far_ratio_of_1e6(cloud):
