@@ -68,7 +68,8 @@ FORMATS = [
            "code's smoothing-length convention converted", "GADGET/SWIFT/EAGLE HDF5",
            ("types", "code", "hfact", "fields", "physical")),
     Format("gadget", (".gadget", ".g2", ".snap"), read_gadget,
-           "GADGET format 1/2 binary snapshot (either byte order), gas; h = HSML/2",
+           "GADGET format 1/2 binary snapshot (either byte order), gas; h = HSML/2 "
+           "(GADGET-2) or HSML (pynbody), told by the stored densities",
            "GADGET binary", ("hsml_convention", "hfact", "fields", "types")),
     Format("bgeo", (".bgeo", ".bgeo.gz"), read_bgeo,
            "Houdini/partio .bgeo points (SPlisHSPlasH); h and mass from particle_radius "

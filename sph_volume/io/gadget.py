@@ -19,8 +19,12 @@ Conversions (gas, type 0, is read):
 * Mass: ``massarr[0]`` if > 0, else the gas part of the MASS block (which holds, type by
   type, only the types whose massarr is 0).
 * Smoothing length: GADGET-2's HSML is the *full* kernel support (its W reaches zero at
-  r = HSML), so h = HSML / 2 (``hsml_convention="support_h"``, the default). Files written
-  by pynbody store support-2h h: pass ``hsml_convention="support_2h"``.
+  r = HSML), so h = HSML / 2 (``"support_h"``); files written by pynbody store the
+  support-2h h (``"support_2h"``). By default the stored RHO decides which
+  (:mod:`sph_volume.io.hcheck`: the SPH sum at a sample of particles under each; pynbody's
+  file matches support_2h to 0.1% and support_h is off by a factor 2.8); without RHO,
+  GADGET-2's support_h. ``attributes["h_convention_check"]`` says what was done and how
+  well it matched; ``hsml_convention=`` forces one.
 * Density: RHO when present, else rho = m (hfact / h)^3 (``hfact``, default 1.2). Without
   HSML but with RHO: h = hfact (m / rho)^(1/3). Neither: ReaderError (an IC file).
 * Fields: U (internal energy, or entropy when flag_entropy_instead_u) as ``u`` / ``entropy``,
@@ -135,10 +139,13 @@ def _read_array(path, fh, block, dtype, count, what):
 
 
 @reader_entry
-def read_gadget(path, hsml_convention="support_h", hfact=1.2, fields=None, types=0):
-    """Read the gas particles of a GADGET format 1/2 binary snapshot (one file)."""
+def read_gadget(path, hsml_convention=None, hfact=1.2, fields=None, types=0):
+    """Read the gas particles of a GADGET format 1/2 binary snapshot (one file).
+
+    ``hsml_convention``: None (default) lets the stored densities decide (see
+    :mod:`.hcheck`), falling back to GADGET-2's full support; or force one."""
     path = check_file(path)
-    if hsml_convention not in ("support_h", "support_2h"):
+    if hsml_convention not in (None, "support_h", "support_2h"):
         raise ReaderError(path, f"hsml_convention must be 'support_h' or 'support_2h', got "
                                 f"{hsml_convention!r}", field="hsml_convention")
     if types not in (0, "gas", (0,), [0]):
@@ -190,7 +197,7 @@ def read_gadget(path, hsml_convention="support_h", hfact=1.2, fields=None, types
                  "npart": npart.tolist(), "massarr": massarr.tolist(),
                  "num_files": int(hdr["num_files"]),
                  "flag_cooling": int(hdr["flag_cooling"]),
-                 "hsml_convention_in_file": hsml_convention, "h_convention": "support_2h"}
+                 "h_convention": "support_2h"}
         if attrs["Omega0"] > 0 or attrs["redshift"] != 0:
             attrs["scale_factor"] = attrs["time"]
         entropy = int(hdr["flag_entropy_instead_u"]) != 0
@@ -268,7 +275,17 @@ def read_gadget(path, hsml_convention="support_h", hfact=1.2, fields=None, types
         hsml = gas_block("HSML")
         rho = gas_block("RHO")
         if hsml is not None:
-            h = hsml.astype(np.float64) * (0.5 if hsml_convention == "support_h" else 1.0)
+            from ._common import require_finite, require_positive
+            from .hcheck import choose_convention
+            require_finite(path, "HSML", hsml)
+            require_positive(path, "HSML", hsml)
+            if rho is not None:
+                require_finite(path, "RHO", rho)
+                require_positive(path, "RHO", rho)
+            h, chosen, how = choose_convention(pos, mass, rho, hsml, "support_h",
+                                               forced=hsml_convention)
+            attrs["hsml_convention_in_file"] = chosen
+            attrs["h_convention_check"] = how
             h_name = "HSML"
         elif rho is not None:
             from ._common import require_finite, require_positive

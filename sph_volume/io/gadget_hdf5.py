@@ -303,10 +303,17 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
             factor = gamma / 2.0
             attrs["swift_kernel"] = kname
             attrs["h_conversion"] = f"h = {gamma} * SmoothingLengths / 2"
+            h = raw * factor
         else:
-            factor = 0.5
-            attrs["h_conversion"] = "h = SmoothingLength / 2 (file: full support)"
-        h = raw * factor
+            # every GADGET-family code documents the full support; the densities, when
+            # stored, confirm it (or catch a converter that wrote h instead)
+            from .hcheck import choose_convention
+            h, chosen, how = choose_convention(pos, mass, rho, raw, "support_h")
+            attrs["h_convention_check"] = how
+            attrs["h_conversion"] = ("h = SmoothingLength / 2 (file: full support)"
+                                     if chosen == "support_h" else
+                                     "h = SmoothingLength (file: support 2h, by the "
+                                     "density check)")
         h_name = f"{gname}/{hname}"
     elif rho is not None:
         h = hfact * (mass / rho) ** (1.0 / 3.0)
