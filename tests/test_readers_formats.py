@@ -431,12 +431,30 @@ def test_series_missing_step(tmp_path):
     write_steps(tmp_path / "gap", [0, 2, 4, 8])  # stride 2: number 6 is missing
     s = Series(str(tmp_path / "gap" / "snap_{:04d}.npz"))
     assert len(s) == 5 and s.missing_steps() == [3]
-    with pytest.raises(ReaderError) as e:
-        s.read_step(3)
-    assert e.value.field == "step" and "snap_0006.npz" in str(e.value)
+    assert len(s.warnings) == 1 and "numbers 6" in s.warnings[0], s.warnings
+    np.testing.assert_array_equal(s.read_step(3).positions, X + 4)  # holds number 4
     lst = Series([tmp_path / "gap" / "snap_0000.npz", tmp_path / "gap" / "nope.npz"])
-    with pytest.raises(ReaderError):
-        lst.read_frame(2)
+    np.testing.assert_array_equal(lst.read_frame(2).positions, X)
+    assert lst.missing_steps() == [1] and lst.warnings
+
+
+def test_series_every_tenth_frame_kept(tmp_path):
+    """Issue 12 item 5: ParticleData_Fluid_1, _10, _20, _30, _41 as a pattern play, each
+    file at its own number's frame, the frames between holding the last file."""
+    folder = tmp_path / "kept"
+    folder.mkdir()
+    numbers = [1, 10, 20, 30, 41]
+    for i in numbers:
+        np.savez(folder / f"ParticleData_Fluid_{i}.npz", positions=X + i,
+                 smoothing_length=HS, mass=M)
+    s = Series(str(folder / "ParticleData_Fluid_*.npz"), start_frame=1)
+    assert len(s) == 41 and len(s.missing_steps()) == 36 and "36 of 41" in s.warnings[0]
+    shown = [s.read_frame(f).positions[0, 0] - X[0, 0] for f in (1, 2, 9, 10, 29, 30, 41, 99)]
+    np.testing.assert_allclose(shown, [1, 1, 1, 10, 20, 30, 41, 41], atol=1e-12)
+    f = Series(str(folder / "ParticleData_Fluid_*.npz"), start_frame=1, timing="files")
+    assert len(f) == 5 and f.warnings == []
+    np.testing.assert_allclose([f.read_frame(k).positions[0, 0] - X[0, 0] for k in (1, 2, 5)],
+                               [1, 10, 41], atol=1e-12)
 
 
 def test_series_prefetch(tmp_path):

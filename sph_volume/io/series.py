@@ -6,9 +6,12 @@ A series comes from
   format wins when several are mixed), in natural order (``snap_2`` before ``snap_10``);
 * a numbered pattern: ``"out/snap_####.h5"`` (one ``#`` per digit, zero padded),
   ``"out/snap_%04d.h5"``, ``"out/snap_{:04d}.h5"`` or a glob with ``*`` for the number
-  (``"out/snap_*.h5"``). The numbers found are the steps; a gap in them (0, 1, 3 with
-  stride 1) is a *missing step*: its frames exist, and reading one is a ReaderError;
-* an explicit list of paths (each must exist when its step is read).
+  (``"out/snap_*.h5"``). With ``timing="numbers"`` (default) the numbers are the steps,
+  spaced by their common stride, so the files' own timing is kept: a gap (1, 10, 20, 30,
+  41 when every tenth frame was kept) is a *missing step*, whose frames hold the last
+  existing step before it; the gaps are listed in ``warnings``. With ``timing="files"``
+  every existing file is one step, one after the other;
+* an explicit list of paths (a missing one holds the last existing step before it).
 
 Frames: step i starts at ``start_frame + i * frames_per_step``. Between steps, ``mode``
 ``"hold"`` shows the last step started, ``"nearest"`` the step whose start frame is
@@ -70,10 +73,14 @@ class Series:
     """Snapshot files mapped to frames; see the module docstring."""
 
     def __init__(self, source, start_frame=1, frames_per_step=1, mode="hold", format=None,
-                 prefetch=False, **options):
+                 prefetch=False, timing="numbers", **options):
         if mode not in ("hold", "nearest"):
             raise ReaderError(str(source), f"mode must be 'hold' or 'nearest', got {mode!r}",
                               field="mode")
+        if timing not in ("numbers", "files"):
+            raise ReaderError(str(source), f"timing must be 'numbers' or 'files', got "
+                                           f"{timing!r}", field="timing")
+        self.timing = timing
         if not frames_per_step or frames_per_step <= 0:
             raise ReaderError(str(source), f"frames_per_step must be > 0, got "
                                            f"{frames_per_step!r}", field="frames_per_step")
@@ -86,6 +93,10 @@ class Series:
         self.paths = self._resolve(source)
         if not self.paths:
             raise ReaderError(str(source), "no files found for the series", field="step")
+        self.existing = [i for i, p in enumerate(self.paths) if p.exists()]
+        if not self.existing:
+            raise ReaderError(str(source), "none of the series' files exists", field="step")
+        self.warnings = self._gap_warnings()
         self._cache = {}
         self._lock = threading.Lock()
         self._pool = ThreadPoolExecutor(max_workers=1) if prefetch else None
@@ -127,12 +138,24 @@ class Series:
         if not found:
             raise ReaderError(s, "no file matches the pattern", field="step")
         nums = sorted(found)
+        if self.timing == "files":
+            self.numbers = nums
+            return [found[i] for i in nums]
         stride = 0
         for a, b in zip(nums, nums[1:]):
             stride = math.gcd(stride, b - a)
         stride = stride or 1
         self.numbers = list(range(nums[0], nums[-1] + 1, stride))
         return [found.get(i, Path(fmt(i))) for i in self.numbers]
+
+    def _gap_warnings(self):
+        missing = self.missing_steps()
+        if not missing:
+            return []
+        label = [str(self.numbers[i]) if self.numbers else str(i) for i in missing]
+        shown = ", ".join(label[:8]) + (", ..." if len(label) > 8 else "")
+        return [f"{len(missing)} of {len(self)} steps have no file (numbers {shown}); "
+                "their frames hold the last existing step"]
 
     # -- frames <-> steps --------------------------------------------------------------
     def __len__(self):
@@ -153,20 +176,28 @@ class Series:
     def missing_steps(self):
         return [i for i, p in enumerate(self.paths) if not p.exists()]
 
+    def existing_step(self, i):
+        """Step ``i`` if its file exists, else the last existing step before it (the
+        first existing one when none precedes it)."""
+        before = [j for j in self.existing if j <= i]
+        return before[-1] if before else self.existing[0]
+
     # -- reading -----------------------------------------------------------------------
     def _load(self, i):
         from . import read
         p = self.paths[i]
-        if not p.exists():
+        if not p.exists():   # deleted since the series was opened
             label = f"step {i}" + (f" (number {self.numbers[i]})" if self.numbers else "")
             raise ReaderError(p, f"{label} of the series is missing: no such file",
                               field="step")
         return read(p, format=self.format, **self.options)
 
     def read_step(self, i):
+        """The particles of step ``i`` (of the last existing step before it, for a gap)."""
         if not 0 <= i < len(self):
             raise ReaderError(str(self.paths[0].parent), f"step {i} outside 0..{len(self) - 1}",
                               field="step")
+        i = self.existing_step(i)
         with self._lock:
             if i in self._cache:
                 parts = self._cache[i]
@@ -174,10 +205,11 @@ class Series:
                 fut = self._pending.pop(i, None)
                 parts = fut.result() if fut is not None else self._load(i)
                 self._cache = {i: parts}  # only the current step stays in memory
-        if self._pool is not None and i + 1 < len(self):
+        nxt = next((j for j in self.existing if j > i), None)
+        if self._pool is not None and nxt is not None:
             with self._lock:
-                if i + 1 not in self._pending and i + 1 not in self._cache:
-                    self._pending = {i + 1: self._pool.submit(self._load, i + 1)}
+                if nxt not in self._pending and nxt not in self._cache:
+                    self._pending = {nxt: self._pool.submit(self._load, nxt)}
         return parts
 
     def read_frame(self, frame):
