@@ -1,0 +1,199 @@
+"""Refit a particle Hierarchy to the next time step instead of building it again.
+
+When particle ids persist between steps (SPlisHSPlasH, Phantom, GADGET and SWIFT all carry
+them, or keep the order), the octree of step k can serve step k + 1: the same nodes, the
+same items, and every rep merges the *same* members as before, recomputed from their new
+positions and attributes bottom-up. What a refit skips is all of the build's sorting:
+Morton keys, the sort, the top-down node split, the bin grouping.
+
+What stays exact: a rep is computed from its members with the build's own merging rule
+(hierarchy.py's module docstring), so each rep's mass, SPH volume m / rho and field
+integrals are the sums over its members, and a selection still represents every original
+exactly once. Bounds are recomputed from the new items as the build computes them, so
+culling stays conservative. What degrades: members that drift apart stay merged, and the
+merge decisions (which items count as smaller than their bin) are the old step's. A
+refit of an unchanged step is bit for bit the build (tests/test_hierarchy_refit.py).
+Rebuild when particles have moved far relative to the bins (``drift`` measures it), and
+always when the set of ids changes.
+
+It needs the previous build's membership (``build(..., keep_membership=True)``), which a
+refit keeps for the next one.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .hierarchy import _F, _H, _M, _NM, _RHO, _X, Hierarchy
+
+
+def new_order(previous_order, previous_ids, ids):
+    """Index in the new input of each previous original (in the previous Morton order).
+
+    Raises ValueError when the two steps do not hold the same set of ids."""
+    previous_ids = np.asarray(previous_ids)
+    ids = np.asarray(ids)
+    if len(ids) != len(previous_ids):
+        raise ValueError(f"{len(previous_ids)} particles before, {len(ids)} now: rebuild")
+    sorter = np.argsort(ids, kind="stable")
+    ranked = ids[sorter]
+    if len(ids) > 1 and not np.all(ranked[1:] != ranked[:-1]):
+        raise ValueError("particle ids are not unique: cannot follow particles")
+    pos = np.minimum(np.searchsorted(ranked, previous_ids), len(ids) - 1)
+    found = sorter[pos]
+    if not np.array_equal(ids[found], previous_ids):
+        raise ValueError("the particle ids differ from the previous step's: rebuild")
+    return found[np.asarray(previous_order)]
+
+
+def _gather_originals(particles, order, field_names, ncol):
+    n = len(order)
+    rec = np.empty((n, ncol))
+    rec[:, _X] = particles.positions[order]
+    rec[:, _H] = particles.smoothing_length[order]
+    rec[:, _M] = particles.mass[order]
+    rec[:, _RHO] = particles.density[order]
+    rec[:, _NM] = 1.0
+    for i, name in enumerate(field_names):
+        rec[:, _F + i] = particles.fields[name][order]
+    return rec
+
+
+def _merge_groups(r, gstart, b, support, hfact, weighting):
+    """Rows merged per group (r sorted by group, groups starting at ``gstart``), with
+    the formulas of hierarchy._merge_level, in the same order of operations (so that an
+    unchanged step refits to the very bits of the build)."""
+    gsize = np.diff(np.append(gstart, len(r)))
+    m_s = r[:, _M]
+    v_s = m_s / r[:, _RHO]
+    m_g = np.add.reduceat(m_s, gstart)
+    v_g = np.add.reduceat(v_s, gstart)
+    x_ref = r[gstart, _X]
+    dx = r[:, _X] - np.repeat(x_ref, gsize, axis=0)
+    has_m = m_g > 0
+    w_pos = np.where(np.repeat(has_m, gsize), m_s, v_s)
+    w_sum = np.where(has_m, m_g, v_g)
+    ok = w_sum > 0
+    com = x_ref + np.add.reduceat(dx * w_pos[:, None], gstart) / np.where(ok, w_sum, 1.0)[:, None]
+    if not ok.all():
+        plain = x_ref + np.add.reduceat(dx, gstart) / gsize[:, None]
+        com[~ok] = plain[~ok]
+    g = np.empty((len(gstart), r.shape[1]))
+    g[:, _X] = com
+    g[:, _M] = m_g
+    okv = v_g > 0
+    g[:, _RHO] = m_g / np.where(okv, v_g, 1.0)
+    if not okv.all():
+        g[~okv, _RHO] = (np.add.reduceat(r[:, _RHO], gstart) / gsize)[~okv]
+    g[:, _NM] = np.add.reduceat(r[:, _NM], gstart)
+    if r.shape[1] > _F:
+        wf, wf_sum = (v_s, v_g) if weighting == "volume" else (m_s, m_g)
+        okf = wf_sum > 0
+        g[:, _F:] = np.add.reduceat(r[:, _F:] * wf[:, None], gstart) / np.where(
+            okf, wf_sum, 1.0)[:, None]
+        if not okf.all():
+            g[~okf, _F:] = (np.add.reduceat(r[:, _F:], gstart) / gsize[:, None])[~okf]
+    h_g = hfact * np.cbrt(v_g)
+    single = gsize == 1
+    h_g[single] = r[gstart[single], _H]
+    g[:, _H] = np.maximum(h_g, b / support)
+    return g
+
+
+def _node_boxes(x, rad, offsets):
+    """Per run of rows starting at ``offsets``: (box of the centres widened by the largest
+    support radius), as the build computes node bounds."""
+    rmax = np.maximum.reduceat(rad, offsets)
+    return (np.minimum.reduceat(x, offsets, axis=0) - rmax[:, None],
+            np.maximum.reduceat(x, offsets, axis=0) + rmax[:, None])
+
+
+def refit(previous: Hierarchy, particles, previous_ids, ids) -> Hierarchy:
+    """The hierarchy of ``particles`` (the next step) on ``previous``'s octree.
+
+    ``previous_ids[i]`` is the id of input particle i of the previous step and ``ids`` the
+    ids of ``particles``; the two must hold the same set of ids (else ValueError)."""
+    if previous.feeds is None:
+        raise ValueError("the previous hierarchy has no membership: build it with "
+                         "keep_membership=True")
+    if tuple(particles.fields) != tuple(previous.field_names):
+        raise ValueError(f"fields {tuple(particles.fields)} differ from the previous step's "
+                         f"{previous.field_names}: rebuild")
+    st = previous.settings
+    support = float(st.support)
+    n = previous.n_original
+    order = new_order(previous.order, previous_ids, ids)
+    records = np.empty_like(previous.records)
+    records[:n] = _gather_originals(particles, order, previous.field_names,
+                                    records.shape[1])
+
+    # feeders of every rep row, grouped by the rep they feed, in row order (the build's)
+    feeds = previous.feeds
+    by_target = np.argsort(feeds, kind="stable")
+    by_target = by_target[feeds[by_target] >= 0]
+    sorted_targets = feeds[by_target]
+    level = np.asarray(previous.level)
+    ls = previous.level_start
+    for d in range(previous.depth, -1, -1):
+        nodes = slice(ls[d], ls[d + 1])
+        t0, t1 = int(previous.rep_start[nodes][0]), int(previous.rep_end[nodes][-1])
+        a, z = np.searchsorted(sorted_targets, [t0, t1])
+        rows = by_target[a:z]
+        r = records[rows]
+        tg = sorted_targets[a:z]
+        gstart = np.flatnonzero(np.r_[True, tg[1:] != tg[:-1]])
+        b = previous.size / 2.0 ** (d + st.bin_level)
+        out = _merge_groups(r, gstart, b, support, previous.hfact, st.field_weighting)
+        # an item as large as its bin was passed up whole by the build: copy it likewise
+        gsize = np.diff(np.append(gstart, len(r)))
+        whole = (gsize == 1) & (support * r[gstart, _H] >= b)
+        out[whole] = r[gstart[whole]]
+        records[tg[gstart]] = out
+
+    bound_lo, bound_hi = _bounds(previous, records, support, level)
+    return replace(previous, records=records, order=order, bound_lo=bound_lo,
+                   bound_hi=bound_hi, source=particles.source,
+                   attributes=dict(particles.attributes))
+
+
+def _bounds(h, records, support, level):
+    """Node bounds of the refit items, bottom-up, as hierarchy.build computes them."""
+    k = h.n_nodes
+    lo = np.empty((k, 3))
+    hi = np.empty((k, 3))
+    x, rad = records[:, _X], support * records[:, _H]
+    # the reps: one run of rows per node, the nodes of a level in row order
+    ls = h.level_start
+    for d in range(h.depth + 1):
+        nodes = np.arange(ls[d], ls[d + 1])
+        r0, r1 = h.rep_start[nodes[0]], h.rep_end[nodes[-1]]
+        lo[nodes], hi[nodes] = _node_boxes(x[r0:r1], rad[r0:r1], h.rep_start[nodes] - r0)
+    # a leaf's originals: the leaves' ranges, in Morton order, tile the originals
+    leaves = np.flatnonzero(h.child_count == 0)
+    leaves = leaves[np.argsort(h.orig_start[leaves])]
+    olo, ohi = _node_boxes(x[:h.n_original], rad[:h.n_original], h.orig_start[leaves])
+    lo[leaves] = np.minimum(lo[leaves], olo)
+    hi[leaves] = np.maximum(hi[leaves], ohi)
+    # children folded into parents, deepest level first
+    for d in range(h.depth - 1, -1, -1):
+        nodes = np.arange(ls[d], ls[d + 1])
+        inner = nodes[h.child_count[nodes] > 0]
+        if len(inner) == 0:
+            continue
+        c0 = ls[d + 1]
+        off = h.child_start[inner] - c0
+        lo[inner] = np.minimum(lo[inner], np.minimum.reduceat(lo[c0:ls[d + 2]], off, axis=0))
+        hi[inner] = np.maximum(hi[inner], np.maximum.reduceat(hi[c0:ls[d + 2]], off, axis=0))
+    return lo, hi
+
+
+def drift(previous: Hierarchy, refitted: Hierarchy):
+    """How far the refit's leaves have spread: the median, over leaves, of the ratio of
+    the leaf's bound box volume now to before (1 = as compact as when built). A cheap
+    signal for when to build afresh."""
+    leaves = np.flatnonzero(previous.child_count == 0)
+    before = np.prod(previous.bound_hi[leaves] - previous.bound_lo[leaves], axis=1)
+    now = np.prod(refitted.bound_hi[leaves] - refitted.bound_lo[leaves], axis=1)
+    ok = before > 0
+    return float(np.median(now[ok] / before[ok])) if ok.any() else 1.0
