@@ -25,11 +25,15 @@ from .datasets import (create_dataset_object, dataset_objects, dataset_particles
 
 
 def import_dataset(filepath, fmt=None, context=None, name=None, series=False, start_frame=1,
-                   frames_per_step=1.0, mode="hold"):
+                   frames_per_step=1.0, mode="hold", options=None, up_axis="Z",
+                   unit_scale=1.0, timing="numbers"):
     """Read an SPH file (or, with ``series``, the numbered files beside it as time steps)
-    and link one dataset object for it; returns the object."""
+    and link one dataset object for it; returns the object. ``options`` go to the reader
+    (``particle_radius=``, ``types=``, ...); ``up_axis="Y"`` turns a Y-up file upright,
+    ``unit_scale`` scales its lengths; ``timing`` is the series' (see io.series)."""
     return create_dataset_object(context or bpy.context, filepath, fmt, name, series,
-                                 start_frame, frames_per_step, mode)
+                                 start_frame, frames_per_step, mode, options=options,
+                                 up_axis=up_axis, unit_scale=unit_scale, timing=timing)
 
 
 def scene_resolution(scene):

@@ -2,6 +2,7 @@
 
 Never one Blender vertex per particle: the particles live in NumPy, keyed by file; the Empty
 only carries the file path, the render settings and a transform."""
+import json
 import os
 import tempfile
 
@@ -10,27 +11,33 @@ import numpy as np
 
 from ..sph_volume.hierarchy import build as build_hierarchy
 from ..sph_volume.hierarchy_cache import HierarchyCache
-from ..sph_volume.io import read
+from ..sph_volume.io import read, sniff
+from ..sph_volume.io.options import inferred_summary
 from ..sph_volume.io.series import Series, numbered_pattern
 from ..sph_volume.particles import Particles
 
-_cache = {}   # (abs path, format, mtime_ns, size) -> Particles
-_series = {}  # (source, format, start, frames per step, mode) -> Series (reads one step at a time)
+_cache = {}   # (abs path, format, options JSON, mtime_ns, size) -> Particles
+_series = {}  # (source, format, start, frames per step, mode, timing, options) -> Series
 
 
-def _key(filepath, fmt):
+def _key(filepath, fmt, options=None):
     path = os.path.abspath(bpy.path.abspath(filepath))
     st = os.stat(path)
-    return (path, fmt, st.st_mtime_ns, st.st_size)
+    return (path, fmt, json.dumps(options or {}, sort_keys=True), st.st_mtime_ns, st.st_size)
 
 
-def load_particles(filepath, fmt=None):
-    """Particles of a file, read once per file version (path, size and mtime)."""
-    key = _key(filepath, fmt)
+def load_particles(filepath, fmt=None, options=None):
+    """Particles of a file, read once per file version (path, size and mtime) and options.
+
+    The format is resolved first, so an import (format detected) and a later render (format
+    stored on the object) share one cache entry."""
+    if fmt is None:
+        fmt = sniff(os.path.abspath(bpy.path.abspath(filepath)))
+    key = _key(filepath, fmt, options)
     if key not in _cache:
-        for old in [k for k in _cache if k[:2] == key[:2]]:
+        for old in [k for k in _cache if k[:3] == key[:3]]:
             del _cache[old]            # an older version of the same file
-        _cache[key] = read(key[0], format=fmt)
+        _cache[key] = read(key[0], format=fmt, **(options or {}))
     return _cache[key]
 
 
@@ -42,52 +49,82 @@ def clear_cache():
     _series.clear()
 
 
+def stored_options(settings):
+    return json.loads(settings.reader_options) if settings.reader_options else {}
+
+
 def open_series(settings):
+    opts = stored_options(settings)
     key = (os.path.abspath(bpy.path.abspath(settings.series)), settings.format or None,
-           settings.start_frame, settings.frames_per_step, settings.series_mode)
+           settings.start_frame, settings.frames_per_step, settings.series_mode,
+           settings.series_timing, json.dumps(opts, sort_keys=True))
     if key not in _series:
         _series[key] = Series(key[0], start_frame=key[2], frames_per_step=key[3], mode=key[4],
-                              format=key[1], prefetch=True)
+                              format=key[1], prefetch=True, timing=key[5], **opts)
     return _series[key]
 
 
+def axis_matrix(up_axis="Z", unit_scale=1.0):
+    """4x4 from the file's axes to Blender's: Y-up files (SPlisHSPlasH, DualSPHysics) turn
+    +90 degrees about X so that their +Y becomes Blender's +Z; times the length unit."""
+    m = np.eye(4)
+    if up_axis == "Y":
+        m[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+    m[:3, :3] *= float(unit_scale)
+    return m
+
+
 def create_dataset_object(context, filepath, fmt=None, name=None, series=False,
-                          start_frame=1, frames_per_step=1.0, mode="hold"):
+                          start_frame=1, frames_per_step=1.0, mode="hold", options=None,
+                          up_axis="Z", unit_scale=1.0, timing="numbers"):
     """Read the file (or the series' first step), then (only if that worked) link one Empty
-    that stands for it. With ``series`` the file's numbered siblings are the time steps."""
+    that stands for it. With ``series`` the file's numbered siblings are the time steps.
+    ``options`` go to the reader; ``up_axis`` and ``unit_scale`` place the data in the
+    scene (as the object's transform, so the file's coordinates stay exact)."""
+    path = os.path.abspath(bpy.path.abspath(filepath))
+    if fmt is None and os.path.isfile(path):
+        fmt = sniff(path)   # one cache key for the import and every later read (issue 12)
+    options = dict(options or {})
+    warnings = []
     if series:
         source = numbered_pattern(filepath) if not os.path.isdir(filepath) else filepath
         steps = Series(source, start_frame=start_frame, frames_per_step=frames_per_step,
-                       mode=mode, format=fmt)
+                       mode=mode, format=fmt, timing=timing, **options)
         missing = steps.missing_steps()
+        warnings += steps.warnings
         particles = steps.read_step(0)
     else:
-        particles = load_particles(filepath, fmt)
+        particles = load_particles(filepath, fmt, options)
     lo, hi = particles.bounds()
     centre, half = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1e-30)
     obj = bpy.data.objects.new(name or os.path.splitext(os.path.basename(filepath))[0], None)
     obj.empty_display_type = "CUBE"
-    obj.location = centre
-    obj.scale = half
     settings = obj.sph_volume
     settings.is_dataset = True
     settings.filepath = filepath
     settings.format = fmt or particles.attributes.get("format", "")
+    settings.reader_options = json.dumps(options, sort_keys=True)
     settings.n_particles = len(particles)
     settings.fields = ",".join(particles.field_names())
+    settings.import_info = "\n".join(inferred_summary(particles)
+                                     + [f"warning: {w}" for w in warnings])
     if series:
         settings.series = source
         settings.n_steps = len(steps)
         settings.start_frame, settings.frames_per_step = start_frame, frames_per_step
         settings.series_mode = mode
+        settings.series_timing = timing
         settings.n_missing = len(missing)
     context.collection.objects.link(obj)
     # matrix_world is only updated on depsgraph evaluation; store the one we just set.
     # A Matrix, not nested lists: bpy reads a nested list as columns, which put the
     # translation in the bottom row and reset the location to the origin.
+    # The import matrix leaves out the axis/unit conversion: it is the object's first
+    # "move", applied to the particles like any later one (see dataset_particles).
     from mathutils import Matrix
-    obj.matrix_world = Matrix(_matrix(centre, half))
-    settings.import_matrix = [v for row in _matrix(centre, half) for v in row]
+    m0 = np.array(_matrix(centre, half))
+    obj.matrix_world = Matrix((axis_matrix(up_axis, unit_scale) @ m0).tolist())
+    settings.import_matrix = [v for row in m0.tolist() for v in row]
     return obj
 
 
@@ -104,7 +141,7 @@ def file_particles(obj, frame=None):
     if s.series:
         scene_frame = bpy.context.scene.frame_current if frame is None else frame
         return open_series(s).read_frame(scene_frame)
-    return load_particles(s.filepath, s.format or None)
+    return load_particles(s.filepath, s.format or None, stored_options(s))
 
 
 def object_motion(obj):
@@ -176,7 +213,7 @@ def particles_source(obj, frame=None):
     if s.series:
         series = open_series(s)
         frame = bpy.context.scene.frame_current if frame is None else frame
-        return os.fspath(series.paths[series.step_for_frame(frame)])
+        return os.fspath(series.paths[series.existing_step(series.step_for_frame(frame))])
     return os.path.abspath(bpy.path.abspath(s.filepath))
 
 

@@ -4,7 +4,8 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from bpy_extras.io_utils import ImportHelper
 
 from ..sph_volume.errors import SPHVolumeError
-from ..sph_volume.io import FORMATS
+from ..sph_volume.io import FORMATS, get_format, sniff
+from ..sph_volume.io.options import PARTICLE_TYPES, reader_options
 from .api import import_dataset
 
 _FORMAT_ITEMS = [("AUTO", "Detect", "Pick the reader from the file's extension and contents")] + [
@@ -30,14 +31,54 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
     series_mode: EnumProperty(name="Between Steps", items=[
         ("hold", "Hold", "Show the last step that started"),
         ("nearest", "Nearest", "Show the step whose start frame is nearest")])
+    series_timing: EnumProperty(name="Timing", items=[
+        ("numbers", "File Numbers", "Steps spaced by the file numbers (snap_10 is ten steps "
+                                    "after snap_0); a gap holds the last existing file"),
+        ("files", "One per File", "Every existing file is the next step")])
+    particle_types: EnumProperty(name="Particles", items=[
+        ("DEFAULT", "Default", "The reader's default (gas)")] + [
+        (t, t.title() if t != "darkmatter" else "Dark Matter",
+         f"Phantom particle type '{t}'" if t != "all" else "Every particle type in the file")
+        for t in PARTICLE_TYPES], description="Which particle types to read (Phantom dumps)")
+    read_fields: StringProperty(name="Fields", default="",
+                                description="Fields to read, comma separated, as the file "
+                                            "names them (empty: all)")
+    particle_radius: FloatProperty(name="Particle Radius", default=0.0, min=0.0,
+                                   precision=5, description=(
+                                       "Fluid files without h (SPlisHSPlasH .bgeo, VTK): the "
+                                       "simulation's particle radius r, h = 2r. 0 estimates it "
+                                       "from the stored density or the spacing"))
+    rest_density: FloatProperty(name="Rest Density", default=1000.0, min=1e-30,
+                                description="Fluid files without mass: m = rest density (2r)^3")
+    h_convention: EnumProperty(name="h Convention", items=[
+        ("AUTO", "Detect", "The file's densities decide where they exist, else the code's "
+                           "documented convention"),
+        ("support_2h", "Support 2h", "The stored value is h, the kernel reaches 0 at 2h"),
+        ("support_h", "Support h", "The stored value is the full support (GADGET-2 HSML)")])
+    up_axis: EnumProperty(name="Up Axis", items=[
+        ("Z", "Z Up", "The file is Z-up like Blender"),
+        ("Y", "Y Up", "Y-up file (SPlisHSPlasH, DualSPHysics): turned upright")])
+    unit_scale: FloatProperty(name="Unit Scale", default=1.0, min=1e-30,
+                              description="Blender units per file length unit")
+
+    def reader_options(self):
+        path = bpy.path.abspath(self.filepath)
+        fmt = get_format(sniff(path) if self.format == "AUTO" else self.format, path)
+        return reader_options(
+            fmt, types=None if self.particle_types == "DEFAULT" else self.particle_types,
+            fields=self.read_fields, particle_radius=typed(self.particle_radius),
+            rest_density=typed(self.rest_density) if self.rest_density != 1000.0 else None,
+            h_convention=None if self.h_convention == "AUTO" else self.h_convention)
 
     def execute(self, context):
         try:
             obj = import_dataset(self.filepath, None if self.format == "AUTO" else self.format,
                                  context, series=self.series, start_frame=self.start_frame,
-                                 frames_per_step=self.frames_per_step, mode=self.series_mode)
+                                 frames_per_step=self.frames_per_step, mode=self.series_mode,
+                                 options=self.reader_options(), up_axis=self.up_axis,
+                                 unit_scale=self.unit_scale, timing=self.series_timing)
         except (SPHVolumeError, OSError) as exc:
-            self.report({"ERROR"}, str(exc))
+            self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
         for o in context.selected_objects:
             o.select_set(False)
@@ -47,8 +88,24 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         steps = f" in the first of {s.n_steps} steps" if s.series else ""
         self.report({"INFO"}, f"Imported {s.n_particles} particles{steps} as '{obj.name}'")
         if s.n_missing:
-            self.report({"WARNING"}, f"{s.n_missing} steps of the series are missing")
+            self.report({"WARNING"}, f"{s.n_missing} steps of the series have no file: "
+                                     "their frames hold the last existing step")
+        for line in s.import_info.split("\n"):
+            if line.startswith("warning"):
+                self.report({"WARNING"}, line)
         return {"FINISHED"}
+
+
+def typed(value):
+    """The number as typed: Blender keeps float32 (0.015 -> 0.0149999997); its 7
+    significant digits give the decimal back."""
+    return float(f"{value:.7g}")
+
+
+def one_line(exc, limit=300):
+    """A report: one printable line of at most ``limit`` characters."""
+    text = "".join(c if c.isprintable() else "?" for c in str(exc).replace("\n", " "))
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def menu_label_extensions(fmt):

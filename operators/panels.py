@@ -21,6 +21,8 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         box.label(text=bpy.path.basename(s.filepath), icon="FILE")
         box.label(text=f"{s.n_particles:,} particles, format {s.format or 'auto'}")
         box.label(text="Fields: " + s.fields.replace(",", ", "))
+        for line in filter(None, s.import_info.split("\n")):   # what the reader inferred
+            box.label(text=line, icon="ERROR" if line.startswith("warning") else "INFO")
         if s.series:
             box.label(text=f"Series: {s.n_steps} steps, {bpy.path.basename(s.series)}")
             box.label(text=f"Step {s.current_step + 1} of {s.n_steps} at frame "

@@ -42,6 +42,16 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
         ("hold", "Hold", "Show the last step that started (no step is shown early)"),
         ("nearest", "Nearest", "Show the step whose start frame is nearest")])
     fields: StringProperty(name="Fields", description="Scalar fields in the file (comma separated)")
+    reader_options: StringProperty(name="Reader Options", options={"HIDDEN"},
+                                   description="JSON of the reader options chosen at import "
+                                               "(every later read uses the same)")
+    import_info: StringProperty(name="Import Info", description="What the reader chose or "
+                                "inferred (h, mass, density, conventions) and its warnings, "
+                                "one per line")
+    series_timing: EnumProperty(name="Timing", items=[
+        ("numbers", "File Numbers", "Steps spaced by the file numbers: a gap holds the last "
+                                    "existing file"),
+        ("files", "One per File", "Every existing file is one step")])
     import_matrix: FloatVectorProperty(size=16, options={"HIDDEN"},
                                        description="Object matrix at import: moving the object "
                                                    "moves the data relative to it")
