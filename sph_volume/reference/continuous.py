@@ -115,7 +115,7 @@ def _render_rays(sc, rays, pairs, tf, samples_per_h, terminate):
         length = rays.length[a:b]
         smp = place_samples(sub, sc.h, b - a, sc.camera.near * length, sc.camera.far * length,
                             samples_per_h)
-        sums = field_at_samples(sub, smp, sc.h, sc.weights, sc.kernel)
+        sums = field_at_samples(sub, smp, sc.h, sc.weights, sc.kernel, WORK_BUDGET)
         values = _field(sums, sc.normalise)
         colour[a:b], trans[a:b], dist[a:b] = composite(values, smp, b - a, tf, terminate)
     return colour, trans, dist
