@@ -201,18 +201,47 @@ def test_viewport_of_a_moved_object_equals_the_render_engine(blender, registered
     assert np.abs(pixels - engine).max() < VIEWPORT_TOLERANCE
 
 
+def bilinear_upscale(image, width, height):
+    """CPU bilinear resampling (clamp to edge) of a top-down (h, w, C) image to height x
+    width, pixel centres onto pixel centres: what a linearly filtered texture fetch at the
+    viewport's pixel centres gives."""
+    h, w = image.shape[:2]
+
+    def taps(n_out, n_in):
+        s = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
+        i0 = np.minimum(np.floor(s).astype(int), max(n_in - 2, 0))
+        return i0, np.minimum(i0 + 1, n_in - 1), s - i0
+
+    x0, x1, fx = taps(width, w)
+    y0, y1, fy = taps(height, h)
+    rows = image[:, x0] * (1 - fx)[None, :, None] + image[:, x1] * fx[None, :, None]
+    return rows[y0] * (1 - fy)[:, None, None] + rows[y1] * fy[:, None, None]
+
+
 def test_coarse_preview_is_upscaled_to_the_viewport(blender, registered, cloud_file):
+    """Half resolution drawn into the full viewport equals the CPU bilinear upscale, pixel
+    by pixel. At factor 0.5 the bilinear weights are 1/4 and 3/4, exact in a GPU's 8-bit
+    sub-texel weights, so only float32 rounding remains: measured 2.1e-7, we allow 1e-6.
+    A nearest-texel, flipped or one-texel-shifted upscale is off by > 0.01."""
     from sph_volume_render.operators.viewport import draw_volume
     bpy = blender
     scene, obj, cam = _scene(bpy, cloud_file)
     view, proj = _matrices(bpy, cam)
     particles, settings, motion = _preview_inputs(obj)
+    # depth test off: the depth pass takes the nearest texel's depth, which would hide some
+    # upscaled edge pixels behind the cleared depth buffer; only the colour is tested here
     pixels, image = _draw_offscreen(
-        lambda: draw_volume(particles, view, proj, W, H, settings, factor=0.5, motion=motion))
+        lambda: draw_volume(particles, view, proj, W, H, settings, factor=0.5, motion=motion,
+                            depth_test=False))
     assert image.rgba.shape == (H // 2, W // 2, 4)
     assert pixels[..., 3].max() > 0.1
-    # bilinear upscaling: the means agree to a few per cent
-    assert abs(pixels[..., 3].mean() - image.rgba[..., 3].mean()) < 0.05 * image.rgba[..., 3].mean()
+    expected = bilinear_upscale(image.rgba.astype(np.float64), W, H)
+    assert np.abs(pixels - expected).max() < 1e-6, np.abs(pixels - expected).max()
+    # the wrong upscales this tells apart
+    nearest = np.repeat(np.repeat(image.rgba, 2, axis=0), 2, axis=1)
+    assert np.abs(nearest - expected).max() > 0.01
+    assert np.abs(expected[::-1] - expected).max() > 0.01
+    assert np.abs(np.roll(expected, 2, axis=1) - expected).max() > 0.01
 
 
 def test_cache_redoes_only_what_a_change_needs(blender, registered, cloud_file):
