@@ -18,10 +18,28 @@ class ParticleDataError(SPHVolumeError, ValueError):
         super().__init__(where + message)
 
 
+MAX_MESSAGE = 300
+
+
+def _printable(text, limit):
+    """One line of printable characters, at most ``limit`` long (garbage in a corrupt
+    file's names must not flood a report)."""
+    s = "".join(c if c.isprintable() else "?" for c in " ".join(str(text).split()))
+    return s if len(s) <= limit else s[:max(0, limit - 3)] + "..."
+
+
 class ReaderError(SPHVolumeError, ValueError):
-    """A file that cannot be read as the format it claims to be."""
+    """A file that cannot be read as the format it claims to be.
+
+    ``str(err)`` is one printable line of at most 300 characters naming the file (its tail
+    if the path is long), the field (as the file calls it) and the problem."""
 
     def __init__(self, path, message, *, field=None):
-        self.path, self.field = str(path), field
-        what = f" [{field}]" if field else ""
-        super().__init__(f"{path}{what}: {message}")
+        self.path = str(path)
+        self.field = None if field is None else _printable(field, 60)
+        where = self.path if len(self.path) <= 160 else "..." + self.path[-157:]
+        where = _printable(where, 160)
+        what = f" [{self.field}]" if self.field else ""
+        text = str(message).strip() or "unreadable (no detail from the library)"
+        head = f"{where}{what}: "
+        super().__init__(head + _printable(text, MAX_MESSAGE - len(head)))

@@ -83,7 +83,8 @@ def wrap_errors(path, field=None, what="read"):
         raise ReaderError(path, f"cannot {what}: sizes in the file need more memory than "
                                 "there is (corrupt header?)", field=field) from None
     except Exception as exc:  # noqa: BLE001 - library errors of every kind become ours
-        raise ReaderError(path, f"cannot {what}: {type(exc).__name__}: {exc}",
+        detail = str(exc).strip() or "no detail (corrupt or truncated?)"
+        raise ReaderError(path, f"cannot {what}: {type(exc).__name__}: {detail}",
                           field=field) from None
 
 

@@ -28,6 +28,7 @@ from ..errors import ReaderError
 from ._common import reader_entry, GZIP_MAGIC, check_file, read_head, add_array_fields, wrap_errors
 from .fluid import DEFAULT_KNN, DEFAULT_REST_DENSITY, complete_fluid
 
+_TRAILER = b"\x00\xff"   # partio's end of a geometry
 _MAX_BYTES = 1 << 34  # refuse a decompressed size beyond 16 GiB (corrupt sizes)
 
 
@@ -66,7 +67,7 @@ def parse_bgeo(path, data):
     if version != 5:
         raise ReaderError(path, f"bgeo version {version}, expected 5 (partio / classic "
                                 "Houdini bgeo)", field="header")
-    (npoints, nprims, _, _, npattr, _, _, _) = (int(v) for v in take(">i4", 8, "header"))
+    (npoints, nprims, _, _, npattr, _, _, ndetail) = (int(v) for v in take(">i4", 8, "header"))
     if npoints <= 0:
         raise ReaderError(path, f"{npoints} points: expected at least one", field="nPoints")
     if npattr < 0 or npattr > 4096:
@@ -112,6 +113,15 @@ def parse_bgeo(path, data):
                                 f"{len(data) - off} left (truncated or corrupt count)",
                           field="points")
     pts = np.frombuffer(data, dtype=dt, count=npoints, offset=off)
+    rest = data[off + npoints * dt.itemsize:]
+    if nprims == 0 and ndetail == 0 and rest != _TRAILER:
+        # partio ends a point file with the trailer right after the points: anything else
+        # is a point count that disagrees with the data
+        extra = len(rest) - len(_TRAILER)
+        raise ReaderError(path, f"{len(rest)} bytes follow the {npoints} points, expected "
+                                f"the 2-byte end marker 00 ff ({extra / dt.itemsize:+.3g} "
+                                "points' worth: wrong point count or corrupt file)",
+                          field="nPoints")
     out = {}
     for i, (name, size, _) in enumerate(attrs):
         a = pts[f"a{i}"]

@@ -78,6 +78,11 @@ def _read_meshio(path, file_format, expect, particle_radius, rest_density, knn, 
     except ImportError:
         raise ReaderError(path, "reading VTK/VTU needs the meshio package "
                                 "(pip install meshio)", field="file") from None
+    if expect == "vtk":
+        from .vtk_layout import check_legacy_binary
+        with wrap_errors(path, field="file", what="read"):
+            data = open(path, "rb").read()
+        check_legacy_binary(path, data)   # meshio reads a truncated file without a word
     import warnings
     # call the format's own reader: meshio.read() prints and calls sys.exit on ReadError
     reader = meshio.vtk.read if file_format == "vtk" else meshio.vtu.read
