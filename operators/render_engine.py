@@ -4,6 +4,9 @@ scene camera at the scene resolution; each frame shows the time step mapped to i
 Blender hands the engine a GPU context (bl_use_gpu_context), so the gpu module works here
 also in background mode. The pixels go into the Combined pass (RGBA, premultiplied, rows
 bottom-up as Blender stores them); the Depth pass, when the view layer has one, gets Z.
+From Blender 5.0 a still's multilayer EXR holds only the composited image, so the Depth pass
+reaches a file through the compositor (Render Layers' Depth into a File Output node; tested
+in test_render_engine.py); 4.5 writes it into the multilayer EXR itself.
 Blender's own output settings write the files of an animation; for EXRs with the
 transmittance channel and skipping of finished frames use sph_volume.render_animation."""
 import bpy

@@ -9,8 +9,8 @@ is off the view axis (the twin with gx and gy swapped differs by 0.17 in RGBA he
 
 TWIN_TOL: the GPU works on float32 grid values (GRID_TOL of the peak, test_gpu_render.py),
 which move a crossing by GRID_TOL w(0) / |w'(q)| ~ 1e-4 h and a normal by as little; the
-measured difference from the twin on the exact grid is 1.1e-6 in RGBA (iso) and 2.4e-5
-voxel in depth; we allow 1e-5 and 1e-3 voxel.
+measured difference from the twin on the exact grid is 1.1e-6 in RGBA (iso) and 2.7e-5
+voxel in depth; we allow 1e-5 and 2e-4 voxel.
 """
 import numpy as np
 import pytest
@@ -29,7 +29,7 @@ from sph_volume_render.sph_volume.transfer import TransferFunction
 AMBIENT = 0.3
 W, H = 48, 48
 TWIN_TOL = 1e-5
-TWIN_DEPTH_TOL = 1e-3     # voxels
+TWIN_DEPTH_TOL = 2e-4     # voxels
 KERNEL = get_kernel("cubic_spline")
 #: view-space centre (x, y, depth) of the off-axis particle: 11 and 5 voxels off the axis
 OFF_AXIS = np.array([0.8, -0.4, 10.0])
