@@ -109,14 +109,57 @@ def _node_boxes(x, rad, offsets):
             np.maximum.reduceat(x, offsets, axis=0) + rmax[:, None])
 
 
-def refit(previous: Hierarchy, particles, previous_ids, ids) -> Hierarchy:
+class RefitPlan:
+    """What a refit does on one octree, worked out once and reused for every step of a
+    chain (the chain shares the octree): per level, the rows that merge into each rep and
+    the reps that were passed up whole. The decisions are those of the build."""
+
+    def __init__(self, h: Hierarchy):
+        if h.feeds is None:
+            raise ValueError("the previous hierarchy has no membership: build it with "
+                             "keep_membership=True")
+        self.feeds = h.feeds
+        support = float(h.settings.support)
+        by_target = np.argsort(h.feeds, kind="stable")     # runs: cheap for timsort
+        by_target = by_target[h.feeds[by_target] >= 0]
+        targets = h.feeds[by_target]
+        ls = h.level_start
+        self.levels = []
+        for d in range(h.depth, -1, -1):
+            nodes = slice(ls[d], ls[d + 1])
+            t0, t1 = int(h.rep_start[nodes][0]), int(h.rep_end[nodes][-1])
+            a, z = np.searchsorted(targets, [t0, t1])
+            rows, tg = by_target[a:z], targets[a:z]
+            first = np.r_[True, tg[1:] != tg[:-1]]
+            gstart = np.flatnonzero(first)
+            gsize = np.diff(np.append(gstart, len(rows)))
+            b = h.size / 2.0 ** (d + h.settings.bin_level)
+            # an item as large as its bin was passed up whole by the build
+            whole = (gsize == 1) & (support * h.records[rows[gstart], _H] >= b)
+            merged = np.repeat(~whole, gsize)
+            self.levels.append(dict(
+                b=b, whole_src=rows[gstart[whole]], whole_dst=tg[gstart[whole]],
+                rows=rows[merged], dst=tg[gstart[~whole]],
+                gstart=np.flatnonzero(first[merged])))
+
+
+_plan_cache = [None]     # the plan of the last octree refit (a chain refits one octree)
+
+
+def plan_for(h: Hierarchy) -> RefitPlan:
+    plan = _plan_cache[0]
+    if plan is None or plan.feeds is not h.feeds:
+        plan = _plan_cache[0] = RefitPlan(h)
+    return plan
+
+
+def refit(previous: Hierarchy, particles, previous_ids, ids, plan=None) -> Hierarchy:
     """The hierarchy of ``particles`` (the next step) on ``previous``'s octree.
 
     ``previous_ids[i]`` is the id of input particle i of the previous step and ``ids`` the
-    ids of ``particles``; the two must hold the same set of ids (else ValueError)."""
-    if previous.feeds is None:
-        raise ValueError("the previous hierarchy has no membership: build it with "
-                         "keep_membership=True")
+    ids of ``particles``; the two must hold the same set of ids (else ValueError).
+    ``plan``: a RefitPlan of this octree (by default made once and kept)."""
+    plan = plan or plan_for(previous)
     if tuple(particles.fields) != tuple(previous.field_names):
         raise ValueError(f"fields {tuple(particles.fields)} differ from the previous step's "
                          f"{previous.field_names}: rebuild")
@@ -127,37 +170,20 @@ def refit(previous: Hierarchy, particles, previous_ids, ids) -> Hierarchy:
     records = np.empty_like(previous.records)
     records[:n] = _gather_originals(particles, order, previous.field_names,
                                     records.shape[1])
-
-    # feeders of every rep row, grouped by the rep they feed, in row order (the build's)
-    feeds = previous.feeds
-    by_target = np.argsort(feeds, kind="stable")
-    by_target = by_target[feeds[by_target] >= 0]
-    sorted_targets = feeds[by_target]
-    level = np.asarray(previous.level)
-    ls = previous.level_start
-    for d in range(previous.depth, -1, -1):
-        nodes = slice(ls[d], ls[d + 1])
-        t0, t1 = int(previous.rep_start[nodes][0]), int(previous.rep_end[nodes][-1])
-        a, z = np.searchsorted(sorted_targets, [t0, t1])
-        rows = by_target[a:z]
-        r = records[rows]
-        tg = sorted_targets[a:z]
-        gstart = np.flatnonzero(np.r_[True, tg[1:] != tg[:-1]])
-        b = previous.size / 2.0 ** (d + st.bin_level)
-        out = _merge_groups(r, gstart, b, support, previous.hfact, st.field_weighting)
-        # an item as large as its bin was passed up whole by the build: copy it likewise
-        gsize = np.diff(np.append(gstart, len(r)))
-        whole = (gsize == 1) & (support * r[gstart, _H] >= b)
-        out[whole] = r[gstart[whole]]
-        records[tg[gstart]] = out
-
-    bound_lo, bound_hi = _bounds(previous, records, support, level)
+    for lv in plan.levels:          # deepest first: a level's feeders are refit already
+        whole = records[lv["whole_src"]]
+        whole[:, _H] = np.maximum(whole[:, _H], lv["b"] / support)   # (a no-op as built)
+        records[lv["whole_dst"]] = whole
+        if len(lv["dst"]):
+            records[lv["dst"]] = _merge_groups(records[lv["rows"]], lv["gstart"], lv["b"],
+                                               support, previous.hfact, st.field_weighting)
+    bound_lo, bound_hi = _bounds(previous, records, support)
     return replace(previous, records=records, order=order, bound_lo=bound_lo,
                    bound_hi=bound_hi, source=particles.source,
                    attributes=dict(particles.attributes))
 
 
-def _bounds(h, records, support, level):
+def _bounds(h, records, support):
     """Node bounds of the refit items, bottom-up, as hierarchy.build computes them."""
     k = h.n_nodes
     lo = np.empty((k, 3))
