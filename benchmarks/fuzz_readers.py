@@ -1,7 +1,10 @@
 """Fuzz the readers with mutated real files: bit flips, truncation, swapped blocks.
 
 Each case must either read (Particles) or raise the readers' own errors (ReaderError or
-ParticleDataError); anything else -- another exception, a crash, a hang -- is a bug.
+ParticleDataError) with a one-line message naming the file; anything else -- another
+exception, a hang over 10 s, a truncated file that reads into different particles (silent
+damage) -- is a bug. Reads are told apart: ``ok_same`` (equal to the unmutated file)
+and ``ok_changed`` (a flipped value is still a valid file) are counted separately.
 
     python benchmarks/fuzz_readers.py [--cases 20000] [--seed 1] [--out report.json]
 
@@ -16,7 +19,6 @@ import os
 import sys
 import tempfile
 import time
-import traceback
 from pathlib import Path
 
 import numpy as np
@@ -130,25 +132,88 @@ def mutate(data, rng):
     return kind, bytes(b)
 
 
-def run(n_cases=3000, seed=1, seeds=None, workdir=None, time_budget=None, verbose=False):
-    """Run ``n_cases`` mutations spread over the seed files; returns a report dict.
+HANG_SECONDS = 10.0
+MAX_MESSAGE = 300
+
+
+def same_particles(a, b):
+    """True if two Particles hold the same values (a mutation that changed nothing read)."""
+    if len(a) != len(b) or set(a.fields) != set(b.fields):
+        return False
+    pairs = [(a.positions, b.positions), (a.smoothing_length, b.smoothing_length),
+             (a.mass, b.mass), (a.density, b.density)]
+    pairs += [(a.fields[k], b.fields[k]) for k in a.fields]
+    return all(np.array_equal(x, y) for x, y in pairs)
+
+
+def _bad_message(exc, path):
+    """Why a reader error's text breaks the rules (one printable line of at most 300
+    characters naming the file), or None."""
+    msg = str(exc)
+    if len(msg) > MAX_MESSAGE or not msg.isprintable():
+        return f"message of {len(msg)} characters, printable={msg.isprintable()}"
+    if os.path.basename(path) not in msg:
+        return "message does not name the file"
+    return None
+
+
+def classify(path, fmt, opts, kind, reference):
+    """(outcome, failure text or None) of reading one mutated file.
+
+    Outcomes: ``ok_same`` (reads, equal to the unmutated file), ``ok_changed`` (reads,
+    different values: a flipped value bit is still a valid file), ``reader_error``,
+    ``particle_error``. Failures: any other exception, an error message that breaks the
+    rules, and a *truncated* file that reads into different particles (silent damage:
+    cutting bytes off must never go unnoticed)."""
+    from sph_volume import io as sio
+    try:
+        got = sio.read(path, format=fmt, **opts)
+    except ReaderError as exc:
+        return "reader_error", _bad_message(exc, path)
+    except ParticleDataError as exc:
+        return "particle_error", _bad_message(exc, path)
+    except Exception as exc:  # noqa: BLE001 - this is what we hunt
+        return "exception", f"{type(exc).__name__}: {exc}"
+    if reference is not None and same_particles(got, reference):
+        return "ok_same", None
+    if kind == "truncate":
+        return "ok_changed", (f"truncated file read into {len(got)} particles "
+                              f"(unmutated: {len(reference) if reference else '?'})")
+    return "ok_changed", None
+
+
+def _references(seeds, tmp):
+    """The unmutated read of every seed (None where the seed itself does not read)."""
+    from sph_volume import io as sio
+    out = {}
+    for name, data, fmt, opts in seeds:
+        path = os.path.join(tmp, f"ref_{name}")
+        with open(path, "wb") as fh:
+            fh.write(data)
+        try:
+            out[name] = sio.read(path, format=fmt, **opts)
+        except (ReaderError, ParticleDataError):
+            out[name] = None
+    return out
+
+
+def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False):
+    """Run exactly ``n_cases`` mutations spread over the seed files; returns a report.
 
     ``report["failures"]`` lists every case that raised something other than the
-    readers' own errors.
-    """
-    from sph_volume import io as sio
+    readers' own errors, broke the message rules, took over 10 s (a hang), or read a
+    truncated file into different particles."""
     rng = np.random.default_rng(seed)
     tmp = tempfile.mkdtemp(prefix="sph_fuzz_") if workdir is None else str(workdir)
     seeds = seed_files(tmp) if seeds is None else seeds
     if not seeds:
         raise RuntimeError(f"no seed files (is {SHARED} there?)")
-    stats = {"ok": 0, "reader_error": 0, "particle_error": 0}
+    refs = _references(seeds, tmp)
+    stats = {k: 0 for k in ("ok_same", "ok_changed", "reader_error", "particle_error",
+                            "exception")}
     failures, slowest = [], (0.0, None)
     t0 = time.perf_counter()
-    done = 0
     for k in range(n_cases):
-        if time_budget is not None and time.perf_counter() - t0 > time_budget:
-            break
         name, data, fmt, opts = seeds[k % len(seeds)]
         kind, blob = mutate(data, rng)
         path = os.path.join(tmp, f"case_{name}")
@@ -156,25 +221,21 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, time_budget=None, verbos
             fh.write(blob)
         use_fmt = fmt if k % 2 == 0 else None  # half by name, half sniffed
         t = time.perf_counter()
-        try:
-            sio.read(path, format=use_fmt, **opts)  # fluid files: radius given, no k-NN
-            stats["ok"] += 1
-        except ReaderError:
-            stats["reader_error"] += 1
-        except ParticleDataError:
-            stats["particle_error"] += 1
-        except Exception as exc:  # noqa: BLE001 - this is what we hunt
-            failures.append({"case": k, "seed_file": name, "mutation": kind,
-                             "format": use_fmt, "error": f"{type(exc).__name__}: {exc}",
-                             "traceback": traceback.format_exc(limit=4)})
-            if verbose:
-                print(failures[-1]["traceback"], file=sys.stderr)
+        outcome, problem = classify(path, use_fmt, opts, kind, refs[name])
         dt = time.perf_counter() - t
+        stats[outcome] += 1
+        if dt > HANG_SECONDS:
+            problem = f"took {dt:.1f} s (a hang)"
+        if problem:
+            failures.append({"case": k, "seed_file": name, "mutation": kind,
+                             "format": use_fmt, "outcome": outcome, "error": problem})
+            if verbose:
+                print(failures[-1], file=sys.stderr)
         if dt > slowest[0]:
             slowest = (dt, f"{name} {kind}")
-        done += 1
-    return {"cases": done, "seconds": time.perf_counter() - t0, **stats,
-            "failures": failures, "slowest_case": {"seconds": slowest[0], "what": slowest[1]}}
+    return {"cases": n_cases, "seconds": time.perf_counter() - t0, **stats,
+            "ok": stats["ok_same"] + stats["ok_changed"], "failures": failures,
+            "slowest_case": {"seconds": slowest[0], "what": slowest[1]}}
 
 
 def main(argv=None):
@@ -189,7 +250,8 @@ def main(argv=None):
     brief["n_failures"] = len(rep["failures"])
     print(json.dumps(brief, indent=2))
     for f in rep["failures"][:20]:
-        print(f"case {f['case']} {f['seed_file']} {f['mutation']}: {f['error']}")
+        print(f"case {f['case']} {f['seed_file']} {f['mutation']} ({f['outcome']}): "
+              f"{f['error']}")
     if a.out:
         Path(a.out).write_text(json.dumps(rep, indent=2))
     return 1 if rep["failures"] else 0
