@@ -156,17 +156,19 @@ def test_series_import_maps_steps_to_frames(registered, tmp_path):
     assert len(dataset_particles(obj)) == 200
 
 
-def test_series_with_a_missing_step_is_a_clear_error(registered, tmp_path):
+def test_series_with_a_missing_step_holds_the_last_existing_step(registered, tmp_path):
+    """A gap in the numbers (0, 1, 3) is a missing step: its frames show the step before it
+    (sph_volume.io.series), and the import says so."""
     from sph_volume_render.operators.datasets import dataset_particles
-    from sph_volume_render.sph_volume.errors import ReaderError
     for i in (0, 1, 3):
         write_npz(tmp_path / f"s_{i:02d}.npz", clustered_cloud(n=50, seed=i))
     scene = empty_scene()
     bpy.ops.sph_volume.import_file(filepath=str(tmp_path / "s_00.npz"), series=True)
     obj = scene.objects[0]
     assert obj.sph_volume.n_steps == 4 and obj.sph_volume.n_missing == 1
-    with pytest.raises(ReaderError, match="s_02.npz.*missing"):
-        dataset_particles(obj, 3)
+    assert "warning" in obj.sph_volume.import_info and "no file" in obj.sph_volume.import_info
+    held, before, after = (dataset_particles(obj, f).positions for f in (3, 2, 4))
+    assert np.array_equal(held, before) and not np.array_equal(held, after)
 
 
 def test_a_moved_object_renders_like_moved_particles(registered, cloud_file):

@@ -88,15 +88,15 @@ def test_frame_handler_loads_the_step_mapped_to_the_frame(registered, series_dir
         assert (s.current_step, s.n_particles, s.step_error) == (step, n, ""), frame
 
 
-def test_frame_handler_reports_a_missing_step_on_the_object(registered, tmp_path):
+def test_frame_handler_shows_the_held_step_of_a_missing_one(registered, tmp_path):
     for i in (0, 1, 3):
-        write_npz(tmp_path / f"gap_{i:02d}.npz", clustered_cloud(n=50, seed=i))
+        write_npz(tmp_path / f"gap_{i:02d}.npz", clustered_cloud(n=50 + 10 * i, seed=i))
     scene, obj = _scene_with(tmp_path / "gap_00.npz", series=True)
-    scene.frame_set(3)                          # step 2: gap_02.npz is missing
-    assert obj.sph_volume.current_step == 2 and "gap_02.npz" in obj.sph_volume.step_error
-    assert obj.sph_volume.n_particles == 0
+    scene.frame_set(3)            # step 2: gap_02.npz is missing, its frames hold step 1
+    s = obj.sph_volume
+    assert (s.current_step, s.n_particles, s.step_error) == (2, 60, "")
     scene.frame_set(4)
-    assert obj.sph_volume.step_error == "" and obj.sph_volume.n_particles == 50
+    assert (s.current_step, s.n_particles, s.step_error) == (3, 80, "")
 
 
 def test_frame_path_patterns(tmp_path):
