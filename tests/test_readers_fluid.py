@@ -20,11 +20,13 @@ BGEO = "splishsplash/dam_break_frame_9_6859_particles.bgeo"
 R_DAM = 0.025
 
 
-def splishsplash_density(x, r, rho0=1000.0, c=1.0):
-    """Brute-force SPlisHSPlasH density: m sum_j W(|x_i - x_j|, support 4r), W its cubic
-    spline 8/(pi H^3) (6q^3 - 6q^2 + 1 | 2 (1-q)^3), m = c rho0 (2r)^3."""
+def splishsplash_density(x, r, rho0=1000.0, c=1.0, at=None):
+    """Brute-force SPlisHSPlasH density at the particles ``at`` (default all): m sum_j
+    W(|x_i - x_j|, support 4r), W its cubic spline 8/(pi H^3) (6q^3 - 6q^2 + 1 |
+    2 (1-q)^3), m = c rho0 (2r)^3."""
     H = 4.0 * r
-    q = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1)) / H
+    xi = x if at is None else x[at]
+    q = np.sqrt(((xi[:, None] - x[None]) ** 2).sum(-1)) / H
     w = np.where(q <= 0.5, 6 * q ** 3 - 6 * q ** 2 + 1, np.where(q <= 1, 2 * (1 - q) ** 3, 0))
     return c * rho0 * (2 * r) ** 3 * (8 / (np.pi * H ** 3) * w).sum(1)
 

@@ -230,15 +230,40 @@ def test_gadget_hdf5_bad(tmp_path):
 
 # -- fluids: real SPlisHSPlasH files ------------------------------------------------------------
 
+def decode_bgeo(path):
+    """The test's own decode of a partio .bgeo (big-endian: "BgeoV", version, 8 counts,
+    attribute definitions, then per point x y z w and the attributes), independent of
+    sph_volume.io.bgeo: {name: array} with "P" the positions."""
+    d = gzip.decompress(path.read_bytes())
+    npts, nattr = struct.unpack_from(">i", d, 9)[0], struct.unpack_from(">i", d, 25)[0]
+    off, rec = 41, [("P", ">f4", 3), ("w", ">f4")]
+    for _ in range(nattr):
+        ln = struct.unpack_from(">h", d, off)[0]
+        name = d[off + 2:off + 2 + ln].decode()
+        size, typ = struct.unpack_from(">hi", d, off + 2 + ln)
+        off += 2 + ln + 6 + 4 * size              # partio writes defaults, 4 bytes each
+        rec.append((name, ">i4" if typ == 1 else ">f4", (size,)))
+    return np.frombuffer(d, dtype=np.dtype(rec), count=npts, offset=off)
+
+
 def test_bgeo_real():
     p = shared_data("splishsplash/dam_break_frame_9_6859_particles.bgeo")
     q = read(p)
-    assert len(q) == 6859 and sio.sniff(p) == "bgeo"
-    assert {"vx", "vy", "vz", "speed"} <= set(q.fields)
+    mine = decode_bgeo(p)
+    assert len(q) == len(mine) == 6859 and sio.sniff(p) == "bgeo"
+    np.testing.assert_array_equal(q.positions, mine["P"])
+    np.testing.assert_array_equal(q.density, mine["density"][:, 0])
+    for i, c in enumerate(("vx", "vy", "vz")):
+        np.testing.assert_array_equal(q.fields[c], mine["velocity"][:, i])
     assert q.attributes["density_from"] == "file field 'density'"
-    assert 1000 < q.density.max() < 1100  # water; the free surface has lower SPH density
-    # the splashsurf example renders this file with particle radius 0.025
-    assert np.median(q.smoothing_length) == pytest.approx(0.05, rel=0.05)
+    # the simulator's own relation between these positions and densities: SPlisHSPlasH's
+    # sum at r = 0.025, m = 0.8 rho0 (2r)^3 gives the stored density to 1% for 78% of
+    # the particles (the rest sit by walls not in the file); m = rho0 (2r)^3 gives 2%,
+    # and wrongly decoded positions nothing
+    from test_readers_fluid import splishsplash_density
+    idx = np.random.default_rng(0).choice(len(q), 400, replace=False)
+    rho = splishsplash_density(q.positions, 0.025, c=0.8, at=idx)
+    assert np.mean(np.abs(rho / q.density[idx] - 1) < 1e-2) > 0.6
     r = read(p, particle_radius=0.015, rest_density=1000.0)
     np.testing.assert_array_equal(r.smoothing_length, 0.03)
     np.testing.assert_allclose(r.mass, 0.027 * 0.001 * 1000, rtol=1e-12)  # 1000 (2r)^3
@@ -275,20 +300,70 @@ def test_bgeo_round_trip(tmp_path, compress):
     err(w, "magic")
 
 
+def legacy_vtk_block(data, header, count):
+    """``count`` big-endian float32 values after a legacy binary VTK header line (the
+    test's own decode; VTK's legacy binary format is big-endian)."""
+    at = data.index(header) + len(header)
+    return np.frombuffer(data, ">f4", count, at)
+
+
 def test_vtk_real():
+    meshio = pytest.importorskip("meshio")
     p = shared_data("splishsplash/double_dam_break_frame_01_4732_particles.vtk")
-    q = read(p, particle_radius=0.025)
+    q = read(p, particle_radius=0.025, fields=["id", "velocity"])
     assert len(q) == 4732 and sio.sniff(p) == "vtk"
-    assert "id" not in q.fields and {"vx", "speed"} <= set(q.fields)
+    data = p.read_bytes()
+    np.testing.assert_array_equal(q.positions.ravel(),
+                                  legacy_vtk_block(data, b"POINTS 4732 float\n", 3 * 4732))
+    vel = legacy_vtk_block(data, b"velocity 3 4732 float\n", 3 * 4732).reshape(-1, 3)
+    np.testing.assert_array_equal(np.column_stack([q.fields[c] for c in ("vx", "vy", "vz")]),
+                                  vel)
+    m = meshio.vtk.read(str(p))
+    np.testing.assert_array_equal(q.positions, m.points)
+    # SPlisHSPlasH numbers its particles: the ids are a permutation of 0..N-1
+    np.testing.assert_array_equal(np.sort(q.fields["id"]), np.arange(4732))
+    assert "id" not in read(p, particle_radius=0.025).fields
     np.testing.assert_array_equal(q.smoothing_length, 0.05)
     np.testing.assert_array_equal(q.density, 1000.0)  # no density in this file
 
 
+def decode_vtu_appended(path):
+    """The test's own decode of a VTU with raw appended, zlib-compressed arrays (UInt64
+    block headers: nblocks, block size, last size, compressed sizes): {Name: array}."""
+    import re
+    import zlib
+    text = path.read_bytes()
+    start = text.index(b"<AppendedData encoding=\"raw\">")
+    base = text.index(b"_", start) + 1
+    out = {}
+    for m in re.finditer(rb'<DataArray type="(\w+)" Name="(\w+)" NumberOfComponents='
+                         rb'"(\d+)" format="appended" offset="(\d+)"', text):
+        typ, name, ncomp, off = m.group(1).decode(), m.group(2).decode(), int(m.group(3)), \
+            int(m.group(4))
+        nb = struct.unpack_from("<Q", text, base + off)[0]
+        sizes = struct.unpack_from(f"<{nb}Q", text, base + off + 24)
+        at = base + off + 24 + 8 * nb
+        raw = b"".join(zlib.decompress(text[at + sum(sizes[:i]):at + sum(sizes[:i + 1])])
+                       for i in range(nb))
+        dt = {"Float64": "<f8", "Int64": "<i8", "UInt8": "u1", "Float32": "<f4"}[typ]
+        out[name] = np.frombuffer(raw, dt).reshape(-1, ncomp)
+    return out
+
+
 def test_vtu_real():
+    meshio = pytest.importorskip("meshio")
     p = shared_data("splishsplash/fluid_250_particles.vtu")
     q = read(p)
+    mine = decode_vtu_appended(p)
+    m = meshio.vtu.read(str(p))
     assert len(q) == 250 and sio.sniff(p) == "vtu"
-    assert "pressure" in q.fields and q.attributes["density_from"] == "file field 'density'"
+    for ref in (mine["Points"], m.points):
+        np.testing.assert_array_equal(q.positions, ref)
+    np.testing.assert_array_equal(q.density, mine["density"][:, 0])
+    np.testing.assert_array_equal(q.fields["pressure"], mine["pressure"][:, 0])
+    np.testing.assert_array_equal(q.fields["vy"], mine["velocity"][:, 1])
+    np.testing.assert_array_equal(q.density, m.point_data["density"][:, 0])
+    assert q.attributes["density_from"] == "file field 'density'"
 
 
 def test_vtk_bgeo_agree_on_positions(tmp_path):

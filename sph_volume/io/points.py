@@ -55,9 +55,9 @@ def _add_array(name, arr, flds, names, source):
 
 def _finish(path, pos, flds, names, attrs, particle_radius, rest_density, knn, knn_hfact,
             h_convention, fields):
-    if fields is not None:
+    if fields is not None:   # by our name (vx) or the file's (velocity)
         keep = set(fields) | {"density", "mass", "smoothing_length"}
-        flds = {k: v for k, v in flds.items() if k in keep}
+        flds = {k: v for k, v in flds.items() if k in keep or names.get(k) in keep}
     return complete_fluid(path, pos, flds, attrs, names=names,
                           particle_radius=particle_radius, rest_density=rest_density,
                           knn=knn, knn_hfact=knn_hfact, h_convention=h_convention)
