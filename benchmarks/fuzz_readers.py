@@ -19,6 +19,8 @@ import os
 import sys
 import tempfile
 import time
+import tracemalloc
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -197,12 +199,23 @@ def _references(seeds, tmp):
     return out
 
 
-def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False):
+def _decoded_size(blob):
+    """Bytes of the file once decompressed (gzip'ed .bgeo), the yardstick for memory."""
+    if blob[:2] == b"\x1f\x8b":
+        try:
+            return len(gzip.decompress(blob))
+        except (OSError, EOFError, ValueError, zlib.error):
+            return len(blob)
+    return len(blob)
+
+
+def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False, track_memory=False):
     """Run exactly ``n_cases`` mutations spread over the seed files; returns a report.
 
     ``report["failures"]`` lists every case that raised something other than the
     readers' own errors, broke the message rules, took over 10 s (a hang), or read a
-    truncated file into different particles."""
+    truncated file into different particles. ``track_memory``: also the largest ratio of
+    a case's peak Python/NumPy allocation (tracemalloc) to its decoded file size."""
     rng = np.random.default_rng(seed)
     tmp = tempfile.mkdtemp(prefix="sph_fuzz_") if workdir is None else str(workdir)
     seeds = seed_files(tmp) if seeds is None else seeds
@@ -211,7 +224,7 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False):
     refs = _references(seeds, tmp)
     stats = {k: 0 for k in ("ok_same", "ok_changed", "reader_error", "particle_error",
                             "exception")}
-    failures, slowest = [], (0.0, None)
+    failures, slowest, memory = [], (0.0, None), (0.0, None)
     t0 = time.perf_counter()
     for k in range(n_cases):
         name, data, fmt, opts = seeds[k % len(seeds)]
@@ -220,9 +233,16 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False):
         with open(path, "wb") as fh:
             fh.write(blob)
         use_fmt = fmt if k % 2 == 0 else None  # half by name, half sniffed
+        if track_memory:
+            tracemalloc.start()
         t = time.perf_counter()
         outcome, problem = classify(path, use_fmt, opts, kind, refs[name])
         dt = time.perf_counter() - t
+        if track_memory:
+            ratio = tracemalloc.get_traced_memory()[1] / max(1, _decoded_size(blob))
+            tracemalloc.stop()
+            if ratio > memory[0]:
+                memory = (ratio, f"{name} {kind}")
         stats[outcome] += 1
         if dt > HANG_SECONDS:
             problem = f"took {dt:.1f} s (a hang)"
@@ -235,7 +255,9 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False):
             slowest = (dt, f"{name} {kind}")
     return {"cases": n_cases, "seconds": time.perf_counter() - t0, **stats,
             "ok": stats["ok_same"] + stats["ok_changed"], "failures": failures,
-            "slowest_case": {"seconds": slowest[0], "what": slowest[1]}}
+            "slowest_case": {"seconds": slowest[0], "what": slowest[1]},
+            "peak_memory_ratio": ({"ratio": round(memory[0], 2), "what": memory[1]}
+                                  if track_memory else None)}
 
 
 def main(argv=None):
@@ -244,8 +266,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=None, help="write the report as JSON here")
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--memory", action="store_true",
+                    help="measure each case's peak allocation (tracemalloc; slower)")
     a = ap.parse_args(argv)
-    rep = run(a.cases, a.seed, verbose=a.verbose)
+    rep = run(a.cases, a.seed, verbose=a.verbose, track_memory=a.memory)
     brief = {k: v for k, v in rep.items() if k != "failures"}
     brief["n_failures"] = len(rep["failures"])
     print(json.dumps(brief, indent=2))

@@ -26,7 +26,9 @@ def gather_density(positions, mass, h, idx, kernel=CubicSplineM4()):
     """rho_i = sum_j m_j W(|r_i - r_j|, h_i) for the particles ``idx`` (self included)."""
     centres = positions[idx]
     rho = np.zeros(len(idx))
-    for pj, ci, d in pairs_within(centres, kernel.support * h[idx], positions):
+    # small chunks: the check must not cost more memory than the file itself
+    for pj, ci, d in pairs_within(centres, kernel.support * h[idx], positions,
+                                  max_pairs=100_000):
         rho += np.bincount(ci, weights=mass[pj] * kernel(d, h[idx][ci]), minlength=len(idx))
     return rho
 
