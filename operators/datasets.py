@@ -12,6 +12,7 @@ import numpy as np
 from ..sph_volume.hierarchy import build as build_hierarchy
 from ..sph_volume.hierarchy_cache import HierarchyCache
 from ..sph_volume.io import read, sniff
+from ..sph_volume.io._common import check_file
 from ..sph_volume.io.options import inferred_summary
 from ..sph_volume.io.series import Series, numbered_pattern
 from ..sph_volume.particles import Particles
@@ -22,7 +23,7 @@ _series = {}  # (source, format, start, frames per step, mode, timing, options) 
 
 def _key(filepath, fmt, options=None):
     path = os.path.abspath(bpy.path.abspath(filepath))
-    st = os.stat(path)
+    st = os.stat(check_file(path))   # a ReaderError naming the file, not a raw [Errno 2]
     return (path, fmt, json.dumps(options or {}, sort_keys=True), st.st_mtime_ns, st.st_size)
 
 

@@ -72,3 +72,17 @@ def test_a_bad_file_is_one_short_line(registered, tmp_path):
         bpy.ops.sph_volume.import_file(filepath=str(bad))
     msg = str(e.value).strip().splitlines()[-1]
     assert "bad.vtk" in msg and len(msg) <= 320 and msg.isprintable(), msg
+
+
+def test_a_file_gone_after_import_is_a_named_error_not_errno(registered, tmp_path):
+    from sph_volume_render.operators import datasets
+    from sph_volume_render.sph_volume.errors import ReaderError
+    src = tmp_path / "gone.npz"
+    np.savez(src, positions=np.random.default_rng(0).random((20, 3)),
+             smoothing_length=np.full(20, 0.1), mass=np.ones(20))
+    obj = import_one(filepath=str(src))
+    datasets.clear_cache()
+    src.unlink()
+    with pytest.raises(ReaderError) as e:
+        datasets.file_particles(obj)
+    assert "gone.npz" in str(e.value) and "Errno" not in str(e.value)
