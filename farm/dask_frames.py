@@ -193,9 +193,10 @@ def render_frames(client, job: FrameJob, frames=None, overwrite=False, on_frame=
     t0 = time.perf_counter()
     # fresh keys: a frame is a side effect (a file), never a result to reuse from a
     # previous run that the scheduler may still remember
+    # retries=1: a frame whose Blender crashed is tried once more, in a fresh Blender
     run = uuid.uuid4().hex[:8]
-    futures = [client.submit(render_frame, job, f, key=f"sph-frame-{run}-{f}", pure=False)
-               for f in todo]
+    futures = [client.submit(render_frame, job, f, key=f"sph-frame-{run}-{f}", pure=False,
+                             retries=1) for f in todo]
     results = []
     for future in as_completed(futures):
         result = future.result()

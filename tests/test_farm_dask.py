@@ -124,6 +124,25 @@ def test_a_rerun_renders_exactly_the_missing_frames(client, data, reference, tmp
     assert render_frames(client, job)["rendered"] == []        # nothing left to do
 
 
+def test_a_crashed_blender_is_replaced_and_its_frame_tried_again(client, data, reference,
+                                                               tmp_path):
+    job = FrameJob(script_args(data, tmp_path / "f_####.exr"))
+    crashed = {}
+
+    def kill_its_blender(first):
+        if not crashed:
+            crashed.update(server=first["pid"], worker=first["worker_pid"])
+            os.kill(first["pid"], signal.SIGKILL)      # the frame server, not the worker
+
+    report = render_frames(client, job, on_frame=kill_its_blender)
+
+    assert sorted(report["rendered"] + report["found"]) == FRAMES
+    assert {f: p.read_bytes() for f, p in files(tmp_path).items()} == reference
+    later = [r for r in report["results"] if r["worker_pid"] == crashed["worker"]]
+    assert any(r["pid"] != crashed["server"] for r in later), \
+        "the worker whose Blender died rendered nothing in a new one"
+
+
 @pytest.mark.parametrize("pattern", ["/tmp/x/snap_####.exr", "/tmp/x/a#b_##.exr",
                                      "/tmp/x/folder", "/tmp/x/f_#.exr"])
 def test_frame_files_are_named_as_the_api_names_them(pattern):
