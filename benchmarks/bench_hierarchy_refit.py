@@ -13,10 +13,14 @@ for comparison, built afresh. Per step it prints:
 * the particles a threshold-1 selection resamples from a fixed camera, refit vs fresh
   build (more items = a looser hierarchy);
 * the relative error of the selected particles' total mass and volume (m / rho) against the
-  step's own totals, for the refit (the rule keeps both exact; what is left is float
-  rounding of the sums).
+  step's own totals, for the refit, from a camera that sees every particle of every step
+  (the rule keeps both exact; what is left is float rounding of the sums).
 
-Timings are the best of --repeat runs. The machine's load average is printed too.
+* a policy: refit while the drift since the last build stays at most --max-drift, else
+  build afresh (with membership; the next refits start from it): its choice, its time
+  (refit, drift check and any build, one run) and what it resamples.
+
+Timings are the best of --repeat runs (the policy's: one run). The machine's load average is printed too.
 """
 import argparse
 import os
@@ -89,11 +93,15 @@ def best_ms(fn, repeat):
     return 1e3 * best, result
 
 
-def view(p):
-    c = p.positions.mean(axis=0)
-    r = 0.5 * np.ptp(p.positions, axis=0).max()
+def view(steps):
+    """A camera that sees every particle of every step: nothing is culled, so a selection
+    must hold the step's whole mass and volume."""
+    lo = np.min([p.positions.min(axis=0) for p in steps], axis=0)
+    hi = np.max([p.positions.max(axis=0) for p in steps], axis=0)
+    c = 0.5 * (lo + hi)
+    r = 0.5 * np.linalg.norm(hi - lo) + 4.0 * max(p.smoothing_length.max() for p in steps)
     eye = c + 2.5 * r * np.array([0.5, 0.6, 1.0]) / np.linalg.norm([0.5, 0.6, 1.0])
-    return Camera.look_at(eye, c, (0, 1, 0), np.radians(50), 1.0, 0.01 * r, 20 * r)
+    return Camera.look_at(eye, c, (0, 1, 0), np.radians(60), 1.0, 0.01 * r, 20 * r)
 
 
 def main():
@@ -101,10 +109,12 @@ def main():
     ap.add_argument("--radius", type=float, default=0.02, help="SPlisHSPlasH particle radius")
     ap.add_argument("--seconds", type=float, default=0.8, help="simulated time")
     ap.add_argument("--fps", type=float, default=10.0, help="frames exported per second")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--max-drift", type=float, default=2.0,
+                    help="the policy column rebuilds when the drift passes this")
     ap.add_argument("--frames-dir", help="use these ParticleData_Fluid_*.vtk (ids exported) "
                                          "instead of simulating")
-    ap.add_argument("--res", type=int, default=256, help="grid rows for the selection")
+    ap.add_argument("--res", type=int, default=128, help="grid rows for the selection")
     opt = ap.parse_args()
 
     if opt.frames_dir:
@@ -116,7 +126,7 @@ def main():
              for f in frames]
     print(f"\n{len(steps)} SPlisHSPlasH steps ({frames[0].parent}), {len(steps[0])} particles, "
           f"load average {os.getloadavg()[0]:.1f}; best of {opt.repeat}\n")
-    camera = view(steps[0])
+    camera = view(steps)
 
     def fields_of(p):           # the id rides along as a field; the hierarchy needs no copy
         ids = p.fields["id"].astype(np.int64)
@@ -128,23 +138,36 @@ def main():
     first_ms, chain = best_ms(lambda: build(p0, keep_membership=True), opt.repeat)
     first = chain
     print("| step | build ms | build + membership ms | refit ms | refit vs build | drift "
-          "| resampled (fresh) | resampled (refit) | mass rel err | volume rel err |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    print(f"| 0 | - | {first_ms:.1f} | - | - | 1.00 | - | - | - | - |")
-    prev_ids = ids0
+          "| resampled (fresh) | resampled (refit) | mass rel err | volume rel err "
+          f"| policy (drift <= {opt.max_drift:g}) | policy ms | resampled (policy) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
+    print(f"| 0 | - | {first_ms:.1f} | - | - | 1.00 | - | - | - | - | build | {first_ms:.1f} "
+          "| - |")
+    prev_ids = policy_ids = ids0
+    base = policy = first          # the policy: refit while the drift is small, else build
     for k, step in enumerate(steps[1:], 1):
         p, ids = fields_of(step)
         plain_ms, fresh = best_ms(lambda: build(p), opt.repeat)
         member_ms, _ = best_ms(lambda: build(p, keep_membership=True), opt.repeat)
         refit_ms, chain_next = best_ms(lambda: refit(chain, p, prev_ids, ids), opt.repeat)
         chain, prev_ids = chain_next, ids
-        q = select(chain, camera, opt.res, 1.0).particles()
+        sel = select(chain, camera, opt.res, 1.0)
+        assert sel.n_nodes_culled == 0, "the camera must see everything"
+        q = sel.particles()
         n_fresh = select(fresh, camera, opt.res, 1.0).n_particles
         mass_err = abs(q.mass.sum() / p.mass.sum() - 1.0)
         vol_err = abs((q.mass / q.density).sum() / (p.mass / p.density).sum() - 1.0)
+        t = time.perf_counter()
+        candidate, action = refit(policy, p, policy_ids, ids), "refit"
+        if drift(base, candidate) > opt.max_drift:
+            candidate, action = build(p, keep_membership=True), "build"
+            base = candidate
+        policy_ms = 1e3 * (time.perf_counter() - t)
+        policy, policy_ids = candidate, ids
+        n_policy = select(policy, camera, opt.res, 1.0).n_particles
         print(f"| {k} | {plain_ms:.1f} | {member_ms:.1f} | {refit_ms:.1f} | "
               f"{plain_ms / refit_ms:.1f}x | {drift(first, chain):.2f} | {n_fresh} | {len(q)} | "
-              f"{mass_err:.1e} | {vol_err:.1e} |")
+              f"{mass_err:.1e} | {vol_err:.1e} | {action} | {policy_ms:.1f} | {n_policy} |")
 
 
 if __name__ == "__main__":

@@ -217,7 +217,10 @@ def _bounds(h, records, support):
 def drift(previous: Hierarchy, refitted: Hierarchy):
     """How far the refit's leaves have spread: the median, over leaves, of the ratio of
     the leaf's bound box volume now to before (1 = as compact as when built). A cheap
-    signal for when to build afresh."""
+    signal for when to build afresh. Both must share one octree (``refitted`` a refit of
+    ``previous``, or of a refit of it)."""
+    if not np.array_equal(previous.child_count, refitted.child_count):
+        raise ValueError("drift compares two fits of one octree")
     leaves = np.flatnonzero(previous.child_count == 0)
     before = np.prod(previous.bound_hi[leaves] - previous.bound_lo[leaves], axis=1)
     now = np.prod(refitted.bound_hi[leaves] - refitted.bound_lo[leaves], axis=1)
