@@ -51,7 +51,8 @@ def test_radius_from_density_on_a_jittered_lattice(c):
     rho = splishsplash_density(g, 0.02, c=c)
     r, c_found, how = estimate_radius("lattice", g, rho, 1000.0)
     assert c_found == c, how
-    assert r == pytest.approx(0.02, rel=1e-4), how  # bisection and sample: 2e-6; 50x
+    # measured 4.8e-8; the bisection resolves 2e-6 (24 halvings of a bracket of e^3.5)
+    assert r == pytest.approx(0.02, rel=2e-6), how
 
 
 def test_radius_without_density_from_the_spacing(tmp_path):

@@ -420,7 +420,8 @@ def test_knn_estimate_on_lattice(path):
     knn = knn_distances if path == "kdtree" else knn_distances_numpy
     d = knn(g, 18)
     inner = np.all((g > 0.05) & (g < 0.65), axis=1)
-    # jitter sigma 1e-3 per coordinate moves a distance by at most ~2 x 4.5 sigma
+    # jitter sigma 1e-3 per coordinate moves a distance by up to ~2 x 4.5 sigma (measured
+    # 5.2e-3 at most)
     np.testing.assert_allclose(d[inner, :6], 0.1, atol=1e-2)
     np.testing.assert_allclose(d[inner, 6:18], 0.1 * np.sqrt(2), atol=1e-2)
     full = np.sqrt(((g[:, None] - g[None]) ** 2).sum(-1))
