@@ -235,3 +235,22 @@ def test_windows_bands_and_chunks_do_not_change_the_image(monkeypatch):
     assert np.allclose(small.rgba, full.rgba, rtol=0, atol=1e-13)
     assert np.allclose(small.depth, full.depth, rtol=1e-12, atol=0)
     assert full.rgba[..., 3].max() > 0.3
+
+
+def test_field_on_the_samples_is_the_neighbour_search_sum():
+    # the pairs and samples machinery against sph_volume.neighbours at the same 3D points
+    from sph_volume.neighbours import sph_sum
+    from sph_volume.reference.samples import field_at_samples, place_samples
+    p, cam = cluster(n=60), camera(fov=30.0)
+    sc = cont._scene(p, "density", cam, "cubic_spline", False)
+    window = (0, 0, 14, 10)
+    rays = pixel_rays(cam, 14, 10, window)
+    bounds = pixel_bounds(cam, sc.view, sc.radius, 14, 10, window)
+    pairs = ray_pairs(rays, sc.view, sc.radius, bounds, cam.near, cam.far)
+    n = len(rays.length)
+    smp = place_samples(pairs, sc.h, n, cam.near * rays.length, cam.far * rays.length, 3.0)
+    got = field_at_samples(pairs, smp, sc.h, sc.weights, KERNEL)
+    points = smp.t[:, None] * (rays.dirs / rays.length[:, None])[smp.ray]
+    expect = sph_sum(sc.view, sc.h, sc.weights, points, KERNEL)
+    assert (expect[:, 0] > 0).sum() > 1000
+    assert np.abs(got - expect).max() <= 1e-12 * np.abs(expect).max()
