@@ -114,3 +114,26 @@ def test_absurd_values_are_errors_or_warnings(tmp_path):
     np.savez(p, positions=x, smoothing_length=h, mass=m)
     w = read(p).attributes["warnings"]
     assert len(w) == 1 and "index 3" in w[0], w
+
+
+@pytest.mark.parametrize("stored", ["support_2h", "support_h"])
+def test_stored_h_convention_told_by_the_stored_density(tmp_path, stored):
+    """A CSV with x y z h mass density: the densities are the M4 gather sum under support
+    2h (computed here by brute force), h is written as h or as the full support 2h; the
+    reader finds which, unless told."""
+    from sph_volume.kernels import CubicSplineM4
+    rng = np.random.default_rng(9)
+    x = rng.random((300, 3))
+    h = np.full(300, 0.12)
+    m = rng.uniform(1, 2, 300)
+    d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+    rho = (m[None] * CubicSplineM4()(d, h[:, None])).sum(1)
+    written = h if stored == "support_2h" else 2 * h
+    p = tmp_path / "p.csv"
+    p.write_text("x,y,z,h,mass,density\n" + "\n".join(
+        ",".join(f"{v:.17g}" for v in (*x[i], written[i], m[i], rho[i])) for i in range(300)))
+    q = read(p)
+    assert q.attributes["h_from"] == f"file field 'smoothing_length' ({stored})", q.attributes
+    np.testing.assert_allclose(q.smoothing_length, h, rtol=1e-15)
+    forced = read(p, h_convention="support_2h")
+    np.testing.assert_array_equal(forced.smoothing_length, written)

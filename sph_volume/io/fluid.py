@@ -8,7 +8,9 @@ this order of preference:
     1. ``particle_radius`` r given: h = 2 r. SPlisHSPlasH's kernel support radius is 4 r
        (0.06 for r = 0.015), i.e. our support 2h = 4 r.
     2. a per-particle array in the file named ``smoothing_length``, ``h`` or ``hsml``
-       (taken as support-2h unless ``h_convention="support_h"``).
+       (support-2h or full support as ``h_convention`` says; when not given, the
+       stored densities decide if masses are stored too (:mod:`.hcheck`), else
+       support-2h).
     3. one particle radius r for all, estimated (:func:`estimate_radius`,
        :mod:`sph_volume.io.spacing`): from the stored density by SPlisHSPlasH's own sum
        when there is one, else from the bulk spacing; h = 2 r. The estimate and how it
@@ -35,6 +37,7 @@ import numpy as np
 from ..errors import ReaderError
 from ..neighbours import knn_distances
 from ._common import make_particles, require_finite, require_positive
+from .hcheck import choose_convention
 from .spacing import radius_from_density, radius_from_spacing
 
 DEFAULT_REST_DENSITY = 1000.0
@@ -80,7 +83,7 @@ def estimate_radius(path, positions, density, rest_density):
                   f"({why}; SPlisHSPlasH lattice 2r, within about 2%)")
 
 
-def _smoothing_length(path, pos, h_file, h_key, rho_file, names, particle_radius,
+def _smoothing_length(path, pos, h_file, h_key, rho_file, mass_file, names, particle_radius,
                       rest_density, knn, knn_hfact, h_convention, attrs):
     """(h per particle, 2r for the mass, volume factor c); records ``h_from``."""
     n = len(pos)
@@ -92,10 +95,14 @@ def _smoothing_length(path, pos, h_file, h_key, rho_file, names, particle_radius
         attrs["h_from"] = f"particle_radius: h = 2 r = {2 * r}"
         return np.full(n, 2.0 * r), 2.0 * r, 1.0
     if h_file is not None:
-        h = np.asarray(h_file, dtype=np.float64) * (0.5 if h_convention == "support_h" else 1.0)
-        require_finite(path, names.get(h_key, h_key), h)
-        require_positive(path, names.get(h_key, h_key), h)
-        attrs["h_from"] = f"file field '{h_key}' ({h_convention})"
+        raw = np.asarray(h_file, dtype=np.float64)
+        require_finite(path, names.get(h_key, h_key), raw)
+        require_positive(path, names.get(h_key, h_key), raw)
+        # ambiguous unless given: the stored densities decide when there are masses too
+        h, conv, how = choose_convention(pos, mass_file, rho_file if mass_file is not None
+                                         else None, raw, "support_2h", forced=h_convention)
+        attrs["h_from"] = f"file field '{h_key}' ({conv})"
+        attrs["h_convention_check"] = how
         return h, float(np.median(h)), 1.0
     if n < 2:
         raise ReaderError(path, "one particle: cannot estimate a spacing; give "
@@ -118,7 +125,7 @@ def _smoothing_length(path, pos, h_file, h_key, rho_file, names, particle_radius
 
 def complete_fluid(path, positions, fields, attributes, names=None, particle_radius=None,
                    rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN, knn_hfact=1.0,
-                   h_convention="support_2h", fields_filter=None):
+                   h_convention=None, fields_filter=None):
     """Particles from positions and per-particle ``fields`` of a fluid file."""
     names = dict(names or {})
     fields = dict(fields)
@@ -134,7 +141,7 @@ def complete_fluid(path, positions, fields, attributes, names=None, particle_rad
     if not (np.isfinite(rest_density) and rest_density > 0):
         raise ReaderError(path, f"rest_density must be > 0, got {rest_density!r}",
                           field="rest_density")
-    if h_convention not in ("support_2h", "support_h"):
+    if h_convention not in (None, "support_2h", "support_h"):
         raise ReaderError(path, f"unknown h_convention {h_convention!r}", field="h_convention")
 
     rho_file = fields.pop("density", None)
@@ -145,7 +152,7 @@ def complete_fluid(path, positions, fields, attributes, names=None, particle_rad
     h_key = next((k for k in H_NAMES if k in fields), None)
     h_file = fields.pop(h_key) if h_key else None
 
-    h, two_r, c = _smoothing_length(path, pos, h_file, h_key, rho_file, names,
+    h, two_r, c = _smoothing_length(path, pos, h_file, h_key, rho_file, mass_file, names,
                                     particle_radius, rest_density, knn, knn_hfact,
                                     h_convention, attrs)
     names.setdefault("smoothing_length", "smoothing_length (from " + attrs["h_from"] + ")")

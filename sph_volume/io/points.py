@@ -113,7 +113,7 @@ def _read_meshio(path, file_format, expect, particle_radius, rest_density, knn, 
 
 @reader_entry
 def read_vtk(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention="support_2h", fields=None):
+             knn_hfact=1.0, h_convention=None, fields=None):
     """Legacy VTK (ASCII or binary) point data, e.g. SPlisHSPlasH or DualSPHysics output."""
     return _read_meshio(path, "vtk", "vtk", particle_radius, rest_density, knn, knn_hfact,
                         h_convention, fields)
@@ -121,7 +121,7 @@ def read_vtk(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=
 
 @reader_entry
 def read_vtu(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention="support_2h", fields=None):
+             knn_hfact=1.0, h_convention=None, fields=None):
     """VTK XML unstructured grid (``.vtu``) point data."""
     return _read_meshio(path, "vtu", "vtu", particle_radius, rest_density, knn, knn_hfact,
                         h_convention, fields)
@@ -167,7 +167,7 @@ def _columns_to_particles(path, cols, source_names):
 
 @reader_entry
 def read_csv(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention="support_2h", fields=None, delimiter=None):
+             knn_hfact=1.0, h_convention=None, fields=None, delimiter=None):
     """CSV with a header row of column names (DualSPHysics ';' CSV, ParaView exports, ...)."""
     path = check_file(path)
     with wrap_errors(path, field="file", what="read as text"):
@@ -203,7 +203,7 @@ def read_csv(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=
 
 @reader_entry
 def read_npy(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention="support_2h", fields=None):
+             knn_hfact=1.0, h_convention=None, fields=None):
     """A ``.npy``: structured (named columns) or plain (N, 3..6): x y z [h [m [rho]]]."""
     path = check_file(path)
     head = read_head(path, 6)
