@@ -166,11 +166,11 @@ class Convergence:
 
 def _estimate(conv):
     """Richardson-style error of the finest level: its change over 2^p - 1, with the order p
-    measured from the last two changes, bounded to [1, 2] (the midpoint rule's order is 2;
-    a smaller measured order gives a larger, safer estimate)."""
+    the smaller of the last two measured, bounded to [1, 2] (the midpoint rule's order is 2;
+    a smaller measured order gives a larger, safer estimate; one measurement gives p = 1)."""
     p = 1.0
-    if conv.order and np.isfinite(conv.order[-1]):
-        p = float(np.clip(conv.order[-1], 1.0, 2.0))
+    if len(conv.order) >= 2 and np.all(np.isfinite(conv.order[-2:])):
+        p = float(np.clip(min(conv.order[-2:]), 1.0, 2.0))
     return conv.change[-1] / (2.0 ** p - 1.0)
 
 
@@ -182,8 +182,9 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
     ``camera`` gives the rays and clips them to [near, far] depth, as Blender's clip start
     and end do; pass the camera of the render to compare with. Returns (Image, Convergence):
     the image of the finest level, top-down rows, RGBA premultiplied, depth = view depth
-    where T first falls below 1/2; the step halves until the error estimate is <= ``tol``
-    (absolute, RGBA in [0, 1]) or ``max_levels`` levels are done."""
+    where T first falls below 1/2; the step halves (at least 4 levels, so the order is
+    measured twice) until the error estimate is <= ``tol`` (absolute, RGBA in [0, 1]) or
+    ``max_levels`` levels are done."""
     import time
 
     t0 = time.perf_counter()
@@ -200,7 +201,7 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
                     conv.order.append(float(np.log2(conv.change[-2] / conv.change[-1])))
             conv.error_estimate = _estimate(conv)
         image, sph = finer, 2.0 * sph
-        if conv.error_estimate <= tol and len(conv.change) >= 2:
+        if conv.error_estimate <= tol and len(conv.change) >= 3:
             conv.converged = True
             break
     conv.seconds = time.perf_counter() - t0
