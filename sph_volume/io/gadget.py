@@ -39,7 +39,9 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import reader_entry, check_file, file_size, make_particles, vector_to_fields, wrap_errors
+from ._common import (check_file, file_size, make_particles, reader_entry, require_finite,
+                      require_positive, vector_to_fields, wrap_errors)
+from .hcheck import choose_convention
 
 HEADER_SIZE = 256
 _GAS_LABEL_NAMES = {"U": "u", "RHO": "density", "HSML": "hsml", "NE": "ne", "NH": "nh",
@@ -136,6 +138,35 @@ def _read_array(path, fh, block, dtype, count, what):
         raise ReaderError(path, f"expected {count} values, read {a.size} (truncated)",
                           field=what)
     return a
+
+
+def _h_and_density(path, pos, mass, hsml, rho, hfact, hsml_convention, attrs):
+    """(h, its name, density, its name) from the HSML and RHO blocks (either may be None).
+
+    HSML's convention: forced, or told by RHO (:mod:`.hcheck`), else GADGET-2's full
+    support. Without HSML, h = hfact (m/rho)^(1/3); without RHO, rho = m (hfact/h)^3."""
+    for label, arr in (("HSML", hsml), ("RHO", rho)):
+        if arr is not None:
+            require_finite(path, label, arr)
+            require_positive(path, label, arr)
+    if hsml is not None:
+        h, chosen, how = choose_convention(pos, mass, rho, hsml, "support_h",
+                                           forced=hsml_convention)
+        attrs["hsml_convention_in_file"] = chosen
+        attrs["h_convention_check"] = how
+        h_name = "HSML"
+    elif rho is not None:
+        h = hfact * (mass / rho.astype(np.float64)) ** (1.0 / 3.0)
+        h_name = "h (from RHO)"
+        attrs["h_from"] = f"hfact (m/rho)^(1/3), hfact={hfact}"
+    else:
+        raise ReaderError(path, "required block missing: no HSML and no RHO (an initial "
+                                "conditions file?); nothing gives the smoothing length",
+                          field="HSML")
+    if rho is not None:
+        return h, h_name, rho.astype(np.float64), "RHO"
+    attrs["hfact"] = hfact
+    return h, h_name, density_from_h(mass, h, hfact), "density (from HSML)"
 
 
 @reader_entry
@@ -274,41 +305,8 @@ def read_gadget(path, hsml_convention=None, hfact=1.2, fields=None, types=0):
 
         hsml = gas_block("HSML")
         rho = gas_block("RHO")
-        if hsml is not None:
-            from ._common import require_finite, require_positive
-            from .hcheck import choose_convention
-            require_finite(path, "HSML", hsml)
-            require_positive(path, "HSML", hsml)
-            if rho is not None:
-                require_finite(path, "RHO", rho)
-                require_positive(path, "RHO", rho)
-            h, chosen, how = choose_convention(pos, mass, rho, hsml, "support_h",
-                                               forced=hsml_convention)
-            attrs["hsml_convention_in_file"] = chosen
-            attrs["h_convention_check"] = how
-            h_name = "HSML"
-        elif rho is not None:
-            from ._common import require_finite, require_positive
-            r = rho.astype(np.float64)
-            require_finite(path, "RHO", r)
-            require_positive(path, "RHO", r)
-            h = hfact * (mass / r) ** (1.0 / 3.0)
-            h_name = "h (from RHO)"
-            attrs["h_from"] = f"hfact (m/rho)^(1/3), hfact={hfact}"
-        else:
-            raise ReaderError(path, "required block missing: no HSML and no RHO (an initial "
-                                    "conditions file?); nothing gives the smoothing length",
-                              field="HSML")
-        if rho is not None:
-            density = rho.astype(np.float64)
-            d_name = "RHO"
-        else:
-            from ._common import require_finite, require_positive
-            require_finite(path, h_name, h)
-            require_positive(path, h_name, h)
-            density = density_from_h(mass, h, hfact)
-            d_name = "density (from HSML)"
-            attrs["hfact"] = hfact
+        h, h_name, density, d_name = _h_and_density(path, pos, mass, hsml, rho, hfact,
+                                                    hsml_convention, attrs)
 
         out, names = {}, {}
         want = None if fields is None else set(fields)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..neighbours import knn_distances
 
 SAMPLE = 2_000   # the quantile of 2000 values is good to about 0.1%
 #: below this fraction of agreeing particles the stored density is not the simulator's
