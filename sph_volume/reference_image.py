@@ -1,10 +1,12 @@
-"""The exact reference image: ray casting through the SPH field itself, no grid.
+"""The same-planes reference image (a DIAGNOSTIC): the exact field on the render grid's planes.
 
 At every ray sample the field is the float64 kernel sum over the particles that reach it
 (sph_volume.neighbours), then mapped by the same transfer function and composited the same
 way as the GPU (reference.raycast_grid's rules). Samples sit on the perspective grid's
 slice planes, ``oversample`` per slice, so with oversample = 1 the only difference from the
-GPU image is how the field was obtained; more samples also measure the depth sampling.
+GPU image is how the field was obtained: it shares the grid's depth sampling and cannot see
+its error. The true answer is sph_volume.reference.continuous (its own steps, converged);
+with oversample -> infinity this one tends to it at second order.
 It is slow (a kernel sum per sample), so it can render a sub-window of the image.
 """
 from __future__ import annotations
