@@ -137,3 +137,15 @@ def test_stored_h_convention_told_by_the_stored_density(tmp_path, stored):
     np.testing.assert_allclose(q.smoothing_length, h, rtol=1e-15)
     forced = read(p, h_convention="support_2h")
     np.testing.assert_array_equal(forced.smoothing_length, written)
+
+
+def test_numpy_fallback_gives_the_same_estimate(monkeypatch):
+    """Without pykdtree (a platform without its wheel) the NumPy search is used: the same
+    neighbour distances, so the same radius to the last bit."""
+    from sph_volume import neighbours
+    with_tree = read(shared_data(BGEO)).attributes["particle_radius_estimate"]
+    monkeypatch.setattr(neighbours, "_kdtree_query",
+                        lambda data, queries, k: neighbours._knn_numpy(
+                            np.ascontiguousarray(data, dtype=np.float64),
+                            np.ascontiguousarray(queries, dtype=np.float64), k))
+    assert read(shared_data(BGEO)).attributes["particle_radius_estimate"] == with_tree
