@@ -105,7 +105,7 @@ def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
     cell_bucket, sizes = plan_buckets(counts, max_bucket)
     del counts
 
-    # scatter: append each chunk's rows to its buckets' files (float64 columns)
+    # scatter: append each chunk's rows to its buckets' files
     tmp = out_dir / "scatter.tmp"
     tmp.mkdir(exist_ok=True)
     names = ["positions", "smoothing_length", "mass", "density", *fields]
@@ -115,8 +115,8 @@ def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
             which = cell_bucket[_cells(pos[a:b], lo, size, level)]
             order = np.argsort(which, kind="stable")
             cuts = np.searchsorted(which[order], np.arange(len(sizes) + 1))
-            blocks = {name: np.asarray(cols[name][a:b], dtype=np.float64)[order]
-                      for name in names}
+            # (in the input's own dtype: float32 input scatters at half the bytes)
+            blocks = {name: np.asarray(cols[name][a:b])[order] for name in names}
             for k in np.flatnonzero(np.diff(cuts)):
                 s, e = cuts[k], cuts[k + 1]
                 for name in names:
@@ -132,7 +132,8 @@ def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
     for k, count in enumerate(sizes):
         if count == 0:
             continue
-        arrays = {name: np.fromfile(tmp / f"{k}.{name}.bin") for name in names}
+        arrays = {name: np.fromfile(tmp / f"{k}.{name}.bin", dtype=cols[name].dtype)
+                  for name in names}
         p = Particles(arrays.pop("positions").reshape(-1, 3), arrays.pop("smoothing_length"),
                       arrays.pop("mass"), arrays.pop("density"), arrays)
         name = f"bucket_{k:05d}"
