@@ -254,3 +254,34 @@ def test_field_on_the_samples_is_the_neighbour_search_sum():
     expect = sph_sum(sc.view, sc.h, sc.weights, points, KERNEL)
     assert (expect[:, 0] > 0).sum() > 1000
     assert np.abs(got - expect).max() <= 1e-12 * np.abs(expect).max()
+
+
+def test_continuous_like_follows_the_render_settings():
+    from sph_volume.reference.continuous import continuous_like
+    from sph_volume.settings import RenderSettings
+    p, cam = cluster(), camera(fov=30.0)
+    tf = TransferFunction.preset("fire", 0.5, 60.0, "log", unit_length=0.3)
+    st = RenderSettings(transfer=tf, normalise=True, terminate_transmittance=0.3,
+                        kernel="wendland_c2")
+    got, _ = continuous_like(p, st, cam, 12, 10, tol=1e-3)
+    expect, _ = continuous_image(p, "density", cam, tf, 12, 10, kernel="wendland_c2",
+                                 normalise=True, terminate_transmittance=0.3, tol=1e-3)
+    plain, _ = continuous_image(p, "density", cam, tf, 12, 10, tol=1e-3)
+    assert np.array_equal(got.rgba, expect.rgba) and not np.allclose(got.rgba, plain.rgba)
+    with pytest.raises(ValueError, match="transfer"):
+        continuous_like(p, RenderSettings(), cam, 12, 10)
+
+
+def test_shepard_normalised_field_of_one_particle_is_its_value_throughout_its_support():
+    # sum A m/rho W / sum m/rho W = A_j wherever the kernel is positive: a uniform slab
+    cam = camera()
+    p = Particles(positions=np.zeros((1, 3)), smoothing_length=np.array([0.3]),
+                  mass=np.array([5.0]), density=np.array([3.0]))
+    lut = np.column_stack([np.full((3, 3), 1.0), [0.0, 0.2, 0.6]])
+    tf = TransferFunction(lut, 0.0, 6.0, "linear", unit_length=0.5)    # t(3) = 1/2: A = 0.2
+    img, _ = continuous_image(p, "density", cam, tf, 10, 10, normalise=True)
+    _, b2 = impact(cam, 10, 10, (0, 0, 0))
+    chord = 2 * np.sqrt(np.maximum(0.36 - b2, 0))
+    T = (1 - float(np.float32(0.2))) ** (chord / 0.5)
+    assert (chord > 0).sum() > 10
+    assert np.abs(img.transmittance - T).max() < 1e-12

@@ -206,3 +206,16 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
             break
     conv.seconds = time.perf_counter() - t0
     return image, conv
+
+
+def continuous_like(particles, settings, camera, width, height, window=None, **kw):
+    """continuous_image for what a render with ``settings`` (a RenderSettings with its
+    transfer function set) shows: same field, kernel, Shepard normalisation and ray
+    termination. Pass the render's camera (RenderResult.camera: its fitted near/far)."""
+    if settings.transfer is None:
+        raise ValueError("settings.transfer is None: give the transfer function the render used")
+    if settings.mode != "dvr":
+        raise ValueError("the continuous reference integrates DVR only")
+    return continuous_image(particles, settings.field, camera, settings.transfer, width, height,
+                            window, kernel=settings.kernel, normalise=settings.normalise,
+                            terminate_transmittance=settings.terminate_transmittance, **kw)
