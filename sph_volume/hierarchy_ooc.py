@@ -1,6 +1,6 @@
 """The hierarchy of a snapshot larger than memory: a forest of bucket hierarchies on disk.
 
-The input is a folder of .npy columns, read memory-mapped and chunk by chunk:
+The input is a folder of .npy columns, read chunk by chunk:
 ``positions.npy`` (N, 3), ``smoothing_length.npy``, ``mass.npy``, ``density.npy`` and any
 other (N,) column as a field. ``build_forest`` never holds more than a chunk of the input,
 or one bucket's build, in memory:
@@ -38,9 +38,39 @@ from .particles import Particles
 BASE = ("positions", "smoothing_length", "mass", "density")
 
 
+class Column:
+    """One .npy column, read a block of rows at a time with plain file reads. (Slicing a
+    memory map would leave every page read mapped, and counted, in this process until
+    the end of the build: the whole input, for a file larger than memory.)"""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        with open(self.path, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            read = {(1, 0): np.lib.format.read_array_header_1_0,
+                    (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            if read is None:
+                raise ValueError(f"{path}: .npy format {version} is not supported")
+            shape, fortran, dtype = read(f)
+            self.offset = f.tell()
+        if fortran:
+            raise ValueError(f"{path}: Fortran-ordered arrays are not supported")
+        self.shape, self.dtype = shape, dtype
+        self.row = int(np.prod(shape[1:], dtype=np.int64))
+
+    def __len__(self):
+        return self.shape[0]
+
+    def read(self, a, b):
+        with open(self.path, "rb") as f:
+            f.seek(self.offset + a * self.row * self.dtype.itemsize)
+            out = np.fromfile(f, dtype=self.dtype, count=(b - a) * self.row)
+        return out.reshape((b - a,) + tuple(self.shape[1:]))
+
+
 def open_columns(folder):
-    """{name: read-only memory map} of the .npy columns in ``folder``."""
-    cols = {p.stem: np.load(p, mmap_mode="r") for p in sorted(Path(folder).glob("*.npy"))}
+    """{name: Column} of the .npy columns in ``folder``."""
+    cols = {p.stem: Column(p) for p in sorted(Path(folder).glob("*.npy"))}
     missing = [c for c in BASE if c not in cols]
     if missing:
         raise ValueError(f"{folder}: no {', '.join(missing)}.npy")
@@ -55,7 +85,7 @@ def _box(positions, chunk):
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     for a, b in _chunks(len(positions), chunk):
-        p = np.asarray(positions[a:b], dtype=np.float64)
+        p = np.asarray(positions.read(a, b), dtype=np.float64)
         lo = np.minimum(lo, p.min(axis=0))
         hi = np.maximum(hi, p.max(axis=0))
     extent = float(np.max(hi - lo))
@@ -101,22 +131,24 @@ def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
     lo, size = _box(pos, chunk)
     counts = np.zeros(8 ** level, dtype=np.int64)
     for a, b in _chunks(n, chunk):
-        counts += np.bincount(_cells(pos[a:b], lo, size, level), minlength=len(counts))
+        counts += np.bincount(_cells(pos.read(a, b), lo, size, level), minlength=len(counts))
     cell_bucket, sizes = plan_buckets(counts, max_bucket)
     del counts
 
     # scatter: append each chunk's rows to its buckets' files
     tmp = out_dir / "scatter.tmp"
-    tmp.mkdir(exist_ok=True)
+    shutil.rmtree(tmp, ignore_errors=True)      # (left by an interrupted build)
+    tmp.mkdir()
     names = ["positions", "smoothing_length", "mass", "density", *fields]
     files = {}
     try:
         for a, b in _chunks(n, chunk):
-            which = cell_bucket[_cells(pos[a:b], lo, size, level)]
+            blocks = {name: cols[name].read(a, b) for name in names}
+            which = cell_bucket[_cells(blocks["positions"], lo, size, level)]
             order = np.argsort(which, kind="stable")
             cuts = np.searchsorted(which[order], np.arange(len(sizes) + 1))
             # (in the input's own dtype: float32 input scatters at half the bytes)
-            blocks = {name: np.asarray(cols[name][a:b])[order] for name in names}
+            blocks = {name: block[order] for name, block in blocks.items()}
             for k in np.flatnonzero(np.diff(cuts)):
                 s, e = cuts[k], cuts[k + 1]
                 for name in names:
