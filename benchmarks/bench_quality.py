@@ -1,10 +1,12 @@
-"""The speed/accuracy trade of every quality knob, measured against the exact answer.
+"""The speed/accuracy trade of every quality knob, measured against the true answer.
 
 One command builds its datasets, renders each from one view while sweeping every knob of
 RenderSettings one at a time away from the exact baseline, and writes the tables and a
 Pareto plot:
 
     .venv-py313/bin/python benchmarks/bench_quality.py            # docs/quality.md + .png
+    .venv-py313/bin/python benchmarks/bench_quality.py --size 480 270 --ref-window 160 90 --quick
+                                        # its own section of docs/quality.md + its own .png
 
 Datasets
   dam      a fluid dam break simulated here with SPlisHSPlasH (``pysplishsplash``, DFSPH, the
@@ -17,16 +19,22 @@ Datasets
   cloud    sph_volume.demo.clustered_cloud (50 000 particles by default)
 
 Errors
-  image    against the exact reference image (sph_volume.reference_image: ray casting through
-           the float64 SPH sum, no grid, samples on the baseline grid's slice planes),
-           computed once per dataset on a sub-window chosen where the image has structure.
-           RMS rel = RMS(diff) / RMS(reference); max rel = max|diff| / max(reference);
-           PSNR = 10 log10(1 / mean(diff^2)) for RGBA in [0, 1].
+  image    against the continuous reference (sph_volume.reference.continuous): emission and
+           absorption integrated along each pixel-centre ray through the exact float64 SPH
+           field with its own steps, halved until the estimated max error is below --tol.
+           It shares nothing with the render grid. Computed once per dataset, on the whole
+           frame or a --ref-window chosen where the image has structure (the cloud's window
+           is half as wide and high: its halo of large particles makes rays costly).
+           RGB RMS / peak = RMS over RGB of the difference / the reference's RGB peak; RGB
+           max / peak likewise; alpha max = max |difference| of alpha; PSNR for RGBA in [0, 1].
+  same planes (diagnostic only) against sph_volume.reference_image: the float64 SPH sum
+           sampled on the exact render grid's own slice planes. It shares the grid's depth
+           discretisation, so it cannot see it; it isolates how the field was resampled.
   grid     the resampled field against the exact field at the render grid's voxel centres
            (sph_volume.reference.reference_grid, keep_grid=True), relative to the RMS / peak
            of the exact field. Computed where the grid is the baseline's (one exact
            evaluation per dataset) or where a new exact evaluation fits the time budget.
-Times are the best of two renders (the first of a new shader variant also compiles it).
+Times are the best of --repeat renders (the first of a new shader variant also compiles it).
 """
 import argparse
 import json
@@ -49,6 +57,7 @@ from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference import reference_grid, shepard  # noqa: E402
+from sph_volume_render.sph_volume.reference.continuous import continuous_image  # noqa: E402
 from sph_volume_render.sph_volume.reference_image import reference_image  # noqa: E402
 from sph_volume_render.sph_volume.settings import RenderSettings, data_extent  # noqa: E402
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
@@ -63,6 +72,16 @@ MD_PATH = DOCS / "quality.md"
 PNG_PATH = DOCS / "quality_pareto.png"
 PAPER_BEGIN, PAPER_END = "<!-- paper-table:begin -->", "<!-- paper-table:end -->"
 NOTES_BEGIN, NOTES_END = "<!-- notes:begin -->", "<!-- notes:end -->"
+BASE_SIZE = (96, 72)
+
+
+def size_markers(w, h):
+    """Markers of the section a run at another image size writes into docs/quality.md."""
+    return f"<!-- size-{w}x{h}:begin -->", f"<!-- size-{w}x{h}:end -->"
+
+
+def png_path(w, h):
+    return PNG_PATH if (w, h) == BASE_SIZE else DOCS / f"quality_pareto_{w}x{h}.png"
 
 # ---------------------------------------------------------------------------------------
 # the dam break, simulated with SPlisHSPlasH in a child process (it needs LD_PRELOAD)
@@ -175,7 +194,7 @@ def datasets(args):
     c = clustered_cloud(n=args.cloud, seed=11)
     tf = TransferFunction.preset("fire", float(np.quantile(c.density, 0.3)), float(c.density.max()),
                                  "log", 0.05)
-    out.append(dict(name="cloud", particles=c, tf=tf,
+    out.append(dict(name="cloud", particles=c, tf=tf, ref_shrink=2,
                     desc=f"sph_volume.demo.clustered_cloud(n={args.cloud}, seed=11)",
                     camera=Camera.look_at((1.8, -3.4, 1.3), (0, 0, 0), fov_y=np.radians(40),
                                           near=0.5, far=100)))
@@ -188,12 +207,20 @@ DEFAULTS = dict(lod_threshold=1.0, occlusion_transmittance=1e-3, min_footprint_v
                 terminate_transmittance=1e-4)
 
 
-def sweeps(w, h):
+def sweeps(w, h, quick=False):
     def mb(slices):
         return slices * w * h * 8 / 2 ** 20
     s = [("baseline", "exact", {})]
+    if quick:   # the settings that matter most, for large images on a slow renderer
+        s += [("grid_scale", "0.5", dict(grid_scale=0.5)),
+              ("depth_scale", "0.5", dict(depth_scale=0.5)),
+              ("depth_scale", "2.0", dict(depth_scale=2.0)),
+              ("lod_threshold", "1.0", dict(lod_threshold=1.0)),
+              ("min_footprint_voxels", "1", dict(min_footprint_voxels=1.0)),
+              ("combined", "defaults", dict(DEFAULTS))]
+        return s
     s += [("grid_scale", f"{v}", dict(grid_scale=v)) for v in (0.75, 0.5)]
-    s += [("depth_scale", f"{v}", dict(depth_scale=v)) for v in (2.0, 4.0)]
+    s += [("depth_scale", f"{v}", dict(depth_scale=v)) for v in (0.25, 0.5, 2.0, 4.0)]
     s += [("lod_threshold", f"{v}", dict(lod_threshold=v)) for v in (0.5, 1.0, 2.0, 4.0)]
     s += [("memory_budget_mb", f"{mb(n):.2f} MiB ({n} slices)", dict(memory_budget_mb=mb(n)))
           for n in (64, 16, 4)]
@@ -206,6 +233,7 @@ def sweeps(w, h):
     s += [("kernel", "wendland_c2 (model change)", dict(kernel="wendland_c2"))]
     s += [("normalise", "on (model change)", dict(normalise=True))]
     s += [("combined", "defaults", dict(DEFAULTS)),
+          ("combined", "defaults + depth 0.5", dict(DEFAULTS, depth_scale=0.5)),
           ("combined", "defaults + grid 0.75", dict(DEFAULTS, grid_scale=0.75)),
           ("combined", "defaults + grid 0.5 + depth 2", dict(DEFAULTS, grid_scale=0.5,
                                                              depth_scale=2.0)),
@@ -231,11 +259,19 @@ def timed(p, cam, w, h, settings, hierarchy, repeat=2):
 
 
 def image_errors(img, ref):
+    """Errors relative to the reference's RGB peak (what a viewer sees), and PSNR."""
     d = img - ref
-    rms_ref = np.sqrt(np.mean(ref ** 2))
+    peak = np.abs(ref[..., :3]).max()
     mse = np.mean(d ** 2)
-    return dict(rms=float(np.sqrt(mse) / rms_ref), max=float(np.abs(d).max() / np.abs(ref).max()),
+    return dict(rms=float(np.sqrt(np.mean(d[..., :3] ** 2)) / peak),
+                max=float(np.abs(d[..., :3]).max() / peak),
+                amax=float(np.abs(d[..., 3]).max()),
                 psnr=float(10 * np.log10(1.0 / mse)) if mse > 0 else float("inf"))
+
+
+def crop(rgba, window):
+    x0, y0, x1, y1 = window
+    return rgba[y0:y1, x0:x1]
 
 
 def pick_window(rgba, ww, wh, stride=4):
@@ -262,8 +298,26 @@ def grid_errors(values, ref):
                 gmax=float(np.abs(d).max() / np.abs(ref).max()))
 
 
-def run_dataset(ds, w, h, win_size, grid_budget_s):
+def references(ds, exact, w, h, args):
+    """The continuous reference (and its convergence) and the same-planes diagnostic."""
+    p, tf = ds["particles"], ds["tf"]
+    rw, rh = args.ref_window if args.ref_window[0] > 0 else (w, h)
+    shrink = ds.get("ref_shrink", 1)
+    window = pick_window(exact.image.rgba, max(1, rw // shrink), max(1, rh // shrink))
+    ref, conv = continuous_image(p, "density", exact.camera, tf, w, h, window, tol=args.tol,
+                                 max_levels=args.max_levels)
+    print(f"   continuous reference of window {window}: {conv.summary()}", flush=True)
+    sp_window = pick_window(exact.image.rgba, *args.sp_window)
+    t = time.perf_counter()
+    sp = reference_image(p, "density", exact.camera, exact.grid, tf, w, h, sp_window).rgba
+    t_sp = time.perf_counter() - t
+    print(f"   same-planes diagnostic of window {sp_window} in {t_sp:.1f} s", flush=True)
+    return dict(window=window, ref=ref.rgba, conv=conv, sp_window=sp_window, sp=sp, t_sp=t_sp)
+
+
+def run_dataset(ds, w, h, args):
     p, cam, tf = ds["particles"], ds["camera"], ds["tf"]
+    cam = Camera(cam.position, cam.rotation, cam.fov_y, w / h, cam.near, cam.far)
     t = time.perf_counter()
     hier = build(p)
     print(f"\n== {ds['name']}: {len(p)} particles; {ds['desc']}\n"
@@ -272,49 +326,32 @@ def run_dataset(ds, w, h, win_size, grid_budget_s):
     def settings(**kw):
         return RenderSettings(**dict(EXACT, transfer=tf, **kw))
 
-    exact, _ = timed(p, cam, w, h, settings(), hier)
-    window = pick_window(exact.image.rgba, *win_size)
-    x0, y0, x1, y1 = window
-    t = time.perf_counter()
-    ref = reference_image(p, "density", exact.camera, exact.grid, tf, w, h, window,
-                          oversample=1, kernel="cubic_spline").rgba
-    t_ref = time.perf_counter() - t
-    print(f"   grid {exact.grid.res_x}x{exact.grid.res_y}x{exact.grid.res_z}; reference image of "
-          f"window {window} in {t_ref:.1f} s (max alpha {ref[..., 3].max():.2f})", flush=True)
-
-    ref_grids = {}
-    spent = [0.0]
-
-    def exact_grid(grid, camera):
-        for (g, vals) in ref_grids.values():
-            if same_grid(g, grid):
-                return vals
-        if ref_grids and spent[0] > grid_budget_s:
-            return None
-        t = time.perf_counter()
-        vals = reference_grid(p, "density", camera, grid)[..., 0]
-        spent[0] += time.perf_counter() - t
-        ref_grids[len(ref_grids)] = (grid, vals)
-        return vals
+    exact, _ = timed(p, cam, w, h, settings(), hier, args.repeat)
+    print(f"   grid {exact.grid.res_x}x{exact.grid.res_y}x{exact.grid.res_z}", flush=True)
+    refs = references(ds, exact, w, h, args)
+    grid_errors_of = exact_grids(p, args.grid_budget)
 
     rows = []
-    for knob, label, kw in sweeps(w, h):
+    for knob, label, kw in sweeps(w, h, args.quick):
         st = settings(**kw)
-        res, total = timed(p, cam, w, h, st, hier)
-        e = image_errors(res.image.rgba[y0:y1, x0:x1], ref)
+        res, total = timed(p, cam, w, h, st, hier, args.repeat)
+        e = image_errors(crop(res.image.rgba, refs["window"]), refs["ref"])
+        sp = image_errors(crop(res.image.rgba, refs["sp_window"]), refs["sp"])
         full = image_errors(res.image.rgba, exact.image.rgba) if knob != "baseline" else \
             dict(rms=0.0)
         row = dict(knob=knob, label=label, total=total, **{k: res.timings[k] for k in
                    ("select", "plan", "resample", "raycast", "cull")}, resampled=len(res.resampled),
                    grid=f"{res.grid.res_x}x{res.grid.res_y}x{res.grid.res_z}", slabs=res.stats["slabs"],
                    culled=res.stats["particles_culled"], grms=None, gmax=None, gnote="",
-                   full_rms=full["rms"], **e)
+                   full_rms=full["rms"], sp_rms=sp["rms"], **e)
         if knob in ("occlusion_transmittance", "terminate_transmittance"):
             row["gnote"] = "skipped by design"
         elif knob == "normalise":
             row["gnote"] = "same grid (divides in the ray caster)"
+        elif args.grid_budget <= 0:
+            row["gnote"] = "not measured (--grid-budget 0)"
         else:
-            refg = exact_grid(res.grid, res.camera)
+            refg = grid_errors_of(res.grid, res.camera)
             if refg is None:
                 row["gnote"] = "skipped (time budget)"
             else:
@@ -324,13 +361,30 @@ def run_dataset(ds, w, h, win_size, grid_budget_s):
                     ds["baseline_grid"] = kg
         rows.append(row)
         g = (f"{row['grms']:.2e} / {row['gmax']:.2e}" if row["grms"] is not None else row["gnote"])
-        print(f"   {knob:24s} {label:38s} total {total:6.3f} s  sel {row['select']:.3f} "
-              f"plan {row['plan']:.3f} res {row['resample']:.3f} ray {row['raycast']:.3f}  "
-              f"img RMS {e['rms']:.2e} max {e['max']:.2e} PSNR {e['psnr']:.1f}  full-image RMS vs exact "
-              f"render {full['rms']:.2e}  grid {g}", flush=True)
-    print(f"   exact grid evaluations: {len(ref_grids)} in {spent[0]:.1f} s", flush=True)
-    ds.update(rows=rows, window=window, t_ref=t_ref, exact=exact, grid=exact.grid)
+        print(f"   {knob:24s} {label:38s} total {total:6.3f} s  res {row['resample']:.3f} "
+              f"ray {row['raycast']:.3f}  RGB RMS/peak {e['rms']:.2e} max/peak {e['max']:.2e} "
+              f"alpha max {e['amax']:.1e}  (same planes {sp['rms']:.1e})  whole image vs exact "
+              f"{full['rms']:.2e}  grid {g}", flush=True)
+    ds.update(rows=rows, exact=exact, grid=exact.grid, camera=cam, **refs)
     return ds
+
+
+def exact_grids(p, budget_s):
+    """Exact field at a render grid's voxel centres, cached per grid, within a time budget."""
+    cache, spent = [], [0.0]
+
+    def values(grid, camera):
+        for g, vals in cache:
+            if same_grid(g, grid):
+                return vals
+        if cache and spent[0] > budget_s:
+            return None
+        t = time.perf_counter()
+        vals = reference_grid(p, "density", camera, grid)[..., 0]
+        spent[0] += time.perf_counter() - t
+        cache.append((grid, vals))
+        return vals
+    return values
 
 
 def shepard_at_free_surface(ds, w, h):
@@ -365,10 +419,14 @@ def best_at(rows, tol):
     return min(ok, key=lambda r: r["total"]) if ok else None
 
 
-def pareto_plot(results, path):
+RENDERER = ["llvmpipe"]
+
+
+def pareto_plot(results, path, w, h):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results), 4.6))
     colours = dict(zip(KNOB_ORDER, plt.cm.tab10(np.linspace(0, 1, 10))))
     floor = 1e-6
@@ -379,7 +437,7 @@ def pareto_plot(results, path):
             if not pts:
                 continue
             if knob not in ("combined",):
-                pts = [base] + pts
+                pts = sorted([base] + pts, key=lambda r: r["total"])   # a curve in time
             xs = [r["total"] for r in pts]
             ys = [max(r["rms"], floor) for r in pts]
             ax.plot(xs, ys, "o-" if knob != "combined" else "s--", color=colours[knob],
@@ -389,9 +447,10 @@ def pareto_plot(results, path):
             ax.axhline(tol, color="grey", lw=0.6, ls=":")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("frame time (s, llvmpipe)")
-        ax.set_ylabel("image RMS error / RMS of reference")
-        ax.set_title(f"{ds['name']} ({len(ds['particles'])} particles)")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())   # no crowded labels
+        ax.set_xlabel(f"frame time (s, {RENDERER[0]})")
+        ax.set_ylabel("RGB RMS error / peak, vs the continuous reference")
+        ax.set_title(f"{ds['name']} ({len(ds['particles'])} particles, {w}x{h})")
         ax.grid(True, which="both", lw=0.3, alpha=0.5)
     np.atleast_1d(axes)[-1].legend(fontsize=7, loc="best")
     fig.tight_layout()
@@ -403,62 +462,96 @@ def fmt(v, spec=".2e"):
     return "-" if v is None else format(v, spec)
 
 
-def markdown(results, shep, env, w, h):
-    L = ["# Speed and accuracy of each quality knob, against the exact answer", "",
-         "Written by `benchmarks/bench_quality.py` (one command; it builds its own datasets). "
-         "Every knob of `RenderSettings` is swept one at a time from the exact baseline "
-         "(LOD 0, occlusion 0, min footprint 0, termination 0, grid scale 1, depth scale 1); "
-         "`combined` rows change several at once (defaults = LOD 1, occlusion 1e-3, min "
-         "footprint 1, termination 1e-4).", "",
-         f"Machine: {env['machine']}. Image {w}x{h}. Times are the best of two frames, in "
-         "seconds; `select` = level-of-detail selection, `plan` = near/far, grid and splat "
-         "list (CPU), `resample` and `raycast` = the GPU passes (+ read-backs), `cull` = "
-         "occlusion mipmaps.", "",
-         "**Image error** is against the exact reference image (`sph_volume.reference_image`: "
-         "ray casting through the float64 SPH sum, no grid, samples on the baseline grid's "
-         "slice planes, oversample 1) on the sub-window given per dataset: RMS rel = "
-         "RMS(diff)/RMS(reference), max rel = max|diff|/max(reference), PSNR for RGBA in [0, 1]. "
-         "**Grid error** is the resampled field against the exact field at the render grid's "
-         "voxel centres (`reference.reference_grid`), relative to the RMS and peak of the exact "
-         "field (over the whole grid, so it also sees changes outside the reference window). "
-         "**Whole image** compares the full frame with the exact baseline's GPU frame "
-         "(RMS rel), for the parts of the image the reference window does not cover. Kernel and normalisation rows are model changes, not approximations: their "
-         "error is the difference from the cubic-spline plain SPH sum.", "",
-         f"Versions: {env['versions']}.", "",
-         "![time vs RMS error, one curve per knob](quality_pareto.png)",
-         "", "## Summary", "",
-         "| dataset | particles | full-quality image RMS rel | max rel | PSNR dB | grid RMS rel | "
-         "best time at <= 1% RMS | best time at <= 5% RMS |", "|---|---|---|---|---|---|---|---|"]
+def intro(env, w, h, args):
+    return [
+        f"Machine: {env['machine']}. Image {w}x{h}. Renderer: the GPU path at commit "
+        f"{env['commit']}. Times are the best of {args.repeat} frame(s), in seconds; `select` = "
+        "level-of-detail selection, `plan` = near/far, grid and splat list (CPU), `resample` "
+        "and `raycast` = the GPU passes (+ read-backs), `cull` = occlusion mipmaps.", "",
+        "**Image error** is against the **continuous reference** "
+        "(`sph_volume.reference.continuous.continuous_image`): emission and absorption "
+        "integrated along each pixel-centre ray through the exact float64 SPH field, with "
+        "steps of its own placed between the particles' support entries and exits (no render "
+        "grid), halved until the estimated max error is below "
+        f"{args.tol:g} (RGBA, absolute); the levels and the estimate are listed per dataset. "
+        "`RGB RMS / peak` and `RGB max / peak` are the RMS and max over RGB of the difference, "
+        "divided by the reference's RGB peak; `alpha max` is absolute; PSNR is for RGBA in "
+        "[0, 1]. **Same planes (diagnostic)** is the RGB RMS / peak against "
+        "`sph_volume.reference_image`, the float64 SPH sum sampled on the exact render grid's "
+        "own slice planes: it shares the grid's depth sampling and so cannot see it; it only "
+        "isolates how the field was resampled. **Whole image** compares the full frame with "
+        "the exact baseline's GPU frame, for parts the reference window does not cover. "
+        "**Grid error** is the resampled field against the exact field at the render grid's "
+        "voxel centres (`reference.reference_grid`), relative to the RMS and peak of the exact "
+        "field. Kernel and normalisation rows are model changes, not approximations: their "
+        "error is the difference from the cubic-spline plain SPH sum.", ""]
+
+
+def summary_rows(results):
+    L = ["| dataset | particles | reference window (x0, y0, x1, y1) | reference levels (samples per h) "
+         "| reference error estimate | exact: RGB RMS / peak | exact: RGB max / peak | "
+         "defaults: RGB RMS / peak | defaults: RGB max / peak | exact vs same planes (diagnostic) "
+         "| best time at <= 1% RMS | best time at <= 5% RMS |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for ds in results:
         b = ds["rows"][0]
+        d = next((r for r in ds["rows"] if r["label"] == "defaults"), None)
         cells = []
         for tol in (0.01, 0.05):
             r = best_at(ds["rows"], tol)
             cells.append("none" if r is None else
                          f"{r['knob']} {r['label']}: {r['total']:.3f} s ({r['rms']:.1e}; "
                          f"exact {b['total']:.3f} s)")
-        L.append(f"| {ds['name']} | {len(ds['particles'])} | {b['rms']:.2e} | {b['max']:.2e} | "
-                 f"{b['psnr']:.1f} | {fmt(b['grms'])} | {cells[0]} | {cells[1]} |")
-    L += ["", "\"Best time\" is the fastest single measured setting whose image RMS error is within "
-          "the bound, kernel and normalisation rows excluded (they change the model). Frames here "
-          "take 0.02-0.8 s on llvmpipe and repeat to about +-15%: a \"best\" within that of the "
-          "exact time is no real gain.", "", NOTES_BEGIN, NOTES_END, ""]
+        c = ds["conv"]
+        L.append(f"| {ds['name']} | {len(ds['particles'])} | {ds['window']} | "
+                 f"{', '.join(f'{v:g}' for v in c.samples_per_h)} ({c.seconds:.0f} s) | "
+                 f"{c.error_estimate:.1e}{'' if c.converged else ' (NOT converged)'} | "
+                 f"{b['rms']:.2e} | {b['max']:.2e} | {fmt(d and d['rms'])} | {fmt(d and d['max'])} | "
+                 f"{b['sp_rms']:.1e} | {cells[0]} | {cells[1]} |")
+    return L
+
+
+def dataset_table(ds):
+    c = ds["conv"]
+    L = [f"{ds['desc']}; {len(ds['particles'])} particles; exact grid "
+         f"{ds['grid'].res_x}x{ds['grid'].res_y}x{ds['grid'].res_z}. Continuous reference on "
+         f"(x0, y0, x1, y1) = {ds['window']}: {c.summary()}. Same-planes diagnostic on "
+         f"{ds['sp_window']} ({ds['t_sp']:.1f} s).", "",
+         "| knob | setting | resampled | slabs | culled | select | plan | resample | raycast "
+         "| cull | total s | RGB RMS / peak | RGB max / peak | alpha max | PSNR dB | same planes "
+         "(diagnostic) | whole image vs exact render | grid RMS rel | grid max rel |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in ds["rows"]:
+        gr = fmt(r["grms"]) if r["grms"] is not None else r["gnote"]
+        gm = fmt(r["gmax"]) if r["gmax"] is not None else ""
+        L.append(f"| {r['knob']} | {r['label']} | {r['resampled']} | {r['slabs']} | {r['culled']} | "
+                 f"{r['select']:.3f} | {r['plan']:.3f} | {r['resample']:.3f} | {r['raycast']:.3f} | "
+                 f"{r['cull']:.3f} | {r['total']:.3f} | {r['rms']:.2e} | {r['max']:.2e} | "
+                 f"{r['amax']:.1e} | {r['psnr']:.1f} | {r['sp_rms']:.1e} | {r['full_rms']:.2e} | "
+                 f"{gr} | {gm} |")
+    return L + [""]
+
+
+BEST_NOTE = ("\"Best time\" is the fastest single measured setting whose RGB RMS / peak is "
+             "within the bound, kernel and normalisation rows excluded (they change the model). "
+             "Frames repeat to about +-15%: a \"best\" within that of the exact time is no real "
+             "gain.")
+
+
+def markdown(results, shep, env, w, h, args):
+    L = ["# Speed and accuracy of each quality knob, against the true answer", "",
+         "Written by `benchmarks/bench_quality.py` (one command; it builds its own datasets): "
+         "`.venv-py313/bin/python benchmarks/bench_quality.py`. Every knob of "
+         "`RenderSettings` is swept one at a time from the exact baseline "
+         "(LOD 0, occlusion 0, min footprint 0, termination 0, grid scale 1, depth scale 1); "
+         "`combined` rows change several at once (defaults = LOD 1, occlusion 1e-3, min "
+         "footprint 1, termination 1e-4).", ""] + intro(env, w, h, args) + [
+         f"Versions: {env['versions']}.", "",
+         "![time vs RMS error, one curve per knob](quality_pareto.png)",
+         "", "## Summary", ""] + summary_rows(results) + [
+         "", BEST_NOTE, "", NOTES_BEGIN, NOTES_END, ""]
     for ds in results:
-        L += [f"## {ds['name']}", "", f"{ds['desc']}; {len(ds['particles'])} particles; grid "
-              f"{ds['grid'].res_x}x{ds['grid'].res_y}x{ds['grid'].res_z}; reference window "
-              f"(x0, y0, x1, y1) = {ds['window']}, computed in {ds['t_ref']:.1f} s.", "",
-              "| knob | setting | resampled | slabs | culled | select | plan | resample | raycast "
-              "| cull | total s | img RMS rel | img max rel | PSNR dB | whole image RMS rel vs exact render "
-              "| grid RMS rel | grid max rel |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for r in ds["rows"]:
-            gr = fmt(r["grms"]) if r["grms"] is not None else r["gnote"]
-            gm = fmt(r["gmax"]) if r["gmax"] is not None else ""
-            L.append(f"| {r['knob']} | {r['label']} | {r['resampled']} | {r['slabs']} | {r['culled']} | "
-                     f"{r['select']:.3f} | {r['plan']:.3f} | {r['resample']:.3f} | {r['raycast']:.3f} | "
-                     f"{r['cull']:.3f} | {r['total']:.3f} | {r['rms']:.2e} | {r['max']:.2e} | "
-                     f"{r['psnr']:.1f} | {r['full_rms']:.2e} | {gr} | {gm} |")
-        L.append("")
+        L += [f"## {ds['name']}", ""] + dataset_table(ds)
     if shep:
         L += ["## Shepard normalisation at the dam break's free surface", "",
               "On the baseline's resampled grid (the values the ray caster sees), voxels where the "
@@ -474,22 +567,55 @@ def markdown(results, shep, env, w, h):
               f"In the image, the {shep['edge_pixels']} silhouette pixels (alpha 0.02-0.9 with the "
               f"plain sum) have mean alpha {shep['alpha_off']:.3f} plain and {shep['alpha_on']:.3f} "
               f"normalised; the whole image changes by RMS {shep['image_rms']:.3f} (RGBA).", ""]
+    for other in OTHER_SIZES:
+        L += [*size_markers(*other), ""]
     L += [PAPER_BEGIN, "", "## The paper's table", "",
           "Run `benchmarks/bench_paper_table.py` to fill this section.", "", PAPER_END, ""]
     return "\n".join(L)
 
 
-def keep_paper_section(text):
-    """Keep the hand-written notes and the section bench_paper_table.py wrote into an earlier
-    docs/quality.md (both between their markers)."""
+#: image sizes whose sections (written by their own runs) the base run keeps in place
+OTHER_SIZES = ((480, 270),)
+
+
+def size_section(results, env, w, h, args):
+    """The section a run at a non-base size writes between its markers."""
+    cmd = " ".join(["benchmarks/bench_quality.py"] + sys.argv[1:])
+    L = [f"## At {w}x{h}", "",
+         f"Written by `.venv-py313/bin/python {cmd}`"
+         f"{' (a reduced sweep: the settings that matter most)' if args.quick else ''}. "
+         "Columns as above."] + [""] + intro(env, w, h, args) + [
+         f"![time vs RMS error at {w}x{h}]({png_path(w, h).name})", ""] + summary_rows(results) + [
+         "", BEST_NOTE, ""]
+    for ds in results:
+        L += [f"### {ds['name']} at {w}x{h}", ""] + dataset_table(ds)
+    return "\n".join(L)
+
+
+def keep_sections(text):
+    """Keep the hand-written notes and the sections other scripts and runs wrote into an
+    earlier docs/quality.md (each between its markers)."""
     if not MD_PATH.exists():
         return text
     old = MD_PATH.read_text()
-    for begin, end in ((NOTES_BEGIN, NOTES_END), (PAPER_BEGIN, PAPER_END)):
+    pairs = [(NOTES_BEGIN, NOTES_END), (PAPER_BEGIN, PAPER_END)]
+    pairs += [size_markers(*o) for o in OTHER_SIZES]
+    for begin, end in pairs:
         if begin in old and end in old and begin in text and end in text:
             sec = old[old.index(begin):old.index(end)]
             text = text[:text.index(begin)] + sec + text[text.index(end):]
     return text
+
+
+def write_size_section(section, w, h):
+    begin, end = size_markers(w, h)
+    old = MD_PATH.read_text() if MD_PATH.exists() else ""
+    block = f"{begin}\n\n{section}\n{end}"
+    if begin in old and end in old:
+        new = old[:old.index(begin)] + block + old[old.index(end) + len(end):]
+    else:
+        new = old.rstrip("\n") + "\n\n" + block + "\n"
+    MD_PATH.write_text(new)
 
 
 def environment():
@@ -512,32 +638,54 @@ def environment():
         renderer = gpu.platform.renderer_get()
     except Exception:                                                   # noqa: BLE001
         pass
-    return dict(versions=", ".join(vers),
-                machine=f"{os.cpu_count()} CPU cores, OpenGL renderer {renderer}")
+    RENDERER[0] = renderer.split(" (")[0]
+    commit = os.environ.get("BENCH_COMMIT")   # set when running from an exported tree
+    if not commit:
+        try:
+            commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                                    capture_output=True).stdout.strip() or "?"
+        except OSError:
+            commit = "?"
+    return dict(versions=", ".join(vers), commit=commit,
+                machine=f"{os.cpu_count()} CPU cores, renderer {renderer}")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--res", type=int, default=72, help="image height (width = 4/3 of it)")
-    ap.add_argument("--window", type=int, nargs=2, default=(24, 18), help="reference window")
+    ap.add_argument("--size", type=int, nargs=2, default=BASE_SIZE, help="image width height")
+    ap.add_argument("--ref-window", type=int, nargs=2, default=(0, 0),
+                    help="continuous reference window (0 0 = whole frame; the cloud's is halved)")
+    ap.add_argument("--sp-window", type=int, nargs=2, default=(24, 18),
+                    help="window of the same-planes diagnostic")
+    ap.add_argument("--tol", type=float, default=5e-5,
+                    help="continuous reference: estimated max error to converge to (RGBA)")
+    ap.add_argument("--max-levels", type=int, default=8, help="continuous reference step halvings")
+    ap.add_argument("--quick", action="store_true", help="the main settings only")
+    ap.add_argument("--datasets", nargs="+", default=("dam", "phantom", "cloud"))
+    ap.add_argument("--repeat", type=int, default=2, help="renders per setting (best time)")
     ap.add_argument("--radius", type=float, default=0.0125, help="SPlisHSPlasH particle radius")
     ap.add_argument("--stop-at", type=float, default=0.4, help="simulated seconds")
     ap.add_argument("--cloud", type=int, default=50000, help="clustered cloud particles")
     ap.add_argument("--grid-budget", type=float, default=60.0,
-                    help="seconds per dataset for extra exact grid evaluations")
+                    help="seconds per dataset for extra exact grid evaluations (0 = none)")
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
-    w, h = args.res * 4 // 3, args.res
+    w, h = args.size
     t0 = time.perf_counter()
-    results = [run_dataset(ds, w, h, tuple(args.window), args.grid_budget)
-               for ds in datasets(args)]
-    shep = shepard_at_free_surface(results[0], w, h)
+    results = [run_dataset(ds, w, h, args) for ds in datasets(args)
+               if ds["name"] in args.datasets]
+    base = (w, h) == tuple(BASE_SIZE) and not args.quick
+    shep = shepard_at_free_surface(results[0], w, h) if base and results[0]["name"] == "dam" \
+        else None
     env = environment()
     print("\nSummary")
     for ds in results:
         b = ds["rows"][0]
-        print(f"  {ds['name']:8s} full quality: image RMS rel {b['rms']:.2e}, max rel {b['max']:.2e}, "
-              f"PSNR {b['psnr']:.1f} dB, grid RMS rel {fmt(b['grms'])}")
+        print(f"  {ds['name']:8s} exact: RGB RMS/peak {b['rms']:.2e}, max/peak {b['max']:.2e} "
+              f"(same planes {b['sp_rms']:.1e}); reference {ds['conv'].summary()}")
+        for r in ds["rows"][1:]:
+            if r["label"] == "defaults":
+                print(f"           defaults: RGB RMS/peak {r['rms']:.2e}, max/peak {r['max']:.2e}")
         for tol in (0.01, 0.05):
             r = best_at(ds["rows"], tol)
             print(f"     best at <= {tol:.0%}: " + ("none" if r is None else
@@ -546,9 +694,12 @@ def main():
     if shep:
         print(f"  Shepard at the free surface: {json.dumps(shep)}")
     if not args.no_write:
-        mpl = pareto_plot(results, PNG_PATH)
-        MD_PATH.write_text(keep_paper_section(markdown(results, shep, env, w, h)))
-        print(f"\nwrote {MD_PATH.relative_to(ROOT)} and {PNG_PATH.relative_to(ROOT)} "
+        mpl = pareto_plot(results, png_path(w, h), w, h)
+        if base:
+            MD_PATH.write_text(keep_sections(markdown(results, shep, env, w, h, args)))
+        else:
+            write_size_section(size_section(results, env, w, h, args), w, h)
+        print(f"\nwrote {MD_PATH.relative_to(ROOT)} and {png_path(w, h).relative_to(ROOT)} "
               f"(matplotlib {mpl})")
     print(f"{env['versions']}; {env['machine']}; total {time.perf_counter() - t0:.0f} s")
 
