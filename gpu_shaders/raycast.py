@@ -10,7 +10,9 @@ import numpy as np
 from ..sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
 
 from .shaders import raycast_shader
-from .textures import lut_texture, read_pixels, unit_quad
+from ..sph_volume.splatting import TEX_WIDTH
+
+from .textures import lut_texture, read_pixels, slice_depth_texture, unit_quad
 
 
 def shader_value_mapping(tf, field_scale):
@@ -54,6 +56,7 @@ class SlabRayCaster:
         self.current = 0
         self.batch = unit_quad(self.shader)
         self.lut = lut_texture(tf.lut)
+        self.depth_tex = slice_depth_texture(grid, TEX_WIDTH)
         self.value_scale, self.value_offset = shader_value_mapping(tf, field_scale)
 
     def _texture(self, values=None):
@@ -78,11 +81,9 @@ class SlabRayCaster:
             shader.uniform_sampler("prev_aux", src[1])
             shader.uniform_float("image_res", (float(self.width), float(self.height)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-            shader.uniform_float("near", grid.near)
-            shader.uniform_float("log_step", grid.log_step)
+            shader.uniform_sampler("slice_depths", self.depth_tex)
             if self.dvr:   # (uniforms a shader does not use are optimised away)
                 shader.uniform_sampler("lut", self.lut)
-                shader.uniform_float("slice_growth", float(np.expm1(grid.log_step)))
                 shader.uniform_float("unit_length", self.tf.unit_length)
                 shader.uniform_float("value_scale", float(self.value_scale))
                 shader.uniform_float("value_offset", float(self.value_offset))

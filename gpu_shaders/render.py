@@ -89,7 +89,7 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     resampled = with_min_footprint(resampled, camera, grid_res_y, settings.min_footprint_voxels,
                                    settings.depth_scale)
     cam, grid, _ = frame_grid(resampled, camera, width, height, settings)
-    plan = plan_splats(resampled, settings.field, cam, grid, kernel)
+    plan = plan_splats(resampled, settings.field, cam, grid, kernel, settings.footprint)
     tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
                                             extent=data_extent(particles))
     iso = settings.iso_table()

@@ -14,16 +14,24 @@ from __future__ import annotations
 import gpu
 import numpy as np
 
+from ..sph_volume import footprint
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .capabilities import capabilities
 from .shaders import resample_shader
-from .textures import data_texture, layer_framebuffer, read_layers, unit_quad
+from .textures import (data_texture, layer_framebuffer, read_layers, slice_depth_texture,
+                       table_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
 #: Pairs drawn per instanced call; each call's pair list fits one data texture.
 PAIRS_PER_DRAW = TEX_WIDTH * 1024
+
+
+#: The table each footprint rule samples, and how it is made (float64, then rounded).
+TABLE_OF_RULE = {footprint.TABLE: "column_table", footprint.MASS: "tail_table"}
+TABLES = {"column_table": footprint.partial_column_table,
+          "tail_table": footprint.marginal_tail_table}
 
 
 def slab_texture(res_x, res_y, depth):
@@ -57,8 +65,17 @@ class SlabResampler:
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
             if self.layered else None
         self._layer_framebuffers = None
-        self.shader = resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH, self.layered)
-        self.batch = unit_quad(self.shader)
+        # one shader per footprint rule in use, each with the tables it reads
+        self.rules = plan.rules
+        self.mass_share = plan.mass_share
+        shape = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES)
+        self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
+                                                   self.layered, int(rule), shape)
+                        for rule in self._rules_in_use()}
+        needed = {TABLE_OF_RULE[r] for r in self.shaders if r in TABLE_OF_RULE}
+        self.tables = {name: table_texture(TABLES[name](kernel)) for name in sorted(needed)}
+        self.depth_tex = slice_depth_texture(grid, TEX_WIDTH)
+        self.batches = {rule: unit_quad(shader) for rule, shader in self.shaders.items()}
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.pairs_drawn = 0
@@ -68,15 +85,22 @@ class SlabResampler:
         resident (layer = slice - layer_base)."""
         clear(self.texture)
         if self.layered:
-            self._draw(self.framebuffer, pairs, layer_base)
+            self._draw_rules(self.framebuffer, pairs, layer_base)
         else:   # one single-layer attachment per slice that has pairs
             slices = pairs[:, 1].astype(np.int64)
             bounds = np.searchsorted(slices, layer_base + np.arange(self.depth + 1))
             for layer in np.flatnonzero(np.diff(bounds)):
                 lo, hi = bounds[layer], bounds[layer + 1]
-                self._draw(self.layer_framebuffers()[layer], pairs[lo:hi])
+                self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi])
         self.pairs_drawn += len(pairs)
         return self.texture
+
+    def _rules_in_use(self):
+        """The rules some particle needs, in a fixed (ascending) order."""
+        rules = set(np.unique(self.rules[self.mass_share < 1.0]).tolist())
+        if np.any(self.mass_share > 0.0):
+            rules.add(footprint.MASS)
+        return sorted(rules) or [footprint.POINT]
 
     def layer_framebuffers(self):
         """One framebuffer per layer, made once and reused by every slab."""
@@ -90,8 +114,19 @@ class SlabResampler:
         return read_layers(self.layer_framebuffers()[first:stop], self.grid.res_x,
                            self.grid.res_y, 2)
 
-    def _draw(self, framebuffer, pairs, layer_base=0):
-        grid, shader = self.grid, self.shader
+    def _draw_rules(self, framebuffer, pairs, layer_base=0):
+        """Each rule's pairs with its own shader, rules in a fixed order: every voxel sums
+        its contributions in the same order on the layered and the per-slice path."""
+        if len(pairs) == 0:
+            return
+        particle = pairs[:, 0].astype(np.int64)
+        rules, share = self.rules[particle], self.mass_share[particle]
+        for rule in self.shaders:
+            drawn = share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
+            self._draw(framebuffer, pairs[drawn], rule, layer_base)
+
+    def _draw(self, framebuffer, pairs, rule, layer_base=0):
+        grid, shader = self.grid, self.shaders[rule]
         if len(pairs) == 0:
             return
         with framebuffer.bind():
@@ -103,8 +138,10 @@ class SlabResampler:
             shader.uniform_sampler("particle_weight", self.weight_tex)
             shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-            shader.uniform_float("near", grid.near)
-            shader.uniform_float("log_step", grid.log_step)
+            shader.uniform_sampler("slice_depths", self.depth_tex)
+            table = TABLE_OF_RULE.get(rule)
+            if table:
+                shader.uniform_sampler(table, self.tables[table])
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
             for start in range(0, len(pairs), PAIRS_PER_DRAW):
@@ -112,5 +149,5 @@ class SlabResampler:
                 pair_tex = data_texture(chunk, TEX_WIDTH, fmt="RG32F")
                 shader.uniform_sampler("pairs", pair_tex)
                 shader.uniform_int("pair_base", 0)
-                self.batch.draw_instanced(shader, instance_count=len(chunk))
+                self.batches[rule].draw_instanced(shader, instance_count=len(chunk))
             gpu.state.blend_set("NONE")

@@ -6,6 +6,9 @@ from pathlib import Path
 
 import gpu
 
+from ..sph_volume import footprint
+from ..sph_volume.splatting import TEX_WIDTH
+
 GLSL = Path(__file__).with_name("glsl")
 
 
@@ -19,26 +22,35 @@ def _defines(info, defines):
 
 
 @lru_cache(maxsize=None)
-def resample_shader(kernel_id, support, tex_width, layered):
-    """The splatting shader; ``layered`` builds the gl_Layer variant (only where the backend's
-    self-test showed it works: Metal's declares no layer output for Python shaders)."""
+def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
+                    table_shape=(1, 1, 1)):
+    """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
+    builds the gl_Layer variant (only where the backend's self-test showed it works:
+    Metal's declares no layer output for Python shaders). ``table_shape`` = (sigma nodes,
+    beta nodes, tail nodes) of the footprint tables."""
     iface = gpu.types.GPUStageInterfaceInfo("sph_resample_iface")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
-    iface.flat("FLOAT", "v_slice_depth")
+    iface.flat("VEC3", "v_depths")
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
-                    ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered)))))
+                    ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered))),
+                    ("RULE", int(rule)), ("SIGMA_NODES", table_shape[0]),
+                    ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2]),
+                    ("SIMPSON_BELOW", repr(footprint.SIMPSON_BELOW))))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     info.sampler(0, "FLOAT_2D", "pairs")
     info.sampler(1, "FLOAT_2D", "particle_view")
     info.sampler(2, "FLOAT_2D", "particle_weight")
+    info.sampler(3, "FLOAT_2D", "slice_depths")
+    if rule == footprint.TABLE:   # (an unused sampler is optimised away: cannot be bound)
+        info.sampler(4, "FLOAT_2D", "column_table")
+    if rule == footprint.MASS:
+        info.sampler(5, "FLOAT_2D", "tail_table")
     info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
-    info.push_constant("FLOAT", "near")
-    info.push_constant("FLOAT", "log_step")
     info.push_constant("INT", "pair_base")
     if layered:
         info.push_constant("INT", "layer_base")
@@ -60,19 +72,18 @@ def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, backgrou
                     ("SAME_RES", int(bool(same_res))),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
-                    ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance)))))
+                    ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance))),
+                    ("TEX_WIDTH", TEX_WIDTH)))
     info.vertex_in(0, "VEC2", "corner")
     info.sampler(0, "FLOAT_2D_ARRAY", "grid")   # one layer per resident slice
     info.sampler(1, "FLOAT_1D", "lut")
     info.sampler(2, "FLOAT_2D", "prev_colour")
     info.sampler(3, "FLOAT_2D", "prev_aux")
+    info.sampler(5, "FLOAT_2D", "slice_depths")
     if iso_count:   # (an unused sampler is optimised away, and binding it then fails)
         info.sampler(4, "FLOAT_1D", "iso_table")
     info.push_constant("VEC2", "image_res")
     info.push_constant("VEC2", "tan_xy")
-    info.push_constant("FLOAT", "near")
-    info.push_constant("FLOAT", "log_step")
-    info.push_constant("FLOAT", "slice_growth")
     info.push_constant("FLOAT", "unit_length")
     info.push_constant("FLOAT", "value_scale")
     info.push_constant("FLOAT", "value_offset")

@@ -26,6 +26,24 @@ def data_texture(rows, tex_width, fmt="RGBA32F"):
     return gpu.types.GPUTexture((width, height), format=fmt, data=buf)
 
 
+def table_texture(table):
+    """A (rows, columns) float64 table as an R32F 2D texture, columns wide (texelFetch only)."""
+    table = np.ascontiguousarray(np.atleast_2d(table), dtype=np.float32)
+    rows, cols = table.shape
+    return gpu.types.GPUTexture((cols, rows), format="R32F",
+                                data=gpu.types.Buffer("FLOAT", table.size, table.ravel()))
+
+
+def slice_depth_texture(grid, tex_width):
+    """Per slice k = -1 .. res_z (one ghost each side, for gradients at the ends), at texel
+    index k + 1: front, centre and back depth and the thickness, computed in float64 and only
+    then rounded (float32 exp on the GPU put voxel centres 1-4 ulp of depth off)."""
+    k = np.arange(-1, grid.res_z + 1, dtype=np.float64)
+    front, back = grid.depth(k), grid.depth(k + 1.0)
+    rows = np.column_stack([front, grid.depth(k + 0.5), back, back - front])
+    return data_texture(rows, tex_width)
+
+
 def lut_texture(lut):
     lut = np.ascontiguousarray(lut, dtype=np.float32)
     return gpu.types.GPUTexture(len(lut), format="RGBA32F",

@@ -79,7 +79,8 @@ def render_settings(obj, particles):
                           lod_threshold=s.lod_threshold, memory_budget_mb=s.memory_budget_mb,
                           occlusion_transmittance=s.occlusion_transmittance,
                           terminate_transmittance=s.terminate_transmittance,
-                          cull_every=s.cull_every, min_footprint_voxels=s.min_footprint_voxels,
+                          cull_every=s.cull_every, footprint=s.footprint,
+                          min_footprint_voxels=s.min_footprint_voxels,
                           normalise=s.normalise, mode=s.mode, iso_values=iso,
                           iso_colours=[tuple(s.iso_colour)] * len(iso), transfer=tf)
 

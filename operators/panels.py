@@ -54,7 +54,10 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "occlusion_transmittance")
         col.prop(s, "cull_every")
         col.prop(s, "terminate_transmittance")
-        col.prop(s, "min_footprint_voxels")
+        col.prop(s, "footprint")
+        sub = col.row()
+        sub.enabled = s.footprint == "point"   # voxel averaging keeps sub-voxel mass itself
+        sub.prop(s, "min_footprint_voxels")
         col.prop(s, "normalise")
         col.separator()
         col.prop(s, "mode")

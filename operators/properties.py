@@ -95,7 +95,14 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                            description=TOOLTIPS["terminate_transmittance"])
     cull_every: IntProperty(name="Cull Every", default=1, min=1, max=64,
                             description=TOOLTIPS["cull_every"])
-    min_footprint_voxels: FloatProperty(name="Min Footprint", default=1.0, min=0.0, max=4.0,
+    footprint: EnumProperty(name="Footprint", description=TOOLTIPS["footprint"], items=[
+        ("average", "Voxel Average", "Kernel averaged over each voxel's depth along the ray "
+                                     "(and over the pixel below a pixel's size): exact mass "
+                                     "and columns"),
+        ("point", "Point", "Kernel at voxel centres (the paper's resampling)")],
+        default=RenderSettings.footprint)
+    min_footprint_voxels: FloatProperty(name="Min Footprint", min=0.0, max=4.0,
+                                        default=RenderSettings.min_footprint_voxels,
                                         description=TOOLTIPS["min_footprint_voxels"])
     normalise: BoolProperty(name="Shepard Normalisation", default=False,
                             description=TOOLTIPS["normalise"])

@@ -116,18 +116,22 @@ class PerspectiveGrid:
         ay = (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * self.tan_y
         return np.sqrt(1.0 + ax * ax + ay * ay)
 
-    def slice_ranges(self, depth, radius):
-        """First and last slice (inclusive) whose centre plane cuts each sphere.
-
-        A particle is splatted into exactly these slices; an empty range has last < first."""
+    def slice_ranges(self, depth, radius, whole_slices=False):
+        """First and last slice (inclusive) each sphere reaches: slices whose centre plane it
+        cuts (point sampling), or with ``whole_slices`` every slice whose depth interval it
+        overlaps (voxel averaging). An empty range has last < first."""
         depth = np.asarray(depth, dtype=np.float64)
         radius = np.asarray(radius, dtype=np.float64)
         tiny = self.near * 1e-300
         zmin = np.maximum(depth - radius, tiny)
         zmax = depth + radius
         with np.errstate(divide="ignore"):
-            first = np.ceil(self.s_z(zmin) - 0.5)
-            last = np.floor(self.s_z(np.maximum(zmax, tiny)) - 0.5)
+            if whole_slices:   # slice k spans s_z in [k, k + 1)
+                first = np.floor(self.s_z(zmin))
+                last = np.ceil(self.s_z(np.maximum(zmax, tiny))) - 1.0
+            else:
+                first = np.ceil(self.s_z(zmin) - 0.5)
+                last = np.floor(self.s_z(np.maximum(zmax, tiny)) - 0.5)
         beyond = first > self.res_z - 1          # the whole support lies past the far edge
         first = np.clip(first, 0, self.res_z - 1).astype(np.int64)
         last = np.minimum(last, self.res_z - 1).astype(np.int64)

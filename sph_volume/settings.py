@@ -30,10 +30,16 @@ TOOLTIPS = {
                      "this are replaced by merged ones (mass and volume kept). 0 = every "
                      "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
                      "aliasing, detail below a voxel smoothed); larger = faster and coarser",
+    "footprint": "How a particle reaches a voxel. Voxel average (default): the kernel "
+                 "averaged over the voxel's depth along the pixel's ray, and over the pixel "
+                 "for particles narrower than a pixel: the grid keeps every particle's mass at "
+                 "any size and the column through it is the exact column density. Point: the "
+                 "kernel at the voxel centre (the paper's resampling; loses what lies between "
+                 "slices and pixel centres)",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
-                            "size so their mass still lands on the grid (to 0.2% at 1). "
-                            "0 = exact point samples of the SPH sum, which lose sub-voxel "
-                            "particles between voxel centres",
+                            "size (mass kept, shape changed). Needed only with point "
+                            "sampling, which loses sub-voxel particles between voxel "
+                            "centres; 0 = off (default)",
     "normalise": "Shepard normalisation: divide the field by the kernel-weight sum "
                  "(sum m/rho W). Removes the fall-off at free surfaces and sparse edges, "
                  "changes the values inside where the weights do not sum to 1. Off = the "
@@ -47,6 +53,7 @@ TOOLTIPS = {
 
 
 MODES = ("dvr", "iso", "hybrid")
+FOOTPRINTS = ("average", "point")
 MAX_ISO = 4
 
 
@@ -62,7 +69,8 @@ class RenderSettings:
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
-    min_footprint_voxels: float = 1.0
+    footprint: str = "average"             # "average" (voxel-averaged) or "point"
+    min_footprint_voxels: float = 0.0
     normalise: bool = False
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"
     iso_values: Sequence[float] = ()       # field values of the surfaces (up to MAX_ISO)
@@ -71,6 +79,8 @@ class RenderSettings:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.footprint not in FOOTPRINTS:
+            raise ValueError(f"footprint must be one of {FOOTPRINTS}, got {self.footprint!r}")
         if self.mode != "dvr" and not 0 < len(self.iso_values) <= MAX_ISO:
             raise ValueError(f"iso and hybrid modes need 1 to {MAX_ISO} iso values")
         if self.iso_colours and len(self.iso_colours) != len(self.iso_values):

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import in_frustum
+from .footprint import footprint_rules
 
 #: Width of the float textures that carry particle and pair data to the shaders.
 TEX_WIDTH = 4096
@@ -30,10 +31,12 @@ class SplatPlan:
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
     weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
+    rules: np.ndarray         # (N,) int8: ray footprint rule per particle (footprint.py)
+    mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
     field_scale: float        # grid field channel x field_scale = sum A m/rho W
     volume_scale: float       # grid weight channel x volume_scale = sum m/rho W
     n_input: int              # particles handed in
-    n_visible: int            # particles that touch at least one slice centre plane
+    n_visible: int            # particles that reach at least one slice
 
     @property
     def n_pairs(self):
@@ -45,12 +48,15 @@ def _common_scale(values):
     return peak if peak > 0 and np.isfinite(peak) else 1.0
 
 
-def plan_splats(particles, field, camera, grid, kernel):
+def plan_splats(particles, field, camera, grid, kernel, footprint="average"):
+    """The (particle, slice) pairs and per-particle data of one view. ``footprint``
+    "average" pairs a particle with every slice whose depth interval its support overlaps,
+    "point" only with the slices whose centre plane it cuts."""
     view = camera.to_view(particles.positions)
     h = particles.smoothing_length
     radius = kernel.support * h
     visible = in_frustum(camera, view, radius)
-    first, last = grid.slice_ranges(view[:, 2], radius)
+    first, last = grid.slice_ranges(view[:, 2], radius, whole_slices=footprint == "average")
     visible &= last >= first
     idx = np.flatnonzero(visible)
     if len(idx) > MAX_PARTICLES:
@@ -73,8 +79,10 @@ def plan_splats(particles, field, camera, grid, kernel):
     w4 = np.zeros((len(idx), 4), np.float32)
     w4[:, 0] = wf / fs
     w4[:, 1] = wv / vs
+    rules, mass_share = footprint_rules(v4, grid, footprint)
+    w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
     pairs = np.column_stack([local, slices]).astype(np.float32)
-    return SplatPlan(v4, w4, pairs, fs, vs, len(particles), len(idx))
+    return SplatPlan(v4, w4, pairs, rules, mass_share, fs, vs, len(particles), len(idx))
 
 
 def with_min_footprint(particles, camera, grid_res_y, min_voxels, depth_scale=1.0):

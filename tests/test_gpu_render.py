@@ -40,15 +40,20 @@ def shifted(p, offset):
     return Particles(p.positions + offset, p.smoothing_length, p.mass, p.density, p.fields)
 
 
+#: Slice depths come from float64 on the CPU (no float32 exp on the GPU, which put voxel
+#: centres 1-4 ulp of depth off, 4.3e-5 of the peak): measured 1.4e-6 of the peak here.
+VOXEL_CENTRE_TOL = 1e-5
+
+
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 def test_gpu_grid_equals_reference_at_voxel_centres(cloud, kernel):
-    settings = RenderSettings(field="temperature", kernel=kernel)
+    settings = RenderSettings(field="temperature", kernel=kernel, footprint="point")
     res = render(cloud, view_camera(), 40, 32, settings, keep_grid=True)
     gpu_grid = res.read_grid()
     ref = reference_grid(res.resampled, "temperature", res.camera, res.grid, kernel)
     for c in range(2):
         err = np.abs(gpu_grid[..., c] - ref[..., c]).max() / ref[..., c].max()
-        assert err < GRID_TOL, (c, err)
+        assert err < VOXEL_CENTRE_TOL, (c, err)
     assert res.plan.n_visible == len(res.resampled) or res.plan.n_visible > 0.95 * len(res.resampled)
 
 
@@ -89,7 +94,8 @@ COLUMN_TOL = 5e-5
 @pytest.mark.parametrize("h_voxels", [4.0, 12.0])
 @pytest.mark.parametrize("place", ["on_axis", "off_axis"])
 def test_column_of_one_particle_matches_the_analytic_column_density(h_voxels, place):
-    """The midpoint rule over the log-spaced slices against the analytic column.
+    """The midpoint rule over the log-spaced slices (point sampling) against the analytic
+    column (voxel averaging: tests/test_gpu_footprint.py).
 
     Error budget, relative to the central column C0 = 1.5 w(0) h of the cubic spline:
     - quadrature: slices are Delta = z * log_step deep and sampled at their geometric centre
@@ -115,7 +121,8 @@ def test_column_of_one_particle_matches_the_analytic_column_density(h_voxels, pl
     # view x = world x, view y = world z, depth = world y + 10; off axis: ray slope (0.2, 0.18)
     a = np.array([0.0, 0.0]) if place == "on_axis" else np.array([0.2, 0.18])
     p = Particles([[10 * a[0], 0.0, 10 * a[1]]], [h], [1.0], [1.0])
-    res = render(p, cam, w, hgt, RenderSettings(lod_threshold=0.0), keep_grid=True)
+    res = render(p, cam, w, hgt, RenderSettings(lod_threshold=0.0, footprint="point"),
+                 keep_grid=True)
     grid = res.read_grid()[..., 1]   # volume channel: m/rho W = W
     g = res.grid
     centre = np.array([10 * a[0], 10 * a[1], 10.0])              # view space
@@ -174,16 +181,18 @@ def test_early_ray_termination_costs_at_most_its_threshold(cloud):
 
 @pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.3, 1.0, 4.0])
 def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
-    """Sum over voxels of (grid density x voxel volume) = the particle's mass, for h from
-    1e-4 to 4 voxels. Sub-voxel particles are widened to one voxel (min footprint), whose
-    lattice sum holds the mass to 0.2%; we allow 0.5% (the grid's voxels are not exactly
-    cubic and the particle is placed off the voxel centres)."""
+    """Point sampling with the min footprint: sum over voxels of (grid density x voxel
+    volume) = the particle's mass, for h from 1e-4 to 4 voxels. Sub-voxel particles are
+    widened to one voxel, whose lattice sum holds the mass to 0.2%; we allow 0.5% (the
+    grid's voxels are not exactly cubic and the particle is placed off the voxel centres).
+    (Voxel averaging keeps the mass without widening: tests/test_gpu_footprint.py.)"""
     cam = Camera.look_at((0.0, -10.0, 0.0), (0, 0, 0), fov_y=np.radians(30), near=1e-3, far=1e3)
     voxel = 2 * 10 * np.tan(np.radians(15)) / 32
     rng = np.random.default_rng(int(h_voxels * 1e4) + 1)
     pos = rng.uniform(-3, 3, (5, 3)) * voxel
     p = Particles(pos, np.full(5, h_voxels * voxel), [1.0, 2.0, 3.0, 4.0, 5.0], np.ones(5))
-    res = render(p, cam, 32, 32, RenderSettings(lod_threshold=0.0), keep_grid=True)
+    settings = RenderSettings(lod_threshold=0.0, footprint="point", min_footprint_voxels=1.0)
+    res = render(p, cam, 32, 32, settings, keep_grid=True)
     g = res.grid
     edges = g.slice_edges()
     z = g.slice_centres()
@@ -193,13 +202,15 @@ def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
 
 
 def test_gpu_image_equals_the_exact_reference_image_on_a_window(cloud):
-    """Ray casting through the exact field (no grid) at the same samples: the GPU image
-    differs only by its float32 field (GRID_TOL of the peak), which the transfer function
-    turns into < 1e-4 in RGBA here (log scaling: d t = d v / (v ln 10 (log range)))."""
+    """A diagnostic, not the true error: ray casting through the exact field at the render
+    grid's own voxel centres (point sampling) shares the slices and cannot see their error
+    (that is sph_volume.reference.continuous). The GPU image differs only by its float32
+    field (GRID_TOL of the peak), which the transfer function turns into < 1e-4 in RGBA
+    here (log scaling: d t = d v / (v ln 10 (log range)))."""
     from sph_volume_render.sph_volume.reference_image import reference_image
     tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
                                  "log", unit_length=0.1)
-    settings = RenderSettings(transfer=tf, lod_threshold=0.0, min_footprint_voxels=0.0,
+    settings = RenderSettings(transfer=tf, lod_threshold=0.0, footprint="point",
                               terminate_transmittance=0.0)
     res = render(cloud, view_camera(), 40, 30, settings)
     window = (12, 8, 20, 14)

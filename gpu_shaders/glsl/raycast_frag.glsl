@@ -3,9 +3,12 @@
  * (prev_colour, prev_aux), slices [slice_begin, slice_end) are added, the sum goes out.
  * Front to back over the slices; each slice is the ray segment between its edges, sampled
  * at its centre plane (bilinear in x and y from texel fetches, exact at voxel centres),
- * mapped through the transfer function and composited with the opacity corrected for the
- * segment's length; the ray stops once the transmittance is below
- * TERMINATE_TRANSMITTANCE. Twin of sph_volume.reference.raycast_grid.
+ * mapped through the transfer function and composited in optical depth: the table's
+ * opacity A per unit_length becomes the increment dtau = -ln(1 - A) ds / unit_length
+ * (with series where A or dtau is tiny, so nothing is lost to 1 - A rounding), tau is
+ * summed with a compensation term, and T = exp(-tau); the ray stops once T is below
+ * TERMINATE_TRANSMITTANCE. Slice depths come from a texture computed in float64 (texel
+ * k + 1: front, centre, back, thickness). Twin of sph_volume.reference.raycast_grid.
  *
  * DVR (0/1) and ISO_COUNT (0..4) select direct volume rendering, iso-surfaces or both
  * (hybrid: each surface is composited where the ray crosses it, in depth order with the
@@ -38,6 +41,36 @@ float field_value(vec2 sums)
 #else
   return sums.x;
 #endif
+}
+
+vec4 slice_depth(int k)
+{
+  int i = k + 1;   /* row 0 is the ghost slice in front of slice 0 */
+  return texelFetch(slice_depths, ivec2(i % TEX_WIDTH, i / TEX_WIDTH), 0);
+}
+
+float optical_depth(float opacity, float ratio)
+{
+  /* -ln(1 - A) * ratio, accurate for tiny A (where 1 - A rounds) and capped for A = 1 */
+  float a = clamp(opacity, 0.0, 1.0);
+  float per_unit = a < 1e-2 ? a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + 0.25 * a)))
+                            : -log(max(1.0 - a, 1e-30));
+  return per_unit * ratio;
+}
+
+float one_minus_exp(float x)
+{
+  /* 1 - exp(-x) without cancellation for small x */
+  return x < 1e-3 ? x * (1.0 - x * (0.5 - x / 6.0)) : 1.0 - exp(-x);
+}
+
+void add_optical_depth(inout vec2 tau, float dtau)
+{
+  /* compensated (Kahan) sum: thousands of tiny increments keep their digits */
+  float y = dtau - tau.y;
+  float t = tau.x + y;
+  tau.y = (t - tau.x) - y;
+  tau.x = t;
 }
 
 float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice)
@@ -74,12 +107,12 @@ float value_at(vec2 s, int slice)
 vec3 view_gradient(vec2 s, int k, vec2 slope)
 {
   vec2 res = vec2(textureSize(grid, 0).xy);
-  float z = near * exp((float(k) + 0.5) * log_step);
+  float z = slice_depth(k).y;
   vec2 width = 2.0 * z * tan_xy / res;                      /* voxel size across, at z */
   float gx = (value_at(s + vec2(1.0, 0.0), k) - value_at(s - vec2(1.0, 0.0), k)) / (2.0 * width.x);
   float gy = (value_at(s + vec2(0.0, 1.0), k) - value_at(s - vec2(0.0, 1.0), k)) / (2.0 * width.y);
-  float z_prev = near * exp((float(k) - 0.5) * log_step);
-  float z_next = near * exp((float(k) + 1.5) * log_step);
+  float z_prev = slice_depth(k - 1).y;
+  float z_next = slice_depth(k + 1).y;
   float along = (value_at(s, k + 1) - value_at(s, k - 1)) / (z_next - z_prev);
   return vec3(gx, gy, along - gx * slope.x - gy * slope.y);
 }
@@ -101,6 +134,7 @@ void main()
   vec4 aux = texelFetch(prev_aux, pixel, 0);
   float depth = aux.x;
   float trans = aux.y;
+  vec2 tau = aux.zw;   /* optical depth so far and its compensation term */
   int begin = trans < TERMINATE_TRANSMITTANCE ? slice_end : slice_begin;
 #if ISO_COUNT > 0
   vec3 ray_dir = normalize(vec3(a, 1.0));
@@ -123,9 +157,12 @@ void main()
         vec4 surface = texelFetch(iso_table, 2 * n + 1, 0);
         float light = AMBIENT + (1.0 - AMBIENT) * abs(dot(normal, ray_dir));
         colour += trans * surface.a * surface.rgb * light;
-        trans *= 1.0 - surface.a;
+        add_optical_depth(tau, optical_depth(surface.a, 1.0));
+        trans = exp(-tau.x);
         if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
-          depth = near * exp((float(k) - 0.5 + frac) * log_step);
+          /* between the two slice centres, geometrically like the slices themselves */
+          float z0 = slice_depth(k - 1).y;
+          depth = z0 * exp(frac * log(slice_depth(k).y / z0));
         }
       }
     }
@@ -138,14 +175,15 @@ void main()
       continue; /* below the range and the table starts transparent: nothing to add */
     }
 #endif
-    float z_front = near * exp(float(k) * log_step);
-    float ds = z_front * slice_growth * length_factor;
+    vec4 slice = slice_depth(k);
+    float ds = slice.w * length_factor;
     vec4 rgba = lut_lookup(t);
-    float alpha = 1.0 - pow(max(1.0 - rgba.a, 0.0), ds / unit_length);
-    colour += trans * alpha * rgba.rgb;
-    trans *= 1.0 - alpha;
+    float dtau = optical_depth(rgba.a, ds / unit_length);
+    colour += trans * one_minus_exp(dtau) * rgba.rgb;
+    add_optical_depth(tau, dtau);
+    trans = exp(-tau.x);
     if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
-      depth = near * exp((float(k) + 0.5) * log_step);
+      depth = slice.y;
     }
 #endif
     if (trans < TERMINATE_TRANSMITTANCE) {
@@ -153,5 +191,5 @@ void main()
     }
   }
   frag_colour = vec4(colour, 1.0 - trans);
-  frag_aux = vec4(depth, trans, 0.0, 0.0);
+  frag_aux = vec4(depth, trans, tau);
 }

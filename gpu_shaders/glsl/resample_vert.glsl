@@ -1,7 +1,9 @@
-/* One instance = one (particle, slice) pair: a quad that covers the circle where the
- * particle's support sphere cuts the slice's centre plane, routed to that slice with
- * gl_Layer (relative to the resident slab) where LAYERED is 1; where it is 0 the draw's
- * framebuffer is that one slice's layer. Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide. */
+/* One instance = one (particle, slice) pair: a quad over every pixel whose ray can meet the
+ * particle's support inside the slice's depth interval [z0, z1] (or, point sampling, its
+ * centre plane, RULE 0), routed to that slice with gl_Layer (relative to the resident slab) where
+ * LAYERED is 1; where it is 0 the draw's framebuffer is that one slice's layer.
+ * Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide; slice depths
+ * (front, centre, back) were computed in float64 on the CPU. */
 ivec2 texel_of(int index)
 {
   return ivec2(index % TEX_WIDTH, index / TEX_WIDTH);
@@ -13,21 +15,32 @@ void main()
   int pid = int(pair.x);
   int k = int(pair.y);
   vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
-  v_weights = texelFetch(particle_weight, texel_of(pid), 0).xy;
+  vec3 depths = texelFetch(slice_depths, texel_of(k + 1), 0).xyz;  /* row 0 is a ghost */
   v_centre = p.xyz;
   v_inv_h = 1.0 / p.w;
-
-  float z = near * exp((float(k) + 0.5) * log_step);          /* slice centre depth */
-  v_slice_depth = z;
+  v_depths = depths;
+  vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
+#if RULE == 3   /* the particle's share drawn as mass shares; the ray rules draw the rest */
+  v_weights = weights.xy * weights.z;
+#else
+  v_weights = weights.xy * (1.0 - weights.z);
+#endif
   float R = SUPPORT * p.w;
-  float dz = p.z - z;
+#if RULE == 0   /* the centre plane only */
+  float z_lo = depths.y, z_hi = depths.y;
+#else
+  float z_lo = depths.x, z_hi = depths.z;
+#endif
+  float dz = max(max(z_lo - p.z, p.z - z_hi), 0.0);         /* nearest depth of the slice */
   float radius = sqrt(max(R * R - dz * dz, 0.0));
+  /* rays x = a z meet the support where |a z - p.xy| <= radius for some z in [z_lo, z_hi] */
+  vec2 a_lo = min((p.xy - radius) / z_lo, (p.xy - radius) / z_hi);
+  vec2 a_hi = max((p.xy + radius) / z_lo, (p.xy + radius) / z_hi);
   vec2 half_res = 0.5 * grid_res;
-  vec2 to_grid = half_res / (z * tan_xy);                    /* view units -> voxels */
-  vec2 centre = p.xy * to_grid + half_res;
-  /* one voxel of margin: every voxel centre inside the circle lies inside the quad */
-  vec2 extent = radius * to_grid + 1.0;
-  vec2 s = centre + corner * extent;
+  /* one pixel of margin: every pixel centre (and area) the support reaches is inside */
+  vec2 s_lo = (a_lo / tan_xy + 1.0) * half_res - 1.0;
+  vec2 s_hi = (a_hi / tan_xy + 1.0) * half_res + 1.0;
+  vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
 #if LAYERED
   gl_Layer = k - layer_base; /* the slab's texture holds slices layer_base... */

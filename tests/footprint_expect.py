@@ -1,0 +1,68 @@
+"""Independent float64 expectations for one particle seen through a perspective grid:
+the kernel's integral along any ray between two depths (Gauss-Legendre on pieces split
+where the ray crosses the kernel's knot spheres, no tables), and what a read-back grid
+says about mass and columns. Shares nothing with sph_volume/footprint.py."""
+import numpy as np
+
+_X, _W = np.polynomial.legendre.leggauss(48)
+
+
+def ray_columns(kernel, centre, h, a, z_near, z_far):
+    """int W ds along the rays (a_x z, a_y z, z), z in [z_near, z_far]; a is (..., 2)."""
+    a = np.asarray(a, np.float64)
+    d = np.concatenate([a, np.ones(a.shape[:-1] + (1,))], -1)
+    L = np.linalg.norm(d, axis=-1)
+    d = d / L[..., None]
+    t_c = d @ centre                                   # closest approach along the ray
+    b2 = np.maximum(centre @ centre - t_c ** 2, 0.0)
+    t_lo, t_hi = z_near * L, z_far * L
+    edges = [t_lo]
+    for radius in [k * h for k in kernel.knots()] + [kernel.support * h]:
+        half = np.sqrt(np.maximum(radius ** 2 - b2, 0.0))
+        edges += [t_c - half, t_c + half]
+    edges = np.sort(np.clip(np.stack(edges + [t_hi], -1), t_lo[..., None], t_hi[..., None]), -1)
+    total = np.zeros(a.shape[:-1])
+    for i in range(edges.shape[-1] - 1):
+        lo, hi = edges[..., i], edges[..., i + 1]
+        half = 0.5 * (hi - lo)
+        t = (0.5 * (hi + lo))[..., None] + half[..., None] * _X
+        r = np.sqrt(b2[..., None] + (t - t_c[..., None]) ** 2)
+        total += half * np.sum(kernel(r, h) * _W, axis=-1)
+    return total
+
+
+def pixel_rays(grid, sub=1):
+    """Ray slopes a of sub x sub rays per pixel, shape (res_y, res_x, sub * sub, 2)."""
+    offsets = (np.arange(sub) + 0.5) / sub
+    sx = np.arange(grid.res_x)[None, :, None, None] + offsets[None, None, None, :]
+    sy = np.arange(grid.res_y)[:, None, None, None] + offsets[None, None, :, None]
+    sx, sy = np.broadcast_arrays(sx, sy)
+    ax = (sx / (0.5 * grid.res_x) - 1.0) * grid.tan_x
+    ay = (sy / (0.5 * grid.res_y) - 1.0) * grid.tan_y
+    return np.stack([ax, ay], -1).reshape(grid.res_y, grid.res_x, sub * sub, 2)
+
+
+def grid_columns(grid, values):
+    """The column each pixel's centre ray sees through a grid of values (res_z, res_y,
+    res_x): sum of value x path length in the slice."""
+    edges = grid.slice_edges()
+    s = np.arange(grid.res_x) + 0.5, np.arange(grid.res_y) + 0.5
+    L = grid.ray_length_factor(s[0][None, :], s[1][:, None])
+    return np.tensordot(np.diff(edges), values, axes=(0, 0)) * L
+
+
+def grid_integral(grid, values):
+    """sum of value x voxel volume, the frustum voxels' exact volumes."""
+    edges = grid.slice_edges()
+    area = (2.0 * grid.tan_x / grid.res_x) * (2.0 * grid.tan_y / grid.res_y)
+    volumes = area * np.diff(edges ** 3) / 3.0
+    return float(np.tensordot(volumes, values.sum(axis=(1, 2)), axes=(0, 0)))
+
+
+def image_mass(grid, columns, depth):
+    """The mass an image of columns shows for a particle at ``depth``: each pixel's column
+    times the pixel's cross-section there across its ray, (2 tan / res)^2 depth^2 / L."""
+    s = np.arange(grid.res_x) + 0.5, np.arange(grid.res_y) + 0.5
+    L = grid.ray_length_factor(s[0][None, :], s[1][:, None])
+    area = (2.0 * grid.tan_x / grid.res_x) * (2.0 * grid.tan_y / grid.res_y) * depth ** 2
+    return float(np.sum(columns * area / L))

@@ -1,0 +1,141 @@
+"""Voxel-averaged resampling (the default footprint) on the GPU, one particle at a time,
+against float64 integrals that share nothing with the GPU's tables (tests/footprint_expect).
+
+h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
+- the mass the image shows (columns x pixel cross-sections; particles under a pixel) or
+  the grid's integral (sum of value x frustum voxel volume; a pixel or more) is m / rho;
+- the column each pixel sees through the grid (sum of value x path length) is the kernel's
+  analytic column along that pixel's ray (particles of a pixel or more), or its average over
+  the pixel's area (narrower particles, which point samples would miss between pixel
+  centres), relative to the particle's central column.
+Tolerances are the measured errors of each rule (sph_volume/footprint.py) times 2-4 (each
+test says its own): mass shares (under 0.75 px) are exact in total, their shape a product
+of one-axis marginals; one ray per pixel (from 1.5 px) is exact along the ray and point
+sampled across it; between the two are blended.
+"""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+
+from sph_volume_render.gpu_shaders.render import render
+from sph_volume_render.sph_volume import footprint
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.kernels import get_kernel
+from sph_volume_render.sph_volume.particles import Particles
+from sph_volume_render.sph_volume.settings import RenderSettings
+from tests.footprint_expect import (grid_columns, grid_integral, image_mass, pixel_rays,
+                                    ray_columns)
+
+W, H = 24, 18
+FOV = np.radians(30.0)
+VOLUME = 0.5          # m / rho of the test particle
+
+
+def one_particle(h_voxels, depth, kernel, seed):
+    """Render one particle h_voxels wide (at its depth) near the view axis; return the
+    render, the particle's view-space centre and h."""
+    camera = Camera.look_at((0, -depth, 0), (0, 0, 0), fov_y=FOV, near=1e-6, far=1e9)
+    voxel = 2.0 * depth * np.tan(FOV / 2) / H
+    offset = np.random.default_rng(seed).uniform(-0.5, 0.5, 3) * voxel
+    h = h_voxels * voxel
+    p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
+    settings = RenderSettings(kernel=kernel, lod_threshold=0.0, occlusion_transmittance=0.0,
+                              terminate_transmittance=0.0)
+    res = render(p, camera, W, H, settings, keep_grid=True)
+    return res, res.camera.to_view(offset[None, :])[0], h
+
+
+def columns(res, centre, h, kernel, sub):
+    """(GPU column image, float64 expectation, central column) in units of m / rho."""
+    grid, k = res.grid, get_kernel(kernel)
+    gpu = grid_columns(grid, res.read_grid()[..., 1])
+    expected = ray_columns(k, centre, h, pixel_rays(grid, sub), grid.near, grid.far).mean(-1)
+    central = ray_columns(k, centre, h, (centre[:2] / centre[2])[None], grid.near, grid.far)[0]
+    return gpu, VOLUME * expected, VOLUME * central
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.3, 0.6])
+def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, depth, h_voxels):
+    """Mass shares: the columns times the pixels' cross-sections give m / rho. Exact up to
+    float32 sums (measured 2.4e-6): bound 1e-5. (The grid's voxel-volume integral is off
+    by up to the slice's depth over its distance, 3% here: each value is scaled to give
+    the right column, the thing the image shows.)"""
+    res, centre, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth))
+    image = image_mass(res.grid, grid_columns(res.grid, res.read_grid()[..., 1]), centre[2])
+    assert abs(image / VOLUME - 1.0) <= 1e-5
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels,tol", [(1.0, 5e-3), (1.5, 3e-3), (3.0, 1e-3)])
+def test_the_grid_holds_the_mass_of_particles_a_pixel_wide_or_more(kernel, depth, h_voxels,
+                                                                   tol):
+    """Rays, exact along each pixel's ray: the grid's integral (value x frustum voxel
+    volume) is m / rho to the kernel's lattice sum across the image plane. Measured:
+    3.3e-3 at 1 px (the blend of rays and mass shares), 1.3e-3 at 1.5 px (another offset),
+    4.6e-4 at 3 px, where the perspective voxel shape, (slice depth / distance)^2 = 1e-3,
+    dominates."""
+    res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth))
+    assert abs(grid_integral(res.grid, res.read_grid()[..., 1]) / VOLUME - 1.0) <= tol
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels", [2.0, 30.0, 100.0, 1e3])
+def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels):
+    """From 2 voxels (one ray per pixel) up to particles 30 to 1000 voxels wide whose
+    supports hold the eye: every pixel's column, also off-axis, equals its ray's analytic
+    one."""
+    res, centre, h = one_particle(h_voxels, depth, kernel, seed=7)
+    gpu, expected, central = columns(res, centre, h, kernel, sub=1)
+    assert np.abs(gpu - expected).max() <= 2e-5 * central
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("h_voxels,tol", [(1e-4, 1e-5), (0.1, 1e-3), (0.45, 5e-3),
+                                          (0.8, 2e-2)])
+def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel, h_voxels,
+                                                                          tol):
+    """A particle narrower than a pixel fills the pixels it overlaps with its mass: the
+    column image is the analytic column averaged over each pixel (32 x 32 rays per pixel;
+    at 1e-4 voxels no ray meets the particle, so the pixel's mass share is the answer).
+    Mass shares are a product of one-axis marginals, not the kernel: measured 3.8e-4,
+    1.3e-3 and 7e-3 (blended with 1.3% of rays: 1.1e-2) of the central column at 0.1, 0.45
+    and 0.8 px; bounds 1e-3, 5e-3, 2e-2 (at 1e-4 px, float32: 1e-5)."""
+    res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=3)
+    gpu, expected, central = columns(res, centre, h, kernel, sub=32)
+    if h_voxels < 1e-2:   # all mass in the one pixel (and slice) that holds the centre
+        i, j = (res.grid.to_grid(centre[None])[0, :2]).astype(int)
+        L = res.grid.ray_length_factor(i + 0.5, j + 0.5)   # cross-section across the ray
+        area = (2 * res.grid.tan_x / W) * (2 * res.grid.tan_y / H) * centre[2] ** 2 / L
+        expected = np.zeros_like(gpu)
+        expected[j, i] = VOLUME / area
+        central = VOLUME / area
+    assert np.abs(gpu - expected).max() <= tol * central
+    assert gpu.sum() == pytest.approx(expected.sum(), rel=max(tol, 1e-4))
+
+
+def test_rules_follow_the_particles_size():
+    """The rule table: mass shares below a pixel, and along the ray the midpoint, Simpson or
+    the table by how thin the thickest slice the support reaches is against h."""
+    from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
+    grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
+    pixel = 2 * 0.5 / 100   # at depth 1
+    view = np.array([[0, 0, 1.0, h * pixel] for h in (0.5, 3.0, 30.0, 1e3)], np.float32)
+    rules, mass_share = footprint.footprint_rules(view, grid)
+    # thickest slice over h, (1 + 2h) expm1(0.01) / h: 0.36, 0.054, 0.021 (h = 3, 30, 1e3 px)
+    assert [footprint.RULE_NAMES[r] for r in rules[1:]] == ["table", "simpson", "simpson"]
+    assert mass_share.tolist() == [1.0, 0.0, 0.0, 0.0]     # 0.5 px: all mass shares
+    fine = PerspectiveGrid(1000, 1000, 4000, 0.5, 0.5, 1.0, float(np.exp(4.0)))
+    # 1e3 px of this grid is h = 1: (1 + 2) expm1(0.001) / 1 = 0.003, the midpoint's
+    assert footprint.footprint_rules(view[3:], fine)[0][0] == footprint.POINT
+    # between 0.75 and 1.5 px the two blend smoothly, each pixel size a weight in (0, 1)
+    sizes = np.linspace(0.75, 1.5, 7)[1:-1]
+    between = np.array([[0, 0, 1.0, h * pixel] for h in sizes], np.float32)
+    shares = footprint.footprint_rules(between, grid)[1]
+    assert np.all(np.diff(shares) < 0) and np.all((shares > 0) & (shares < 1))
+    point_rules, point_shares = footprint.footprint_rules(view, grid, "point")
+    assert set(point_rules) == {footprint.POINT} and not point_shares.any()
