@@ -66,8 +66,10 @@ class SlabResampler:
             if self.layered else None
         self._layer_framebuffers = None
         # one shader per footprint rule in use, each with the tables it reads
-        self.rules = plan.rules
         self.mass_share = plan.mass_share
+        self.h = plan.view[:, 3].astype(np.float64)
+        self.thickness = np.diff(grid.slice_edges())
+        self.footprint = plan.footprint
         shape = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES)
         self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
                                                    self.layered, int(rule), shape)
@@ -96,11 +98,15 @@ class SlabResampler:
         return self.texture
 
     def _rules_in_use(self):
-        """The rules some particle needs, in a fixed (ascending) order."""
-        rules = set(np.unique(self.rules[self.mass_share < 1.0]).tolist())
-        if np.any(self.mass_share > 0.0):
-            rules.add(footprint.MASS)
-        return sorted(rules) or [footprint.POINT]
+        """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
+        if self.footprint == "point":
+            return [footprint.POINT]
+        return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
+
+    def _ray_rules(self, pairs):
+        particle = pairs[:, 0].astype(np.int64)
+        thickness = self.thickness[pairs[:, 1].astype(np.int64)]
+        return footprint.ray_rules(self.h[particle], thickness, self.grid, self.footprint)
 
     def layer_framebuffers(self):
         """One framebuffer per layer, made once and reused by every slab."""
@@ -119,8 +125,8 @@ class SlabResampler:
         its contributions in the same order on the layered and the per-slice path."""
         if len(pairs) == 0:
             return
-        particle = pairs[:, 0].astype(np.int64)
-        rules, share = self.rules[particle], self.mass_share[particle]
+        rules = self._ray_rules(pairs)
+        share = self.mass_share[pairs[:, 0].astype(np.int64)]
         for rule in self.shaders:
             drawn = share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
             self._draw(framebuffer, pairs[drawn], rule, layer_base)

@@ -37,8 +37,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
                     ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered))),
                     ("RULE", int(rule)), ("SIGMA_NODES", table_shape[0]),
-                    ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2]),
-                    ("SIMPSON_BELOW", repr(footprint.SIMPSON_BELOW))))
+                    ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2])))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     info.sampler(0, "FLOAT_2D", "pairs")

@@ -83,12 +83,16 @@ def _partial_shell(kernel, lo, hi):
 # -- which rule each particle gets (the shader variants of resample_frag.glsl) -------------
 POINT, SIMPSON, TABLE, MASS = range(4)
 RULE_NAMES = ("point", "simpson", "table", "mass")
-#: Along the pixel's ray, by slice thickness over h: the midpoint (the voxel centre) below
-#: 0.01, error (0.01^2 / 24) |w''| / w(0) = 1.3e-5; Simpson's rule below 0.08; table
-#: differences above (measured: each within 1e-5 of w(0) where it is used, float32
-#: included).
+#: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
+#: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
+#: far side's): the midpoint (the voxel centre) below 0.01, error (0.01^2 / 24) |w''| /
+#: w(0) = 1.3e-5; Simpson's rule below 0.35, per voxel within 3e-4 (cubic) / 9e-4
+#: (Wendland) of w(0) at 0.35 and 7e-6 / 3e-5 at 0.1, columns within 2e-5 / 6e-5 of the
+#: central column (measured); table differences above, within 1e-5 of w(0). Simpson is
+#: the fast one: on llvmpipe a frame of table pairs costs 2.5-3x a point-sampled one,
+#: of Simpson pairs 1.2-1.3x (benchmarks/bench_footprint.py).
 MIDPOINT_BELOW = 0.01
-SIMPSON_BELOW = 0.08
+SIMPSON_BELOW = 0.35
 #: Across the pixel, by h in pixels: the voxel's share of the mass below MASS_UNTIL_H
 #: (exact total; measured column error against the pixel-averaged analytic column 1.3e-3 of
 #: the central column up to 0.45 px, 2.3e-3 at 0.8 px), one ray per pixel from RAY_FROM_H
@@ -99,19 +103,24 @@ MASS_UNTIL_H = 0.75
 RAY_FROM_H = 1.5
 
 
-def footprint_rules(view, grid, footprint="average"):
-    """(ray rule, mass share) per particle from its view-space (x, y, depth, h): the shader
-    variant that averages it along pixel rays, and the fraction of its weight that goes
-    through the MASS rule instead (0: rays only, 1: mass shares only)."""
-    n = len(view)
+def mass_shares(view, grid, footprint="average"):
+    """The fraction of each particle's weight drawn by the MASS rule, from its view-space
+    (x, y, depth, h): 1 well below a pixel, 0 from RAY_FROM_H up, smooth between."""
     if footprint == "point":
-        return np.full(n, POINT, np.int8), np.zeros(n, np.float32)
-    z = np.asarray(view[:, 2], np.float64)
-    h = np.asarray(view[:, 3], np.float64)
-    h_pixels = h * grid.res_y / (2.0 * z * grid.tan_y)
-    # the thickest slice the support reaches (at its far side), over h
-    thickness = (z + 2.0 * h) * np.expm1(grid.log_step) / h
-    rule = np.where(thickness < MIDPOINT_BELOW, POINT,
-                    np.where(thickness < SIMPSON_BELOW, SIMPSON, TABLE)).astype(np.int8)
+        return np.zeros(len(view), np.float32)
+    h_pixels = (np.asarray(view[:, 3], np.float64) * grid.res_y
+                / (2.0 * np.asarray(view[:, 2], np.float64) * grid.tan_y))
     t = np.clip((RAY_FROM_H - h_pixels) / (RAY_FROM_H - MASS_UNTIL_H), 0.0, 1.0)
-    return rule, (t * t * (3.0 - 2.0 * t)).astype(np.float32)   # smoothstep: C1 in h
+    return (t * t * (3.0 - 2.0 * t)).astype(np.float32)   # smoothstep: C1 in h
+
+
+def ray_rules(h, thickness, grid, footprint="average"):
+    """The ray rule of each (particle, slice) pair from the particle's h and the slice's
+    thickness: the segment a pixel's ray crosses is thickness x L / h long in units of h,
+    L between 1 and the corner rays' length factor."""
+    if footprint == "point":
+        return np.full(len(h), POINT, np.int8)
+    corner = np.sqrt(1.0 + grid.tan_x ** 2 + grid.tan_y ** 2)
+    ratio = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
+    return np.where(ratio * corner < MIDPOINT_BELOW, POINT,
+                    np.where(ratio < SIMPSON_BELOW, SIMPSON, TABLE)).astype(np.int8)

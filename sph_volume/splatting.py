@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import in_frustum
-from .footprint import footprint_rules
+from .footprint import mass_shares
 
 #: Width of the float textures that carry particle and pair data to the shaders.
 TEX_WIDTH = 4096
@@ -31,8 +31,8 @@ class SplatPlan:
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
     weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
-    rules: np.ndarray         # (N,) int8: ray footprint rule per particle (footprint.py)
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
+    footprint: str            # "average" or "point" (footprint.py picks the ray rules)
     field_scale: float        # grid field channel x field_scale = sum A m/rho W
     volume_scale: float       # grid weight channel x volume_scale = sum m/rho W
     n_input: int              # particles handed in
@@ -79,10 +79,10 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="average"):
     w4 = np.zeros((len(idx), 4), np.float32)
     w4[:, 0] = wf / fs
     w4[:, 1] = wv / vs
-    rules, mass_share = footprint_rules(v4, grid, footprint)
+    mass_share = mass_shares(v4, grid, footprint)
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
     pairs = np.column_stack([local, slices]).astype(np.float32)
-    return SplatPlan(v4, w4, pairs, rules, mass_share, fs, vs, len(particles), len(idx))
+    return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx))
 
 
 def with_min_footprint(particles, camera, grid_res_y, min_voxels, depth_scale=1.0):

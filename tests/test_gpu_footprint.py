@@ -84,14 +84,17 @@ def test_the_grid_holds_the_mass_of_particles_a_pixel_wide_or_more(kernel, depth
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels", [2.0, 30.0, 100.0, 1e3])
-def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels):
+@pytest.mark.parametrize("h_voxels,tol", [(2.0, 2e-5), (3.0, 2e-4), (30.0, 2e-5),
+                                          (100.0, 2e-5), (1e3, 2e-5)])
+def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels, tol):
     """From 2 voxels (one ray per pixel) up to particles 30 to 1000 voxels wide whose
     supports hold the eye: every pixel's column, also off-axis, equals its ray's analytic
-    one."""
+    one. Measured, relative to the central column: 2.8e-6 with the table (2 voxels),
+    2.1e-5 / 6.2e-5 (cubic / Wendland) with Simpson's rule on segments a third of h long
+    (3 voxels, just below SIMPSON_BELOW), 1e-6 to 7e-6 on thinner segments."""
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7)
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
-    assert np.abs(gpu - expected).max() <= 2e-5 * central
+    assert np.abs(gpu - expected).max() <= tol * central
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
@@ -119,23 +122,19 @@ def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel
 
 
 def test_rules_follow_the_particles_size():
-    """The rule table: mass shares below a pixel, and along the ray the midpoint, Simpson or
-    the table by how thin the thickest slice the support reaches is against h."""
+    """The rule table: mass shares below a pixel, blended up to 1.5 px; along the ray the
+    midpoint, Simpson or the table by the segment a pair's slice cuts, in units of h."""
     from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
     grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
     pixel = 2 * 0.5 / 100   # at depth 1
-    view = np.array([[0, 0, 1.0, h * pixel] for h in (0.5, 3.0, 30.0, 1e3)], np.float32)
-    rules, mass_share = footprint.footprint_rules(view, grid)
-    # thickest slice over h, (1 + 2h) expm1(0.01) / h: 0.36, 0.054, 0.021 (h = 3, 30, 1e3 px)
-    assert [footprint.RULE_NAMES[r] for r in rules[1:]] == ["table", "simpson", "simpson"]
-    assert mass_share.tolist() == [1.0, 0.0, 0.0, 0.0]     # 0.5 px: all mass shares
-    fine = PerspectiveGrid(1000, 1000, 4000, 0.5, 0.5, 1.0, float(np.exp(4.0)))
-    # 1e3 px of this grid is h = 1: (1 + 2) expm1(0.001) / 1 = 0.003, the midpoint's
-    assert footprint.footprint_rules(view[3:], fine)[0][0] == footprint.POINT
-    # between 0.75 and 1.5 px the two blend smoothly, each pixel size a weight in (0, 1)
-    sizes = np.linspace(0.75, 1.5, 7)[1:-1]
-    between = np.array([[0, 0, 1.0, h * pixel] for h in sizes], np.float32)
-    shares = footprint.footprint_rules(between, grid)[1]
-    assert np.all(np.diff(shares) < 0) and np.all((shares > 0) & (shares < 1))
-    point_rules, point_shares = footprint.footprint_rules(view, grid, "point")
-    assert set(point_rules) == {footprint.POINT} and not point_shares.any()
+    sizes = np.array([0.5, 0.8, 1.0, 1.2, 1.4, 1.6, 3.0])
+    view = np.array([[0, 0, 1.0, h * pixel] for h in sizes], np.float32)
+    shares = footprint.mass_shares(view, grid)
+    assert shares[0] == 1.0 and np.all(shares[-2:] == 0.0)
+    assert np.all(np.diff(shares[:-1]) < 0)
+    assert np.all((shares[1:5] > 0) & (shares[1:5] < 1))
+    # thickness / h: 0.5 (table), 0.05 (Simpson), 0.005 x corner 1.22 (midpoint)
+    rules = footprint.ray_rules(np.array([0.02, 0.2, 2.0]), np.full(3, 0.01), grid)
+    assert [footprint.RULE_NAMES[r] for r in rules] == ["table", "simpson", "point"]
+    assert not footprint.mass_shares(view, grid, "point").any()
+    assert set(footprint.ray_rules(np.ones(3), np.ones(3), grid, "point")) == {footprint.POINT}

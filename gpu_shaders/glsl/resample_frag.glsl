@@ -45,17 +45,14 @@ float segment_average(vec2 a)
   }
   float sigma0 = ((v_depths.x - v_centre.z) * L - s_c) * v_inv_h;
   float sigma1 = ((v_depths.z - v_centre.z) * L - s_c) * v_inv_h;
-#if RULE == 2
-  /* the rule is the particle's; a slice near the eye can still be far thinner than h,
-   * and there the table difference would cancel (or be 0 / 0) */
-  if (sigma1 - sigma0 >= SIMPSON_BELOW) {
-    float beta = sqrt(beta2);
-    return (table_g(sigma1, beta) - table_g(sigma0, beta)) / (sigma1 - sigma0);
-  }
-#endif
+#if RULE == 2   /* (chosen per pair: sigma1 - sigma0 >= SIMPSON_BELOW, no cancellation) */
+  float beta = sqrt(beta2);
+  return (table_g(sigma1, beta) - table_g(sigma0, beta)) / (sigma1 - sigma0);
+#else
   float mid = 0.5 * (sigma0 + sigma1);
   return (kernel_at(beta2, sigma0) + 4.0 * kernel_at(beta2, mid) + kernel_at(beta2, sigma1))
          / 6.0;
+#endif
 }
 #endif
 

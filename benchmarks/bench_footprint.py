@@ -1,0 +1,97 @@
+"""What voxel-averaged resampling costs against point sampling, side by side in one run.
+
+For each dataset and resolution: the frame time of the default settings with
+footprint="average" and with footprint="point", rendered alternately (best of --repeat),
+their ratio, and how the particles split over the footprint rules. On llvmpipe the times
+are the CPU's; on a GPU they are the GPU's (ratios are what to compare).
+
+    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 3] [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+import load_extension  # noqa: E402
+
+load_extension.load()
+
+import numpy as np  # noqa: E402
+
+from sph_volume_render.gpu_shaders.render import render  # noqa: E402
+from sph_volume_render.sph_volume import footprint  # noqa: E402
+from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
+from sph_volume_render.sph_volume.settings import RenderSettings  # noqa: E402
+
+SHARED = ROOT.parent / "shared" / "data"
+
+
+def datasets(quick):
+    import sph_volume_render.sph_volume.io as io
+    cloud = clustered_cloud(n=5000 if quick else 20000, seed=1)
+    yield "demo cloud", cloud, Camera.look_at((0.6, -3.5, 1.0), (0, 0, 0),
+                                              fov_y=np.radians(40)), (320, 240)
+    dam = SHARED / "splishsplash" / "dam_break_frame_9_6859_particles.bgeo"
+    if dam.exists():
+        p = io.read(dam)
+        c = p.positions.mean(axis=0)
+        ext = np.ptp(p.positions, axis=0).max()
+        yield "SPlisHSPlasH dam break", p, Camera.look_at(c + (0.4 * ext, -1.6 * ext, 0.8 * ext),
+                                                          c, fov_y=np.radians(40)), (480, 270)
+    phantom = SHARED / "phantom" / "adiabatic_00000.h5"
+    if phantom.exists():
+        p = io.read(phantom)
+        c = p.positions.mean(axis=0)
+        ext = np.ptp(p.positions, axis=0).max()
+        yield "Phantom adiabatic", p, Camera.look_at(c + (0.3 * ext, -1.8 * ext, 0.5 * ext),
+                                                     c, fov_y=np.radians(40)), (256, 256)
+
+
+def best_time(particles, camera, size, settings, repeat):
+    times, res = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = render(particles, camera, *size, settings)
+        times.append(time.perf_counter() - t0)
+    return min(times), res
+
+
+def rule_mix(plan, grid):
+    """Shares of the (particle, slice) pairs per footprint rule."""
+    particle, k = plan.pairs[:, 0].astype(np.int64), plan.pairs[:, 1].astype(np.int64)
+    share = plan.mass_share[particle]
+    rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k], grid)
+    parts = [f"mass {np.mean(share == 1):.0%}", f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
+    for rule in (footprint.POINT, footprint.SIMPSON, footprint.TABLE):
+        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
+    return ", ".join(parts)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="smaller demo cloud")
+    args = ap.parse_args()
+    print("| data | image | pairs (avg / point) | average s | point s | ratio | rules |")
+    print("|---|---|---|---|---|---|---|")
+    for name, particles, camera, size in datasets(args.quick):
+        runs = {}
+        for _ in range(2):   # alternate, so both see the same machine load
+            for fp in ("average", "point"):
+                t, res = best_time(particles, camera, size, RenderSettings(footprint=fp),
+                                   max(1, args.repeat // 2))
+                runs[fp] = min(runs.get(fp, (np.inf, None))[0], t), res
+        (ta, ra), (tp, rp) = runs["average"], runs["point"]
+        print(f"| {name} | {size[0]}x{size[1]} | {ra.plan.n_pairs:,} / {rp.plan.n_pairs:,} | "
+              f"{ta:.2f} | {tp:.2f} | {ta / tp:.2f}x | {rule_mix(ra.plan, ra.grid)} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
+    import os
+    os._exit(0)   # bpy can hang at exit (tests/conftest.py)
