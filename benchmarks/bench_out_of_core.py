@@ -16,7 +16,10 @@
 
 Each child prints its peak resident memory (ru_maxrss). The frame goes through the GPU
 renderer (headless bpy, llvmpipe here) with the selected particles; select = the LOD walk
-of every bucket, gather = reading the selected items into one Particles.
+of every bucket, gather = reading the selected items into one Particles. A build's numbers
+are kept in build.json beside its forest, so a later run reports them without building.
+The 200M data takes about 36 GB of disk (input and forest); delete out/bench_data/ooc_*
+afterwards.
 """
 import argparse
 import json
@@ -102,12 +105,12 @@ def step_build(columns, forest, max_bucket):
             "largest_bucket": max(sizes), "forest_gb": disk / 2 ** 30}
 
 
-def step_frame(forest, width, height, mmap, render):
+def step_frame(forest, width, height, mmap, render, threshold):
     from sph_volume.hierarchy_ooc import Forest
     t0 = time.perf_counter()
     f = Forest.open(forest, mmap=mmap)
     t1 = time.perf_counter()
-    sel = f.select(camera(), height, 1.0)
+    sel = f.select(camera(), height, threshold)
     t2 = time.perf_counter()
     particles = f.particles(sel)
     t3 = time.perf_counter()
@@ -137,7 +140,7 @@ def child(args):
         out = step_build(args.columns, args.forest, args.max_bucket)
     else:
         out = step_frame(args.forest, args.size[0], args.size[1], not args.in_memory,
-                         args.render)
+                         args.render, args.threshold)
     out["peak_rss_gb"] = peak_rss_gb()
     print("RESULT " + json.dumps(out), flush=True)
     sys.stdout.flush()
@@ -162,12 +165,13 @@ def prepared(n, max_bucket):
         print(f"wrote {n:,} particles in {time.perf_counter() - t:.0f} s "
               f"({sum(p.stat().st_size for p in columns.glob('*.npy')) / 2 ** 30:.1f} GB)",
               flush=True)
-    built = None
-    if not (forest / "forest.json").exists():
+    record = base / "build.json"
+    if not (forest / "forest.json").exists() or not record.exists():
         built = run_child("--step", "build", "--columns", columns, "--forest", forest,
                           "--max-bucket", max_bucket)
+        record.write_text(json.dumps(built))
         print(f"built the forest of {n:,}: {built}", flush=True)
-    return forest, built
+    return forest, json.loads(record.read_text())
 
 
 def main():
@@ -177,6 +181,9 @@ def main():
                     help="also measure an N-particle snapshot against its in-memory forest")
     ap.add_argument("--max-bucket", type=int, default=8_000_000)
     ap.add_argument("--size", type=int, nargs=2, default=(128, 96))
+    ap.add_argument("--threshold", type=float, default=2.0,
+                    help="LOD threshold in voxels (at 1, the 200M view selects 30.6M items, "
+                         "more than the renderer's one batch of 2^24; at 2, 10.7M)")
     ap.add_argument("--no-render", action="store_true", help="select and gather only")
     # the child processes
     ap.add_argument("--step", choices=("build", "frame"))
@@ -189,35 +196,30 @@ def main():
         return child(args)
 
     render = [] if args.no_render else ["--render"]
-    frame = ["--step", "frame", "--size", *args.size, *render]
-    rows = []
+    frame = ["--step", "frame", "--size", *args.size, "--threshold", args.threshold, *render]
+    print(f"frame {args.size[0]}x{args.size[1]}, LOD threshold {args.threshold:g}\n")
+    print("| particles | run | open s | select s | gather s | render s | frame s | resampled "
+          "| peak RSS GB | load avg |", flush=True)
+    print("|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|", flush=True)
     for n in dict.fromkeys([args.compare, args.particles]):
         if not n:
             continue
         forest, built = prepared(n, args.max_bucket)
-        drop_from_page_cache(forest)
-        rows.append((n, "memory-mapped, cold page cache", run_child(*frame, "--forest", forest)))
-        rows.append((n, "memory-mapped, warm page cache", run_child(*frame, "--forest", forest)))
+        print(f"| {n:,} | build: {built['buckets']} buckets, largest {built['largest_bucket']:,}"
+              f", {built['forest_gb']:.1f} GB on disk | | | | | {built['seconds']:.0f} | | "
+              f"{built['peak_rss_gb']:.2f} | |", flush=True)
+        runs = [("memory-mapped, cold page cache", []), ("memory-mapped, warm page cache", [])]
         if n == args.compare:
-            rows.append((n, "read into memory", run_child(*frame, "--forest", forest,
-                                                          "--in-memory")))
-        if built:
-            rows.append((n, "build", built))
-    print(f"\nframe {args.size[0]}x{args.size[1]}, LOD threshold 1; load average "
-          f"{os.getloadavg()[0]:.1f}\n")
-    print("| particles | run | open s | select s | gather s | render s | frame s | resampled "
-          "| peak RSS GB |")
-    print("|---:|---|---:|---:|---:|---:|---:|---:|---:|")
-    for n, label, r in rows:
-        if label == "build":
-            print(f"| {n:,} | build: {r['buckets']} buckets, largest {r['largest_bucket']:,}, "
-                  f"{r['forest_gb']:.1f} GB on disk | | | | | {r['seconds']:.0f} | | "
-                  f"{r['peak_rss_gb']:.2f} |")
-            continue
-        print(f"| {n:,} | {label} | {r['open']:.2f} | {r['select']:.2f} | {r['gather']:.2f} | "
-              f"{r.get('render', float('nan')):.2f} | {r['frame']:.2f} | {r['resampled']:,} | "
-              f"{r['peak_rss_gb']:.2f} |")
-
+            runs.append(("read into memory", ["--in-memory"]))
+        for label, extra in runs:
+            if "cold" in label:
+                drop_from_page_cache(forest)
+            load = os.getloadavg()[0]
+            r = run_child(*frame, "--forest", forest, *extra)
+            print(f"| {n:,} | {label} | {r['open']:.2f} | {r['select']:.2f} | "
+                  f"{r['gather']:.2f} | {r.get('render', float('nan')):.2f} | "
+                  f"{r['frame']:.2f} | {r['resampled']:,} | {r['peak_rss_gb']:.2f} | "
+                  f"{load:.1f} |", flush=True)
 
 if __name__ == "__main__":
     main()
