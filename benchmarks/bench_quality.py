@@ -203,8 +203,23 @@ def datasets(args):
 
 EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
              terminate_transmittance=0.0, grid_scale=1.0, depth_scale=1.0)
-DEFAULTS = dict(lod_threshold=1.0, occlusion_transmittance=1e-3, min_footprint_voxels=1.0,
-                terminate_transmittance=1e-4)
+#: the shipped defaults of the knobs EXACT turns off, read from RenderSettings so a re-run
+#: measures whatever the defaults are then (the footprint rule is left at its default in both)
+DEFAULTS = {k: getattr(RenderSettings(), k) for k in EXACT}
+try:
+    from sph_volume_render.sph_volume.settings import FOOTPRINTS  # noqa: E402
+except ImportError:          # renderers before the footprint setting
+    FOOTPRINTS = ()
+
+
+def describe(kw):
+    return ", ".join(f"{k} {v:g}" for k, v in kw.items())
+
+
+def footprint_sweep():
+    """The footprint rules other than the default (point samples vs voxel averages)."""
+    default = getattr(RenderSettings(), "footprint", None)
+    return [("footprint", v, dict(footprint=v)) for v in FOOTPRINTS if v != default]
 
 
 def sweeps(w, h, quick=False):
@@ -216,8 +231,8 @@ def sweeps(w, h, quick=False):
               ("depth_scale", "0.5", dict(depth_scale=0.5)),
               ("depth_scale", "2.0", dict(depth_scale=2.0)),
               ("lod_threshold", "1.0", dict(lod_threshold=1.0)),
-              ("min_footprint_voxels", "1", dict(min_footprint_voxels=1.0)),
-              ("combined", "defaults", dict(DEFAULTS))]
+              ("min_footprint_voxels", "1", dict(min_footprint_voxels=1.0))]
+        s += footprint_sweep() + [("combined", "defaults", dict(DEFAULTS))]
         return s
     s += [("grid_scale", f"{v}", dict(grid_scale=v)) for v in (0.75, 0.5)]
     s += [("depth_scale", f"{v}", dict(depth_scale=v)) for v in (0.25, 0.5, 2.0, 4.0)]
@@ -230,6 +245,7 @@ def sweeps(w, h, quick=False):
     s += [("terminate_transmittance", f"{v:g}", dict(terminate_transmittance=v))
           for v in (1e-4, 1e-2)]
     s += [("min_footprint_voxels", "1", dict(min_footprint_voxels=1.0))]
+    s += footprint_sweep()
     s += [("kernel", "wendland_c2 (model change)", dict(kernel="wendland_c2"))]
     s += [("normalise", "on (model change)", dict(normalise=True))]
     s += [("combined", "defaults", dict(DEFAULTS)),
@@ -246,7 +262,7 @@ MODEL_CHANGES = ("kernel", "normalise")
 #: knobs the sweep starts from: its curve in the plot begins at the baseline point
 KNOB_ORDER = ("grid_scale", "depth_scale", "lod_threshold", "memory_budget_mb",
               "occlusion_transmittance", "terminate_transmittance", "min_footprint_voxels",
-              "kernel", "normalise", "combined")
+              "footprint", "kernel", "normalise", "combined")
 
 
 def timed(p, cam, w, h, settings, hierarchy, repeat=2):
@@ -428,7 +444,7 @@ def pareto_plot(results, path, w, h):
     import matplotlib.pyplot as plt
     import matplotlib.ticker
     fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results), 4.6))
-    colours = dict(zip(KNOB_ORDER, plt.cm.tab10(np.linspace(0, 1, 10))))
+    colours = dict(zip(KNOB_ORDER, plt.cm.tab20(np.linspace(0, 1, len(KNOB_ORDER)))))
     floor = 1e-6
     for ax, ds in zip(np.atleast_1d(axes), results):
         base = ds["rows"][0]
@@ -543,9 +559,8 @@ def markdown(results, shep, env, w, h, args):
          "Written by `benchmarks/bench_quality.py` (one command; it builds its own datasets): "
          "`.venv-py313/bin/python benchmarks/bench_quality.py`. Every knob of "
          "`RenderSettings` is swept one at a time from the exact baseline "
-         "(LOD 0, occlusion 0, min footprint 0, termination 0, grid scale 1, depth scale 1); "
-         "`combined` rows change several at once (defaults = LOD 1, occlusion 1e-3, min "
-         "footprint 1, termination 1e-4).", ""] + intro(env, w, h, args) + [
+         f"({describe(EXACT)}; footprint rule {getattr(RenderSettings(), 'footprint', 'point')}); "
+         f"`combined` rows change several at once (defaults = {describe(DEFAULTS)}).", ""] + intro(env, w, h, args) + [
          f"Versions: {env['versions']}.", "",
          "![time vs RMS error, one curve per knob](quality_pareto.png)",
          "", "## Summary", ""] + summary_rows(results) + [
