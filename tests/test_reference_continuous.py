@@ -285,3 +285,17 @@ def test_shepard_normalised_field_of_one_particle_is_its_value_throughout_its_su
     T = (1 - float(np.float32(0.2))) ** (chord / 0.5)
     assert (chord > 0).sum() > 10
     assert np.abs(img.transmittance - T).max() < 1e-12
+
+
+def test_supersampling_averages_the_sub_pixel_rays():
+    # 2 x 2 sub-rays of a 10 x 8 image are the pixel centres of the 20 x 16 image
+    p, cam = cluster(), camera(fov=30.0)
+    tf = TransferFunction.preset("fire", 0.5, 60.0, "log", unit_length=0.3)
+    fixed = dict(tol=0.0, max_levels=3)           # the same three step levels for both
+    box, _ = continuous_image(p, "density", cam, tf, 10, 8, (2, 1, 9, 7), supersample=2, **fixed)
+    fine, _ = continuous_image(p, "density", cam, tf, 20, 16, (4, 2, 18, 14), **fixed)
+    expect = fine.rgba.reshape(6, 2, 7, 2, 4).mean(axis=(1, 3))
+    # same rays at the same steps: equal up to the rounding of the running optical-depth sum
+    assert np.allclose(box.rgba, expect, rtol=0, atol=1e-13)
+    centre, _ = continuous_image(p, "density", cam, tf, 10, 8, (2, 1, 9, 7), **fixed)
+    assert np.abs(box.rgba - centre.rgba).max() > 1e-2      # the two definitions differ

@@ -176,8 +176,12 @@ def _estimate(conv):
 
 def continuous_image(particles, field, camera, tf, width, height, window=None,
                      kernel="cubic_spline", normalise=False, terminate_transmittance=0.0,
-                     tol=1e-5, start_samples_per_h=2.0, max_levels=7):
+                     tol=1e-5, start_samples_per_h=2.0, max_levels=7, supersample=1):
     """The converged continuous image of ``window`` = (x0, y0, x1, y1) (default: all).
+
+    Pixels are the rays through their centres; ``supersample`` = n > 1 averages n x n rays
+    at the centres of each pixel's sub-pixels instead (a box filter: the pixel's area, as a
+    footprint that averages over pixels sees it; depth = the nearest sub-ray's).
 
     ``camera`` gives the rays and clips them to [near, far] depth, as Blender's clip start
     and end do; pass the camera of the render to compare with. Returns (Image, Convergence):
@@ -192,7 +196,8 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
     sc = _scene(particles, field, camera, kernel, normalise)
     conv, image, sph = Convergence(), None, float(start_samples_per_h)
     for _ in range(max_levels):
-        finer = render_level(sc, tf, width, height, window, sph, terminate_transmittance)
+        finer = _supersampled(sc, tf, width, height, window, sph, terminate_transmittance,
+                              int(supersample))
         conv.samples_per_h.append(sph)
         if image is not None:
             conv.change.append(float(np.abs(finer.rgba - image.rgba).max()))
@@ -206,6 +211,17 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
             break
     conv.seconds = time.perf_counter() - t0
     return image, conv
+
+
+def _supersampled(sc, tf, width, height, window, samples_per_h, terminate, n):
+    if n == 1:
+        return render_level(sc, tf, width, height, window, samples_per_h, terminate)
+    fine = render_level(sc, tf, width * n, height * n, tuple(v * n for v in window),
+                        samples_per_h, terminate)
+    h, w = fine.rgba.shape[0] // n, fine.rgba.shape[1] // n
+    rgba = fine.rgba.reshape(h, n, w, n, 4).mean(axis=(1, 3))
+    depth = fine.depth.reshape(h, n, w, n).min(axis=(1, 3))
+    return Image(rgba, depth, 1.0 - rgba[..., 3])
 
 
 def continuous_like(particles, settings, camera, width, height, window=None, **kw):
