@@ -93,14 +93,18 @@ RULE_NAMES = ("point", "simpson", "table", "mass")
 #: of Simpson pairs 1.2-1.3x (benchmarks/bench_footprint.py).
 MIDPOINT_BELOW = 0.01
 SIMPSON_BELOW = 0.35
-#: Across the pixel, by h in pixels: the voxel's share of the mass below MASS_UNTIL_H
-#: (exact total; measured column error against the pixel-averaged analytic column 1.3e-3 of
-#: the central column up to 0.45 px, 2.3e-3 at 0.8 px), one ray per pixel from RAY_FROM_H
-#: (total kept to the kernel's lattice sum: 1.3e-3 at 1.5 px, 4e-6 at 4 px), and a smooth
-#: blend of the two between (both drawn, weighted): an image never jumps as a particle's
-#: size crosses a threshold (the two rules differ by up to 9% of the central column at 1 px).
-MASS_UNTIL_H = 0.75
-RAY_FROM_H = 1.5
+#: Across the pixel, by h in pixels: the voxel's share of the mass below MASS_UNTIL_H, one
+#: ray per pixel from RAY_FROM_H, a smooth blend of the two between (both drawn, weighted:
+#: an image never jumps as a particle's size crosses a threshold). Mass shares keep the
+#: mass exactly and show the pixel-averaged column (measured 3.8e-4 of the central column
+#: off it at 0.1 px); rays show the column at the pixel centre, exactly, and hold the mass
+#: to the kernel's lattice sum (4e-4 at 1 px, 1.3e-3 at 1.5 px; an isolated particle of
+#: 0.5 px can be 30% off). The band is low because the true image (sph_volume.reference.
+#: continuous, pixel-centre rays) is point sampled across the pixel too: on a SPlisHSPlasH
+#: frame with h = 0.5 px, mass shares from 0.75 px up gave 8.5e-3 RMS / 0.135 max of the
+#: peak against it, rays 2.8e-3 / 0.063 (point sampling at voxel centres 2.4e-3 / 0.076).
+MASS_UNTIL_H = 0.2
+RAY_FROM_H = 0.4
 
 
 def mass_shares(view, grid, footprint="average"):

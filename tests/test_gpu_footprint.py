@@ -2,15 +2,15 @@
 against float64 integrals that share nothing with the GPU's tables (tests/footprint_expect).
 
 h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
-- the mass the image shows (columns x pixel cross-sections; particles under a pixel) or
+- the mass the image shows (columns x pixel cross-sections; particles under 0.2 pixel) or
   the grid's integral (sum of value x frustum voxel volume; a pixel or more) is m / rho;
 - the column each pixel sees through the grid (sum of value x path length) is the kernel's
   analytic column along that pixel's ray (particles of a pixel or more), or its average over
   the pixel's area (narrower particles, which point samples would miss between pixel
   centres), relative to the particle's central column.
 Tolerances are the measured errors of each rule (sph_volume/footprint.py) times 2-4 (each
-test says its own): mass shares (under 0.75 px) are exact in total, their shape a product
-of one-axis marginals; one ray per pixel (from 1.5 px) is exact along the ray and point
+test says its own): mass shares (under 0.2 px) are exact in total, their shape a product
+of one-axis marginals; one ray per pixel (from 0.4 px) is exact along the ray and point
 sampled across it; between the two are blended.
 """
 import numpy as np
@@ -57,9 +57,10 @@ def columns(res, centre, h, kernel, sub):
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.3, 0.6])
+@pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.15])
 def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, depth, h_voxels):
-    """Mass shares: the columns times the pixels' cross-sections give m / rho. Exact up to
+    """Mass shares (under 0.2 px): the columns times the pixels' cross-sections give m / rho.
+    Exact up to
     float32 sums (measured 2.4e-6): bound 1e-5. (The grid's voxel-volume integral is off
     by up to the slice's depth over its distance, 3% here: each value is scaled to give
     the right column, the thing the image shows.)"""
@@ -70,24 +71,25 @@ def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, dep
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels,tol", [(1.0, 5e-3), (1.5, 3e-3), (3.0, 1e-3)])
+@pytest.mark.parametrize("h_voxels,tol", [(1.0, 2e-2), (1.5, 3e-3), (3.0, 1e-3)])
 def test_the_grid_holds_the_mass_of_particles_a_pixel_wide_or_more(kernel, depth, h_voxels,
                                                                    tol):
     """Rays, exact along each pixel's ray: the grid's integral (value x frustum voxel
     volume) is m / rho to the kernel's lattice sum across the image plane. Measured:
-    3.3e-3 at 1 px (the blend of rays and mass shares), 1.3e-3 at 1.5 px (another offset),
-    4.6e-4 at 3 px, where the perspective voxel shape, (slice depth / distance)^2 = 1e-3,
-    dominates."""
+    up to 1.0e-2 at 1 px (Wendland; 4e-4 cubic), 1.3e-3 at 1.5 px, 4.6e-4 at 3 px, where the perspective voxel
+    shape, (slice depth / distance)^2 = 1e-3, dominates. (Between 0.4 and 1 px the lattice
+    sum of one isolated particle is off by up to 30%: the price of showing what the
+    pixel-centre rays see, see footprint.MASS_UNTIL_H.)"""
     res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth))
     assert abs(grid_integral(res.grid, res.read_grid()[..., 1]) / VOLUME - 1.0) <= tol
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels,tol", [(2.0, 2e-5), (3.0, 2e-4), (30.0, 2e-5),
-                                          (100.0, 2e-5), (1e3, 2e-5)])
+@pytest.mark.parametrize("h_voxels,tol", [(0.5, 2e-5), (2.0, 2e-5), (3.0, 2e-4),
+                                          (30.0, 2e-5), (100.0, 2e-5), (1e3, 2e-5)])
 def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels, tol):
-    """From 2 voxels (one ray per pixel) up to particles 30 to 1000 voxels wide whose
+    """From 0.5 voxel (one ray per pixel) up to particles 30 to 1000 voxels wide whose
     supports hold the eye: every pixel's column, also off-axis, equals its ray's analytic
     one. Measured, relative to the central column: 2.8e-6 with the table (2 voxels),
     2.1e-5 / 6.2e-5 (cubic / Wendland) with Simpson's rule on segments a third of h long
@@ -98,16 +100,14 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
-@pytest.mark.parametrize("h_voxels,tol", [(1e-4, 1e-5), (0.1, 1e-3), (0.45, 5e-3),
-                                          (0.8, 2e-2)])
+@pytest.mark.parametrize("h_voxels,tol", [(1e-4, 1e-5), (0.1, 1e-3)])
 def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel, h_voxels,
                                                                           tol):
     """A particle narrower than a pixel fills the pixels it overlaps with its mass: the
     column image is the analytic column averaged over each pixel (32 x 32 rays per pixel;
     at 1e-4 voxels no ray meets the particle, so the pixel's mass share is the answer).
-    Mass shares are a product of one-axis marginals, not the kernel: measured 3.8e-4,
-    1.3e-3 and 7e-3 (blended with 1.3% of rays: 1.1e-2) of the central column at 0.1, 0.45
-    and 0.8 px; bounds 1e-3, 5e-3, 2e-2 (at 1e-4 px, float32: 1e-5)."""
+    Mass shares are a product of one-axis marginals, not the kernel: measured 3.8e-4 of the
+    central column at 0.1 px, bound 1e-3 (at 1e-4 px, float32: 1e-5)."""
     res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=3)
     gpu, expected, central = columns(res, centre, h, kernel, sub=32)
     if h_voxels < 1e-2:   # all mass in the one pixel (and slice) that holds the centre
@@ -122,12 +122,12 @@ def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel
 
 
 def test_rules_follow_the_particles_size():
-    """The rule table: mass shares below a pixel, blended up to 1.5 px; along the ray the
+    """The rule table: mass shares below 0.2 px, blended up to 0.4 px; along the ray the
     midpoint, Simpson or the table by the segment a pair's slice cuts, in units of h."""
     from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
     grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
     pixel = 2 * 0.5 / 100   # at depth 1
-    sizes = np.array([0.5, 0.8, 1.0, 1.2, 1.4, 1.6, 3.0])
+    sizes = np.array([0.1, 0.24, 0.28, 0.32, 0.36, 0.45, 3.0])
     view = np.array([[0, 0, 1.0, h * pixel] for h in sizes], np.float32)
     shares = footprint.mass_shares(view, grid)
     assert shares[0] == 1.0 and np.all(shares[-2:] == 0.0)
