@@ -96,10 +96,11 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
     cull_every: IntProperty(name="Cull Every", default=1, min=1, max=64,
                             description=TOOLTIPS["cull_every"])
     footprint: EnumProperty(name="Footprint", description=TOOLTIPS["footprint"], items=[
+        ("point", "Point", "Kernel at voxel centres (the paper's resampling): closest to "
+                           "the true image under non-linear transfer functions"),
         ("average", "Voxel Average", "Kernel averaged over each voxel's depth along the ray "
-                                     "(and over the pixel below a pixel's size): exact mass "
-                                     "and columns"),
-        ("point", "Point", "Kernel at voxel centres (the paper's resampling)")],
+                                     "(mass shares far below a pixel): exact columns and mass, "
+                                     "best under linear transfer functions")],
         default=RenderSettings.footprint)
     min_footprint_voxels: FloatProperty(name="Min Footprint", min=0.0, max=4.0,
                                         default=RenderSettings.min_footprint_voxels,

@@ -30,12 +30,13 @@ TOOLTIPS = {
                      "this are replaced by merged ones (mass and volume kept). 0 = every "
                      "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
                      "aliasing, detail below a voxel smoothed); larger = faster and coarser",
-    "footprint": "How a particle reaches a voxel. Voxel average (default): the kernel "
-                 "averaged over the voxel's depth along the pixel's ray, and over the pixel "
-                 "for particles narrower than a pixel: the grid keeps every particle's mass at "
-                 "any size and the column through it is the exact column density. Point: the "
-                 "kernel at the voxel centre (the paper's resampling; loses what lies between "
-                 "slices and pixel centres)",
+    "footprint": "How a particle reaches a voxel. Point (default): the kernel at the "
+                 "voxel centre, the closest to the true image under a non-linear transfer "
+                 "function (log scaling, colour ramps) for particles of half a voxel or more. "
+                 "Voxel average: the kernel averaged over the voxel's depth along the pixel's "
+                 "ray (and its mass share for particles far below a pixel): exact column "
+                 "densities and mass at any size, 10-20x closer to the true image under a "
+                 "linear transfer function, 2-5x further under a log one; 1.2-1.5x the time",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
                             "size (mass kept, shape changed). Needed only with point "
                             "sampling, which loses sub-voxel particles between voxel "
@@ -69,7 +70,7 @@ class RenderSettings:
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
-    footprint: str = "average"             # "average" (voxel-averaged) or "point"
+    footprint: str = "point"               # "point" or "average" (voxel-averaged)
     min_footprint_voxels: float = 0.0
     normalise: bool = False
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"

@@ -70,12 +70,13 @@ ensure_gpu_context()
 cloud = clustered_cloud(n=1500, seed=3)
 camera = Camera.look_at((0.5, -3.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
 images = {}
-for name, kw in (("dvr", {}), ("hybrid", {"mode": "hybrid", "iso_values": (30.0,)})):
+for name, kw in (("dvr", {}), ("hybrid", {"mode": "hybrid", "iso_values": (30.0,)}),
+                 ("average", {"footprint": "average"})):
     settings = RenderSettings(lod_threshold=0.0, memory_budget_mb=0.05, **kw)
-    res = render(cloud, camera, 40, 30, settings, keep_grid=(name == "dvr"))
+    res = render(cloud, camera, 40, 30, settings, keep_grid=(name != "hybrid"))
     images[name] = res.image.rgba
-    if name == "dvr":
-        images["grid"] = res.grid_values
+    if name != "hybrid":
+        images[name + "_grid"] = res.grid_values
 np.savez(sys.argv[2], **images)
 print(json.dumps({"backend": gpu.platform.backend_type_get(),
                   "layered": capabilities().layered, "slabs": res.stats["slabs"]}), flush=True)
@@ -105,7 +106,8 @@ def lavapipe_icd():
 
 
 def test_vulkan_and_opengl_render_the_same_grid_and_images(tmp_path):
-    """The same frames (many slabs, DVR and hybrid) on Vulkan and OpenGL. Both draw the same
+    """The same frames (many slabs; DVR point-sampled and voxel-averaged, hybrid) on Vulkan
+    and OpenGL. Both draw the same
     pairs in the same order into float32 targets; what differs is each shader compiler's
     float32 exp, sqrt and operation order, a few ulp (2^-24 = 6e-8) per value. Measured on
     lavapipe vs llvmpipe: grid 2.1e-7 of its peak, images 1.5e-7; both bounded at 1e-6."""
@@ -115,9 +117,10 @@ def test_vulkan_and_opengl_render_the_same_grid_and_images(tmp_path):
     if bpy.app.version >= (5, 0, 0):   # bpy 4.5 draws through OpenGL even with a driver
         assert vulkan["backend"] == "VULKAN"
     assert vulkan["slabs"] > 1
-    peak = np.abs(a["grid"]).max(axis=(0, 1, 2))
-    assert np.all(peak > 0)
-    assert np.all(np.abs(a["grid"] - b["grid"]).max(axis=(0, 1, 2)) <= 1e-6 * peak)
-    for name in ("dvr", "hybrid"):
+    for grid in ("dvr_grid", "average_grid"):
+        peak = np.abs(a[grid]).max(axis=(0, 1, 2))
+        assert np.all(peak > 0)
+        assert np.all(np.abs(a[grid] - b[grid]).max(axis=(0, 1, 2)) <= 1e-6 * peak), grid
+    for name in ("dvr", "hybrid", "average"):
         assert a[name][..., 3].max() > 0.1
         assert np.abs(a[name] - b[name]).max() <= 1e-6, name

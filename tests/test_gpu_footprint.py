@@ -1,4 +1,4 @@
-"""Voxel-averaged resampling (the default footprint) on the GPU, one particle at a time,
+"""Voxel-averaged resampling (footprint="average") on the GPU, one particle at a time,
 against float64 integrals that share nothing with the GPU's tables (tests/footprint_expect).
 
 h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
@@ -40,7 +40,8 @@ def one_particle(h_voxels, depth, kernel, seed):
     offset = np.random.default_rng(seed).uniform(-0.5, 0.5, 3) * voxel
     h = h_voxels * voxel
     p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
-    settings = RenderSettings(kernel=kernel, lod_threshold=0.0, occlusion_transmittance=0.0,
+    settings = RenderSettings(footprint="average", kernel=kernel, lod_threshold=0.0,
+                              occlusion_transmittance=0.0,
                               terminate_transmittance=0.0)
     res = render(p, camera, W, H, settings, keep_grid=True)
     return res, res.camera.to_view(offset[None, :])[0], h

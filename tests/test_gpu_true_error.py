@@ -1,0 +1,102 @@
+"""The true error on real files: GPU images against the continuous reference
+(sph_volume.reference.continuous: emission and absorption along each pixel-centre ray through
+the exact float64 SPH field, its own steps, converged), never against the render grid.
+
+RGB error over the reference's RGB peak, RMS and max. Bounds are the measured errors
+(llvmpipe and lavapipe, 96x72) times about 1.5-2; the measured values are in each test.
+"""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+from tests.shared_data import shared_data
+
+from sph_volume_render.gpu_shaders.render import render
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.reference.continuous import continuous_like
+from sph_volume_render.sph_volume.settings import RenderSettings, data_extent
+from sph_volume_render.sph_volume.transfer import TransferFunction
+
+W, H = 96, 72
+EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
+
+
+def view_camera(p, direction, up, margin):
+    c = p.positions.mean(axis=0)
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    dist = margin * 0.5 * data_extent(p) / np.sin(np.radians(20.0))
+    return Camera.look_at(c + dist * d, c, up=up, fov_y=np.radians(40.0), near=dist * 0.01,
+                          far=dist * 10)
+
+
+@pytest.fixture(scope="module")
+def dam():
+    """The SPlisHSPlasH frame, seen from far enough that h is half a voxel (the fluid
+    case of the issue), and its transfer function (linear in density, fire colours)."""
+    import sph_volume_render.sph_volume.io as io
+    p = io.read(shared_data("splishsplash/dam_break_frame_9_6859_particles.bgeo"))
+    tf = TransferFunction.preset("fire", 100.0, 1100.0, "linear", data_extent(p) / 3)
+    return p, view_camera(p, (0.9, 0.9, 2.2), (0, 1, 0), margin=3.0), tf
+
+
+@pytest.fixture(scope="module")
+def phantom():
+    """The Phantom snapshot (h about one voxel at 96x72), log density."""
+    import sph_volume_render.sph_volume.io as io
+    p = io.read(shared_data("phantom/adiabatic_00000.h5"))
+    tf = TransferFunction.preset("fire", float(np.quantile(p.density, 0.01)),
+                                 float(p.density.max()), "log", data_extent(p) / 10)
+    return p, view_camera(p, (0.6, -1.0, 0.5), (0, 0, 1), margin=0.8), tf
+
+
+def errors(particles, camera, settings, window=None):
+    res = render(particles, camera, W, H, settings)
+    ref, conv = continuous_like(particles, settings, res.camera, W, H, window=window)
+    assert conv.error_estimate < 2e-5, conv.summary()
+    x0, y0, x1, y1 = window or (0, 0, W, H)
+    d = res.image.rgba[y0:y1, x0:x1, :3] - ref.rgba[..., :3]
+    peak = np.abs(ref.rgba[..., :3]).max()
+    assert peak > 0.1
+    return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak)
+
+
+def test_defaults_on_a_fluid_frame_with_half_voxel_particles(dam):
+    """Measured 2.4e-3 RMS, 7.6e-2 max (the worst pixels sit on the free surface, where
+    the field falls through the transfer function's lower end within one voxel). The
+    issue's goal of 5e-2 max is not met here; halving the slice depth meets it (below)."""
+    p, camera, tf = dam
+    rms, worst = errors(p, camera, RenderSettings(transfer=tf))
+    assert rms <= 5e-3 and worst <= 0.12
+
+
+def test_exact_mode_with_half_deep_slices_on_the_fluid_frame(dam):
+    """depth_scale 0.5: measured 3.4e-4 RMS, 1.6e-2 max (the issue's goals for exact mode,
+    2e-3 and 1e-2: RMS met, max not quite)."""
+    p, camera, tf = dam
+    rms, worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=0.5, **EXACT))
+    assert rms <= 1e-3 and worst <= 3e-2
+
+
+def test_defaults_on_an_astrophysics_snapshot(phantom):
+    """Central 32x24 window. Measured 1.7e-3 RMS, 7.6e-3 max."""
+    p, camera, tf = phantom
+    rms, worst = errors(p, camera, RenderSettings(transfer=tf), window=(32, 24, 64, 48))
+    assert rms <= 3e-3 and worst <= 1.5e-2
+
+
+def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
+    """With opacity and colour linear in the field (no clamp: the range starts at 0) a
+    slice's optical depth is linear in the field, so averaging it over the slice is exact:
+    measured 7.7e-6 RMS (point sampling 9.1e-5) on the Phantom window. Under the log table
+    above, averaging before the table costs instead: 4.1e-3 RMS vs 1.7e-3 (why point is the
+    default; docs in sph_volume/settings.py)."""
+    p, camera, tf = phantom
+    lut = np.zeros((256, 4), np.float32)
+    lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
+    linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear",
+                              tf.unit_length / 20)
+    window = (32, 24, 64, 48)
+    avg = errors(p, camera, RenderSettings(transfer=linear, footprint="average", **EXACT), window)
+    point = errors(p, camera, RenderSettings(transfer=linear, footprint="point", **EXACT), window)
+    assert avg[0] <= 2e-5 and avg[1] <= 6e-5
+    assert avg[0] < point[0] / 5
