@@ -31,25 +31,26 @@ from sph_volume_render.sph_volume.settings import RenderSettings  # noqa: E402
 SHARED = ROOT.parent / "shared" / "data"
 
 
+def framed(p, direction, distance):
+    """A camera looking at the data's centre from ``distance`` extents along ``direction``."""
+    c = p.positions.mean(axis=0)
+    ext = np.ptp(p.positions, axis=0).max()
+    return Camera.look_at(c + ext * distance * np.asarray(direction), c, fov_y=np.radians(40))
+
+
 def datasets(quick):
     import sph_volume_render.sph_volume.io as io
     cloud = clustered_cloud(n=5000 if quick else 20000, seed=1)
     yield "demo cloud", cloud, Camera.look_at((0.6, -3.5, 1.0), (0, 0, 0),
                                               fov_y=np.radians(40)), (320, 240)
-    dam = SHARED / "splishsplash" / "dam_break_frame_9_6859_particles.bgeo"
-    if dam.exists():
-        p = io.read(dam)
-        c = p.positions.mean(axis=0)
-        ext = np.ptp(p.positions, axis=0).max()
-        yield "SPlisHSPlasH dam break", p, Camera.look_at(c + (0.4 * ext, -1.6 * ext, 0.8 * ext),
-                                                          c, fov_y=np.radians(40)), (480, 270)
-    phantom = SHARED / "phantom" / "adiabatic_00000.h5"
-    if phantom.exists():
-        p = io.read(phantom)
-        c = p.positions.mean(axis=0)
-        ext = np.ptp(p.positions, axis=0).max()
-        yield "Phantom adiabatic", p, Camera.look_at(c + (0.3 * ext, -1.8 * ext, 0.5 * ext),
-                                                     c, fov_y=np.radians(40)), (256, 256)
+    files = (("SPlisHSPlasH dam break", "splishsplash/dam_break_frame_9_6859_particles.bgeo",
+              (0.25, -1.0, 0.5), 1.8, (480, 270)),
+             ("Phantom adiabatic", "phantom/adiabatic_00000.h5", (0.16, -1.0, 0.28), 1.9,
+              (256, 256)))
+    for name, relative, direction, distance, size in files:
+        if (SHARED / relative).exists():
+            p = io.read(SHARED / relative)
+            yield name, p, framed(p, direction, distance), size
 
 
 def best_time(particles, camera, size, settings, repeat):

@@ -29,18 +29,23 @@ def cloud():
     return clustered_cloud(n=1500, seed=8)
 
 
-@pytest.mark.parametrize("depth_scale", [1.0, 0.1])
-def test_image_matches_float64_compositing_at_any_slice_count(cloud, depth_scale):
-    tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
-                                 "log", unit_length=2.0)   # thin slices: small A per slice
+def render_with_cpu_twin(cloud, tf, depth_scale, width, height):
+    """The GPU render (exact settings, any slice count) and the float64 ray cast of its grid."""
     camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3,
                             far=1e3)
     settings = RenderSettings(transfer=tf, lod_threshold=0.0, terminate_transmittance=0.0,
                               occlusion_transmittance=0.0, depth_scale=depth_scale,
                               max_slices=None)
-    res = render(cloud, camera, 32, 24, settings, keep_grid=True)
+    res = render(cloud, camera, width, height, settings, keep_grid=True)
+    return res, raycast_grid(res.grid, res.read_grid()[..., 0], tf)
+
+
+@pytest.mark.parametrize("depth_scale", [1.0, 0.1])
+def test_image_matches_float64_compositing_at_any_slice_count(cloud, depth_scale):
+    tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
+                                 "log", unit_length=2.0)   # thin slices: small A per slice
+    res, cpu = render_with_cpu_twin(cloud, tf, depth_scale, 32, 24)
     assert res.grid.res_z > (2000 if depth_scale < 1 else 100)
-    cpu = raycast_grid(res.grid, res.read_grid()[..., 0], tf)
     assert 0.05 < cpu.rgba[..., 3].max() < 0.9     # partly transparent: every slice counts
     assert np.abs(res.image.rgba - cpu.rgba).max() < IMAGE_TOL
     assert np.abs(res.image.transmittance - cpu.transmittance).max() < IMAGE_TOL
@@ -56,13 +61,7 @@ def test_a_faint_medium_over_thousands_of_slices_keeps_its_optical_depth(cloud, 
     lut[:, 0] = 1.0
     lut[:, 3] = 2e-6
     tf = TransferFunction(lut, 1.0, 10.0, "log", unit_length=1e-5)
-    camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3,
-                            far=1e3)
-    settings = RenderSettings(transfer=tf, lod_threshold=0.0, terminate_transmittance=0.0,
-                              occlusion_transmittance=0.0, depth_scale=depth_scale,
-                              max_slices=None)
-    res = render(cloud, camera, 16, 12, settings, keep_grid=True)
-    cpu = raycast_grid(res.grid, res.read_grid()[..., 0], tf)
+    res, cpu = render_with_cpu_twin(cloud, tf, depth_scale, 16, 12)
     tau_cpu = -np.log(cpu.transmittance)
     assert 0.2 < tau_cpu.min() and tau_cpu.max() < 5.0
     tau_gpu = -np.log(res.image.transmittance.astype(np.float64))
