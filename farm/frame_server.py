@@ -18,7 +18,6 @@ import and the hierarchy build once, not per frame.
 import json
 import os
 import sys
-import tempfile
 import threading
 import time
 import traceback
@@ -40,28 +39,9 @@ def leave_when_orphaned(parent, poll_s=0.5):
 
 
 def prepare(args):
-    """The scene of tools/example_render_script.py's main(), up to its first render:
-    (api module, scene, dataset object). Mirrors that script line for line, so frames made
-    here are the frames that script makes (tests/test_farm_dask.py compares the bytes)."""
-    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="sph_farm_"))
-    import bpy
-    api = script.extension_api()
-    scene = bpy.context.scene
-    if args.data:
-        obj = api.import_dataset(args.data, series=args.series, start_frame=args.start_frame,
-                                 frames_per_step=args.frames_per_step)
-    else:
-        obj = api.find_dataset(scene)
-    s = obj.sph_volume
-    s.field, s.scaling = args.field, args.scaling
-    if args.range:
-        s.auto_range = False
-        s.range_min, s.range_max = args.range
-    if args.resolution:
-        scene.render.resolution_x, scene.render.resolution_y = args.resolution
-        scene.render.resolution_percentage = 100
-    script.ensure_camera(scene, obj)
-    return api, scene, obj
+    """The scene of tools/example_render_script.py (its own prepare()), so frames made here
+    are the frames that script makes (tests/test_farm_dask.py compares the bytes)."""
+    return script.prepare(args, temp_prefix="sph_farm_")
 
 
 def serve(answer):

@@ -79,9 +79,10 @@ def ensure_camera(scene, obj):
     return cam
 
 
-def main():
-    args = script_args()
-    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="sph_script_"))
+def prepare(args, temp_prefix="sph_script_"):
+    """The scene this script renders, up to its first render: (api module, scene, dataset
+    object). farm/frame_server.py calls this too, so farm frames are this script's frames."""
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix=temp_prefix))
     import bpy
     api = extension_api()
     scene = bpy.context.scene
@@ -99,6 +100,14 @@ def main():
         scene.render.resolution_x, scene.render.resolution_y = args.resolution
         scene.render.resolution_percentage = 100
     ensure_camera(scene, obj)
+    return api, scene, obj
+
+
+def main():
+    args = script_args()
+    api, scene, obj = prepare(args)
+    import bpy
+    s = obj.sph_volume
     if args.still:
         out = api.render_to_exr(bpy.path.abspath(args.out.replace("#", "0")), scene, obj)
         print(f"wrote {out['exr']}")
