@@ -412,38 +412,7 @@ def _merge_level(rec, key, item_node, b, shift, support, hfact, weighting, store
         r = rec[sidx]
         m_s = r[:, _M]
         v_s = m_s / r[:, _RHO]
-        m_g = np.add.reduceat(m_s, gstart)
-        v_g = np.add.reduceat(v_s, gstart)
-        # centre of mass, relative to the group's first item (keeps precision)
-        x_ref = r[gstart, _X]
-        dx = r[:, _X] - np.repeat(x_ref, gsize, axis=0)
-        has_m = m_g > 0
-        w_pos = np.where(np.repeat(has_m, gsize), m_s, v_s)
-        w_sum = np.where(has_m, m_g, v_g)
-        ok = w_sum > 0
-        com = x_ref + np.add.reduceat(dx * w_pos[:, None], gstart) / np.where(ok, w_sum, 1.0)[:, None]
-        if not ok.all():                            # all members weightless: plain mean
-            plain = x_ref + np.add.reduceat(dx, gstart) / gsize[:, None]
-            com[~ok] = plain[~ok]
-        g = np.empty((len(gstart), rec.shape[1]))
-        g[:, _X] = com
-        g[:, _M] = m_g
-        okv = v_g > 0
-        g[:, _RHO] = m_g / np.where(okv, v_g, 1.0)
-        if not okv.all():
-            g[~okv, _RHO] = (np.add.reduceat(r[:, _RHO], gstart) / gsize)[~okv]
-        g[:, _NM] = np.add.reduceat(r[:, _NM], gstart)
-        if rec.shape[1] > _F:
-            wf, wf_sum = (v_s, v_g) if weighting == "volume" else (m_s, m_g)
-            okf = wf_sum > 0
-            g[:, _F:] = np.add.reduceat(r[:, _F:] * wf[:, None], gstart) / np.where(
-                okf, wf_sum, 1.0)[:, None]
-            if not okf.all():
-                g[~okf, _F:] = (np.add.reduceat(r[:, _F:], gstart) / gsize[:, None])[~okf]
-        h_g = hfact * np.cbrt(v_g)
-        single = gsize == 1                         # a lone small item keeps its own h
-        h_g[single] = r[gstart[single], _H]
-        g[:, _H] = np.maximum(h_g, b / support)     # grown to the bin size
+        g = merge_groups(r, gstart, gsize, m_s, v_s, weighting, hfact, b, support)
         out[gs] = g
         out_key[gs] = key[g0]
     return out_start, n_out, slot, new_slot
@@ -634,3 +603,44 @@ def build(particles, settings=None, keep_membership=False):
                      rep_start=rep_start, rep_end=rep_end, bound_lo=bound_lo,
                      bound_hi=bound_hi, level_start=level_start, feeds=feeds,
                      source=particles.source, attributes=dict(particles.attributes))
+
+
+def merge_groups(r, gstart, gsize, m_s, v_s, weighting, hfact, b, support):
+    """One merged record per group of consecutive records ``r`` (groups start at ``gstart``,
+    ``gsize`` long; ``m_s``, ``v_s`` their masses and volumes): mass and volume summed,
+    position the centre of mass, density mass / volume, fields weighted by ``weighting``,
+    h from the summed volume (a lone item keeps its own), grown to the bin size ``b``.
+    Used by the build and by the refit across time steps (hierarchy_refit.py)."""
+    m_g = np.add.reduceat(m_s, gstart)
+    v_g = np.add.reduceat(v_s, gstart)
+    # centre of mass, relative to the group's first item (keeps precision)
+    x_ref = r[gstart, _X]
+    dx = r[:, _X] - np.repeat(x_ref, gsize, axis=0)
+    has_m = m_g > 0
+    w_pos = np.where(np.repeat(has_m, gsize), m_s, v_s)
+    w_sum = np.where(has_m, m_g, v_g)
+    ok = w_sum > 0
+    com = x_ref + np.add.reduceat(dx * w_pos[:, None], gstart) / np.where(ok, w_sum, 1.0)[:, None]
+    if not ok.all():                            # all members weightless: plain mean
+        plain = x_ref + np.add.reduceat(dx, gstart) / gsize[:, None]
+        com[~ok] = plain[~ok]
+    g = np.empty((len(gstart), r.shape[1]))
+    g[:, _X] = com
+    g[:, _M] = m_g
+    okv = v_g > 0
+    g[:, _RHO] = m_g / np.where(okv, v_g, 1.0)
+    if not okv.all():
+        g[~okv, _RHO] = (np.add.reduceat(r[:, _RHO], gstart) / gsize)[~okv]
+    g[:, _NM] = np.add.reduceat(r[:, _NM], gstart)
+    if r.shape[1] > _F:
+        wf, wf_sum = (v_s, v_g) if weighting == "volume" else (m_s, m_g)
+        okf = wf_sum > 0
+        g[:, _F:] = np.add.reduceat(r[:, _F:] * wf[:, None], gstart) / np.where(
+            okf, wf_sum, 1.0)[:, None]
+        if not okf.all():
+            g[~okf, _F:] = (np.add.reduceat(r[:, _F:], gstart) / gsize[:, None])[~okf]
+    h_g = hfact * np.cbrt(v_g)
+    single = gsize == 1                         # a lone small item keeps its own h
+    h_g[single] = r[gstart[single], _H]
+    g[:, _H] = np.maximum(h_g, b / support)     # grown to the bin size
+    return g

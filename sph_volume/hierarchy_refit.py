@@ -25,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .hierarchy import _F, _H, _M, _NM, _RHO, _X, Hierarchy
+from .hierarchy import _F, _H, _M, _NM, _RHO, _X, Hierarchy, merge_groups
 
 
 def new_order(previous_order, previous_ids, ids):
@@ -62,43 +62,12 @@ def _gather_originals(particles, order, field_names, ncol):
 
 def _merge_groups(r, gstart, b, support, hfact, weighting):
     """Rows merged per group (r sorted by group, groups starting at ``gstart``), with
-    the formulas of hierarchy._merge_level, in the same order of operations (so that an
-    unchanged step refits to the very bits of the build)."""
+    hierarchy.merge_groups, the build's own (so that an unchanged step refits to the very
+    bits of the build)."""
     gsize = np.diff(np.append(gstart, len(r)))
     m_s = r[:, _M]
     v_s = m_s / r[:, _RHO]
-    m_g = np.add.reduceat(m_s, gstart)
-    v_g = np.add.reduceat(v_s, gstart)
-    x_ref = r[gstart, _X]
-    dx = r[:, _X] - np.repeat(x_ref, gsize, axis=0)
-    has_m = m_g > 0
-    w_pos = np.where(np.repeat(has_m, gsize), m_s, v_s)
-    w_sum = np.where(has_m, m_g, v_g)
-    ok = w_sum > 0
-    com = x_ref + np.add.reduceat(dx * w_pos[:, None], gstart) / np.where(ok, w_sum, 1.0)[:, None]
-    if not ok.all():
-        plain = x_ref + np.add.reduceat(dx, gstart) / gsize[:, None]
-        com[~ok] = plain[~ok]
-    g = np.empty((len(gstart), r.shape[1]))
-    g[:, _X] = com
-    g[:, _M] = m_g
-    okv = v_g > 0
-    g[:, _RHO] = m_g / np.where(okv, v_g, 1.0)
-    if not okv.all():
-        g[~okv, _RHO] = (np.add.reduceat(r[:, _RHO], gstart) / gsize)[~okv]
-    g[:, _NM] = np.add.reduceat(r[:, _NM], gstart)
-    if r.shape[1] > _F:
-        wf, wf_sum = (v_s, v_g) if weighting == "volume" else (m_s, m_g)
-        okf = wf_sum > 0
-        g[:, _F:] = np.add.reduceat(r[:, _F:] * wf[:, None], gstart) / np.where(
-            okf, wf_sum, 1.0)[:, None]
-        if not okf.all():
-            g[~okf, _F:] = (np.add.reduceat(r[:, _F:], gstart) / gsize[:, None])[~okf]
-    h_g = hfact * np.cbrt(v_g)
-    single = gsize == 1
-    h_g[single] = r[gstart[single], _H]
-    g[:, _H] = np.maximum(h_g, b / support)
-    return g
+    return merge_groups(r, gstart, gsize, m_s, v_s, weighting, hfact, b, support)
 
 
 def _node_boxes(x, rad, offsets):
