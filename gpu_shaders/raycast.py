@@ -8,10 +8,9 @@ import gpu
 import numpy as np
 
 from ..sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
-
-from .shaders import raycast_shader
 from ..sph_volume.splatting import TEX_WIDTH
 
+from .shaders import raycast_shader
 from .textures import lut_texture, read_pixels, slice_depth_texture, unit_quad
 
 

@@ -65,7 +65,8 @@ class SlabResampler:
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
             if self.layered else None
         self._layer_framebuffers = None
-        # one shader per footprint rule in use, each with the tables it reads
+        # one shader per footprint rule (compiled once per process), tables uploaded on use
+        self.kernel = kernel
         self.mass_share = plan.mass_share
         self.h = plan.view[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
@@ -74,8 +75,7 @@ class SlabResampler:
         self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
                                                    self.layered, int(rule), shape)
                         for rule in self._rules_in_use()}
-        needed = {TABLE_OF_RULE[r] for r in self.shaders if r in TABLE_OF_RULE}
-        self.tables = {name: table_texture(TABLES[name](kernel)) for name in sorted(needed)}
+        self.tables = {}
         self.depth_tex = slice_depth_texture(grid, TEX_WIDTH)
         self.batches = {rule: unit_quad(shader) for rule, shader in self.shaders.items()}
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
@@ -86,14 +86,16 @@ class SlabResampler:
         """Clear the texture and splat ``pairs`` (P, 2), sorted by slice, whose slices are
         resident (layer = slice - layer_base)."""
         clear(self.texture)
+        drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
         if self.layered:
-            self._draw_rules(self.framebuffer, pairs, layer_base)
+            self._draw_rules(self.framebuffer, pairs, drawn, layer_base)
         else:   # one single-layer attachment per slice that has pairs
             slices = pairs[:, 1].astype(np.int64)
             bounds = np.searchsorted(slices, layer_base + np.arange(self.depth + 1))
             for layer in np.flatnonzero(np.diff(bounds)):
                 lo, hi = bounds[layer], bounds[layer + 1]
-                self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi])
+                self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
+                                 {rule: mask[lo:hi] for rule, mask in drawn.items()})
         self.pairs_drawn += len(pairs)
         return self.texture
 
@@ -103,10 +105,21 @@ class SlabResampler:
             return [footprint.POINT]
         return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
 
-    def _ray_rules(self, pairs):
+    def _drawn_by_rule(self, pairs):
+        """Per rule, which of ``pairs`` it draws: the MASS rule the pairs of particles with
+        a mass share, the ray rules (picked per pair by the slice's thickness over h) the
+        rest of the weight."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
-        return footprint.ray_rules(self.h[particle], thickness, self.grid, self.footprint)
+        rules = footprint.ray_rules(self.h[particle], thickness, self.grid, self.footprint)
+        share = self.mass_share[particle]
+        return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
+                for rule in self.shaders}
+
+    def _table(self, name):
+        if name not in self.tables:
+            self.tables[name] = table_texture(TABLES[name](self.kernel))
+        return self.tables[name]
 
     def layer_framebuffers(self):
         """One framebuffer per layer, made once and reused by every slab."""
@@ -120,16 +133,11 @@ class SlabResampler:
         return read_layers(self.layer_framebuffers()[first:stop], self.grid.res_x,
                            self.grid.res_y, 2)
 
-    def _draw_rules(self, framebuffer, pairs, layer_base=0):
+    def _draw_rules(self, framebuffer, pairs, drawn, layer_base=0):
         """Each rule's pairs with its own shader, rules in a fixed order: every voxel sums
         its contributions in the same order on the layered and the per-slice path."""
-        if len(pairs) == 0:
-            return
-        rules = self._ray_rules(pairs)
-        share = self.mass_share[pairs[:, 0].astype(np.int64)]
-        for rule in self.shaders:
-            drawn = share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
-            self._draw(framebuffer, pairs[drawn], rule, layer_base)
+        for rule, mask in drawn.items():
+            self._draw(framebuffer, pairs[mask], rule, layer_base)
 
     def _draw(self, framebuffer, pairs, rule, layer_base=0):
         grid, shader = self.grid, self.shaders[rule]
@@ -147,7 +155,7 @@ class SlabResampler:
             shader.uniform_sampler("slice_depths", self.depth_tex)
             table = TABLE_OF_RULE.get(rule)
             if table:
-                shader.uniform_sampler(table, self.tables[table])
+                shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
             for start in range(0, len(pairs), PAIRS_PER_DRAW):

@@ -48,7 +48,7 @@ def _common_scale(values):
     return peak if peak > 0 and np.isfinite(peak) else 1.0
 
 
-def plan_splats(particles, field, camera, grid, kernel, footprint="average"):
+def plan_splats(particles, field, camera, grid, kernel, footprint="point"):
     """The (particle, slice) pairs and per-particle data of one view. ``footprint``
     "average" pairs a particle with every slice whose depth interval its support overlaps,
     "point" only with the slices whose centre plane it cuts."""

@@ -113,7 +113,7 @@ cloud = clustered_cloud(n=1500, seed=5)
 camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
 kernel = get_kernel("cubic_spline")
 cam, grid, _ = frame_grid(cloud, camera, 24, 18, RenderSettings(max_slices=40))
-plan = plan_splats(cloud, "density", cam, grid, kernel)
+plan = plan_splats(cloud, "density", cam, grid, kernel, "average")   # every rule
 pairs = SlabPairs(plan.pairs).pairs
 grids = []
 for layered in (True, False):
