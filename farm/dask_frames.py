@@ -31,12 +31,14 @@ import sys
 import threading
 import time
 import uuid
-from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Optional, Sequence
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT / "tools") not in sys.path:   # the render script's own argument parser
+    sys.path.insert(0, str(ROOT / "tools"))
 SERVER = ROOT / "farm" / "frame_server.py"
 
 
@@ -63,8 +65,11 @@ class FrameJob:
                 str(SERVER), "--", *args]
 
     def parsed(self):
-        """The arguments as the render script reads them (its own parser)."""
-        sys.path.insert(0, str(ROOT / "tools"))
+        """The arguments as the render script reads them (its own parser), parsed once."""
+        return self._parsed
+
+    @cached_property
+    def _parsed(self):
         import example_render_script
         saved = sys.argv
         sys.argv = ["render", "--", *self.script_args]
@@ -148,21 +153,15 @@ class FrameServer:
 _servers: dict = {}
 _lock = threading.Lock()
 _KEEP = 2      # servers kept per worker (a few jobs sharing workers), the oldest closed first
-_order: deque = deque()
 
 
 def _server_for(job):
     server = _servers.get(job)
-    if server is not None and not server.alive():
-        del _servers[job]
-        server = None
-    if server is None:
-        server = _servers[job] = FrameServer(job)
-        _order.append(job)
-        while len(_order) > _KEEP:
-            old = _order.popleft()
-            if old in _servers:
-                _servers.pop(old).close()
+    if server is None or not server.alive():
+        _servers.pop(job, None)
+        server = _servers[job] = FrameServer(job)   # (dicts keep insertion order)
+        while len(_servers) > _KEEP:
+            _servers.pop(next(iter(_servers))).close()
     return server
 
 
@@ -187,8 +186,10 @@ def render_frames(client, job: FrameJob, frames=None, overwrite=False, on_frame=
     each frame comes back."""
     from dask.distributed import as_completed
 
+    if overwrite and not job.parsed().overwrite:   # the Blender decides: tell it
+        job = replace(job, script_args=(*job.script_args, "--overwrite"))
     frames = list(job.frames() if frames is None else frames)
-    todo = frames if overwrite or job.parsed().overwrite else missing_frames(job, frames)
+    todo = frames if job.parsed().overwrite else missing_frames(job, frames)
     todo_set = set(todo)
     t0 = time.perf_counter()
     # fresh keys: a frame is a side effect (a file), never a result to reuse from a

@@ -60,14 +60,12 @@ def _gather_originals(particles, order, field_names, ncol):
     return rec
 
 
-def _merge_groups(r, gstart, b, support, hfact, weighting):
-    """Rows merged per group (r sorted by group, groups starting at ``gstart``), with
-    hierarchy.merge_groups, the build's own (so that an unchanged step refits to the very
-    bits of the build)."""
-    gsize = np.diff(np.append(gstart, len(r)))
+def _merge_groups(r, lv, support, hfact, weighting):
+    """Rows merged per group of a plan level, with hierarchy.merge_groups, the build's own
+    (so that an unchanged step refits to the very bits of the build)."""
     m_s = r[:, _M]
-    v_s = m_s / r[:, _RHO]
-    return merge_groups(r, gstart, gsize, m_s, v_s, weighting, hfact, b, support)
+    return merge_groups(r, lv["gstart"], lv["gsize"], m_s, m_s / r[:, _RHO], weighting, hfact,
+                        lv["b"], support)
 
 
 def _node_boxes(x, rad, offsets):
@@ -109,7 +107,7 @@ class RefitPlan:
             self.levels.append(dict(
                 b=b, whole_src=rows[gstart[whole]], whole_dst=tg[gstart[whole]],
                 rows=rows[merged], dst=tg[gstart[~whole]],
-                gstart=np.flatnonzero(first[merged])))
+                gstart=np.flatnonzero(first[merged]), gsize=gsize[~whole]))
 
 
 _plan_cache = [None]     # the plan of the last octree refit (a chain refits one octree)
@@ -144,8 +142,8 @@ def refit(previous: Hierarchy, particles, previous_ids, ids, plan=None) -> Hiera
         whole[:, _H] = np.maximum(whole[:, _H], lv["b"] / support)   # (a no-op as built)
         records[lv["whole_dst"]] = whole
         if len(lv["dst"]):
-            records[lv["dst"]] = _merge_groups(records[lv["rows"]], lv["gstart"], lv["b"],
-                                               support, previous.hfact, st.field_weighting)
+            records[lv["dst"]] = _merge_groups(records[lv["rows"]], lv, support,
+                                               previous.hfact, st.field_weighting)
     bound_lo, bound_hi = _bounds(previous, records, support)
     return replace(previous, records=records, order=order, bound_lo=bound_lo,
                    bound_hi=bound_hi, source=particles.source,
