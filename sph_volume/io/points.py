@@ -20,6 +20,9 @@ whose columns are x, y, z [, h [, mass [, density]]].
 """
 from __future__ import annotations
 
+import mmap
+import os
+
 import re
 
 import numpy as np
@@ -80,9 +83,14 @@ def _read_meshio(path, file_format, expect, particle_radius, rest_density, knn, 
                                 "(pip install meshio)", field="file") from None
     if expect == "vtk":
         from .vtk_layout import check_legacy_binary
-        with wrap_errors(path, field="file", what="read"):
-            data = open(path, "rb").read()
-        check_legacy_binary(path, data)   # meshio reads a truncated file without a word
+        # meshio reads a truncated file without a word: walk its sections first, through a
+        # memory map (only the headers are paged in; meshio then reads the file once)
+        with wrap_errors(path, field="file", what="read"), open(path, "rb") as fh:
+            if os.fstat(fh.fileno()).st_size == 0:
+                check_legacy_binary(path, b"")
+            else:
+                with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                    check_legacy_binary(path, data)
     import warnings
     # call the format's own reader: meshio.read() prints and calls sys.exit on ReadError
     reader = meshio.vtk.read if file_format == "vtk" else meshio.vtu.read

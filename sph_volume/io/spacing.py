@@ -24,6 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels import CubicSplineM4
+
+_M4 = CubicSplineM4()
+
 
 SAMPLE = 2_000   # the quantile of 2000 values is good to about 0.1%
 #: below this fraction of agreeing particles the stored density is not the simulator's
@@ -35,11 +39,9 @@ _KNN_SHELL = 12
 
 
 def cubic_unit(q):
-    """SPlisHSPlasH's cubic spline of support 1 (3D), 8/pi normalisation."""
-    q = np.asarray(q, dtype=np.float64)
-    t = np.clip(1.0 - q, 0.0, None)
-    w = np.where(q < 0.5, 6.0 * q * q * (q - 1.0) + 1.0, 2.0 * t * t * t)
-    return (8.0 / np.pi) * w
+    """SPlisHSPlasH's cubic spline of support 1 (3D), 8/pi normalisation: our M4 cubic
+    spline (support 2h) with h = 1/2, i.e. 8 w(2q)."""
+    return 8.0 * _M4.w(2.0 * np.asarray(q, dtype=np.float64))
 
 
 def _sample(n, rng_seed=0):
