@@ -21,7 +21,7 @@ from dataclasses import dataclass, field as dc_field
 import numpy as np
 
 from ..kernels import get_kernel
-from . import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image, particle_weights
+from . import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image, particle_weights, shepard
 from .rays import pixel_bounds, pixel_rays, ray_pairs
 from .samples import cost, field_at_samples, place_samples
 
@@ -97,8 +97,11 @@ class Scene:
 def _scene(particles, field, camera, kernel, normalise):
     k = get_kernel(kernel) if isinstance(kernel, str) else kernel
     h = np.asarray(particles.smoothing_length, dtype=np.float64)
-    return Scene(camera.to_view(particles.positions), h, k.support * h,
-                 particle_weights(particles, field), k, camera, normalise)
+    weights = particle_weights(particles, field)
+    if not normalise:   # the kernel-weight column is only Shepard's denominator
+        weights = weights[:, :1]
+    return Scene(camera.to_view(particles.positions), h, k.support * h, weights, k, camera,
+                 normalise)
 
 
 def _render_rays(sc, rays, pairs, tf, samples_per_h, terminate):
@@ -122,10 +125,7 @@ def _render_rays(sc, rays, pairs, tf, samples_per_h, terminate):
 
 
 def _field(sums, normalise):
-    if not normalise:
-        return sums[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(sums[:, 1] > 0, sums[:, 0] / np.where(sums[:, 1] > 0, sums[:, 1], 1.0), 0.0)
+    return shepard(sums) if normalise else sums[:, 0]
 
 
 def render_level(sc, tf, width, height, window, samples_per_h, terminate=0.0):
