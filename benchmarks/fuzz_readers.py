@@ -30,7 +30,7 @@ SHARED = ROOT.parent / "shared" / "data"
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from sph_volume.errors import ParticleDataError, ReaderError  # noqa: E402
+from sph_volume.errors import MAX_MESSAGE, ParticleDataError, ReaderError  # noqa: E402
 
 
 def seed_files(workdir):
@@ -135,7 +135,6 @@ def mutate(data, rng):
 
 
 HANG_SECONDS = 10.0
-MAX_MESSAGE = 300
 
 
 def same_particles(a, b):

@@ -3,7 +3,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from ..sph_volume.errors import SPHVolumeError
+from ..sph_volume.errors import MAX_MESSAGE, SPHVolumeError, printable_line
 from ..sph_volume.io import FORMATS, get_format, sniff
 from ..sph_volume.io.options import PARTICLE_TYPES, reader_options
 from .api import import_dataset
@@ -102,10 +102,9 @@ def typed(value):
     return float(f"{value:.7g}")
 
 
-def one_line(exc, limit=300):
+def one_line(exc, limit=MAX_MESSAGE):
     """A report: one printable line of at most ``limit`` characters."""
-    text = "".join(c if c.isprintable() else "?" for c in str(exc).replace("\n", " "))
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return printable_line(exc, limit)
 
 
 def menu_label_extensions(fmt):

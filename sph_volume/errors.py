@@ -21,7 +21,7 @@ class ParticleDataError(SPHVolumeError, ValueError):
 MAX_MESSAGE = 300
 
 
-def _printable(text, limit):
+def printable_line(text, limit=MAX_MESSAGE):
     """One line of printable characters, at most ``limit`` long (garbage in a corrupt
     file's names must not flood a report)."""
     s = "".join(c if c.isprintable() else "?" for c in " ".join(str(text).split()))
@@ -36,10 +36,10 @@ class ReaderError(SPHVolumeError, ValueError):
 
     def __init__(self, path, message, *, field=None):
         self.path = str(path)
-        self.field = None if field is None else _printable(field, 60)
+        self.field = None if field is None else printable_line(field, 60)
         where = self.path if len(self.path) <= 160 else "..." + self.path[-157:]
-        where = _printable(where, 160)
+        where = printable_line(where, 160)
         what = f" [{self.field}]" if self.field else ""
         text = str(message).strip() or "unreadable (no detail from the library)"
         head = f"{where}{what}: "
-        super().__init__(head + _printable(text, MAX_MESSAGE - len(head)))
+        super().__init__(head + printable_line(text, MAX_MESSAGE - len(head)))

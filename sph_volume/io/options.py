@@ -7,6 +7,8 @@ its reader has (``Format.options``). The smoothing-length choice is spelled
 """
 from __future__ import annotations
 
+from ..errors import printable_line
+
 #: particle types the dialog offers (Phantom's names; GADGET-style readers take type numbers)
 PARTICLE_TYPES = ("gas", "dust", "boundary", "star", "darkmatter", "all")
 
@@ -42,9 +44,6 @@ def inferred_summary(particles, limit=300):
     a = particles.attributes
     lines = [f"{k.replace('_', ' ')}: {a[k]}" for k in _INFERRED if a.get(k)]
     lines += [f"warning: {w}" for w in a.get("warnings", [])]
-    return [_printable(s, limit) for s in lines]
+    return [printable_line(s, limit) for s in lines]
 
 
-def _printable(text, limit):
-    s = "".join(c if c.isprintable() else "?" for c in str(text).replace("\n", " "))
-    return s if len(s) <= limit else s[:limit - 3] + "..."
