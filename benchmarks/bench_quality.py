@@ -206,10 +206,7 @@ EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxel
 #: the shipped defaults of the knobs EXACT turns off, read from RenderSettings so a re-run
 #: measures whatever the defaults are then (the footprint rule is left at its default in both)
 DEFAULTS = {k: getattr(RenderSettings(), k) for k in EXACT}
-try:
-    from sph_volume_render.sph_volume.settings import FOOTPRINTS  # noqa: E402
-except ImportError:          # renderers before the footprint setting
-    FOOTPRINTS = ()
+from sph_volume_render.sph_volume.settings import FOOTPRINTS  # noqa: E402
 
 
 def describe(kw):
@@ -218,7 +215,7 @@ def describe(kw):
 
 def footprint_sweep():
     """The footprint rules other than the default (point samples vs voxel averages)."""
-    default = getattr(RenderSettings(), "footprint", None)
+    default = RenderSettings.footprint
     return [("footprint", v, dict(footprint=v)) for v in FOOTPRINTS if v != default]
 
 
@@ -559,7 +556,7 @@ def markdown(results, shep, env, w, h, args):
          "Written by `benchmarks/bench_quality.py` (one command; it builds its own datasets): "
          "`.venv-py313/bin/python benchmarks/bench_quality.py`. Every knob of "
          "`RenderSettings` is swept one at a time from the exact baseline "
-         f"({describe(EXACT)}; footprint rule {getattr(RenderSettings(), 'footprint', 'point')}); "
+         f"({describe(EXACT)}; footprint rule {RenderSettings.footprint}); "
          f"`combined` rows change several at once (defaults = {describe(DEFAULTS)}).", ""] + intro(env, w, h, args) + [
          f"Versions: {env['versions']}.", "",
          "![time vs RMS error, one curve per knob](quality_pareto.png)",

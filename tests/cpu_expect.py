@@ -10,13 +10,11 @@ from sph_volume_render.sph_volume.kernels import Kernel, get_kernel
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE
 from sph_volume_render.sph_volume.reference import reference_grid
-from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.transfer import corrected_opacity
 
 #: Settings that make the GPU grid point samples of the SPH sum at the voxel centres (what
-#: reference_grid computes), on renderers that also offer voxel averaging.
-POINT_SAMPLING = ({"footprint": "point"}
-                  if "footprint" in RenderSettings.__dataclass_fields__ else {})
+#: reference_grid computes), whatever the default footprint is.
+POINT_SAMPLING = {"footprint": "point"}
 
 EPS32 = 2.0 ** -24
 
