@@ -7,22 +7,19 @@ for the rest of the process (see shared notes, "Getting a GPU context").
 import bpy
 import gpu
 
-_ready = False
-
-
 def gpu_available():
     try:
         gpu.platform.renderer_get()
         gpu.types.GPUTexture((1, 1), format="RGBA8")
         return True
-    except SystemError:
+    except (SystemError, RuntimeError):   # background mode / no context active right now
         return False
 
 
 def ensure_gpu_context():
-    global _ready
-    if _ready or gpu_available():
-        _ready = True
+    # asked every time, not remembered: a render engine's context is active only inside its
+    # render(), so a process whose first GPU work ran there has none afterwards
+    if gpu_available():
         return
     if hasattr(gpu, "init"):  # Blender 5.3+: an explicit initialiser for background use
         try:
@@ -30,7 +27,6 @@ def ensure_gpu_context():
         except SystemError:
             pass
         if gpu_available():
-            _ready = True
             return
     scene = bpy.data.scenes.new("sph_volume_gpu_init")
     cam_data = bpy.data.cameras.new("sph_volume_gpu_init")
@@ -49,4 +45,3 @@ def ensure_gpu_context():
         bpy.data.scenes.remove(scene)
     if not gpu_available():
         raise RuntimeError("could not create a GPU context for the gpu module")
-    _ready = True

@@ -102,7 +102,11 @@ def camera_in_file_space(camera, rel):
                   camera.fov_y, camera.aspect, camera.near / scale, camera.far / scale)
 
 
-def render_dataset(scene=None, obj=None, frame=None, depsgraph=None):
+def render_datasets(scene):  # TEMP until the datasets branch lands
+    return [o for o in dataset_objects(scene) if not o.hide_render][:1]
+
+
+def render_dataset(scene=None, obj=None, frame=None, depsgraph=None, stop_depth=None):
     """Render the dataset from the scene camera at the scene resolution: (RenderResult, timings).
 
     ``frame`` picks the time step of a series (default: the scene's current frame);

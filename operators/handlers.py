@@ -1,10 +1,13 @@
 """Frame change: every series dataset loads the step mapped to the new frame and shows it
-(step number, particle count; a missing step becomes a message on the object, not an error)."""
+(step number, particle count; a missing step becomes a message on the object, not an error).
+Render start: a scene composited with its volume hands its camera and resolution to the
+companion scene that renders the volume (scene_composite.py)."""
 import bpy
 from bpy.app.handlers import persistent
 
 from ..sph_volume.errors import SPHVolumeError
 from .datasets import dataset_objects, file_particles, open_series
+from .scene_composite import sync_companion
 
 
 def show_step(obj, frame):
@@ -34,14 +37,25 @@ def on_frame_change(scene, depsgraph=None):
         show_step(obj, scene.frame_current)
 
 
+@persistent
+def on_render_init(scene, depsgraph=None):
+    sync_companion(scene)
+
+
+HANDLERS = ((bpy.app.handlers.frame_change_post, on_frame_change),
+            (bpy.app.handlers.render_init, on_render_init))
+
+
 def register():
-    if on_frame_change not in bpy.app.handlers.frame_change_post:
-        bpy.app.handlers.frame_change_post.append(on_frame_change)
+    for handlers, func in HANDLERS:
+        if func not in handlers:
+            handlers.append(func)
 
 
 def unregister():
-    while on_frame_change in bpy.app.handlers.frame_change_post:
-        bpy.app.handlers.frame_change_post.remove(on_frame_change)
+    for handlers, func in HANDLERS:
+        while func in handlers:
+            handlers.remove(func)
 
 
 CLASSES = ()

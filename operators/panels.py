@@ -75,6 +75,13 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         op = col.operator("sph_volume.render_animation", icon="RENDER_ANIMATION")
         op.skip_existing = scene.skip_existing
         col.separator()
+        if scene.composite_scene is None:
+            col.operator("sph_volume.composite_enable", icon="NODE_COMPOSITING")
+        else:
+            col.label(text=f"Composited over the scene render by '{scene.composite_scene.name}'",
+                      icon="NODE_COMPOSITING")
+            col.operator("sph_volume.composite_disable", icon="X")
+        col.separator()
         col.prop(scene, "viewport_preview")
         sub = col.column()
         sub.enabled = scene.viewport_preview

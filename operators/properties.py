@@ -149,6 +149,13 @@ class SPHVolumeScene(bpy.types.PropertyGroup):
         name="Depth Test", default=True,
         description="Hide the volume behind scene geometry (at the depth where the volume "
                     "reaches half opacity); off = draw it over everything")
+    composite_scene: PointerProperty(
+        type=bpy.types.Scene, name="Volume Scene",
+        description="Companion scene that renders this scene's SPH volume with the SPH Volume "
+                    "engine for the compositor (set up by Composite Over Scene)")
+    composite_source: PointerProperty(
+        type=bpy.types.Scene, name="Volume Of",
+        description="The scene whose datasets, camera and surfaces this companion renders")
 
 
 CLASSES = (SPHVolumeDataset, SPHVolumeScene)

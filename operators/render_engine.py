@@ -9,16 +9,26 @@ reaches a file through the compositor (Render Layers' Depth into a File Output n
 in test_render_engine.py); 4.5 writes it into the multilayer EXR itself.
 Blender's own output settings write the files of an animation; for EXRs with the
 transmittance channel and skipping of finished frames use sph_volume.render_animation."""
+import time
+
 import bpy
 import numpy as np
 
+from ..gpu_shaders.scene_depth import scene_depth
 from ..sph_volume.errors import SPHVolumeError
-from .api import render_dataset, scene_resolution
+from .api import camera_from_scene, render_dataset, render_datasets, scene_resolution
+from .scene_composite import composite_source, is_companion
+from .scene_geometry import scene_triangles
 
 
 def image_to_rect(rgba):
     """(H, W, 4) top-down image -> flat float32 array of Blender's bottom-up rect rows."""
     return np.ascontiguousarray(np.asarray(rgba, dtype=np.float32)[::-1]).ravel()
+
+
+def column_density_pass(name):
+    """Render pass name of a dataset's column density (the field integrated along the ray)."""
+    return f"Column Density {name}"
 
 
 class SPHVolumeRenderEngine(bpy.types.RenderEngine):
@@ -28,39 +38,74 @@ class SPHVolumeRenderEngine(bpy.types.RenderEngine):
     bl_use_preview = False
 
     def update_render_passes(self, scene=None, renderlayer=None):
-        """Tell the compositor which passes come out: Combined, and Depth when enabled."""
+        """Tell the compositor which passes come out: Combined, Depth when enabled,
+        Transmittance, and a Column Density per dataset."""
         self.register_pass(scene, renderlayer, "Combined", 4, "RGBA", "COLOR")
         if renderlayer.use_pass_z:
             self.register_pass(scene, renderlayer, "Depth", 1, "Z", "VALUE")
+        for name in extra_passes(scene):
+            self.register_pass(scene, renderlayer, name, 1, "X", "VALUE")
 
     def render(self, depsgraph):
         scene = depsgraph.scene
         width, height = scene_resolution(scene)
+        layer_name = depsgraph.view_layer.name
         if depsgraph.view_layer.use_pass_z:
-            self.add_pass("Depth", 1, "Z", layer=depsgraph.view_layer.name)
+            self.add_pass("Depth", 1, "Z", layer=layer_name)
+        for name in extra_passes(scene):
+            self.add_pass(name, 1, "X", layer=layer_name)
         result = self.begin_result(0, 0, width, height)
         try:
             if self.test_break():
                 return
             self.update_stats("SPH Volume", f"frame {scene.frame_current}: resampling")
             try:
-                rendered, timings = render_dataset(scene, None, scene.frame_current, depsgraph)
+                rendered, timings = render_for_engine(scene, depsgraph, width, height)
             except (SPHVolumeError, OSError, ValueError) as exc:
                 self.report({"ERROR"}, str(exc))
                 return
             if self.test_break():
                 return
-            image = rendered.image
-            layer = result.layers[0]
-            layer.passes["Combined"].rect.foreach_set(image_to_rect(image.rgba))
-            depth = layer.passes.get("Depth")
-            if depth is not None:
-                depth.rect.foreach_set(image_to_rect(image.depth[..., None]))
+            fill_passes(result.layers[0], rendered)
             stages = ", ".join(f"{k} {v:.2f} s" for k, v in timings.items())
             self.update_stats("SPH Volume", f"frame {scene.frame_current}: {stages}")
             self.update_progress(1.0)
         finally:
             self.end_result(result)
+
+
+def extra_passes(scene):
+    """Names of the one-channel passes after Combined and Depth."""
+    source = composite_source(scene)
+    return ["Transmittance"] + [column_density_pass(o.name) for o in render_datasets(source)]
+
+
+def render_for_engine(scene, depsgraph, width, height):
+    """(RenderResult, timings) of a frame; a companion scene stops the rays at the surfaces
+    of the scene it composites over (its background set, in the same depsgraph)."""
+    source = composite_source(scene)
+    stop_depth = None
+    if is_companion(scene):
+        t0 = time.perf_counter()
+        camera = camera_from_scene(source, width, height, depsgraph)
+        stop_depth = scene_depth(camera, scene_triangles(depsgraph), width, height)
+        surfaces = time.perf_counter() - t0
+    rendered, timings = render_dataset(source, None, scene.frame_current, depsgraph, stop_depth=stop_depth)
+    if stop_depth is not None:
+        timings = {"surfaces": surfaces, **timings}
+    return rendered, timings
+
+
+def fill_passes(layer, rendered):
+    image = rendered.image
+    layer.passes["Combined"].rect.foreach_set(image_to_rect(image.rgba))
+    one_channel = {"Depth": image.depth, "Transmittance": image.transmittance}
+    for name, values in zip(getattr(rendered, 'layer_names', ()), getattr(rendered, 'column_density', ())):
+        one_channel[column_density_pass(name)] = values
+    for name, values in one_channel.items():
+        target = layer.passes.get(name)
+        if target is not None:
+            target.rect.foreach_set(image_to_rect(np.asarray(values)[..., None]))
 
 
 def compatible_panels():

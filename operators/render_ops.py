@@ -5,6 +5,7 @@ from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from ..sph_volume.errors import SPHVolumeError
 from .api import iter_render_animation, render_animation, render_to_exr
+from .scene_composite import disable_composite, enable_composite
 
 _ERRORS = (SPHVolumeError, OSError, ValueError)
 
@@ -125,4 +126,39 @@ class SPHVOLUME_OT_render_animation(bpy.types.Operator):
         self._finish(context)
 
 
-CLASSES = (SPHVOLUME_OT_render_exr, SPHVOLUME_OT_render_animation)
+class SPHVOLUME_OT_composite_enable(bpy.types.Operator):
+    """Put the SPH volume over this scene's own render (Cycles, EEVEE, ...): F12 and Render
+    Animation then give the composite, with the volume's rays stopped at the scene's surfaces"""
+    bl_idname = "sph_volume.composite_enable"
+    bl_label = "Composite Over Scene Render"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        try:
+            companion = enable_composite(context.scene)
+        except ValueError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"The volume renders in scene '{companion.name}'; the compositor "
+                              "puts it over this scene's render")
+        return {"FINISHED"}
+
+
+class SPHVOLUME_OT_composite_disable(bpy.types.Operator):
+    """Stop compositing the SPH volume over this scene's render (removes the companion scene
+    and the compositor nodes, reconnecting what they interrupted)"""
+    bl_idname = "sph_volume.composite_disable"
+    bl_label = "Remove Volume Composite"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene.sph_volume.composite_scene is not None
+
+    def execute(self, context):
+        disable_composite(context.scene)
+        return {"FINISHED"}
+
+
+CLASSES = (SPHVOLUME_OT_render_exr, SPHVOLUME_OT_render_animation,
+           SPHVOLUME_OT_composite_enable, SPHVOLUME_OT_composite_disable)

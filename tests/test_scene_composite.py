@@ -1,0 +1,161 @@
+"""The volume composited over a Cycles render: a cube partly inside a particle cloud.
+
+One F12 of the user's scene (engine Cycles) gives the composite; File Output nodes in the
+same compositor also write the two renders it was made from (Cycles' colour and Z, the
+volume's colour), so each link of the chain is checked on its own:
+- the compositor's output is the CPU composite V + (1 - alpha_V) S of the two renders;
+- the volume's rays stop at the scene's surfaces: the companion's image equals a direct
+  render with the depth our rasteriser gives, and that depth equals Cycles' Z pass away
+  from silhouettes (where Cycles averages several surfaces into a pixel);
+- the cube inside the cloud is seen through the part in front of it only: the composite
+  differs clearly from the full column pasted over the scene.
+Small on purpose (llvmpipe, 2 shared cores): 48x36 pixels, 1500 particles, 2 Cycles samples.
+"""
+import glob
+import os
+
+import numpy as np
+import pytest
+
+from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
+
+from sph_volume_render.gpu_shaders.scene_depth import scene_depth
+from sph_volume_render.operators import scene_composite
+from sph_volume_render.operators.api import camera_from_scene, render_dataset
+from sph_volume_render.operators.scene_geometry import scene_triangles
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.exr import read_exr
+from sph_volume_render.sph_volume.io.npz import write_npz
+from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH
+from sph_volume_render.sph_volume.scene.occluders import composite_over
+
+W, H = 48, 36
+
+
+@pytest.fixture(scope="module")
+def ball_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("composite") / "ball.npz"
+    write_npz(path, clustered_cloud(n=1500, clumps=1, seed=3))
+    return path
+
+
+def cube_in_cloud_scene(path):
+    """Cycles scene: the cloud, a cube of side 0.8 with a corner in its middle, a sun."""
+    scene = empty_scene()
+    assert bpy.ops.sph_volume.import_file(filepath=str(path)) == {"FINISHED"}
+    cloud = scene.objects[0]
+    cloud.sph_volume.field = "density"
+    cloud.sph_volume.unit_length = 0.3
+    bpy.ops.mesh.primitive_cube_add(size=0.8, location=(0.35, 0.1, 0.25))
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    scene.collection.objects.link(sun)
+    sun.rotation_euler = (0.6, 0.2, 0.3)
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 2
+    scene.cycles.device = "CPU"
+    set_resolution(scene, W, H)
+    add_camera(scene, (0.4, -4.0, 0.9), (0.0, 0.0, 0.0), clip=(0.1, 100.0))
+    scene.view_layers[0].use_pass_z = True
+    return scene, cloud
+
+
+def file_output(tree, folder, name, sockets):
+    """A File Output node writing ``sockets`` {label: socket} as one multilayer EXR."""
+    out = tree.nodes.new("CompositorNodeOutputFile")
+    if hasattr(out, "file_output_items"):                   # Blender 5.x
+        out.directory, out.file_name = str(folder) + os.sep, name
+        out.format.media_type = "MULTI_LAYER_IMAGE"
+        out.format.color_depth = "32"
+        for label, socket in sockets.items():
+            kind = "RGBA" if socket.type == "RGBA" else "FLOAT"
+            out.file_output_items.new(kind, label)
+            tree.links.new(socket, out.inputs[label])
+    else:                                                   # 4.5
+        out.base_path = os.path.join(str(folder), name)
+        out.format.file_format = "OPEN_EXR_MULTILAYER"
+        out.format.color_depth = "32"
+        out.layer_slots.clear()
+        for label, socket in sockets.items():
+            out.layer_slots.new(label)
+            tree.links.new(socket, out.inputs[label])
+    return out
+
+
+def read_layers(folder, name):
+    path = sorted(glob.glob(os.path.join(str(folder), name + "*.exr")))[-1]
+    return read_exr(path)
+
+
+def channels_of(exr, label, names):
+    found = [k for k in exr if k.split(".")[-2:-1] == [label] or k.startswith(label + ".")]
+    pick = {k.split(".")[-1]: exr[k] for k in found}
+    return np.stack([pick[c] for c in names], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def composite_render(ball_file, tmp_path_factory):
+    """(scene, cloud, composite RGBA, Cycles RGBA, Cycles Z, volume RGBA) of one F12."""
+    from tests.gpu_helpers import bpy as _  # noqa: F401
+    import sph_volume_render as ext
+    ext.register()
+    folder = tmp_path_factory.mktemp("composite_out")
+    try:
+        scene, cloud = cube_in_cloud_scene(ball_file)
+        companion = scene_composite.enable_composite(scene)
+        tree = scene_composite.compositor_tree(scene)
+        own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"
+                   and n.scene == scene)
+        volume = tree.nodes[scene_composite.LAYERS_NODE]
+        file_output(tree, folder, "passes", {"Scene": own.outputs["Image"],
+                                             "SceneZ": own.outputs["Depth"],
+                                             "Volume": volume.outputs["Image"]})
+        s = scene.render.image_settings
+        s.file_format, s.color_depth, s.color_mode = "OPEN_EXR", "32", "RGBA"
+        scene.render.filepath = str(folder / "composite.exr")
+        assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+        stored = read_exr(folder / "composite.exr")
+        composite = np.stack([stored[c] for c in "RGBA"], axis=-1)
+        passes = read_layers(folder, "passes")
+        yield (scene, cloud, companion, composite, channels_of(passes, "Scene", "RGBA"),
+               channels_of(passes, "SceneZ", "V")[..., 0], channels_of(passes, "Volume", "RGBA"))
+    finally:
+        ext.unregister()
+
+
+def test_the_compositor_puts_the_volume_over_the_scene_premultiplied(composite_render):
+    scene, cloud, companion, composite, colour, z, volume = composite_render
+    assert companion.render.engine == "SPH_VOLUME" and scene.render.engine == "CYCLES"
+    # both renders hold something: the cube and the cloud overlap in the image
+    assert (z < 1e9).sum() > 100 and volume[..., 3].max() > 0.3
+    expected = composite_over(volume, colour)
+    assert np.abs(composite - expected).max() < 1e-5      # float32 rounding of one blend
+
+
+def test_the_volume_stops_at_the_surfaces_of_the_scene(composite_render):
+    scene, cloud, companion, composite, colour, z, volume = composite_render
+    camera = camera_from_scene(scene, W, H)
+    ours = scene_depth(camera, scene_triangles(bpy.context.evaluated_depsgraph_get()), W, H)
+    hit = z < 1e9
+    # away from silhouettes (all 3x3 neighbours on the cube) our depth is Cycles' Z
+    inner = hit.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.roll(np.roll(hit, dy, 0), dx, 1)
+    assert inner.sum() > 50
+    assert np.abs(ours[inner] - z[inner]).max() < 1e-5 * z[inner].max()
+    assert np.all(ours[~hit & ~np.roll(hit, 1, 0) & ~np.roll(hit, -1, 0)
+                       & ~np.roll(hit, 1, 1) & ~np.roll(hit, -1, 1)] == BACKGROUND_DEPTH)
+    direct, _ = render_dataset(scene, cloud, stop_depth=ours)
+    assert np.abs(volume - direct.image.rgba).max() < 1e-6
+
+
+def test_the_cube_inside_shows_through_the_front_part_only(composite_render):
+    scene, cloud, companion, composite, colour, z, volume = composite_render
+    full, _ = render_dataset(scene, cloud)           # the whole column, no surfaces
+    pasted = composite_over(full.image.rgba, colour)
+    on_cube = z < 1e9
+    # where the cube is, less volume lies in front of it than in the whole column
+    assert (full.image.rgba[..., 3][on_cube] - volume[..., 3][on_cube]).max() > 0.1
+    assert np.abs(composite - pasted)[on_cube].max() > 0.05
+    # where there is no cube the composite is the volume over the background
+    assert np.abs(composite - pasted)[~on_cube].max() < 1e-5
