@@ -28,8 +28,10 @@ def write_exr(path, image, compression="ZIP", extra_header=None):
 
 
 def read_exr(path):
-    """{channel name: (H, W) float32 array} of an EXR file."""
+    """{channel name: (H, W) float32 array} of an EXR file, every part of a multi-part one
+    (Blender 5's multilayer EXRs put each pass in a part of its own)."""
     import OpenEXR
 
     with OpenEXR.File(str(path), separate_channels=True) as f:
-        return {name: np.array(ch.pixels) for name, ch in f.channels().items()}
+        return {name: np.array(ch.pixels)
+                for part in f.parts for name, ch in part.channels.items()}

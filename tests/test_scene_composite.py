@@ -21,6 +21,7 @@ from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
 
 from sph_volume_render.gpu_shaders.scene_depth import scene_depth
 from sph_volume_render.operators import scene_composite
+from sph_volume_render.operators.pass_output import file_output_node
 from sph_volume_render.operators.api import camera_from_scene, render_dataset
 from sph_volume_render.operators.scene_geometry import scene_triangles
 from sph_volume_render.sph_volume.demo import clustered_cloud
@@ -59,28 +60,6 @@ def cube_in_cloud_scene(path):
     return scene, cloud
 
 
-def file_output(tree, folder, name, sockets):
-    """A File Output node writing ``sockets`` {label: socket} as one multilayer EXR."""
-    out = tree.nodes.new("CompositorNodeOutputFile")
-    if hasattr(out, "file_output_items"):                   # Blender 5.x
-        out.directory, out.file_name = str(folder) + os.sep, name
-        out.format.media_type = "MULTI_LAYER_IMAGE"
-        out.format.color_depth = "32"
-        for label, socket in sockets.items():
-            kind = "RGBA" if socket.type == "RGBA" else "FLOAT"
-            out.file_output_items.new(kind, label)
-            tree.links.new(socket, out.inputs[label])
-    else:                                                   # 4.5
-        out.base_path = os.path.join(str(folder), name)
-        out.format.file_format = "OPEN_EXR_MULTILAYER"
-        out.format.color_depth = "32"
-        out.layer_slots.clear()
-        for label, socket in sockets.items():
-            out.layer_slots.new(label)
-            tree.links.new(socket, out.inputs[label])
-    return out
-
-
 def read_layers(folder, name):
     path = sorted(glob.glob(os.path.join(str(folder), name + "*.exr")))[-1]
     return read_exr(path)
@@ -106,7 +85,7 @@ def composite_render(ball_file, tmp_path_factory):
         own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"
                    and n.scene == scene)
         volume = tree.nodes[scene_composite.LAYERS_NODE]
-        file_output(tree, folder, "passes", {"Scene": own.outputs["Image"],
+        file_output_node(tree, folder, "passes", {"Scene": own.outputs["Image"],
                                              "SceneZ": own.outputs["Depth"],
                                              "Volume": volume.outputs["Image"]})
         s = scene.render.image_settings
