@@ -70,6 +70,7 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                              "start of the transfer function")
     range_max: FloatProperty(name="Max", default=1.0, description="Field value mapped to its end")
     colormap: EnumProperty(name="Colours", items=[("fire", "Fire", "black, red, yellow, white"),
+                                                  ("ocean", "Ocean", "deep blue, cyan, white"),
                                                   ("grey", "Grey", "black to white")])
     max_opacity: FloatProperty(name="Opacity", default=0.9, min=0.0, max=1.0,
                                description="Opacity at the top of the range, per unit length")

@@ -62,12 +62,15 @@ class TransferFunction:
 
     @staticmethod
     def preset(name, vmin, vmax, scaling="log", unit_length=1.0, n=256, max_opacity=0.9):
-        """A ready-made table: 'fire' (black-red-yellow-white) or 'grey'; opacity ramps with t."""
+        """A ready-made table: 'fire' (black-red-yellow-white), 'ocean' (blue-cyan-white)
+        or 'grey'; opacity ramps with t."""
         t = np.linspace(0.0, 1.0, n)
         if name == "fire":
             rgb = np.stack([np.clip(3 * t, 0, 1), np.clip(3 * t - 1, 0, 1), np.clip(3 * t - 2, 0, 1)], 1)
         elif name == "grey":
             rgb = np.stack([t, t, t], 1)
+        elif name == "ocean":   # deep blue through cyan to white: water, cold gas
+            rgb = np.stack([t ** 2, 0.15 + 0.85 * t ** 1.2, 0.45 + 0.55 * np.sqrt(t)], 1)
         else:
             raise ValueError(f"unknown preset '{name}'")
         alpha = max_opacity * t ** 3   # faint gas stays see-through, dense gas glows
