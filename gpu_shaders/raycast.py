@@ -1,8 +1,12 @@
-"""GPU ray casting of the perspective grid, slab by slab, into RGBA + depth + transmittance.
+"""GPU ray casting of the perspective grid, slab by slab, into RGBA + depth + transmittance
+(and, when asked, each dataset's column density).
 
-Two pairs of 2D float textures ping-pong: each slab reads the colour, depth and
-transmittance accumulated so far and writes the sum with its own slices."""
+Two sets of 2D float textures ping-pong: each slab reads the colour, depth, transmittance
+(and column sums) accumulated so far and writes the sum with its own slices."""
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
 
 import gpu
 import numpy as np
@@ -11,7 +15,8 @@ from ..sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .shaders import raycast_shader
-from .textures import lut_texture, read_pixels, slice_depth_texture, unit_quad
+from .textures import (data_texture, lut_rows_texture, lut_texture, read_pixels,
+                       slice_depth_texture, table_texture, unit_quad)
 
 
 def shader_value_mapping(tf, field_scale):
@@ -23,40 +28,69 @@ def shader_value_mapping(tf, field_scale):
     return scale * field_scale, offset
 
 
-class SlabRayCaster:
-    """Composites slabs into the image; ``iso`` = (values, RGBA colours) of iso-surfaces in
-    true field units, ``dvr`` whether the volume itself is drawn."""
+#: What a stop depth of "no surface" becomes in the float32 texture (beyond any grid).
+FAR_AWAY = 1e30
 
-    def __init__(self, grid, tf, width, height, field_scale, terminate_transmittance=0.0,
-                 dvr=True, iso=((), ()), weight_scale=None):
-        self.grid, self.tf, self.width, self.height = grid, tf, int(width), int(height)
-        self.dvr = dvr
+
+@dataclass
+class Look:
+    """How the ray caster sees one dataset's grid: its transfer function, the grid's field
+    scale, and the Shepard weight scale (None: the plain SPH sum)."""
+    tf: object
+    field_scale: float
+    weight_scale: Optional[float] = None
+
+    def params(self):
+        """Texels 2d, 2d + 1 of layer_params: (value scale, offset, 1 / unit_length, weight
+        scale or 0), (table length, log scaling, table starts transparent, 0)."""
+        scale, offset = shader_value_mapping(self.tf, self.field_scale)
+        return [(scale, offset, 1.0 / self.tf.unit_length, self.weight_scale or 0.0),
+                (len(self.tf.lut), self.tf.scaling == "log", self.tf.lut[0, 3] == 0.0, 0.0)]
+
+
+class SlabRayCaster:
+    """Composites slabs into the image. ``looks``: one Look per dataset sharing the slices
+    (texture layer d * layer_stride + k - layer_base); ``iso`` = (values, RGBA colours) of
+    iso-surfaces in true field units (one dataset only), ``dvr`` whether the volume itself
+    is drawn; ``stop_depth`` (height, width) top-down view depths where rays end (inf: no
+    surface); ``column_density`` adds each dataset's field x length along the ray."""
+
+    def __init__(self, grid, looks, width, height, terminate_transmittance=0.0, dvr=True,
+                 iso=((), ()), stop_depth=None, column_density=False):
+        self.grid, self.width, self.height = grid, int(width), int(height)
+        self.looks, self.dvr, self.columns = list(looks), dvr, bool(column_density)
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
         iso_values, iso_colours = iso
-        self.shader = raycast_shader(tf.scaling == "log", len(tf.lut), tf.lut[0, 3] == 0.0,
-                                     same_res, BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE,
+        self.shader = raycast_shader(same_res, BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE,
                                      terminate_transmittance, dvr, len(iso_values),
-                                     normalise=weight_scale is not None)
-        self.weight_scale = weight_scale   # Shepard normalisation when given (volume_scale)
+                                     n_layers=len(self.looks), stop_depth=stop_depth is not None,
+                                     column=self.columns)
         self.iso_table = None
         if len(iso_values):   # texel 2n: (value in grid units, 0, 0, 0); 2n + 1: RGBA
             table = np.zeros((2 * len(iso_values), 4), np.float32)
-            table[0::2, 0] = np.asarray(iso_values, np.float64) / field_scale
+            table[0::2, 0] = np.asarray(iso_values, np.float64) / self.looks[0].field_scale
             table[1::2] = iso_colours
             self.iso_table = lut_texture(table)
-        # buffer 0 starts as "nothing yet": no colour, background depth, transmittance 1
+        self.stop_tex = None
+        if stop_depth is not None:   # GPU rows are bottom-up
+            self.stop_tex = table_texture(np.minimum(stop_depth[::-1], FAR_AWAY))
+        # buffer 0 starts as "nothing yet": no colour, background depth, transmittance 1,
+        # no column
         zeros = np.zeros((self.height, self.width, 4), np.float32)
         aux0 = zeros.copy()
         aux0[..., 0], aux0[..., 1] = BACKGROUND_DEPTH, 1.0
-        start = (self._texture(zeros), self._texture(aux0))
-        spare = (self._texture(), self._texture())
-        self.buffers = [(c, a, gpu.types.GPUFrameBuffer(color_slots=(c, a)))
-                        for c, a in (start, spare)]
+        n_targets = 4 if self.columns else 2
+        start = [self._texture(zeros), self._texture(aux0)]
+        start += [self._texture(zeros) for _ in range(n_targets - 2)]
+        spare = [self._texture() for _ in range(n_targets)]
+        self.buffers = [(ts, gpu.types.GPUFrameBuffer(color_slots=tuple(ts)))
+                        for ts in (start, spare)]
         self.current = 0
         self.batch = unit_quad(self.shader)
-        self.lut = lut_texture(tf.lut)
+        self.lut = lut_rows_texture([look.tf.lut for look in self.looks])
+        self.params = data_texture([row for look in self.looks for row in look.params()],
+                                   TEX_WIDTH)
         self.depth_tex = slice_depth_texture(grid, TEX_WIDTH)
-        self.value_scale, self.value_offset = shader_value_mapping(tf, field_scale)
 
     def _texture(self, values=None):
         size = (self.width, self.height)
@@ -65,12 +99,13 @@ class SlabRayCaster:
         return gpu.types.GPUTexture(size, format="RGBA32F",
                                     data=gpu.types.Buffer("FLOAT", values.size, values.ravel()))
 
-    def composite(self, slab_texture, slice_begin, slice_end, layer_base):
-        """Add slices [slice_begin, slice_end) held in slab_texture (layer 0 = layer_base)."""
-        src = self.buffers[self.current]
-        dst = self.buffers[1 - self.current]
+    def composite(self, slab_texture, slice_begin, slice_end, layer_base, layer_stride=0):
+        """Add slices [slice_begin, slice_end) held in slab_texture (dataset d's slice k at
+        layer d * layer_stride + k - layer_base)."""
+        src, _ = self.buffers[self.current]
+        _, dst = self.buffers[1 - self.current]
         shader, grid = self.shader, self.grid
-        with dst[2].bind():
+        with dst.bind():
             gpu.state.viewport_set(0, 0, self.width, self.height)
             gpu.state.blend_set("NONE")
             gpu.state.depth_test_set("NONE")
@@ -81,34 +116,50 @@ class SlabRayCaster:
             shader.uniform_float("image_res", (float(self.width), float(self.height)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
             shader.uniform_sampler("slice_depths", self.depth_tex)
-            if self.dvr:   # (uniforms a shader does not use are optimised away)
+            shader.uniform_sampler("layer_params", self.params)
+            if self.dvr:   # (samplers a shader does not use are optimised away)
                 shader.uniform_sampler("lut", self.lut)
-                shader.uniform_float("unit_length", self.tf.unit_length)
-                shader.uniform_float("value_scale", float(self.value_scale))
-                shader.uniform_float("value_offset", float(self.value_offset))
             if self.iso_table is not None:
                 shader.uniform_sampler("iso_table", self.iso_table)
-            if self.weight_scale is not None:
-                shader.uniform_float("weight_scale", float(self.weight_scale))
+            if self.stop_tex is not None:
+                shader.uniform_sampler("stop_depth", self.stop_tex)
+            if self.columns:
+                shader.uniform_sampler("prev_column0", src[2])
+                shader.uniform_sampler("prev_column1", src[3])
             shader.uniform_int("slice_begin", int(slice_begin))
             shader.uniform_int("slice_end", int(slice_end))
             shader.uniform_int("layer_base", int(layer_base))
+            if len(self.looks) > 1:
+                shader.uniform_int("layer_stride", int(layer_stride))
             self.batch.draw(shader)
         self.current = 1 - self.current
 
+    def _read(self, slot):
+        return read_pixels(self.buffers[self.current][1], self.width, self.height, 4, slot=slot)
+
     def transmittance(self):
         """Transmittance so far, (height, width) bottom-up (for the occlusion map)."""
-        return read_pixels(self.buffers[self.current][2], self.width, self.height, 4, slot=1)[..., 1]
+        return self._read(1)[..., 1]
 
     def image(self):
-        fb = self.buffers[self.current][2]
-        rgba = read_pixels(fb, self.width, self.height, 4, slot=0)
-        extra = read_pixels(fb, self.width, self.height, 4, slot=1)
+        rgba, extra = self._read(0), self._read(1)
         return Image(rgba[::-1].copy(), extra[::-1, :, 0].copy(), extra[::-1, :, 1].copy())
+
+    def column_density(self):
+        """(datasets, height, width) float64 top-down: each dataset's field x length along
+        the ray, true units (the compensated float32 sum and its correction, scaled)."""
+        if not self.columns:
+            return None
+        out = np.empty((len(self.looks), self.height, self.width))
+        targets = [self._read(2).astype(np.float64), self._read(3).astype(np.float64)]
+        for d, look in enumerate(self.looks):
+            pair = targets[d // 2][::-1, :, 2 * (d % 2):2 * (d % 2) + 2]
+            out[d] = (pair[..., 0] - pair[..., 1]) * look.field_scale
+        return out
 
 
 def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0):
     """Image (top-down) of a whole-grid texture as seen through ``tf`` at width x height."""
-    caster = SlabRayCaster(grid, tf, width, height, field_scale, terminate_transmittance)
+    caster = SlabRayCaster(grid, [Look(tf, field_scale)], width, height, terminate_transmittance)
     caster.composite(grid_texture, 0, grid.res_z, 0)
     return caster.image()

@@ -1,4 +1,5 @@
-"""One frame: particles + camera + settings -> Image, through the GPU.
+"""One frame: particles + camera + settings -> Image, through the GPU; or several datasets
+sharing one grid (``render_layers``), mixed slice by slice inside the volume.
 
 The stages and their timings (seconds) are kept apart so callers can report them:
 select (level of detail in the particle hierarchy; CPU), plan (near/far fit, grid, splat
@@ -15,6 +16,8 @@ import numpy as np
 from ..sph_volume.camera import fit_near_far
 from ..sph_volume.hierarchy import build as build_hierarchy
 from ..sph_volume.kernels import get_kernel
+from ..sph_volume.layers import (Layer, camera_in_layer, check_layers, moved, moved_settings,
+                                 stop_depths)
 from ..sph_volume.lod import select
 from ..sph_volume.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
@@ -23,8 +26,33 @@ from ..sph_volume.splatting import plan_splats, with_min_footprint
 from .context import ensure_gpu_context
 from ..sph_volume.occlusion import occluded, opacity_mipmap, screen_circles
 from ..sph_volume.slabs import SlabLayout, SlabPairs
-from .raycast import SlabRayCaster
-from .resample import BYTES_PER_VOXEL, SlabResampler
+from .raycast import Look, SlabRayCaster
+from .resample import BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear, slab_texture
+
+__all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "frame_grid"]
+
+
+def _true_grid(grid_values, plan):
+    raw = grid_values.astype(np.float64)
+    raw[..., 0] *= plan.field_scale
+    raw[..., 1] *= plan.volume_scale
+    return raw
+
+
+@dataclass
+class LayerResult:
+    """One dataset's part of a frame."""
+    name: str
+    settings: object              # RenderSettings it was resampled with (common space)
+    plan: object                  # SplatPlan
+    transfer: object              # TransferFunction used (opacity length in common units)
+    resampled: object             # the Particles that were splatted (LOD selection, moved)
+    lod: dict = field(default_factory=dict)
+    grid_values: object = None    # (res_z, res_y, res_x, 2) float32, only with keep_grid=True
+
+    def read_grid(self):
+        """The resampled grid in true units: (res_z, res_y, res_x, 2) float64."""
+        return _true_grid(self.grid_values, self.plan)
 
 
 @dataclass
@@ -32,27 +60,31 @@ class RenderResult:
     image: object                 # sph_volume.reference.Image
     camera: object                # camera with fitted near/far
     grid: object                  # PerspectiveGrid
-    plan: object                  # SplatPlan
-    transfer: object              # TransferFunction used
+    plan: object                  # SplatPlan (the first dataset's)
+    transfer: object              # TransferFunction used (the first dataset's)
     timings: dict = field(default_factory=dict)
     grid_values: object = None    # (res_z, res_y, res_x, 2) float32, only with keep_grid=True
     resampled: object = None      # the Particles that were splatted (the LOD selection)
     lod: dict = field(default_factory=dict)     # counts from the selection
     stats: dict = field(default_factory=dict)   # slabs, pairs drawn, particles culled
+    layers: list = field(default_factory=list)  # LayerResult per dataset, in input order
+    column_density: object = None  # (datasets, H, W) float64 top-down, when asked for
 
     def read_grid(self):
         """The resampled grid in true units: (res_z, res_y, res_x, 2) float64."""
-        raw = self.grid_values.astype(np.float64)
-        raw[..., 0] *= self.plan.field_scale
-        raw[..., 1] *= self.plan.volume_scale
-        return raw
+        return _true_grid(self.grid_values, self.plan)
 
 
 def frame_grid(particles, camera, width, height, settings):
     """Fitted camera and perspective grid for one view (pure CPU)."""
     kernel = get_kernel(settings.kernel)
-    cam, visible = fit_near_far(camera, particles.positions,
-                                kernel.support * particles.smoothing_length)
+    return fit_grid(particles.positions, kernel.support * particles.smoothing_length, camera,
+                    width, height, settings)
+
+
+def fit_grid(positions, support_radii, camera, width, height, settings):
+    """frame_grid for spheres (centres, support radii): of every dataset of a frame."""
+    cam, visible = fit_near_far(camera, positions, support_radii)
     gx = max(1, int(round(width * settings.grid_scale)))
     gy = max(1, int(round(height * settings.grid_scale)))
     if not visible.any():   # nothing to see: one slice, no resampling work
@@ -72,80 +104,190 @@ def level_of_detail(particles, camera, grid_res_y, settings, hierarchy=None):
     return selection.particles(), selection.counts_report()
 
 
-def render(particles, camera, width, height, settings=None, keep_grid=False, hierarchy=None):
-    """One frame through depth slabs, front to back, with occlusion culling.
+
+def render(particles, camera, width, height, settings=None, keep_grid=False, hierarchy=None,
+           stop_depth=None, column_density=False):
+    """One frame of one dataset: ``render_layers`` with a single layer.
 
     keep_grid: also read back every slab's core slices into ``RenderResult.grid_values``
     (tests and benchmarks; costs a read-back per slice)."""
-    settings = settings or RenderSettings()
+    return render_layers([Layer(particles, settings, hierarchy)], camera, width, height,
+                         stop_depth, column_density, keep_grid)
+
+
+@dataclass
+class _Prepared:
+    """One dataset ready to plan: LOD selection in the common space and its settings."""
+    name: str
+    settings: object
+    transfer: object
+    resampled: object
+    lod: dict
+    kernel: object = None
+    plan: object = None
+
+
+def _prepare(layer, camera, grid_res_y, depth_scale):
+    """LOD selection in the dataset's own space (its cached hierarchy fits there), then the
+    selection moved to the common space."""
+    settings = layer.settings or RenderSettings()
+    particles = layer.particles
+    tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
+                                            extent=data_extent(particles))
+    own = camera_in_layer(camera, layer.to_world)
+    resampled, lod = level_of_detail(particles, own, grid_res_y, settings, layer.hierarchy)
+    resampled = with_min_footprint(resampled, own, grid_res_y, settings.min_footprint_voxels,
+                                   depth_scale)
+    resampled = moved(resampled, settings.field, layer.to_world)
+    settings, tf = moved_settings(settings, tf, layer.to_world)
+    return _Prepared(layer.name, settings, tf, resampled, lod, get_kernel(settings.kernel))
+
+
+def _shared_grid(prepared, camera, width, height, frame):
+    """One grid for all datasets: near and far fit the union of their supports."""
+    positions = np.concatenate([p.resampled.positions for p in prepared])
+    radii = np.concatenate([p.kernel.support * p.resampled.smoothing_length for p in prepared])
+    return fit_grid(positions, radii, camera, width, height, frame)[:2]
+
+
+def render_layers(layers, camera, width, height, stop_depth=None, column_density=False,
+                  keep_grid=False):
+    """Several datasets (``Layer``s, up to layers.MAX_LAYERS) in one frame, resampled into
+    grids that share the slices of one PerspectiveGrid and mixed slice by slice
+    (emission-absorption: optical depths add, emission weighted by each one's).
+
+    The first layer's settings rule what is shared: grid_scale, depth_scale, max_slices,
+    memory_budget_mb (the slab budget of all datasets together), occlusion and termination.
+    ``stop_depth``: (height, width) top-down view depths (Blender's Z pass) where rays end;
+    >= 1e9 or inf for no surface. ``column_density``: also each dataset's field integrated
+    along the pixel-centre ray up to the stop or the far end (RenderResult.column_density);
+    occlusion culling is then off and termination stops only the colour."""
+    check_layers(layers)
+    stop = stop_depths(stop_depth, width, height)
     # the image decides the aspect; the camera's vertical field of view is kept
     camera = replace(camera, aspect=float(width) / float(height))
     ensure_gpu_context()
-    kernel = get_kernel(settings.kernel)
+    frame = layers[0].settings or RenderSettings()
     t0 = time.perf_counter()
-    grid_res_y = max(1, int(round(height * settings.grid_scale)))
-    resampled, lod = level_of_detail(particles, camera, grid_res_y, settings, hierarchy)
+    grid_res_y = max(1, int(round(height * frame.grid_scale)))
+    prepared = [_prepare(layer, camera, grid_res_y, frame.depth_scale) for layer in layers]
     t_select = time.perf_counter()
-    resampled = with_min_footprint(resampled, camera, grid_res_y, settings.min_footprint_voxels,
-                                   settings.depth_scale)
-    cam, grid, _ = frame_grid(resampled, camera, width, height, settings)
-    plan = plan_splats(resampled, settings.field, cam, grid, kernel, settings.footprint)
-    tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
-                                            extent=data_extent(particles))
-    iso = settings.iso_table()
+    cam, grid = _shared_grid(prepared, camera, width, height, frame)
+    for p in prepared:
+        p.plan = plan_splats(p.resampled, p.settings.field, cam, grid, p.kernel,
+                             p.settings.footprint)
+    iso = frame.iso_table()
     # iso normals reach two slices across a slab border: keep them resident as ghosts
+    n = len(prepared)
     layout = SlabLayout.from_budget(grid.res_x, grid.res_y, grid.res_z,
-                                    settings.memory_budget_mb * 2 ** 20, BYTES_PER_VOXEL,
-                                    overlap=2 if iso[0] else 0)
-    slab_pairs = SlabPairs(plan.pairs)
-    culling = settings.occlusion_transmittance > 0 and layout.n_slabs > 1
-    if culling:   # screen footprints, only needed to test particles against opaque pixels
-        circles = screen_circles(plan.view.astype(np.float64), kernel.support * plan.view[:, 3],
-                                 grid.tan_x, grid.tan_y, int(width), int(height))
+                                    frame.memory_budget_mb * 2 ** 20 / n, BYTES_PER_VOXEL,
+                                    overlap=2 if iso[0] else 0,
+                                    max_depth=MAX_ARRAY_LAYERS // n)
     t1 = time.perf_counter()
-    resampler = SlabResampler(plan, grid, kernel, layout.texture_depth)
-    caster = SlabRayCaster(grid, tf, width, height, plan.field_scale,
-                           settings.terminate_transmittance, settings.mode != "iso", iso,
-                           plan.volume_scale if settings.normalise else None)
-    culled = np.zeros(plan.n_visible, bool)
-    grid_values = np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
-    t_resample = t_raycast = t_cull = 0.0
-    slabs_done = 0
-    # in pure DVR with a transfer function that starts transparent, slices no particle
-    # reaches add nothing: the ray caster skips them (iso crossings need every slice)
-    skip_empty = settings.mode == "dvr" and tf.lut[0, 3] == 0.0
-    for i in range(layout.n_slabs):
-        ta = time.perf_counter()
-        pairs = slab_pairs.for_slab(layout, i, culled)
-        texture = resampler.resample(pairs, layout.layer_base(i))
-        tb = time.perf_counter()
-        k0, k1 = layout.core(i)
-        if skip_empty:
-            occupied = pairs[:, 1] if len(pairs) else np.zeros(0)
-            k0, k1 = (max(k0, int(occupied.min())), min(k1, int(occupied.max()) + 1)) \
-                if len(occupied) else (k0, k0)
-        if k1 > k0:
-            caster.composite(texture, k0, k1, layout.layer_base(i))
-        tc = time.perf_counter()
-        k0, k1 = layout.core(i)
-        t_resample, t_raycast = t_resample + tb - ta, t_raycast + tc - tb
-        slabs_done += 1
-        if keep_grid:
-            base = layout.layer_base(i)
-            grid_values[k0:k1] = resampler.read_layers(k0 - base, k1 - base)
-        last = i == layout.n_slabs - 1
-        if culling and not last and (i + 1) % settings.cull_every == 0:
-            levels = opacity_mipmap(caster.transmittance(), settings.occlusion_transmittance)
-            if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
-                culled[slab_pairs.particles_from(layout.core(i + 1)[0])] = True
-                break
-            culled |= occluded(levels, *circles)
-            t_cull += time.perf_counter() - tc
+    looks = [Look(p.transfer, p.plan.field_scale,
+                  p.plan.volume_scale if p.settings.normalise else None) for p in prepared]
+    caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
+                           frame.mode != "iso", iso, stop, column_density)
+    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid)
+    culling = frame.occlusion_transmittance > 0 and layout.n_slabs > 1 and not column_density
+    slabs.run(frame, culling)
     image = caster.image()
+    columns = caster.column_density()
     t3 = time.perf_counter()
-    timings = {"select": t_select - t0, "plan": t1 - t_select, "resample": t_resample,
-               "raycast": t_raycast + (t3 - tc), "cull": t_cull}
-    stats = {"slabs": layout.n_slabs, "slabs_rendered": slabs_done,
-             "slab_slices": layout.slab_slices, "pairs": plan.n_pairs,
-             "pairs_drawn": resampler.pairs_drawn, "particles_culled": int(culled.sum())}
-    return RenderResult(image, cam, grid, plan, tf, timings, grid_values, resampled, lod, stats)
+    timings = {"select": t_select - t0, "plan": t1 - t_select, "resample": slabs.t_resample,
+               "raycast": slabs.t_raycast + (t3 - slabs.t_end), "cull": slabs.t_cull}
+    stats = {"slabs": layout.n_slabs, "slabs_rendered": slabs.done,
+             "slab_slices": layout.slab_slices,
+             "pairs": sum(p.plan.n_pairs for p in prepared),
+             "pairs_drawn": sum(r.pairs_drawn for r in slabs.resamplers),
+             "particles_culled": int(sum(c.sum() for c in slabs.culled))}
+    results = [LayerResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
+               for p, g in zip(prepared, slabs.grid_values)]
+    first = results[0]
+    return RenderResult(image, cam, grid, first.plan, first.transfer, timings,
+                        first.grid_values, first.resampled, first.lod, stats, results, columns)
+
+
+class _Slabs:
+    """The front-to-back slab loop of a frame: every dataset resampled into its layers of
+    the shared slab texture, then one ray-casting pass over all of them."""
+
+    def __init__(self, prepared, grid, layout, caster, width, height, keep_grid):
+        self.prepared, self.grid, self.layout, self.caster = prepared, grid, layout, caster
+        self.width, self.height = int(width), int(height)
+        depth = layout.texture_depth
+        self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared))
+        self.resamplers = [SlabResampler(p.plan, grid, p.kernel, depth, texture=self.texture,
+                                         layer_offset=d * depth)
+                           for d, p in enumerate(prepared)]
+        self.pairs = [SlabPairs(p.plan.pairs) for p in prepared]
+        self.culled = [np.zeros(p.plan.n_visible, bool) for p in prepared]
+        self.grid_values = [np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
+                            for _ in prepared]
+        self.t_resample = self.t_raycast = self.t_cull = 0.0
+        self.done = 0
+        self.t_end = time.perf_counter()
+
+    def run(self, frame, culling):
+        layout = self.layout
+        if culling:   # screen footprints, only needed to test particles against opaque pixels
+            circles = [screen_circles(p.plan.view.astype(np.float64),
+                                      p.kernel.support * p.plan.view[:, 3], self.grid.tan_x,
+                                      self.grid.tan_y, self.width, self.height)
+                       for p in self.prepared]
+        # in pure DVR with transfer functions that start transparent, slices no particle
+        # reaches add nothing: the ray caster skips them (iso crossings need every slice)
+        skip_empty = frame.mode == "dvr" and all(p.transfer.lut[0, 3] == 0.0
+                                                 for p in self.prepared)
+        for i in range(layout.n_slabs):
+            ta = time.perf_counter()
+            occupied = self._resample(i)
+            tb = time.perf_counter()
+            k0, k1 = layout.core(i)
+            if skip_empty:
+                k0, k1 = (max(k0, int(occupied.min())), min(k1, int(occupied.max()) + 1)) \
+                    if len(occupied) else (k0, k0)
+            if k1 > k0:
+                self.caster.composite(self.texture, k0, k1, layout.layer_base(i),
+                                      layout.texture_depth)
+            tc = time.perf_counter()
+            self.t_resample, self.t_raycast = self.t_resample + tb - ta, self.t_raycast + tc - tb
+            self.done += 1
+            self._keep(i)
+            self.t_end = time.perf_counter()
+            last = i == layout.n_slabs - 1
+            if culling and not last and (i + 1) % frame.cull_every == 0:
+                if self._cull(i, frame.occlusion_transmittance, circles):
+                    break
+                self.t_cull += time.perf_counter() - tc
+        self.t_end = time.perf_counter()
+
+    def _resample(self, i):
+        """Every dataset's pairs of slab i into its layers; the slices any of them reach."""
+        clear(self.texture)
+        base = self.layout.layer_base(i)
+        occupied = []
+        for resampler, pairs, culled in zip(self.resamplers, self.pairs, self.culled):
+            chunk = pairs.for_slab(self.layout, i, culled)
+            resampler.draw(chunk, base)
+            occupied.append(chunk[:, 1])
+        return np.concatenate(occupied)
+
+    def _keep(self, i):
+        k0, k1 = self.layout.core(i)
+        base = self.layout.layer_base(i)
+        for values, resampler in zip(self.grid_values, self.resamplers):
+            if values is not None:
+                values[k0:k1] = resampler.read_layers(k0 - base, k1 - base)
+
+    def _cull(self, i, t_opaque, circles):
+        """Mark particles hidden behind opaque pixels; True when every pixel is opaque."""
+        levels = opacity_mipmap(self.caster.transmittance(), t_opaque)
+        if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
+            start = self.layout.core(i + 1)[0]
+            for culled, pairs in zip(self.culled, self.pairs):
+                culled[pairs.particles_from(start)] = True
+            return True
+        for culled, c in zip(self.culled, circles):
+            culled |= occluded(levels, *c)
+        return False

@@ -24,6 +24,8 @@ from .textures import (data_texture, layer_framebuffer, read_layers, slice_depth
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
+#: Layers of a 2D-array texture every backend we meet allows (OpenGL's guaranteed minimum).
+MAX_ARRAY_LAYERS = 2048
 #: Pairs drawn per instanced call; each call's pair list fits one data texture.
 PAIRS_PER_DRAW = TEX_WIDTH * 1024
 
@@ -53,15 +55,19 @@ def check_float_blending(caps):
 
 
 class SlabResampler:
-    """Owns the reused slab texture and the frame's particle textures."""
+    """The frame's particle textures of one dataset, and the slab texture it splats into:
+    its own, or (several datasets in one frame) ``depth`` layers of a shared one from
+    ``layer_offset`` on, which the caller clears once per slab."""
 
-    def __init__(self, plan, grid, kernel, depth, layered=None):
+    def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0):
         self.grid = grid
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
         self.layered = caps.layered if layered is None else layered
-        self.texture = slab_texture(grid.res_x, grid.res_y, depth)
+        self.texture = texture if texture is not None else slab_texture(grid.res_x, grid.res_y,
+                                                                         depth)
+        self.layer_offset = int(layer_offset)
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
             if self.layered else None
         self._layer_framebuffers = None
@@ -86,9 +92,13 @@ class SlabResampler:
         """Clear the texture and splat ``pairs`` (P, 2), sorted by slice, whose slices are
         resident (layer = slice - layer_base)."""
         clear(self.texture)
+        return self.draw(pairs, layer_base)
+
+    def draw(self, pairs, layer_base):
+        """``resample`` without the clear (the texture shared by several datasets)."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
-        if self.layered:
-            self._draw_rules(self.framebuffer, pairs, drawn, layer_base)
+        if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
+            self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
             slices = pairs[:, 1].astype(np.int64)
             bounds = np.searchsorted(slices, layer_base + np.arange(self.depth + 1))
@@ -124,7 +134,7 @@ class SlabResampler:
     def layer_framebuffers(self):
         """One framebuffer per layer, made once and reused by every slab."""
         if self._layer_framebuffers is None:
-            self._layer_framebuffers = [layer_framebuffer(self.texture, k)
+            self._layer_framebuffers = [layer_framebuffer(self.texture, self.layer_offset + k)
                                         for k in range(self.depth)]
         return self._layer_framebuffers
 

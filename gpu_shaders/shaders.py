@@ -60,39 +60,48 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
 
 
 @lru_cache(maxsize=None)
-def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, background_depth,
-                   depth_transmittance, terminate_transmittance, dvr=True, iso_count=0,
-                   ambient=0.3, normalise=False):
+def raycast_shader(same_res, background_depth, depth_transmittance, terminate_transmittance,
+                   dvr=True, iso_count=0, ambient=0.3, n_layers=1, stop_depth=False,
+                   column=False):
+    """The slab ray caster of ``n_layers`` datasets sharing the slices (per-dataset value
+    mappings and transfer functions come in textures); ``stop_depth`` reads a per-pixel
+    view depth to stop at, ``column`` adds the column-density targets."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("DVR", int(bool(dvr))), ("ISO_COUNT", int(iso_count)),
-                    ("NORMALISE", int(bool(normalise))),
-                    ("AMBIENT", repr(float(ambient))),("LOG_SCALE", int(bool(log_scale))), ("LUT_SIZE", int(lut_size)),
-                    ("LUT_ZERO_TRANSPARENT", int(bool(lut_zero_transparent))),
+                    ("AMBIENT", repr(float(ambient))), ("N_LAYERS", int(n_layers)),
+                    ("STOP_DEPTH", int(bool(stop_depth))), ("COLUMN", int(bool(column))),
                     ("SAME_RES", int(bool(same_res))),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance))),
                     ("TEX_WIDTH", TEX_WIDTH)))
     info.vertex_in(0, "VEC2", "corner")
-    info.sampler(0, "FLOAT_2D_ARRAY", "grid")   # one layer per resident slice
-    info.sampler(1, "FLOAT_1D", "lut")
+    info.sampler(0, "FLOAT_2D_ARRAY", "grid")   # one layer per resident slice and dataset
     info.sampler(2, "FLOAT_2D", "prev_colour")
     info.sampler(3, "FLOAT_2D", "prev_aux")
     info.sampler(5, "FLOAT_2D", "slice_depths")
-    if iso_count:   # (an unused sampler is optimised away, and binding it then fails)
+    info.sampler(6, "FLOAT_2D", "layer_params")
+    info.sampler(1, "FLOAT_2D", "lut")          # row d: dataset d's table
+    # (an unused sampler is optimised away, and binding it then fails)
+    if iso_count:
         info.sampler(4, "FLOAT_1D", "iso_table")
+    if stop_depth:
+        info.sampler(7, "FLOAT_2D", "stop_depth")
+    if column:
+        info.sampler(8, "FLOAT_2D", "prev_column0")
+        info.sampler(9, "FLOAT_2D", "prev_column1")
     info.push_constant("VEC2", "image_res")
     info.push_constant("VEC2", "tan_xy")
-    info.push_constant("FLOAT", "unit_length")
-    info.push_constant("FLOAT", "value_scale")
-    info.push_constant("FLOAT", "value_offset")
-    if normalise:
-        info.push_constant("FLOAT", "weight_scale")
     info.push_constant("INT", "slice_begin")
     info.push_constant("INT", "slice_end")
     info.push_constant("INT", "layer_base")
+    if n_layers > 1:
+        info.push_constant("INT", "layer_stride")
     info.fragment_out(0, "VEC4", "frag_colour")
     info.fragment_out(1, "VEC4", "frag_aux")
+    if column:
+        info.fragment_out(2, "VEC4", "frag_column0")
+        info.fragment_out(3, "VEC4", "frag_column1")
     info.vertex_source(source("fullscreen_vert.glsl"))
     info.fragment_source(source("raycast_frag.glsl"))
     return gpu.shader.create_from_info(info)

@@ -50,6 +50,18 @@ def lut_texture(lut):
                                 data=gpu.types.Buffer("FLOAT", lut.size, lut.ravel()))
 
 
+def lut_rows_texture(luts):
+    """Transfer tables (each (n_i, 4)) as the rows of one RGBA32F 2D texture, as wide as the
+    longest (shorter rows padded with their last entry; each dataset's own length is passed
+    beside it)."""
+    size = max(len(lut) for lut in luts)
+    rows = np.empty((len(luts), size, 4), np.float32)
+    for row, lut in zip(rows, luts):
+        row[:len(lut)], row[len(lut):] = lut, lut[-1]
+    return gpu.types.GPUTexture((size, len(luts)), format="RGBA32F",
+                                data=gpu.types.Buffer("FLOAT", rows.size, rows.ravel()))
+
+
 def array_texture(values, fmt="RG32F"):
     """A 2D-array texture holding ``values`` (layers, height, width, channels) float32."""
     values = np.ascontiguousarray(values, dtype=np.float32)

@@ -15,32 +15,46 @@
  * volume). A crossing is found between consecutive samples and refined linearly; its
  * normal is the view-space gradient: central differences across the grid in x and y, and
  * along the column in depth over the true distance between the log-spaced slices, turned
- * into d/dz at fixed x, y by the chain rule (the column is a ray: x = a_x z). */
-vec4 lut_lookup(float t)
+ * into d/dz at fixed x, y by the chain rule (the column is a ray: x = a_x z).
+ *
+ * N_LAYERS datasets share the slices (layer d of slice k sits at texture layer
+ * d * layer_stride + k - layer_base); each has its own transfer function (row d of lut) and
+ * value mapping (layer_params texels 2d, 2d + 1). Within a slice their media mix:
+ * dtau = sum dtau_d, colour += T (1 - e^-dtau) sum(dtau_d rgb_d) / dtau. STOP_DEPTH cuts
+ * each ray at the view depth in stop_depth (the slice holding it becomes a partial
+ * segment). COLUMN sums each dataset's field times true segment length (compensated, two
+ * datasets per column target, through to the end: no early termination for them). */
+vec4 layer_param(int d, int which)
 {
-  float x = clamp(t, 0.0, 1.0) * float(LUT_SIZE - 1);
-  int i0 = min(int(floor(x)), LUT_SIZE - 2);
+  return texelFetch(layer_params, ivec2(2 * d + which, 0), 0);
+}
+
+vec4 lut_lookup(float t, int d)
+{
+  int size = int(layer_param(d, 1).x);
+  float x = clamp(t, 0.0, 1.0) * float(size - 1);
+  int i0 = min(int(floor(x)), size - 2);
   float f = x - float(i0);
-  return mix(texelFetch(lut, i0, 0), texelFetch(lut, i0 + 1, 0), f);
+  return mix(texelFetch(lut, ivec2(i0, d), 0), texelFetch(lut, ivec2(i0 + 1, d), 0), f);
 }
 
-float scale_value(float v)
+float scale_value(float v, vec4 p, bool log_scale)
 {
-#if LOG_SCALE
-  return v > 0.0 ? log2(v) * value_scale + value_offset : 0.0;
-#else
-  return v * value_scale + value_offset;
-#endif
+  /* p = (value_scale, value_offset, 1 / unit_length, weight_scale) */
+  if (log_scale) {
+    return v > 0.0 ? log2(v) * p.x + p.y : 0.0;
+  }
+  return v * p.x + p.y;
 }
 
-float field_value(vec2 sums)
+float field_value(vec2 sums, float weight_scale)
 {
-#if NORMALISE
-  /* Shepard: the field divided by the kernel-weight sum (grid units: field / field_scale) */
-  return sums.y > 0.0 ? sums.x / (sums.y * weight_scale) : 0.0;
-#else
+  /* Shepard (weight_scale > 0): the field divided by the kernel-weight sum (grid units:
+   * field / field_scale); weight_scale 0: the plain sum */
+  if (weight_scale > 0.0) {
+    return sums.y > 0.0 ? sums.x / (sums.y * weight_scale) : 0.0;
+  }
   return sums.x;
-#endif
 }
 
 vec4 slice_depth(int k)
@@ -73,21 +87,28 @@ void add_optical_depth(inout vec2 tau, float dtau)
   tau.x = t;
 }
 
-float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice)
+float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d)
 {
+#if N_LAYERS > 1
+  int k = d * layer_stride + slice - layer_base;
+#else
   int k = slice - layer_base;
+#endif
+  float weight_scale = layer_param(d, 0).w;
 #if SAME_RES
   /* image pixel = grid column: the voxel itself (what bilinear gives at its centre) */
-  return field_value(texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).xy);
+  return field_value(texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).xy, weight_scale);
 #endif
   vec2 a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).xy;
   vec2 b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).xy;
   vec2 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xy;
-  vec2 d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
-  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y));
+  vec2 d4 = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
+  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d4 * f.x, f.y),
+                     weight_scale);
 }
 
 #if ISO_COUNT > 0
+/* (iso-surfaces: one dataset, layer 0) */
 float value_at(vec2 s, int slice)
 {
   /* bilinear (clamped) at grid coordinates s of a resident slice (ghosts included) */
@@ -101,7 +122,8 @@ float value_at(vec2 s, int slice)
   vec2 b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).xy;
   vec2 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xy;
   vec2 d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
-  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y));
+  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y),
+                     layer_param(0, 0).w);
 }
 
 vec3 view_gradient(vec2 s, int k, vec2 slope)
@@ -135,15 +157,35 @@ void main()
   float depth = aux.x;
   float trans = aux.y;
   vec2 tau = aux.zw;   /* optical depth so far and its compensation term */
+#if COLUMN
+  vec4 columns[2] = vec4[2](texelFetch(prev_column0, pixel, 0), texelFetch(prev_column1, pixel, 0));
+  bool live = trans >= TERMINATE_TRANSMITTANCE;   /* colour still adds; columns always do */
+  int begin = slice_begin;
+#else
+  bool live = true;
   int begin = trans < TERMINATE_TRANSMITTANCE ? slice_end : slice_begin;
+#endif
+#if STOP_DEPTH
+  float stop = texelFetch(stop_depth, pixel, 0).x;   /* view depth of the scene's surface */
+#endif
 #if ISO_COUNT > 0
   vec3 ray_dir = normalize(vec3(a, 1.0));
-  float previous = fetch_column(i0, i1, f, max(begin - 1, 0));
+  float previous = fetch_column(i0, i1, f, max(begin - 1, 0), 0);
 #endif
   for (int k = begin; k < slice_end; k++) {
-    float v = fetch_column(i0, i1, f, k);
+    vec4 slice = slice_depth(k);
+#if STOP_DEPTH
+    if (slice.x >= stop) {
+      break;   /* the rest of the ray is behind the surface */
+    }
+    /* the slice holding the surface is cut there (thickness kept in float64 otherwise) */
+    float ds = (slice.z <= stop ? slice.w : stop - slice.x) * length_factor;
+#else
+    float ds = slice.w * length_factor;
+#endif
 #if ISO_COUNT > 0
-    if (k > 0 && v != previous) {
+    float v = fetch_column(i0, i1, f, k, 0);
+    if (live && k > 0 && v != previous) {
       bool rising = v > previous;
       for (int m = 0; m < ISO_COUNT; m++) {
         int n = rising ? m : ISO_COUNT - 1 - m;   /* crossings in the order the ray meets them */
@@ -152,6 +194,12 @@ void main()
           continue;
         }
         float frac = (iso - previous) / (v - previous);
+#if STOP_DEPTH
+        float z0 = slice_depth(k - 1).y;
+        if (z0 * exp(frac * log(slice_depth(k).y / z0)) >= stop) {
+          continue;   /* a crossing behind the surface */
+        }
+#endif
         int k_near = frac < 0.5 ? k - 1 : k;
         vec3 normal = normalize(-view_gradient(s, k_near, a));
         vec4 surface = texelFetch(iso_table, 2 * n + 1, 0);
@@ -168,28 +216,64 @@ void main()
     }
     previous = v;
 #endif
+#if DVR || COLUMN
+    float dtau = 0.0;
+    vec3 emitted = vec3(0.0);   /* sum dtau_d rgb_d */
+    for (int d = 0; d < N_LAYERS; d++) {
+#if ISO_COUNT > 0
+      float value = v;
+#else
+      float value = fetch_column(i0, i1, f, k, d);
+#endif
+#if COLUMN
+      vec2 sum = d % 2 == 0 ? columns[d / 2].xy : columns[d / 2].zw;
+      add_optical_depth(sum, value * ds);   /* (the same compensated sum) */
+      if (d % 2 == 0) {
+        columns[d / 2].xy = sum;
+      } else {
+        columns[d / 2].zw = sum;
+      }
+#endif
 #if DVR
-    float t = scale_value(v);
-#if LUT_ZERO_TRANSPARENT
-    if (t <= 0.0) {
-      continue; /* below the range and the table starts transparent: nothing to add */
+      vec4 p = layer_param(d, 0);
+      vec4 flags = layer_param(d, 1);   /* (lut size, log scale, zero transparent, 0) */
+      float t = scale_value(value, p, flags.y > 0.5);
+      if (!live || (flags.z > 0.5 && t <= 0.0)) {
+        continue; /* below the range and the table starts transparent: nothing to add */
+      }
+      vec4 rgba = lut_lookup(t, d);
+      float dtau_d = optical_depth(rgba.a, ds * p.z);
+      dtau += dtau_d;
+      emitted += dtau_d * rgba.rgb;
+#endif
+    }
+#if DVR
+    if (dtau > 0.0) {
+      colour += trans * one_minus_exp(dtau) * (emitted / dtau);
+      add_optical_depth(tau, dtau);
+      trans = exp(-tau.x);
+      if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
+#if STOP_DEPTH
+        depth = min(slice.y, stop);
+#else
+        depth = slice.y;
+#endif
+      }
     }
 #endif
-    vec4 slice = slice_depth(k);
-    float ds = slice.w * length_factor;
-    vec4 rgba = lut_lookup(t);
-    float dtau = optical_depth(rgba.a, ds / unit_length);
-    colour += trans * one_minus_exp(dtau) * rgba.rgb;
-    add_optical_depth(tau, dtau);
-    trans = exp(-tau.x);
-    if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
-      depth = slice.y;
-    }
 #endif
     if (trans < TERMINATE_TRANSMITTANCE) {
+#if COLUMN
+      live = false;   /* colour is done; the column sums go on to the end */
+#else
       break; /* early ray termination: what is left changes the pixel by < trans */
+#endif
     }
   }
   frag_colour = vec4(colour, 1.0 - trans);
   frag_aux = vec4(depth, trans, tau);
+#if COLUMN
+  frag_column0 = columns[0];
+  frag_column1 = columns[1];
+#endif
 }
