@@ -12,10 +12,12 @@ import time
 import bpy
 import numpy as np
 
-from ..gpu_shaders.render import render
+from ..gpu_shaders.render import Layer, render_layers
 from ..sph_volume.camera import Camera, fov_y_from_lens
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.exr import write_exr
+from ..sph_volume.layers import camera_in_layer
+from ..sph_volume.reference import BACKGROUND_DEPTH
 from ..sph_volume.png import to_srgb8, write_png
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.transfer import TransferFunction
@@ -94,39 +96,100 @@ def find_dataset(scene, obj=None):
     return found[0]
 
 
+def render_objects(scene, depsgraph=None):
+    """The dataset objects a render of the scene draws: enabled for render (not
+    hide_render) and in the view layer (its collections not excluded), in scene order."""
+    find_dataset(scene)   # the clear message when there is none at all
+    if depsgraph is not None:
+        view_layer = depsgraph.view_layer
+    elif bpy.context.scene == scene and bpy.context.view_layer is not None:
+        view_layer = bpy.context.view_layer
+    else:
+        view_layer = scene.view_layers[0]
+    found = [o for o in dataset_objects(scene)
+             if not o.hide_render and view_layer.objects.get(o.name) is not None]
+    if not found:
+        raise SPHVolumeError("every SPH dataset in the scene is disabled for render or "
+                             "outside the view layer")
+    return found
+
+
 def camera_in_file_space(camera, rel):
     """The camera seen from the data: world camera mapped back by the object's similarity
     motion ``rel`` (rotation R, uniform scale s, translation t): x_file = R^T (x - t) / s."""
-    rot, scale, shift = similarity_parts(rel)
-    return Camera(rot.T @ (camera.position - shift) / scale, rot.T @ camera.rotation,
-                  camera.fov_y, camera.aspect, camera.near / scale, camera.far / scale)
+    return camera_in_layer(camera, similarity_parts(rel))
 
 
-def render_dataset(scene=None, obj=None, frame=None, depsgraph=None):
-    """Render the dataset from the scene camera at the scene resolution: (RenderResult, timings).
+def render_dataset(scene=None, obj=None, frame=None, depsgraph=None, stop_depth=None,
+                   column_density=False):
+    """Render from the scene camera at the scene resolution: (RenderResult, timings).
 
+    ``obj``: that dataset alone; None: every dataset object the render draws
+    (``render_objects``) together in one frame (render_layers: shared slices, mixed in
+    depth; the first one's grid, memory and culling settings rule the frame).
     ``frame`` picks the time step of a series (default: the scene's current frame);
     ``depsgraph`` (what a RenderEngine is given) supplies the evaluated camera and object
     poses of that frame, for renders whose frame the window's depsgraph has not evaluated.
+    ``stop_depth``: (height, width) top-down camera-space depth (Blender's Z pass) where
+    the volume's rays end; ``column_density``: also each dataset's field x length along
+    the ray. Depth, stop depth and column densities are in world units.
 
-    The render happens in the file's coordinates whenever the object was only moved,
+    A single dataset renders in the file's coordinates whenever the object was only moved,
     rotated or uniformly scaled (the camera is mapped instead of the particles), so the
-    cached particles and their LOD hierarchy are reused as they are."""
+    cached particles and their LOD hierarchy are reused as they are. Several datasets
+    share one grid in the world camera's view: each chooses its level of detail in its
+    own file space (camera mapped, cached hierarchy), then only the chosen particles move
+    to the world (sph_volume.layers)."""
     scene = scene or bpy.context.scene
-    obj = find_dataset(scene, obj)
+    objs = [find_dataset(scene, obj)] if obj is not None else render_objects(scene, depsgraph)
     frame = scene.frame_current if frame is None else frame
     t0 = time.perf_counter()
     width, height = scene_resolution(scene)
-    camera = camera_from_scene(scene, width, height, depsgraph)
-    posed = obj.evaluated_get(depsgraph) if depsgraph is not None else obj
-    particles, camera, source = dataset_view(obj, posed, camera, frame)
-    settings = render_settings(obj, particles)
+    world_camera = camera_from_scene(scene, width, height, depsgraph)
+    posed = [o.evaluated_get(depsgraph) if depsgraph is not None else o for o in objs]
+    views = [dataset_view(o, p, world_camera, frame) for o, p in zip(objs, posed)]
+    settings = [render_settings(o, view[0]) for o, view in zip(objs, views)]
     t1 = time.perf_counter()
-    hierarchy = dataset_hierarchy(obj, particles, source, settings)
+    hierarchies = [dataset_hierarchy(o, view[0], view[2], s)
+                   for o, view, s in zip(objs, views, settings)]
     t2 = time.perf_counter()
-    result = render(particles, camera, width, height, settings, hierarchy=hierarchy)
+    if len(objs) == 1:   # the file's own space: nothing moved
+        particles, camera, _ = views[0]
+        scale = world_scale(posed[0])
+        layers = [Layer(particles, settings[0], hierarchies[0], objs[0].name)]
+        stop = None if stop_depth is None else np.asarray(stop_depth, np.float64) / scale
+    else:
+        camera, scale, stop = world_camera, 1.0, stop_depth
+        # similarity moves: file particles (view[0]) with their motion; shears: in world
+        layers = [Layer(view[0], s, h, o.name, file_to_world(p))
+                  for o, p, view, s, h in zip(objs, posed, views, settings, hierarchies)]
+    result = render_layers(layers, camera, width, height, stop, column_density)
+    to_world_units(result, scale)
     timings = {"read": t1 - t0, "hierarchy": t2 - t1, **result.timings}
     return result, timings
+
+
+def file_to_world(posed):
+    """(R, s, t) of a moved object's similarity motion; None when unmoved or sheared (its
+    particles are then in world coordinates as they come)."""
+    rel = object_motion(posed)
+    return None if np.array_equal(rel, np.eye(4)) else similarity_parts(rel)
+
+
+def world_scale(posed):
+    """The uniform scale of an object's similarity motion (1 for a shear: rendered in world)."""
+    parts = similarity_parts(object_motion(posed))
+    return 1.0 if parts is None else float(parts[1])
+
+
+def to_world_units(result, scale):
+    """Depth and column densities of a render made in a file's space, in world lengths."""
+    if scale == 1.0:
+        return
+    depth = result.image.depth
+    depth[depth != BACKGROUND_DEPTH] *= scale
+    if result.column_density is not None:
+        result.column_density *= scale
 
 
 def dataset_view(obj, posed, camera, frame):
@@ -193,7 +256,10 @@ def iter_render_animation(directory_or_pattern, scene=None, obj=None, frame_star
     stopping between two yields, or an error in a frame, leaves every earlier frame whole.
     The scene's frame is restored when the generator ends or is closed."""
     scene = scene or bpy.context.scene
-    obj = find_dataset(scene, obj)
+    if obj is not None:
+        obj = find_dataset(scene, obj)
+    else:   # every dataset the render draws, together (fails here when there is none)
+        render_objects(scene)
     frame_start = scene.frame_start if frame_start is None else int(frame_start)
     frame_end = scene.frame_end if frame_end is None else int(frame_end)
     original = scene.frame_current

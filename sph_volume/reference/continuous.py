@@ -13,14 +13,22 @@ at its midpoint and colour T (1 - e^-tau) c, so a step of constant field is exac
 error is the midpoint rule's: O(step^2), or about O(step^4) where the integrand is smooth
 and vanishes smoothly at the supports' ends, where the steps begin (Euler-Maclaurin). ``continuous_image`` halves the step until the
 estimated error is below a tolerance and reports the convergence.
+
+Several datasets (``continuous_layers``) share the rays and the steps (placed from all their
+supports), each with its own field, kernel and transfer function; within a step their
+media mix: tau = sum tau_d, colour += T (1 - e^-tau) sum(tau_d c_d) / tau. A stop depth per
+pixel ends the ray there (a step is cut at it, as the supports' ends cut them); the column
+density of a dataset is the midpoint sum of its field times the step lengths, up to the
+stop or the far plane, never terminated.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass, field as dc_field, replace
 
 import numpy as np
 
 from ..kernels import get_kernel
+from ..layers import check_layers, moved, moved_settings, stop_depths
 from . import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image, particle_weights, shepard
 from .rays import pixel_bounds, pixel_rays, ray_pairs
 from .samples import cost, field_at_samples, place_samples
@@ -37,10 +45,29 @@ def composite(values, samples, n_rays, tf, terminate=0.0):
     Returns colour (n_rays, 3), transmittance (n_rays,) and the depth-less ray distance at
     which T first falls below DEPTH_TRANSMITTANCE (inf where it never does). Rays stop, as
     on the GPU, once T < ``terminate``: later samples add nothing."""
+    return composite_mixed([values], [tf], samples, n_rays, terminate)
+
+
+def _medium(values, tf, ds):
+    """Per sample: extinction kappa, optical depth (capped) and emitted colour."""
     rgba = tf.lookup(tf.normalise(values))
     with np.errstate(divide="ignore"):
         kappa = -np.log1p(-np.minimum(rgba[:, 3], 1.0)) / tf.unit_length
-    tau = np.minimum(kappa * samples.ds, TAU_OPAQUE)
+    return kappa, np.minimum(kappa * ds, TAU_OPAQUE), rgba[:, :3]
+
+
+def composite_mixed(values, tfs, samples, n_rays, terminate=0.0):
+    """``composite`` of several media on the same samples (one value array and transfer
+    function each): optical depths add, colours are weighted by them."""
+    kappa, tau, rgb = _medium(values[0], tfs[0], samples.ds)
+    if len(values) > 1:
+        emitted = tau[:, None] * rgb
+        for v, tf in zip(values[1:], tfs[1:]):
+            k, t, c = _medium(v, tf, samples.ds)
+            kappa, tau, emitted = kappa + k, tau + t, emitted + t[:, None] * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rgb = np.where(tau[:, None] > 0, emitted / tau[:, None], 0.0)
+        tau = np.minimum(tau, TAU_OPAQUE)
     # exclusive running sum per ray: samples are grouped by ray, so subtract each ray's
     # start; the rounding this costs is 2^-52 of the chunk's total optical depth
     run = np.cumsum(tau) - tau
@@ -49,7 +76,7 @@ def composite(values, samples, n_rays, tf, terminate=0.0):
     t_before = np.exp(-run)
     live = t_before >= terminate
     gain = np.where(live, t_before * -np.expm1(-tau), 0.0)
-    colour = np.stack([np.bincount(samples.ray, weights=gain * rgba[:, c], minlength=n_rays)
+    colour = np.stack([np.bincount(samples.ray, weights=gain * rgb[:, c], minlength=n_rays)
                        for c in range(3)], axis=1)
     trans = np.exp(-np.bincount(samples.ray, weights=np.where(live, tau, 0.0), minlength=n_rays))
     return colour, trans, _half_depth(samples, t_before, tau, kappa, live, n_rays)
@@ -84,30 +111,76 @@ def _bands(bounds, window, budget):
 
 @dataclass
 class Scene:
-    """What one image needs, in view space."""
+    """What one image needs, in view space: every dataset's particles one after the other
+    (``owner`` says whose), with their weights (field, and kernel weight where a dataset
+    normalises), kernel and Shepard switch per dataset."""
     view: np.ndarray
     h: np.ndarray
     radius: np.ndarray
     weights: np.ndarray
-    kernel: object
+    kernels: list
     camera: object
-    normalise: bool
+    normalise: list
+    owner: np.ndarray
+    stop: np.ndarray = None      # (H, W) top-down view depth where rays end, or None
+
+    @property
+    def n_datasets(self):
+        return len(self.kernels)
 
 
-def _scene(particles, field, camera, kernel, normalise):
-    k = get_kernel(kernel) if isinstance(kernel, str) else kernel
-    h = np.asarray(particles.smoothing_length, dtype=np.float64)
-    weights = particle_weights(particles, field)
-    if not normalise:   # the kernel-weight column is only Shepard's denominator
-        weights = weights[:, :1]
-    return Scene(camera.to_view(particles.positions), h, k.support * h, weights, k, camera,
-                 normalise)
+def _scene(particles, field, camera, kernel, normalise, stop=None):
+    return _layers_scene([(particles, field, kernel, normalise)], camera, stop)
 
 
-def _render_rays(sc, rays, pairs, tf, samples_per_h, terminate):
-    """Colour, transmittance, depth of ``rays`` (all of them), in chunks of whole rays."""
+def _layers_scene(datasets, camera, stop=None):
+    """Scene of (particles, field, kernel, normalise) per dataset, all in camera's space."""
+    kernels = [get_kernel(k) if isinstance(k, str) else k for _, _, k, _ in datasets]
+    columns = 2 if any(n for *_, n in datasets) else 1   # the kernel-weight column is
+    weights = [particle_weights(p, f)[:, :columns] for p, f, _, _ in datasets]   # Shepard's
+    h = [np.asarray(p.smoothing_length, dtype=np.float64) for p, *_ in datasets]
+    return Scene(np.concatenate([camera.to_view(p.positions) for p, *_ in datasets]),
+                 np.concatenate(h), np.concatenate([k.support * x for k, x in zip(kernels, h)]),
+                 np.concatenate(weights), kernels, camera, [bool(n) for *_, n in datasets],
+                 np.repeat(np.arange(len(datasets)), [len(x) for x in h]), stop)
+
+
+def _ray_ends(sc, rays, pairs, r0):
+    """Far ray distance of each ray of a band starting at image row r0 (the camera's far
+    plane, or the stop depth before it), and the pairs clipped to it."""
+    far = np.full(len(rays.length), sc.camera.far)
+    if sc.stop is not None:
+        x0, _, x1, _ = rays.window
+        rows, cols = rays.shape
+        far = np.minimum(far, sc.stop[r0:r0 + rows, x0:x1].ravel())
+    t_far = np.maximum(far, sc.camera.near) * rays.length
+    hi = np.minimum(pairs.hi, t_far[pairs.ray])
+    keep = pairs.lo < hi
+    clipped = type(pairs)(pairs.ray[keep], pairs.particle[keep], pairs.t_mid[keep],
+                          pairs.b2[keep], pairs.lo[keep], hi[keep])
+    return t_far, clipped
+
+
+def _dataset_values(sc, sub, smp):
+    """Each dataset's field at the samples: its own pairs, kernel and normalisation."""
+    own = sc.owner[sub.particle]
+    out = []
+    for d in range(sc.n_datasets):
+        mask = own == d if sc.n_datasets > 1 else slice(None)
+        pairs = type(sub)(*(x[mask] for x in (sub.ray, sub.particle, sub.t_mid, sub.b2,
+                                              sub.lo, sub.hi)))
+        samples = type(smp)(smp.ray, smp.t, smp.ds, smp.pair_first[mask], smp.pair_count[mask])
+        sums = field_at_samples(pairs, samples, sc.h, sc.weights, sc.kernels[d], WORK_BUDGET)
+        out.append(_field(sums, sc.normalise[d]))
+    return out
+
+
+def _render_rays(sc, rays, pairs, tfs, samples_per_h, terminate, t_far):
+    """Colour, transmittance, depth and column densities (datasets, rays) of ``rays`` (all
+    of them), in chunks of whole rays."""
     n = len(rays.length)
     colour, trans, dist = np.zeros((n, 3)), np.ones(n), np.full(n, np.inf)
+    columns = np.zeros((sc.n_datasets, n))
     load = np.cumsum(cost(pairs, sc.h, n, samples_per_h))
     bounds = np.searchsorted(load, np.arange(WORK_BUDGET, load[-1] + WORK_BUDGET, WORK_BUDGET)) if n else []
     edges = np.unique(np.concatenate([[0], np.minimum(np.asarray(bounds, int) + 1, n), [n]]))
@@ -115,13 +188,13 @@ def _render_rays(sc, rays, pairs, tf, samples_per_h, terminate):
         p0, p1 = np.searchsorted(pairs.ray, [a, b])
         sub = type(pairs)(pairs.ray[p0:p1] - a, *(x[p0:p1] for x in (
             pairs.particle, pairs.t_mid, pairs.b2, pairs.lo, pairs.hi)))
-        length = rays.length[a:b]
-        smp = place_samples(sub, sc.h, b - a, sc.camera.near * length, sc.camera.far * length,
+        smp = place_samples(sub, sc.h, b - a, sc.camera.near * rays.length[a:b], t_far[a:b],
                             samples_per_h)
-        sums = field_at_samples(sub, smp, sc.h, sc.weights, sc.kernel, WORK_BUDGET)
-        values = _field(sums, sc.normalise)
-        colour[a:b], trans[a:b], dist[a:b] = composite(values, smp, b - a, tf, terminate)
-    return colour, trans, dist
+        values = _dataset_values(sc, sub, smp)
+        colour[a:b], trans[a:b], dist[a:b] = composite_mixed(values, tfs, smp, b - a, terminate)
+        for d, v in enumerate(values):
+            columns[d, a:b] = np.bincount(smp.ray, weights=v * smp.ds, minlength=b - a)
+    return colour, trans, dist, columns
 
 
 def _field(sums, normalise):
@@ -129,20 +202,31 @@ def _field(sums, normalise):
 
 
 def render_level(sc, tf, width, height, window, samples_per_h, terminate=0.0):
-    """One continuous image of ``window`` at a fixed step (h_min / samples_per_h)."""
+    """One continuous image of ``window`` at a fixed step (h_min / samples_per_h); ``tf``
+    one transfer function per dataset of the scene (or one for a single dataset)."""
+    return _level(sc, tf, width, height, window, samples_per_h, terminate)[0]
+
+
+def _level(sc, tfs, width, height, window, samples_per_h, terminate=0.0):
+    """(Image, column densities (datasets, rows, columns)) of ``window`` at one step."""
+    tfs = list(tfs) if isinstance(tfs, (list, tuple)) else [tfs]
     x0, y0, x1, y1 = window
     bounds = pixel_bounds(sc.camera, sc.view, sc.radius, width, height, window)
     rgba = np.zeros((y1 - y0, x1 - x0, 4))
     depth = np.full((y1 - y0, x1 - x0), BACKGROUND_DEPTH)
+    columns = np.zeros((sc.n_datasets, y1 - y0, x1 - x0))
     for r0, r1 in _bands(bounds, window, WORK_BUDGET):
         rays = pixel_rays(sc.camera, width, height, (x0, r0, x1, r1))
         pairs = ray_pairs(rays, sc.view, sc.radius, bounds, sc.camera.near, sc.camera.far)
-        colour, trans, dist = _render_rays(sc, rays, pairs, tf, samples_per_h, terminate)
+        t_far, pairs = _ray_ends(sc, rays, pairs, r0)
+        colour, trans, dist, col = _render_rays(sc, rays, pairs, tfs, samples_per_h,
+                                                terminate, t_far)
         shape = rays.shape
         rgba[r0 - y0:r1 - y0] = np.concatenate([colour, (1.0 - trans)[:, None]], 1).reshape(shape + (4,))
         z = np.where(np.isfinite(dist), dist / rays.length, BACKGROUND_DEPTH)
         depth[r0 - y0:r1 - y0] = z.reshape(shape)
-    return Image(rgba, depth, 1.0 - rgba[..., 3])
+        columns[:, r0 - y0:r1 - y0] = col.reshape((-1,) + shape)
+    return Image(rgba, depth, 1.0 - rgba[..., 3]), columns
 
 
 @dataclass
@@ -189,39 +273,89 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
     where T first falls below 1/2; the step halves (at least 4 levels, so the order is
     measured twice) until the error estimate is <= ``tol`` (absolute, RGBA in [0, 1]) or
     ``max_levels`` levels are done."""
+    sc = _scene(particles, field, camera, kernel, normalise)
+    image, _, conv = _converge(sc, [tf], width, height, window, terminate_transmittance, tol,
+                               start_samples_per_h, max_levels, supersample, False)
+    return image, conv
+
+
+def continuous_layers(layers, camera, width, height, stop_depth=None, column_density=False,
+                      window=None, terminate_transmittance=None, tol=1e-5,
+                      start_samples_per_h=2.0, max_levels=7, supersample=1):
+    """The continuous image of several datasets (sph_volume.layers.Layer, each with its
+    settings' transfer function set) mixed along the same rays; what render_layers draws.
+
+    ``stop_depth`` (height, width) top-down: view depth where each ray ends (inf or >= 1e9:
+    none). ``column_density``: also each dataset's field x length along the ray (common
+    space units), and the convergence then watches it too (relative to its peak).
+    Termination defaults to the first layer's setting. Returns (Image, column densities
+    (datasets, rows, columns) or None, Convergence)."""
+    check_layers(layers)
+    datasets, tfs = [], []
+    for layer in layers:
+        settings = layer.settings
+        if settings is None or settings.transfer is None:
+            raise ValueError(f"layer {layer.name!r}: give the transfer function the render used")
+        settings, tf = moved_settings(settings, settings.transfer, layer.to_world)
+        datasets.append((moved(layer.particles, layer.settings.field, layer.to_world),
+                         settings.field, settings.kernel, settings.normalise))
+        tfs.append(tf)
+    if terminate_transmittance is None:
+        terminate_transmittance = layers[0].settings.terminate_transmittance
+    sc = _layers_scene(datasets, camera, stop_depths(stop_depth, width, height))
+    image, columns, conv = _converge(sc, tfs, width, height, window, terminate_transmittance,
+                                     tol, start_samples_per_h, max_levels, supersample,
+                                     column_density)
+    return image, columns if column_density else None, conv
+
+
+def _change(finer, image, fine_cols, cols, with_columns):
+    change = float(np.abs(finer.rgba - image.rgba).max())
+    if with_columns:   # relative to each dataset's peak column
+        for a, b in zip(fine_cols, cols):
+            peak = np.abs(a).max()
+            change = max(change, float(np.abs(a - b).max() / peak) if peak > 0 else 0.0)
+    return change
+
+
+def _converge(sc, tfs, width, height, window, terminate, tol, start_samples_per_h,
+              max_levels, supersample, with_columns):
+    """Halve the step until the estimated error is below ``tol``: (image, columns, conv)."""
     import time
 
     t0 = time.perf_counter()
     window = tuple(int(v) for v in (window or (0, 0, width, height)))
-    sc = _scene(particles, field, camera, kernel, normalise)
-    conv, image, sph = Convergence(), None, float(start_samples_per_h)
+    conv, image, columns, sph = Convergence(), None, None, float(start_samples_per_h)
     for _ in range(max_levels):
-        finer = _supersampled(sc, tf, width, height, window, sph, terminate_transmittance,
-                              int(supersample))
+        finer, fine_cols = _supersampled(sc, tfs, width, height, window, sph, terminate,
+                                         int(supersample))
         conv.samples_per_h.append(sph)
         if image is not None:
-            conv.change.append(float(np.abs(finer.rgba - image.rgba).max()))
+            conv.change.append(_change(finer, image, fine_cols, columns, with_columns))
             if len(conv.change) > 1:
                 with np.errstate(divide="ignore", invalid="ignore"):
                     conv.order.append(float(np.log2(conv.change[-2] / conv.change[-1])))
             conv.error_estimate = _estimate(conv)
-        image, sph = finer, 2.0 * sph
+        image, columns, sph = finer, fine_cols, 2.0 * sph
         if conv.error_estimate <= tol and len(conv.change) >= 3:
             conv.converged = True
             break
     conv.seconds = time.perf_counter() - t0
-    return image, conv
+    return image, columns, conv
 
 
-def _supersampled(sc, tf, width, height, window, samples_per_h, terminate, n):
+def _supersampled(sc, tfs, width, height, window, samples_per_h, terminate, n):
     if n == 1:
-        return render_level(sc, tf, width, height, window, samples_per_h, terminate)
-    fine = render_level(sc, tf, width * n, height * n, tuple(v * n for v in window),
+        return _level(sc, tfs, width, height, window, samples_per_h, terminate)
+    fine_sc = sc if sc.stop is None else replace(
+        sc, stop=np.repeat(np.repeat(sc.stop, n, axis=0), n, axis=1))
+    fine, cols = _level(fine_sc, tfs, width * n, height * n, tuple(v * n for v in window),
                         samples_per_h, terminate)
     h, w = fine.rgba.shape[0] // n, fine.rgba.shape[1] // n
     rgba = fine.rgba.reshape(h, n, w, n, 4).mean(axis=(1, 3))
     depth = fine.depth.reshape(h, n, w, n).min(axis=(1, 3))
-    return Image(rgba, depth, 1.0 - rgba[..., 3])
+    cols = cols.reshape(-1, h, n, w, n).mean(axis=(2, 4))
+    return Image(rgba, depth, 1.0 - rgba[..., 3]), cols
 
 
 def continuous_like(particles, settings, camera, width, height, window=None, **kw):
