@@ -1,0 +1,220 @@
+"""Several datasets in one frame, stop depths and column densities (gpu_shaders.render
+.render_layers) against the continuous reference (reference.continuous.continuous_layers:
+its own ray steps, no render grid) and against closed forms.
+
+Errors are RGB over the reference's RGB peak, as in test_gpu_true_error.py; bounds are the
+errors measured at 24x18 (llvmpipe and lavapipe) times about 2, the measured values are in
+each test. The reference is converged to 5e-5 (an order below the GPU's RMS error).
+"""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+
+from sph_volume_render.gpu_shaders.render import Layer, render, render_layers
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.errors import SPHVolumeError
+from sph_volume_render.sph_volume.kernels import get_kernel
+from sph_volume_render.sph_volume.particles import Particles
+from sph_volume_render.sph_volume.reference.continuous import continuous_layers
+from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.transfer import TransferFunction
+
+W, H = 24, 18
+EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
+REF_TOL = 5e-5
+
+
+def cloud(seed, shift):
+    """A clustered cloud with h widened 1.5x (median 2.7 voxels, smallest 0.4) so that
+    the point-sampled image is near the true one and the comparison is about the mixing."""
+    p = clustered_cloud(n=300, seed=seed)
+    return Particles(p.positions + shift, 1.5 * p.smoothing_length, p.mass, p.density,
+                     p.fields)
+
+
+def blue_table(vmax):
+    t = np.linspace(0.0, 1.0, 64)
+    lut = np.column_stack([np.full(64, 0.1), 0.4 * t, np.ones(64), 0.6 * t ** 2])
+    return TransferFunction(lut, 0.0, vmax, "linear", 0.3)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """Gas (density, log fire table) and dust (temperature, linear blue table), two
+    interpenetrating clouds, and the camera."""
+    gas, dust = cloud(4, (0.0, 0.0, 0.0)), cloud(7, (0.25, 0.0, 0.1))
+    fire = TransferFunction.preset("fire", float(np.quantile(gas.density, 0.05)),
+                                   float(gas.density.max()), "log", 0.3)
+    layers = [Layer(gas, RenderSettings(transfer=fire, **EXACT), name="gas"),
+              Layer(dust, RenderSettings(field="temperature", **EXACT,
+                                         transfer=blue_table(dust.scalar("temperature").max())),
+                    name="dust")]
+    camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3,
+                            far=1e3)
+    return layers, camera
+
+
+def with_footprint(layers, footprint):
+    from dataclasses import replace
+    return [replace(l, settings=replace(l.settings, footprint=footprint)) for l in layers]
+
+
+@pytest.fixture(scope="module")
+def mixed(scene):
+    layers, camera = scene
+    res = render_layers(layers, camera, W, H)
+    ref, columns, conv = continuous_layers(layers, res.camera, W, H, column_density=True,
+                                           tol=REF_TOL)
+    assert conv.converged, conv.summary()
+    return res, ref, columns
+
+
+def rgb_errors(rgba, ref):
+    d = rgba[..., :3] - ref.rgba[..., :3]
+    peak = np.abs(ref.rgba[..., :3]).max()
+    assert peak > 0.1
+    return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak)
+
+
+def test_two_interpenetrating_clouds_match_the_continuous_reference(mixed):
+    """Measured 1.1e-3 RMS, 2.4e-2 max (the worst pixels at the smallest particles, point
+    sampling in depth: what test_gpu_true_error.py sees for one dataset)."""
+    res, ref, _ = mixed
+    rms, worst = rgb_errors(res.image.rgba, ref)
+    assert rms <= 2.5e-3 and worst <= 5e-2
+    assert [l.name for l in res.layers] == ["gas", "dust"]
+    assert res.stats["pairs"] == sum(l.plan.n_pairs for l in res.layers)
+
+
+def test_the_mix_is_not_one_image_pasted_over_the_other(scene, mixed):
+    """Either single-dataset image composited over the other ("over", premultiplied) is
+    measured 2.8e-2 and 3.9e-2 RMS from the reference, 26x and 36x the mixed render's."""
+    layers, camera = scene
+    res, ref, _ = mixed
+    rms = rgb_errors(res.image.rgba, ref)[0]
+    alone = [render(l.particles, camera, W, H, l.settings).image.rgba for l in layers]
+    for top, bottom in (alone, alone[::-1]):
+        pasted = top + (1.0 - top[..., 3:]) * bottom
+        assert rgb_errors(pasted, ref)[0] > 10 * rms
+
+
+def test_column_densities_match_the_reference(scene, mixed):
+    """Voxel-averaged footprints integrate each kernel's depth profile exactly: measured
+    2.9e-5 (gas) and 1.9e-5 (dust) of each peak, the worst pixel. (Point sampling of the
+    0.4-voxel gas particles misses 11% there.)"""
+    layers, camera = scene
+    _, _, columns = mixed
+    res = render_layers(with_footprint(layers, "average"), camera, W, H, column_density=True)
+    assert res.column_density.shape == (2, H, W) and res.column_density.dtype == np.float64
+    for gpu, cpu in zip(res.column_density, columns):
+        assert np.abs(gpu - cpu).max() <= 2e-4 * cpu.max()
+    assert columns[1].max() > 1e3 * columns[0].max()     # two very different fields
+
+
+def test_a_stop_plane_inside_the_clouds(scene):
+    """Rays stop at the depth of the gas cloud's median particle (its left quarter sees no
+    surface). Measured 2.5e-3 RMS, 3.9e-2 max from the reference with the same stop; the
+    render without a stop is 0.28 RMS away from it. Column densities (voxel-averaged) to
+    the stop: 5.7e-3 (gas) and 5.1e-5 (dust) RMS of each peak; the slice holding the stop
+    keeps its average over the part in front of it, so a sub-voxel particle just behind
+    the stop in that slice leaks in (11% at the worst gas pixel)."""
+    layers, camera = scene
+    depth = float(np.median(camera.to_view(layers[0].particles.positions)[:, 2]))
+    stop = np.full((H, W), depth)
+    stop[:, :W // 4] = np.inf
+    res = render_layers(layers, camera, W, H, stop_depth=stop)
+    ref, columns, conv = continuous_layers(layers, res.camera, W, H, stop_depth=stop,
+                                           column_density=True, tol=REF_TOL)
+    assert conv.converged, conv.summary()
+    averaged = render_layers(with_footprint(layers, "average"), camera, W, H,
+                             stop_depth=stop, column_density=True)
+    for gpu, cpu, bound in zip(averaged.column_density, columns, (1.2e-2, 1.2e-4)):
+        assert np.sqrt(np.mean((gpu - cpu) ** 2)) <= bound * cpu.max()
+    rms, worst = rgb_errors(res.image.rgba, ref)
+    assert rms <= 5e-3 and worst <= 8e-2
+    unstopped = render_layers(layers, camera, W, H).image.rgba
+    assert rgb_errors(unstopped, ref)[0] > 0.05
+    assert np.array_equal(unstopped[:, :W // 4], res.image.rgba[:, :W // 4])
+    hit = res.image.depth < 1e9
+    assert hit.any() and np.all(res.image.depth[hit] <= stop[hit] * (1 + 1e-6))
+
+
+def test_no_surface_is_no_stop(scene):
+    layers, camera = scene
+    plain = render_layers(layers, camera, W, H).image
+    for far in (np.inf, 1e10):
+        stopped = render_layers(layers, camera, W, H, stop_depth=np.full((H, W), far)).image
+        assert np.array_equal(stopped.rgba, plain.rgba)
+        assert np.array_equal(stopped.depth, plain.depth)
+
+
+# -- one particle: closed forms -------------------------------------------------------------
+
+KERNEL = get_kernel("cubic_spline")
+N = 33      # odd: the centre pixel's ray is the optical axis, through the particle
+
+
+def one_particle(h=0.4, mass=2.0):
+    p = Particles(np.zeros((1, 3)), [h], [mass], [1.0])
+    camera = Camera.look_at((0, 0, 5), (0, 0, 0), up=(0, 1, 0), fov_y=np.radians(20.0),
+                            near=1.0, far=10.0)
+    return p, camera, mass * KERNEL.column(0.0, h)[0]
+
+
+def linear_extinction(k, vmax, unit_length, n=4097):
+    """kappa = k v / (vmax L): table entries A_i = 1 - exp(-k t_i), grey colour."""
+    t = np.linspace(0, 1, n)
+    lut = np.column_stack([np.full((n, 3), 0.75), 1 - np.exp(-k * t)])
+    return TransferFunction(lut, 0.0, vmax, "linear", unit_length)
+
+
+@pytest.mark.parametrize("footprint,bound,half_bound", [("point", 1e-5, 2e-4),
+                                                        ("average", 1e-5, 1.2e-4)])
+def test_column_density_of_one_particle_is_the_kernel_column(footprint, bound, half_bound):
+    """Through the centre the column is m / rho x the kernel's column integral (kernels.py);
+    a stop at the particle's depth halves it. Measured (h = 7.5 voxels, 31 slices), of the
+    whole column: point sampling 1.6e-6 whole, 1.0e-4 halved; voxel averaging 1.3e-6 and
+    6.2e-5. The halved column is further off: the slice holding the stop keeps its one
+    value (centre sample or slice average) over the part in front of the stop."""
+    p, camera, column = one_particle()
+    settings = RenderSettings(footprint=footprint, **EXACT)
+    full = render(p, camera, N, N, settings, column_density=True).column_density[0]
+    stop = np.full((N, N), 5.0)
+    half = render(p, camera, N, N, settings, stop_depth=stop, column_density=True)
+    c = N // 2
+    assert abs(full[c, c] - column) <= bound * column
+    assert abs(half.column_density[0][c, c] - column / 2) <= half_bound * column
+
+
+def test_a_stop_at_the_particle_centre_lets_through_half_the_optical_depth():
+    """Linear extinction with tau = 2 along the whole central column: stopped at the
+    centre, T = e^-1. Measured 7.5e-5 (GPU: the partial slice, as above; 4e-7 unstopped)
+    and 1.1e-8 (reference) from it."""
+    p, camera, column = one_particle()
+    vmax = 2.0 * KERNEL(0.0, 0.4)
+    tf = linear_extinction(2.0, vmax, column / vmax)     # tau = 2 column / (vmax L) = 2
+    settings = RenderSettings(transfer=tf, **EXACT)
+    stop = np.full((N, N), 5.0)
+    gpu = render(p, camera, N, N, settings, stop_depth=stop).image
+    ref, _, _ = continuous_layers([Layer(p, settings)], camera, N, N, stop_depth=stop,
+                                  window=(N // 2, N // 2, N // 2 + 1, N // 2 + 1))
+    c = N // 2
+    assert abs(gpu.transmittance[c, c] - np.exp(-1.0)) <= 1.5e-4
+    assert abs(ref.transmittance[0, 0] - np.exp(-1.0)) <= 1e-7
+
+
+# -- what is refused ----------------------------------------------------------------------
+
+def test_bad_layer_lists_and_stop_depths_are_refused(scene):
+    layers, camera = scene
+    with pytest.raises(SPHVolumeError, match="1 to 4 datasets"):
+        render_layers(layers * 3, camera, W, H)
+    iso = RenderSettings(mode="iso", iso_values=[1.0])
+    with pytest.raises(SPHVolumeError, match="one dataset at a time"):
+        render_layers([layers[0], Layer(layers[1].particles, iso, name="dust")], camera, W, H)
+    with pytest.raises(SPHVolumeError, match=r"shape \(18, 24\)"):
+        render_layers(layers, camera, W, H, stop_depth=np.ones((W, H)))
+    with pytest.raises(SPHVolumeError, match="NaN or negative"):
+        render_layers(layers, camera, W, H, stop_depth=np.full((H, W), np.nan))
