@@ -218,3 +218,48 @@ def test_bad_layer_lists_and_stop_depths_are_refused(scene):
         render_layers(layers, camera, W, H, stop_depth=np.ones((W, H)))
     with pytest.raises(SPHVolumeError, match="NaN or negative"):
         render_layers(layers, camera, W, H, stop_depth=np.full((H, W), np.nan))
+
+
+# -- Blender: every dataset object of the scene in one render --------------------------------
+
+def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud_file):
+    """Two imports of the cloud, the second moved, turned and scaled: both show in the
+    scene's render; hiding one from render (or naming one) leaves only the other; the
+    moved one equals render_layers with its particles moved to the world by hand."""
+    from tests.blender_scene import add_camera, empty_scene, set_resolution
+    from sph_volume_render.operators.api import render_dataset, render_settings
+    from sph_volume_render.operators.datasets import dataset_particles
+    scene = empty_scene()
+    for _ in range(2):
+        bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    left, right = sorted((o for o in scene.objects if o.sph_volume.is_dataset),
+                         key=lambda o: o.name)
+    for obj in (left, right):
+        obj.sph_volume.lod_threshold = 0.0
+    left.location.x -= 2.5
+    right.location.x += 2.5
+    right.rotation_euler = (0.0, 0.0, 0.7)
+    right.scale = [1.5 * v for v in right.scale]
+    right.sph_volume.colormap = "grey"
+    set_resolution(scene, 40, 20)
+    add_camera(scene, (0.0, -12.0, 0.0), (0.0, 0.0, 0.0))
+    bpy.context.view_layer.update()
+    both, _ = render_dataset(scene, column_density=True)
+    alpha = both.image.rgba[..., 3]
+    assert alpha[:, :12].max() > 0.2 and alpha[:, 28:].max() > 0.2
+    assert [l.name for l in both.layers] == [left.name, right.name]
+    assert both.column_density.shape == (2, 20, 40)
+    assert both.column_density[0][:, 28:].max() < 1e-3 * both.column_density[0].max()
+    assert both.column_density[1][:, :12].max() < 1e-3 * both.column_density[1].max()
+    right.hide_render = True
+    only_left, _ = render_dataset(scene)
+    assert only_left.image.rgba[..., 3][:, 28:].max() < 1e-3
+    right.hide_render = False
+    named, _ = render_dataset(scene, right)
+    assert named.image.rgba[..., 3][:, :12].max() < 1e-3
+    camera = both.camera
+    by_hand = render_layers([Layer(dataset_particles(o), render_settings(o, dataset_particles(o)))
+                             for o in (left, right)], camera, 40, 20)
+    # by hand, the right cloud's density is divided by 1.5^3 (datasets.dataset_particles)
+    # and its automatic table follows; the render keeps the file's values and table
+    assert np.abs(by_hand.image.rgba - both.image.rgba).max() < 2e-3
