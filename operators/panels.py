@@ -74,6 +74,7 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(scene, "skip_existing")
         op = col.operator("sph_volume.render_animation", icon="RENDER_ANIMATION")
         op.skip_existing = scene.skip_existing
+        col.prop(scene, "column_density_pass")
         col.separator()
         if scene.composite_scene is None:
             col.operator("sph_volume.composite_enable", icon="NODE_COMPOSITING")

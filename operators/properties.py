@@ -150,6 +150,11 @@ class SPHVolumeScene(bpy.types.PropertyGroup):
         name="Depth Test", default=True,
         description="Hide the volume behind scene geometry (at the depth where the volume "
                     "reaches half opacity); off = draw it over everything")
+    column_density_pass: BoolProperty(
+        name="Column Density Pass", default=False,
+        description="Render a Column Density pass per dataset: its field integrated along "
+                    "each pixel's ray (field x length), for quantitative maps. Turns "
+                    "occlusion culling off (hidden particles still add to the column)")
     composite_scene: PointerProperty(
         type=bpy.types.Scene, name="Volume Scene",
         description="Companion scene that renders this scene's SPH volume with the SPH Volume "

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..gpu_shaders.scene_depth import scene_depth
 from ..sph_volume.errors import SPHVolumeError
-from .api import camera_from_scene, render_dataset, render_datasets, scene_resolution
+from .api import camera_from_scene, render_dataset, render_objects, scene_resolution
 from .scene_composite import composite_source, is_companion
 from .scene_geometry import scene_triangles
 
@@ -75,9 +75,16 @@ class SPHVolumeRenderEngine(bpy.types.RenderEngine):
 
 
 def extra_passes(scene):
-    """Names of the one-channel passes after Combined and Depth."""
+    """Names of the one-channel passes after Combined and Depth: Transmittance, and with the
+    scene's Column Density Pass on, one per dataset the render draws."""
     source = composite_source(scene)
-    return ["Transmittance"] + [column_density_pass(o.name) for o in render_datasets(source)]
+    names = ["Transmittance"]
+    if source.sph_volume.column_density_pass:
+        try:
+            names += [column_density_pass(o.name) for o in render_objects(source)]
+        except SPHVolumeError:     # no dataset yet: the render itself will say so
+            pass
+    return names
 
 
 def render_for_engine(scene, depsgraph, width, height):
@@ -90,7 +97,9 @@ def render_for_engine(scene, depsgraph, width, height):
         camera = camera_from_scene(source, width, height, depsgraph)
         stop_depth = scene_depth(camera, scene_triangles(depsgraph), width, height)
         surfaces = time.perf_counter() - t0
-    rendered, timings = render_dataset(source, None, scene.frame_current, depsgraph, stop_depth=stop_depth)
+    rendered, timings = render_dataset(source, None, scene.frame_current, depsgraph,
+                                       stop_depth=stop_depth,
+                                       column_density=source.sph_volume.column_density_pass)
     if stop_depth is not None:
         timings = {"surfaces": surfaces, **timings}
     return rendered, timings
@@ -100,7 +109,8 @@ def fill_passes(layer, rendered):
     image = rendered.image
     layer.passes["Combined"].rect.foreach_set(image_to_rect(image.rgba))
     one_channel = {"Depth": image.depth, "Transmittance": image.transmittance}
-    for name, values in zip(getattr(rendered, 'layer_names', ()), getattr(rendered, 'column_density', ())):
+    columns = rendered.column_density if rendered.column_density is not None else ()
+    for name, values in zip((layer.name for layer in rendered.layers), columns):
         one_channel[column_density_pass(name)] = values
     for name, values in one_channel.items():
         target = layer.passes.get(name)

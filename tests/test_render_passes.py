@@ -35,11 +35,12 @@ def test_every_pass_reaches_a_multilayer_exr(registered, cloud_file, tmp_path):
     add_camera(scene, (0.5, -5.0, 1.5), (0.0, 0.2, 0.0))
     scene.render.engine = "SPH_VOLUME"
     bpy.context.view_layer.use_pass_z = True
+    scene.sph_volume.column_density_pass = True
     add_pass_output(scene, tmp_path, "passes_")
     scene.render.filepath = str(tmp_path / "still.png")
     assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
     exr = read_exr(sorted(glob.glob(os.path.join(str(tmp_path), "passes_*.exr")))[-1])
-    direct, _ = render_dataset(scene, obj)
+    direct, _ = render_dataset(scene, obj, column_density=True)
     image = direct.image
     assert image.rgba[..., 3].max() > 0.1 and (image.depth < 1e9).sum() > 20
     assert np.array_equal(layer(exr, "Combined", "RGBA"), image.rgba)
