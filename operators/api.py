@@ -211,14 +211,23 @@ def dataset_hierarchy(obj, particles, source, settings):
     return particle_hierarchy(particles, source, extra={"format": obj.sph_volume.format})
 
 
+def column_channels(result):
+    """EXR channels ColumnDensity.<dataset> of a render that integrated them, else none."""
+    if result.column_density is None:
+        return {}
+    return {f"ColumnDensity.{layer.name}": values
+            for layer, values in zip(result.layers, result.column_density)}
+
+
 def render_to_exr(filepath=None, scene=None, obj=None, png=None):
     """Render and write the EXR (and a PNG preview); returns {stage: seconds, 'exr': path}."""
     scene = scene or bpy.context.scene
     path = bpy.path.abspath(filepath or scene.sph_volume.output_path)
     os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
-    result, timings = render_dataset(scene, obj)
+    result, timings = render_dataset(scene, obj,
+                                     column_density=scene.sph_volume.column_density_pass)
     t0 = time.perf_counter()
-    write_exr(path, result.image)
+    write_exr(path, result.image, extra_channels=column_channels(result))
     out = {"exr": path}
     if scene.sph_volume.write_preview if png is None else png:
         out["png"] = os.path.splitext(path)[0] + ".png"
@@ -271,9 +280,10 @@ def iter_render_animation(directory_or_pattern, scene=None, obj=None, frame_star
                 continue
             os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
             scene.frame_set(frame)      # poses, frame handlers (the step shown), drivers
-            result, timings = render_dataset(scene, obj, frame)
+            result, timings = render_dataset(
+                scene, obj, frame, column_density=scene.sph_volume.column_density_pass)
             t0 = time.perf_counter()
-            write_exr(path, result.image)
+            write_exr(path, result.image, extra_channels=column_channels(result))
             timings["write"] = time.perf_counter() - t0
             yield {"frame": frame, "exr": path, "skipped": False, **timings}
     finally:

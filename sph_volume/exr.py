@@ -1,7 +1,8 @@
 """Write and read the renderer's EXR files with the OpenEXR module (3.x API).
 
 Channels: R, G, B, A (premultiplied), Z (view depth where transmittance first drops
-below 1/2, 1e10 for background), T (transmittance). float32, rows top-down, as EXR stores.
+below 1/2, 1e10 for background), T (transmittance), and any extra (H, W) channels such as
+ColumnDensity.<dataset>. float32, rows top-down, as EXR stores.
 """
 from __future__ import annotations
 
@@ -10,13 +11,15 @@ import os
 import numpy as np
 
 
-def write_exr(path, image, compression="ZIP", extra_header=None):
+def write_exr(path, image, compression="ZIP", extra_header=None, extra_channels=None):
     import OpenEXR  # bundled wheel; imported here so sph_volume loads without it
 
     rgba = np.asarray(image.rgba, dtype=np.float32)
     channels = {c: np.ascontiguousarray(rgba[..., i]) for i, c in enumerate("RGBA")}
     channels["Z"] = np.ascontiguousarray(image.depth, dtype=np.float32)
     channels["T"] = np.ascontiguousarray(image.transmittance, dtype=np.float32)
+    for name, values in (extra_channels or {}).items():
+        channels[name] = np.ascontiguousarray(values, dtype=np.float32)
     comp = {"ZIP": OpenEXR.ZIP_COMPRESSION, "NONE": OpenEXR.NO_COMPRESSION}[compression]
     header = {"compression": comp, "type": OpenEXR.scanlineimage}
     header.update(extra_header or {})

@@ -52,3 +52,27 @@ def test_every_pass_reaches_a_multilayer_exr(registered, cloud_file, tmp_path):
     expected = np.asarray(direct.column_density[0], np.float32)
     assert expected.max() > 0 and np.abs(expected - expected[::-1]).max() > 0.1 * expected.max()
     assert np.array_equal(column, expected)
+
+
+def test_the_exr_operator_writes_a_column_density_per_dataset(registered, cloud_file, tmp_path):
+    from sph_volume_render.operators.api import render_to_exr
+    scene = empty_scene()
+    for _ in range(2):
+        assert bpy.ops.sph_volume.import_file(filepath=str(cloud_file)) == {"FINISHED"}
+    first, second = scene.objects[:2]
+    first.sph_volume.field, second.sph_volume.field = "density", "density"
+    second.location = (0.6, 0.0, 0.0)
+    set_resolution(scene, W, H)
+    add_camera(scene, (0.5, -5.0, 1.5), (0.0, 0.2, 0.0))
+    scene.sph_volume.column_density_pass = True
+    render_to_exr(str(tmp_path / "f.exr"), scene, png=False)
+    exr = read_exr(tmp_path / "f.exr")
+    direct, _ = render_dataset(scene, column_density=True)
+    names = [layer.name for layer in direct.layers]
+    assert sorted(names) == sorted([first.name, second.name])
+    for name, expected in zip(names, direct.column_density):
+        assert expected.max() > 0
+        assert np.array_equal(exr[f"ColumnDensity.{name}"], expected.astype(np.float32))
+    # the second cloud is moved: the two columns differ
+    assert np.abs(direct.column_density[0] - direct.column_density[1]).max() > 0.1 * \
+        direct.column_density[0].max()

@@ -72,33 +72,36 @@ def channels_of(exr, label, names):
 
 
 @pytest.fixture(scope="module")
-def composite_render(ball_file, tmp_path_factory):
-    """(scene, cloud, composite RGBA, Cycles RGBA, Cycles Z, volume RGBA) of one F12."""
-    from tests.gpu_helpers import bpy as _  # noqa: F401
+def extension():
+    """The extension registered for this module's tests (one F12 is shared between them)."""
     import sph_volume_render as ext
     ext.register()
+    yield
+    ext.unregister()
+
+
+@pytest.fixture(scope="module")
+def composite_render(extension, ball_file, tmp_path_factory):
+    """(scene, cloud, composite RGBA, Cycles RGBA, Cycles Z, volume RGBA) of one F12."""
     folder = tmp_path_factory.mktemp("composite_out")
-    try:
-        scene, cloud = cube_in_cloud_scene(ball_file)
-        companion = scene_composite.enable_composite(scene)
-        tree = scene_composite.compositor_tree(scene)
-        own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"
-                   and n.scene == scene)
-        volume = tree.nodes[scene_composite.LAYERS_NODE]
-        file_output_node(tree, folder, "passes", {"Scene": own.outputs["Image"],
-                                             "SceneZ": own.outputs["Depth"],
-                                             "Volume": volume.outputs["Image"]})
-        s = scene.render.image_settings
-        s.file_format, s.color_depth, s.color_mode = "OPEN_EXR", "32", "RGBA"
-        scene.render.filepath = str(folder / "composite.exr")
-        assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
-        stored = read_exr(folder / "composite.exr")
-        composite = np.stack([stored[c] for c in "RGBA"], axis=-1)
-        passes = read_layers(folder, "passes")
-        yield (scene, cloud, companion, composite, channels_of(passes, "Scene", "RGBA"),
-               channels_of(passes, "SceneZ", "V")[..., 0], channels_of(passes, "Volume", "RGBA"))
-    finally:
-        ext.unregister()
+    scene, cloud = cube_in_cloud_scene(ball_file)
+    companion = scene_composite.enable_composite(scene)
+    tree = scene_composite.compositor_tree(scene)
+    own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"
+               and n.scene == scene)
+    volume = tree.nodes[scene_composite.LAYERS_NODE]
+    file_output_node(tree, folder, "passes", {"Scene": own.outputs["Image"],
+                                         "SceneZ": own.outputs["Depth"],
+                                         "Volume": volume.outputs["Image"]})
+    s = scene.render.image_settings
+    s.file_format, s.color_depth, s.color_mode = "OPEN_EXR", "32", "RGBA"
+    scene.render.filepath = str(folder / "composite.exr")
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    stored = read_exr(folder / "composite.exr")
+    composite = np.stack([stored[c] for c in "RGBA"], axis=-1)
+    passes = read_layers(folder, "passes")
+    return (scene, cloud, companion, composite, channels_of(passes, "Scene", "RGBA"),
+            channels_of(passes, "SceneZ", "V")[..., 0], channels_of(passes, "Volume", "RGBA"))
 
 
 def test_the_compositor_puts_the_volume_over_the_scene_premultiplied(composite_render):
@@ -138,3 +141,58 @@ def test_the_cube_inside_shows_through_the_front_part_only(composite_render):
     assert np.abs(composite - pasted)[on_cube].max() > 0.05
     # where there is no cube the composite is the volume over the background
     assert np.abs(composite - pasted)[~on_cube].max() < 1e-5
+
+
+def test_render_animation_composites_every_frame(extension, ball_file, tmp_path):
+    """Render Animation with the user's engine: each frame is the composite of that frame's
+    two renders, and the cube's move between frames shows in the volume (its stop depth)."""
+    scene, cloud = cube_in_cloud_scene(ball_file)
+    cube = scene.objects["Cube"]
+    cube.keyframe_insert("location", frame=1)
+    cube.location.x -= 0.5
+    cube.keyframe_insert("location", frame=2)
+    scene.frame_start, scene.frame_end = 1, 2
+    scene_composite.enable_composite(scene)
+    tree = scene_composite.compositor_tree(scene)
+    own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"
+               and n.scene == scene)
+    file_output_node(tree, tmp_path, "passes_", {
+        "Scene": own.outputs["Image"], "Volume": tree.nodes[scene_composite.LAYERS_NODE].outputs["Image"]})
+    s = scene.render.image_settings
+    s.file_format, s.color_depth, s.color_mode = "OPEN_EXR", "32", "RGBA"
+    scene.render.filepath = str(tmp_path / "frame_")
+    assert bpy.ops.render.render(animation=True) == {"FINISHED"}
+    volumes = []
+    for frame in (1, 2):
+        stored = read_exr(tmp_path / f"frame_{frame:04d}.exr")
+        composite = np.stack([stored[c] for c in "RGBA"], axis=-1)
+        passes = read_exr(tmp_path / f"passes_{frame:04d}.exr")
+        colour, volume = channels_of(passes, "Scene", "RGBA"), channels_of(passes, "Volume", "RGBA")
+        assert np.abs(composite - composite_over(volume, colour)).max() < 1e-5
+        volumes.append(volume)
+    assert np.abs(volumes[0] - volumes[1]).max() > 0.05
+
+
+def test_set_up_twice_is_one_set_up_and_removing_it_restores_the_compositor(extension,
+                                                                            ball_file):
+    scene, _ = cube_in_cloud_scene(ball_file)
+    tree = scene_composite.compositor_tree(scene)
+    out = scene_composite.output_socket(tree)
+    before = out.links[0].from_socket if out.is_linked else None
+    first = scene_composite.enable_composite(scene)
+    assert scene_composite.enable_composite(scene) == first
+    overs = [n for n in tree.nodes if n.bl_idname == "CompositorNodeAlphaOver"]
+    assert len(overs) == 1 and out.links[0].from_node == overs[0]
+    assert first.background_set == scene and scene_composite.composite_source(first) == scene
+    with pytest.raises(ValueError, match="is itself the volume"):
+        scene_composite.enable_composite(first)
+    name = first.name
+    scene_composite.disable_composite(scene)
+    assert name not in bpy.data.scenes and scene.sph_volume.composite_scene is None
+    assert scene_composite.OVER_NODE not in tree.nodes
+    assert scene_composite.LAYERS_NODE not in tree.nodes
+    feed = out.links[0].from_socket
+    if before is not None:          # 4.5's default tree: Render Layers -> Reroute -> Composite
+        assert feed == before
+    else:                           # 5.x: a new tree, fed by the scene's own render
+        assert feed.node.bl_idname == "CompositorNodeRLayers" and feed.name == "Image"
