@@ -80,6 +80,8 @@ class SlabRayCaster:
             shader.uniform_sampler("prev_aux", src[1])
             shader.uniform_float("image_res", (float(self.width), float(self.height)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
+            shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
+            shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
             shader.uniform_sampler("slice_depths", self.depth_tex)
             if self.dvr:   # (uniforms a shader does not use are optimised away)
                 shader.uniform_sampler("lut", self.lut)

@@ -101,7 +101,7 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
     culling = settings.occlusion_transmittance > 0 and layout.n_slabs > 1
     if culling:   # screen footprints, only needed to test particles against opaque pixels
         circles = screen_circles(plan.view.astype(np.float64), kernel.support * plan.view[:, 3],
-                                 grid.tan_x, grid.tan_y, int(width), int(height))
+                                 grid, int(width), int(height))
     t1 = time.perf_counter()
     resampler = SlabResampler(plan, grid, kernel, layout.texture_depth)
     caster = SlabRayCaster(grid, tf, width, height, plan.field_scale,

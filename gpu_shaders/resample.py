@@ -152,6 +152,8 @@ class SlabResampler:
             shader.uniform_sampler("particle_weight", self.weight_tex)
             shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
+            shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
+            shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
             shader.uniform_sampler("slice_depths", self.depth_tex)
             table = TABLE_OF_RULE.get(rule)
             if table:

@@ -50,6 +50,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.sampler(5, "FLOAT_2D", "tail_table")
     info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
+    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
+    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
     info.push_constant("INT", "pair_base")
     if layered:
         info.push_constant("INT", "layer_base")
@@ -83,6 +85,8 @@ def raycast_shader(log_scale, lut_size, lut_zero_transparent, same_res, backgrou
         info.sampler(4, "FLOAT_1D", "iso_table")
     info.push_constant("VEC2", "image_res")
     info.push_constant("VEC2", "tan_xy")
+    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
+    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
     info.push_constant("FLOAT", "unit_length")
     info.push_constant("FLOAT", "value_scale")
     info.push_constant("FLOAT", "value_offset")

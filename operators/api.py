@@ -13,7 +13,7 @@ import bpy
 import numpy as np
 
 from ..gpu_shaders.render import render
-from ..sph_volume.camera import Camera, fov_y_from_lens
+from ..sph_volume.camera import Camera, blender_lens
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.exr import write_exr
 from ..sph_volume.png import to_srgb8, write_png
@@ -43,21 +43,20 @@ def scene_resolution(scene):
 
 
 def camera_from_scene(scene, width, height, depsgraph=None):
-    """The scene camera as our Camera (for ``depsgraph``: its evaluated pose at that frame)."""
+    """The scene camera as our Camera (for ``depsgraph``: its evaluated pose at that frame):
+    perspective or orthographic, with lens shift and clip range; panoramic ones refused."""
     cam_obj = scene.camera
     if cam_obj is None:
         raise SPHVolumeError("the scene has no camera")
     if depsgraph is not None:
         cam_obj = cam_obj.evaluated_get(depsgraph)
     data = cam_obj.data
-    if data.type != "PERSP":
-        raise SPHVolumeError(f"camera '{cam_obj.name}' is {data.type}; only perspective cameras "
-                             "are supported")
+    lens = blender_lens(data.type, data.lens, data.ortho_scale, data.sensor_width,
+                        data.sensor_height, data.sensor_fit, data.shift_x, data.shift_y,
+                        width, height, name=cam_obj.name)
     m = np.array(cam_obj.matrix_world, dtype=np.float64)
     rot = m[:3, :3] / np.linalg.norm(m[:3, :3], axis=0)
-    fov_y = fov_y_from_lens(data.lens, data.sensor_width, data.sensor_height, data.sensor_fit,
-                            width, height)
-    return Camera(m[:3, 3], rot, fov_y, width / height, data.clip_start, data.clip_end)
+    return Camera(m[:3, 3], rot, near=data.clip_start, far=data.clip_end, **lens)
 
 
 def render_settings(obj, particles):
@@ -98,8 +97,7 @@ def camera_in_file_space(camera, rel):
     """The camera seen from the data: world camera mapped back by the object's similarity
     motion ``rel`` (rotation R, uniform scale s, translation t): x_file = R^T (x - t) / s."""
     rot, scale, shift = similarity_parts(rel)
-    return Camera(rot.T @ (camera.position - shift) / scale, rot.T @ camera.rotation,
-                  camera.fov_y, camera.aspect, camera.near / scale, camera.far / scale)
+    return camera.moved(rot.T @ (camera.position - shift) / scale, rot.T @ camera.rotation, scale)
 
 
 def render_dataset(scene=None, obj=None, frame=None, depsgraph=None):

@@ -112,8 +112,8 @@ def mass_shares(view, grid, footprint="average"):
     (x, y, depth, h): 1 well below a pixel, 0 from RAY_FROM_H up, smooth between."""
     if footprint == "point":
         return np.zeros(len(view), np.float32)
-    h_pixels = (np.asarray(view[:, 3], np.float64) * grid.res_y
-                / (2.0 * np.asarray(view[:, 2], np.float64) * grid.tan_y))
+    h_pixels = (np.asarray(view[:, 3], np.float64)
+                / grid.voxel_width(np.asarray(view[:, 2], np.float64)))
     t = np.clip((RAY_FROM_H - h_pixels) / (RAY_FROM_H - MASS_UNTIL_H), 0.0, 1.0)
     return (t * t * (3.0 - 2.0 * t)).astype(np.float32)   # smoothstep: C1 in h
 
@@ -124,7 +124,7 @@ def ray_rules(h, thickness, grid, footprint="average"):
     L between 1 and the corner rays' length factor."""
     if footprint == "point":
         return np.full(len(h), POINT, np.int8)
-    corner = np.sqrt(1.0 + grid.tan_x ** 2 + grid.tan_y ** 2)
+    corner = grid.max_length_factor()
     ratio = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
     return np.where(ratio * corner < MIDPOINT_BELOW, POINT,
                     np.where(ratio < SIMPSON_BELOW, SIMPSON, TABLE)).astype(np.int8)

@@ -5,12 +5,12 @@ per-node Python recursion):
 
 1. culling: a node is dropped when its bound box (which holds the full support of every
    original and merged particle below it) lies entirely outside one of the four side
-   planes of the view pyramid, or entirely before the camera's near or beyond its far
-   plane. A particle outside the frustum whose support reaches into it therefore keeps its
+   planes of the view pyramid (a box for an orthographic camera), or entirely before the
+   camera's near or beyond its far plane. A particle outside the frustum whose support reaches into it therefore keeps its
    node, and its node's items are emitted whole.
 2. level of detail: with z the nearest depth of the node's bound box (at least
    camera.near), the voxel of the perspective grid there is w(z) = 2 z tan(fov_y/2) / res_y
-   wide. The node's rep is used when bin_size / w(z) < threshold; otherwise its children
+   wide (camera.voxel_width: the same at every depth for an orthographic camera). The node's rep is used when bin_size / w(z) < threshold; otherwise its children
    are visited, and a leaf that is still too coarse emits its original particles.
    threshold = 1 is the paper's rule (merged particles no smaller than a voxel);
    threshold = 0 never uses a rep: the result is the original particles, exactly.
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .camera import side_planes
 from .hierarchy import _range_index
 
 
@@ -87,14 +88,11 @@ class Selection:
 
 
 def frustum_planes(camera):
-    """World-space planes (n, p0 = eye) of the four sides, outward unit normals (4, 3)."""
+    """World-space side planes: outward unit normals (4, 3) and offsets (4,), a point p
+    being inside where n . (p - eye) <= offset (camera.side_planes, turned to world axes)."""
+    normals, offsets = side_planes(camera)
     rot = camera.rotation
-    right, up, fwd = rot[:, 0], rot[:, 1], -rot[:, 2]
-    tx, ty = camera.tan_x, camera.tan_y
-    cx, cy = 1.0 / np.hypot(1.0, tx), 1.0 / np.hypot(1.0, ty)
-    # the same planes as camera.in_frustum: (x - z tan_x) cx < r etc.
-    return np.array([(right - tx * fwd) * cx, (-right - tx * fwd) * cx,
-                     (up - ty * fwd) * cy, (-up - ty * fwd) * cy])
+    return normals @ np.stack([rot[:, 0], rot[:, 1], -rot[:, 2]]), offsets
 
 
 def _cull_and_depth(camera, planes, lo, hi):
@@ -106,7 +104,8 @@ def _cull_and_depth(camera, planes, lo, hi):
     de = e @ np.abs(fwd)
     zmin, zmax = dc - de, dc + de
     visible = (zmax > camera.near) & (zmin < camera.far)
-    dist = c @ planes.T - e @ np.abs(planes).T       # smallest signed distance over the box
+    normals, offsets = planes
+    dist = c @ normals.T - e @ np.abs(normals).T - offsets   # smallest over the box
     visible &= np.all(dist < 0.0, axis=1)
     return visible, zmin
 
@@ -121,8 +120,7 @@ def select(hierarchy, camera, res_y, threshold=1.0):
     h = hierarchy
     threshold = float(threshold)
     planes = frustum_planes(camera)
-    # voxel width w(z) = z * k; the rep is used when bin < threshold * w(z_near)
-    k = 2.0 * camera.tan_y / float(res_y)
+    # the rep is used when bin < threshold * w(z_near), w = camera.voxel_width
     bins = h.bin_size(np.arange(h.depth + 1))
     child_start, child_count = np.asarray(h.child_start), np.asarray(h.child_count)
     bound_lo, bound_hi, level = h.bound_lo, h.bound_hi, h.level
@@ -136,7 +134,7 @@ def select(hierarchy, camera, res_y, threshold=1.0):
         frontier, zmin = frontier[vis], zmin[vis]
         if threshold > 0.0:
             z = np.maximum(zmin, camera.near)
-            use = bins[level[frontier]] < threshold * k * z
+            use = bins[level[frontier]] < threshold * camera.voxel_width(z, res_y)
             reps.append(frontier[use])
             frontier = frontier[~use]
         cc = child_count[frontier]

@@ -60,18 +60,24 @@ def occluded(levels, centre_x, centre_y, radius):
     return out
 
 
-def screen_circles(view, support_radius, tan_x, tan_y, width, height):
-    """Conservative screen circles (pixel centre x, y and radius) of particle supports.
+def screen_circles(view, support_radius, grid, width, height):
+    """Conservative screen circles (pixel centre x, y and radius) of particle supports, for
+    the window of ``grid`` (a PerspectiveGrid: its tan_x, tan_y, shift and projection)
+    seen at width x height pixels.
 
-    A point c + u of the sphere (|u| <= R) projects to within |c_z u_xy - u_z c_xy| /
-    (c_z (c_z + u_z)) <= R d / (z (z - R)) of the centre's projection (d = |c|, z = c_z), in
-    image-plane units. Spheres reaching the eye plane get an infinite radius (never culled)."""
+    Pinhole: a point c + u of the sphere (|u| <= R) projects to within |c_z u_xy - u_z c_xy|
+    / (c_z (c_z + u_z)) <= R d / (z (z - R)) of the centre's projection (d = |c|, z = c_z), in
+    image-plane units. Spheres reaching the eye plane get an infinite radius (never culled).
+    Orthographic: the sphere's shadow is a circle of radius R at every depth."""
     x, y, z = view[:, 0], view[:, 1], view[:, 2]
-    cx = (x / z / tan_x + 1.0) * 0.5 * width
-    cy = (y / z / tan_y + 1.0) * 0.5 * height
+    g = grid.spread(z)
+    cx = grid.s_x(x, z) * (width / grid.res_x)
+    cy = grid.s_y(y, z) * (height / grid.res_y)
+    pixels_per_unit = max(0.5 * height / grid.tan_y, 0.5 * width / grid.tan_x)
+    if grid.ortho:
+        return cx, cy, np.asarray(support_radius, float) * pixels_per_unit * np.ones_like(g)
     near = z - support_radius
     d = np.sqrt(x * x + y * y + z * z)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = support_radius * d / (z * near)
-    pixels_per_unit = max(0.5 * height / tan_y, 0.5 * width / tan_x)
     return cx, cy, np.where(near > 0, r * pixels_per_unit, np.inf)

@@ -3,19 +3,43 @@
 Grid coordinates s = (s_x, s_y, s_z) run over [0, res) per axis, voxel i covering
 [i, i+1) with its centre at i + 1/2:
 
-    s_x(x, z) = (x / (z tan_x) + 1) res_x / 2        (tan_x = aspect tan(fov_y / 2))
-    s_y(y, z) = (y / (z tan_y) + 1) res_y / 2
+    s_x(x, z) = ((x / z - shift_x) / tan_x + 1) res_x / 2    (tan_x = aspect tan(fov_y / 2))
+    s_y(y, z) = ((y / z - shift_y) / tan_y + 1) res_y / 2
     s_z(z)    = m ln(z / n) / ln(f / n),   m = res_y / (2 tan_y) ln(f / n) / depth_scale
 
 With depth_scale = 1 a voxel is as deep as it is wide at every depth (dz = z * 2 tan_y /
 res_y = voxel width). res_z = ceil(m) and the far plane is pushed out to the edge of the
-last slice, so the spacing stays exact rather than rounded.
+last slice, so the spacing stays exact rather than rounded; where that would cross the
+camera's clip end (camera.clip, kept by fit_near_far), the near plane is pulled in
+instead, and where both are clip planes the slices fill [near, far] exactly (at most
+1/res_z thinner than cubic): nothing outside the clip range is ever sampled.
+
+Orthographic cameras (camera.is_ortho; tan_x, tan_y, shift in world units) have parallel
+rays: x / z above becomes x, and the slices are spaced linearly, s_z = (z - n) / dz with
+dz = 2 tan_y / res_y x depth_scale, so voxels are cubic and all the same size. ``spread(z)``
+(z, or 1) is the factor that separates the two everywhere below.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+
+def _slice_range(camera, extent):
+    """(near, far) of res_z whole slices spanning ``extent`` (in ln depth, or depth if
+    ortho) around the camera's [near, far], inside its clip range (camera.clip)."""
+    n, f = float(camera.near), float(camera.far)
+    lo, hi = camera.clip if camera.clip is not None else (0.0, np.inf)
+    if camera.is_ortho:
+        grow_far, grow_near = n + extent, f - extent
+    else:
+        grow_far, grow_near = n * np.exp(extent), f * np.exp(-extent)
+    if grow_far <= hi:
+        return n, float(grow_far)
+    if grow_near >= lo and grow_near > 0.0:
+        return float(grow_near), f
+    return n, f
 
 
 @dataclass(frozen=True)
@@ -26,7 +50,10 @@ class PerspectiveGrid:
     tan_x: float
     tan_y: float
     near: float
-    far: float          # far edge of the last slice (>= the camera's far)
+    far: float          # far edge of the last slice (the fitted camera's far)
+    shift_x: float = 0.0   # window centre (camera.shift_x)
+    shift_y: float = 0.0
+    ortho: bool = False    # orthographic: parallel rays, linear slices
 
     @staticmethod
     def from_camera(camera, res_x, res_y, depth_scale=1.0, max_slices=None):
@@ -34,15 +61,15 @@ class PerspectiveGrid:
 
         ``max_slices`` caps res_z (coarser depth spacing, voxels deeper than wide)."""
         res_x, res_y = int(res_x), int(res_y)
-        dlog = 2.0 * camera.tan_y / res_y * depth_scale   # ln-depth step per slice
-        m = np.log(camera.far / camera.near) / dlog
-        res_z = max(1, int(np.ceil(m - 1e-9)))
+        step = 2.0 * camera.tan_y / res_y * depth_scale   # ln-depth (or depth) per slice
+        extent = camera.far - camera.near if camera.is_ortho else np.log(camera.far / camera.near)
+        res_z = max(1, int(np.ceil(extent / step - 1e-9)))
         if max_slices is not None and res_z > max_slices:
-            res_z = int(max_slices)
-            dlog = np.log(camera.far / camera.near) / res_z
-        far = camera.near * np.exp(res_z * dlog)
-        return PerspectiveGrid(res_x, res_y, res_z, camera.tan_x, camera.tan_y,
-                               float(camera.near), float(far))
+            res_z, step = int(max_slices), extent / int(max_slices)
+        near, far = _slice_range(camera, res_z * step)
+        return PerspectiveGrid(res_x, res_y, res_z, camera.tan_x, camera.tan_y, near, far,
+                               float(camera.shift_x), float(camera.shift_y),
+                               bool(camera.is_ortho))
 
     # -- basic quantities -----------------------------------------------------------------
     @property
@@ -52,33 +79,58 @@ class PerspectiveGrid:
 
     @property
     def log_step(self):
-        """ln(z_{k+1} / z_k): the constant log-depth thickness of a slice."""
+        """ln(z_{k+1} / z_k): the constant log-depth thickness of a slice (pinhole)."""
         return np.log(self.far / self.near) / self.res_z
 
     @property
+    def depth_step(self):
+        """z_{k+1} - z_k: the constant thickness of a slice (orthographic)."""
+        return (self.far - self.near) / self.res_z
+
+    def spread(self, z):
+        """View-space size at depth z of one image-plane unit: z, or 1 if orthographic."""
+        z = np.asarray(z, dtype=np.float64)
+        return np.ones_like(z) if self.ortho else z
+
+    @property
     def m(self):
-        """The slope m of s_z = m ln(z/n) / ln(f/n) (equals res_z)."""
+        """The slope m of s_z = m ln(z/n) / ln(f/n) (equals res_z; linear if ortho)."""
         return float(self.res_z)
 
     # -- the mapping and its inverse ------------------------------------------------------
     def s_x(self, x, z):
-        return (np.asarray(x) / (np.asarray(z) * self.tan_x) + 1.0) * (0.5 * self.res_x)
+        a = np.asarray(x) / self.spread(z)
+        return ((a - self.shift_x) / self.tan_x + 1.0) * (0.5 * self.res_x)
 
     def s_y(self, y, z):
-        return (np.asarray(y) / (np.asarray(z) * self.tan_y) + 1.0) * (0.5 * self.res_y)
+        a = np.asarray(y) / self.spread(z)
+        return ((a - self.shift_y) / self.tan_y + 1.0) * (0.5 * self.res_y)
 
     def s_z(self, z):
-        return np.log(np.asarray(z, dtype=np.float64) / self.near) / self.log_step
+        z = np.asarray(z, dtype=np.float64)
+        if self.ortho:
+            return (z - self.near) / self.depth_step
+        return np.log(z / self.near) / self.log_step
 
     def depth(self, s_z):
         """Inverse of s_z: view depth of grid coordinate s_z."""
-        return self.near * np.exp(np.asarray(s_z, dtype=np.float64) * self.log_step)
+        s_z = np.asarray(s_z, dtype=np.float64)
+        if self.ortho:
+            return self.near + s_z * self.depth_step
+        return self.near * np.exp(s_z * self.log_step)
+
+    def plane_x(self, s_x):
+        """Image-plane coordinate (x / spread) of the rays of grid column s_x."""
+        return (np.asarray(s_x) / (0.5 * self.res_x) - 1.0) * self.tan_x + self.shift_x
+
+    def plane_y(self, s_y):
+        return (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * self.tan_y + self.shift_y
 
     def x(self, s_x, z):
-        return (np.asarray(s_x) / (0.5 * self.res_x) - 1.0) * np.asarray(z) * self.tan_x
+        return self.plane_x(s_x) * self.spread(z)
 
     def y(self, s_y, z):
-        return (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * np.asarray(z) * self.tan_y
+        return self.plane_y(s_y) * self.spread(z)
 
     def to_grid(self, view):
         """View points (N, 3) = (x, y, depth) to grid coordinates (N, 3)."""
@@ -102,7 +154,7 @@ class PerspectiveGrid:
     def voxel_width(self, z):
         """Voxel edge length across the view at depth z (the y edge; x is the same for
         square pixels)."""
-        return 2.0 * np.asarray(z) * self.tan_y / self.res_y
+        return 2.0 * self.spread(z) * self.tan_y / self.res_y
 
     def voxel_centres(self):
         """View-space centres of every voxel, shape (res_z, res_y, res_x, 3)."""
@@ -111,10 +163,16 @@ class PerspectiveGrid:
         return self.to_view(np.stack([i + 0.5, j + 0.5, k + 0.5], -1))
 
     def ray_length_factor(self, s_x, s_y):
-        """Length along a pixel's ray per unit of depth: |(x/z, y/z, 1)|."""
-        ax = (np.asarray(s_x) / (0.5 * self.res_x) - 1.0) * self.tan_x
-        ay = (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * self.tan_y
+        """Length along a pixel's ray per unit of depth: |(x/z, y/z, 1)| (1 if ortho)."""
+        if self.ortho:
+            return np.ones(np.broadcast(np.asarray(s_x), np.asarray(s_y)).shape)
+        ax, ay = self.plane_x(s_x), self.plane_y(s_y)
         return np.sqrt(1.0 + ax * ax + ay * ay)
+
+    def max_length_factor(self):
+        """The largest ray_length_factor over the window (at a corner)."""
+        return float(self.ray_length_factor(np.array([0.0, self.res_x]),
+                                            np.array([0.0, self.res_y])[:, None]).max())
 
     def slice_ranges(self, depth, radius, whole_slices=False):
         """First and last slice (inclusive) each sphere reaches: slices whose centre plane it
@@ -122,7 +180,7 @@ class PerspectiveGrid:
         overlaps (voxel averaging). An empty range has last < first."""
         depth = np.asarray(depth, dtype=np.float64)
         radius = np.asarray(radius, dtype=np.float64)
-        tiny = self.near * 1e-300
+        tiny = -np.inf if self.ortho else self.near * 1e-300   # (ln z needs z > 0)
         zmin = np.maximum(depth - radius, tiny)
         zmax = depth + radius
         with np.errstate(divide="ignore"):

@@ -90,3 +90,204 @@ def test_fit_floors_near_when_the_eye_is_inside_the_data():
     pos = np.array([[0, 0.0, 0], [0, 5, 0]])
     fitted, _ = fit_near_far(cam, pos, np.array([1.0, 1.0]))
     assert np.isclose(fitted.far, 6.0) and np.isclose(fitted.near, 6e-6)
+
+
+# -- every camera: orthographic, lens shift, clip range ----------------------------------
+from sph_volume.camera import blender_lens, in_frustum  # noqa: E402
+from sph_volume.errors import SPHVolumeError  # noqa: E402
+
+
+def lens_camera(kind, near=0.5, far=50.0, aspect=1.5):
+    """A perspective, shifted perspective, orthographic and shifted orthographic camera."""
+    lens = {"persp": {}, "shifted": dict(shift_x=0.3, shift_y=-0.2),
+            "ortho": dict(ortho_height=6.0), "ortho_shifted": dict(ortho_height=6.0,
+                                                                   shift_x=2.5, shift_y=1.0)}
+    return Camera.look_at((0, -10, 0), (0, 0, 0), fov_y=np.radians(50), aspect=aspect,
+                          near=near, far=far, **lens[kind])
+
+
+KINDS = ["persp", "shifted", "ortho", "ortho_shifted"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_grid_columns_are_the_cameras_pixels_and_round_trip(kind):
+    cam = lens_camera(kind)
+    g = PerspectiveGrid.from_camera(cam, 48, 32)
+    rng = np.random.default_rng(1)
+    s = rng.uniform([0, 0, 0], [g.res_x, g.res_y, g.res_z], size=(4000, 3))
+    v = g.to_view(s)
+    assert np.max(np.abs(g.to_grid(v) - s)) < 1e-9
+    # the camera's own projection puts grid coordinate s at s / res of its window
+    ndc = cam.to_ndc(v)
+    assert np.allclose((ndc + 1) / 2 * [g.res_x, g.res_y], s[:, :2], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("depth_scale", [1.0, 0.5])
+def test_orthographic_voxels_are_cubic_and_slices_linear(depth_scale):
+    cam = lens_camera("ortho", near=2.0, far=40.0)
+    g = PerspectiveGrid.from_camera(cam, 48, 32, depth_scale=depth_scale)
+    pixel = 6.0 / 32                                   # ortho height / res_y, at every depth
+    assert np.allclose(g.voxel_width(np.array([2.0, 20.0, 40.0])), pixel, rtol=1e-14)
+    thick = np.diff(g.slice_edges())
+    assert np.allclose(thick, thick[0], rtol=1e-12)                 # linear spacing
+    # cubic (x depth_scale): whole slices from near, the last one reaching past far
+    assert np.allclose(thick, pixel * depth_scale, rtol=1e-12)
+    assert g.res_z == int(np.ceil(38.0 / (pixel * depth_scale)))
+    assert g.near == 2.0 and 40.0 <= g.far < 40.0 + pixel * depth_scale
+    assert np.all(g.ray_length_factor(np.arange(48), np.arange(32)[:, None]) == 1.0)
+    capped = PerspectiveGrid.from_camera(cam, 48, 32, max_slices=10)
+    assert capped.res_z == 10 and np.allclose(np.diff(capped.slice_edges()), 3.8)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_frustum_test_is_the_window_pyramid_or_box(kind):
+    """A sphere is in view iff a point of it is inside the window (in front): sampled
+    points inside are never missed, and spheres the test rejects have no point inside."""
+    cam = lens_camera(kind, near=1e-3, far=1e3)
+    rng = np.random.default_rng(2)
+    view = np.column_stack([rng.uniform(-15, 15, 3000), rng.uniform(-10, 10, 3000),
+                            rng.uniform(-2, 20, 3000)])
+    r = rng.uniform(0.05, 2.0, 3000)
+    u = rng.normal(size=(3000, 300, 3))
+    pts = view[:, None] + u / np.linalg.norm(u, axis=2)[..., None] * r[:, None, None] \
+        * rng.uniform(0, 1, (3000, 300, 1)) ** (1 / 3)
+    ndc = cam.to_ndc(pts.reshape(-1, 3)).reshape(3000, 300, 2)
+    seen = ((np.abs(ndc) <= 1).all(-1) & (pts[..., 2] > 0)).any(1)
+    got = in_frustum(cam, view, r)
+    assert seen.sum() > 300 and (~got).sum() > 300
+    assert np.all(got[seen])
+    if kind.startswith("ortho"):    # far outside the box but inside a pinhole's pyramid
+        far_out = np.array([[cam.shift_x + cam.tan_x + 3.0, cam.shift_y, 500.0]])
+        assert not in_frustum(cam, far_out, np.array([1.0]))[0]
+
+
+def test_lod_bins_are_constant_with_depth_for_an_orthographic_camera():
+    from sph_volume.hierarchy import build
+    from sph_volume.lod import select
+    from tests.test_hierarchy import random_cloud, represented_count
+
+    p = random_cloud(n=20000)
+    h = build(p, keep_membership=True)
+    c = p.positions.mean(0)
+    for cam in (Camera.look_at(c + (0.3, -3.0, 0.2), c, ortho_height=0.6, shift_x=0.2,
+                               near=0.01, far=10.0),
+                Camera.look_at(c + (0.3, -3.0, 0.2), c, fov_y=np.radians(20), shift_x=0.2,
+                               near=0.01, far=10.0)):
+        view = cam.to_view(p.positions)
+        visible = in_frustum(cam, view, 2 * p.smoothing_length)[h.order]
+        sel = select(h, cam, 32, 0.0)
+        count = represented_count(h, sel.index())
+        assert count.max() <= 1 and np.all(count[visible] == 1) and visible.sum() > 1000
+        assert count[~visible].sum() < count.sum()        # culling did cull
+        sel = select(h, cam, 32, 1.0)
+        bins = h.bin_size(h.level[sel.rep_nodes])
+        assert len(bins) and np.all(bins < cam.voxel_width(1.0, 32) * (10.0 if not
+                                                                         cam.is_ortho else 1.0))
+    # orthographic: the voxel is cam.ortho_height / 32 wide at every depth
+    assert Camera.look_at((0, 0, 5), (0, 0, 0), ortho_height=0.64).voxel_width(
+        np.array([0.1, 100.0]), 32).tolist() == [0.02, 0.02]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_screen_circles_bound_the_projected_sphere(kind):
+    from sph_volume.occlusion import screen_circles
+    cam = lens_camera(kind, near=1e-3, far=1e3)
+    g = PerspectiveGrid.from_camera(cam, 40, 32)
+    rng = np.random.default_rng(4)
+    view = np.column_stack([rng.uniform(-4, 4, 200), rng.uniform(-4, 4, 200),
+                            rng.uniform(1, 9, 200)])
+    R = rng.uniform(0.05, 0.8, 200)
+    w, h = 80, 64
+    cx, cy, r = screen_circles(view, R, g, w, h)
+    u = rng.normal(size=(200, 500, 3))
+    pts = view[:, None, :] + u * (R[:, None] / np.linalg.norm(u, axis=2))[..., None]
+    ndc = cam.to_ndc(pts.reshape(-1, 3)).reshape(200, 500, 2)
+    px, py = (ndc[..., 0] + 1) * 0.5 * w, (ndc[..., 1] + 1) * 0.5 * h
+    dist = np.hypot(px - cx[:, None], py - cy[:, None])
+    ok = np.isfinite(r)
+    assert ok.sum() > 150 and np.all(dist[ok] <= r[ok, None] * (1 + 1e-9))
+    if kind.startswith("ortho"):   # the shadow of a sphere is exactly its radius wide
+        assert np.allclose(dist.max(1), r, rtol=1e-2)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_reference_rays_meet_every_support_they_cross(kind):
+    from sph_volume.reference.rays import pixel_bounds, pixel_rays, ray_pairs
+    cam = lens_camera(kind, near=0.05, far=1e3)
+    rng = np.random.default_rng(9)
+    view = np.column_stack([rng.uniform(-6, 6, 400), rng.uniform(-4, 4, 400),
+                            rng.uniform(-0.5, 8, 400)])
+    radius = rng.uniform(0.05, 1.5, 400)
+    w, h = 30, 20
+    rays = pixel_rays(cam, w, h, (0, 0, w, h))
+    # every ray goes through its pixel centre on the window, at any depth
+    origin = np.zeros_like(rays.dirs) if rays.origin is None else rays.origin
+    for z in (1.0, 7.0):
+        ndc = cam.to_ndc(origin + z * rays.dirs).reshape(h, w, 2)
+        assert np.allclose(ndc[..., 0], (np.arange(w) + 0.5) / w * 2 - 1, atol=1e-12)
+        assert np.allclose(ndc[..., 1], 1 - (np.arange(h)[:, None] + 0.5) / h * 2, atol=1e-12)
+    got = ray_pairs(rays, view, radius, pixel_bounds(cam, view, radius, w, h, (0, 0, w, h)),
+                    cam.near, cam.far)
+    e = rays.dirs / rays.length[:, None]
+    rel = view[:, None, :] - origin[None]                  # (particles, rays, 3)
+    t = np.einsum("prk,rk->pr", rel, e)
+    b2 = np.sum(rel ** 2, -1) - t * t
+    half = np.sqrt(np.maximum(radius[:, None] ** 2 - b2, 0))
+    lo = np.maximum(t - half, cam.near * rays.length)
+    hi = np.minimum(t + half, cam.far * rays.length)
+    expect = np.argwhere((b2 < radius[:, None] ** 2) & (lo < hi))
+    assert len(expect) > 500
+    assert set(zip(got.particle, got.ray)) == set(map(tuple, expect))
+
+
+def test_blender_lens_rules():
+    """Blender's BKE_camera_params: the fitted side spans sensor / lens (ortho_scale), the
+    shift is in units of that span (checked against Blender itself in test_cameras.py)."""
+    kw = dict(lens=50.0, ortho_scale=8.0, sensor_width=36.0, sensor_height=24.0,
+              shift_x=0.1, shift_y=-0.25)
+    wide = blender_lens("ORTHO", sensor_fit="AUTO", width=200, height=100, **kw)
+    assert wide["ortho_height"] == 4.0 and (wide["shift_x"], wide["shift_y"]) == (0.8, -2.0)
+    tall = blender_lens("ORTHO", sensor_fit="AUTO", width=100, height=200, **kw)
+    assert tall["ortho_height"] == 8.0
+    vert = blender_lens("PERSP", sensor_fit="VERTICAL", width=200, height=100, **kw)
+    assert np.isclose(np.tan(vert["fov_y"] / 2), 12.0 / 50.0)
+    assert np.isclose(vert["shift_x"], 0.1 * 24.0 / 50.0)
+    with pytest.raises(SPHVolumeError, match="'Pano' is panoramic.*perspective and orthographic"):
+        blender_lens("PANO", sensor_fit="AUTO", width=10, height=10, name="Pano", **kw)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_fit_cuts_the_volume_at_the_clip_planes_exactly(kind):
+    """A cloud straddling both clip planes: near = clip start, far = clip end exactly, and
+    the grid's slices end there (nothing past the clip end is sampled)."""
+    cam = lens_camera(kind, near=9.0, far=11.0)     # the cloud spans depths 8 .. 12
+    rng = np.random.default_rng(3)
+    pos = rng.uniform([-1, -2, -1], [1, 2, 1], size=(500, 3))
+    fitted, vis = fit_near_far(cam, pos, np.full(500, 0.2))
+    assert (fitted.near, fitted.far) == (9.0, 11.0) and vis.sum() > 200
+    g = PerspectiveGrid.from_camera(fitted, 40, 30)
+    assert g.slice_edges()[0] == 9.0 and np.isclose(g.slice_edges()[-1], 11.0, rtol=1e-15)
+    first, last = g.slice_ranges(np.array([8.9, 11.1, 8.5, 11.5]), np.array([0.2, 0.2, 0.3, 0.3]),
+                                 whole_slices=True)
+    assert first[0] == 0 and last[1] == g.res_z - 1          # straddling supports kept
+    assert last[2] < first[2] and last[3] < first[3]         # wholly outside: none
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_whole_slices_stay_inside_the_clip_range(kind):
+    """Cubic slices need whole slices: the grid's far edge moves out past the data, or,
+    where the clip end cuts the data, its near edge moves in, never past a clip plane."""
+    rng = np.random.default_rng(5)
+    pos = rng.uniform([-1, -2, -1], [1, 2, 1], size=(500, 3))     # depths 9 .. 11 (+- 0.2)
+    for clip, moved in (((1.0, 100.0), "far"), ((1.0, 10.5), "near")):
+        cam = lens_camera(kind, near=clip[0], far=clip[1])
+        fitted, _ = fit_near_far(cam, pos, np.full(500, 0.2))
+        g = PerspectiveGrid.from_camera(fitted, 40, 30)
+        assert clip[0] <= g.near and g.far <= clip[1] * (1 + 1e-15)
+        if moved == "far":
+            assert g.near == fitted.near and g.far > fitted.far
+        else:
+            assert g.far == fitted.far == clip[1] and g.near < fitted.near
+        width = g.voxel_width(g.slice_centres())
+        thick = np.diff(g.slice_edges())
+        assert np.allclose(thick / width, 1.0, atol=0.01)        # cubic

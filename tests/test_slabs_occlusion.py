@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume.occlusion import occluded, opacity_mipmap, screen_circles
 from sph_volume.slabs import SlabLayout, SlabPairs
 
@@ -81,7 +82,7 @@ def test_screen_circle_bounds_the_projected_sphere():
     view = np.column_stack([rng.uniform(-2, 2, 200), rng.uniform(-2, 2, 200), rng.uniform(1, 9, 200)])
     R = rng.uniform(0.05, 0.8, 200)
     tx, ty, w, h = 0.5, 0.4, 80, 64
-    cx, cy, r = screen_circles(view, R, tx, ty, w, h)
+    cx, cy, r = screen_circles(view, R, PerspectiveGrid(w, h, 1, tx, ty, 1.0, 9.0), w, h)
     u = rng.normal(size=(200, 500, 3))
     u *= (R[:, None] / np.linalg.norm(u, axis=2))[..., None]
     p = view[:, None, :] + u

@@ -108,13 +108,13 @@ vec3 view_gradient(vec2 s, int k, vec2 slope)
 {
   vec2 res = vec2(textureSize(grid, 0).xy);
   float z = slice_depth(k).y;
-  vec2 width = 2.0 * z * tan_xy / res;                      /* voxel size across, at z */
+  vec2 width = 2.0 * mix(1.0, z, perspective) * tan_xy / res;  /* voxel size across, at z */
   float gx = (value_at(s + vec2(1.0, 0.0), k) - value_at(s - vec2(1.0, 0.0), k)) / (2.0 * width.x);
   float gy = (value_at(s + vec2(0.0, 1.0), k) - value_at(s - vec2(0.0, 1.0), k)) / (2.0 * width.y);
   float z_prev = slice_depth(k - 1).y;
   float z_next = slice_depth(k + 1).y;
   float along = (value_at(s, k + 1) - value_at(s, k - 1)) / (z_next - z_prev);
-  return vec3(gx, gy, along - gx * slope.x - gy * slope.y);
+  return vec3(gx, gy, along - (gx * slope.x + gy * slope.y) * perspective);  /* ortho: x fixed */
 }
 #endif
 
@@ -127,8 +127,9 @@ void main()
   ivec2 i1 = min(i0 + 1, res.xy - 1);
   vec2 f = x - vec2(i0);
 
-  vec2 a = (s / (0.5 * vec2(res.xy)) - 1.0) * tan_xy;
-  float length_factor = sqrt(1.0 + dot(a, a));
+  /* the ray x = a g(z), g = z (pinhole) or 1 (orthographic: parallel rays) */
+  vec2 a = (s / (0.5 * vec2(res.xy)) - 1.0) * tan_xy + shift_xy;
+  float length_factor = sqrt(1.0 + perspective * dot(a, a));
   ivec2 pixel = ivec2(gl_FragCoord.xy);
   vec3 colour = texelFetch(prev_colour, pixel, 0).rgb;
   vec4 aux = texelFetch(prev_aux, pixel, 0);
@@ -137,7 +138,7 @@ void main()
   vec2 tau = aux.zw;   /* optical depth so far and its compensation term */
   int begin = trans < TERMINATE_TRANSMITTANCE ? slice_end : slice_begin;
 #if ISO_COUNT > 0
-  vec3 ray_dir = normalize(vec3(a, 1.0));
+  vec3 ray_dir = normalize(vec3(a * perspective, 1.0));
   float previous = fetch_column(i0, i1, f, max(begin - 1, 0));
 #endif
   for (int k = begin; k < slice_end; k++) {

@@ -11,6 +11,12 @@
  *             them between pixel centres), scaled so that each pixel's column is the
  *             particle's mass in the pixel over the pixel's cross-section: the image keeps
  *             the mass exactly. */
+float spread(float z)
+{
+  /* view-space size at depth z of one image-plane unit: z, or 1 when orthographic */
+  return mix(1.0, z, perspective);
+}
+
 float kernel_at(float beta2, float sigma)
 {
   return kernel_w(sqrt(beta2 + sigma * sigma));
@@ -33,12 +39,13 @@ float table_g(float sigma, float beta)
 #endif
 
 #if RULE == 1 || RULE == 2
-/* average of w along the ray x = a z between the slice's depths, lengths in units of h */
+/* average of w along the ray x = a g(z) between the slice's depths, lengths in units of h */
 float segment_average(vec2 a)
 {
-  float L = sqrt(1.0 + dot(a, a));
-  vec2 D = v_centre.xy - a * v_centre.z;        /* particle's offset from the ray */
-  float s_c = dot(a, D) / L;                    /* closest approach along the ray */
+  vec2 slope = a * perspective;                 /* dx/dz along the ray */
+  float L = sqrt(1.0 + dot(slope, slope));
+  vec2 D = v_centre.xy - a * spread(v_centre.z);  /* particle's offset from the ray */
+  float s_c = dot(slope, D) / L;                /* closest approach along the ray */
   float beta2 = max(dot(D, D) - s_c * s_c, 0.0) * v_inv_h * v_inv_h;
   if (beta2 >= SUPPORT * SUPPORT) {
     return 0.0;
@@ -83,8 +90,8 @@ float mass_share(vec2 pixel)
 {
   /* the pixel's x and y extent at the particle's depth, and the slice's depth interval */
   vec2 half_res = 0.5 * grid_res;
-  vec2 lo = ((pixel - 0.5) / half_res - 1.0) * tan_xy * v_centre.z;
-  vec2 hi = ((pixel + 0.5) / half_res - 1.0) * tan_xy * v_centre.z;
+  vec2 lo = (((pixel - 0.5) / half_res - 1.0) * tan_xy + shift_xy) * spread(v_centre.z);
+  vec2 hi = (((pixel + 0.5) / half_res - 1.0) * tan_xy + shift_xy) * spread(v_centre.z);
   float px = share((lo.x - v_centre.x) * v_inv_h, (hi.x - v_centre.x) * v_inv_h);
   float py = share((lo.y - v_centre.y) * v_inv_h, (hi.y - v_centre.y) * v_inv_h);
   float pz = share((v_depths.x - v_centre.z) * v_inv_h, (v_depths.z - v_centre.z) * v_inv_h);
@@ -93,7 +100,7 @@ float mass_share(vec2 pixel)
    * sums, value x thickness x L, is then the mass in the pixel over its cross-section,
    * the pixel-averaged column of the particle (in units of h, whose h^3 the weights hold) */
   vec2 across = 2.0 * tan_xy / grid_res;
-  float z = v_centre.z * v_inv_h;
+  float z = spread(v_centre.z) * v_inv_h;
   float thickness = (v_depths.z - v_depths.x) * v_inv_h;
   float volume = across.x * across.y * z * z * thickness;
   return px * py * pz / volume;
@@ -104,9 +111,9 @@ void main()
 {
   vec2 half_res = 0.5 * grid_res;
   vec2 pixel = gl_FragCoord.xy;
-  vec2 a = (pixel / half_res - 1.0) * tan_xy;   /* the pixel-centre ray x = a z */
+  vec2 a = (pixel / half_res - 1.0) * tan_xy + shift_xy;   /* the pixel-centre ray x = a g(z) */
 #if RULE == 0
-  float q = length(vec3(a * v_depths.y, v_depths.y) - v_centre) * v_inv_h;
+  float q = length(vec3(a * spread(v_depths.y), v_depths.y) - v_centre) * v_inv_h;
   if (q >= SUPPORT) {
     discard;
   }

@@ -33,13 +33,15 @@ void main()
 #endif
   float dz = max(max(z_lo - p.z, p.z - z_hi), 0.0);         /* nearest depth of the slice */
   float radius = sqrt(max(R * R - dz * dz, 0.0));
-  /* rays x = a z meet the support where |a z - p.xy| <= radius for some z in [z_lo, z_hi] */
-  vec2 a_lo = min((p.xy - radius) / z_lo, (p.xy - radius) / z_hi);
-  vec2 a_hi = max((p.xy + radius) / z_lo, (p.xy + radius) / z_hi);
+  /* rays x = a g(z) (g = z, or 1 when orthographic) meet the support where
+   * |a g(z) - p.xy| <= radius for some z in [z_lo, z_hi] */
+  float g_lo = mix(1.0, z_lo, perspective), g_hi = mix(1.0, z_hi, perspective);
+  vec2 a_lo = min((p.xy - radius) / g_lo, (p.xy - radius) / g_hi);
+  vec2 a_hi = max((p.xy + radius) / g_lo, (p.xy + radius) / g_hi);
   vec2 half_res = 0.5 * grid_res;
   /* one pixel of margin: every pixel centre (and area) the support reaches is inside */
-  vec2 s_lo = (a_lo / tan_xy + 1.0) * half_res - 1.0;
-  vec2 s_hi = (a_hi / tan_xy + 1.0) * half_res + 1.0;
+  vec2 s_lo = ((a_lo - shift_xy) / tan_xy + 1.0) * half_res - 1.0;
+  vec2 s_hi = ((a_hi - shift_xy) / tan_xy + 1.0) * half_res + 1.0;
   vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
 #if LAYERED
