@@ -232,8 +232,8 @@ class _Slabs:
         layout = self.layout
         if culling:   # screen footprints, only needed to test particles against opaque pixels
             circles = [screen_circles(p.plan.view.astype(np.float64),
-                                      p.kernel.support * p.plan.view[:, 3], self.grid.tan_x,
-                                      self.grid.tan_y, self.width, self.height)
+                                      p.kernel.support * p.plan.view[:, 3], self.grid,
+                                      self.width, self.height)
                        for p in self.prepared]
         # in pure DVR with transfer functions that start transparent, slices no particle
         # reaches add nothing: the ray caster skips them (iso crossings need every slice)

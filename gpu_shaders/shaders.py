@@ -50,6 +50,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.sampler(5, "FLOAT_2D", "tail_table")
     info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
+    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
+    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
     info.push_constant("INT", "pair_base")
     if layered:
         info.push_constant("INT", "layer_base")
@@ -92,6 +94,8 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
         info.sampler(9, "FLOAT_2D", "prev_column1")
     info.push_constant("VEC2", "image_res")
     info.push_constant("VEC2", "tan_xy")
+    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
+    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
     info.push_constant("INT", "slice_begin")
     info.push_constant("INT", "slice_end")
     info.push_constant("INT", "layer_base")

@@ -44,9 +44,8 @@ def camera_in_layer(camera, to_world):
     if to_world is None:
         return camera
     rot, scale, shift = to_world
-    return replace(camera, position=rot.T @ (camera.position - shift) / scale,
-                   rotation=rot.T @ camera.rotation, near=camera.near / scale,
-                   far=camera.far / scale)
+    return camera.moved(rot.T @ (camera.position - shift) / scale, rot.T @ camera.rotation,
+                        scale)
 
 
 def moved(particles, field, to_world):

@@ -15,15 +15,21 @@ from ..reference import BACKGROUND_DEPTH
 def clip_coordinates(camera, world_points):
     """(N, 4) float32 homogeneous clip coordinates of world points and (N,) float32 view
     depths, for a rasteriser whose near and far planes are the camera's clip range (what
-    Blender clips scene geometry to)."""
+    Blender clips scene geometry to). Pinhole or orthographic, with lens shift: the window
+    of camera.py, x_ndc = (x / g(z) - shift_x) / tan_x, so clip x = (x - shift_x g) / tan_x
+    with w = g(z) (z for a pinhole, 1 for an orthographic camera)."""
     view = camera.to_view(np.asarray(world_points, dtype=np.float64).reshape(-1, 3))
     depth = view[:, 2]
-    n, f = camera.near, camera.far
+    n, f = camera.clip if camera.clip is not None else (camera.near, camera.far)
+    g = camera.spread(depth)
     clip = np.empty((len(view), 4), np.float64)
-    clip[:, 0] = view[:, 0] / camera.tan_x
-    clip[:, 1] = view[:, 1] / camera.tan_y
-    clip[:, 2] = (depth * (f + n) - 2.0 * f * n) / (f - n)
-    clip[:, 3] = depth
+    clip[:, 0] = (view[:, 0] - camera.shift_x * g) / camera.tan_x
+    clip[:, 1] = (view[:, 1] - camera.shift_y * g) / camera.tan_y
+    if camera.is_ortho:
+        clip[:, 2] = (2.0 * depth - (f + n)) / (f - n)
+    else:
+        clip[:, 2] = (depth * (f + n) - 2.0 * f * n) / (f - n)
+    clip[:, 3] = g
     return clip.astype(np.float32), depth.astype(np.float32)
 
 
