@@ -196,3 +196,35 @@ def test_set_up_twice_is_one_set_up_and_removing_it_restores_the_compositor(exte
         assert feed == before
     else:                           # 5.x: a new tree, fed by the scene's own render
         assert feed.node.bl_idname == "CompositorNodeRLayers" and feed.name == "Image"
+
+
+@pytest.mark.parametrize("lens", ["ortho", "shift"])
+def test_the_stop_depth_is_cycles_z_for_every_camera(extension, ball_file, tmp_path, lens):
+    """Orthographic and lens-shifted cameras: the rasterised surfaces land where Cycles
+    puts them (the same window maths as the volume)."""
+    scene, _ = cube_in_cloud_scene(ball_file)
+    cam = scene.camera.data
+    if lens == "ortho":
+        cam.type, cam.ortho_scale = "ORTHO", 2.5
+    cam.shift_x, cam.shift_y = 0.12, -0.07
+    tree = scene_composite.compositor_tree(scene)
+    own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers")
+    file_output_node(tree, tmp_path, "z_", {"Z": own.outputs["Depth"]})
+    scene.render.filepath = str(tmp_path / "img.png")
+    scene.render.image_settings.file_format = "PNG"
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    z = channels_of(read_layers(tmp_path, "z_"), "Z", "V")[..., 0]
+    camera = camera_from_scene(scene, W, H)
+    ours = scene_depth(camera, scene_triangles(bpy.context.evaluated_depsgraph_get()), W, H)
+    hit = z < 1e9
+    inner = hit.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.roll(np.roll(hit, dy, 0), dx, 1)
+    assert inner.sum() > 50
+    # measured: 1e-7 relative for the shifted pinhole, 3e-5 orthographic (Cycles starts
+    # orthographic rays on the clip-start plane, in float32, face by face)
+    tolerance = 1e-4 if lens == "ortho" else 1e-5
+    assert np.abs(ours[inner] - z[inner]).max() < tolerance * z[inner].max()
+    # and not merely the same picture: a window moved by one pixel would not match
+    assert (ours < 1e9).sum() == pytest.approx(hit.sum(), rel=0.15)
