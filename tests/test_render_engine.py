@@ -112,11 +112,11 @@ def test_interrupted_animation_keeps_finished_frames_and_rerun_skips_them(
     real = api.render_dataset
     rendered = []
 
-    def failing_in_frame_3(scene, obj=None, frame=None, depsgraph=None):
+    def failing_in_frame_3(scene, obj=None, frame=None, depsgraph=None, **options):
         if frame == 3:
             raise RuntimeError("power cut in frame 3")
         rendered.append(frame)
-        return real(scene, obj, frame, depsgraph)
+        return real(scene, obj, frame, depsgraph, **options)
 
     monkeypatch.setattr(api, "render_dataset", failing_in_frame_3)
     scene.frame_set(1)
