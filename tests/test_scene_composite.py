@@ -21,7 +21,7 @@ from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
 
 from sph_volume_render.gpu_shaders.scene_depth import scene_depth
 from sph_volume_render.operators import scene_composite
-from sph_volume_render.operators.pass_output import file_output_node
+from sph_volume_render.operators.pass_output import file_output_node, volume_layers_node
 from sph_volume_render.operators.api import camera_from_scene, render_dataset
 from sph_volume_render.operators.scene_geometry import scene_triangles
 from sph_volume_render.sph_volume.demo import clustered_cloud
@@ -208,7 +208,7 @@ def test_the_stop_depth_is_cycles_z_for_every_camera(extension, ball_file, tmp_p
         cam.type, cam.ortho_scale = "ORTHO", 2.5
     cam.shift_x, cam.shift_y = 0.12, -0.07
     tree = scene_composite.compositor_tree(scene)
-    own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers")
+    own = volume_layers_node(scene, tree)     # (no composite here: the scene's own layers)
     file_output_node(tree, tmp_path, "z_", {"Z": own.outputs["Depth"]})
     scene.render.filepath = str(tmp_path / "img.png")
     scene.render.image_settings.file_format = "PNG"
