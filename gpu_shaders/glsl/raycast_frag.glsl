@@ -29,9 +29,8 @@ vec4 layer_param(int d, int which)
   return texelFetch(layer_params, ivec2(2 * d + which, 0), 0);
 }
 
-vec4 lut_lookup(float t, int d)
+vec4 lut_lookup(float t, int d, int size)
 {
-  int size = int(layer_param(d, 1).x);
   float x = clamp(t, 0.0, 1.0) * float(size - 1);
   int i0 = min(int(floor(x)), size - 2);
   float f = x - float(i0);
@@ -87,14 +86,13 @@ void add_optical_depth(inout vec2 tau, float dtau)
   tau.x = t;
 }
 
-float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d)
+float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d, float weight_scale)
 {
 #if N_LAYERS > 1
   int k = d * layer_stride + slice - layer_base;
 #else
   int k = slice - layer_base;
 #endif
-  float weight_scale = layer_param(d, 0).w;
 #if SAME_RES
   /* image pixel = grid column: the voxel itself (what bilinear gives at its centre) */
   return field_value(texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).xy, weight_scale);
@@ -123,7 +121,7 @@ float value_at(vec2 s, int slice)
   vec2 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xy;
   vec2 d = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
   return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d * f.x, f.y),
-                     layer_param(0, 0).w);
+                     layer_param(0, 0).w);   /* (gradients only: not in the hot loop) */
 }
 
 vec3 view_gradient(vec2 s, int k, vec2 slope)
@@ -157,6 +155,14 @@ void main()
   float depth = aux.x;
   float trans = aux.y;
   vec2 tau = aux.zw;   /* optical depth so far and its compensation term */
+  /* per dataset, once per pixel: (value scale, offset, 1 / unit_length, weight scale) and
+   * (table length, log scaling, table starts transparent, 0) */
+  vec4 params[N_LAYERS];
+  vec4 flags[N_LAYERS];
+  for (int d = 0; d < N_LAYERS; d++) {
+    params[d] = layer_param(d, 0);
+    flags[d] = layer_param(d, 1);
+  }
 #if COLUMN
   vec4 columns[2] = vec4[2](texelFetch(prev_column0, pixel, 0), texelFetch(prev_column1, pixel, 0));
   bool live = trans >= TERMINATE_TRANSMITTANCE;   /* colour still adds; columns always do */
@@ -170,7 +176,7 @@ void main()
 #endif
 #if ISO_COUNT > 0
   vec3 ray_dir = normalize(vec3(a, 1.0));
-  float previous = fetch_column(i0, i1, f, max(begin - 1, 0), 0);
+  float previous = fetch_column(i0, i1, f, max(begin - 1, 0), 0, params[0].w);
 #endif
   for (int k = begin; k < slice_end; k++) {
     vec4 slice = slice_depth(k);
@@ -184,7 +190,7 @@ void main()
     float ds = slice.w * length_factor;
 #endif
 #if ISO_COUNT > 0
-    float v = fetch_column(i0, i1, f, k, 0);
+    float v = fetch_column(i0, i1, f, k, 0, params[0].w);
     if (live && k > 0 && v != previous) {
       bool rising = v > previous;
       for (int m = 0; m < ISO_COUNT; m++) {
@@ -223,7 +229,7 @@ void main()
 #if ISO_COUNT > 0
       float value = v;
 #else
-      float value = fetch_column(i0, i1, f, k, d);
+      float value = fetch_column(i0, i1, f, k, d, params[d].w);
 #endif
 #if COLUMN
       vec2 sum = d % 2 == 0 ? columns[d / 2].xy : columns[d / 2].zw;
@@ -235,21 +241,26 @@ void main()
       }
 #endif
 #if DVR
-      vec4 p = layer_param(d, 0);
-      vec4 flags = layer_param(d, 1);   /* (lut size, log scale, zero transparent, 0) */
-      float t = scale_value(value, p, flags.y > 0.5);
-      if (!live || (flags.z > 0.5 && t <= 0.0)) {
+      float t = scale_value(value, params[d], flags[d].y > 0.5);
+      if (!live || (flags[d].z > 0.5 && t <= 0.0)) {
         continue; /* below the range and the table starts transparent: nothing to add */
       }
-      vec4 rgba = lut_lookup(t, d);
-      float dtau_d = optical_depth(rgba.a, ds * p.z);
+      vec4 rgba = lut_lookup(t, d, int(flags[d].x));
+      float dtau_d = optical_depth(rgba.a, ds * params[d].z);
       dtau += dtau_d;
+#if N_LAYERS == 1
+      emitted = rgba.rgb;   /* (one medium: its own colour, no division) */
+#else
       emitted += dtau_d * rgba.rgb;
+#endif
 #endif
     }
 #if DVR
     if (dtau > 0.0) {
-      colour += trans * one_minus_exp(dtau) * (emitted / dtau);
+#if N_LAYERS > 1
+      emitted /= dtau;
+#endif
+      colour += trans * one_minus_exp(dtau) * emitted;
       add_optical_depth(tau, dtau);
       trans = exp(-tau.x);
       if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
