@@ -225,8 +225,9 @@ def test_bad_layer_lists_and_stop_depths_are_refused(scene):
 def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud_file):
     """Two imports of the cloud, the second moved, turned and scaled: both show in the
     scene's render; hiding one from render (or naming one) leaves only the other; the
-    moved one equals render_layers with its particles moved to the world by hand."""
-    from tests.blender_scene import add_camera, empty_scene, set_resolution
+    moved one equals render_layers with its particles moved to the world by hand; with
+    LOD each picks its particles in its own frame."""
+    from tests.blender_scene import CLOUD_PARTICLES, add_camera, empty_scene, set_resolution
     from sph_volume_render.operators.api import render_dataset, render_settings
     from sph_volume_render.operators.datasets import dataset_particles
     scene = empty_scene()
@@ -261,5 +262,15 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     by_hand = render_layers([Layer(dataset_particles(o), render_settings(o, dataset_particles(o)))
                              for o in (left, right)], camera, 40, 20)
     # by hand, the right cloud's density is divided by 1.5^3 (datasets.dataset_particles)
-    # and its automatic table follows; the render keeps the file's values and table
-    assert np.abs(by_hand.image.rgba - both.image.rgba).max() < 2e-3
+    # and its automatic table follows; the render keeps the file's values and table. The
+    # routes differ by exact factors only: measured 0 on llvmpipe and lavapipe
+    assert np.abs(by_hand.image.rgba - both.image.rgba).max() < 1e-5
+    for obj in (left, right):   # LOD chosen in each file's own space, cached hierarchy
+        obj.sph_volume.lod_threshold = 1.0
+    lod, _ = render_dataset(scene)
+    counts = [l.lod for l in lod.layers]
+    assert all(c["resampled"] < c["represented"] == CLOUD_PARTICLES for c in counts)
+    # the right cloud is 1.5x larger on screen: fewer of its particles merge (1916 of
+    # 2000 kept, the left 1456); the image moves by 0.042 at most (measured)
+    assert counts[1]["resampled"] > counts[0]["resampled"]
+    assert np.abs(lod.image.rgba - both.image.rgba).max() < 0.1
