@@ -188,7 +188,7 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
                   p.plan.volume_scale if p.settings.normalise else None) for p in prepared]
     caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
                            frame.mode != "iso", iso, stop, column_density)
-    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid)
+    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid, stop)
     culling = frame.occlusion_transmittance > 0 and layout.n_slabs > 1 and not column_density
     slabs.run(frame, culling)
     image = caster.image()
@@ -212,8 +212,9 @@ class _Slabs:
     """The front-to-back slab loop of a frame: every dataset resampled into its layers of
     the shared slab texture, then one ray-casting pass over all of them."""
 
-    def __init__(self, prepared, grid, layout, caster, width, height, keep_grid):
+    def __init__(self, prepared, grid, layout, caster, width, height, keep_grid, stop=None):
         self.prepared, self.grid, self.layout, self.caster = prepared, grid, layout, caster
+        self.stop = None if stop is None else stop[::-1]   # bottom-up, as the GPU's rows
         self.width, self.height = int(width), int(height)
         depth = layout.texture_depth
         self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared))
@@ -281,8 +282,13 @@ class _Slabs:
                 values[k0:k1] = resampler.read_layers(k0 - base, k1 - base)
 
     def _cull(self, i, t_opaque, circles):
-        """Mark particles hidden behind opaque pixels; True when every pixel is opaque."""
-        levels = opacity_mipmap(self.caster.transmittance(), t_opaque)
+        """Mark particles hidden behind opaque pixels; True when every pixel is opaque.
+        A pixel whose stop depth is in front of the next slab is opaque from there on."""
+        trans = self.caster.transmittance()
+        if self.stop is not None:
+            front = float(self.grid.depth(float(self.layout.core(i + 1)[0])))
+            trans = np.where(self.stop <= front, 0.0, trans)
+        levels = opacity_mipmap(trans, t_opaque)
         if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
             start = self.layout.core(i + 1)[0]
             for culled, pairs in zip(self.culled, self.pairs):

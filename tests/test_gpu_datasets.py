@@ -150,6 +150,53 @@ def test_no_surface_is_no_stop(scene):
         assert np.array_equal(stopped.depth, plain.depth)
 
 
+def frame_settings(layers, **changes):
+    """The layers with the first one's (the frame's) settings changed."""
+    from dataclasses import replace
+    return [replace(layers[0], settings=replace(layers[0].settings, **changes))] + layers[1:]
+
+
+def slab_budget(slices, datasets=2):
+    """memory_budget_mb that holds ``slices`` slices of every dataset at W x H."""
+    return W * H * 8 * slices * datasets / 2 ** 20
+
+
+def test_datasets_share_the_slab_budget_and_slabs_change_nothing(scene):
+    """A budget of 12 slices for two datasets: 6 each per slab; measured bit-identical to
+    the one-slab image on llvmpipe and lavapipe (the same sums in the same order)."""
+    layers, camera = scene
+    whole = render_layers(layers, camera, W, H, column_density=True)
+    sliced = render_layers(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
+                           W, H, column_density=True)
+    assert whole.stats["slabs"] == 1 and sliced.stats["slab_slices"] == 6
+    assert sliced.stats["slabs"] == -(-sliced.grid.res_z // 6) > 5
+    assert np.abs(sliced.image.rgba - whole.image.rgba).max() <= 1e-6
+    assert np.abs(sliced.column_density - whole.column_density).max() <= \
+        1e-6 * whole.column_density.max()
+
+
+def test_surfaces_in_front_of_the_clouds_cull_what_is_behind_them(scene):
+    """A stop just past the clouds' front: pixels whose stop lies in front of a slab count
+    as opaque to the occlusion test, so particles seen only through them are not
+    resampled, and once all are, the slabs behind are skipped. Measured: 4 of 11 slabs,
+    2626 of 7626 pairs drawn, the image equal to the unculled one."""
+    from dataclasses import replace
+    layers, camera = scene
+    camera = replace(camera, near=1.0)   # (clip start: slices on the clouds, not the eye)
+    depth = float(np.quantile(camera.to_view(layers[0].particles.positions)[:, 2], 0.1))
+    stop = np.full((H, W), depth)
+    budget = slab_budget(6)
+    exact = render_layers(frame_settings(layers, memory_budget_mb=budget), camera, W, H,
+                          stop_depth=stop)
+    culled = render_layers(frame_settings(layers, memory_budget_mb=budget,
+                                          occlusion_transmittance=1e-3), camera, W, H,
+                           stop_depth=stop)
+    assert culled.stats["particles_culled"] > 0
+    assert culled.stats["slabs_rendered"] < 0.5 * culled.stats["slabs"]
+    assert culled.stats["pairs_drawn"] < 0.5 * exact.stats["pairs_drawn"]
+    assert np.abs(culled.image.rgba - exact.image.rgba).max() <= 1e-3
+
+
 # -- one particle: closed forms -------------------------------------------------------------
 
 KERNEL = get_kernel("cubic_spline")
