@@ -197,6 +197,69 @@ def test_surfaces_in_front_of_the_clouds_cull_what_is_behind_them(scene):
     assert np.abs(culled.image.rgba - exact.image.rgba).max() <= 1e-3
 
 
+SHARED_FALLBACK_SCRIPT = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+import load_extension
+load_extension.load()
+import numpy as np
+from sph_volume_render.gpu_shaders.context import ensure_gpu_context
+from sph_volume_render.gpu_shaders.render import frame_grid
+from sph_volume_render.gpu_shaders.resample import SlabResampler, clear, slab_texture
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.kernels import get_kernel
+from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.slabs import SlabPairs
+from sph_volume_render.sph_volume.splatting import plan_splats
+ensure_gpu_context()
+clouds = [clustered_cloud(n=800, seed=5), clustered_cloud(n=800, seed=6)]
+camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
+kernel = get_kernel("cubic_spline")
+cam, grid, _ = frame_grid(clouds[0], camera, 24, 18, RenderSettings(max_slices=30))
+plans = [plan_splats(c, "density", cam, grid, kernel, "average") for c in clouds]
+depth = grid.res_z
+grids = []
+for layered in (True, False):
+    texture = slab_texture(24, 18, 2 * depth)
+    clear(texture)
+    out = []
+    for d, plan in enumerate(plans):
+        r = SlabResampler(plan, grid, kernel, depth, layered=layered, texture=texture,
+                          layer_offset=d * depth)
+        r.draw(SlabPairs(plan.pairs).pairs, 0)
+    for d, plan in enumerate(plans):   # read after both drew: neither overwrote the other
+        r = SlabResampler(plan, grid, kernel, depth, layered=False, texture=texture,
+                          layer_offset=d * depth)
+        out.append(r.read_layers(0, depth))
+    grids.append(np.stack(out))
+alone = SlabResampler(plans[1], grid, kernel, depth, layered=True).resample(
+    SlabPairs(plans[1].pairs).pairs, 0)
+from sph_volume_render.gpu_shaders.textures import layer_framebuffer, read_layers
+single = read_layers([layer_framebuffer(alone, k) for k in range(depth)], 24, 18, 2)
+same = np.array_equal(grids[0], grids[1]) and np.array_equal(grids[0][1], single)
+print("SAME" if same and grids[0].max() > 0 else "DIFFERENT", flush=True)
+os._exit(0)
+"""
+
+
+def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_path):
+    """Two datasets splatted into one 2D-array slab, dataset d from layer d x depth on,
+    through gl_Layer and through per-slice attachments: the same layers bit for bit, and
+    the second dataset's layers equal its own texture's. (A fresh process, as in
+    test_gpu_slabs.py: the per-slice path forced on OpenGL spoils later engine renders.)"""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = tmp_path / "shared.py"
+    script.write_text(SHARED_FALLBACK_SCRIPT)
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ))
+    assert "SAME" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
+
+
 # -- one particle: closed forms -------------------------------------------------------------
 
 KERNEL = get_kernel("cubic_spline")
