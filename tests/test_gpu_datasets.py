@@ -315,6 +315,38 @@ def test_a_stop_at_the_particle_centre_lets_through_half_the_optical_depth():
     assert abs(ref.transmittance[0, 0] - np.exp(-1.0)) <= 1e-7
 
 
+def constant_table(rgb, a, unit_length=0.5):
+    """Transparent at zero field, (rgb, a) wherever the field is positive (every positive
+    kernel value clamps to the last entries, as in test_reference_continuous.py)."""
+    lut = np.zeros((4, 4))
+    lut[1:] = [*rgb, a]
+    return TransferFunction(lut, 0.0, 1e-300, "linear", unit_length)
+
+
+def test_the_reference_mixes_two_uniform_media_in_closed_form():
+    """Two datasets filling the same ball with constant opacities: along every ray
+    T = ((1 - A)(1 - B))^(chord / L) and the colour is the extinction-weighted mean of the
+    two, (k_A c_A + k_B c_B) / (k_A + k_B) x (1 - T), exactly (every step is uniform)."""
+    p, camera, _ = one_particle(h=0.3, mass=1.0)
+    (ca, a), (cb, b) = ((1.0, 0.2, 0.0), 0.3), ((0.0, 0.4, 1.0), 0.6)
+    layers = [Layer(p, RenderSettings(transfer=constant_table(ca, a), **EXACT)),
+              Layer(p, RenderSettings(transfer=constant_table(cb, b), **EXACT))]
+    img, _, conv = continuous_layers(layers, camera, 16, 16)
+    from sph_volume_render.sph_volume.reference.rays import pixel_rays
+    rays = pixel_rays(camera, 16, 16, (0, 0, 16, 16))
+    e = rays.dirs / rays.length[:, None]
+    centre = camera.to_view(np.zeros((1, 3)))[0]
+    t = e @ centre
+    chord = 2 * np.sqrt(np.maximum(0.36 - (centre @ centre - t * t), 0.0)).reshape(16, 16)
+    A, B = float(np.float32(a)), float(np.float32(b))    # the tables are float32
+    ka, kb = -np.log1p(-A), -np.log1p(-B)
+    T = np.exp(-(ka + kb) * chord / 0.5)
+    rgb = (ka * np.float32(ca).astype(float) + kb * np.float32(cb).astype(float)) / (ka + kb)
+    assert (chord > 0).sum() > 20
+    assert np.abs(img.transmittance - T).max() < 1e-12
+    assert np.abs(img.rgba[..., :3] - rgb * (1 - T)[..., None]).max() < 1e-12
+
+
 # -- what is refused ----------------------------------------------------------------------
 
 def test_bad_layer_lists_and_stop_depths_are_refused(scene):
