@@ -398,9 +398,26 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     only_left, _ = render_dataset(scene)
     assert only_left.image.rgba[..., 3][:, 28:].max() < 1e-3
     right.hide_render = False
-    named, _ = render_dataset(scene, right)
-    assert named.image.rgba[..., 3][:, :12].max() < 1e-3
+    # one dataset renders in its file's frame: the stop goes in, depth and columns come
+    # out in world units, as if its particles had been moved (by hand: density / 1.5^3)
     camera = both.camera
+    world = dataset_particles(right)
+    right.sph_volume.unit_length = 0.02        # opaque enough for a depth (file units)
+    stop = np.full((20, 40), float(camera.to_view(np.array([right.location]))[0, 2]))
+    named, _ = render_dataset(scene, right, stop_depth=stop, column_density=True)
+    assert named.image.rgba[..., 3][:, :12].max() < 1e-3
+    settings = render_settings(right, world)
+    settings.transfer.unit_length *= 1.5       # the opacity length in world units
+    moved = render_layers([Layer(world, settings)], camera, 40, 20, stop_depth=stop,
+                          column_density=True)
+    # measured 4e-7 (RGBA), 1.5e-7 of the depth, 1.4e-5 of the peak (columns: float32)
+    assert np.abs(named.image.rgba - moved.image.rgba).max() < 1e-5
+    hit = named.image.depth < 1e9
+    assert hit.any() and np.array_equal(hit, moved.image.depth < 1e9)
+    assert np.abs(named.image.depth - moved.image.depth)[hit].max() <= 1e-5 * stop.max()
+    assert np.abs(named.column_density - 1.5 ** 3 * moved.column_density).max() <= \
+        1e-4 * named.column_density.max()
+    right.sph_volume.unit_length = 0.0
     by_hand = render_layers([Layer(dataset_particles(o), render_settings(o, dataset_particles(o)))
                              for o in (left, right)], camera, 40, 20)
     # by hand, the right cloud's density is divided by 1.5^3 (datasets.dataset_particles)
