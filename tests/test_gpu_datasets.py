@@ -260,6 +260,29 @@ def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_pa
     assert "SAME" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
 
 
+@pytest.mark.parametrize("mode", ["iso", "hybrid"])
+def test_iso_surfaces_behind_the_stop_are_not_drawn(scene, mode):
+    """The gas cloud's median-density surface, first met at depth z per pixel: a stop at
+    z (1 - 1e-4) falls inside the slice holding the crossing, which must then go (only
+    what lies before the stop is drawn; the depth never lies beyond it); a stop in front
+    of the cloud leaves nothing."""
+    from dataclasses import replace
+    layers, camera = scene
+    camera = replace(camera, near=1.0)
+    gas = layers[0].particles
+    settings = RenderSettings(mode=mode, iso_values=[float(np.median(gas.density))], **EXACT)
+    whole = render(gas, camera, W, H, settings).image
+    hit = whole.depth < 1e9
+    stop = np.where(hit, whole.depth * (1 - 1e-4), np.inf)
+    cut = render(gas, camera, W, H, settings, stop_depth=stop).image
+    none = render(gas, camera, W, H, settings, stop_depth=np.full((H, W), 0.5)).image
+    assert hit.sum() > 20
+    assert np.all(cut.depth[cut.depth < 1e9] <= stop[cut.depth < 1e9])
+    assert cut.rgba[..., 3][hit].mean() < 0.5 * whole.rgba[..., 3][hit].mean()
+    assert np.array_equal(cut.rgba[~hit], whole.rgba[~hit])
+    assert none.rgba.max() == 0.0
+
+
 # -- one particle: closed forms -------------------------------------------------------------
 
 KERNEL = get_kernel("cubic_spline")
