@@ -296,6 +296,8 @@ def continuous_layers(layers, camera, width, height, stop_depth=None, column_den
         settings = layer.settings
         if settings is None or settings.transfer is None:
             raise ValueError(f"layer {layer.name!r}: give the transfer function the render used")
+        if settings.mode != "dvr":
+            raise ValueError("the continuous reference integrates DVR only")
         settings, tf = moved_settings(settings, settings.transfer, layer.to_world)
         datasets.append((moved(layer.particles, layer.settings.field, layer.to_world),
                          settings.field, settings.kernel, settings.normalise))
