@@ -150,6 +150,139 @@ def test_no_surface_is_no_stop(scene):
         assert np.array_equal(stopped.depth, plain.depth)
 
 
+def frame_settings(layers, **changes):
+    """The layers with the first one's (the frame's) settings changed."""
+    from dataclasses import replace
+    return [replace(layers[0], settings=replace(layers[0].settings, **changes))] + layers[1:]
+
+
+def slab_budget(slices, datasets=2):
+    """memory_budget_mb that holds ``slices`` slices of every dataset at W x H."""
+    return W * H * 8 * slices * datasets / 2 ** 20
+
+
+def test_datasets_share_the_slab_budget_and_slabs_change_nothing(scene):
+    """A budget of 12 slices for two datasets: 6 each per slab; measured bit-identical to
+    the one-slab image on llvmpipe and lavapipe (the same sums in the same order)."""
+    layers, camera = scene
+    whole = render_layers(layers, camera, W, H, column_density=True)
+    sliced = render_layers(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
+                           W, H, column_density=True)
+    assert whole.stats["slabs"] == 1 and sliced.stats["slab_slices"] == 6
+    assert sliced.stats["slabs"] == -(-sliced.grid.res_z // 6) > 5
+    assert np.abs(sliced.image.rgba - whole.image.rgba).max() <= 1e-6
+    assert np.abs(sliced.column_density - whole.column_density).max() <= \
+        1e-6 * whole.column_density.max()
+
+
+def test_surfaces_in_front_of_the_clouds_cull_what_is_behind_them(scene):
+    """A stop just past the clouds' front: pixels whose stop lies in front of a slab count
+    as opaque to the occlusion test, so particles seen only through them are not
+    resampled, and once all are, the slabs behind are skipped. Measured: 4 of 11 slabs,
+    2626 of 7626 pairs drawn, the image equal to the unculled one."""
+    from dataclasses import replace
+    layers, camera = scene
+    camera = replace(camera, near=1.0)   # (clip start: slices on the clouds, not the eye)
+    depth = float(np.quantile(camera.to_view(layers[0].particles.positions)[:, 2], 0.1))
+    stop = np.full((H, W), depth)
+    budget = slab_budget(6)
+    exact = render_layers(frame_settings(layers, memory_budget_mb=budget), camera, W, H,
+                          stop_depth=stop)
+    culled = render_layers(frame_settings(layers, memory_budget_mb=budget,
+                                          occlusion_transmittance=1e-3), camera, W, H,
+                           stop_depth=stop)
+    assert culled.stats["particles_culled"] > 0
+    assert culled.stats["slabs_rendered"] < 0.5 * culled.stats["slabs"]
+    assert culled.stats["pairs_drawn"] < 0.5 * exact.stats["pairs_drawn"]
+    assert np.abs(culled.image.rgba - exact.image.rgba).max() <= 1e-3
+
+
+SHARED_FALLBACK_SCRIPT = """
+import os, sys
+sys.path.insert(0, sys.argv[1])
+import load_extension
+load_extension.load()
+import numpy as np
+from sph_volume_render.gpu_shaders.context import ensure_gpu_context
+from sph_volume_render.gpu_shaders.render import frame_grid
+from sph_volume_render.gpu_shaders.resample import SlabResampler, clear, slab_texture
+from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.kernels import get_kernel
+from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.slabs import SlabPairs
+from sph_volume_render.sph_volume.splatting import plan_splats
+ensure_gpu_context()
+clouds = [clustered_cloud(n=800, seed=5), clustered_cloud(n=800, seed=6)]
+camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
+kernel = get_kernel("cubic_spline")
+cam, grid, _ = frame_grid(clouds[0], camera, 24, 18, RenderSettings(max_slices=30))
+plans = [plan_splats(c, "density", cam, grid, kernel, "average") for c in clouds]
+depth = grid.res_z
+grids = []
+for layered in (True, False):
+    texture = slab_texture(24, 18, 2 * depth)
+    clear(texture)
+    out = []
+    for d, plan in enumerate(plans):
+        r = SlabResampler(plan, grid, kernel, depth, layered=layered, texture=texture,
+                          layer_offset=d * depth)
+        r.draw(SlabPairs(plan.pairs).pairs, 0)
+    for d, plan in enumerate(plans):   # read after both drew: neither overwrote the other
+        r = SlabResampler(plan, grid, kernel, depth, layered=False, texture=texture,
+                          layer_offset=d * depth)
+        out.append(r.read_layers(0, depth))
+    grids.append(np.stack(out))
+alone = SlabResampler(plans[1], grid, kernel, depth, layered=True).resample(
+    SlabPairs(plans[1].pairs).pairs, 0)
+from sph_volume_render.gpu_shaders.textures import layer_framebuffer, read_layers
+single = read_layers([layer_framebuffer(alone, k) for k in range(depth)], 24, 18, 2)
+same = np.array_equal(grids[0], grids[1]) and np.array_equal(grids[0][1], single)
+print("SAME" if same and grids[0].max() > 0 else "DIFFERENT", flush=True)
+os._exit(0)
+"""
+
+
+def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_path):
+    """Two datasets splatted into one 2D-array slab, dataset d from layer d x depth on,
+    through gl_Layer and through per-slice attachments: the same layers bit for bit, and
+    the second dataset's layers equal its own texture's. (A fresh process, as in
+    test_gpu_slabs.py: the per-slice path forced on OpenGL spoils later engine renders.)"""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = tmp_path / "shared.py"
+    script.write_text(SHARED_FALLBACK_SCRIPT)
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ))
+    assert "SAME" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("mode", ["iso", "hybrid"])
+def test_iso_surfaces_behind_the_stop_are_not_drawn(scene, mode):
+    """The gas cloud's median-density surface, first met at depth z per pixel: a stop at
+    z (1 - 1e-4) falls inside the slice holding the crossing, which must then go (only
+    what lies before the stop is drawn; the depth never lies beyond it); a stop in front
+    of the cloud leaves nothing."""
+    from dataclasses import replace
+    layers, camera = scene
+    camera = replace(camera, near=1.0)
+    gas = layers[0].particles
+    settings = RenderSettings(mode=mode, iso_values=[float(np.median(gas.density))], **EXACT)
+    whole = render(gas, camera, W, H, settings).image
+    hit = whole.depth < 1e9
+    stop = np.where(hit, whole.depth * (1 - 1e-4), np.inf)
+    cut = render(gas, camera, W, H, settings, stop_depth=stop).image
+    none = render(gas, camera, W, H, settings, stop_depth=np.full((H, W), 0.5)).image
+    assert hit.sum() > 20
+    assert np.all(cut.depth[cut.depth < 1e9] <= stop[cut.depth < 1e9])
+    assert cut.rgba[..., 3][hit].mean() < 0.5 * whole.rgba[..., 3][hit].mean()
+    assert np.array_equal(cut.rgba[~hit], whole.rgba[~hit])
+    assert none.rgba.max() == 0.0
+
+
 # -- one particle: closed forms -------------------------------------------------------------
 
 KERNEL = get_kernel("cubic_spline")
@@ -205,6 +338,38 @@ def test_a_stop_at_the_particle_centre_lets_through_half_the_optical_depth():
     assert abs(ref.transmittance[0, 0] - np.exp(-1.0)) <= 1e-7
 
 
+def constant_table(rgb, a, unit_length=0.5):
+    """Transparent at zero field, (rgb, a) wherever the field is positive (every positive
+    kernel value clamps to the last entries, as in test_reference_continuous.py)."""
+    lut = np.zeros((4, 4))
+    lut[1:] = [*rgb, a]
+    return TransferFunction(lut, 0.0, 1e-300, "linear", unit_length)
+
+
+def test_the_reference_mixes_two_uniform_media_in_closed_form():
+    """Two datasets filling the same ball with constant opacities: along every ray
+    T = ((1 - A)(1 - B))^(chord / L) and the colour is the extinction-weighted mean of the
+    two, (k_A c_A + k_B c_B) / (k_A + k_B) x (1 - T), exactly (every step is uniform)."""
+    p, camera, _ = one_particle(h=0.3, mass=1.0)
+    (ca, a), (cb, b) = ((1.0, 0.2, 0.0), 0.3), ((0.0, 0.4, 1.0), 0.6)
+    layers = [Layer(p, RenderSettings(transfer=constant_table(ca, a), **EXACT)),
+              Layer(p, RenderSettings(transfer=constant_table(cb, b), **EXACT))]
+    img, _, conv = continuous_layers(layers, camera, 16, 16)
+    from sph_volume_render.sph_volume.reference.rays import pixel_rays
+    rays = pixel_rays(camera, 16, 16, (0, 0, 16, 16))
+    e = rays.dirs / rays.length[:, None]
+    centre = camera.to_view(np.zeros((1, 3)))[0]
+    t = e @ centre
+    chord = 2 * np.sqrt(np.maximum(0.36 - (centre @ centre - t * t), 0.0)).reshape(16, 16)
+    A, B = float(np.float32(a)), float(np.float32(b))    # the tables are float32
+    ka, kb = -np.log1p(-A), -np.log1p(-B)
+    T = np.exp(-(ka + kb) * chord / 0.5)
+    rgb = (ka * np.float32(ca).astype(float) + kb * np.float32(cb).astype(float)) / (ka + kb)
+    assert (chord > 0).sum() > 20
+    assert np.abs(img.transmittance - T).max() < 1e-12
+    assert np.abs(img.rgba[..., :3] - rgb * (1 - T)[..., None]).max() < 1e-12
+
+
 # -- what is refused ----------------------------------------------------------------------
 
 def test_bad_layer_lists_and_stop_depths_are_refused(scene):
@@ -225,8 +390,9 @@ def test_bad_layer_lists_and_stop_depths_are_refused(scene):
 def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud_file):
     """Two imports of the cloud, the second moved, turned and scaled: both show in the
     scene's render; hiding one from render (or naming one) leaves only the other; the
-    moved one equals render_layers with its particles moved to the world by hand."""
-    from tests.blender_scene import add_camera, empty_scene, set_resolution
+    moved one equals render_layers with its particles moved to the world by hand; with
+    LOD each picks its particles in its own frame."""
+    from tests.blender_scene import CLOUD_PARTICLES, add_camera, empty_scene, set_resolution
     from sph_volume_render.operators.api import render_dataset, render_settings
     from sph_volume_render.operators.datasets import dataset_particles
     scene = empty_scene()
@@ -255,11 +421,38 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     only_left, _ = render_dataset(scene)
     assert only_left.image.rgba[..., 3][:, 28:].max() < 1e-3
     right.hide_render = False
-    named, _ = render_dataset(scene, right)
-    assert named.image.rgba[..., 3][:, :12].max() < 1e-3
+    # one dataset renders in its file's frame: the stop goes in, depth and columns come
+    # out in world units, as if its particles had been moved (by hand: density / 1.5^3)
     camera = both.camera
+    world = dataset_particles(right)
+    right.sph_volume.unit_length = 0.02        # opaque enough for a depth (file units)
+    stop = np.full((20, 40), float(camera.to_view(np.array([right.location]))[0, 2]))
+    named, _ = render_dataset(scene, right, stop_depth=stop, column_density=True)
+    assert named.image.rgba[..., 3][:, :12].max() < 1e-3
+    settings = render_settings(right, world)
+    settings.transfer.unit_length *= 1.5       # the opacity length in world units
+    moved = render_layers([Layer(world, settings)], camera, 40, 20, stop_depth=stop,
+                          column_density=True)
+    # measured 4e-7 (RGBA), 1.5e-7 of the depth, 1.4e-5 of the peak (columns: float32)
+    assert np.abs(named.image.rgba - moved.image.rgba).max() < 1e-5
+    hit = named.image.depth < 1e9
+    assert hit.any() and np.array_equal(hit, moved.image.depth < 1e9)
+    assert np.abs(named.image.depth - moved.image.depth)[hit].max() <= 1e-5 * stop.max()
+    assert np.abs(named.column_density - 1.5 ** 3 * moved.column_density).max() <= \
+        1e-4 * named.column_density.max()
+    right.sph_volume.unit_length = 0.0
     by_hand = render_layers([Layer(dataset_particles(o), render_settings(o, dataset_particles(o)))
                              for o in (left, right)], camera, 40, 20)
     # by hand, the right cloud's density is divided by 1.5^3 (datasets.dataset_particles)
-    # and its automatic table follows; the render keeps the file's values and table
-    assert np.abs(by_hand.image.rgba - both.image.rgba).max() < 2e-3
+    # and its automatic table follows; the render keeps the file's values and table. The
+    # routes differ by exact factors only: measured 0 on llvmpipe and lavapipe
+    assert np.abs(by_hand.image.rgba - both.image.rgba).max() < 1e-5
+    for obj in (left, right):   # LOD chosen in each file's own space, cached hierarchy
+        obj.sph_volume.lod_threshold = 1.0
+    lod, _ = render_dataset(scene)
+    counts = [l.lod for l in lod.layers]
+    assert all(c["resampled"] < c["represented"] == CLOUD_PARTICLES for c in counts)
+    # the right cloud is 1.5x larger on screen: fewer of its particles merge (1916 of
+    # 2000 kept, the left 1456); the image moves by 0.042 at most (measured)
+    assert counts[1]["resampled"] > counts[0]["resampled"]
+    assert np.abs(lod.image.rgba - both.image.rgba).max() < 0.1
