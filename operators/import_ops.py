@@ -12,6 +12,12 @@ _FORMAT_ITEMS = [("AUTO", "Detect", "Pick the reader from the file's extension a
     (f.name, f.label or f.name, f.description) for f in FORMATS]
 
 
+_TYPE_LABELS = {"darkmatter": "Dark Matter"}
+_TYPE_TIPS = {"all": "Every SPH particle type in the file (sinks are read on their own)",
+              "sinks": "Phantom's sink particles (point masses): h is the softening length, "
+                       "else half the accretion radius"}
+
+
 class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
     """Import an SPH snapshot as one dataset object (an Empty carrying its render settings)"""
     bl_idname = "sph_volume.import_file"
@@ -37,8 +43,7 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         ("files", "One per File", "Every existing file is the next step")])
     particle_types: EnumProperty(name="Particles", items=[
         ("DEFAULT", "Default", "The reader's default (gas)")] + [
-        (t, t.title() if t != "darkmatter" else "Dark Matter",
-         f"Phantom particle type '{t}'" if t != "all" else "Every particle type in the file")
+        (t, _TYPE_LABELS.get(t, t.title()), _TYPE_TIPS.get(t, f"Phantom particle type '{t}'"))
         for t in PARTICLE_TYPES], description="Which particle types to read (Phantom dumps)")
     read_fields: StringProperty(name="Fields", default="",
                                 description="Fields to read, comma separated, as the file "

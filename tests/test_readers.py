@@ -110,7 +110,9 @@ def test_formats_table():
 # -- Phantom: dead / accreted particles, synthetic files -----------------------------------
 
 def write_phantom(path, n=10, itype=None, h=None, massoftype=1e-3, hfact=1.2, drop=(),
-                  xyz=None, extra=None):
+                  xyz=None, extra=None, sinks=None):
+    """A Phantom HDF5 dump in the layout of Phantom's utils_dumpfiles_hdf5.f90; ``sinks``
+    {dataset: array} fills the sinks/ group (float32, as Phantom writes it)."""
     rng = np.random.default_rng(1)
     with h5py.File(path, "w") as f:
         hd = f.create_group("header")
@@ -131,7 +133,10 @@ def write_phantom(path, n=10, itype=None, h=None, massoftype=1e-3, hfact=1.2, dr
         for k, v in data.items():
             if k not in drop:
                 pt[k] = v
-        f.create_group("sinks")
+        sk = f.create_group("sinks")
+        for k, v in (sinks or {}).items():
+            sk[k] = np.asarray(v, np.float32)
+        hd["nptmass"] = np.int32(len((sinks or {}).get("m", ())))
 
 
 def test_phantom_dead_and_accreted_dropped(tmp_path):

@@ -86,3 +86,24 @@ def test_a_file_gone_after_import_is_a_named_error_not_errno(registered, tmp_pat
     with pytest.raises(ReaderError) as e:
         datasets.file_particles(obj)
     assert "gone.npz" in str(e.value) and "Errno" not in str(e.value)
+
+
+def test_sinks_import_from_the_dialog_and_the_api(registered, tmp_path):
+    """Issue 12: sinks importable from Blender, as their own dataset (h from their size)."""
+    from sph_volume_render.operators.api import import_dataset
+    from sph_volume_render.operators.datasets import file_particles
+    from sph_volume_render.sph_volume.io import write_phantom_binary
+    rng = np.random.default_rng(2)
+    sinks = np.array([[0, 0, 0, 1.0, 0.4, 0.0], [1, 1, 1, 0.5, 0.2, 0.05]])
+    path = write_phantom_binary(tmp_path / "binary_00003", rng.normal(size=(30, 3)),
+                                np.full(30, 0.1), massoftype=1e-6, sinks=sinks)
+    obj = import_one(filepath=str(path), particle_types="sinks")
+    s = obj.sph_volume
+    assert s.n_particles == 2 and "h_acc" in s.fields.split(",")
+    assert "sinks: softening length hsoft (1)" in s.import_info, s.import_info
+    np.testing.assert_allclose(file_particles(obj).smoothing_length, [0.2, 0.05])
+    empty_scene()
+    api = import_dataset(str(path), options={"types": "sinks"})
+    np.testing.assert_allclose(file_particles(api).mass, [1.0, 0.5])
+    gas = import_one(filepath=str(path), particle_types="gas")
+    assert gas.sph_volume.n_particles == 30

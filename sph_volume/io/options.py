@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from ..errors import printable_line
 
-#: particle types the dialog offers (Phantom's names; GADGET-style readers take type numbers)
-PARTICLE_TYPES = ("gas", "dust", "boundary", "star", "darkmatter", "all")
+#: particle types the dialog offers (Phantom's names; GADGET-style readers take type numbers);
+#: "sinks" reads Phantom's sink particles on their own, "all" every SPH particle type
+PARTICLE_TYPES = ("gas", "dust", "sinks", "boundary", "star", "darkmatter", "all")
 
 
 def reader_options(fmt, types=None, fields=None, particle_radius=None, rest_density=None,

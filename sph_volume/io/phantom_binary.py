@@ -24,7 +24,8 @@ files both read)::
 
 Array length 1 holds the SPH particles (``itype`` int*1, ``x y z`` default real,
 ``vx vy vz u``, ``h`` as real*4, ``alpha``, ``divv``, ``iorig``, ...), array length 2 the
-sink particles (counted in ``attributes["n_sinks"]``, not read), array length 4 the MHD
+sink particles (counted in ``attributes["n_sinks"]``; ``types="sinks"`` reads them:
+:mod:`sph_volume.io.phantom_sinks`), array length 4 the MHD
 arrays (``Bx By Bz psi divB ...``, per particle). The header holds ``hfact``,
 ``massoftype`` (one per type), ``npartoftype``, ``time``, ``gamma``, ``udist``,
 ``umass``, ``utime``, ``umagfd``, ...
@@ -47,7 +48,8 @@ import numpy as np
 
 from ..errors import ReaderError
 from ._common import check_file, file_size, reader_entry, wrap_errors
-from .phantom_hdf5 import build_phantom_particles
+from .phantom_hdf5 import build_phantom_particles, checked_hfact, header_attributes
+from .phantom_sinks import build_sink_particles, wants_sinks
 
 INT1, INT2, INT3 = 60769, 60878, 690706   # Phantom's magic numbers (int1, int2, int1o)
 INT1_OLD, INT2_OLD = 690706, 780806       # accepted by Phantom in place of int1 / int2
@@ -56,6 +58,9 @@ TYPE_NAMES = ("integer", "int*1", "int*2", "int*4", "int*8", "real", "real*4", "
 _LABELS = {"xyz": "x, y, z", "h": "h", "itype": "itype", "massoftype": "massoftype",
            "hfact": "hfact", "apr_level": "apr_level"}
 _SKIP_BY_DEFAULT = ("iorig",)
+#: Phantom's xyzmh_ptmass_label (part.F90), the tags of the sink block's columns
+SINK_TAGS = ("x", "y", "z", "m", "h", "hsoft", "maccreted", "spinx", "spiny", "spinz",
+             "tlast")
 
 
 def _dtypes(endian, isize, rsize):
@@ -218,15 +223,18 @@ def read_phantom_binary(path, types=1, fields=None, drop_dead=True):
                                     "read", field="fileid")
         dtypes = _dtypes(endian, isize, rsize)
         header = _read_header(path, rec, dtypes)
-        arrays, n_sinks, nblocks = _scan_blocks(path, rec, header, dtypes)
-        return _build(path, fh, header, arrays, dtypes, types, fields, drop_dead,
-                      {"fileident": fileid, "iversion": iversion, "endian": endian,
-                       "real_bytes": rsize, "int_bytes": isize, "n_sinks": n_sinks,
-                       "nblocks": nblocks, "small_dump": fileid[:1] in "Ss"})
+        arrays, sinks, n_sinks, nblocks = _scan_blocks(path, rec, header, dtypes)
+        extra = {"fileident": fileid, "iversion": iversion, "endian": endian,
+                 "real_bytes": rsize, "int_bytes": isize, "n_sinks": n_sinks,
+                 "nblocks": nblocks, "small_dump": fileid[:1] in "Ss"}
+        if wants_sinks(path, types):
+            return _build_sinks(path, fh, header, sinks, dtypes, fields, extra)
+        return _build(path, fh, header, arrays, dtypes, types, fields, drop_dead, extra)
 
 
 def _scan_blocks(path, rec, header, dtypes):
-    """Per-particle arrays: {tag: [(datatype, offset, count) per MPI block]}, sink count."""
+    """Per-particle arrays {tag: [(datatype, offset, count) per MPI block]}, sink arrays
+    {tag: [(datatype, offset, count) per block that has sinks]}, sink count, MPI blocks."""
     raw = rec.read("nblockarrays")
     if len(raw) not in (4, 8):
         raise ReaderError(path, f"record of {len(raw)} bytes, expected one integer",
@@ -244,7 +252,7 @@ def _scan_blocks(path, rec, header, dtypes):
                           field="nblockarrays")
     isize = dtypes[0].itemsize
     bh = np.dtype([("n", rec.endian + "i8"), ("nums", f"{rec.endian}i{isize}", 8)])
-    arrays, n_sinks = {}, 0
+    arrays, sinks, n_sinks = {}, {}, 0
     for b in range(nblocks):
         heads = []
         for j in range(narraylengths):
@@ -269,8 +277,10 @@ def _scan_blocks(path, rec, header, dtypes):
                                                 f"{n} x {dt.itemsize} ({TYPE_NAMES[k]}) "
                                                 "(corrupt or truncated)",
                                           field=f"block {b + 1} array {tag!r}")
-                    if j == 1:
-                        continue  # sink particles
+                    if j == 1:  # sink particles: x y z m h hsoft ... and vx vy vz
+                        if n:
+                            sinks.setdefault(tag, []).append((k, off, n))
+                        continue
                     if n != n_hydro:
                         continue  # not one value per particle
                     seen[tag] = seen.get(tag, 0) + 1
@@ -281,7 +291,36 @@ def _scan_blocks(path, rec, header, dtypes):
     # keep the arrays every MPI block has
     full = {name: [per[b] for b in range(nblocks)] for name, per in arrays.items()
             if len(per) == nblocks}
-    return full, n_sinks, nblocks
+    return full, sinks, n_sinks, nblocks
+
+
+def _load_array(path, fh, dtypes, name, pieces):
+    """One array from its (datatype, offset, count) pieces, concatenated."""
+    parts = []
+    for k, off, n in pieces:
+        fh.seek(off)
+        with wrap_errors(path, field=name, what="read array"):
+            a = np.fromfile(fh, dtype=dtypes[k], count=n)
+        if a.size != n:
+            raise ReaderError(path, f"expected {n} values, read {a.size} (truncated)",
+                              field=name)
+        parts.append(a)
+    return np.concatenate(parts) if len(parts) > 1 else parts[0]
+
+
+def _build_sinks(path, fh, header, sinks, dtypes, fields, extra):
+    """``types="sinks"``: the sink block (Phantom's xyzmh_ptmass, vxyz_ptmass)."""
+    columns = {tag: _load_array(path, fh, dtypes, f"sink {tag}", pieces)
+               for tag, pieces in sinks.items() if tag}
+
+    def header_value(tag):
+        return _header_value(header, tag)
+
+    hfact = checked_hfact(path, header_value("hfact"), "hfact")
+    attrs = {**header_attributes(header_value, hfact), **extra}
+    return build_sink_particles(path, fmt="phantom_binary", columns=columns, hfact=hfact,
+                                label="sink", attrs=attrs,
+                                fields=None if fields is None else set(fields))
 
 
 def _build(path, fh, header, arrays, dtypes, types, fields, drop_dead, extra):
@@ -291,16 +330,7 @@ def _build(path, fh, header, arrays, dtypes, types, fields, drop_dead, extra):
                                     f"this tag in the first array block)", field=c)
 
     def load(name):
-        parts = []
-        for k, off, n in arrays[name]:
-            fh.seek(off)
-            with wrap_errors(path, field=name, what="read array"):
-                a = np.fromfile(fh, dtype=dtypes[k], count=n)
-            if a.size != n:
-                raise ReaderError(path, f"expected {n} values, read {a.size} (truncated)",
-                                  field=name)
-            parts.append(a)
-        return np.concatenate(parts) if len(parts) > 1 else parts[0]
+        return _load_array(path, fh, dtypes, name, arrays[name])
 
     xyz = np.column_stack([load(c).astype(np.float64) for c in ("x", "y", "z")])
     if len(xyz) == 0:
@@ -345,14 +375,15 @@ def write_phantom_binary(path, xyz, h, *, massoftype, hfact=1.2, itype=None, vxy
                          u=None, fields=None, bxyz=None, sinks=None, time=0.0, gamma=5 / 3,
                          units=(1.0, 1.0, 1.0, 1.0), double=True, endian="<", nblocks=1,
                          maxtypes=8, fileid="FT:Phantom:2024.0.0:sph_volume writer",
-                         iorig=True, int1_fields=None):
+                         iorig=True, int1_fields=None, sink_vxyz=None):
     """Write a full dump in Phantom's tagged native layout (as write_fulldump does).
 
     ``massoftype`` (maxtypes,) or a number (gas mass); ``itype`` (N,) 1-based types (written
     as int*1, as Phantom does when more than gas is present); ``vxyz`` (N, 3), ``u`` (N,);
     ``fields`` {tag: (N,) array} written as default reals, ``int1_fields`` as int*1
     (``apr_level``); ``bxyz`` (N, 3): an MHD block
-    (array length 4); ``sinks`` (M, 4) x y z m: the sink block; ``double``: default real of
+    (array length 4); ``sinks`` (M, k) columns of Phantom's xyzmh_ptmass (x y z m h hsoft
+    maccreted ..., k >= 4) and ``sink_vxyz`` (M, 3): the sink block; ``double``: default real of
     8 bytes (else 4, a single-precision build); ``nblocks``: split the particles into that
     many MPI blocks; ``units`` udist, umass, utime, umagfd. h is written as real*4.
     """
@@ -433,7 +464,10 @@ def write_phantom_binary(path, xyz, h, *, massoftype, hfact=1.2, itype=None, vxy
         ns = nptmass if b == 0 else 0
         if ns:
             s = np.asarray(sinks, np.float64)
-            sink[5] += [(t, s[:, j]) for j, t in enumerate(("x", "y", "z", "m"))]
+            sink[5] += [(t, s[:, j]) for j, t in enumerate(SINK_TAGS[:s.shape[1]])]
+            if sink_vxyz is not None:
+                sv = np.asarray(sink_vxyz, np.float64)
+                sink[5] += [(t, sv[:, j]) for j, t in enumerate(("vx", "vy", "vz"))]
         lists.append((ns, sink))
         if mhd:
             lists.append((0, {k: [] for k in range(8)}))

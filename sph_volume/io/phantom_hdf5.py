@@ -6,7 +6,8 @@ Layout read (Phantom >= 1.x, the same one plonk and sarracen read)::
                  fileident, ...; arrays npartoftype (ntypes+), massoftype (ntypes+)
     particles/   xyz (N,3), h (N,) float32, itype (N,) int8, and per-particle extras:
                  vxyz (N,3), u, alpha, divv, dustfrac, Bxyz, ...; rarely a mass array
-    sinks/       sink particles (not SPH particles: counted, not read)
+    sinks/       sink particles: counted; read on their own with ``types="sinks"``
+                 (:mod:`sph_volume.io.phantom_sinks`)
 
 Conversions to :class:`sph_volume.Particles`:
 
@@ -37,7 +38,9 @@ attributes) is :func:`build_phantom_particles`, shared with the native binary re
 
 Particle types: ``types=1`` (gas, the default), a name (``"gas"``, ``"boundary"``,
 ``"star"``, ``"darkmatter"``, ``"bulge"``, ``"dust"``, ``"dustbound"``), a list of these,
-or ``"all"`` (every type present). Asking for a type with no particles is an error.
+or ``"all"`` (every SPH particle type present). Asking for a type with no particles is an
+error. ``types="sinks"`` reads the sink particles instead (point masses, sized by their
+softening length or accretion radius: :mod:`sph_volume.io.phantom_sinks`).
 """
 from __future__ import annotations
 
@@ -45,6 +48,7 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
+from .phantom_sinks import build_sink_particles, wants_sinks
 from ._common import (reader_entry, check_file, file_size, is_hdf5, make_particles, read_head,
                       require_finite, vector_to_fields, wrap_errors)
 
@@ -157,6 +161,8 @@ def _read(path, f, types, fields, drop_dead):
                                     "(expected groups header/ and particles/)", field=g)
     header, parts = f["header"], f["particles"]
     limit = 4 * file_size(path) + 1024
+    if wants_sinks(path, types):
+        return _read_sinks(path, f, header, fields, limit)
 
     xyz = _load(path, _dataset(path, parts, "xyz", "particles"), "particles/xyz", limit)
     if xyz.ndim != 2 or xyz.shape[1] != 3:
@@ -252,6 +258,48 @@ def _read(path, f, types, fields, drop_dead):
                 "apr_level": "particles/apr_level"})
 
 
+def _read_sinks(path, f, header, fields, limit):
+    """``types="sinks"``: the ``sinks/`` group (Phantom's write_hdf5_arrays) as Particles;
+    (M, 3) datasets (xyz, vxyz, spinxyz) split into x, y, z columns."""
+    import h5py
+    columns = {}
+    with wrap_errors(path, field="sinks", what="open group"):
+        group = f["sinks"] if "sinks" in f and isinstance(f["sinks"], h5py.Group) else {}
+        names = list(group.keys())
+    for name in names:
+        key = f"sinks/{name}"
+        with wrap_errors(path, field=key, what="open dataset"):
+            if not isinstance(group[name], h5py.Dataset):
+                continue
+        arr = _load(path, group[name], key, limit)
+        if arr.ndim == 2 and arr.shape[1] == 3:
+            stem = name[:-3] if name.endswith("xyz") else name + "_"
+            columns.update((stem + c, arr[:, i]) for i, c in enumerate("xyz"))
+        elif arr.ndim == 1:
+            columns[name] = arr
+        else:
+            raise ReaderError(path, f"unexpected shape {arr.shape}: expected (nptmass,) or "
+                                    "(nptmass, 3)", field=key)
+
+    def header_value(key):
+        return _header_scalar(path, header, key)
+
+    hfact = checked_hfact(path, header_value("hfact"), "header/hfact")
+    return build_sink_particles(path, fmt="phantom_hdf5", columns=columns, hfact=hfact,
+                                label="sinks", attrs=header_attributes(header_value, hfact),
+                                fields=None if fields is None else _sink_field_names(fields))
+
+
+def _sink_field_names(fields):
+    """Field names as the file spells them (``vxyz``, ``spinxyz``) -> our columns."""
+    out = set()
+    for name in fields:
+        out.add(name)
+        if name.endswith("xyz"):
+            out.update(name[:-3] + c for c in "xyz")
+    return out
+
+
 def species_vectors(name, arr, out):
     """A per-dust-species vector (N, ndust, 3), e.g. multigrain ``deltavxyz`` (Phantom
     writes Fortran deltav(3, ndust, N)): fields ``deltavx_0, deltavy_0, deltavz_0,
@@ -262,6 +310,47 @@ def species_vectors(name, arr, out):
         for i, c in enumerate("xyz"):
             out[f"{prefix}{c}_{j}"] = v[:, i]
         out[f"{prefix}_magnitude_{j}"] = np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def checked_hfact(path, hfact, label):
+    """The header's hfact as a float > 0, or ReaderError naming ``label``."""
+    if hfact is None:
+        raise ReaderError(path, "required header value missing (needed for "
+                                "rho = m (hfact/h)^3)", field=label)
+    try:
+        hfact = float(hfact)
+    except (TypeError, ValueError):
+        raise ReaderError(path, f"expected a number, got {hfact!r}", field=label) from None
+    if not np.isfinite(hfact) or hfact <= 0:
+        raise ReaderError(path, f"must be a finite number > 0, got {hfact!r}", field=label)
+    return hfact
+
+
+def header_attributes(header_value, hfact, massoftype=None, npartoftype=None):
+    """The attributes every Phantom read carries: header scalars, file id, units,
+    massoftype and npartoftype (cut to ntypes)."""
+    attrs = {"hfact": hfact, "units": {}}
+    for k in _SCALAR_KEYS:
+        v = header_value(k)
+        if v is not None:
+            attrs[k] = v
+    fid = header_value("fileident")
+    if fid is not None:
+        attrs["fileident"] = fid
+    for k in _UNIT_KEYS:
+        v = header_value(k)
+        if v is not None:
+            try:
+                attrs["units"][k] = float(v)
+            except (TypeError, ValueError):
+                pass
+    nt = attrs.get("ntypes")
+    nt = int(nt) if isinstance(nt, (int, np.integer)) and 0 < nt else None
+    if massoftype is not None:
+        attrs["massoftype"] = np.asarray(massoftype, np.float64).reshape(-1)[:nt].tolist()
+    if npartoftype is not None:
+        attrs["npartoftype"] = np.asarray(npartoftype).reshape(-1)[:nt].astype(int).tolist()
+    return attrs
 
 
 def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npartoftype,
@@ -281,17 +370,7 @@ def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npar
     """
     n = len(h)
     require_finite(path, labels["h"], h)
-    if hfact is None:
-        raise ReaderError(path, "required header value missing (needed for "
-                                "rho = m (hfact/h)^3)", field=labels["hfact"])
-    try:
-        hfact = float(hfact)
-    except (TypeError, ValueError):
-        raise ReaderError(path, f"expected a number, got {hfact!r}",
-                          field=labels["hfact"]) from None
-    if not np.isfinite(hfact) or hfact <= 0:
-        raise ReaderError(path, f"must be a finite number > 0, got {hfact!r}",
-                          field=labels["hfact"])
+    hfact = checked_hfact(path, hfact, labels["hfact"])
     if itype is None:
         itype = np.ones(n, dtype=np.int64)  # a gas-only dump written without itype
     itype = np.asarray(itype).astype(np.int64)
@@ -364,33 +443,13 @@ def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npar
         out_fields["itype"] = itype[keep]
 
     attrs = {"code": "Phantom", "format": fmt, "h_convention": "support_2h",
-             "types": wanted, "hfact": hfact,
+             "types": wanted,
              "npart_by_type": {int(t): int(np.count_nonzero(itype[keep] == t))
                                for t in wanted},
              "n_accreted": int(np.count_nonzero(accreted)),
              "n_dead": int(np.count_nonzero(dead)),
-             "units": {}}
-    for k in _SCALAR_KEYS:
-        v = header_value(k)
-        if v is not None:
-            attrs[k] = v
-    fid = header_value("fileident")
-    if fid is not None:
-        attrs["fileident"] = fid
-    for k in _UNIT_KEYS:
-        v = header_value(k)
-        if v is not None:
-            try:
-                attrs["units"][k] = float(v)
-            except (TypeError, ValueError):
-                pass
-    nt = attrs.get("ntypes")
-    nt = int(nt) if isinstance(nt, (int, np.integer)) and 0 < nt else None
-    if massoftype is not None:
-        attrs["massoftype"] = massoftype[:nt].tolist()
-    if npartoftype is not None:
-        attrs["npartoftype"] = npartoftype[:nt].tolist()
-    attrs.update(extra_attrs or {})
+             **header_attributes(header_value, hfact, massoftype, npartoftype),
+             **(extra_attrs or {})}
 
     return make_particles(path, xyz[keep], hk, mass, density, out_fields, attrs,
                           names={"positions": labels["xyz"],
