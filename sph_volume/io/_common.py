@@ -177,11 +177,15 @@ def vector_to_fields(name, arr, fields, magnitude=None):
 
     ``magnitude`` names the extra |v| field (None: ``<name>_magnitude``; "" for none).
     """
-    arr = np.asarray(arr, dtype=np.float64)
-    for i, c in enumerate("xyz"):
-        fields[f"{name}{c}"] = arr[:, i]
+    arr = np.asarray(arr)
+    # one contiguous float64 column at a time: no float64 copy of the whole (N, 3) array,
+    # and no strided views that would keep it alive beside the columns Particles makes
+    cols = [np.array(arr[:, i], dtype=np.float64) for i in range(3)]
+    for c, col in zip("xyz", cols):
+        fields[f"{name}{c}"] = col
     if magnitude != "":
-        fields[magnitude or f"{name}_magnitude"] = np.sqrt(np.einsum("ij,ij->i", arr, arr))
+        fields[magnitude or f"{name}_magnitude"] = np.sqrt(cols[0] ** 2 + cols[1] ** 2
+                                                           + cols[2] ** 2)
 
 
 VELOCITY_NAMES = frozenset({"velocity", "vel", "v", "velocities"})

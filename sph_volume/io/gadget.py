@@ -264,7 +264,9 @@ def read_gadget(path, hsml_convention=None, hfact=1.2, fields=None, types=0):
                                     "float32 or float64 (mismatched block size)", field="POS")
         prec = pb.size // (3 * ntot)
         fdt = np.dtype(endian + ("f4" if prec == 4 else "f8"))
-        pos = _read_array(path, fh, pb, fdt, 3 * ntot, "POS").reshape(ntot, 3)[:ngas]
+        # float64 once, here: the density check and Particles then share this array
+        pos = _read_array(path, fh, pb, fdt, 3 * ntot, "POS").reshape(ntot, 3)[:ngas] \
+            .astype(np.float64)
 
         def gas_block(label, ncomp=1, required=False):
             b = by_label.get(label)

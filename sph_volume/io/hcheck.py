@@ -24,12 +24,19 @@ MATCH_LIMIT = 0.2
 
 def gather_density(positions, mass, h, idx, kernel=CubicSplineM4()):
     """rho_i = sum_j m_j W(|r_i - r_j|, h_i) for the particles ``idx`` (self included)."""
-    centres = positions[idx]
+    centres, hc = positions[idx], h[idx]
     rho = np.zeros(len(idx))
-    # small chunks: the check must not cost more memory than the file itself
-    for pj, ci, d in pairs_within(centres, kernel.support * h[idx], positions,
-                                  max_pairs=100_000):
-        rho += np.bincount(ci, weights=mass[pj] * kernel(d, h[idx][ci]), minlength=len(idx))
+    # The neighbours j in slices of the particles, and candidate pairs in chunks of the
+    # slice's size: the search's hash of the points (about 100 bytes per point) then costs
+    # an eighth of that per particle, far less than the file holds (the check must not
+    # double the reader's memory). The gather sum over j is the same in any order.
+    n = len(positions)
+    step = max(256, n // 8)
+    for s in range(0, n, step):
+        for pj, ci, d in pairs_within(centres, kernel.support * hc, positions[s:s + step],
+                                      max_pairs=step):
+            rho += np.bincount(ci, weights=mass[s + pj] * kernel(d, hc[ci]),
+                               minlength=len(idx))
     return rho
 
 

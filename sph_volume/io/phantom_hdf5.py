@@ -228,7 +228,7 @@ def _read(path, f, types, fields, drop_dead):
                                  magnitude="speed" if prefix == "v" else None)
             elif arr.ndim == 2:
                 for j in range(arr.shape[1]):
-                    out_fields[f"{name}_{j}"] = arr[:, j]
+                    out_fields[f"{name}_{j}"] = np.ascontiguousarray(arr[:, j])
             elif arr.ndim == 3 and arr.shape[2] == 3:
                 species_vectors(name, arr, out_fields)
             else:
@@ -306,10 +306,10 @@ def species_vectors(name, arr, out):
     deltav_magnitude_0`` for species 0, and so on."""
     prefix = name[:-3] if name.endswith("xyz") else name + "_"
     for j in range(arr.shape[1]):
-        v = np.asarray(arr[:, j, :], dtype=np.float64)
-        for i, c in enumerate("xyz"):
-            out[f"{prefix}{c}_{j}"] = v[:, i]
-        out[f"{prefix}_magnitude_{j}"] = np.sqrt(np.einsum("ij,ij->i", v, v))
+        cols = [np.array(arr[:, j, i], dtype=np.float64) for i in range(3)]
+        for c, col in zip("xyz", cols):
+            out[f"{prefix}{c}_{j}"] = col
+        out[f"{prefix}_magnitude_{j}"] = np.sqrt(cols[0] ** 2 + cols[1] ** 2 + cols[2] ** 2)
 
 
 def checked_hfact(path, hfact, label):
@@ -404,7 +404,9 @@ def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npar
         raise ReaderError(path, f"must be > 0; index {i} holds {h[i]!r} (a dead or "
                                 "accreted particle; use drop_dead=True)", field=labels["h"])
     keep = sel & (h > 0)
-    if not keep.any():
+    if keep.all():
+        keep = slice(None)   # every particle kept: views, not copies, of every array
+    elif not keep.any():
         raise ReaderError(path, f"every particle of type(s) {wanted} is dead or accreted "
                                 "(h <= 0): nothing to read", field=labels["h"])
 

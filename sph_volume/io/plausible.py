@@ -25,10 +25,20 @@ MASS_SPAN = 1e30
 def data_scale(positions, h):
     x = np.asarray(positions, dtype=np.float64)
     extent = 0.0
-    if len(x) > 1:
-        lo, hi = np.percentile(x, [25, 75], axis=0)
-        extent = 2.0 * float((hi - lo).max())
+    if len(x) > 1:   # one axis at a time: a column's copy, not the whole (N, 3) array's
+        extent = 2.0 * max(float(np.subtract(*np.percentile(x[:, j], [75, 25])))
+                           for j in range(x.shape[1]))
     return max(extent, float(np.median(h)))
+
+
+def _far_from_centre(positions, limit):
+    """Indices of the particles farther than ``limit`` from the median on some axis
+    (axis by axis, so the temporaries are one column, not (N, 3))."""
+    far = np.zeros(len(positions), dtype=bool)
+    for j in range(positions.shape[1]):
+        col = positions[:, j]
+        far |= np.abs(col - np.median(col)) > limit
+    return np.flatnonzero(far)
 
 
 def check_plausible(path, positions, h, mass, names):
@@ -45,8 +55,7 @@ def check_plausible(path, positions, h, mass, names):
         raise ReaderError(path, f"masses span {pos_m.min():.3g} to {pos_m.max():.3g}, more "
                                 f"than a factor {MASS_SPAN:.0e}: corrupt values?",
                           field=names.get("mass", "mass"))
-    centre = np.median(positions, axis=0)
-    far = np.flatnonzero(np.abs(positions - centre).max(axis=1) > FAR * scale)
+    far = _far_from_centre(positions, FAR * scale)
     if len(far) == 0:
         return []
     i = int(far[0])
