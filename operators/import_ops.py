@@ -66,9 +66,12 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
     unit_scale: FloatProperty(name="Unit Scale", default=1.0, min=1e-30,
                               description="Blender units per file length unit")
 
-    def reader_options(self):
-        path = bpy.path.abspath(self.filepath)
-        fmt = get_format(sniff(path) if self.format == "AUTO" else self.format, path)
+    def format_name(self):
+        """The format chosen, or detected once (the options and the read both use it)."""
+        return sniff(bpy.path.abspath(self.filepath)) if self.format == "AUTO" else self.format
+
+    def reader_options(self, fmt_name):
+        fmt = get_format(fmt_name, bpy.path.abspath(self.filepath))
         return reader_options(
             fmt, types=None if self.particle_types == "DEFAULT" else self.particle_types,
             fields=self.read_fields, particle_radius=typed(self.particle_radius),
@@ -77,10 +80,11 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
 
     def execute(self, context):
         try:
-            obj = import_dataset(self.filepath, None if self.format == "AUTO" else self.format,
-                                 context, series=self.series, start_frame=self.start_frame,
+            fmt = self.format_name()
+            obj = import_dataset(self.filepath, fmt, context, series=self.series,
+                                 start_frame=self.start_frame,
                                  frames_per_step=self.frames_per_step, mode=self.series_mode,
-                                 options=self.reader_options(), up_axis=self.up_axis,
+                                 options=self.reader_options(fmt), up_axis=self.up_axis,
                                  unit_scale=self.unit_scale, timing=self.series_timing)
         except (SPHVolumeError, OSError) as exc:
             self.report({"ERROR"}, one_line(exc))
@@ -92,10 +96,7 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         s = obj.sph_volume
         steps = f" in the first of {s.n_steps} steps" if s.series else ""
         self.report({"INFO"}, f"Imported {s.n_particles} particles{steps} as '{obj.name}'")
-        if s.n_missing:
-            self.report({"WARNING"}, f"{s.n_missing} steps of the series have no file: "
-                                     "their frames hold the last existing step")
-        for line in s.import_info.split("\n"):
+        for line in s.import_info.split("\n"):   # the series' gaps among them
             if line.startswith("warning"):
                 self.report({"WARNING"}, line)
         return {"FINISHED"}

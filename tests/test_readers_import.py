@@ -107,3 +107,20 @@ def test_sinks_import_from_the_dialog_and_the_api(registered, tmp_path):
     np.testing.assert_allclose(file_particles(api).mass, [1.0, 0.5])
     gas = import_one(filepath=str(path), particle_types="gas")
     assert gas.sph_volume.n_particles == 30
+
+
+def test_an_import_detects_the_format_once(registered, monkeypatch):
+    """Review finding: the dialog's options and the read each sniffed the file."""
+    from sph_volume_render.operators import datasets, import_ops
+    from sph_volume_render.sph_volume import io as sio
+    calls, real = [], sio.sniff
+
+    def counting(path):
+        calls.append(path)
+        return real(path)
+    monkeypatch.setattr(import_ops, "sniff", counting)
+    monkeypatch.setattr(datasets, "sniff", counting)
+    monkeypatch.setattr(sio, "sniff", counting)
+    datasets.clear_cache()
+    import_one(filepath=str(shared_data(BGEO)))
+    assert len(calls) == 1, calls

@@ -38,7 +38,7 @@ from ..errors import ReaderError
 from ..neighbours import knn_distances
 from ._common import make_particles, require_finite, require_positive
 from .hcheck import choose_convention
-from .spacing import radius_from_density, radius_from_spacing
+from .spacing import radius_from_density, radius_from_spacing, sample_distances
 
 DEFAULT_REST_DENSITY = 1000.0
 DEFAULT_KNN = None   # None: one particle radius for all (see estimate_radius)
@@ -65,8 +65,10 @@ def estimate_radius(path, positions, density, rest_density):
     """(r, volume factor, description) of a file without h: the simulator's density sum
     when the file stores densities, else the bulk spacing (see :mod:`.spacing`)."""
     why = "no stored density"
+    distances = None
     if density is not None:
-        r, c, info = radius_from_density(positions, density, rest_density)
+        distances = sample_distances(positions)   # one tree for both estimates
+        r, c, info = radius_from_density(positions, density, rest_density, distances)
         if r is not None:
             return r, c, (f"particle radius {r:.6g} estimated from the stored density "
                           f"(SPlisHSPlasH sum, support 4r, m = {c} rho0 (2r)^3; "
@@ -74,7 +76,7 @@ def estimate_radius(path, positions, density, rest_density):
                           "particles agree to 0.1%)")
         why = (f"stored density is not a SPlisHSPlasH sum: only "
                f"{info['agreeing_fraction']:.0%} of particles agree on one radius")
-    r, c, info = radius_from_spacing(positions)
+    r, c, info = radius_from_spacing(positions, distances)
     if not (np.isfinite(r) and r > 0):
         raise ReaderError(path, "cannot estimate the particle radius from the spacing "
                                 "(coincident particles?); give particle_radius",
@@ -149,6 +151,11 @@ def complete_fluid(path, positions, fields, attributes, names=None, particle_rad
         require_finite(path, names.get("density", "density"), rho_file)
         require_positive(path, names.get("density", "density"), rho_file)
     mass_file = fields.pop("mass", None)
+    # before the h-convention check, which sums these masses
+    if mass_file is not None and rho_file is not None and np.array_equal(mass_file, rho_file):
+        attrs["mass_ignored"] = ("file's 'mass' equals its 'density' (SPlisHSPlasH VTK "
+                                 "exporter trap); mass computed instead")
+        mass_file = None
     h_key = next((k for k in H_NAMES if k in fields), None)
     h_file = fields.pop(h_key) if h_key else None
 
@@ -157,10 +164,6 @@ def complete_fluid(path, positions, fields, attributes, names=None, particle_rad
                                     h_convention, attrs)
     names.setdefault("smoothing_length", "smoothing_length (from " + attrs["h_from"] + ")")
 
-    if mass_file is not None and rho_file is not None and np.array_equal(mass_file, rho_file):
-        attrs["mass_ignored"] = ("file's 'mass' equals its 'density' (SPlisHSPlasH VTK "
-                                 "exporter trap); mass computed instead")
-        mass_file = None
     if mass_file is not None:
         mass = np.asarray(mass_file, dtype=np.float64)
         attrs["mass_from"] = "file field 'mass'"

@@ -93,9 +93,11 @@ class Series:
         self.paths = self._resolve(source)
         if not self.paths:
             raise ReaderError(str(source), "no files found for the series", field="step")
+        # which files exist, looked up once (a read checks its own file again)
         self.existing = [i for i, p in enumerate(self.paths) if p.exists()]
         if not self.existing:
             raise ReaderError(str(source), "none of the series' files exists", field="step")
+        self._missing = sorted(set(range(len(self.paths))) - set(self.existing))
         self.warnings = self._gap_warnings()
         self._cache = {}
         self._lock = threading.Lock()
@@ -174,7 +176,8 @@ class Series:
         return min(max(int(i), 0), len(self) - 1)
 
     def missing_steps(self):
-        return [i for i, p in enumerate(self.paths) if not p.exists()]
+        """Steps without a file (when the series was opened)."""
+        return list(self._missing)
 
     def existing_step(self, i):
         """Step ``i`` if its file exists, else the last existing step before it (the
@@ -184,13 +187,16 @@ class Series:
 
     # -- reading -----------------------------------------------------------------------
     def _load(self, i):
-        from . import read
+        from . import read, sniff
         p = self.paths[i]
         if not p.exists():   # deleted since the series was opened
             label = f"step {i}" + (f" (number {self.numbers[i]})" if self.numbers else "")
             raise ReaderError(p, f"{label} of the series is missing: no such file",
                               field="step")
-        return read(p, format=self.format, **self.options)
+        fmt = self.format or sniff(p)
+        parts = read(p, format=fmt, **self.options)
+        self.format = fmt   # detected once, from the first file that reads, for every step
+        return parts
 
     def read_step(self, i):
         """The particles of step ``i`` (of the last existing step before it, for a gap)."""

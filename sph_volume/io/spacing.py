@@ -66,30 +66,63 @@ MATCH_TOLERANCE = 1e-3
 def _radii_solving_density(d, target):
     """Per particle, the r with target = 1/8 sum f(d / 4r) (self term included); NaN where
     the self term alone exceeds the target (an isolated particle)."""
-    # bisection in log r: 4r below the nearest neighbour gives only the self term (too
+    # bracket in log r: 4r below the nearest neighbour gives only the self term (too
     # little); r = d_k puts all k neighbours at q <= 1/4 (about 18 x rest density)
     lo = np.log(np.maximum(d[:, 0], 1e-300) / 8.0)
     hi = np.log(np.maximum(d[:, -1], 1e-300))
     self_term = float(cubic_unit(0.0)) / 8.0
-    for _ in range(24):  # bracket of about e^3.5 halved 24 times: 2e-6 relative
+
+    def excess(log_r):
+        return self_term + cubic_unit(d / (4.0 * np.exp(log_r))[:, None]).sum(1) / 8.0 \
+            - target
+
+    # Bisection first (the sum is flat, only the self term, while 4r is below the nearest
+    # neighbour: regula falsi crawls there), then Illinois regula falsi on the smooth,
+    # increasing rest; 1 + 6 + 8 kernel evaluations of the sample's neighbours (the
+    # estimate's main cost) against 24 for bisection alone, and converged to ~1e-9.
+    f_lo, f_hi = np.full(len(d), self_term) - target, excess(hi)
+    for _ in range(6):
         mid = 0.5 * (lo + hi)
-        g = self_term + cubic_unit(d / (4.0 * np.exp(mid))[:, None]).sum(1) / 8.0
-        big = g > target
-        hi = np.where(big, mid, hi)
-        lo = np.where(big, lo, mid)
-    return np.where(target > self_term, np.exp(0.5 * (lo + hi)), np.nan)
+        f = excess(mid)
+        up = f > 0
+        lo, hi = np.where(up, lo, mid), np.where(up, mid, hi)
+        f_lo, f_hi = np.where(up, f_lo, f), np.where(up, f, f_hi)
+    side = np.zeros(len(d), dtype=np.int8)
+    for _ in range(8):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mid = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        mid = np.where(np.isfinite(mid) & (mid > lo) & (mid < hi), mid, 0.5 * (lo + hi))
+        f = excess(mid)
+        up = f > 0
+        # the end that stays twice in a row has its value halved (Illinois)
+        f_lo = np.where(up, np.where(side == -1, 0.5 * f_lo, f_lo), f)
+        f_hi = np.where(up, f, np.where(side == 1, 0.5 * f_hi, f_hi))
+        lo, hi = np.where(up, lo, mid), np.where(up, mid, hi)
+        side = np.where(up, -1, 1).astype(np.int8)   # -1: hi moved last, 1: lo did
+    root = np.where(np.abs(f_lo) < np.abs(f_hi), lo, hi)
+    return np.where(target > self_term, np.exp(root), np.nan)
 
 
-def radius_from_density(positions, density, rest_density):
+#: neighbours the density sum looks at: support 4r holds about 34 at rest; 64 leaves room
+DENSITY_NEIGHBOURS = 64
+
+
+def sample_distances(positions, k=DENSITY_NEIGHBOURS):
+    """(sample indices, their distances to the k nearest others): one k-d tree query that
+    both estimates below can share (the first 12 of the 64 nearest are the 12 nearest)."""
+    x = np.asarray(positions, dtype=np.float64)
+    idx = _sample(len(x))
+    return idx, _neighbour_distances(x, idx, min(len(x) - 1, k))
+
+
+def radius_from_density(positions, density, rest_density, distances=None):
     """(r, volume factor, detail dict) solving the simulator's density sum on a sample.
 
     Each volume factor c (m = c rho0 (2r)^3) is tried; the right one makes most particles
     agree on one r to 0.1% (52-80% on real frames, against 7-37% for the wrong one), so
-    the factor with the larger agreeing fraction wins. None when nothing is solvable."""
-    x = np.asarray(positions, dtype=np.float64)
-    idx = _sample(len(x))
-    k = min(len(x) - 1, 64)  # support 4r holds about 34 neighbours at rest; 64 leaves room
-    d = _neighbour_distances(x, idx, k)
+    the factor with the larger agreeing fraction wins. None when nothing is solvable.
+    ``distances``: :func:`sample_distances` of these positions, if already computed."""
+    idx, d = distances if distances is not None else sample_distances(positions)
     rho = np.asarray(density, dtype=np.float64)[idx] / float(rest_density)
     best = None
     for c in VOLUME_FACTORS:
@@ -108,13 +141,15 @@ def radius_from_density(positions, density, rest_density):
                   "volume_factor": c, "agreeing_fraction": round(agree, 3)}
 
 
-def radius_from_spacing(positions):
+def radius_from_spacing(positions, distances=None):
     """(r, 1.0, detail dict) from the bulk number density of the 12 nearest neighbours
-    (within 1.5% of the simulator's r on DamBreakModel frames; volume factor unknown)."""
-    x = np.asarray(positions, dtype=np.float64)
-    idx = _sample(len(x))
-    k = min(len(x) - 1, _KNN_SHELL)
-    d = _neighbour_distances(x, idx, k)[:, -1]
+    (within 1.5% of the simulator's r on DamBreakModel frames; volume factor unknown).
+    ``distances``: :func:`sample_distances` (with k >= 12) of these positions, if known."""
+    if distances is None:
+        distances = sample_distances(positions, _KNN_SHELL)
+    idx, d = distances
+    k = min(d.shape[1], _KNN_SHELL)
+    d = d[:, k - 1]
     s = (4.0 * np.pi / (3.0 * k)) ** (1.0 / 3.0) * d
     r = 0.5 * float(np.quantile(s, RADIUS_QUANTILE))
     return r, 1.0, {"method": f"{k}-neighbour spacing", "sample": int(len(idx)),
