@@ -7,6 +7,7 @@ damage) -- is a bug. Reads are told apart: ``ok_same`` (equal to the unmutated f
 and ``ok_changed`` (a flipped value is still a valid file) are counted separately.
 
     python benchmarks/fuzz_readers.py [--cases 20000] [--seed 1] [--out report.json]
+                                      [--memory]   # + peak allocation per seed and mutation
 
 tests/test_readers_fuzz.py runs a few thousand cases through :func:`run`.
 """
@@ -199,7 +200,7 @@ def _references(seeds, tmp):
 
 
 def _decoded_size(blob):
-    """Bytes of the file once decompressed (gzip'ed .bgeo), the yardstick for memory."""
+    """Bytes of the file once decompressed (gzip'ed .bgeo)."""
     if blob[:2] == b"\x1f\x8b":
         try:
             return len(gzip.decompress(blob))
@@ -208,22 +209,58 @@ def _decoded_size(blob):
     return len(blob)
 
 
+def _hdf5_dataset_bytes(path):
+    """Bytes of an HDF5 file's datasets uncompressed (0 if it is not HDF5)."""
+    try:
+        import h5py
+        total = [0]
+        with h5py.File(path, "r") as f:
+            f.visititems(lambda _, o: total.__setitem__(0, total[0] + o.nbytes)
+                         if isinstance(o, h5py.Dataset) else None)
+        return total[0]
+    except Exception:  # noqa: BLE001 - not HDF5, or unreadable: no such yardstick
+        return 0
+
+
+def particles_bytes(p):
+    """Bytes of the arrays a Particles holds (what the file decodes into)."""
+    arrays = [p.positions, p.smoothing_length, p.mass, p.density, *p.fields.values()]
+    return sum(a.nbytes for a in arrays)
+
+
+def decoded_bytes(blob, path, reference):
+    """The memory yardstick of a seed: what the undamaged file decodes into, the larger of
+    its bytes decompressed (gzip; HDF5 datasets uncompressed) and the arrays of the
+    Particles it reads into (float64: a float32 file's values take twice its bytes)."""
+    return max(_decoded_size(blob), _hdf5_dataset_bytes(path),
+               particles_bytes(reference) if reference is not None else 0)
+
+
+#: the memory target: peak <= MEMORY_RATIO x the decoded file + MEMORY_FIXED bytes (the
+#: parsers' fixed costs: meshio's XML parse of the 16 KB VTU seed alone takes 187 KB)
+MEMORY_RATIO, MEMORY_FIXED = 2.0, 256 * 1024
+
+
 def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False, track_memory=False):
     """Run exactly ``n_cases`` mutations spread over the seed files; returns a report.
 
     ``report["failures"]`` lists every case that raised something other than the
     readers' own errors, broke the message rules, took over 10 s (a hang), or read a
-    truncated file into different particles. ``track_memory``: also the largest ratio of
-    a case's peak Python/NumPy allocation (tracemalloc) to its decoded file size."""
+    truncated file into different particles. ``track_memory``: also each case's peak
+    Python/NumPy allocation (tracemalloc) against the seed's decoded size
+    (:func:`decoded_bytes`): ``report["memory"]`` has the worst ratio per seed and
+    mutation, and a case over MEMORY_RATIO x decoded + MEMORY_FIXED is a failure."""
     rng = np.random.default_rng(seed)
     tmp = tempfile.mkdtemp(prefix="sph_fuzz_") if workdir is None else str(workdir)
     seeds = seed_files(tmp) if seeds is None else seeds
     if not seeds:
         raise RuntimeError(f"no seed files (is {SHARED} there?)")
     refs = _references(seeds, tmp)
+    decoded = {name: decoded_bytes(data, os.path.join(tmp, f"ref_{name}"), refs[name])
+               for name, data, _, _ in seeds}
     stats = {k: 0 for k in ("ok_same", "ok_changed", "reader_error", "particle_error",
                             "exception")}
-    failures, slowest, memory = [], (0.0, None), (0.0, None)
+    failures, slowest, memory = [], (0.0, None), {}
     t0 = time.perf_counter()
     for k in range(n_cases):
         name, data, fmt, opts = seeds[k % len(seeds)]
@@ -238,10 +275,14 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False, track_mem
         outcome, problem = classify(path, use_fmt, opts, kind, refs[name])
         dt = time.perf_counter() - t
         if track_memory:
-            ratio = tracemalloc.get_traced_memory()[1] / max(1, _decoded_size(blob))
+            peak = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
-            if ratio > memory[0]:
-                memory = (ratio, f"{name} {kind}")
+            if peak > memory.get((name, kind), (0,))[0]:
+                memory[(name, kind)] = (peak, k)
+                if peak > MEMORY_RATIO * decoded[name] + MEMORY_FIXED:
+                    problem = problem or (f"peak allocation {peak} bytes, over "
+                                          f"{MEMORY_RATIO:g} x the decoded file "
+                                          f"({decoded[name]} bytes) + {MEMORY_FIXED}")
         stats[outcome] += 1
         if dt > HANG_SECONDS:
             problem = f"took {dt:.1f} s (a hang)"
@@ -255,8 +296,37 @@ def run(n_cases=3000, seed=1, seeds=None, workdir=None, verbose=False, track_mem
     return {"cases": n_cases, "seconds": time.perf_counter() - t0, **stats,
             "ok": stats["ok_same"] + stats["ok_changed"], "failures": failures,
             "slowest_case": {"seconds": slowest[0], "what": slowest[1]},
-            "peak_memory_ratio": ({"ratio": round(memory[0], 2), "what": memory[1]}
-                                  if track_memory else None)}
+            "memory": _memory_table(memory, decoded, seeds) if track_memory else None}
+
+
+def _memory_table(memory, decoded, seeds):
+    """Per seed file: decoded bytes and, per mutation kind, the worst peak allocation over
+    the decoded size; plus the worst case of all."""
+    rows = []
+    for name, data, _, _ in seeds:
+        kinds = {kind: round(peak / decoded[name], 2)
+                 for (n, kind), (peak, _) in sorted(memory.items()) if n == name}
+        rows.append({"seed": name, "file_bytes": len(data), "decoded_bytes": decoded[name],
+                     "worst_ratio": max(kinds.values(), default=None), **kinds})
+    worst = max(memory.items(), key=lambda kv: kv[1][0] / decoded[kv[0][0]], default=None)
+    return {"rows": rows, "worst": None if worst is None else {
+        "seed": worst[0][0], "mutation": worst[0][1], "case": worst[1][1],
+        "peak_bytes": worst[1][0], "ratio": round(worst[1][0] / decoded[worst[0][0]], 2)}}
+
+
+def print_memory_table(table):
+    kinds = ["flip", "head_flip", "truncate", "swap", "zero"]
+    print(f"{'seed':28s} {'file B':>9s} {'decoded B':>10s} "
+          + " ".join(f"{k:>9s}" for k in kinds) + f" {'worst':>7s}")
+    for r in table["rows"]:
+        print(f"{r['seed']:28s} {r['file_bytes']:9d} {r['decoded_bytes']:10d} "
+              + " ".join(f"{r.get(k, float('nan')):9.2f}" for k in kinds)
+              + f" {r['worst_ratio'] or float('nan'):7.2f}")
+    w = table["worst"]
+    if w:
+        print(f"worst peak / decoded file: {w['ratio']} ({w['seed']}, {w['mutation']}, "
+              f"case {w['case']}, {w['peak_bytes']} bytes); target <= {MEMORY_RATIO:g} x "
+              f"decoded + {MEMORY_FIXED // 1024} KiB")
 
 
 def main(argv=None):
@@ -269,9 +339,11 @@ def main(argv=None):
                     help="measure each case's peak allocation (tracemalloc; slower)")
     a = ap.parse_args(argv)
     rep = run(a.cases, a.seed, verbose=a.verbose, track_memory=a.memory)
-    brief = {k: v for k, v in rep.items() if k != "failures"}
+    brief = {k: v for k, v in rep.items() if k not in ("failures", "memory")}
     brief["n_failures"] = len(rep["failures"])
     print(json.dumps(brief, indent=2))
+    if rep["memory"]:
+        print_memory_table(rep["memory"])
     for f in rep["failures"][:20]:
         print(f"case {f['case']} {f['seed_file']} {f['mutation']} ({f['outcome']}): "
               f"{f['error']}")

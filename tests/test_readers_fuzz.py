@@ -53,3 +53,87 @@ def test_fuzz_classifies_silent_truncation_as_failure(tmp_path):
     outcome, problem = fuzz.classify(str(cut), None, {}, "truncate", ref)
     assert outcome == "ok_changed" and "truncated" in problem
     assert fuzz.classify(str(full), None, {}, "flip", ref) == ("ok_same", None)
+
+
+# -- memory: damaged headers must not make a reader allocate what they claim -------------
+
+def peak_bytes(fn):
+    """(result or exception, peak bytes NumPy/Python allocated while ``fn`` ran)."""
+    import tracemalloc
+    tracemalloc.start()
+    try:
+        try:
+            out = fn()
+        except Exception as exc:  # noqa: BLE001 - the error is part of the result
+            out = exc
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+#: fixed allowance beside 2 x the file: h5py's and zipfile's own buffers (measured 11 KB
+#: and 69 KB for the cases below)
+OVERHEAD = 256 * 1024
+
+
+def test_damaged_hdf5_dataspace_is_refused_before_it_is_allocated(tmp_path):
+    """The worst case the memory fuzz found: a compressed dataset's dims (here xyz and
+    vxyz: 1000 -> 1 000 000 rows, in both dims and maxdims, so HDF5 opens it) made h5py
+    allocate 24 MB for a 70 KB file before the read failed. The stored chunks tell how
+    much the file really holds."""
+    import struct
+    import h5py
+    from test_readers import write_phantom
+    from sph_volume.errors import ReaderError
+    from sph_volume.io import read
+    path = tmp_path / "d.h5"
+    write_phantom(path, n=1000)
+    with h5py.File(path, "a") as f:
+        x = f["particles/xyz"][()]
+        del f["particles/xyz"]
+        f.create_dataset("particles/xyz", data=x, compression="gzip", chunks=(1000, 3))
+    blob = bytearray(path.read_bytes())
+    dims = struct.pack("<QQ", 1000, 3)
+    at = [i for i in range(len(blob) - 15) if blob[i:i + 16] == dims]
+    assert at, "no dataspace found to damage"
+    for i in at:
+        blob[i:i + 8] = struct.pack("<Q", 1_000_000)
+    path.write_bytes(bytes(blob))
+    err, peak = peak_bytes(lambda: read(path))
+    assert isinstance(err, ReaderError) and "claims" in str(err), err
+    assert peak < 2 * len(blob) + OVERHEAD, peak
+
+
+def test_damaged_npy_header_in_an_npz_is_refused_before_it_is_allocated(tmp_path):
+    """An .npz member whose header claims 1e8 rows (2.4 GB) for 24 KB of data: NumPy
+    allocates the claimed array before reading an archive member."""
+    import numpy as np
+    from sph_volume.errors import ReaderError
+    from sph_volume.io import read
+    path = tmp_path / "d.npz"
+    np.savez(path, positions=np.random.default_rng(0).random((1000, 3)),
+             smoothing_length=np.full(1000, 0.1), mass=np.ones(1000))
+    blob = path.read_bytes()
+    old, new = b"(1000, 3), }", b"(100000000, 3), }"
+    i = blob.index(old)
+    pad = len(new) - len(old)    # taken from the header's padding spaces: same length
+    assert blob[i + len(old):i + len(old) + pad] == b" " * pad
+    path.write_bytes(blob[:i] + new + blob[i + len(old) + pad:])
+    err, peak = peak_bytes(lambda: read(path))
+    assert isinstance(err, ReaderError) and err.field == "positions", err
+    assert peak < 2 * len(blob) + OVERHEAD, peak
+
+
+def test_fuzz_memory_per_seed(tmp_path):
+    """Three mutations of every seed with tracemalloc on: no case allocates more than
+    2 x what its file decodes into + MEMORY_FIXED (a failure of the run otherwise)."""
+    shared_data("phantom/adiabatic_00000.h5")
+    shared_data("splishsplash")
+    fuzz = _fuzz_module()
+    seeds = fuzz.seed_files(tmp_path)
+    rep = fuzz.run(n_cases=3 * len(seeds), seed=7, seeds=seeds, workdir=tmp_path,
+                   track_memory=True)
+    assert not rep["failures"], rep["failures"][:3]
+    rows = rep["memory"]["rows"]
+    assert len(rows) == len(seeds) and all(r["worst_ratio"] for r in rows), rows
+    assert rep["memory"]["worst"]["ratio"] == max(r["worst_ratio"] for r in rows)

@@ -220,6 +220,36 @@ def add_array_fields(name, arr, fields, names, source, key=None):
             names[f"{name}_{j}"] = source
 
 
+def check_hdf5_claim(path, ds, key):
+    """ReaderError when an HDF5 dataset's shape claims more values than the file stores for
+    it: h5py allocates the claimed array before reading, so a damaged dataspace would cost
+    its size in memory (and unstored chunks would read as silent fill values).
+    Contiguous and compact data: its storage size; chunked (compressed or not): the
+    number of stored chunks times the chunk's size."""
+    item = ds.dtype.itemsize
+    claimed = float(np.prod(ds.shape, dtype=np.float64)) * item
+    if claimed == 0:
+        return
+    if ds.chunks is None:
+        stored = float(ds.id.get_storage_size())
+    else:
+        stored = float(ds.id.get_num_chunks()) * float(np.prod(ds.chunks)) * item
+    if claimed > stored:
+        raise ReaderError(path, f"shape {ds.shape} claims {int(claimed)} bytes, the file "
+                                f"stores {int(stored)} for it (corrupt header or truncated)",
+                          field=key)
+
+
+def check_npy_claim(path, key, shape, dtype, available):
+    """ReaderError when an .npy header's shape claims more bytes than follow it (NumPy
+    allocates the claimed array before reading from an archive member)."""
+    claimed = float(np.prod(shape, dtype=np.float64)) * np.dtype(dtype).itemsize
+    if claimed > available:
+        raise ReaderError(path, f"shape {tuple(shape)} claims {int(claimed)} bytes, the "
+                                f"member holds {int(available)} (corrupt header?)",
+                          field=key)
+
+
 def file_size(path):
     try:
         return os.path.getsize(path)

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (reader_entry, check_file, file_size, is_hdf5, make_particles, read_head,
+from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles, read_head,
                       require_finite, require_positive, vector_to_fields, wrap_errors)
 
 SWIFT_GAMMA = {"cubic": 1.825742, "quartic": 2.018932, "quintic": 2.195775,
@@ -168,18 +168,13 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
                           field=gname)
     g = f[gname]
     code = code or detect_code(f, g)
-    limit = 4 * file_size(path) + 1024
-
     def load(name):
         key = f"{gname}/{name}"
         with wrap_errors(path, field=key, what="read dataset"):
             ds = g[name]
             if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "biuf":
                 raise ReaderError(path, f"expected a numeric dataset", field=key)
-            nbytes = float(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
-            if nbytes > limit and not ds.compression:
-                raise ReaderError(path, f"dataset claims {int(nbytes)} bytes, more than the "
-                                        "file holds (corrupt header?)", field=key)
+            check_hdf5_claim(path, ds, key)
             return ds[()], ds
 
     def find(kind):

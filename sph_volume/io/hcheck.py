@@ -26,15 +26,17 @@ def gather_density(positions, mass, h, idx, kernel=CubicSplineM4()):
     """rho_i = sum_j m_j W(|r_i - r_j|, h_i) for the particles ``idx`` (self included)."""
     centres, hc = positions[idx], h[idx]
     rho = np.zeros(len(idx))
-    # The neighbours j in slices of the particles, and candidate pairs in chunks of the
-    # slice's size: the search's hash of the points (about 100 bytes per point) then costs
-    # an eighth of that per particle, far less than the file holds (the check must not
-    # double the reader's memory). The gather sum over j is the same in any order.
+    # The neighbours j in slices of an eighth of the particles (at least 2048), candidate
+    # pairs in chunks of the slice's size (at least 16384: fewer makes the search's Python
+    # loop crawl). The search's hash of the points (about 100 bytes a point) and its
+    # pairs (about 70) then cost a fraction of the file (a million particles: about 20 MB
+    # for a 44 MB file, not 100 MB); a small file pays about 0.3 MB. The gather sum over
+    # j is the same in any order.
     n = len(positions)
-    step = max(256, n // 8)
+    step = max(2048, n // 8)
     for s in range(0, n, step):
         for pj, ci, d in pairs_within(centres, kernel.support * hc, positions[s:s + step],
-                                      max_pairs=step):
+                                      max_pairs=max(16384, step)):
             rho += np.bincount(ci, weights=mass[s + pj] * kernel(d, hc[ci]),
                                minlength=len(idx))
     return rho

@@ -33,8 +33,8 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (reader_entry, ZIP_MAGIC, check_file, make_particles, read_head, require_finite,
-                      wrap_errors)
+from ._common import (reader_entry, ZIP_MAGIC, check_file, check_npy_claim, make_particles,
+                      read_head, require_finite, wrap_errors)
 
 RESERVED = ("positions", "smoothing_length", "mass", "density", "hfact", "h_convention",
             "attributes_json")
@@ -49,6 +49,22 @@ def _scalar_string(path, key, arr):
         raise ReaderError(path, f"expected a 0-d string, got {a.dtype} {a.shape}", field=key)
     v = a.item()
     return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+
+
+def _check_member(path, archive, key):
+    """The member's .npy header against the bytes the archive says follow it, before
+    NumPy allocates the array the header claims."""
+    fmt = np.lib.format
+    names = archive.zip.namelist()
+    member = key + ".npy" if key + ".npy" in names else key
+    info = archive.zip.getinfo(member)
+    with archive.zip.open(member) as fp:
+        version = fmt.read_magic(fp)
+        shape, _, dtype = (fmt.read_array_header_1_0(fp) if version == (1, 0)
+                           else fmt.read_array_header_2_0(fp))
+        header = fp.tell()
+    if not dtype.hasobject:
+        check_npy_claim(path, key, shape, dtype, info.file_size - header)
 
 
 @reader_entry
@@ -76,6 +92,7 @@ def read_npz(path, hfact=None, h_convention=None, fields=None):
                                             "sph_volume.io.npz)", field=key)
                 return None
             with wrap_errors(path, field=key, what="read array"):
+                _check_member(path, archive, key)
                 a = archive[key]
             if a.dtype.kind not in "biufUS":
                 raise ReaderError(path, f"unsupported dtype {a.dtype}", field=key)

@@ -49,7 +49,7 @@ import numpy as np
 from ..errors import ReaderError
 from ..particles import density_from_h
 from .phantom_sinks import build_sink_particles, wants_sinks
-from ._common import (reader_entry, check_file, file_size, is_hdf5, make_particles, read_head,
+from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles, read_head,
                       require_finite, vector_to_fields, wrap_errors)
 
 #: Phantom's particle type numbers (part.F90); dust numbers come from the header.
@@ -127,14 +127,11 @@ def _dataset(path, group, name, gname):
     return ds
 
 
-def _load(path, ds, key, nmax_bytes=None):
+def _load(path, ds, key):
     with wrap_errors(path, field=key, what="read dataset"):
         if ds.dtype.kind not in "biuf":
             raise ReaderError(path, f"expected numbers, got dtype {ds.dtype}", field=key)
-        nbytes = int(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
-        if nmax_bytes is not None and nbytes > nmax_bytes and not ds.compression:
-            raise ReaderError(path, f"dataset claims {nbytes} bytes, more than the file "
-                                    "holds (corrupt header?)", field=key)
+        check_hdf5_claim(path, ds, key)
         return ds[()]
 
 
@@ -160,11 +157,10 @@ def _read(path, f, types, fields, drop_dead):
             raise ReaderError(path, "required group missing: not a Phantom HDF5 dump "
                                     "(expected groups header/ and particles/)", field=g)
     header, parts = f["header"], f["particles"]
-    limit = 4 * file_size(path) + 1024
     if wants_sinks(path, types):
-        return _read_sinks(path, f, header, fields, limit)
+        return _read_sinks(path, f, header, fields)
 
-    xyz = _load(path, _dataset(path, parts, "xyz", "particles"), "particles/xyz", limit)
+    xyz = _load(path, _dataset(path, parts, "xyz", "particles"), "particles/xyz")
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ReaderError(path, f"expected shape (N, 3), got {xyz.shape}",
                           field="particles/xyz")
@@ -178,7 +174,7 @@ def _read(path, f, types, fields, drop_dead):
             if required:
                 raise ReaderError(path, "required dataset missing", field=key)
             return None
-        arr = _load(path, _dataset(path, parts, name, "particles"), key, limit)
+        arr = _load(path, _dataset(path, parts, name, "particles"), key)
         if arr.ndim == 0 or arr.shape[0] != n:
             raise ReaderError(path, f"expected {n} values (one per particle, as in "
                                     f"particles/xyz), got shape {arr.shape}", field=key)
@@ -258,7 +254,7 @@ def _read(path, f, types, fields, drop_dead):
                 "apr_level": "particles/apr_level"})
 
 
-def _read_sinks(path, f, header, fields, limit):
+def _read_sinks(path, f, header, fields):
     """``types="sinks"``: the ``sinks/`` group (Phantom's write_hdf5_arrays) as Particles;
     (M, 3) datasets (xyz, vxyz, spinxyz) split into x, y, z columns."""
     import h5py
@@ -271,7 +267,7 @@ def _read_sinks(path, f, header, fields, limit):
         with wrap_errors(path, field=key, what="open dataset"):
             if not isinstance(group[name], h5py.Dataset):
                 continue
-        arr = _load(path, group[name], key, limit)
+        arr = _load(path, group[name], key)
         if arr.ndim == 2 and arr.shape[1] == 3:
             stem = name[:-3] if name.endswith("xyz") else name + "_"
             columns.update((stem + c, arr[:, i]) for i, c in enumerate("xyz"))

@@ -44,8 +44,9 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (HDF5_MAGIC, ZIP_MAGIC, check_file, file_size, make_particles,
-                      read_head, reader_entry, require_finite, wrap_errors)
+from ._common import (HDF5_MAGIC, ZIP_MAGIC, check_file, check_hdf5_claim, check_npy_claim,
+                      file_size, make_particles, read_head, reader_entry, require_finite,
+                      wrap_errors)
 
 _NOT_BY_DEFAULT = ("gid", "pid", "tag")
 _VELOCITY = {"u": "vx", "v": "vy", "w": "vz"}
@@ -85,6 +86,8 @@ def _load_npy(path, zf, member):
         version = fmt.read_magic(fp)
         shape, fortran, dtype = (fmt.read_array_header_1_0(fp) if version == (1, 0)
                                  else fmt.read_array_header_2_0(fp))
+        if not dtype.hasobject:
+            check_npy_claim(path, member, shape, dtype, len(raw) - fp.tell())
         if dtype.hasobject:
             try:
                 return _SafeUnpickler(fp, encoding="bytes").load()
@@ -184,7 +187,6 @@ def _read_hdf5(path):
     import h5py
     with wrap_errors(path, field="file", what="open as HDF5 (truncated or corrupt?)"):
         f = h5py.File(path, "r")
-    limit = 4 * file_size(path) + 1024
     with f, wrap_errors(path, field="file", what="read the PySPH layout"):
         if "particles" not in f or not isinstance(f["particles"], h5py.Group):
             raise ReaderError(path, "required group missing: not a PySPH output file",
@@ -205,10 +207,7 @@ def _read_hdf5(path):
                     continue
                 if "stored" in ds.attrs and not bool(ds.attrs["stored"]):
                     continue  # declared but not saved
-                nbytes = float(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
-                if nbytes > limit and not ds.compression:
-                    raise ReaderError(path, f"dataset claims {int(nbytes)} bytes, more than "
-                                            "the file holds (corrupt?)", field=key)
+                check_hdf5_claim(path, ds, key)
                 stride = ds.attrs["stride"] if "stride" in ds.attrs else 1
                 out[name][prop] = (ds[()], stride)
             if "constants" in grp and isinstance(grp["constants"], h5py.Group):
