@@ -1,6 +1,14 @@
 """The particle-radius estimate of fluid files on frames SPlisHSPlasH writes itself.
 
+    python benchmarks/bench_fluid_radius.py                 # the real frames in ../shared/data
     python benchmarks/bench_fluid_radius.py --sim-python /path/to/python [--radius 0.025]
+
+Without ``--sim-python`` the real SPlisHSPlasH frames in ../shared/data are read with
+nothing given (``io.read(path)``): h and mass against the simulator's (r = 0.025, rest
+density 1000; m = c rho0 (2r)^3 with the c the frame's densities tell), and the read +
+estimate time in seconds per million particles, on the frame itself (fixed costs
+dominate a 7k-particle frame) and on the frame tiled to about a million particles
+(target <= 1 s/M).
 
 ``--sim-python`` is an interpreter with ``pysplishsplash`` installed (it cannot live in the
 test venvs: it pins its own NumPy and needs ``LD_PRELOAD`` of the system libGLdispatch, see
@@ -71,12 +79,86 @@ def measure(path, radius):
             "seconds": dt}
 
 
+SHARED = ROOT.parent / "shared" / "data" / "splishsplash"
+#: the real frames, their simulator's particle radius (splashsurf's own tests and
+#: benchmarks reconstruct both at r = 0.025, rest density 1000) and mass factor c where the
+#: frame's stored densities tell it (None: no density stored, c cannot be checked)
+REAL_FRAMES = (("dam_break_frame_9_6859_particles.bgeo", 0.025, 0.8),
+               ("double_dam_break_frame_01_4732_particles.vtk", 0.025, None))
+
+
+def timed_read(path, repeat=3):
+    """(Particles, best seconds of ``repeat`` default reads)."""
+    from sph_volume.io import read
+    best, p = float("inf"), None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        p = read(path)
+        best = min(best, time.perf_counter() - t)
+    return p, best
+
+
+def tiled_bgeo(p, out, target=1_000_000, compress=True):
+    """The frame's particles tiled side by side (a gap of one spacing) to about
+    ``target`` particles, written as a .bgeo (gzip'ed as partio writes them, or raw)
+    with their stored densities."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_readers_formats import write_bgeo
+    k = int(np.ceil((target / len(p)) ** (1 / 3)))
+    lo, hi = p.positions.min(0), p.positions.max(0)
+    step = hi - lo + p.smoothing_length[0]
+    shifts = np.stack(np.meshgrid(*[np.arange(k)] * 3), -1).reshape(-1, 3) * step
+    x = (p.positions[None] + shifts[:, None]).reshape(-1, 3)
+    v = np.tile(np.column_stack([p.fields[c] for c in ("vx", "vy", "vz")]), (len(shifts), 1))
+    write_bgeo(Path(out), x, np.tile(p.density, len(shifts)), v, compress=compress)
+    return len(x)
+
+
+def real_frames():
+    rows = []
+    for name, r, c in REAL_FRAMES:
+        path = SHARED / name
+        if not path.exists():
+            print(f"{path} missing: skipped")
+            continue
+        p, dt = timed_read(path)
+        est = p.attributes["particle_radius_estimate"]
+        row = {"frame": name, "n": len(p), "r_true": r, "r_estimate": est,
+               "h_rel": float(np.median(p.smoothing_length)) / (2 * r) - 1,
+               "mass_rel": (float(np.median(p.mass)) / (c * 1000.0 * (2 * r) ** 3) - 1)
+               if c else None, "seconds": dt, "s_per_million": dt / len(p) * 1e6}
+        rows.append(row)
+        if name.endswith(".bgeo"):
+            for gz in (True, False):
+                with tempfile.TemporaryDirectory() as tmp:
+                    big = Path(tmp) / "tiled.bgeo"
+                    n = tiled_bgeo(p, big, compress=gz)
+                    q, dt_big = timed_read(big, repeat=2)
+                rows.append({"frame": f"  tiled x{n // len(p)}, {'gzip' if gz else 'raw'}",
+                             "n": n, "h_rel": float(np.median(q.smoothing_length)) / (2 * r) - 1,
+                             "mass_rel": (float(np.median(q.mass)) / (c * 1000.0 * (2 * r) ** 3)
+                                          - 1) if c else None,
+                             "seconds": dt_big, "s_per_million": dt_big / n * 1e6})
+    print(f"{'frame':46s} {'n':>8s} {'h vs sim':>9s} {'m vs sim':>9s} {'s':>7s} "
+          f"{'s/M':>7s}")
+    for row in rows:
+        m = f"{row['mass_rel']:+9.2%}" if row["mass_rel"] is not None else f"{'n/a':>9s}"
+        print(f"{row['frame']:46s} {row['n']:8d} {row['h_rel']:+9.2%} {m} "
+              f"{row['seconds']:7.3f} {row['s_per_million']:7.2f}")
+    print("target: h and mass within 2% of the simulator's; read + estimate <= 1 s/M")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sim-python", required=True)
+    ap.add_argument("--sim-python", default=None,
+                    help="an interpreter with pysplishsplash: simulate fresh frames")
     ap.add_argument("--radius", type=float, default=0.025)
     ap.add_argument("--stop", type=float, default=0.6)
     a = ap.parse_args(argv)
+    if a.sim_python is None:
+        real_frames()
+        return
     with tempfile.TemporaryDirectory() as out:
         frames = simulate(a.sim_python, a.radius, a.stop, out)
         rows = [measure(f, a.radius) for f in frames[1:]]   # frame 1 is the lattice

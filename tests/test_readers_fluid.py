@@ -42,6 +42,25 @@ def test_radius_and_mass_of_a_real_splishsplash_frame():
     np.testing.assert_allclose(q.mass, 0.1, rtol=1.5e-2)
 
 
+def test_default_read_of_real_frames_within_two_percent_of_the_simulator():
+    """Issue 12 item 3, with nothing given but the path: h (our support-2h h = 2r) and
+    mass within 2% of the simulator's. splashsurf's own tests and benchmarks reconstruct
+    both frames with r = 0.025 and rest density 1000. The VTK frame is the initial
+    lattice (every nearest neighbour at 2r = 0.05, checked here) and stores no density,
+    so its mass factor c cannot be told from it: only h is checked there."""
+    from sph_volume.neighbours import _kdtree_query
+    bgeo = read(shared_data(BGEO))
+    # measured -0.09% (h) and -0.26% (m = 0.8 rho0 (2r)^3 = 0.1)
+    assert np.median(bgeo.smoothing_length) == pytest.approx(2 * R_DAM, rel=2e-2)
+    np.testing.assert_allclose(bgeo.mass, 0.8 * 1000.0 * (2 * R_DAM) ** 3, rtol=2e-2)
+    vtk = read(shared_data("splishsplash/double_dam_break_frame_01_4732_particles.vtk"))
+    nn = _kdtree_query(vtk.positions, vtk.positions, 2)[:, 1]
+    assert np.median(nn) == pytest.approx(2 * R_DAM, rel=1e-6)   # the lattice itself
+    # measured -0.42% (the 12-neighbour spacing of a lattice block with free faces)
+    np.testing.assert_allclose(vtk.smoothing_length, 2 * R_DAM, rtol=2e-2)
+    assert "spacing" in vtk.attributes["h_from"]
+
+
 @pytest.mark.parametrize("c", [1.0, 0.8])
 def test_radius_from_density_on_a_jittered_lattice(c):
     """A block at spacing 2r = 0.04 with densities from the brute-force sum: the estimate

@@ -26,14 +26,15 @@ def gather_density(positions, mass, h, idx, kernel=CubicSplineM4()):
     """rho_i = sum_j m_j W(|r_i - r_j|, h_i) for the particles ``idx`` (self included)."""
     centres, hc = positions[idx], h[idx]
     rho = np.zeros(len(idx))
-    # The neighbours j in slices of an eighth of the particles (at least 2048), candidate
-    # pairs in chunks of the slice's size (at least 16384: fewer makes the search's Python
-    # loop crawl). The search's hash of the points (about 100 bytes a point) and its
-    # pairs (about 70) then cost a fraction of the file (a million particles: about 20 MB
-    # for a 44 MB file, not 100 MB); a small file pays about 0.3 MB. The gather sum over
-    # j is the same in any order.
+    # The neighbours j in slices of an eighth of the particles (at least 512), candidate
+    # pairs in chunks of the slice's size (at least 16384: fewer makes the search's
+    # Python loop crawl). The search's hash of the points (about 100 bytes a point) and
+    # its pairs (about 70) then cost a fraction of the file (a million particles: about
+    # 20 MB for a 44 MB file, not 100 MB; 2000 particles: 0.2 MB, not 0.8 MB), for 3x the
+    # time on small files (70 ms for 2000 particles). The gather sum over j is the same
+    # in any order.
     n = len(positions)
-    step = max(2048, n // 8)
+    step = max(512, n // 8)
     for s in range(0, n, step):
         for pj, ci, d in pairs_within(centres, kernel.support * hc, positions[s:s + step],
                                       max_pairs=max(16384, step)):
