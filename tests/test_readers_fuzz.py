@@ -21,7 +21,7 @@ def _fuzz_module():
     return mod
 
 
-CASES = 2500   # docs/readers.md promises 2 500 mutations per run (about 20 s here)
+CASES = 2500   # docs/readers.md promises 2 500 mutations per run (about 55 s here)
 
 
 def test_fuzz_readers(tmp_path):
