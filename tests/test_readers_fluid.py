@@ -168,3 +168,19 @@ def test_numpy_fallback_gives_the_same_estimate(monkeypatch):
                             np.ascontiguousarray(data, dtype=np.float64),
                             np.ascontiguousarray(queries, dtype=np.float64), k))
     assert read(shared_data(BGEO)).attributes["particle_radius_estimate"] == with_tree
+
+
+def test_mass_copied_from_density_is_dropped_before_the_h_convention_check(tmp_path):
+    """Review finding: SPlisHSPlasH's VTK exporter writes density as "mass"; that copy
+    must not feed the density check's sums (it did: the check ran, then the mass was
+    dropped)."""
+    rng = np.random.default_rng(4)
+    x = rng.random((200, 3))
+    rho = rng.uniform(990, 1010, 200)
+    p = tmp_path / "copy.csv"
+    p.write_text("x,y,z,h,mass,density\n" + "\n".join(
+        ",".join(f"{v:.17g}" for v in (*x[i], 0.1, rho[i], rho[i])) for i in range(200)))
+    q = read(p)
+    assert "mass_ignored" in q.attributes
+    assert "density check" not in q.attributes["h_convention_check"], q.attributes
+    np.testing.assert_array_equal(q.smoothing_length, 0.1)

@@ -514,6 +514,19 @@ def test_series_missing_step(tmp_path):
     assert lst.missing_steps() == [1] and lst.warnings
 
 
+def test_series_detects_its_format_once(tmp_path, monkeypatch):
+    """Review finding: every step sniffed its file again; the first read's format serves
+    all the steps."""
+    import sph_volume.io as sio
+    write_steps(tmp_path / "run", [0, 1, 2])
+    calls, real = [], sio.sniff
+    monkeypatch.setattr(sio, "sniff", lambda p: calls.append(p) or real(p))
+    s = Series(str(tmp_path / "run" / "snap_####.npz"))
+    for i in range(3):
+        np.testing.assert_array_equal(s.read_step(i).positions, X + i)
+    assert len(calls) == 1 and s.format == "npz", calls
+
+
 def test_series_every_tenth_frame_kept(tmp_path):
     """Issue 12 item 5: ParticleData_Fluid_1, _10, _20, _30, _41 as a pattern play, each
     file at its own number's frame, the frames between holding the last file."""
