@@ -12,6 +12,12 @@ _FORMAT_ITEMS = [("AUTO", "Detect", "Pick the reader from the file's extension a
     (f.name, f.label or f.name, f.description) for f in FORMATS]
 
 
+_TYPE_LABELS = {"darkmatter": "Dark Matter"}
+_TYPE_TIPS = {"all": "Every SPH particle type in the file (sinks are read on their own)",
+              "sinks": "Phantom's sink particles (point masses): h is the softening length, "
+                       "else half the accretion radius"}
+
+
 class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
     """Import an SPH snapshot as one dataset object (an Empty carrying its render settings)"""
     bl_idname = "sph_volume.import_file"
@@ -37,8 +43,7 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         ("files", "One per File", "Every existing file is the next step")])
     particle_types: EnumProperty(name="Particles", items=[
         ("DEFAULT", "Default", "The reader's default (gas)")] + [
-        (t, t.title() if t != "darkmatter" else "Dark Matter",
-         f"Phantom particle type '{t}'" if t != "all" else "Every particle type in the file")
+        (t, _TYPE_LABELS.get(t, t.title()), _TYPE_TIPS.get(t, f"Phantom particle type '{t}'"))
         for t in PARTICLE_TYPES], description="Which particle types to read (Phantom dumps)")
     read_fields: StringProperty(name="Fields", default="",
                                 description="Fields to read, comma separated, as the file "
@@ -61,9 +66,12 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
     unit_scale: FloatProperty(name="Unit Scale", default=1.0, min=1e-30,
                               description="Blender units per file length unit")
 
-    def reader_options(self):
-        path = bpy.path.abspath(self.filepath)
-        fmt = get_format(sniff(path) if self.format == "AUTO" else self.format, path)
+    def format_name(self):
+        """The format chosen, or detected once (the options and the read both use it)."""
+        return sniff(bpy.path.abspath(self.filepath)) if self.format == "AUTO" else self.format
+
+    def reader_options(self, fmt_name):
+        fmt = get_format(fmt_name, bpy.path.abspath(self.filepath))
         return reader_options(
             fmt, types=None if self.particle_types == "DEFAULT" else self.particle_types,
             fields=self.read_fields, particle_radius=typed(self.particle_radius),
@@ -72,10 +80,11 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
 
     def execute(self, context):
         try:
-            obj = import_dataset(self.filepath, None if self.format == "AUTO" else self.format,
-                                 context, series=self.series, start_frame=self.start_frame,
+            fmt = self.format_name()
+            obj = import_dataset(self.filepath, fmt, context, series=self.series,
+                                 start_frame=self.start_frame,
                                  frames_per_step=self.frames_per_step, mode=self.series_mode,
-                                 options=self.reader_options(), up_axis=self.up_axis,
+                                 options=self.reader_options(fmt), up_axis=self.up_axis,
                                  unit_scale=self.unit_scale, timing=self.series_timing)
         except (SPHVolumeError, OSError) as exc:
             self.report({"ERROR"}, one_line(exc))
@@ -87,10 +96,7 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         s = obj.sph_volume
         steps = f" in the first of {s.n_steps} steps" if s.series else ""
         self.report({"INFO"}, f"Imported {s.n_particles} particles{steps} as '{obj.name}'")
-        if s.n_missing:
-            self.report({"WARNING"}, f"{s.n_missing} steps of the series have no file: "
-                                     "their frames hold the last existing step")
-        for line in s.import_info.split("\n"):
+        for line in s.import_info.split("\n"):   # the series' gaps among them
             if line.startswith("warning"):
                 self.report({"WARNING"}, line)
         return {"FINISHED"}

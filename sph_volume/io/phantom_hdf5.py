@@ -6,7 +6,8 @@ Layout read (Phantom >= 1.x, the same one plonk and sarracen read)::
                  fileident, ...; arrays npartoftype (ntypes+), massoftype (ntypes+)
     particles/   xyz (N,3), h (N,) float32, itype (N,) int8, and per-particle extras:
                  vxyz (N,3), u, alpha, divv, dustfrac, Bxyz, ...; rarely a mass array
-    sinks/       sink particles (not SPH particles: counted, not read)
+    sinks/       sink particles: counted; read on their own with ``types="sinks"``
+                 (:mod:`sph_volume.io.phantom_sinks`)
 
 Conversions to :class:`sph_volume.Particles`:
 
@@ -37,7 +38,9 @@ attributes) is :func:`build_phantom_particles`, shared with the native binary re
 
 Particle types: ``types=1`` (gas, the default), a name (``"gas"``, ``"boundary"``,
 ``"star"``, ``"darkmatter"``, ``"bulge"``, ``"dust"``, ``"dustbound"``), a list of these,
-or ``"all"`` (every type present). Asking for a type with no particles is an error.
+or ``"all"`` (every SPH particle type present). Asking for a type with no particles is an
+error. ``types="sinks"`` reads the sink particles instead (point masses, sized by their
+softening length or accretion radius: :mod:`sph_volume.io.phantom_sinks`).
 """
 from __future__ import annotations
 
@@ -45,7 +48,8 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (reader_entry, check_file, file_size, is_hdf5, make_particles, read_head,
+from .phantom_sinks import build_sink_particles, wants_sinks
+from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles, read_head,
                       require_finite, vector_to_fields, wrap_errors)
 
 #: Phantom's particle type numbers (part.F90); dust numbers come from the header.
@@ -123,14 +127,11 @@ def _dataset(path, group, name, gname):
     return ds
 
 
-def _load(path, ds, key, nmax_bytes=None):
+def _load(path, ds, key):
     with wrap_errors(path, field=key, what="read dataset"):
         if ds.dtype.kind not in "biuf":
             raise ReaderError(path, f"expected numbers, got dtype {ds.dtype}", field=key)
-        nbytes = int(np.prod(ds.shape, dtype=np.float64)) * ds.dtype.itemsize
-        if nmax_bytes is not None and nbytes > nmax_bytes and not ds.compression:
-            raise ReaderError(path, f"dataset claims {nbytes} bytes, more than the file "
-                                    "holds (corrupt header?)", field=key)
+        check_hdf5_claim(path, ds, key)
         return ds[()]
 
 
@@ -156,9 +157,10 @@ def _read(path, f, types, fields, drop_dead):
             raise ReaderError(path, "required group missing: not a Phantom HDF5 dump "
                                     "(expected groups header/ and particles/)", field=g)
     header, parts = f["header"], f["particles"]
-    limit = 4 * file_size(path) + 1024
+    if wants_sinks(path, types):
+        return _read_sinks(path, f, header, fields)
 
-    xyz = _load(path, _dataset(path, parts, "xyz", "particles"), "particles/xyz", limit)
+    xyz = _load(path, _dataset(path, parts, "xyz", "particles"), "particles/xyz")
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ReaderError(path, f"expected shape (N, 3), got {xyz.shape}",
                           field="particles/xyz")
@@ -172,7 +174,7 @@ def _read(path, f, types, fields, drop_dead):
             if required:
                 raise ReaderError(path, "required dataset missing", field=key)
             return None
-        arr = _load(path, _dataset(path, parts, name, "particles"), key, limit)
+        arr = _load(path, _dataset(path, parts, name, "particles"), key)
         if arr.ndim == 0 or arr.shape[0] != n:
             raise ReaderError(path, f"expected {n} values (one per particle, as in "
                                     f"particles/xyz), got shape {arr.shape}", field=key)
@@ -222,7 +224,7 @@ def _read(path, f, types, fields, drop_dead):
                                  magnitude="speed" if prefix == "v" else None)
             elif arr.ndim == 2:
                 for j in range(arr.shape[1]):
-                    out_fields[f"{name}_{j}"] = arr[:, j]
+                    out_fields[f"{name}_{j}"] = np.ascontiguousarray(arr[:, j])
             elif arr.ndim == 3 and arr.shape[2] == 3:
                 species_vectors(name, arr, out_fields)
             else:
@@ -252,16 +254,99 @@ def _read(path, f, types, fields, drop_dead):
                 "apr_level": "particles/apr_level"})
 
 
+def _read_sinks(path, f, header, fields):
+    """``types="sinks"``: the ``sinks/`` group (Phantom's write_hdf5_arrays) as Particles;
+    (M, 3) datasets (xyz, vxyz, spinxyz) split into x, y, z columns."""
+    import h5py
+    columns = {}
+    with wrap_errors(path, field="sinks", what="open group"):
+        group = f["sinks"] if "sinks" in f and isinstance(f["sinks"], h5py.Group) else {}
+        names = list(group.keys())
+    for name in names:
+        key = f"sinks/{name}"
+        with wrap_errors(path, field=key, what="open dataset"):
+            if not isinstance(group[name], h5py.Dataset):
+                continue
+        arr = _load(path, group[name], key)
+        if arr.ndim == 2 and arr.shape[1] == 3:
+            stem = name[:-3] if name.endswith("xyz") else name + "_"
+            columns.update((stem + c, arr[:, i]) for i, c in enumerate("xyz"))
+        elif arr.ndim == 1:
+            columns[name] = arr
+        else:
+            raise ReaderError(path, f"unexpected shape {arr.shape}: expected (nptmass,) or "
+                                    "(nptmass, 3)", field=key)
+
+    def header_value(key):
+        return _header_scalar(path, header, key)
+
+    hfact = checked_hfact(path, header_value("hfact"), "header/hfact")
+    return build_sink_particles(path, fmt="phantom_hdf5", columns=columns, hfact=hfact,
+                                label="sinks", attrs=header_attributes(header_value, hfact),
+                                fields=None if fields is None else _sink_field_names(fields))
+
+
+def _sink_field_names(fields):
+    """Field names as the file spells them (``vxyz``, ``spinxyz``) -> our columns."""
+    out = set()
+    for name in fields:
+        out.add(name)
+        if name.endswith("xyz"):
+            out.update(name[:-3] + c for c in "xyz")
+    return out
+
+
 def species_vectors(name, arr, out):
     """A per-dust-species vector (N, ndust, 3), e.g. multigrain ``deltavxyz`` (Phantom
     writes Fortran deltav(3, ndust, N)): fields ``deltavx_0, deltavy_0, deltavz_0,
     deltav_magnitude_0`` for species 0, and so on."""
     prefix = name[:-3] if name.endswith("xyz") else name + "_"
     for j in range(arr.shape[1]):
-        v = np.asarray(arr[:, j, :], dtype=np.float64)
-        for i, c in enumerate("xyz"):
-            out[f"{prefix}{c}_{j}"] = v[:, i]
-        out[f"{prefix}_magnitude_{j}"] = np.sqrt(np.einsum("ij,ij->i", v, v))
+        cols = [np.array(arr[:, j, i], dtype=np.float64) for i in range(3)]
+        for c, col in zip("xyz", cols):
+            out[f"{prefix}{c}_{j}"] = col
+        out[f"{prefix}_magnitude_{j}"] = np.sqrt(cols[0] ** 2 + cols[1] ** 2 + cols[2] ** 2)
+
+
+def checked_hfact(path, hfact, label):
+    """The header's hfact as a float > 0, or ReaderError naming ``label``."""
+    if hfact is None:
+        raise ReaderError(path, "required header value missing (needed for "
+                                "rho = m (hfact/h)^3)", field=label)
+    try:
+        hfact = float(hfact)
+    except (TypeError, ValueError):
+        raise ReaderError(path, f"expected a number, got {hfact!r}", field=label) from None
+    if not np.isfinite(hfact) or hfact <= 0:
+        raise ReaderError(path, f"must be a finite number > 0, got {hfact!r}", field=label)
+    return hfact
+
+
+def header_attributes(header_value, hfact, massoftype=None, npartoftype=None):
+    """The attributes every Phantom read carries: header scalars, file id, units,
+    massoftype and npartoftype (cut to ntypes)."""
+    attrs = {"hfact": hfact, "units": {}}
+    for k in _SCALAR_KEYS:
+        v = header_value(k)
+        if v is not None:
+            attrs[k] = v
+    fid = header_value("fileident")
+    if fid is not None:
+        attrs["fileident"] = fid
+    for k in _UNIT_KEYS:
+        v = header_value(k)
+        if v is not None:
+            try:
+                attrs["units"][k] = float(v)
+            except (TypeError, ValueError):
+                pass
+    nt = attrs.get("ntypes")
+    nt = int(nt) if isinstance(nt, (int, np.integer)) and 0 < nt else None
+    if massoftype is not None:
+        attrs["massoftype"] = np.asarray(massoftype, np.float64).reshape(-1)[:nt].tolist()
+    if npartoftype is not None:
+        attrs["npartoftype"] = np.asarray(npartoftype).reshape(-1)[:nt].astype(int).tolist()
+    return attrs
 
 
 def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npartoftype,
@@ -281,17 +366,7 @@ def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npar
     """
     n = len(h)
     require_finite(path, labels["h"], h)
-    if hfact is None:
-        raise ReaderError(path, "required header value missing (needed for "
-                                "rho = m (hfact/h)^3)", field=labels["hfact"])
-    try:
-        hfact = float(hfact)
-    except (TypeError, ValueError):
-        raise ReaderError(path, f"expected a number, got {hfact!r}",
-                          field=labels["hfact"]) from None
-    if not np.isfinite(hfact) or hfact <= 0:
-        raise ReaderError(path, f"must be a finite number > 0, got {hfact!r}",
-                          field=labels["hfact"])
+    hfact = checked_hfact(path, hfact, labels["hfact"])
     if itype is None:
         itype = np.ones(n, dtype=np.int64)  # a gas-only dump written without itype
     itype = np.asarray(itype).astype(np.int64)
@@ -325,7 +400,9 @@ def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npar
         raise ReaderError(path, f"must be > 0; index {i} holds {h[i]!r} (a dead or "
                                 "accreted particle; use drop_dead=True)", field=labels["h"])
     keep = sel & (h > 0)
-    if not keep.any():
+    if keep.all():
+        keep = slice(None)   # every particle kept: views, not copies, of every array
+    elif not keep.any():
         raise ReaderError(path, f"every particle of type(s) {wanted} is dead or accreted "
                                 "(h <= 0): nothing to read", field=labels["h"])
 
@@ -364,33 +441,13 @@ def build_phantom_particles(path, *, fmt, xyz, h, itype, hfact, massoftype, npar
         out_fields["itype"] = itype[keep]
 
     attrs = {"code": "Phantom", "format": fmt, "h_convention": "support_2h",
-             "types": wanted, "hfact": hfact,
+             "types": wanted,
              "npart_by_type": {int(t): int(np.count_nonzero(itype[keep] == t))
                                for t in wanted},
              "n_accreted": int(np.count_nonzero(accreted)),
              "n_dead": int(np.count_nonzero(dead)),
-             "units": {}}
-    for k in _SCALAR_KEYS:
-        v = header_value(k)
-        if v is not None:
-            attrs[k] = v
-    fid = header_value("fileident")
-    if fid is not None:
-        attrs["fileident"] = fid
-    for k in _UNIT_KEYS:
-        v = header_value(k)
-        if v is not None:
-            try:
-                attrs["units"][k] = float(v)
-            except (TypeError, ValueError):
-                pass
-    nt = attrs.get("ntypes")
-    nt = int(nt) if isinstance(nt, (int, np.integer)) and 0 < nt else None
-    if massoftype is not None:
-        attrs["massoftype"] = massoftype[:nt].tolist()
-    if npartoftype is not None:
-        attrs["npartoftype"] = npartoftype[:nt].tolist()
-    attrs.update(extra_attrs or {})
+             **header_attributes(header_value, hfact, massoftype, npartoftype),
+             **(extra_attrs or {})}
 
     return make_particles(path, xyz[keep], hk, mass, density, out_fields, attrs,
                           names={"positions": labels["xyz"],
