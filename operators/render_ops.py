@@ -17,12 +17,14 @@ class SPHVOLUME_OT_render_exr(bpy.types.Operator):
 
     filepath: StringProperty(name="File", subtype="FILE_PATH", default="",
                              description="EXR to write; empty = the scene's SPH output path")
+    only_active: BoolProperty(name="Only the Active Dataset", default=False,
+                              description="Render the active dataset alone; off = every "
+                                          "dataset enabled for render, together (as F12)")
 
     def execute(self, context):
-        obj = context.active_object
         try:
             out = render_to_exr(self.filepath or None, context.scene,
-                                obj if obj is not None and obj.sph_volume.is_dataset else None)
+                                _dataset(context) if self.only_active else None)
         except _ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -53,11 +55,14 @@ class SPHVOLUME_OT_render_animation(bpy.types.Operator):
                            description="Last frame; -1 = the scene's end frame")
     skip_existing: BoolProperty(name="Skip Existing", default=True,
                                 description="Keep frames whose EXR exists (resume)")
+    only_active: BoolProperty(name="Only the Active Dataset", default=False,
+                              description="Render the active dataset alone; off = every "
+                                          "dataset enabled for render, together (as F12)")
 
     def _args(self, context):
         scene = context.scene
         return dict(directory_or_pattern=self.filepath or scene.sph_volume.animation_output,
-                    scene=scene, obj=_dataset(context),
+                    scene=scene, obj=_dataset(context) if self.only_active else None,
                     frame_start=None if self.frame_start < 0 else self.frame_start,
                     frame_end=None if self.frame_end < 0 else self.frame_end,
                     skip_existing=self.skip_existing)
