@@ -65,6 +65,16 @@ def read_layers(folder, name):
     return read_exr(path)
 
 
+def away_from_edges(mask):
+    """Pixels of ``mask`` whose 3x3 neighbours are all in it (Cycles' Z at a silhouette
+    pixel is one of the surfaces its samples hit; ours is the one at the centre)."""
+    inner = mask.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.roll(np.roll(mask, dy, 0), dx, 1)
+    return inner
+
+
 def channels_of(exr, label, names):
     found = [k for k in exr if k.split(".")[-2:-1] == [label] or k.startswith(label + ".")]
     pick = {k.split(".")[-1]: exr[k] for k in found}
@@ -118,11 +128,8 @@ def test_the_volume_stops_at_the_surfaces_of_the_scene(composite_render):
     camera = camera_from_scene(scene, W, H)
     ours = scene_depth(camera, scene_triangles(bpy.context.evaluated_depsgraph_get()), W, H)
     hit = z < 1e9
-    # away from silhouettes (all 3x3 neighbours on the cube) our depth is Cycles' Z
-    inner = hit.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(hit, dy, 0), dx, 1)
+    # away from silhouettes our depth is Cycles' Z
+    inner = away_from_edges(hit)
     assert inner.sum() > 50
     assert np.abs(ours[inner] - z[inner]).max() < 1e-5 * z[inner].max()
     assert np.all(ours[~hit & ~np.roll(hit, 1, 0) & ~np.roll(hit, -1, 0)
@@ -217,10 +224,7 @@ def test_the_stop_depth_is_cycles_z_for_every_camera(extension, ball_file, tmp_p
     camera = camera_from_scene(scene, W, H)
     ours = scene_depth(camera, scene_triangles(bpy.context.evaluated_depsgraph_get()), W, H)
     hit = z < 1e9
-    inner = hit.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(hit, dy, 0), dx, 1)
+    inner = away_from_edges(hit)
     assert inner.sum() > 50
     # measured: 1e-7 relative for the shifted pinhole, 3e-5 orthographic (Cycles starts
     # orthographic rays on the clip-start plane, in float32, face by face)
