@@ -161,7 +161,7 @@ def test_frustum_test_is_the_window_pyramid_or_box(kind):
         assert not in_frustum(cam, far_out, np.array([1.0]))[0]
 
 
-def test_lod_bins_are_constant_with_depth_for_an_orthographic_camera():
+def test_lod_culls_to_the_window_and_keeps_orthographic_bins_constant_with_depth():
     from sph_volume.hierarchy import build
     from sph_volume.lod import select
     from tests.test_hierarchy import random_cloud, represented_count
@@ -169,23 +169,21 @@ def test_lod_bins_are_constant_with_depth_for_an_orthographic_camera():
     p = random_cloud(n=20000)
     h = build(p, keep_membership=True)
     c = p.positions.mean(0)
-    for cam in (Camera.look_at(c + (0.3, -3.0, 0.2), c, ortho_height=0.6, shift_x=0.2,
-                               near=0.01, far=10.0),
-                Camera.look_at(c + (0.3, -3.0, 0.2), c, fov_y=np.radians(20), shift_x=0.2,
-                               near=0.01, far=10.0)):
-        view = cam.to_view(p.positions)
-        visible = in_frustum(cam, view, 2 * p.smoothing_length)[h.order]
-        sel = select(h, cam, 32, 0.0)
-        count = represented_count(h, sel.index())
+    ortho = Camera.look_at(c + (0.3, -3.0, 0.2), c, ortho_height=0.6, shift_x=0.2, near=0.01,
+                           far=10.0)
+    shifted = Camera.look_at(c + (0.3, -3.0, 0.2), c, fov_y=np.radians(20), shift_x=0.2,
+                             near=0.01, far=10.0)
+    for cam in (ortho, shifted):   # every original the window sees, exactly once
+        visible = in_frustum(cam, cam.to_view(p.positions), 2 * p.smoothing_length)[h.order]
+        count = represented_count(h, select(h, cam, 32, 0.0).index())
         assert count.max() <= 1 and np.all(count[visible] == 1) and visible.sum() > 1000
-        assert count[~visible].sum() < count.sum()        # culling did cull
-        sel = select(h, cam, 32, 1.0)
-        bins = h.bin_size(h.level[sel.rep_nodes])
-        assert len(bins) and np.all(bins < cam.voxel_width(1.0, 32) * (10.0 if not
-                                                                         cam.is_ortho else 1.0))
-    # orthographic: the voxel is cam.ortho_height / 32 wide at every depth
-    assert Camera.look_at((0, 0, 5), (0, 0, 0), ortho_height=0.64).voxel_width(
-        np.array([0.1, 100.0]), 32).tolist() == [0.02, 0.02]
+        assert (~visible).sum() > 1000 and count[~visible].sum() < (~visible).sum()   # culled
+    # orthographic: a voxel is ortho_height / 32 wide at every depth, and so is the bin
+    # limit (a pinhole's limit grows with depth: 3x as wide at the cloud's depth of ~3)
+    assert ortho.voxel_width(np.array([0.1, 100.0]), 32).tolist() == [0.6 / 32] * 2
+    sel = select(h, ortho, 32, 1.0)
+    bins = h.bin_size(h.level[sel.rep_nodes])
+    assert len(bins) and np.all(bins < 0.6 / 32)
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -48,12 +48,14 @@ def camera(kind, near=1e-3, far=1e3):
                           near=near, far=far, **lens(kind))
 
 
-def errors(particles, cam, settings):
-    """(RMS, max) of the GPU image against the continuous reference, over its RGB peak."""
+def errors(particles, cam, settings, window=None):
+    """(RMS, max) of the GPU image against the continuous reference over ``window``, over
+    the reference's RGB peak; and the render and the reference."""
     res = render(particles, cam, W, H, settings)
-    ref, conv = continuous_like(particles, settings, res.camera, W, H)
+    ref, conv = continuous_like(particles, settings, res.camera, W, H, window=window)
     assert conv.error_estimate < 2e-5, conv.summary()
-    d = res.image.rgba[..., :3] - ref.rgba[..., :3]
+    x0, y0, x1, y1 = window or (0, 0, W, H)
+    d = res.image.rgba[y0:y1, x0:x1, :3] - ref.rgba[..., :3]
     peak = np.abs(ref.rgba[..., :3]).max()
     assert peak > 0.1
     return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak), res, ref
@@ -65,10 +67,34 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
     2.0e-2 max, shifted 1.0e-4 / 4.2e-3, ortho 4.0e-4 / 1.9e-2, ortho shifted 3.0e-4 /
     1.3e-2: bounds twice the perspective baseline."""
     p, tf = cloud
-    rms, worst, res, _ = errors(p, camera(kind), RenderSettings(transfer=tf, depth_scale=0.5,
-                                                                **EXACT))
+    settings = RenderSettings(transfer=tf, depth_scale=0.5, **EXACT)
+    rms, worst, res, _ = errors(p, camera(kind), settings)
     assert rms <= 8e-4 and worst <= 4e-2, (rms, worst)
     assert res.grid.ortho == kind.startswith("ortho")
+
+
+@pytest.mark.parametrize("kind", ["shifted", "ortho_shifted"])
+def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(cloud,
+                                                                                    kind):
+    """Opacity and colour linear in the field: a slice's optical depth is linear in the
+    field, so the voxel-averaged footprint (the kernel averaged along each pixel's ray
+    through the slice) is exact, and any error in the rays' geometry shows. Kernels 3x
+    wider than the cloud's, so that no particle is under a pixel (those are drawn as mass
+    shares: pixel-averaged, not the centre ray). Measured on the central window (the
+    reference is slow): RMS 1.2e-6 (shifted), 2.0e-6 (ortho shifted), max 1.1e-5, 5.5e-5;
+    on the whole image, at a 4x longer unit length, the same 1.1-1.3e-6 RMS and 5-7e-5 max
+    for the plain and shifted perspective and orthographic cameras alike, where point
+    sampling is off by 9e-5 / 4.6e-3 (persp) and 3.7e-4 / 2.3e-2 (ortho): bounds about
+    twice the worst."""
+    p, _ = cloud
+    wide = type(p)(p.positions, 3.0 * p.smoothing_length, p.mass, p.density, p.fields)
+    lut = np.zeros((256, 4), np.float32)
+    lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
+    linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear", 0.0005)
+    settings = RenderSettings(transfer=linear, footprint="average", **EXACT)
+    rms, worst, res, _ = errors(wide, camera(kind), settings, window=(12, 9, 36, 27))
+    assert not res.plan.mass_share.any()
+    assert rms <= 5e-6 and worst <= 1.2e-4, (rms, worst)
 
 
 @pytest.mark.parametrize("kind", ["persp", "ortho_shifted"])
@@ -127,6 +153,28 @@ def test_clip_planes_cut_the_cloud_like_the_reference(cloud, kind):
     assert rms <= 6e-4 and worst <= 3.5e-2, (rms, worst)
     whole = render(p, camera(kind), W, H, settings).image.rgba
     assert np.abs(whole - res.image.rgba).max() > 0.2
+
+
+@pytest.mark.parametrize("h_pixels", [1e-2, 0.15])
+def test_an_orthographic_image_holds_the_mass_of_a_sub_pixel_particle(h_pixels):
+    """Particles narrower than 0.2 pixel are drawn as mass shares (sph_volume/footprint.py):
+    the columns times the pixels' cross-sections (constant with depth here, and the rays
+    are parallel, L = 1) give m / rho. Exact up to float32 sums, as for a pinhole (measured
+    3e-7 and 1.6e-6): bound 1e-5, as in tests/test_gpu_footprint.py."""
+    from tests.footprint_expect import grid_columns
+    from sph_volume_render.sph_volume.particles import Particles
+
+    cam = Camera.look_at((0, -5, 0), (0, 0, 0), aspect=W / H, near=1e-3, far=1e3,
+                         ortho_height=1.8, shift_x=0.2, shift_y=-0.1)
+    pixel = 1.8 / H
+    offset = np.array([0.2 + 0.3 * pixel, 0.1, -0.1 - 0.2 * pixel])   # near the window centre
+    p = Particles(offset[None], np.array([h_pixels * pixel]), np.array([1.0]), np.array([2.0]),
+                  {})
+    res = render(p, cam, W, H, RenderSettings(footprint="average", **EXACT), keep_grid=True)
+    assert res.plan.mass_share[0] == 1.0
+    columns = grid_columns(res.grid, res.read_grid()[..., 1])
+    assert (columns > 0).sum() >= 1 and res.grid.ortho
+    assert abs(columns.sum() * pixel * pixel / 0.5 - 1.0) <= 1e-5
 
 
 # -- Blender: camera_from_scene against Blender's own projection --------------------------
