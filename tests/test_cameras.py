@@ -177,6 +177,49 @@ def test_an_orthographic_image_holds_the_mass_of_a_sub_pixel_particle(h_pixels):
     assert abs(columns.sum() * pixel * pixel / 0.5 - 1.0) <= 1e-5
 
 
+def test_an_orthographic_iso_surface_is_the_analytic_sphere_and_shaded_by_its_normal():
+    """One particle's iso-surface W = W(q h) through a shifted orthographic camera: hit
+    points on the sphere r = q h to the linear-refinement bound of tests/test_gpu_iso.py
+    (slices one voxel apart: Delta^2 / 8 max(|w''/w'| / h, 1 / r), plus the float32 grid;
+    measured 0.030 voxel, bound 0.032, a derived bound); every ray passing a voxel inside
+    the sphere hits it, none passing a voxel outside; and the shading, ambient + (1 -
+    ambient) |n . ray| with parallel rays (0, 0, 1), within 0.049 of the analytic normal's
+    (as for a pinhole: normals within 4 degrees; measured 0.031), so the gradient's voxel
+    widths and depth component are the orthographic ones."""
+    from sph_volume_render.sph_volume.kernels import get_kernel
+    from sph_volume_render.sph_volume.particles import Particles
+    from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH
+
+    kernel, voxel, q = get_kernel("cubic_spline"), 0.05, 1.0
+    cam = Camera.look_at((0.0, -10.0, 0.0), (0, 0, 0), near=1e-3, far=1e3, aspect=1.0,
+                         ortho_height=48 * voxel, shift_x=0.5, shift_y=-0.2)
+    centre = np.array([0.8, -0.4, 10.0])               # view space: x, y, depth
+    h = 8 * voxel
+    p = Particles(cam.to_world(centre[None]), [h], [1.0], [1.0])
+    settings = RenderSettings(mode="iso", iso_values=[float(kernel(q * h, h))],
+                              iso_colours=[(1, 1, 1, 1)], footprint="point", lod_threshold=0.0,
+                              terminate_transmittance=0.0, occlusion_transmittance=0.0)
+    res = render(p, cam, 48, 48, settings)
+    g = res.grid
+    assert g.ortho and np.isclose(g.depth_step, voxel)
+    z = res.image.depth[::-1]                          # bottom-up, like the grid
+    sx, sy = np.meshgrid(np.arange(48) + 0.5, np.arange(48) + 0.5)
+    pts = np.stack([g.x(sx, z), g.y(sy, z), z], -1)
+    hit = z < BACKGROUND_DEPTH
+    r_iso = q * h
+    d = 1e-5
+    w1 = (kernel.w(q + d) - kernel.w(q - d)) / (2 * d)
+    w2 = (kernel.w(q + d) - 2 * kernel.w(q) + kernel.w(q - d)) / d ** 2
+    bound = voxel ** 2 / 8 * max(abs(w2 / w1) / h, 1 / r_iso) + 3e-5 * kernel.w(0.0) / abs(w1) * h
+    dist = np.linalg.norm(pts - centre, axis=-1)
+    assert hit.sum() > 150 and np.abs(dist - r_iso)[hit].max() <= bound
+    b = np.hypot(pts[..., 0] - centre[0], pts[..., 1] - centre[1])   # x, y exact for any z
+    assert hit[b < r_iso - voxel].all() and not hit[b > r_iso + voxel].any()
+    normal_z = np.abs(pts[..., 2] - centre[2]) / dist
+    expected = 0.3 + 0.7 * normal_z
+    assert np.abs(res.image.rgba[::-1, :, 0] - expected)[hit].max() < 0.049
+
+
 # -- Blender: camera_from_scene against Blender's own projection --------------------------
 @pytest.mark.parametrize("cam_type,fit,size,shift", [
     ("ORTHO", "AUTO", (64, 40), (0.0, 0.0)), ("ORTHO", "AUTO", (40, 64), (0.2, -0.1)),
