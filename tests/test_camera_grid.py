@@ -289,3 +289,23 @@ def test_whole_slices_stay_inside_the_clip_range(kind):
         width = g.voxel_width(g.slice_centres())
         thick = np.diff(g.slice_edges())
         assert np.allclose(thick / width, 1.0, atol=0.01)        # cubic
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_moved_camera_sees_the_moved_data_in_the_same_pixels(kind):
+    """Camera.moved (how a render in the data's own frame maps the camera: x_file =
+    R^T (x - t) / s): every point lands on the same window coordinates, depths and the
+    clip range shrink by s (the orthographic window and its shift too)."""
+    cam, _ = fit_near_far(lens_camera(kind, near=0.5, far=50.0), np.zeros((1, 3)),
+                          np.array([1.0]))
+    rng = np.random.default_rng(8)
+    rot, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    rot *= np.sign(np.linalg.det(rot))
+    t, s = rng.normal(size=3), 2.5
+    moved = cam.moved(rot.T @ (cam.position - t) / s, rot.T @ cam.rotation, s)
+    x = rng.uniform(-3, 3, (100, 3))
+    x_file = (x - t) @ rot / s
+    v, v_file = cam.to_view(x), moved.to_view(x_file)
+    assert np.allclose(moved.to_ndc(v_file), cam.to_ndc(v), rtol=0, atol=1e-12)
+    assert np.allclose(v_file[:, 2] * s, v[:, 2], rtol=1e-12)
+    assert np.allclose(np.array(moved.clip) * s, cam.clip) and np.isclose(moved.far * s, cam.far)
