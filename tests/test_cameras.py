@@ -48,12 +48,14 @@ def camera(kind, near=1e-3, far=1e3):
                           near=near, far=far, **lens(kind))
 
 
-def errors(particles, cam, settings):
-    """(RMS, max) of the GPU image against the continuous reference, over its RGB peak."""
+def errors(particles, cam, settings, window=None):
+    """(RMS, max) of the GPU image against the continuous reference over ``window``, over
+    the reference's RGB peak; and the render and the reference."""
     res = render(particles, cam, W, H, settings)
-    ref, conv = continuous_like(particles, settings, res.camera, W, H)
+    ref, conv = continuous_like(particles, settings, res.camera, W, H, window=window)
     assert conv.error_estimate < 2e-5, conv.summary()
-    d = res.image.rgba[..., :3] - ref.rgba[..., :3]
+    x0, y0, x1, y1 = window or (0, 0, W, H)
+    d = res.image.rgba[y0:y1, x0:x1, :3] - ref.rgba[..., :3]
     peak = np.abs(ref.rgba[..., :3]).max()
     assert peak > 0.1
     return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak), res, ref
@@ -65,19 +67,47 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
     2.0e-2 max, shifted 1.0e-4 / 4.2e-3, ortho 4.0e-4 / 1.9e-2, ortho shifted 3.0e-4 /
     1.3e-2: bounds twice the perspective baseline."""
     p, tf = cloud
-    rms, worst, res, _ = errors(p, camera(kind), RenderSettings(transfer=tf, depth_scale=0.5,
-                                                                **EXACT))
+    settings = RenderSettings(transfer=tf, depth_scale=0.5, **EXACT)
+    rms, worst, res, _ = errors(p, camera(kind), settings)
     assert rms <= 8e-4 and worst <= 4e-2, (rms, worst)
     assert res.grid.ortho == kind.startswith("ortho")
+
+
+@pytest.mark.parametrize("kind", ["shifted", "ortho_shifted"])
+def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(cloud,
+                                                                                    kind):
+    """Opacity and colour linear in the field: a slice's optical depth is linear in the
+    field, so the voxel-averaged footprint (the kernel averaged along each pixel's ray
+    through the slice) is exact, and any error in the rays' geometry shows. Kernels 3x
+    wider than the cloud's, so that no particle is under a pixel (those are drawn as mass
+    shares: pixel-averaged, not the centre ray). Measured on the central window (the
+    reference is slow): RMS 1.2e-6 (shifted), 2.0e-6 (ortho shifted), max 1.1e-5, 5.5e-5;
+    on the whole image, at a 4x longer unit length, the same 1.1-1.3e-6 RMS and 5-7e-5 max
+    for the plain and shifted perspective and orthographic cameras alike, where point
+    sampling is off by 9e-5 / 4.6e-3 (persp) and 3.7e-4 / 2.3e-2 (ortho): bounds about
+    twice the worst."""
+    p, _ = cloud
+    wide = type(p)(p.positions, 3.0 * p.smoothing_length, p.mass, p.density, p.fields)
+    lut = np.zeros((256, 4), np.float32)
+    lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
+    linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear", 0.0005)
+    settings = RenderSettings(transfer=linear, footprint="average", **EXACT)
+    rms, worst, res, _ = errors(wide, camera(kind), settings, window=(12, 9, 36, 27))
+    assert not res.plan.mass_share.any()
+    assert rms <= 5e-6 and worst <= 1.2e-4, (rms, worst)
 
 
 @pytest.mark.parametrize("kind", ["persp", "ortho_shifted"])
 def test_the_default_settings_hold_for_every_camera(cloud, kind):
     """LOD, occlusion culling and ray termination on (their bins, circles and frustum are
-    the orthographic ones). Measured 1.5e-3 RMS / 4.8e-2 max (persp: 2.0e-3 / 5.9e-2):
-    bounds twice the perspective baseline."""
+    the orthographic ones), through 8 (ortho) and 27 (persp) slabs so that culling runs
+    (this translucent cloud gives it nothing to cull; the orthographic screen circles are
+    tested in tests/test_camera_grid.py). Measured 1.5e-3 RMS / 4.8e-2 max (persp: 2.0e-3 /
+    5.9e-2): bounds twice the perspective baseline."""
     p, tf = cloud
-    rms, worst, res, _ = errors(p, camera(kind), RenderSettings(transfer=tf))
+    settings = RenderSettings(transfer=tf, memory_budget_mb=0.2)   # slabs, so culling runs
+    rms, worst, res, _ = errors(p, camera(kind), settings)
+    assert res.stats["slabs"] > 3
     assert rms <= 4e-3 and worst <= 0.12, (rms, worst)
 
 
@@ -127,6 +157,71 @@ def test_clip_planes_cut_the_cloud_like_the_reference(cloud, kind):
     assert rms <= 6e-4 and worst <= 3.5e-2, (rms, worst)
     whole = render(p, camera(kind), W, H, settings).image.rgba
     assert np.abs(whole - res.image.rgba).max() > 0.2
+
+
+@pytest.mark.parametrize("h_pixels", [1e-2, 0.15])
+def test_an_orthographic_image_holds_the_mass_of_a_sub_pixel_particle(h_pixels):
+    """Particles narrower than 0.2 pixel are drawn as mass shares (sph_volume/footprint.py):
+    the columns times the pixels' cross-sections (constant with depth here, and the rays
+    are parallel, L = 1) give m / rho. Exact up to float32 sums, as for a pinhole (measured
+    3e-7 and 1.6e-6): bound 1e-5, as in tests/test_gpu_footprint.py."""
+    from tests.footprint_expect import grid_columns
+    from sph_volume_render.sph_volume.particles import Particles
+
+    cam = Camera.look_at((0, -5, 0), (0, 0, 0), aspect=W / H, near=1e-3, far=1e3,
+                         ortho_height=1.8, shift_x=0.2, shift_y=-0.1)
+    pixel = 1.8 / H
+    offset = np.array([0.2 + 0.3 * pixel, 0.1, -0.1 - 0.2 * pixel])   # near the window centre
+    p = Particles(offset[None], np.array([h_pixels * pixel]), np.array([1.0]), np.array([2.0]),
+                  {})
+    res = render(p, cam, W, H, RenderSettings(footprint="average", **EXACT), keep_grid=True)
+    assert res.plan.mass_share[0] == 1.0
+    columns = grid_columns(res.grid, res.read_grid()[..., 1])
+    assert (columns > 0).sum() >= 1 and res.grid.ortho
+    assert abs(columns.sum() * pixel * pixel / 0.5 - 1.0) <= 1e-5
+
+
+def test_an_orthographic_iso_surface_is_the_analytic_sphere_and_shaded_by_its_normal():
+    """One particle's iso-surface W = W(q h) through a shifted orthographic camera: hit
+    points on the sphere r = q h to the linear-refinement bound of tests/test_gpu_iso.py
+    (slices one voxel apart: Delta^2 / 8 max(|w''/w'| / h, 1 / r), plus the float32 grid;
+    measured 0.030 voxel, bound 0.032, a derived bound); every ray passing a voxel inside
+    the sphere hits it, none passing a voxel outside; and the shading, ambient + (1 -
+    ambient) |n . ray| with parallel rays (0, 0, 1), within 0.049 of the analytic normal's
+    (as for a pinhole: normals within 4 degrees; measured 0.031), so the gradient's voxel
+    widths and depth component are the orthographic ones."""
+    from sph_volume_render.sph_volume.kernels import get_kernel
+    from sph_volume_render.sph_volume.particles import Particles
+    from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH
+
+    kernel, voxel, q = get_kernel("cubic_spline"), 0.05, 1.0
+    cam = Camera.look_at((0.0, -10.0, 0.0), (0, 0, 0), near=1e-3, far=1e3, aspect=1.0,
+                         ortho_height=48 * voxel, shift_x=0.5, shift_y=-0.2)
+    centre = np.array([0.8, -0.4, 10.0])               # view space: x, y, depth
+    h = 8 * voxel
+    p = Particles(cam.to_world(centre[None]), [h], [1.0], [1.0])
+    settings = RenderSettings(mode="iso", iso_values=[float(kernel(q * h, h))],
+                              iso_colours=[(1, 1, 1, 1)], footprint="point", lod_threshold=0.0,
+                              terminate_transmittance=0.0, occlusion_transmittance=0.0)
+    res = render(p, cam, 48, 48, settings)
+    g = res.grid
+    assert g.ortho and np.isclose(g.depth_step, voxel)
+    z = res.image.depth[::-1]                          # bottom-up, like the grid
+    sx, sy = np.meshgrid(np.arange(48) + 0.5, np.arange(48) + 0.5)
+    pts = np.stack([g.x(sx, z), g.y(sy, z), z], -1)
+    hit = z < BACKGROUND_DEPTH
+    r_iso = q * h
+    d = 1e-5
+    w1 = (kernel.w(q + d) - kernel.w(q - d)) / (2 * d)
+    w2 = (kernel.w(q + d) - 2 * kernel.w(q) + kernel.w(q - d)) / d ** 2
+    bound = voxel ** 2 / 8 * max(abs(w2 / w1) / h, 1 / r_iso) + 3e-5 * kernel.w(0.0) / abs(w1) * h
+    dist = np.linalg.norm(pts - centre, axis=-1)
+    assert hit.sum() > 150 and np.abs(dist - r_iso)[hit].max() <= bound
+    b = np.hypot(pts[..., 0] - centre[0], pts[..., 1] - centre[1])   # x, y exact for any z
+    assert hit[b < r_iso - voxel].all() and not hit[b > r_iso + voxel].any()
+    normal_z = np.abs(pts[..., 2] - centre[2]) / dist
+    expected = 0.3 + 0.7 * normal_z
+    assert np.abs(res.image.rgba[::-1, :, 0] - expected)[hit].max() < 0.049
 
 
 # -- Blender: camera_from_scene against Blender's own projection --------------------------
