@@ -53,10 +53,12 @@ class SlabRayCaster:
     (texture layer d * layer_stride + k - layer_base); ``iso`` = (values, RGBA colours) of
     iso-surfaces in true field units (one dataset only), ``dvr`` whether the volume itself
     is drawn; ``stop_depth`` (height, width) top-down view depths where rays end (inf: no
-    surface); ``column_density`` adds each dataset's field x length along the ray."""
+    surface); ``column_density`` adds each dataset's field x length along the ray;
+    ``ranges`` = (tile, (tiles_y, tiles_x, 2) bottom-up (first, stop) slices): each ray
+    loops only over its tile's slices (where values elsewhere add nothing)."""
 
     def __init__(self, grid, looks, width, height, terminate_transmittance=0.0, dvr=True,
-                 iso=((), ()), stop_depth=None, column_density=False):
+                 iso=((), ()), stop_depth=None, column_density=False, ranges=None):
         self.grid, self.width, self.height = grid, int(width), int(height)
         self.looks, self.dvr, self.columns = list(looks), dvr, bool(column_density)
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
@@ -64,7 +66,14 @@ class SlabRayCaster:
         self.shader = raycast_shader(same_res, BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE,
                                      terminate_transmittance, dvr, len(iso_values),
                                      n_layers=len(self.looks), stop_depth=stop_depth is not None,
-                                     column=self.columns)
+                                     column=self.columns,
+                                     range_tile=ranges[0] if ranges is not None else 0)
+        self.ranges_tex = None
+        if ranges is not None:   # exact small integers in float32
+            table = np.clip(ranges[1], 0, grid.res_z).astype(np.float32)
+            self.ranges_tex = gpu.types.GPUTexture(
+                (table.shape[1], table.shape[0]), format="RG32F",
+                data=gpu.types.Buffer("FLOAT", table.size, table.ravel()))
         self.iso_table = None
         if len(iso_values):   # texel 2n: (value in grid units, 0, 0, 0); 2n + 1: RGBA
             table = np.zeros((2 * len(iso_values), 4), np.float32)
@@ -125,6 +134,8 @@ class SlabRayCaster:
                 shader.uniform_sampler("iso_table", self.iso_table)
             if self.stop_tex is not None:
                 shader.uniform_sampler("stop_depth", self.stop_tex)
+            if self.ranges_tex is not None:
+                shader.uniform_sampler("slice_ranges", self.ranges_tex)
             if self.columns:
                 shader.uniform_sampler("prev_column0", src[2])
                 shader.uniform_sampler("prev_column1", src[3])
@@ -138,6 +149,14 @@ class SlabRayCaster:
 
     def _read(self, slot):
         return read_pixels(self.buffers[self.current][1], self.width, self.height, 4, slot=slot)
+
+    def wait(self):
+        """Block until every queued draw into the image is done (a 1-pixel read)."""
+        read_pixels(self.buffers[self.current][1], 1, 1, 4)
+
+    def aux_texture(self):
+        """The current (depth, transmittance, tau) target, for the GPU occlusion map."""
+        return self.buffers[self.current][0][1]
 
     def transmittance(self):
         """Transmittance so far, (height, width) bottom-up (for the occlusion map)."""

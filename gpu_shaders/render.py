@@ -24,12 +24,28 @@ from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.splatting import plan_splats, with_min_footprint
 
 from .context import ensure_gpu_context
-from ..sph_volume.occlusion import occluded, opacity_mipmap, screen_circles
+from ..sph_volume.occlusion import occluded, opacity_mipmap
 from ..sph_volume.slabs import SlabLayout, SlabPairs
+from .opacity import FIRST_LEVEL, OpacityTiles
 from .raycast import Look, SlabRayCaster
 from .resample import BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear, slab_texture
+from .skipping import circles_of, ray_ranges, zero_adds_nothing
 
 __all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "frame_grid"]
+
+
+@dataclass
+class SpeedPaths:
+    """Switches of the speed paths (issue 14), all on by default; tests and benchmarks turn
+    them off to compare. Each gives the same image (see tests/test_speed_paths.py)."""
+    gpu_mipmap: bool = True        # opacity map reduced on the GPU, only a coarse level read
+    cull_auto_off: bool = True     # no more cull steps after one that culled nothing new
+    skip_empty_slabs: bool = True  # slabs without pairs neither resampled nor cast
+    column_ranges: bool = True     # rays loop only over their tile's occupied slices
+    drop_uncovered: bool = True    # point-footprint pairs whose quad holds no pixel centre
+
+
+SPEED = SpeedPaths()
 
 
 def _true_grid(grid_values, plan):
@@ -175,7 +191,7 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
     cam, grid = _shared_grid(prepared, camera, width, height, frame)
     for p in prepared:
         p.plan = plan_splats(p.resampled, p.settings.field, cam, grid, p.kernel,
-                             p.settings.footprint)
+                             p.settings.footprint, drop_uncovered=SPEED.drop_uncovered)
     iso = frame.iso_table()
     # iso normals reach two slices across a slab border: keep them resident as ghosts
     n = len(prepared)
@@ -186,11 +202,19 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
     t1 = time.perf_counter()
     looks = [Look(p.transfer, p.plan.field_scale,
                   p.plan.volume_scale if p.settings.normalise else None) for p in prepared]
-    caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
-                           frame.mode != "iso", iso, stop, column_density)
-    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid)
     culling = frame.occlusion_transmittance > 0 and layout.n_slabs > 1 and not column_density
-    slabs.run(frame, culling)
+    # zeros add nothing (no colour, no iso crossing) unless a table is opaque at 0; column
+    # density sums every slice a particle reaches, so it keeps the full loop
+    empty_clear = not column_density and (frame.mode == "iso" or all(
+        zero_adds_nothing(p.transfer) for p in prepared))
+    circles = circles_of(prepared, grid, width, height) \
+        if culling or (empty_clear and SPEED.column_ranges) else None
+    ranges = ray_ranges(prepared, circles, grid, width, height, bool(iso[0])) \
+        if empty_clear and SPEED.column_ranges else None
+    caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
+                           frame.mode != "iso", iso, stop, column_density, ranges)
+    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid)
+    slabs.run(frame, culling, circles, empty_clear)
     image = caster.image()
     columns = caster.column_density()
     t3 = time.perf_counter()
@@ -200,7 +224,10 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
              "slab_slices": layout.slab_slices,
              "pairs": sum(p.plan.n_pairs for p in prepared),
              "pairs_drawn": sum(r.pairs_drawn for r in slabs.resamplers),
-             "particles_culled": int(sum(c.sum() for c in slabs.culled))}
+             "particles_culled": int(sum(c.sum() for c in slabs.culled)),
+             "slabs_cast": slabs.cast, "cull_steps": slabs.cull_steps,
+             "pairs_dropped": sum(p.plan.n_dropped for p in prepared),
+             "ray_ranges": ranges is not None}
     results = [LayerResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
                for p, g in zip(prepared, slabs.grid_values)]
     first = results[0]
@@ -211,6 +238,11 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
 class _Slabs:
     """The front-to-back slab loop of a frame: every dataset resampled into its layers of
     the shared slab texture, then one ray-casting pass over all of them."""
+
+    #: Benchmarks set this: wait for the GPU (1-pixel reads) at every stage boundary, so
+    #: each stage's time is its own (a GPU like llvmpipe runs queued draws only when
+    #: something waits, and the wait would book earlier stages' work to a later one).
+    sync_stages = False
 
     def __init__(self, prepared, grid, layout, caster, width, height, keep_grid):
         self.prepared, self.grid, self.layout, self.caster = prepared, grid, layout, caster
@@ -225,23 +257,27 @@ class _Slabs:
         self.grid_values = [np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
                             for _ in prepared]
         self.t_resample = self.t_raycast = self.t_cull = 0.0
-        self.done = 0
+        self.done = self.cast = self.cull_steps = self.opaque_tiles = 0
+        self.tiles = None
         self.t_end = time.perf_counter()
 
-    def run(self, frame, culling):
+    def run(self, frame, culling, circles, empty_clear):
+        """Slabs front to back. ``empty_clear``: a slab with no pairs resident (ghosts
+        included) adds nothing, so it is neither resampled nor cast."""
         layout = self.layout
-        if culling:   # screen footprints, only needed to test particles against opaque pixels
-            circles = [screen_circles(p.plan.view.astype(np.float64),
-                                      p.kernel.support * p.plan.view[:, 3], self.grid,
-                                      self.width, self.height)
-                       for p in self.prepared]
         # in pure DVR with transfer functions that start transparent, slices no particle
         # reaches add nothing: the ray caster skips them (iso crossings need every slice)
-        skip_empty = frame.mode == "dvr" and all(p.transfer.lut[0, 3] == 0.0
-                                                 for p in self.prepared)
+        skip_empty = frame.mode == "dvr" and empty_clear
+        fresh = False   # the image changed since the last cull step
         for i in range(layout.n_slabs):
+            self._wait()
             ta = time.perf_counter()
-            occupied = self._resample(i)
+            chunks = self._chunks(i)
+            self.done += 1
+            if empty_clear and SPEED.skip_empty_slabs and not any(len(c) for c in chunks):
+                continue   # nothing resident: the texture would be zeros
+            occupied = self._resample(i, chunks)
+            self._wait()
             tb = time.perf_counter()
             k0, k1 = layout.core(i)
             if skip_empty:
@@ -250,28 +286,39 @@ class _Slabs:
             if k1 > k0:
                 self.caster.composite(self.texture, k0, k1, layout.layer_base(i),
                                       layout.texture_depth)
+                self.cast += 1
+                fresh = True
+            self._wait()
             tc = time.perf_counter()
             self.t_resample, self.t_raycast = self.t_resample + tb - ta, self.t_raycast + tc - tb
-            self.done += 1
             self._keep(i)
             self.t_end = time.perf_counter()
             last = i == layout.n_slabs - 1
-            if culling and not last and (i + 1) % frame.cull_every == 0:
-                if self._cull(i, frame.occlusion_transmittance, circles):
-                    break
+            if culling and fresh and not last and (i + 1) % frame.cull_every == 0:
+                fresh = False
+                done, culling = self._cull(i, frame.occlusion_transmittance, circles)
                 self.t_cull += time.perf_counter() - tc
+                if done:
+                    break
         self.t_end = time.perf_counter()
 
-    def _resample(self, i):
+    def _wait(self):
+        if self.sync_stages:
+            self.caster.wait()
+            self.resamplers[0].wait()
+
+    def _chunks(self, i):
+        """Every dataset's pairs resident in slab i (culled particles left out)."""
+        return [pairs.for_slab(self.layout, i, culled)
+                for pairs, culled in zip(self.pairs, self.culled)]
+
+    def _resample(self, i, chunks):
         """Every dataset's pairs of slab i into its layers; the slices any of them reach."""
         clear(self.texture)
         base = self.layout.layer_base(i)
-        occupied = []
-        for resampler, pairs, culled in zip(self.resamplers, self.pairs, self.culled):
-            chunk = pairs.for_slab(self.layout, i, culled)
+        for resampler, chunk in zip(self.resamplers, chunks):
             resampler.draw(chunk, base)
-            occupied.append(chunk[:, 1])
-        return np.concatenate(occupied)
+        return np.concatenate([chunk[:, 1] for chunk in chunks])
 
     def _keep(self, i):
         k0, k1 = self.layout.core(i)
@@ -281,13 +328,29 @@ class _Slabs:
                 values[k0:k1] = resampler.read_layers(k0 - base, k1 - base)
 
     def _cull(self, i, t_opaque, circles):
-        """Mark particles hidden behind opaque pixels; True when every pixel is opaque."""
-        levels = opacity_mipmap(self.caster.transmittance(), t_opaque)
+        """Mark particles hidden behind opaque pixels: (every pixel opaque, culling still
+        worth it). While no tile is opaque a step only reduces the map (the particles are
+        not tested); once some are, a step that culls nothing new and finds no new opaque
+        tile ends culling for the frame: the opacity stopped growing in front of them."""
+        self.cull_steps += 1
+        if SPEED.gpu_mipmap:   # only the tile level comes back, never the full-size T
+            if self.tiles is None:
+                self.tiles = OpacityTiles(self.width, self.height)
+            levels, first = self.tiles.levels(self.caster.aux_texture(), t_opaque), FIRST_LEVEL
+        else:
+            levels, first = opacity_mipmap(self.caster.transmittance(), t_opaque), 0
         if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
             start = self.layout.core(i + 1)[0]
             for culled, pairs in zip(self.culled, self.pairs):
                 culled[pairs.particles_from(start)] = True
-            return True
-        for culled, c in zip(self.culled, circles):
-            culled |= occluded(levels, *c)
-        return False
+            return True, False
+        opaque, self.opaque_tiles = self.opaque_tiles, int(levels[0].sum())
+        if self.opaque_tiles == 0:
+            return False, True
+        new = 0
+        for culled, (cx, cy, r) in zip(self.culled, circles):
+            todo = np.flatnonzero(~culled)   # (the culled stay culled)
+            hit = todo[occluded(levels, cx[todo], cy[todo], r[todo], first)]
+            culled[hit] = True
+            new += len(hit)
+        return False, not SPEED.cull_auto_off or new > 0 or self.opaque_tiles > opaque

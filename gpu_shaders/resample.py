@@ -19,8 +19,8 @@ from ..sph_volume.splatting import TEX_WIDTH
 
 from .capabilities import capabilities
 from .shaders import resample_shader
-from .textures import (data_texture, layer_framebuffer, read_layers, slice_depth_texture,
-                       table_texture, unit_quad)
+from .textures import (data_texture, layer_framebuffer, read_layers, read_pixels,
+                       slice_depth_texture, table_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
@@ -137,6 +137,10 @@ class SlabResampler:
             self._layer_framebuffers = [layer_framebuffer(self.texture, self.layer_offset + k)
                                         for k in range(self.depth)]
         return self._layer_framebuffers
+
+    def wait(self):
+        """Block until every queued splat into the slab texture is done (a 1-pixel read)."""
+        read_pixels(self.framebuffer or self.layer_framebuffers()[0], 1, 1, 2)
 
     def read_layers(self, first, stop):
         """Layers [first, stop) of the slab texture: (stop - first, res_y, res_x, 2)."""

@@ -64,15 +64,17 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
 @lru_cache(maxsize=None)
 def raycast_shader(same_res, background_depth, depth_transmittance, terminate_transmittance,
                    dvr=True, iso_count=0, ambient=0.3, n_layers=1, stop_depth=False,
-                   column=False):
+                   column=False, range_tile=0):
     """The slab ray caster of ``n_layers`` datasets sharing the slices (per-dataset value
     mappings and transfer functions come in textures); ``stop_depth`` reads a per-pixel
-    view depth to stop at, ``column`` adds the column-density targets."""
+    view depth to stop at, ``column`` adds the column-density targets; ``range_tile`` > 0
+    reads each range_tile x range_tile pixel tile's (first, stop) slice from slice_ranges."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("DVR", int(bool(dvr))), ("ISO_COUNT", int(iso_count)),
                     ("AMBIENT", repr(float(ambient))), ("N_LAYERS", int(n_layers)),
                     ("STOP_DEPTH", int(bool(stop_depth))), ("COLUMN", int(bool(column))),
                     ("SAME_RES", int(bool(same_res))),
+                    ("RANGES", int(range_tile > 0)), ("RANGE_TILE", max(int(range_tile), 1)),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance))),
@@ -92,6 +94,8 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
     if column:
         info.sampler(8, "FLOAT_2D", "prev_column0")
         info.sampler(9, "FLOAT_2D", "prev_column1")
+    if range_tile:
+        info.sampler(10, "FLOAT_2D", "slice_ranges")
     info.push_constant("VEC2", "image_res")
     info.push_constant("VEC2", "tan_xy")
     info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)

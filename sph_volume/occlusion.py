@@ -31,20 +31,24 @@ def opacity_mipmap(transmittance, t_opaque):
     return levels
 
 
-def occluded(levels, centre_x, centre_y, radius):
-    """Mask of circles (pixel units; centre in [0, w) x [0, h)) lying only over opaque texels."""
+def occluded(levels, centre_x, centre_y, radius, first_level=0):
+    """Mask of circles (pixel units; centre in [0, w) x [0, h)) lying only over opaque texels.
+
+    ``levels`` may start at mip level ``first_level`` (a map reduced on the GPU to tiles of
+    2^first_level pixels): circles smaller than a tile are then tested at the tile level,
+    which is conservative (a tile is opaque only if all its pixels are)."""
     centre_x, centre_y = np.asarray(centre_x, float), np.asarray(centre_y, float)
     radius = np.asarray(radius, float)
     with np.errstate(divide="ignore"):
         lvl = np.ceil(np.log2(np.maximum(2.0 * radius, 1e-300)))
-    lvl = np.clip(lvl, 0, len(levels) - 1).astype(np.int64)
+    lvl = np.clip(lvl, first_level, first_level + len(levels) - 1).astype(np.int64)
     fits = 2.0 * radius <= 2.0 ** lvl          # false only when the circle beats the top level
     out = np.zeros(len(centre_x), bool)
     for L in np.unique(lvl):
         sel = np.flatnonzero((lvl == L) & fits)
         if len(sel) == 0:
             continue
-        grid = levels[L]
+        grid = levels[L - first_level]
         size = 2.0 ** L
         i0 = np.floor(centre_x[sel] / size - 0.5).astype(np.int64)
         j0 = np.floor(centre_y[sel] / size - 0.5).astype(np.int64)

@@ -80,3 +80,58 @@ class SlabPairs:
         if culled is not None and len(chunk):
             chunk = chunk[~culled[chunk[:, 0].astype(np.int64)]]
         return chunk
+
+
+def particle_slice_ranges(pairs, n_particles):
+    """(first, last) slice of each particle's pairs; first > last for particles without
+    any. ``pairs`` as a splat plan makes them: grouped by particle (slices need no order)."""
+    first = np.full(n_particles, np.iinfo(np.int64).max, np.int64)
+    last = np.full(n_particles, -1, np.int64)
+    if len(pairs) == 0:
+        return first, last
+    pid = pairs[:, 0].astype(np.int64)
+    k = pairs[:, 1].astype(np.int64)
+    starts = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
+    if np.any(np.diff(pid[starts]) <= 0):
+        raise ValueError("pairs are not grouped by particle")
+    first[pid[starts]] = np.minimum.reduceat(k, starts)
+    last[pid[starts]] = np.maximum.reduceat(k, starts)
+    return first, last
+
+
+#: Above this many (particle, tile) entries a frame's tile ranges are not worth their cost.
+MAX_TILE_ENTRIES = 1 << 24
+
+
+def tile_slice_ranges(cx, cy, radius, first, last, width, height, tile, margin=0.0):
+    """Per screen tile of ``tile`` x ``tile`` pixels, (first slice, stop slice) of the
+    particles whose screen circle (pixel units, bottom-up rows, grown by ``margin``
+    pixels) reaches the tile: (tiles_y, tiles_x, 2) int64, first >= stop where none does.
+    Conservative: a pixel's ray meets particles only in its tile's range. None when the
+    circles are too many or too large to be worth it (then every ray loops over all)."""
+    tx, ty = -(-int(width) // tile), -(-int(height) // tile)
+    out = np.empty((ty, tx, 2), np.int64)
+    out[..., 0], out[..., 1] = np.iinfo(np.int64).max, 0
+    some = np.flatnonzero(last >= first)
+    r = np.asarray(radius, float)[some] + margin
+    if not np.all(np.isfinite(r)):
+        return None
+    x0 = np.clip(np.floor((cx[some] - r) / tile), 0, tx - 1).astype(np.int64)
+    x1 = np.clip(np.floor((cx[some] + r) / tile), 0, tx - 1).astype(np.int64)
+    y0 = np.clip(np.floor((cy[some] - r) / tile), 0, ty - 1).astype(np.int64)
+    y1 = np.clip(np.floor((cy[some] + r) / tile), 0, ty - 1).astype(np.int64)
+    inside = (cx[some] + r >= 0) & (cx[some] - r < width) & (cy[some] + r >= 0) \
+        & (cy[some] - r < height)
+    nx, ny = (x1 - x0 + 1) * inside, (y1 - y0 + 1) * inside
+    counts = nx * ny
+    if counts.sum() > MAX_TILE_ENTRIES:
+        return None
+    owner = np.repeat(np.arange(len(some)), counts)
+    offset = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    nx_o = np.maximum(nx[owner], 1)
+    ix, iy = x0[owner] + offset % nx_o, y0[owner] + offset // nx_o
+    flat = iy * tx + ix
+    k0, k1 = out[..., 0].ravel(), out[..., 1].ravel()
+    np.minimum.at(k0, flat, first[some][owner])
+    np.maximum.at(k1, flat, last[some][owner] + 1)
+    return np.stack([k0, k1], axis=-1).reshape(ty, tx, 2)

@@ -37,6 +37,7 @@ class SplatPlan:
     volume_scale: float       # grid weight channel x volume_scale = sum m/rho W
     n_input: int              # particles handed in
     n_visible: int            # particles that reach at least one slice
+    n_dropped: int = 0        # pairs dropped for covering no pixel centre (draw_nothing)
 
     @property
     def n_pairs(self):
@@ -48,10 +49,11 @@ def _common_scale(values):
     return peak if peak > 0 and np.isfinite(peak) else 1.0
 
 
-def plan_splats(particles, field, camera, grid, kernel, footprint="point"):
+def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_uncovered=False):
     """The (particle, slice) pairs and per-particle data of one view. ``footprint``
     "average" pairs a particle with every slice whose depth interval its support overlaps,
-    "point" only with the slices whose centre plane it cuts."""
+    "point" only with the slices whose centre plane it cuts. ``drop_uncovered`` (point
+    footprint only): leave out the pairs that draw nothing (``covers_pixel_centre``)."""
     view = camera.to_view(particles.positions)
     h = particles.smoothing_length
     radius = kernel.support * h
@@ -82,7 +84,40 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point"):
     mass_share = mass_shares(v4, grid, footprint)
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
     pairs = np.column_stack([local, slices]).astype(np.float32)
-    return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx))
+    n_all = len(pairs)
+    if drop_uncovered and footprint == "point":
+        pairs = pairs[covers_pixel_centre(v4, pairs, grid, kernel.support)]
+    return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx),
+                     n_all - len(pairs))
+
+
+#: Grid pixels of slack in covers_pixel_centre: a centre this close to a quad keeps the
+#: pair, so float32 rounding on the GPU can never bring a dropped pair's centre inside.
+COVER_SLACK = 1e-2
+#: Pairs per block in covers_pixel_centre (bounds its float64 temporaries).
+COVER_BLOCK = 1 << 20
+
+
+def covers_pixel_centre(view, pairs, grid, support):
+    """Mask of the point-footprint pairs whose support, cut by the slice's centre plane,
+    has a grid pixel centre in its bounding box. The others draw nothing: the shader
+    samples W at pixel centres on that plane only and discards every fragment beyond the
+    support. ``view``: the plan's float32 (x, y, depth, h), as the GPU reads it."""
+    keep = np.empty(len(pairs), bool)
+    centres = grid.slice_centres()
+    for lo in range(0, len(pairs), COVER_BLOCK):
+        block = pairs[lo:lo + COVER_BLOCK]
+        p = view[block[:, 0].astype(np.int64)].astype(np.float64)
+        zc = centres[block[:, 1].astype(np.int64)]
+        big = support * p[:, 3]
+        r = np.sqrt(np.maximum(big * big - (zc - p[:, 2]) ** 2, 0.0))
+        ok = np.ones(len(block), bool)
+        for axis, s_of, res in ((0, grid.s_x, grid.res_x), (1, grid.s_y, grid.res_y)):
+            first = np.maximum(np.ceil(s_of(p[:, axis] - r, zc) - COVER_SLACK - 0.5), 0)
+            last = np.minimum(np.floor(s_of(p[:, axis] + r, zc) + COVER_SLACK - 0.5), res - 1)
+            ok &= last >= first
+        keep[lo:lo + COVER_BLOCK] = ok
+    return keep
 
 
 def with_min_footprint(particles, camera, grid_res_y, min_voxels, depth_scale=1.0):

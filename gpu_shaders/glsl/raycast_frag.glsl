@@ -166,6 +166,15 @@ void main()
   bool live = true;
   int begin = trans < TERMINATE_TRANSMITTANCE ? slice_end : slice_begin;
 #endif
+#if RANGES
+  /* only the slices this pixel's screen tile has particles in (plus, for iso, the slice
+   * after them where a surface is left): elsewhere the values are 0 and add nothing */
+  vec2 range = texelFetch(slice_ranges, pixel / RANGE_TILE, 0).xy;
+  begin = max(begin, int(range.x));
+  int end = min(slice_end, int(range.y));
+#else
+  int end = slice_end;
+#endif
 #if STOP_DEPTH
   float stop = texelFetch(stop_depth, pixel, 0).x;   /* view depth of the scene's surface */
 #endif
@@ -173,7 +182,7 @@ void main()
   vec3 ray_dir = normalize(vec3(a * perspective, 1.0));
   float previous = fetch_column(i0, i1, f, max(begin - 1, 0), 0);
 #endif
-  for (int k = begin; k < slice_end; k++) {
+  for (int k = begin; k < end; k++) {
     vec4 slice = slice_depth(k);
 #if STOP_DEPTH
     if (slice.x >= stop) {

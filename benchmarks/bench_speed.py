@@ -1,0 +1,130 @@
+"""Where a frame's time goes, with each speed path on and off, in one run.
+
+Scenes: the SPlisHSPlasH dam-break frame (hybrid and DVR, 480x270) and a clustered cloud
+(default 1M particles at 256x256; --particles to change). Per scene and per setting
+("before": every speed path of issue 14 off; "after": all on) it prints the stage times
+(select, plan, resample, raycast, cull; with a GPU wait at every stage boundary so each
+stage's share is its own), pairs drawn, slabs drawn, and the image difference to "before".
+The issue's targets are for a real GPU: on a software rasteriser (llvmpipe) the numbers
+are printed, not judged.
+
+    .venv-py313/bin/python benchmarks/bench_speed.py [--particles 1000000] [--res 256]
+"""
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+import load_extension  # noqa: E402
+
+load_extension.load()
+from sph_volume_render.gpu_shaders import render as render_mod  # noqa: E402
+from sph_volume_render.sph_volume import io  # noqa: E402
+from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
+from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
+from sph_volume_render.sph_volume.settings import RenderSettings, data_extent  # noqa: E402
+from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
+
+DAM = (Path(__file__).resolve().parents[2] / "shared" / "data" / "splishsplash"
+       / "dam_break_frame_9_6859_particles.bgeo")
+STAGES = ("select", "plan", "resample", "raycast", "cull")
+
+
+def view_camera(p, direction, up, fov_deg=40.0):
+    c = p.positions.mean(axis=0)
+    d = np.asarray(direction, float)
+    d /= np.linalg.norm(d)
+    dist = 0.5 * data_extent(p) / np.sin(np.radians(fov_deg) / 2)
+    return Camera.look_at(c + dist * d, c, up=up, fov_y=np.radians(fov_deg), near=dist * 0.01,
+                          far=dist * 10)
+
+
+def dam_break_scene(mode):
+    p = io.read(str(DAM))
+    rest = 1000.0   # SPlisHSPlasH's default rest density (the reader assumes it too)
+    tf = TransferFunction.preset("ocean", 0.3 * rest, 1.05 * rest, "linear",
+                                 0.4, max_opacity=0.6)
+    kw = dict(mode=mode, iso_values=(0.5 * rest,), iso_colours=((0.35, 0.6, 0.95, 0.45),)) \
+        if mode != "dvr" else {}
+    cam = view_camera(p, (0.35, 0.55, 0.75), (0.0, 1.0, 0.0))
+    return p, cam, dict(transfer=tf, **kw)
+
+
+def cloud_scene(n):
+    p = clustered_cloud(n=n, seed=7, iterations=3 if n <= 200_000 else 0)
+    tf = TransferFunction.preset("fire", float(np.quantile(p.density, 0.3)),
+                                 float(p.density.max()), "log", data_extent(p) / 20)
+    cam = view_camera(p, (0.45, -0.85, 0.3), (0.0, 0.0, 1.0))
+    return p, cam, dict(transfer=tf)
+
+
+def frame(p, cam, w, h, kw, hier, paths):
+    """(result, wall seconds) with the speed paths ``paths`` (a dict of switches) set."""
+    for name, on in paths.items():
+        setattr(render_mod.SPEED, name, on)
+    t = time.perf_counter()
+    res = render_mod.render(p, cam, w, h, RenderSettings(**kw), hierarchy=hier)
+    return res, time.perf_counter() - t
+
+
+def report(label, res, wall, ref=None):
+    tm = res.timings
+    shares = " ".join(f"{k} {tm[k]:.2f}s ({100 * tm[k] / wall:.0f}%)" for k in STAGES)
+    diff = "" if ref is None else \
+        f" | max|d rgba| vs before {np.abs(res.image.rgba - ref.image.rgba).max():.1e}"
+    s = res.stats
+    print(f"  {label:7s} total {wall:.2f}s: {shares} | pairs drawn {s['pairs_drawn']}/"
+          f"{s['pairs']} | slabs cast {s.get('slabs_cast', '?')}/{s['slabs']} | "
+          f"cull steps {s.get('cull_steps', '?')}{diff}", flush=True)
+    return wall
+
+
+def compare(title, p, cam, w, h, kw):
+    print(f"\n{title}: {len(p)} particles, {w}x{h}", flush=True)
+    hier = build(p)
+    off = {name: False for name in vars(render_mod.SPEED)}
+    on = {name: True for name in vars(render_mod.SPEED)}
+    frame(p, cam, w, h, kw, hier, on)        # compiles the shader variants
+    before, t0 = frame(p, cam, w, h, kw, hier, off)
+    after, t1 = frame(p, cam, w, h, kw, hier, on)
+    report("before", before, t0)
+    report("after", after, t1, before)
+    print(f"  after / before: {t1 / t0:.2f}x  (grid {before.grid.res_x}x{before.grid.res_y}"
+          f"x{before.grid.res_z})", flush=True)
+    return t1
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--particles", type=int, default=1_000_000)
+    ap.add_argument("--res", type=int, default=256)
+    ap.add_argument("--skip-dam", action="store_true")
+    args = ap.parse_args()
+    import gpu
+    from sph_volume_render.gpu_shaders.context import ensure_gpu_context
+    ensure_gpu_context()
+    print(f"renderer: {gpu.platform.renderer_get()}, {os.cpu_count()} CPU cores; stage "
+          "times with a GPU wait at every stage boundary", flush=True)
+    render_mod._Slabs.sync_stages = True
+    if not args.skip_dam and DAM.exists():
+        for mode in ("hybrid", "dvr"):
+            t = compare(f"dam-break ({mode})", *dam_break_scene(mode)[:2], 480, 270,
+                        dam_break_scene(mode)[2])
+            if mode == "hybrid":
+                print(f"  target: dam-break hybrid <= 2 s; measured {t:.2f} s here (software "
+                      "GPU: not judged)")
+    p, cam, kw = cloud_scene(args.particles)
+    compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
+    print("  targets (1M at 256^2: defaults <= 0.5x, exact <= 1.0x swiftsimio's 256^3 "
+          "deposition) need a real GPU and swiftsimio in the same run: not judged here")
+
+
+if __name__ == "__main__":
+    main()
+    sys.stdout.flush()
+    os._exit(0)   # bpy may hang in its exit-time destructors (GPU worker threads)

@@ -1,0 +1,59 @@
+"""The occlusion map's coarse level on the GPU: one reduction pass over the ray caster's
+transmittance into a texture of one texel per TILE x TILE pixels, and a read-back of only
+that (1/64 of the pixels at TILE 8). The coarser levels are made from it on the CPU; they
+equal sph_volume.occlusion.opacity_mipmap's levels log2(TILE) and up exactly (a block is
+opaque iff its largest T is below the threshold; outside the image counts as opaque in
+both)."""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import gpu
+
+from ..sph_volume.occlusion import opacity_mipmap
+from .shaders import source
+from .textures import read_pixels, unit_quad
+
+#: Pixels per side of a texel of the level read back (its mip level is log2 of this).
+TILE = 4
+FIRST_LEVEL = TILE.bit_length() - 1
+
+
+@lru_cache(maxsize=None)
+def tile_shader(tile=TILE):
+    info = gpu.types.GPUShaderCreateInfo()
+    info.define("TILE", str(int(tile)))
+    info.vertex_in(0, "VEC2", "corner")
+    info.sampler(0, "FLOAT_2D", "aux_image")
+    info.fragment_out(0, "VEC4", "frag_max")
+    info.vertex_source(source("fullscreen_vert.glsl"))
+    info.fragment_source(source("opacity_tile_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+class OpacityTiles:
+    """Reduces a (width, height) transmittance target to its TILE level, once per cull."""
+
+    def __init__(self, width, height, tile=TILE):
+        self.tile = tile
+        self.size = (-(-int(width) // tile), -(-int(height) // tile))
+        self.shader = tile_shader(tile)
+        self.batch = unit_quad(self.shader)
+        self.texture = gpu.types.GPUTexture(self.size, format="RGBA32F")
+        self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,))
+
+    def max_transmittance(self, aux_texture):
+        """(rows, cols) bottom-up: the largest T of each tile."""
+        w, h = self.size
+        with self.framebuffer.bind():
+            gpu.state.viewport_set(0, 0, w, h)
+            gpu.state.blend_set("NONE")
+            gpu.state.depth_test_set("NONE")
+            self.shader.bind()
+            self.shader.uniform_sampler("aux_image", aux_texture)
+            self.batch.draw(self.shader)
+        return read_pixels(self.framebuffer, w, h, 4)[..., 0]
+
+    def levels(self, aux_texture, t_opaque):
+        """opacity_mipmap's levels from log2(tile) up (boolean, bottom-up)."""
+        return opacity_mipmap(self.max_transmittance(aux_texture), t_opaque)
