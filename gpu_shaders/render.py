@@ -225,7 +225,8 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
              "pairs": sum(p.plan.n_pairs for p in prepared),
              "pairs_drawn": sum(r.pairs_drawn for r in slabs.resamplers),
              "particles_culled": int(sum(c.sum() for c in slabs.culled)),
-             "slabs_cast": slabs.cast, "cull_steps": slabs.cull_steps,
+             "slabs_resampled": slabs.resampled, "slabs_cast": slabs.cast,
+             "cull_steps": slabs.cull_steps,
              "pairs_dropped": sum(p.plan.n_dropped for p in prepared),
              "ray_ranges": ranges is not None}
     results = [LayerResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
@@ -257,7 +258,7 @@ class _Slabs:
         self.grid_values = [np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
                             for _ in prepared]
         self.t_resample = self.t_raycast = self.t_cull = 0.0
-        self.done = self.cast = self.cull_steps = self.opaque_tiles = 0
+        self.done = self.resampled = self.cast = self.cull_steps = self.opaque_tiles = 0
         self.tiles = None
         self.t_end = time.perf_counter()
 
@@ -277,6 +278,7 @@ class _Slabs:
             if empty_clear and SPEED.skip_empty_slabs and not any(len(c) for c in chunks):
                 continue   # nothing resident: the texture would be zeros
             occupied = self._resample(i, chunks)
+            self.resampled += 1
             self._wait()
             tb = time.perf_counter()
             k0, k1 = layout.core(i)
