@@ -14,6 +14,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -94,9 +95,57 @@ def compare(title, p, cam, w, h, kw):
     after, t1 = frame(p, cam, w, h, kw, hier, on)
     report("before", before, t0)
     report("after", after, t1, before)
+    cull = before.timings["cull"]
+    if before.stats["cull_steps"] or after.stats["cull_steps"]:
+        print(f"  culling: before {cull:.3f}s ({100 * cull / t0:.1f}%) in "
+              f"{before.stats['cull_steps']} steps, after {after.timings['cull']:.3f}s "
+              f"({100 * after.timings['cull'] / t1:.1f}%) in {after.stats['cull_steps']} steps, "
+              f"culled {before.stats['particles_culled']} / {after.stats['particles_culled']}")
     print(f"  after / before: {t1 / t0:.2f}x  (grid {before.grid.res_x}x{before.grid.res_y}"
           f"x{before.grid.res_z})", flush=True)
-    return t1
+    return t1, before
+
+
+def pair_costs(res, kernel_name="cubic_spline", bins=4, per_draw=(16, 4096)):
+    """Resampling time per (particle, slice) pair against its quad's area (grid pixels,
+    the vertex shader's box with its one-pixel margin): the frame's pairs split into
+    area quantiles, each drawn alone between GPU waits; then the same pairs in draws of
+    ``per_draw`` pairs, for the overhead of a draw."""
+    from sph_volume_render.gpu_shaders.resample import SlabResampler
+    from sph_volume_render.sph_volume.kernels import get_kernel
+    from sph_volume_render.sph_volume.splatting import centre_plane_boxes
+    plan, grid, kernel = res.plan, res.grid, get_kernel(kernel_name)
+    if plan.footprint != "point":
+        return
+    pairs = plan.pairs[np.argsort(plan.pairs[:, 1], kind="stable")]
+    x0, x1, y0, y1 = centre_plane_boxes(plan.view, pairs, grid, kernel.support)
+    area = (x1 - x0 + 2) * (y1 - y0 + 2)
+    rs = SlabResampler(plan, grid, kernel, grid.res_z)
+    edges = np.quantile(area, np.linspace(0, 1, bins + 1))
+    print("  resampling cost per pair by quad area (grid pixels):")
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = pairs[(area >= lo) & (area <= hi)]
+        rs.wait()
+        t = time.perf_counter()
+        rs.resample(sel, 0)
+        rs.wait()
+        dt = time.perf_counter() - t
+        print(f"    area {lo:8.1f}-{hi:8.1f}: {len(sel)} pairs, {1e6 * dt / len(sel):.2f} us/pair",
+              flush=True)
+    from sph_volume_render.sph_volume import footprint
+    pick = np.random.default_rng(0).choice(len(pairs), min(20000, len(pairs)), replace=False)
+    sample = pairs[np.sort(pick)]   # (in slice order, as the slabs draw them)
+    for size in per_draw:
+        rs.wait()
+        t = time.perf_counter()
+        for start in range(0, len(sample), size):
+            rs._draw(rs.framebuffer or rs.layer_framebuffers()[0], sample[start:start + size],
+                     footprint.POINT)
+        rs.wait()
+        dt = time.perf_counter() - t
+        n_draws = -(-len(sample) // size)
+        print(f"    {len(sample)} pairs in draws of {size}: {1e6 * dt / len(sample):.2f} us/pair, "
+              f"{1e3 * dt / n_draws:.2f} ms/draw", flush=True)
 
 
 def main():
@@ -113,13 +162,24 @@ def main():
     render_mod._Slabs.sync_stages = True
     if not args.skip_dam and DAM.exists():
         for mode in ("hybrid", "dvr"):
-            t = compare(f"dam-break ({mode})", *dam_break_scene(mode)[:2], 480, 270,
-                        dam_break_scene(mode)[2])
+            p, cam, kw = dam_break_scene(mode)
+            t, _ = compare(f"dam-break ({mode})", p, cam, 480, 270, kw)
             if mode == "hybrid":
                 print(f"  target: dam-break hybrid <= 2 s; measured {t:.2f} s here (software "
                       "GPU: not judged)")
+                slabs = dict(kw, memory_budget_mb=16 * 480 * 270 * 8 / 2 ** 20)
+                compare("dam-break (hybrid, 16-slice slabs: culling at work)", p, cam, 480, 270,
+                        slabs)
     p, cam, kw = cloud_scene(args.particles)
-    compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
+    _, before = compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
+    pair_costs(before)
+    compare("clustered cloud (exact: LOD, culling, termination off)", p, cam, args.res,
+            args.res, dict(kw, lod_threshold=0.0, occlusion_transmittance=0.0,
+                           terminate_transmittance=0.0))
+    budget = dict(kw, memory_budget_mb=16 * args.res * args.res * 8 / 2 ** 20,
+                  transfer=replace(kw["transfer"], unit_length=kw["transfer"].unit_length / 10))
+    compare("clustered cloud (16-slice slabs, 10x denser table: culling at work)", p, cam,
+            args.res, args.res, budget)
     print("  targets (1M at 256^2: defaults <= 0.5x, exact <= 1.0x swiftsimio's 256^3 "
           "deposition) need a real GPU and swiftsimio in the same run: not judged here")
 

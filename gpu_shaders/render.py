@@ -43,6 +43,7 @@ class SpeedPaths:
     skip_empty_slabs: bool = True  # slabs without pairs neither resampled nor cast
     column_ranges: bool = True     # rays loop only over their tile's occupied slices
     drop_uncovered: bool = True    # point-footprint pairs whose quad holds no pixel centre
+    tight_quads: bool = True       # point-footprint quads without the 1-pixel margin
 
 
 SPEED = SpeedPaths()
@@ -251,7 +252,7 @@ class _Slabs:
         depth = layout.texture_depth
         self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared))
         self.resamplers = [SlabResampler(p.plan, grid, p.kernel, depth, texture=self.texture,
-                                         layer_offset=d * depth)
+                                         layer_offset=d * depth, tight_quads=SPEED.tight_quads)
                            for d, p in enumerate(prepared)]
         self.pairs = [SlabPairs(p.plan.pairs) for p in prepared]
         self.culled = [np.zeros(p.plan.n_visible, bool) for p in prepared]
@@ -268,7 +269,8 @@ class _Slabs:
         layout = self.layout
         # in pure DVR with transfer functions that start transparent, slices no particle
         # reaches add nothing: the ray caster skips them (iso crossings need every slice)
-        skip_empty = frame.mode == "dvr" and empty_clear
+        skip_empty = frame.mode == "dvr" and all(zero_adds_nothing(p.transfer)
+                                                 for p in self.prepared)
         fresh = False   # the image changed since the last cull step
         for i in range(layout.n_slabs):
             self._wait()

@@ -28,6 +28,10 @@ BYTES_PER_VOXEL = 8
 MAX_ARRAY_LAYERS = 2048
 #: Pairs drawn per instanced call; each call's pair list fits one data texture.
 PAIRS_PER_DRAW = TEX_WIDTH * 1024
+#: Pixels of margin around a point-sampled pair's quad: far above float32 rounding of its
+#: corners (1e-5 px at 4096 px), so every pixel centre in the support stays inside and the
+#: image is the same as with the 1-pixel margin the area rules need, for fewer fragments.
+POINT_QUAD_MARGIN = 0.01
 
 
 #: The table each footprint rule samples, and how it is made (float64, then rounded).
@@ -59,8 +63,10 @@ class SlabResampler:
     its own, or (several datasets in one frame) ``depth`` layers of a shared one from
     ``layer_offset`` on, which the caller clears once per slab."""
 
-    def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0):
+    def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0,
+                 tight_quads=True):
         self.grid = grid
+        self.point_margin = POINT_QUAD_MARGIN if tight_quads else 1.0
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
@@ -169,6 +175,8 @@ class SlabResampler:
             shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
             shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
             shader.uniform_sampler("slice_depths", self.depth_tex)
+            shader.uniform_float("quad_margin",
+                                 self.point_margin if rule == footprint.POINT else 1.0)
             table = TABLE_OF_RULE.get(rule)
             if table:
                 shader.uniform_sampler(table, self._table(table))

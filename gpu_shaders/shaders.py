@@ -53,6 +53,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
     info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
     info.push_constant("INT", "pair_base")
+    info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
     if layered:
         info.push_constant("INT", "layer_base")
     info.fragment_out(0, "VEC4", "frag_sum")

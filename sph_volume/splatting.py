@@ -98,23 +98,31 @@ COVER_SLACK = 1e-2
 COVER_BLOCK = 1 << 20
 
 
+def centre_plane_boxes(view, pairs, grid, support):
+    """Per point-footprint pair, the grid-pixel box (x_lo, x_hi, y_lo, y_hi), float64, of
+    the particle's support cut by the slice's centre plane (the vertex shader's quad, RULE
+    0, without its one-pixel margin). ``view``: the plan's float32 rows, as the GPU reads."""
+    p = view[pairs[:, 0].astype(np.int64)].astype(np.float64)
+    zc = grid.slice_centres()[pairs[:, 1].astype(np.int64)]
+    big = support * p[:, 3]
+    r = np.sqrt(np.maximum(big * big - (zc - p[:, 2]) ** 2, 0.0))
+    return (grid.s_x(p[:, 0] - r, zc), grid.s_x(p[:, 0] + r, zc),
+            grid.s_y(p[:, 1] - r, zc), grid.s_y(p[:, 1] + r, zc))
+
+
 def covers_pixel_centre(view, pairs, grid, support):
     """Mask of the point-footprint pairs whose support, cut by the slice's centre plane,
     has a grid pixel centre in its bounding box. The others draw nothing: the shader
     samples W at pixel centres on that plane only and discards every fragment beyond the
-    support. ``view``: the plan's float32 (x, y, depth, h), as the GPU reads it."""
+    support."""
     keep = np.empty(len(pairs), bool)
-    centres = grid.slice_centres()
     for lo in range(0, len(pairs), COVER_BLOCK):
-        block = pairs[lo:lo + COVER_BLOCK]
-        p = view[block[:, 0].astype(np.int64)].astype(np.float64)
-        zc = centres[block[:, 1].astype(np.int64)]
-        big = support * p[:, 3]
-        r = np.sqrt(np.maximum(big * big - (zc - p[:, 2]) ** 2, 0.0))
-        ok = np.ones(len(block), bool)
-        for axis, s_of, res in ((0, grid.s_x, grid.res_x), (1, grid.s_y, grid.res_y)):
-            first = np.maximum(np.ceil(s_of(p[:, axis] - r, zc) - COVER_SLACK - 0.5), 0)
-            last = np.minimum(np.floor(s_of(p[:, axis] + r, zc) + COVER_SLACK - 0.5), res - 1)
+        x_lo, x_hi, y_lo, y_hi = centre_plane_boxes(view, pairs[lo:lo + COVER_BLOCK], grid,
+                                                    support)
+        ok = np.ones(len(x_lo), bool)
+        for a, b, res in ((x_lo, x_hi, grid.res_x), (y_lo, y_hi, grid.res_y)):
+            first = np.maximum(np.ceil(a - COVER_SLACK - 0.5), 0)
+            last = np.minimum(np.floor(b + COVER_SLACK - 0.5), res - 1)
             ok &= last >= first
         keep[lo:lo + COVER_BLOCK] = ok
     return keep

@@ -29,7 +29,7 @@ from sph_volume_render.sph_volume.transfer import TransferFunction
 W, H = 40, 30
 EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
 PER_SLICE_MB = W * H * 8 / 2 ** 20
-SKIPS = ("skip_empty_slabs", "column_ranges", "drop_uncovered")
+SKIPS = ("skip_empty_slabs", "column_ranges", "drop_uncovered", "tight_quads")
 
 
 @contextlib.contextmanager

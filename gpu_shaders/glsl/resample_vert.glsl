@@ -39,9 +39,10 @@ void main()
   vec2 a_lo = min((p.xy - radius) / g_lo, (p.xy - radius) / g_hi);
   vec2 a_hi = max((p.xy + radius) / g_lo, (p.xy + radius) / g_hi);
   vec2 half_res = 0.5 * grid_res;
-  /* one pixel of margin: every pixel centre (and area) the support reaches is inside */
-  vec2 s_lo = ((a_lo - shift_xy) / tan_xy + 1.0) * half_res - 1.0;
-  vec2 s_hi = ((a_hi - shift_xy) / tan_xy + 1.0) * half_res + 1.0;
+  /* quad_margin pixels of margin: every pixel centre (and, at 1, area) the support reaches
+   * is inside; point sampling needs only the centres (a margin far above rounding) */
+  vec2 s_lo = ((a_lo - shift_xy) / tan_xy + 1.0) * half_res - quad_margin;
+  vec2 s_hi = ((a_hi - shift_xy) / tan_xy + 1.0) * half_res + quad_margin;
   vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
 #if LAYERED
