@@ -168,7 +168,7 @@ def main():
                 print(f"  target: dam-break hybrid <= 2 s; measured {t:.2f} s here (software "
                       "GPU: not judged)")
                 slabs = dict(kw, memory_budget_mb=16 * 480 * 270 * 8 / 2 ** 20)
-                compare("dam-break (hybrid, 16-slice slabs: culling at work)", p, cam, 480, 270,
+                compare("dam-break (hybrid, 16-slice slabs: a cull step after each)", p, cam, 480, 270,
                         slabs)
     p, cam, kw = cloud_scene(args.particles)
     _, before = compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
@@ -177,8 +177,8 @@ def main():
             args.res, dict(kw, lod_threshold=0.0, occlusion_transmittance=0.0,
                            terminate_transmittance=0.0))
     budget = dict(kw, memory_budget_mb=16 * args.res * args.res * 8 / 2 ** 20,
-                  transfer=replace(kw["transfer"], unit_length=kw["transfer"].unit_length / 10))
-    compare("clustered cloud (16-slice slabs, 10x denser table: culling at work)", p, cam,
+                  transfer=replace(kw["transfer"], unit_length=kw["transfer"].unit_length / 1e3))
+    compare("clustered cloud (16-slice slabs, a 1000x denser table: clumps turn opaque)", p, cam,
             args.res, args.res, budget)
     print("  targets (1M at 256^2: defaults <= 0.5x, exact <= 1.0x swiftsimio's 256^3 "
           "deposition) need a real GPU and swiftsimio in the same run: not judged here")

@@ -240,3 +240,25 @@ def test_dropped_pairs_cover_no_pixel_centre(two_clumps):
     # the average footprint keeps every pair (its rules integrate over the pixel)
     avg = plan_splats(cloud, "density", cam, grid, kernel, "average", drop_uncovered=True)
     assert avg.n_dropped == 0
+
+
+@pytest.mark.parametrize("grid_scale", [1.0, 0.5])
+def test_ranges_reach_every_slice_a_ray_reads(monkeypatch, grid_scale):
+    """One-pixel tiles and a faint iso value make the ranges as tight as they can be: a
+    surface then shows wherever the bilinear field is above 0, up to the last slice a
+    particle reaches and the one after (where the ray leaves the surface)."""
+    from sph_volume_render.gpu_shaders import skipping
+    monkeypatch.setattr(skipping, "RANGE_TILE", 1)
+    rng = np.random.default_rng(1)
+    pos = rng.normal(size=(12, 3)) * 0.3
+    few = Particles(pos, np.full(12, 0.25), np.full(12, 1.0), np.full(12, 10.0))
+    tf = TransferFunction.preset("fire", 1.0, 10.0, "log", 0.5)
+    s = RenderSettings(**dict(EXACT, transfer=tf, mode="hybrid", iso_values=(1e-6,),
+                              grid_scale=grid_scale))
+    with paths():
+        off = render(few, camera(), W, H, s)
+    with paths(column_ranges=True):
+        on = render(few, camera(), W, H, s)
+    assert on.stats["ray_ranges"]
+    assert (off.image.rgba[..., 3] > 0).mean() > 0.1     # the surface covers part of the view
+    same(on, off)
