@@ -108,14 +108,13 @@ def tile_slice_ranges(cx, cy, radius, first, last, width, height, tile, margin=0
     particles whose screen circle (pixel units, bottom-up rows, grown by ``margin``
     pixels) reaches the tile: (tiles_y, tiles_x, 2) int64, first >= stop where none does.
     Conservative: a pixel's ray meets particles only in its tile's range. None when the
-    circles are too many or too large to be worth it (then every ray loops over all)."""
+    circles cover too many tiles to be worth it (then every ray loops over all)."""
     tx, ty = -(-int(width) // tile), -(-int(height) // tile)
     out = np.empty((ty, tx, 2), np.int64)
     out[..., 0], out[..., 1] = np.iinfo(np.int64).max, 0
     some = np.flatnonzero(last >= first)
-    r = np.asarray(radius, float)[some] + margin
-    if not np.all(np.isfinite(r)):
-        return None
+    # circles reaching the eye plane (infinite) cover every tile
+    r = np.minimum(np.asarray(radius, float)[some], 2.0 * (width + height)) + margin
     x0 = np.clip(np.floor((cx[some] - r) / tile), 0, tx - 1).astype(np.int64)
     x1 = np.clip(np.floor((cx[some] + r) / tile), 0, tx - 1).astype(np.int64)
     y0 = np.clip(np.floor((cy[some] - r) / tile), 0, ty - 1).astype(np.int64)

@@ -91,3 +91,48 @@ def test_screen_circle_bounds_the_projected_sphere():
     dist = np.hypot(px - cx[:, None], py - cy[:, None])
     ok = np.isfinite(r)
     assert np.all(dist[ok] <= r[ok, None] * (1 + 1e-9))
+
+
+def test_particle_slice_ranges_and_tile_ranges_match_brute_force():
+    from sph_volume.slabs import particle_slice_ranges, tile_slice_ranges
+    rng = np.random.default_rng(2)
+    n, w, h, tile = 60, 50, 37, 8
+    counts = rng.integers(0, 4, n)                      # some particles have no pairs
+    counts[3] = 2
+    pid = np.repeat(np.arange(n), counts)
+    k = rng.integers(0, 90, len(pid))
+    first, last = particle_slice_ranges(np.column_stack([pid, k]).astype(np.float32), n)
+    for j in range(n):
+        mine = k[pid == j]
+        assert (first[j], last[j]) == ((mine.min(), mine.max()) if len(mine) else
+                                       (np.iinfo(np.int64).max, -1))
+    cx, cy = rng.uniform(-10, w + 10, n), rng.uniform(-10, h + 10, n)
+    r = rng.uniform(0, 12, n)
+    r[3] = np.inf                                       # reaches the eye plane: everywhere
+    got = tile_slice_ranges(cx, cy, r, first, last, w, h, tile, margin=1.5)
+    ty, tx = got.shape[:2]
+    assert (ty, tx) == (-(-h // tile), -(-w // tile))
+    rr = np.minimum(r, 2.0 * (w + h)) + 1.5
+    in_image = (cx + rr >= 0) & (cx - rr < w) & (cy + rr >= 0) & (cy - rr < h) & (last >= first)
+    for j in range(ty):
+        for i in range(tx):   # the tile's pixel area [i t, (i + 1) t) x [j t, (j + 1) t)
+            box = ((cx + rr >= i * tile) & (cx - rr < (i + 1) * tile) & (cy + rr >= j * tile)
+                   & (cy - rr < (j + 1) * tile)) | _edge(cx, cy, rr, i, j, tx, ty, tile)
+            hits = box & in_image
+            expect = (first[hits].min(), last[hits].max() + 1) if hits.any() else \
+                (np.iinfo(np.int64).max, 0)
+            assert tuple(got[j, i]) == expect, (i, j)
+            # every circle over the tile is in its range (the box only adds particles)
+            near = np.hypot(np.clip(cx, i * tile, (i + 1) * tile) - cx,
+                            np.clip(cy, j * tile, (j + 1) * tile) - cy) <= rr
+            assert not np.any(near & in_image & ~hits)
+    assert (got[..., 0] <= first[3]).all() and (got[..., 1] > last[3]).all()   # everywhere
+
+
+def _edge(cx, cy, rr, i, j, tx, ty, tile):
+    """Boxes beyond the image's last tile row/column count for that tile (clipped)."""
+    x_hit = ((cx + rr >= i * tile) & (cx - rr < (i + 1) * tile)) | \
+        ((i == tx - 1) & (cx - rr >= tx * tile)) | ((i == 0) & (cx + rr < 0))
+    y_hit = ((cy + rr >= j * tile) & (cy - rr < (j + 1) * tile)) | \
+        ((j == ty - 1) & (cy - rr >= ty * tile)) | ((j == 0) & (cy + rr < 0))
+    return x_hit & y_hit
