@@ -2,7 +2,8 @@
 
 Scenes: the SPlisHSPlasH dam-break frame (hybrid and DVR, 480x270) and a clustered cloud
 (default 1M particles at 256x256; --particles to change). Per scene and per setting
-("before": every speed path of issue 14 off; "after": all on) it prints the stage times
+("before": every speed path of issue 14 off; "after": all on; the faster of two frames,
+alternated) it prints the stage times
 (select, plan, resample, raycast, cull; with a GPU wait at every stage boundary so each
 stage's share is its own), pairs drawn, slabs drawn, and the image difference to "before".
 The issue's targets are for a real GPU: on a software rasteriser (llvmpipe) the numbers
@@ -34,6 +35,8 @@ from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 DAM = (Path(__file__).resolve().parents[2] / "shared" / "data" / "splishsplash"
        / "dam_break_frame_9_6859_particles.bgeo")
 STAGES = ("select", "plan", "resample", "raycast", "cull")
+#: Frames per setting; the machine is shared, so the faster of each is reported.
+REPEAT = 2
 
 
 def view_camera(p, direction, up, fov_deg=40.0):
@@ -91,8 +94,11 @@ def compare(title, p, cam, w, h, kw):
     off = {name: False for name in vars(render_mod.SPEED)}
     on = {name: True for name in vars(render_mod.SPEED)}
     frame(p, cam, w, h, kw, hier, on)        # compiles the shader variants
-    before, t0 = frame(p, cam, w, h, kw, hier, off)
-    after, t1 = frame(p, cam, w, h, kw, hier, on)
+    runs = {"off": [], "on": []}
+    for _ in range(REPEAT):                  # alternated, the faster of each kept
+        runs["off"].append(frame(p, cam, w, h, kw, hier, off))
+        runs["on"].append(frame(p, cam, w, h, kw, hier, on))
+    (before, t0), (after, t1) = (min(runs[k], key=lambda r: r[1]) for k in ("off", "on"))
     report("before", before, t0)
     report("after", after, t1, before)
     cull = before.timings["cull"]
