@@ -7,8 +7,9 @@ import numpy as np
 from ..sph_volume.occlusion import screen_circles
 from ..sph_volume.slabs import particle_slice_ranges, tile_slice_ranges
 
-#: Pixels per side of a tile of slice ranges.
-RANGE_TILE = 8
+#: Pixels per side of a tile of slice ranges (smaller: tighter ranges, but more
+#: (particle, tile) entries to reduce on the CPU; 16 keeps them near 3 per particle).
+RANGE_TILE = 16
 
 
 def zero_adds_nothing(tf):
@@ -28,10 +29,10 @@ def circles_of(prepared, grid, width, height):
 def ray_ranges(prepared, circles, grid, width, height, iso):
     """(RANGE_TILE, (tiles_y, tiles_x, 2) first/stop slice) over all datasets, or None.
 
-    A ray reads grid columns within 1 of its own (bilinear) and 1 more for iso normals:
-    circles grow by 3 grid columns and a pixel. Iso rays also need the slice after the
-    last occupied one (where the surface is left)."""
-    margin = 3.0 * max(width / grid.res_x, height / grid.res_y) + 1.0
+    A ray reads the grid within 1 column of its own (bilinear) and 1 more for iso normals:
+    circles grow by that many grid columns and half a pixel. Iso rays also need the slice
+    after the last occupied one (where the surface is left)."""
+    margin = (2.0 if iso else 1.0) * max(width / grid.res_x, height / grid.res_y) + 0.5
     tables = []
     for p, (cx, cy, r) in zip(prepared, circles):
         first, last = particle_slice_ranges(p.plan.pairs, p.plan.n_visible)

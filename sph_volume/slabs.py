@@ -125,12 +125,16 @@ def tile_slice_ranges(cx, cy, radius, first, last, width, height, tile, margin=0
     counts = nx * ny
     if counts.sum() > MAX_TILE_ENTRIES:
         return None
-    owner = np.repeat(np.arange(len(some)), counts)
-    offset = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    nx_o = np.maximum(nx[owner], 1)
-    ix, iy = x0[owner] + offset % nx_o, y0[owner] + offset // nx_o
-    flat = iy * tx + ix
     k0, k1 = out[..., 0].ravel(), out[..., 1].ravel()
-    np.minimum.at(k0, flat, first[some][owner])
-    np.maximum.at(k1, flat, last[some][owner] + 1)
+    lo, hi = first[some], last[some] + 1
+    one = counts == 1                     # most circles: one tile, no expansion needed
+    np.minimum.at(k0, y0[one] * tx + x0[one], lo[one])
+    np.maximum.at(k1, y0[one] * tx + x0[one], hi[one])
+    many = np.flatnonzero(counts > 1)
+    c = counts[many]
+    owner = np.repeat(many, c)
+    offset = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
+    ix, iy = x0[owner] + offset % nx[owner], y0[owner] + offset // nx[owner]
+    np.minimum.at(k0, iy * tx + ix, lo[owner])
+    np.maximum.at(k1, iy * tx + ix, hi[owner])
     return np.stack([k0, k1], axis=-1).reshape(ty, tx, 2)

@@ -86,7 +86,7 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":
-        pairs = pairs[covers_pixel_centre(v4, pairs, grid, kernel.support)]
+        pairs = _drop_uncovered(v4, pairs, grid, kernel.support)
     return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx),
                      n_all - len(pairs))
 
@@ -96,6 +96,26 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
 COVER_SLACK = 1e-2
 #: Pairs per block in covers_pixel_centre (bounds its float64 temporaries).
 COVER_BLOCK = 1 << 20
+
+
+#: Particles whose support radius is below this many voxels have their pairs tested by
+#: covers_pixel_centre; wider ones cover a pixel centre in all but their outermost slices,
+#: and testing every pair costs more on the CPU than the GPU would spend on them.
+SMALL_VOXELS = 2.0
+
+
+def _drop_uncovered(view, pairs, grid, support):
+    """``pairs`` without those of small particles that cover no pixel centre (see
+    covers_pixel_centre; which pairs are tested only decides how many go, never the image)."""
+    radius_voxels = support * view[:, 3].astype(np.float64) / grid.voxel_width(
+        view[:, 2].astype(np.float64))
+    small = radius_voxels < SMALL_VOXELS
+    if not small.any():
+        return pairs
+    test = np.flatnonzero(small[pairs[:, 0].astype(np.int64)])
+    keep = np.ones(len(pairs), bool)
+    keep[test] = covers_pixel_centre(view, pairs[test], grid, support)
+    return pairs[keep]
 
 
 def centre_plane_boxes(view, pairs, grid, support):
