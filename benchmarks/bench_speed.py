@@ -154,6 +154,28 @@ def pair_costs(res, kernel_name="cubic_spline", bins=4, per_draw=(16, 4096)):
               f"{1e3 * dt / n_draws:.2f} ms/draw", flush=True)
 
 
+def swift_deposition(p, res):
+    """Seconds of swiftsimio's own voxel deposition of the cloud into res^3 (the faster of
+    two calls after one that compiles it), or None without swiftsimio."""
+    try:
+        from swiftsimio.visualisation.volume_render_backends import scatter
+    except ImportError:
+        print("  (swiftsimio not installed: no deposition to compare with)")
+        return None
+    lo = p.positions.min(axis=0)
+    size = float((p.positions.max(axis=0) - lo).max())
+    x, y, z = ((p.positions - lo) / size).T
+    m = p.mass.astype(np.float32)
+    h = (p.smoothing_length / size).astype(np.float32)
+    scatter(x[:100], y[:100], z[:100], m[:100], h[:100], 8)
+    best = np.inf
+    for _ in range(2):
+        t = time.perf_counter()
+        scatter(x, y, z, m, h, res)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--particles", type=int, default=1_000_000)
@@ -177,11 +199,18 @@ def main():
                 compare("dam-break (hybrid, 16-slice slabs: a cull step after each)", p, cam, 480, 270,
                         slabs)
     p, cam, kw = cloud_scene(args.particles)
-    _, before = compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
+    t_default, before = compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
     pair_costs(before)
-    compare("clustered cloud (exact: LOD, culling, termination off)", p, cam, args.res,
-            args.res, dict(kw, lod_threshold=0.0, occlusion_transmittance=0.0,
-                           terminate_transmittance=0.0))
+    t_exact, _ = compare("clustered cloud (exact: LOD, culling, termination off)", p, cam,
+                         args.res, args.res, dict(kw, lod_threshold=0.0,
+                                                  occlusion_transmittance=0.0,
+                                                  terminate_transmittance=0.0))
+    t_swift = swift_deposition(p, args.res)
+    if t_swift:
+        print(f"  swiftsimio scatter into {args.res}^3 (numba, compiled before timing): "
+              f"{t_swift:.2f} s; ours after: defaults {t_default / t_swift:.2f}x (target "
+              f"<= 0.5x), exact {t_exact / t_swift:.2f}x (target <= 1.0x), same run",
+              flush=True)
     budget = dict(kw, memory_budget_mb=16 * args.res * args.res * 8 / 2 ** 20,
                   transfer=replace(kw["transfer"], unit_length=kw["transfer"].unit_length / 1e3))
     compare("clustered cloud (16-slice slabs, a 1000x denser table: clumps turn opaque)", p, cam,
