@@ -215,8 +215,11 @@ def main():
                   transfer=replace(kw["transfer"], unit_length=kw["transfer"].unit_length / 1e3))
     compare("clustered cloud (16-slice slabs, a 1000x denser table: clumps turn opaque)", p, cam,
             args.res, args.res, budget)
-    print("  targets (1M at 256^2: defaults <= 0.5x, exact <= 1.0x swiftsimio's 256^3 "
-          "deposition) need a real GPU and swiftsimio in the same run: not judged here")
+    import gpu
+    if "llvmpipe" in gpu.platform.renderer_get() or "lavapipe" in gpu.platform.renderer_get():
+        print("  a software rasteriser ran the GPU stages: the targets (1M at 256^2: defaults "
+              "<= 0.5x, exact <= 1.0x swiftsimio's 256^3 deposition; dam-break <= 2 s) are "
+              "for a real GPU and are not judged here")
 
 
 if __name__ == "__main__":
