@@ -19,8 +19,8 @@ from ..sph_volume.splatting import TEX_WIDTH
 
 from .capabilities import capabilities
 from .shaders import resample_shader
-from .textures import (data_texture, layer_framebuffer, read_layers, slice_depth_texture,
-                       table_texture, unit_quad)
+from .textures import (data_texture, layer_framebuffer, read_layers, read_pixels,
+                       slice_depth_texture, table_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
@@ -28,6 +28,10 @@ BYTES_PER_VOXEL = 8
 MAX_ARRAY_LAYERS = 2048
 #: Pairs drawn per instanced call; each call's pair list fits one data texture.
 PAIRS_PER_DRAW = TEX_WIDTH * 1024
+#: Pixels of margin around a point-sampled pair's quad: far above float32 rounding of its
+#: corners (1e-5 px at 4096 px), so every pixel centre in the support stays inside and the
+#: image is the same as with the 1-pixel margin the area rules need, for fewer fragments.
+POINT_QUAD_MARGIN = 0.01
 
 
 #: The table each footprint rule samples, and how it is made (float64, then rounded).
@@ -59,8 +63,10 @@ class SlabResampler:
     its own, or (several datasets in one frame) ``depth`` layers of a shared one from
     ``layer_offset`` on, which the caller clears once per slab."""
 
-    def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0):
+    def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0,
+                 tight_quads=True):
         self.grid = grid
+        self.point_margin = POINT_QUAD_MARGIN if tight_quads else 1.0
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
@@ -138,6 +144,10 @@ class SlabResampler:
                                         for k in range(self.depth)]
         return self._layer_framebuffers
 
+    def wait(self):
+        """Block until every queued splat into the slab texture is done (a 1-pixel read)."""
+        read_pixels(self.framebuffer or self.layer_framebuffers()[0], 1, 1, 2)
+
     def read_layers(self, first, stop):
         """Layers [first, stop) of the slab texture: (stop - first, res_y, res_x, 2)."""
         return read_layers(self.layer_framebuffers()[first:stop], self.grid.res_x,
@@ -165,6 +175,8 @@ class SlabResampler:
             shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
             shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
             shader.uniform_sampler("slice_depths", self.depth_tex)
+            shader.uniform_float("quad_margin",
+                                 self.point_margin if rule == footprint.POINT else 1.0)
             table = TABLE_OF_RULE.get(rule)
             if table:
                 shader.uniform_sampler(table, self._table(table))
