@@ -7,8 +7,10 @@ Without ``--sim-python`` the real SPlisHSPlasH frames in ../shared/data are read
 nothing given (``io.read(path)``): h and mass against the simulator's (r = 0.025, rest
 density 1000; m = c rho0 (2r)^3 with the c the frame's densities tell), and the read +
 estimate time in seconds per million particles, on the frame itself (fixed costs
-dominate a 7k-particle frame) and on the frame tiled to about a million particles
-(target <= 1 s/M).
+dominate a 7k-particle frame) and on the frame tiled to about a million particles,
+gzip'ed as partio writes it and raw, side by side with the split into stages (target
+<= 1 s/M), and the peak allocation against the decoded file. ``--baseline HEAD`` also
+times the default read by that revision's readers, taking turns with this tree's.
 
 ``--sim-python`` is an interpreter with ``pysplishsplash`` installed (it cannot live in the
 test venvs: it pins its own NumPy and needs ``LD_PRELOAD`` of the system libGLdispatch, see
@@ -114,7 +116,111 @@ def tiled_bgeo(p, out, target=1_000_000, compress=True):
     return len(x)
 
 
-def real_frames():
+STAGES = ("decompress", "parse", "float64", "tree", "solve")
+
+
+def stages(path, repeat=3):
+    """Median seconds of the default read of a .bgeo ("total") and of its stages, each
+    run on its own: decompress (or read), parse (views of the records), float64
+    positions, k-d tree (build + the sample's 64 nearest), density solve; "rest" is the
+    total less these (fields, checks, Particles)."""
+    from sph_volume.io import read
+    from sph_volume.io.bgeo import _payload, parse_bgeo
+    from sph_volume.io.spacing import radius_from_density, sample_distances
+    steps = (lambda v: _payload(path), lambda v: parse_bgeo(path, v),
+             lambda v: (np.asarray(v[0], dtype=np.float64), v[1]["density"]),
+             lambda v: (v, sample_distances(v[0])),
+             lambda v: radius_from_density(v[0][0], v[0][1], 1000.0, v[1]))
+    rows = []
+    for _ in range(repeat):
+        row, v = [], None
+        for step in steps:
+            t = time.perf_counter()
+            v = step(v)
+            row.append(time.perf_counter() - t)
+        del v
+        t = time.perf_counter()
+        read(path)
+        rows.append(row + [time.perf_counter() - t])
+    out = dict(zip(STAGES + ("total",), np.median(rows, axis=0).tolist()))
+    out["rest"] = out["total"] - sum(out[k] for k in STAGES)
+    return out
+
+
+TIMER = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+from sph_volume.io import read
+out = []
+for f in sys.argv[2:]:
+    read(f)   # warm: imports, page cache
+    t = time.perf_counter()
+    read(f)
+    out.append(time.perf_counter() - t)
+print(json.dumps(out))
+"""
+
+
+def alternate(files, baseline, rounds=5):
+    """{"baseline": seconds per file, "this tree": ...}: medians of the default read by
+    the readers of git revision ``baseline`` and by this tree's, in subprocesses that
+    take turns (the machine's other load hits both alike)."""
+    times = {"baseline": [], "this tree": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        tar = subprocess.run(["git", "-C", str(ROOT), "archive", baseline, "sph_volume"],
+                             check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=tar, check=True)
+        for _ in range(rounds):
+            for key, root in (("baseline", tmp), ("this tree", str(ROOT))):
+                r = subprocess.run([sys.executable, "-c", TIMER, root, *map(str, files)],
+                                   check=True, capture_output=True, text=True)
+                times[key].append(json.loads(r.stdout))
+    return {k: np.median(v, axis=0) for k, v in times.items()}
+
+
+def peak_ratio(path):
+    """Peak Python/NumPy allocation of a default read (tracemalloc) / the decoded size."""
+    import tracemalloc
+    from sph_volume.io import read
+    from sph_volume.io.bgeo import _payload
+    decoded = len(_payload(path))
+    tracemalloc.start()
+    read(path)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / decoded
+
+
+def tiled_table(p, r, c, baseline=None):
+    """The frame tiled to about a million particles, gzip'ed and raw: h and mass against
+    the simulator's, s/M of the read and of its stages side by side, peak memory."""
+    from sph_volume.io import read
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {gz: Path(tmp) / f"tiled_{gz}.bgeo" for gz in ("gzip", "raw")}
+        n = [tiled_bgeo(p, f, compress=gz == "gzip") for gz, f in files.items()][0]
+        cols = {gz: stages(f) for gz, f in files.items()}
+        q = read(files["gzip"])
+        peaks = {gz: peak_ratio(f) for gz, f in files.items()}
+        alt = alternate(list(files.values()), baseline) if baseline else None
+    print(f"\nthe frame tiled x{n // len(p)} ({n} particles): h {_rel(q.smoothing_length, 2 * r)}"
+          f", mass {_rel(q.mass, c * 1000.0 * (2 * r) ** 3) if c else 'n/a'} vs the simulator's")
+    print(f"{'s per million particles':30s} {'gzip':>7s} {'raw':>7s}")
+    for k in STAGES + ("rest", "total"):
+        print(f"{k:30s} {cols['gzip'][k] / n * 1e6:7.3f} {cols['raw'][k] / n * 1e6:7.3f}")
+    print(f"{'peak memory / decoded file':30s} {peaks['gzip']:7.2f} {peaks['raw']:7.2f}")
+    if alt:
+        for k, v in alt.items():
+            label = f"{k} ({baseline})" if k == "baseline" else k
+            print(f"{label[:30]:30s} " + " ".join(f"{t / n * 1e6:7.3f}" for t in v)
+                  + "   (alternating subprocesses, median)")
+    print("target: read + estimate <= 1 s/M")
+
+
+def _rel(values, truth):
+    return f"{float(np.median(values)) / truth - 1:+.2%}"
+
+
+def real_frames(baseline=None):
     rows = []
     for name, r, c in REAL_FRAMES:
         path = SHARED / name
@@ -123,29 +229,19 @@ def real_frames():
             continue
         p, dt = timed_read(path)
         est = p.attributes["particle_radius_estimate"]
-        row = {"frame": name, "n": len(p), "r_true": r, "r_estimate": est,
-               "h_rel": float(np.median(p.smoothing_length)) / (2 * r) - 1,
-               "mass_rel": (float(np.median(p.mass)) / (c * 1000.0 * (2 * r) ** 3) - 1)
-               if c else None, "seconds": dt, "s_per_million": dt / len(p) * 1e6}
-        rows.append(row)
-        if name.endswith(".bgeo"):
-            for gz in (True, False):
-                with tempfile.TemporaryDirectory() as tmp:
-                    big = Path(tmp) / "tiled.bgeo"
-                    n = tiled_bgeo(p, big, compress=gz)
-                    q, dt_big = timed_read(big, repeat=2)
-                rows.append({"frame": f"  tiled x{n // len(p)}, {'gzip' if gz else 'raw'}",
-                             "n": n, "h_rel": float(np.median(q.smoothing_length)) / (2 * r) - 1,
-                             "mass_rel": (float(np.median(q.mass)) / (c * 1000.0 * (2 * r) ** 3)
-                                          - 1) if c else None,
-                             "seconds": dt_big, "s_per_million": dt_big / n * 1e6})
-    print(f"{'frame':46s} {'n':>8s} {'h vs sim':>9s} {'m vs sim':>9s} {'s':>7s} "
-          f"{'s/M':>7s}")
+        rows.append({"frame": name, "n": len(p), "r_true": r, "r_estimate": est,
+                     "h_rel": float(np.median(p.smoothing_length)) / (2 * r) - 1,
+                     "mass_rel": (float(np.median(p.mass)) / (c * 1000.0 * (2 * r) ** 3) - 1)
+                     if c else None, "seconds": dt, "s_per_million": dt / len(p) * 1e6})
+    print(f"{'frame':46s} {'n':>8s} {'h vs sim':>9s} {'m vs sim':>9s} {'s':>7s}")
     for row in rows:
         m = f"{row['mass_rel']:+9.2%}" if row["mass_rel"] is not None else f"{'n/a':>9s}"
         print(f"{row['frame']:46s} {row['n']:8d} {row['h_rel']:+9.2%} {m} "
-              f"{row['seconds']:7.3f} {row['s_per_million']:7.2f}")
-    print("target: h and mass within 2% of the simulator's; read + estimate <= 1 s/M")
+              f"{row['seconds']:7.3f}")
+    print("target: h and mass within 2% of the simulator's")
+    for name, r, c in REAL_FRAMES:
+        if name.endswith(".bgeo") and (SHARED / name).exists():
+            tiled_table(timed_read(SHARED / name)[0], r, c, baseline)
     return rows
 
 
@@ -155,9 +251,12 @@ def main(argv=None):
                     help="an interpreter with pysplishsplash: simulate fresh frames")
     ap.add_argument("--radius", type=float, default=0.025)
     ap.add_argument("--stop", type=float, default=0.6)
+    ap.add_argument("--baseline", default=None, metavar="GIT_REV",
+                    help="also time the default read by this revision's readers, taking "
+                         "turns with this tree's (e.g. HEAD)")
     a = ap.parse_args(argv)
     if a.sim_python is None:
-        real_frames()
+        real_frames(a.baseline)
         return
     with tempfile.TemporaryDirectory() as out:
         frames = simulate(a.sim_python, a.radius, a.stop, out)

@@ -148,7 +148,10 @@ def _kdtree_query(data, queries, k):
         from pykdtree.kdtree import KDTree
     except ImportError:
         return _knn_numpy(data, queries, k)
-    d, _ = KDTree(data).query(queries, k=k)
+    # few queries against many points (the radius estimate's sample): the build is the
+    # cost, and leaves of 128 halve it (same distances; pykdtree's default is 16)
+    leaf = 128 if 16 * len(queries) < len(data) else 16
+    d, _ = KDTree(data, leafsize=leaf).query(queries, k=k)
     return np.asarray(d, dtype=np.float64).reshape(len(queries), k)
 
 

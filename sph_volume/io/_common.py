@@ -93,6 +93,8 @@ def require_finite(path, field, arr):
     arr = np.asarray(arr)
     if arr.dtype.kind not in "fc":
         return
+    if np.isfinite(np.sum(arr)):   # one pass; a sum that overflows gets the full check
+        return
     bad = ~np.isfinite(arr)
     if bad.any():
         flat = np.flatnonzero(bad.reshape(len(arr), -1).any(axis=1)) if arr.ndim else [0]
@@ -199,12 +201,12 @@ def add_array_fields(name, arr, fields, names, source, key=None):
     arr = np.asarray(arr)
     if arr.dtype.kind not in "biuf":
         return
-    arr = arr.astype(np.float64)
+    # float64 column by column (vector_to_fields too): no float64 copy of an (N, k) whole
     if arr.ndim == 2 and arr.shape[1] == 1:
         arr = arr[:, 0]
     if arr.ndim == 1:
         k = key(name) if key else name
-        fields[k] = arr
+        fields[k] = arr.astype(np.float64)
         names[k] = source
     elif arr.ndim == 2 and arr.shape[1] == 3:
         if name.lower() in VELOCITY_NAMES:
@@ -216,7 +218,7 @@ def add_array_fields(name, arr, fields, names, source, key=None):
         names.update({k: source for k in new})
     elif arr.ndim == 2:
         for j in range(arr.shape[1]):
-            fields[f"{name}_{j}"] = arr[:, j]
+            fields[f"{name}_{j}"] = np.array(arr[:, j], dtype=np.float64)
             names[f"{name}_{j}"] = source
 
 

@@ -19,30 +19,60 @@ k-nearest-neighbour estimation.
 """
 from __future__ import annotations
 
-import gzip
 import zlib
 
 import numpy as np
 
 from ..errors import ReaderError
-from ._common import reader_entry, GZIP_MAGIC, check_file, read_head, add_array_fields, wrap_errors
+from ._common import reader_entry, GZIP_MAGIC, check_file, add_array_fields, wrap_errors
 from .fluid import DEFAULT_KNN, DEFAULT_REST_DENSITY, complete_fluid
 
 _TRAILER = b"\x00\xff"   # partio's end of a geometry
 _MAX_BYTES = 1 << 34  # refuse a decompressed size beyond 16 GiB (corrupt sizes)
 
 
+_IN_CHUNK = 1 << 16    # compressed bytes read at a time (small: measured faster)
+_OUT_CHUNK = 1 << 20   # at most this much output per zlib call (bounds a zip bomb's step)
+
+
+def _gunzip(path, fh, first):
+    """The decompressed bytes of a gzip file (all members), read in chunks: neither the
+    whole compressed file nor a list of output chunks is held beside the output, which
+    grows in place (one bytearray)."""
+    out, d, pending = bytearray(), zlib.decompressobj(wbits=31), first
+    while True:
+        if not pending:
+            pending = fh.read(_IN_CHUNK)
+            if not pending:
+                break
+        out += d.decompress(pending, _OUT_CHUNK)
+        pending = d.unconsumed_tail
+        if len(out) > _MAX_BYTES:
+            raise ReaderError(path, f"decompresses to more than {_MAX_BYTES} bytes "
+                                    "(corrupt file?)", field="file")
+        if d.eof:   # a member ends: another may follow (zero padding may too)
+            pending = (d.unused_data or fh.read(_IN_CHUNK)).lstrip(b"\x00")
+            if not pending:
+                pending = fh.read().lstrip(b"\x00")
+                if not pending:
+                    return out
+            d = zlib.decompressobj(wbits=31)
+    raise ReaderError(path, f"gzip stream is corrupt or truncated: the file ends inside "
+                            f"a compressed member (after {len(out)} decompressed bytes)",
+                      field="file")
+
+
 def _payload(path):
-    head = read_head(path, 4)
-    with wrap_errors(path, field="file", what="read"):
-        raw = open(path, "rb").read()
-    if head.startswith(GZIP_MAGIC):
+    with wrap_errors(path, field="file", what="read"), open(path, "rb") as fh:
+        head = fh.read(_IN_CHUNK)
+        if not head.startswith(GZIP_MAGIC):
+            fh.seek(0)
+            return fh.read()
         try:
-            return gzip.decompress(raw)
-        except (OSError, EOFError, zlib.error, ValueError) as exc:
+            return _gunzip(path, fh, head)
+        except zlib.error as exc:
             raise ReaderError(path, f"gzip stream is corrupt or truncated: {exc}",
                               field="file") from None
-    return raw
 
 
 def parse_bgeo(path, data):

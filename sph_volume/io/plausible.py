@@ -22,40 +22,58 @@ FAR = 1e6
 MASS_SPAN = 1e30
 
 
+def _centre_and_scale(positions, h):
+    """(per-axis medians, scale): one partition of one column copy per axis gives its
+    quartiles and median together."""
+    x = np.asarray(positions)
+    centre, extent = np.zeros(x.shape[1]), 0.0
+    for j in range(x.shape[1]):
+        q25, q50, q75 = np.percentile(x[:, j], [25, 50, 75])
+        centre[j] = q50
+        if len(x) > 1:
+            extent = max(extent, 2.0 * float(q75 - q25))
+    return centre, max(extent, _median(h))
+
+
+def _median(a):
+    a = np.asarray(a)
+    lo, hi = a.min(), a.max()
+    return float(lo) if lo == hi else float(np.median(a))   # constant h: no partition
+
+
 def data_scale(positions, h):
-    x = np.asarray(positions, dtype=np.float64)
-    extent = 0.0
-    if len(x) > 1:   # one axis at a time: a column's copy, not the whole (N, 3) array's
-        extent = 2.0 * max(float(np.subtract(*np.percentile(x[:, j], [75, 25])))
-                           for j in range(x.shape[1]))
-    return max(extent, float(np.median(h)))
+    return _centre_and_scale(positions, h)[1]
 
 
-def _far_from_centre(positions, limit):
-    """Indices of the particles farther than ``limit`` from the median on some axis
-    (axis by axis, so the temporaries are one column, not (N, 3))."""
-    far = np.zeros(len(positions), dtype=bool)
+def _far_from_centre(positions, centre, limit):
+    """Indices of the particles farther than ``limit`` from ``centre`` on some axis
+    (axis by axis, so the temporaries are one column, not (N, 3); an axis whose extremes
+    are within the limit needs no temporaries at all)."""
+    far = None
     for j in range(positions.shape[1]):
         col = positions[:, j]
-        far |= np.abs(col - np.median(col)) > limit
-    return np.flatnonzero(far)
+        if col.max() - centre[j] <= limit and centre[j] - col.min() <= limit:
+            continue
+        far = np.zeros(len(positions), dtype=bool) if far is None else far
+        far |= np.abs(col - centre[j]) > limit
+    return np.zeros(0, dtype=np.intp) if far is None else np.flatnonzero(far)
 
 
 def check_plausible(path, positions, h, mass, names):
     """Warnings (list of str) for stray positions; ReaderError for absurd h or masses."""
-    scale = data_scale(positions, h)
-    big = np.flatnonzero(h > FAR * scale)
-    if len(big):
-        i = int(big[0])
+    centre, scale = _centre_and_scale(positions, h)
+    if h.max() > FAR * scale:
+        i = int(np.flatnonzero(h > FAR * scale)[0])
         raise ReaderError(path, f"h = {h[i]:.3g} at index {i} is more than {FAR:.0e} x the "
                                 f"data's extent ({scale:.3g}): corrupt value?",
                           field=names.get("smoothing_length", "smoothing_length"))
-    pos_m = mass[mass > 0]
-    if len(pos_m) and pos_m.max() > MASS_SPAN * pos_m.min():
-        raise ReaderError(path, f"masses span {pos_m.min():.3g} to {pos_m.max():.3g}, more "
+    m_max = mass.max()
+    m_min = np.min(mass, where=mass > 0, initial=np.inf)   # smallest positive mass
+    if m_max > 0 and m_max > MASS_SPAN * m_min:
+        raise ReaderError(path, f"masses span {m_min:.3g} to {m_max:.3g}, more "
                                 f"than a factor {MASS_SPAN:.0e}: corrupt values?",
                           field=names.get("mass", "mass"))
-    far = _far_from_centre(positions, FAR * scale)
+    far = _far_from_centre(positions, centre, FAR * scale)
     if len(far) == 0:
         return []
     i = int(far[0])
