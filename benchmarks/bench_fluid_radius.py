@@ -131,6 +131,7 @@ def stages(path, repeat=3):
              lambda v: (np.asarray(v[0], dtype=np.float64), v[1]["density"]),
              lambda v: (v, sample_distances(v[0])),
              lambda v: radius_from_density(v[0][0], v[0][1], 1000.0, v[1]))
+    read(path)   # a first read (imports, fresh heap) apart: see alternate()
     rows = []
     for _ in range(repeat):
         row, v = [], None
@@ -148,23 +149,27 @@ def stages(path, repeat=3):
 
 
 TIMER = r"""
-import json, sys, time
+import json, sys, time, tracemalloc
 sys.path.insert(0, sys.argv[1])
 from sph_volume.io import read
 out = []
 for f in sys.argv[2:]:
-    read(f)   # warm: imports, page cache
-    t = time.perf_counter()
+    t = [time.perf_counter()]
+    for _ in range(2):   # the process's first read (imports, fresh heap), then another
+        read(f)
+        t.append(time.perf_counter())
+    tracemalloc.start()
     read(f)
-    out.append(time.perf_counter() - t)
+    out.append([t[1] - t[0], t[2] - t[1], tracemalloc.get_traced_memory()[1]])
+    tracemalloc.stop()
 print(json.dumps(out))
 """
 
 
 def alternate(files, baseline, rounds=5):
-    """{"baseline": seconds per file, "this tree": ...}: medians of the default read by
-    the readers of git revision ``baseline`` and by this tree's, in subprocesses that
-    take turns (the machine's other load hits both alike)."""
+    """{"baseline": per file [first read s, second read s, peak bytes], "this tree":
+    ...}: medians of the default read by the readers of git revision ``baseline`` and by
+    this tree's, in subprocesses that take turns (other load hits both alike)."""
     times = {"baseline": [], "this tree": []}
     with tempfile.TemporaryDirectory() as tmp:
         tar = subprocess.run(["git", "-C", str(ROOT), "archive", baseline, "sph_volume"],
@@ -178,12 +183,16 @@ def alternate(files, baseline, rounds=5):
     return {k: np.median(v, axis=0) for k, v in times.items()}
 
 
+def decoded_size(path):
+    from sph_volume.io.bgeo import _payload
+    return len(_payload(path))
+
+
 def peak_ratio(path):
     """Peak Python/NumPy allocation of a default read (tracemalloc) / the decoded size."""
     import tracemalloc
     from sph_volume.io import read
-    from sph_volume.io.bgeo import _payload
-    decoded = len(_payload(path))
+    decoded = decoded_size(path)
     tracemalloc.start()
     read(path)
     peak = tracemalloc.get_traced_memory()[1]
@@ -201,18 +210,23 @@ def tiled_table(p, r, c, baseline=None):
         cols = {gz: stages(f) for gz, f in files.items()}
         q = read(files["gzip"])
         peaks = {gz: peak_ratio(f) for gz, f in files.items()}
+        decoded = {gz: decoded_size(f) for gz, f in files.items()}
         alt = alternate(list(files.values()), baseline) if baseline else None
-    print(f"\nthe frame tiled x{n // len(p)} ({n} particles): h {_rel(q.smoothing_length, 2 * r)}"
-          f", mass {_rel(q.mass, c * 1000.0 * (2 * r) ** 3) if c else 'n/a'} vs the simulator's")
+    m = _rel(q.mass, c * 1000.0 * (2 * r) ** 3) if c else "n/a"
+    print(f"\nthe frame tiled x{n // len(p)} ({n} particles): h "
+          f"{_rel(q.smoothing_length, 2 * r)}, mass {m} vs the simulator's")
     print(f"{'s per million particles':30s} {'gzip':>7s} {'raw':>7s}")
     for k in STAGES + ("rest", "total"):
         print(f"{k:30s} {cols['gzip'][k] / n * 1e6:7.3f} {cols['raw'][k] / n * 1e6:7.3f}")
     print(f"{'peak memory / decoded file':30s} {peaks['gzip']:7.2f} {peaks['raw']:7.2f}")
     if alt:
+        print("alternating subprocesses, median of 5: s/M of the first read / of another, "
+              "peak / decoded")
         for k, v in alt.items():
             label = f"{k} ({baseline})" if k == "baseline" else k
-            print(f"{label[:30]:30s} " + " ".join(f"{t / n * 1e6:7.3f}" for t in v)
-                  + "   (alternating subprocesses, median)")
+            print(f"{label[:30]:30s} " + "   ".join(
+                f"{gz} {t1 / n * 1e6:.3f} / {t2 / n * 1e6:.3f}, {pk / decoded[gz]:.2f}"
+                for gz, (t1, t2, pk) in zip(files, v)))
     print("target: read + estimate <= 1 s/M")
 
 

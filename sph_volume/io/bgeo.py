@@ -159,18 +159,27 @@ def parse_bgeo(path, data):
     return pts["P"][:, :3], out, {"bgeo_version": version, "n_prims": nprims}
 
 
-@reader_entry
-def read_bgeo(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-              knn_hfact=1.0, fields=None):
-    """Read a partio/SPlisHSPlasH ``.bgeo`` (see :mod:`sph_volume.io.fluid` for h and m)."""
-    path = check_file(path)
-    data = _payload(path)
-    pos, raw, info = parse_bgeo(path, data)
+def _float64_fields(raw, fields):
+    """(fields, their names in the file) from the attribute views of :func:`parse_bgeo`."""
     flds, names = {}, {"positions": "P"}
     for name, a in raw.items():
         if name == "id" and (fields is None or "id" not in fields):
             continue
         add_array_fields(name, a, flds, names, name)
+    return flds, names
+
+
+@reader_entry
+def read_bgeo(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
+              knn_hfact=1.0, fields=None):
+    """Read a partio/SPlisHSPlasH ``.bgeo`` (see :mod:`sph_volume.io.fluid` for h and m)."""
+    path = check_file(path)
+    pos, raw, info = parse_bgeo(path, _payload(path))
+    flds, names = _float64_fields(raw, fields)
+    # positions and fields are float64 copies now: dropping the views drops the
+    # decompressed file before h, mass and the checks allocate (peak memory)
+    pos = np.asarray(pos, dtype=np.float64)
+    del raw
     attrs = {"code": "partio/bgeo (SPlisHSPlasH)", "format": "bgeo", **info}
     keep = None
     if fields is not None:

@@ -1,8 +1,8 @@
 """Values no simulation writes: caught when a file is read, not when a render hangs.
 
 The scale of the data is twice the interquartile range of the positions on the widest axis
-(the width of a uniform box; quartiles, so outliers do not set it) or the median h,
-whichever is larger. Then:
+(the width of a uniform box; quartiles, so outliers do not set it; from a sample of
+``SAMPLE`` particles in large files) or the median h, whichever is larger. Then:
 
 * a smoothing length beyond ``FAR`` x that scale (h = 4.9e37 in a metre-sized frame) is
   an error: it would put one particle's support over everything;
@@ -22,17 +22,20 @@ FAR = 1e6
 MASS_SPAN = 1e30
 
 
+#: the quartiles and medians come from at most this many particles (a fixed random
+#: sample): good to about 0.5% of the extent, which a threshold of 1e6 x it cannot feel,
+#: and a partition of 64k values instead of three of N (0.07 s per million particles)
+SAMPLE = 1 << 16
+
+
 def _centre_and_scale(positions, h):
-    """(per-axis medians, scale): one partition of one column copy per axis gives its
-    quartiles and median together."""
+    """(per-axis medians, scale) from the quartiles and median of each axis."""
     x = np.asarray(positions)
-    centre, extent = np.zeros(x.shape[1]), 0.0
-    for j in range(x.shape[1]):
-        q25, q50, q75 = np.percentile(x[:, j], [25, 50, 75])
-        centre[j] = q50
-        if len(x) > 1:
-            extent = max(extent, 2.0 * float(q75 - q25))
-    return centre, max(extent, _median(h))
+    if len(x) > SAMPLE:
+        x = x[np.sort(np.random.default_rng(0).integers(0, len(x), SAMPLE))]
+    q25, q50, q75 = np.percentile(x, [25, 50, 75], axis=0)
+    extent = 2.0 * float(np.max(q75 - q25)) if len(x) > 1 else 0.0
+    return q50, max(extent, _median(h))
 
 
 def _median(a):
@@ -46,17 +49,15 @@ def data_scale(positions, h):
 
 
 def _far_from_centre(positions, centre, limit):
-    """Indices of the particles farther than ``limit`` from ``centre`` on some axis
-    (axis by axis, so the temporaries are one column, not (N, 3); an axis whose extremes
-    are within the limit needs no temporaries at all)."""
-    far = None
+    """Indices of the particles farther than ``limit`` from ``centre`` on some axis (axis
+    by axis, so the temporaries are one column, not (N, 3)). The usual case costs two
+    reductions over the flat array: no value is beyond the limit from every centre."""
+    if positions.max() - centre.min() <= limit and centre.max() - positions.min() <= limit:
+        return np.zeros(0, dtype=np.intp)
+    far = np.zeros(len(positions), dtype=bool)
     for j in range(positions.shape[1]):
-        col = positions[:, j]
-        if col.max() - centre[j] <= limit and centre[j] - col.min() <= limit:
-            continue
-        far = np.zeros(len(positions), dtype=bool) if far is None else far
-        far |= np.abs(col - centre[j]) > limit
-    return np.zeros(0, dtype=np.intp) if far is None else np.flatnonzero(far)
+        far |= np.abs(positions[:, j] - centre[j]) > limit
+    return np.flatnonzero(far)
 
 
 def check_plausible(path, positions, h, mass, names):
