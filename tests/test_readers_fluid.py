@@ -184,3 +184,30 @@ def test_mass_copied_from_density_is_dropped_before_the_h_convention_check(tmp_p
     assert "mass_ignored" in q.attributes
     assert "density check" not in q.attributes["h_convention_check"], q.attributes
     np.testing.assert_array_equal(q.smoothing_length, 0.1)
+
+
+def test_gzip_bgeo_streamed_in_small_chunks_reads_as_the_raw_file(tmp_path, monkeypatch):
+    """The gzip'ed file is inflated in chunks into one growing buffer: with chunks far
+    smaller than the file, over two gzip members and partio-like zero padding, the
+    particles are the raw file's bit for bit; a cut inside the stream is an error."""
+    import gzip
+    from sph_volume import ReaderError
+    from sph_volume.io import bgeo
+    monkeypatch.setattr(bgeo, "_IN_CHUNK", 997)      # odd sizes: chunk ends fall anywhere
+    monkeypatch.setattr(bgeo, "_OUT_CHUNK", 1531)
+    data = gzip.decompress(shared_data(BGEO).read_bytes())
+    raw, two = tmp_path / "raw.bgeo", tmp_path / "two.bgeo"
+    raw.write_bytes(data)
+    cut = len(data) // 3
+    two.write_bytes(gzip.compress(data[:cut]) + gzip.compress(data[cut:]) + b"\0" * 5000)
+    a, b = read(raw), read(two)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    for k in ("density", "vx", "speed"):
+        np.testing.assert_array_equal(a.scalar(k), b.scalar(k))
+    assert a.attributes["particle_radius_estimate"] == b.attributes["particle_radius_estimate"]
+    whole = gzip.compress(data)
+    for end in (len(whole) // 2, len(whole) - 4):   # inside the data; inside the trailer
+        (tmp_path / "cut.bgeo").write_bytes(whole[:end])
+        with pytest.raises(ReaderError, match="truncated") as e:
+            read(tmp_path / "cut.bgeo")
+        assert e.value.field == "file", str(e.value)

@@ -18,7 +18,8 @@ spacing alone is a poor estimate. Two that hold:
   flowing frames).
 
 Both run on a sample of at most ``SAMPLE`` particles against a k-d tree of all of them,
-so the cost is the tree build (about 0.2 s per million particles) plus a constant.
+so the cost is the tree build (about 0.1 s per million particles, leaves of 128) plus a
+constant (the solve: about 0.1 s).
 """
 from __future__ import annotations
 
