@@ -109,8 +109,8 @@ def test_a_million_particles_read_with_their_estimate_in_about_a_second(tmp_path
     t = time.perf_counter()
     q = read(p)
     dt = time.perf_counter() - t
-    # target 1 s per million on one idle core (measured 1.06 s); this machine's 2 cores are
-    # shared by several jobs, hence 4x
+    # target 1 s per million (measured 0.23-0.26 s, raw; 0.33-0.40 s before the bgeo
+    # speed-up); this machine's 2 cores are shared by several jobs, hence 4x
     assert dt < 4.0, dt
     assert q.attributes["particle_radius_estimate"] == pytest.approx(0.01, rel=3e-2)
 
