@@ -74,8 +74,11 @@ def _radii_solving_density(d, target):
     self_term = float(cubic_unit(0.0)) / 8.0
 
     def excess(log_r):
-        return self_term + cubic_unit(d / (4.0 * np.exp(log_r))[:, None]).sum(1) / 8.0 \
-            - target
+        support = 4.0 * np.exp(log_r)[:, None]
+        # rows ascend: the columns beyond every row's support add exact zeros (the bracket
+        # narrows to about 34 of the 64 in a few steps: the solve's main cost, cut)
+        k = max(1, int((d < support).sum(1).max()))
+        return self_term + cubic_unit(d[:, :k] / support).sum(1) / 8.0 - target
 
     # Bisection first (the sum is flat, only the self term, while 4r is below the nearest
     # neighbour: regula falsi crawls there), then Illinois regula falsi on the smooth,
