@@ -126,7 +126,8 @@ def raycast_twin(values, grid, iso_values=(), iso_colours=(), tf=None, ambient=0
                         frac = (iso - previous) / (v - previous)
                         k_near = k - 1 if frac < 0.5 else k
                         g = view_gradient(values, grid, i, j, k_near, a)
-                        normal = -g / np.linalg.norm(g)
+                        size = np.linalg.norm(g)   # (zero: no direction, ambient only)
+                        normal = -g / size if size > 0 else np.zeros(3)
                         if np.isnan(normals[j, i, 0]):
                             normals[j, i] = normal
                         surface = iso_colours[n]

@@ -69,11 +69,10 @@ def settings(tf, **kw):
 
 
 def same(a, b):
-    # (equal_nan: the hybrid scene has one NaN pixel with or without the speed paths, an
-    # iso normal of a zero gradient)
     for name in ("rgba", "depth", "transmittance"):
-        assert np.array_equal(getattr(a.image, name), getattr(b.image, name), equal_nan=True), \
-            name
+        # (finite: a zero-gradient iso crossing once gave a NaN normal in the hybrid scene)
+        assert np.isfinite(getattr(a.image, name)).all(), name
+        assert np.array_equal(getattr(a.image, name), getattr(b.image, name)), name
     if a.column_density is not None:
         assert np.array_equal(a.column_density, b.column_density)
 

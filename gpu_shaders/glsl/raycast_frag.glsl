@@ -217,7 +217,12 @@ void main()
         }
 #endif
         int k_near = frac < 0.5 ? k - 1 : k;
-        vec3 normal = normalize(-view_gradient(s, k_near, a));
+        vec3 gradient = -view_gradient(s, k_near, a);
+        /* scaled first: a tiny gradient's squared length underflows float32 (a NaN normal
+         * once); none at all (the samples alike on every side, as at a silhouette) gets
+         * no direction: ambient light only */
+        float largest = max(max(abs(gradient.x), abs(gradient.y)), abs(gradient.z));
+        vec3 normal = largest > 0.0 ? normalize(gradient / largest) : vec3(0.0);
         vec4 surface = texelFetch(iso_table, 2 * n + 1, 0);
         float light = AMBIENT + (1.0 - AMBIENT) * abs(dot(normal, ray_dir));
         colour += trans * surface.a * surface.rgb * light;
