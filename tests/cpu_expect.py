@@ -150,3 +150,17 @@ def raycast_twin(values, grid, iso_values=(), iso_colours=(), tf=None, ambient=0
                         d = grid.near * np.exp((k + 0.5) * grid.log_step)
             rgba[j, i, :3], rgba[j, i, 3], depth[j, i] = colour, 1.0 - trans, d
     return rgba[::-1].copy(), depth[::-1].copy(), normals
+
+
+def brute_force_ray_pairs(rays, view, radius, near, far):
+    """Every (particle, ray) whose sphere the ray crosses between the depths near and far,
+    by testing all pairs: the judge of reference.rays.ray_pairs' pruning."""
+    origin = np.zeros_like(rays.dirs) if rays.origin is None else rays.origin
+    e = rays.dirs / rays.length[:, None]
+    rel = view[:, None, :] - origin[None]                  # (particles, rays, 3)
+    t = np.einsum("prk,rk->pr", rel, e)
+    b2 = np.sum(rel ** 2, -1) - t * t
+    half = np.sqrt(np.maximum(radius[:, None] ** 2 - b2, 0))
+    lo = np.maximum(t - half, near * rays.length)
+    hi = np.minimum(t + half, far * rays.length)
+    return np.argwhere((b2 < radius[:, None] ** 2) & (lo < hi))

@@ -6,3 +6,19 @@ bpy = pytest.importorskip("bpy", reason="headless bpy is not installed; run tool
 from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
 
 ensure_gpu_context()
+
+
+def reference_errors(particles, camera, settings, width, height, window=None):
+    """(RMS, max, render, reference) of the GPU image against the continuous reference over
+    ``window`` (x0, y0, x1, y1), both over the reference's RGB peak."""
+    import numpy as np
+    from sph_volume_render.gpu_shaders.render import render
+    from sph_volume_render.sph_volume.reference.continuous import continuous_like
+    res = render(particles, camera, width, height, settings)
+    ref, conv = continuous_like(particles, settings, res.camera, width, height, window=window)
+    assert conv.error_estimate < 2e-5, conv.summary()
+    x0, y0, x1, y1 = window or (0, 0, width, height)
+    d = res.image.rgba[y0:y1, x0:x1, :3] - ref.rgba[..., :3]
+    peak = np.abs(ref.rgba[..., :3]).max()
+    assert peak > 0.1
+    return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak), res, ref

@@ -1,6 +1,8 @@
 import numpy as np
 import pytest
 
+from tests.cpu_expect import brute_force_ray_pairs
+
 from sph_volume.camera import Camera, fit_near_far
 from sph_volume.perspective_grid import PerspectiveGrid
 
@@ -226,14 +228,7 @@ def test_reference_rays_meet_every_support_they_cross(kind):
         assert np.allclose(ndc[..., 1], 1 - (np.arange(h)[:, None] + 0.5) / h * 2, atol=1e-12)
     got = ray_pairs(rays, view, radius, pixel_bounds(cam, view, radius, w, h, (0, 0, w, h)),
                     cam.near, cam.far)
-    e = rays.dirs / rays.length[:, None]
-    rel = view[:, None, :] - origin[None]                  # (particles, rays, 3)
-    t = np.einsum("prk,rk->pr", rel, e)
-    b2 = np.sum(rel ** 2, -1) - t * t
-    half = np.sqrt(np.maximum(radius[:, None] ** 2 - b2, 0))
-    lo = np.maximum(t - half, cam.near * rays.length)
-    hi = np.minimum(t + half, cam.far * rays.length)
-    expect = np.argwhere((b2 < radius[:, None] ** 2) & (lo < hi))
+    expect = brute_force_ray_pairs(rays, view, radius, cam.near, cam.far)
     assert len(expect) > 500
     assert set(zip(got.particle, got.ray)) == set(map(tuple, expect))
 

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
+from tests.gpu_helpers import reference_errors
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.operators.api import camera_from_scene
 from sph_volume_render.sph_volume.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.errors import SPHVolumeError
-from sph_volume_render.sph_volume.reference.continuous import continuous_like
 from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
@@ -49,16 +49,9 @@ def camera(kind, near=1e-3, far=1e3):
 
 
 def errors(particles, cam, settings, window=None):
-    """(RMS, max) of the GPU image against the continuous reference over ``window``, over
-    the reference's RGB peak; and the render and the reference."""
-    res = render(particles, cam, W, H, settings)
-    ref, conv = continuous_like(particles, settings, res.camera, W, H, window=window)
-    assert conv.error_estimate < 2e-5, conv.summary()
-    x0, y0, x1, y1 = window or (0, 0, W, H)
-    d = res.image.rgba[y0:y1, x0:x1, :3] - ref.rgba[..., :3]
-    peak = np.abs(ref.rgba[..., :3]).max()
-    assert peak > 0.1
-    return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak), res, ref
+    """(RMS, max) of the GPU image against the continuous reference, over its RGB peak; and
+    the render and the reference."""
+    return reference_errors(particles, cam, settings, W, H, window)
 
 
 @pytest.mark.parametrize("kind", ["persp", "shifted", "ortho", "ortho_shifted"])

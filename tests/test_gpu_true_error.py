@@ -8,12 +8,10 @@ RGB error over the reference's RGB peak, RMS and max. Bounds are the measured er
 import numpy as np
 import pytest
 
-from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+from tests.gpu_helpers import bpy, reference_errors  # noqa: F401  (sets up the GPU context)
 from tests.shared_data import shared_data
 
-from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.camera import Camera
-from sph_volume_render.sph_volume.reference.continuous import continuous_like
 from sph_volume_render.sph_volume.settings import RenderSettings, data_extent
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
@@ -50,14 +48,8 @@ def phantom():
 
 
 def errors(particles, camera, settings, window=None):
-    res = render(particles, camera, W, H, settings)
-    ref, conv = continuous_like(particles, settings, res.camera, W, H, window=window)
-    assert conv.error_estimate < 2e-5, conv.summary()
-    x0, y0, x1, y1 = window or (0, 0, W, H)
-    d = res.image.rgba[y0:y1, x0:x1, :3] - ref.rgba[..., :3]
-    peak = np.abs(ref.rgba[..., :3]).max()
-    assert peak > 0.1
-    return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak)
+    """(RMS, max) of the GPU image against the continuous reference, over its RGB peak."""
+    return reference_errors(particles, camera, settings, W, H, window)[:2]
 
 
 def test_defaults_on_a_fluid_frame_with_half_voxel_particles(dam):

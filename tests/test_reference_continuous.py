@@ -8,6 +8,8 @@ grid caster as its slices get thin, and its own chunking.
 import numpy as np
 import pytest
 
+from tests.cpu_expect import brute_force_ray_pairs
+
 from sph_volume.camera import Camera, fit_near_far
 from sph_volume.kernels import get_kernel
 from sph_volume.particles import Particles
@@ -210,13 +212,7 @@ def test_pixel_bounds_never_miss_a_crossing():
     rays = pixel_rays(cam, w, h, (0, 0, w, h))
     bounds = pixel_bounds(cam, view, radius, w, h, (0, 0, w, h))
     got = ray_pairs(rays, view, radius, bounds, cam.near, cam.far)
-    e = rays.dirs / rays.length[:, None]
-    t = view @ e.T                                         # (particles, rays)
-    b2 = np.sum(view ** 2, 1)[:, None] - t * t
-    half = np.sqrt(np.maximum(radius[:, None] ** 2 - b2, 0))
-    lo = np.maximum(t - half, cam.near * rays.length)
-    hi = np.minimum(t + half, cam.far * rays.length)
-    expect = np.argwhere((b2 < radius[:, None] ** 2) & (lo < hi))
+    expect = brute_force_ray_pairs(rays, view, radius, cam.near, cam.far)
     assert len(expect) > 500
     assert set(zip(got.particle, got.ray)) == set(map(tuple, expect))
 
