@@ -16,7 +16,8 @@ mkdir -p "$out"
 report=$out/report.md
 bash tools/setup.sh > "$out/setup.log" 2>&1 || { echo "setup failed: $out/setup.log"; exit 1; }
 GPU_TESTS="tests/test_backend.py tests/test_gpu_render.py tests/test_gpu_footprint.py \
-  tests/test_gpu_compositing.py tests/test_gpu_slabs.py tests/test_gpu_iso.py tests/test_extremes.py"
+  tests/test_gpu_compositing.py tests/test_gpu_slabs.py tests/test_gpu_iso.py tests/test_extremes.py \
+  tests/test_speed_paths.py tests/test_gpu_datasets.py"
 
 {
   echo "# GPU check, $(date -u +%Y-%m-%dT%H:%MZ)"
@@ -45,8 +46,10 @@ bench() {   # bench TITLE LIMIT_S COMMAND...
   timeout "$limit" "$@" 2>&1 | grep -E '^\|' >> "$report"
   echo >> "$report"
 }
-bench "paper table (--full), Vulkan" 90 .venv-py313/bin/python benchmarks/bench_paper_table.py --full --repeat 1 --no-write
+bench "paper table (--full), Vulkan" 60 .venv-py313/bin/python benchmarks/bench_paper_table.py --full --repeat 1 --no-write
 bench "footprint cost, Vulkan" 30 .venv-py313/bin/python benchmarks/bench_footprint.py --repeat 2
-VK_ICD_FILENAMES=/nonexistent bench "footprint cost, OpenGL" 30 .venv-py313/bin/python benchmarks/bench_footprint.py --repeat 2
+# issue 14's targets (1M clustered at 256^2 against swiftsimio, the dam-break frame): plain text
+{ echo "## speed (bench_speed.py), Vulkan"; echo; timeout 60 .venv-py313/bin/python \
+    benchmarks/bench_speed.py 2>&1 | tail -60 | sed 's/^/    /'; echo; } >> "$report"
 bench "accuracy against the continuous reference" 60 .venv-py313/bin/python benchmarks/bench_quality.py
 echo "report: $report"
