@@ -1,14 +1,19 @@
-"""The "SPH Volume" render engine: F12 and Render Animation draw the dataset's volume from the
-scene camera at the scene resolution; each frame shows the time step mapped to it.
+"""The "SPH Volume" render engine: F12 and Render Animation draw the volume of every dataset
+enabled for render from the scene camera at the scene resolution; each frame shows the
+time step mapped to it.
 
 Blender hands the engine a GPU context (bl_use_gpu_context), so the gpu module works here
-also in background mode. The pixels go into the Combined pass (RGBA, premultiplied, rows
-bottom-up as Blender stores them); the Depth pass, when the view layer has one, gets Z.
-From Blender 5.0 a still's multilayer EXR holds only the composited image, so the Depth pass
-reaches a file through the compositor (Render Layers' Depth into a File Output node; tested
-in test_render_engine.py); 4.5 writes it into the multilayer EXR itself.
-Blender's own output settings write the files of an animation; for EXRs with the
-transmittance channel and skipping of finished frames use sph_volume.render_animation."""
+also in background mode. Passes (rows bottom-up as Blender stores them): Combined (RGBA,
+premultiplied), Depth when the view layer has one, Transmittance, and with the scene's
+Column Density Pass one "Column Density <dataset>" each. From Blender 5.0 a still's
+multilayer EXR holds only the composited image; pass_output.add_pass_output writes every
+pass through the compositor on 4.5 and 5.x alike.
+
+In a companion scene (scene_composite.py) the engine renders the datasets of the scene it
+composites over, and stops the rays at that scene's surfaces (its background set, in the
+same depsgraph). Blender's own output settings write the files of an animation; for EXRs
+with the transmittance channel and skipping of finished frames use
+sph_volume.render_animation."""
 import time
 
 import bpy

@@ -1,7 +1,7 @@
 """Render settings: every knob a user turns, with what it costs and buys (tooltips reuse these)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
 from .transfer import TransferFunction

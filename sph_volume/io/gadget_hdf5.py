@@ -173,7 +173,7 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
         with wrap_errors(path, field=key, what="read dataset"):
             ds = g[name]
             if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "biuf":
-                raise ReaderError(path, f"expected a numeric dataset", field=key)
+                raise ReaderError(path, "expected a numeric dataset", field=key)
             check_hdf5_claim(path, ds, key)
             return ds[()], ds
 
@@ -192,7 +192,6 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
         raise ReaderError(path, f"particle type {ptype} is empty", field=gname)
 
     a = _first(hdr, ("Scale-factor", "ExpansionFactor"))
-    time = _attr(hdr, "Time")
     redshift = _attr(hdr, "Redshift")
     if a is None and redshift is not None:
         a = 1.0 / (1.0 + float(np.asarray(redshift).reshape(-1)[0]))

@@ -327,7 +327,7 @@ def _build(path, fh, header, arrays, dtypes, types, fields, drop_dead, extra):
     for c in ("x", "y", "z", "h"):
         if c not in arrays:
             raise ReaderError(path, "required array missing (no per-particle array with "
-                                    f"this tag in the first array block)", field=c)
+                                    "this tag in the first array block)", field=c)
 
     def load(name):
         return _load_array(path, fh, dtypes, name, arrays[name])

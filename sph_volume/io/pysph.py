@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import ReaderError
 from ..particles import density_from_h
 from ._common import (HDF5_MAGIC, ZIP_MAGIC, check_file, check_hdf5_claim, check_npy_claim,
-                      file_size, make_particles, read_head, reader_entry, require_finite,
+                      make_particles, read_head, reader_entry, require_finite,
                       wrap_errors)
 
 _NOT_BY_DEFAULT = ("gid", "pid", "tag")
