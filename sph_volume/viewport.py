@@ -26,8 +26,10 @@ def camera_from_matrices(view_matrix, projection_matrix):
 
     fov_y = 2 atan(1 / P[1][1]), aspect = P[1][1] / P[0][0], near/far from P[2][2] and
     P[2][3]; position and rotation (columns right, up, back) from the inverse view matrix.
-    Off-centre projections (P[0][2], P[1][2] != 0: lens shift, zoomed camera view) are
-    drawn as if centred. Raises ValueError for an orthographic projection."""
+    Off-centre projections (P[0][2], P[1][2] != 0: lens shift, a zoomed camera view) become
+    the camera's window shift: ndc_x = P00 x / d - P02 = (x / d - shift_x) / tan_x, so
+    shift_x = P02 / P00 (and shift_y likewise). Raises ValueError for an orthographic
+    projection."""
     v = np.asarray(view_matrix, dtype=np.float64).reshape(4, 4)
     p = np.asarray(projection_matrix, dtype=np.float64).reshape(4, 4)
     if abs(p[3, 3]) > 1e-6 or abs(p[3, 2] + 1.0) > 1e-6:
@@ -44,7 +46,7 @@ def camera_from_matrices(view_matrix, projection_matrix):
     near = p23 / (p22 - 1.0)
     far = p23 / (p22 + 1.0) if abs(p22 + 1.0) > 1e-12 else near * 1e8
     return Camera(inv[:3, 3], rot, 2.0 * math.atan(1.0 / p[1, 1]), p[1, 1] / p[0, 0],
-                  near, far)
+                  near, far, shift_x=p[0, 2] / p[0, 0], shift_y=p[1, 2] / p[1, 1])
 
 
 def window_depth(view_depth, projection_matrix):

@@ -78,6 +78,7 @@ def _gl_matrices(camera):
     n, f = camera.near, camera.far
     proj = np.zeros((4, 4))
     proj[0, 0], proj[1, 1] = 1 / camera.tan_x, 1 / camera.tan_y
+    proj[0, 2], proj[1, 2] = camera.shift_x / camera.tan_x, camera.shift_y / camera.tan_y
     proj[2, 2], proj[2, 3], proj[3, 2] = -(f + n) / (f - n), -2 * f * n / (f - n), -1.0
     return view, proj
 
@@ -92,6 +93,16 @@ def test_camera_from_matrices_inverts_the_gl_matrices():
     ortho = np.diag([0.2, 0.3, -0.01, 1.0])
     with pytest.raises(ValueError, match="perspective"):
         camera_from_matrices(np.eye(4), ortho)
+    # an off-centre projection (lens shift in the camera view) keeps its shift: points land
+    # where OpenGL puts them
+    shifted = Camera.look_at((1.0, -6.0, 2.0), (0.1, 0.2, 0.3), fov_y=0.7, aspect=1.6,
+                             near=0.05, far=300.0, shift_x=0.12, shift_y=-0.07)
+    view, proj = _gl_matrices(shifted)
+    got = camera_from_matrices(view, proj)
+    points = np.random.default_rng(2).normal(size=(20, 3))
+    clip = np.c_[points, np.ones(20)] @ (proj @ view).T
+    assert np.allclose(got.to_ndc(got.to_view(points)), clip[:, :2] / clip[:, 3:], atol=1e-9)
+    assert np.abs(got.to_ndc(got.to_view(points)) - cam.to_ndc(cam.to_view(points))).max() > 0.1
     proj = _gl_matrices(cam)[1]
     assert np.isclose(window_depth(0.05, proj), 0.0) and np.isclose(window_depth(300.0, proj), 1)
     assert window_depth(1e10, proj) == 1.0
