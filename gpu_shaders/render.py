@@ -253,7 +253,8 @@ class _Slabs:
         depth = layout.texture_depth
         self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared))
         self.resamplers = [SlabResampler(p.plan, grid, p.kernel, depth, texture=self.texture,
-                                         layer_offset=d * depth, tight_quads=SPEED.tight_quads)
+                                         layer_offset=d * depth, tight_quads=SPEED.tight_quads,
+                                         depth_texture=caster.depth_tex)
                            for d, p in enumerate(prepared)]
         self.pairs = [SlabPairs(p.plan.pairs) for p in prepared]
         self.culled = [np.zeros(p.plan.n_visible, bool) for p in prepared]

@@ -64,7 +64,7 @@ class SlabResampler:
     ``layer_offset`` on, which the caller clears once per slab."""
 
     def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0,
-                 tight_quads=True):
+                 tight_quads=True, depth_texture=None):
         self.grid = grid
         self.point_margin = POINT_QUAD_MARGIN if tight_quads else 1.0
         self.depth = depth
@@ -88,7 +88,9 @@ class SlabResampler:
                                                    self.layered, int(rule), shape)
                         for rule in self._rules_in_use()}
         self.tables = {}
-        self.depth_tex = slice_depth_texture(grid, TEX_WIDTH)
+        # the grid's slice depths (a frame's ray caster and resamplers share one upload)
+        self.depth_tex = depth_texture if depth_texture is not None else \
+            slice_depth_texture(grid, TEX_WIDTH)
         self.batches = {rule: unit_quad(shader) for rule, shader in self.shaders.items()}
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
