@@ -68,5 +68,4 @@ def main():
 
 if __name__ == "__main__":
     main()
-    sys.stdout.flush()
-    os._exit(0)
+    pictures.load_extension.exit_now()   # (bpy can hang at exit)

@@ -94,5 +94,4 @@ def main():
 
 if __name__ == "__main__":
     main()
-    import os
-    os._exit(0)   # bpy can hang at exit (tests/conftest.py)
+    load_extension.exit_now()   # (bpy can hang at exit)

@@ -146,5 +146,4 @@ def main():
 
 if __name__ == "__main__":
     main()
-    sys.stdout.flush()
-    os._exit(0)   # bpy may hang in its exit-time destructors (GPU worker threads)
+    load_extension.exit_now()   # (bpy can hang at exit)

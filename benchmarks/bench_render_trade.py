@@ -11,7 +11,6 @@ Errors: RMS and max over pixels/channels (RGBA in [0, 1]); grid errors relative 
     .venv-py313/bin/python benchmarks/bench_render_trade.py [--particles 30000] [--res 96]
 """
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -106,5 +105,4 @@ def main():
 
 if __name__ == "__main__":
     main()
-    sys.stdout.flush()
-    os._exit(0)   # bpy may hang in its exit-time destructors (GPU worker threads)
+    load_extension.exit_now()   # (bpy can hang at exit)

@@ -7,7 +7,6 @@ the CPU ray cast of that grid (absolute, RGBA in [0, 1]), with the time of each 
     .venv-py313/bin/python benchmarks/first_light_accuracy.py [--particles 5000] [--res 64]
 """
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -65,5 +64,4 @@ def main():
 
 if __name__ == "__main__":
     main()
-    sys.stdout.flush()
-    os._exit(0)   # bpy may hang in its exit-time destructors (GPU worker threads)
+    load_extension.exit_now()   # (bpy can hang at exit)

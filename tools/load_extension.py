@@ -4,6 +4,7 @@ Inside Blender the extension lives at bl_ext.<repo>.sph_volume_render and its su
 import each other relatively; tests, the demo and scripts outside Blender load the checkout
 under the extension's id so those relative imports resolve the same way."""
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -20,3 +21,11 @@ def load(root=ROOT, name=PACKAGE):
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def exit_now(status=0):
+    """Leave the process at once, output flushed: the bpy module can hang in its exit-time
+    destructors (a C++ static waits on its GPU worker threads), so scripts end here."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
