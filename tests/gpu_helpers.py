@@ -22,3 +22,19 @@ def reference_errors(particles, camera, settings, width, height, window=None):
     peak = np.abs(ref.rgba[..., :3]).max()
     assert peak > 0.1
     return float(np.sqrt(np.mean(d ** 2)) / peak), float(np.abs(d).max() / peak), res, ref
+
+
+def run_in_fresh_process(tmp_path, source, name="script.py"):
+    """Run ``source`` as a script in a new Python (argument: the tools folder, for
+    load_extension); returns its stdout + stderr. For GPU states that must not leak into
+    this process (a forced per-slice path spoils later engine renders)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = tmp_path / name
+    script.write_text(source)
+    tools = Path(__file__).resolve().parents[1] / "tools"
+    out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
+                         text=True, timeout=300, env=dict(os.environ))
+    return out.stdout, out.stderr

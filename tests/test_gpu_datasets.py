@@ -9,7 +9,7 @@ each test. The reference is converged to 5e-5 (an order below the GPU's RMS erro
 import numpy as np
 import pytest
 
-from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the GPU context)
 
 from sph_volume_render.gpu_shaders.render import Layer, render, render_layers
 from sph_volume_render.sph_volume.camera import Camera
@@ -248,16 +248,8 @@ def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_pa
     through gl_Layer and through per-slice attachments: the same layers bit for bit, and
     the second dataset's layers equal its own texture's. (A fresh process, as in
     test_gpu_slabs.py: the per-slice path forced on OpenGL spoils later engine renders.)"""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-    script = tmp_path / "shared.py"
-    script.write_text(SHARED_FALLBACK_SCRIPT)
-    tools = Path(__file__).resolve().parents[1] / "tools"
-    out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
-                         text=True, timeout=300, env=dict(os.environ))
-    assert "SAME" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
+    stdout, stderr = run_in_fresh_process(tmp_path, SHARED_FALLBACK_SCRIPT, "shared.py")
+    assert "SAME" in stdout, stdout[-2000:] + stderr[-2000:]
 
 
 @pytest.mark.parametrize("mode", ["iso", "hybrid"])

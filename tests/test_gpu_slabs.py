@@ -6,7 +6,7 @@ slice) and the image to the compositing rounding (IMAGE_TOL, see test_gpu_render
 import numpy as np
 import pytest
 
-from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the GPU context)
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.camera import Camera
@@ -134,13 +134,5 @@ def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(tmp_pat
     Run in a fresh process: forcing the fallback on OpenGL and then rendering through a
     RenderEngine's own GPU context in the same process gave empty engine renders
     (seen with bpy 4.5 and 5.3 on llvmpipe; on OpenGL the fallback is never chosen)."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-    script = tmp_path / "fallback.py"
-    script.write_text(FALLBACK_SCRIPT)
-    tools = Path(__file__).resolve().parents[1] / "tools"
-    out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
-                         text=True, timeout=300, env=dict(os.environ))
-    assert "SAME" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
+    stdout, stderr = run_in_fresh_process(tmp_path, FALLBACK_SCRIPT, "fallback.py")
+    assert "SAME" in stdout, stdout[-2000:] + stderr[-2000:]
