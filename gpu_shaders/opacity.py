@@ -20,11 +20,18 @@ FIRST_LEVEL = TILE.bit_length() - 1
 
 
 @lru_cache(maxsize=None)
-def tile_shader(tile=TILE):
+def tile_shader(tile=TILE, stop=False):
+    """``stop``: pixels whose scene surface lies in front of the next slab count as opaque
+    (T = 0), read from the ray caster's stop-depth texture against the push constant
+    ``front``."""
     info = gpu.types.GPUShaderCreateInfo()
     info.define("TILE", str(int(tile)))
+    info.define("STOP", str(int(bool(stop))))
     info.vertex_in(0, "VEC2", "corner")
     info.sampler(0, "FLOAT_2D", "aux_image")
+    if stop:
+        info.sampler(1, "FLOAT_2D", "stop_depth")
+        info.push_constant("FLOAT", "front")
     info.fragment_out(0, "VEC4", "frag_max")
     info.vertex_source(source("fullscreen_vert.glsl"))
     info.fragment_source(source("opacity_tile_frag.glsl"))
@@ -34,16 +41,18 @@ def tile_shader(tile=TILE):
 class OpacityTiles:
     """Reduces a (width, height) transmittance target to its TILE level, once per cull."""
 
-    def __init__(self, width, height, tile=TILE):
+    def __init__(self, width, height, tile=TILE, stop_texture=None):
         self.tile = tile
         self.size = (-(-int(width) // tile), -(-int(height) // tile))
-        self.shader = tile_shader(tile)
+        self.stop_texture = stop_texture
+        self.shader = tile_shader(tile, stop_texture is not None)
         self.batch = unit_quad(self.shader)
         self.texture = gpu.types.GPUTexture(self.size, format="RGBA32F")
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,))
 
-    def max_transmittance(self, aux_texture):
-        """(rows, cols) bottom-up: the largest T of each tile."""
+    def max_transmittance(self, aux_texture, front=None):
+        """(rows, cols) bottom-up: the largest T of each tile (with a stop texture: 0 where
+        the surface is at or in front of the depth ``front``)."""
         w, h = self.size
         with self.framebuffer.bind():
             gpu.state.viewport_set(0, 0, w, h)
@@ -51,9 +60,12 @@ class OpacityTiles:
             gpu.state.depth_test_set("NONE")
             self.shader.bind()
             self.shader.uniform_sampler("aux_image", aux_texture)
+            if self.stop_texture is not None:
+                self.shader.uniform_sampler("stop_depth", self.stop_texture)
+                self.shader.uniform_float("front", float(front))
             self.batch.draw(self.shader)
         return read_pixels(self.framebuffer, w, h, 4)[..., 0]
 
-    def levels(self, aux_texture, t_opaque):
+    def levels(self, aux_texture, t_opaque, front=None):
         """opacity_mipmap's levels from log2(tile) up (boolean, bottom-up)."""
-        return opacity_mipmap(self.max_transmittance(aux_texture), t_opaque)
+        return opacity_mipmap(self.max_transmittance(aux_texture, front), t_opaque)

@@ -339,17 +339,19 @@ class _Slabs:
         not tested); once some are, a step that culls nothing new and finds no new opaque
         tile ends culling for the frame: the opacity stopped growing in front of them."""
         self.cull_steps += 1
-        if self.stop is not None:  # a pixel whose surface is in front of the next slab is
-            trans = self.caster.transmittance()    # opaque from there on (full map, CPU)
-            front = float(self.grid.depth(float(self.layout.core(i + 1)[0])))
-            levels = opacity_mipmap(np.where(self.stop <= front, 0.0, trans), t_opaque)
-            first = 0
-        elif SPEED.gpu_mipmap:   # only the tile level comes back, never the full-size T
+        # a pixel whose scene surface is in front of the next slab is opaque from there on
+        front = float(self.grid.depth(float(self.layout.core(i + 1)[0])))
+        if SPEED.gpu_mipmap:   # only the tile level comes back, never the full-size T
             if self.tiles is None:
-                self.tiles = OpacityTiles(self.width, self.height)
-            levels, first = self.tiles.levels(self.caster.aux_texture(), t_opaque), FIRST_LEVEL
+                self.tiles = OpacityTiles(self.width, self.height,
+                                          stop_texture=self.caster.stop_tex)
+            levels = self.tiles.levels(self.caster.aux_texture(), t_opaque, front)
+            first = FIRST_LEVEL
         else:
-            levels, first = opacity_mipmap(self.caster.transmittance(), t_opaque), 0
+            trans = self.caster.transmittance()
+            if self.stop is not None:
+                trans = np.where(self.stop <= front, 0.0, trans)
+            levels, first = opacity_mipmap(trans, t_opaque), 0
         if levels[-1][0, 0]:      # every pixel opaque: nothing behind can show
             start = self.layout.core(i + 1)[0]
             for culled, pairs in zip(self.culled, self.pairs):
