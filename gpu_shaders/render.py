@@ -19,7 +19,7 @@ from ..sph_volume.kernels import get_kernel
 from ..sph_volume.layers import (Layer, camera_in_layer, check_layers, moved, moved_settings,
                                  stop_depths)
 from ..sph_volume.lod import select
-from ..sph_volume.perspective_grid import PerspectiveGrid
+from ..sph_volume.perspective_grid import PerspectiveGrid, auto_depth_scale
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.splatting import plan_splats, with_min_footprint
 
@@ -106,7 +106,11 @@ def fit_grid(positions, support_radii, camera, width, height, settings):
     gy = max(1, int(round(height * settings.grid_scale)))
     if not visible.any():   # nothing to see: one slice, no resampling work
         return cam, PerspectiveGrid.from_camera(cam, gx, gy, max_slices=1), visible
-    grid = PerspectiveGrid.from_camera(cam, gx, gy, settings.depth_scale, settings.max_slices)
+    depth_scale = settings.depth_scale
+    if depth_scale <= 0:   # automatic: as thin as the small particles in view need
+        depth_scale = auto_depth_scale(cam, positions[visible],
+                                       np.broadcast_to(support_radii, len(visible))[visible], gy)
+    grid = PerspectiveGrid.from_camera(cam, gx, gy, depth_scale, settings.max_slices)
     return cam, grid, visible
 
 

@@ -79,7 +79,7 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                            "0 = 1/10 of the data's extent")
     grid_scale: FloatProperty(name="Grid Scale", default=1.0, min=0.05, max=2.0,
                               description=TOOLTIPS["grid_scale"])
-    depth_scale: FloatProperty(name="Depth Scale", default=1.0, min=0.25, max=16.0,
+    depth_scale: FloatProperty(name="Depth Scale", default=0.0, min=0.0, max=16.0,
                                description=TOOLTIPS["depth_scale"])
     lod_threshold: FloatProperty(name="LOD Threshold", default=1.0, min=0.0, max=16.0,
                                  description=TOOLTIPS["lod_threshold"])

@@ -12,8 +12,11 @@ TOOLTIPS = {
     "grid_scale": "Grid columns per image pixel. 1 = one grid column per pixel (exact at pixel "
                   "centres); 0.5 = 4x fewer columns and about 4x faster resampling, values "
                   "between columns are interpolated bilinearly",
-    "depth_scale": "Depth of a voxel relative to its width. 1 = cubic voxels (the paper's choice); "
-                   "2 = half the slices, about 2x faster, coarser along the view",
+    "depth_scale": "Depth of a voxel relative to its width. 0 = automatic (default): cubic "
+                   "voxels, or thinner slices (down to 1/4) where the particles in view are "
+                   "under 1.5 voxels in h, which slice centres would sample too coarsely "
+                   "along the ray; 1 = cubic voxels (the paper's choice); 2 = half the "
+                   "slices, about 2x faster, coarser along the view",
     "terminate_transmittance": "Stop a ray once this little light gets through: the rest of the "
                                "ray could change the pixel by at most this much. 0 = never stop "
                                "(exact); 1e-4 (default) is below 8-bit and half-float precision",
@@ -63,7 +66,7 @@ class RenderSettings:
     field: str = "density"
     kernel: str = "cubic_spline"
     grid_scale: float = 1.0
-    depth_scale: float = 1.0
+    depth_scale: float = 0.0               # 0 = automatic (perspective_grid.auto_depth_scale)
     max_slices: Optional[int] = 1024
     memory_budget_mb: float = 256.0
     cull_every: int = 1
@@ -80,6 +83,8 @@ class RenderSettings:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if not self.depth_scale >= 0:
+            raise ValueError(f"depth_scale must be 0 (automatic) or positive, got {self.depth_scale}")
         if self.footprint not in FOOTPRINTS:
             raise ValueError(f"footprint must be one of {FOOTPRINTS}, got {self.footprint!r}")
         if self.mode != "dvr" and not 0 < len(self.iso_values) <= MAX_ISO:
