@@ -201,8 +201,11 @@ def datasets(args):
     return out
 
 
+#: exact mode: nothing merged, culled or terminated; the depth scale automatic (0, the
+#: default: slices thin enough for the small particles in view), which a sweep row sets to
+#: 1 (the paper's cubic voxels) to show what the automatic slices buy
 EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
-             terminate_transmittance=0.0, grid_scale=1.0, depth_scale=1.0)
+             terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
 #: the shipped defaults of the knobs EXACT turns off, read from RenderSettings so a re-run
 #: measures whatever the defaults are then (the footprint rule is left at its default in both)
 DEFAULTS = {k: getattr(RenderSettings(), k) for k in EXACT}
@@ -226,13 +229,15 @@ def sweeps(w, h, quick=False):
     if quick:   # the settings that matter most, for large images on a slow renderer
         s += [("grid_scale", "0.5", dict(grid_scale=0.5)),
               ("depth_scale", "0.5", dict(depth_scale=0.5)),
+              ("depth_scale", "1.0 (cubic)", dict(depth_scale=1.0)),
               ("depth_scale", "2.0", dict(depth_scale=2.0)),
               ("lod_threshold", "1.0", dict(lod_threshold=1.0)),
               ("min_footprint_voxels", "1", dict(min_footprint_voxels=1.0))]
         s += footprint_sweep() + [("combined", "defaults", dict(DEFAULTS))]
         return s
     s += [("grid_scale", f"{v}", dict(grid_scale=v)) for v in (0.75, 0.5)]
-    s += [("depth_scale", f"{v}", dict(depth_scale=v)) for v in (0.25, 0.5, 2.0, 4.0)]
+    s += [("depth_scale", f"{v}" + (" (cubic)" if v == 1.0 else ""), dict(depth_scale=v))
+          for v in (0.25, 0.5, 1.0, 2.0, 4.0)]
     s += [("lod_threshold", f"{v}", dict(lod_threshold=v)) for v in (0.5, 1.0, 2.0, 4.0)]
     s += [("memory_budget_mb", f"{mb(n):.2f} MiB ({n} slices)", dict(memory_budget_mb=mb(n)))
           for n in (64, 16, 4)]
@@ -246,7 +251,7 @@ def sweeps(w, h, quick=False):
     s += [("kernel", "wendland_c2 (model change)", dict(kernel="wendland_c2"))]
     s += [("normalise", "on (model change)", dict(normalise=True))]
     s += [("combined", "defaults", dict(DEFAULTS)),
-          ("combined", "defaults + depth 0.5", dict(DEFAULTS, depth_scale=0.5)),
+          ("combined", "defaults + cubic voxels", dict(DEFAULTS, depth_scale=1.0)),
           ("combined", "defaults + grid 0.75", dict(DEFAULTS, grid_scale=0.75)),
           ("combined", "defaults + grid 0.5 + depth 2", dict(DEFAULTS, grid_scale=0.5,
                                                              depth_scale=2.0)),
