@@ -32,7 +32,9 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
-    iface.flat("VEC3", "v_depths")
+    iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
+    if rule in (footprint.SIMPSON, footprint.TABLE):
+        iface.flat("FLOAT", "v_area")
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
                     ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered))),
@@ -58,8 +60,22 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.push_constant("INT", "layer_base")
     info.fragment_out(0, "VEC4", "frag_sum")
     info.vertex_source(source("resample_vert.glsl"))
-    info.fragment_source(source("kernels.glsl") + source("resample_frag.glsl"))
+    info.fragment_source(source("kernels.glsl") + gauss_nodes_glsl()
+                         + source("resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
+
+
+def _glsl_floats(name, values):
+    return f"const float {name}[{len(values)}] = float[](" \
+        + ", ".join(f"{float(v):.9e}" for v in values) + ");\n"
+
+
+def gauss_nodes_glsl():
+    """The pixel's Gauss-Legendre nodes and weights (footprint.gauss_nodes, float64 rounded
+    to 9 digits) as GLSL constants, with each node count's start."""
+    x, w, start = footprint.gauss_nodes()
+    text = _glsl_floats("GAUSS_X", x) + _glsl_floats("GAUSS_W", w)
+    return text + "".join(f"#define GAUSS_START_{n} {i}\n" for n, i in start.items())
 
 
 @lru_cache(maxsize=None)

@@ -93,29 +93,78 @@ RULE_NAMES = ("point", "simpson", "table", "mass")
 #: of Simpson pairs 1.2-1.3x (benchmarks/bench_footprint.py).
 MIDPOINT_BELOW = 0.01
 SIMPSON_BELOW = 0.35
-#: Across the pixel, by h in pixels: the voxel's share of the mass below MASS_UNTIL_H, one
-#: ray per pixel from RAY_FROM_H, a smooth blend of the two between (both drawn, weighted:
-#: an image never jumps as a particle's size crosses a threshold). Mass shares keep the
-#: mass exactly and show the pixel-averaged column (measured 3.8e-4 of the central column
-#: off it at 0.1 px); rays show the column at the pixel centre, exactly, and hold the mass
-#: to the kernel's lattice sum (4e-4 at 1 px, 1.3e-3 at 1.5 px; an isolated particle of
-#: 0.5 px can be 30% off). The band is low because the true image (sph_volume.reference.
-#: continuous, pixel-centre rays) is point sampled across the pixel too: on a SPlisHSPlasH
-#: frame with h = 0.5 px, mass shares from 0.75 px up gave 8.5e-3 RMS / 0.135 max of the
-#: peak against it, rays 2.8e-3 / 0.063 (point sampling at voxel centres 2.4e-3 / 0.076).
+#: Across the pixel, by h in pixels. Below MASS_UNTIL_H the voxel's share of the mass (exact
+#: in total, its shape a product of one-axis marginals: 3.8e-4 of the central column off the
+#: pixel-averaged column at 0.1 px). From AREA_FROM_H to AREA_UNTIL_H the kernel averaged
+#: over the pixel's area as well as along the ray: N x N Gauss-Legendre sub-rays, each
+#: exact along its ray, N from AREA_NODES. From RAY_FROM_H one ray through the pixel
+#: centre. Between, a smooth blend of the neighbours (an image never jumps as a particle's
+#: size crosses a threshold). Why the area: one ray per pixel holds an isolated particle's
+#: mass only to the kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at 1 px,
+#: 1e-3 at 1.5 px, 2e-4 at 2 px; averaged over the pixel the lattice sum is the integral,
+#: and N x N nodes hold it to 2e-4 at every size (float64 measurements, both kernels,
+#: random offsets). The image then shows each pixel's average column, the box-filtered
+#: picture; under 2.5 px it differs from the pixel-centre one by 4e-2 of the central column
+#: and more, which is why point sampling, which the continuous reference's pixel-centre
+#: rays also see, stays the default for pictures under non-linear transfer functions.
 MASS_UNTIL_H = 0.2
-RAY_FROM_H = 0.4
+AREA_FROM_H = 0.4
+AREA_UNTIL_H = 2.0
+RAY_FROM_H = 2.5
+#: (h in pixels below which, Gauss-Legendre nodes per axis): odd, so the centre node is
+#: the pixel-centre ray that the blend into RAY_FROM_H shifts weight to. Measured lattice
+#: sums (mass) and largest pixel error over the pixel-averaged column, relative to 1 and to
+#: the central column, worst of the two kernels at the band's small end: 9 nodes at 0.3 px
+#: 7e-4 / 1e-4, 7 at 0.5 px 4e-5 / 5e-5, 5 at 0.7 px 1e-4 / 5e-5, 3 at 1.25 px 1e-4 / 2e-4.
+AREA_NODES = ((0.5, 9), (0.7, 7), (1.25, 5), (np.inf, 3))
+
+
+def _smoothstep(t):
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)   # C1 in h
+
+
+def _h_pixels(view, grid):
+    return (np.asarray(view[:, 3], np.float64)
+            / grid.voxel_width(np.asarray(view[:, 2], np.float64)))
 
 
 def mass_shares(view, grid, footprint="average"):
     """The fraction of each particle's weight drawn by the MASS rule, from its view-space
-    (x, y, depth, h): 1 well below a pixel, 0 from RAY_FROM_H up, smooth between."""
+    (x, y, depth, h): 1 well below a pixel, 0 from AREA_FROM_H up, smooth between."""
     if footprint == "point":
         return np.zeros(len(view), np.float32)
-    h_pixels = (np.asarray(view[:, 3], np.float64)
-                / grid.voxel_width(np.asarray(view[:, 2], np.float64)))
-    t = np.clip((RAY_FROM_H - h_pixels) / (RAY_FROM_H - MASS_UNTIL_H), 0.0, 1.0)
-    return (t * t * (3.0 - 2.0 * t)).astype(np.float32)   # smoothstep: C1 in h
+    t = (AREA_FROM_H - _h_pixels(view, grid)) / (AREA_FROM_H - MASS_UNTIL_H)
+    return _smoothstep(t).astype(np.float32)
+
+
+def area_codes(view, grid, footprint="average"):
+    """Per particle, how the ray rules cover its pixels, as one float the shader reads:
+    N + c, N Gauss-Legendre nodes per axis across the pixel (AREA_NODES) and c in [0, 1)
+    the extra weight of the centre node (the blend into one ray, AREA_UNTIL_H to
+    RAY_FROM_H); 1.0 for the pixel-centre ray alone (and for point sampling)."""
+    if footprint == "point":
+        return np.ones(len(view), np.float32)
+    h_pixels = _h_pixels(view, grid)
+    bounds, nodes = zip(*AREA_NODES)
+    n = np.asarray(nodes, np.float64)[np.searchsorted(bounds, h_pixels, side="right")]
+    centre = _smoothstep((h_pixels - AREA_UNTIL_H) / (RAY_FROM_H - AREA_UNTIL_H))
+    # c is stored below 1 (float32 holds N + c to 1e-6): the last 1e-3 of the blend is
+    # a step of 1e-3 x the pixel-average / centre difference there (4e-2): 4e-5
+    code = np.where(centre >= 1.0 - 1e-3, 1.0, n + np.minimum(centre, 1.0 - 1e-3))
+    return code.astype(np.float32)
+
+
+def gauss_nodes(counts=(3, 5, 7, 9)):
+    """Gauss-Legendre nodes and weights over a pixel [-1/2, 1/2] for each node count, all
+    in two flat arrays, and where each count starts: (nodes, weights, {count: start})."""
+    xs, ws, start = [], [], {}
+    for n in counts:
+        x, w = np.polynomial.legendre.leggauss(n)
+        start[n] = sum(len(a) for a in xs)
+        xs.append(0.5 * x)
+        ws.append(0.5 * w)
+    return np.concatenate(xs), np.concatenate(ws), start
 
 
 def ray_rules(h, thickness, grid, footprint="average"):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import in_frustum
-from .footprint import mass_shares
+from .footprint import area_codes, mass_shares
 
 #: Width of the float textures that carry particle and pair data to the shaders.
 TEX_WIDTH = 4096
@@ -29,7 +29,8 @@ MAX_PARTICLES = 1 << 24
 @dataclass
 class SplatPlan:
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
-    weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above)
+    weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above),
+                              # mass share, area code (footprint.area_codes)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
     footprint: str            # "average" or "point" (footprint.py picks the ray rules)
@@ -83,6 +84,7 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     w4[:, 1] = wv / vs
     mass_share = mass_shares(v4, grid, footprint)
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
+    w4[:, 3] = area_codes(v4, grid, footprint)   # the ray rules' nodes across the pixel
     pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":

@@ -67,18 +67,23 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
 
 
 @pytest.mark.parametrize("kind", ["shifted", "ortho_shifted"])
-def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(cloud,
-                                                                                    kind):
+def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(
+        cloud, kind, monkeypatch):
     """Opacity and colour linear in the field: a slice's optical depth is linear in the
-    field, so the voxel-averaged footprint (the kernel averaged along each pixel's ray
-    through the slice) is exact, and any error in the rays' geometry shows. Kernels 3x
-    wider than the cloud's, so that no particle is under a pixel (those are drawn as mass
-    shares: pixel-averaged, not the centre ray). Measured on the central window (the
+    field, so the voxel-averaged footprint's ray rules (the kernel averaged along each
+    pixel's ray through the slice) are exact, and any error in the rays' geometry shows.
+    One ray per pixel for every size here (the sub-rays across the pixel, below 2.5 px,
+    show the pixel's average, which the pixel-centre reference does not see), and kernels
+    3x wider than the cloud's, so that no particle is under a pixel (those are drawn as
+    mass shares). Measured on the central window (the
     reference is slow): RMS 1.2e-6 (shifted), 2.0e-6 (ortho shifted), max 1.1e-5, 5.5e-5;
     on the whole image, at a 4x longer unit length, the same 1.1-1.3e-6 RMS and 5-7e-5 max
     for the plain and shifted perspective and orthographic cameras alike, where point
     sampling is off by 9e-5 / 4.6e-3 (persp) and 3.7e-4 / 2.3e-2 (ortho): bounds about
     twice the worst."""
+    from sph_volume_render.sph_volume import footprint
+    monkeypatch.setattr(footprint, "AREA_UNTIL_H", 0.0)
+    monkeypatch.setattr(footprint, "RAY_FROM_H", 1e-6)
     p, _ = cloud
     wide = type(p)(p.positions, 3.0 * p.smoothing_length, p.mass, p.density, p.fields)
     lut = np.zeros((256, 4), np.float32)
@@ -86,7 +91,7 @@ def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_funct
     linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear", 0.0005)
     settings = RenderSettings(transfer=linear, footprint="average", **EXACT)
     rms, worst, res, _ = errors(wide, camera(kind), settings, window=(12, 9, 36, 27))
-    assert not res.plan.mass_share.any()
+    assert not res.plan.mass_share.any() and np.all(res.plan.weights[:, 3] == 1.0)
     assert rms <= 5e-6 and worst <= 1.2e-4, (rms, worst)
 
 

@@ -3,7 +3,7 @@
 the exact float64 SPH field, its own steps, converged), never against the render grid.
 
 RGB error over the reference's RGB peak, RMS and max. Bounds are the measured errors
-(llvmpipe and lavapipe, 96x72) times about 1.5-2; the measured values are in each test.
+(llvmpipe and lavapipe, 96x72) times about 2-4; the measured values are in each test.
 """
 import numpy as np
 import pytest
@@ -12,6 +12,7 @@ from tests.gpu_helpers import bpy, reference_errors  # noqa: F401  (sets up the 
 from tests.shared_data import shared_data
 
 from sph_volume_render.sph_volume.camera import Camera
+from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import RenderSettings, data_extent
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
@@ -52,36 +53,51 @@ def errors(particles, camera, settings, window=None):
     return reference_errors(particles, camera, settings, W, H, window)[:2]
 
 
-def test_defaults_on_a_fluid_frame_with_half_voxel_particles(dam):
-    """Measured 2.4e-3 RMS, 7.6e-2 max (the worst pixels sit on the free surface, where
-    the field falls through the transfer function's lower end within one voxel). The
-    issue's goal of 5e-2 max is not met here; halving the slice depth meets it (below)."""
+def cubic_slices(res):
+    """The slice count of cubic voxels (depth_scale 1) for the render's fitted camera."""
+    return PerspectiveGrid.from_camera(res.camera, W, H, 1.0, None).res_z
+
+
+@pytest.mark.parametrize("mode", ["defaults", "exact"])
+def test_a_fluid_frame_with_half_voxel_particles(dam, mode):
+    """The issue's goals, 1e-2 RMS / 5e-2 max (defaults) and 2e-3 / 1e-2 (exact), met by
+    the automatic depth scale: 3 slices across the support radius (perspective_grid.
+    auto_depth_scale), 3.2x the cubic grid's slices here. Measured 7.2e-5 RMS, 3.5e-3 max,
+    the same in both modes (nothing here is culled, merged or terminated): bounds 3e-4 and
+    1e-2. Cubic voxels give 2.4e-3 / 7.6e-2 (their slice centres sample a kernel of half
+    a voxel twice along the ray), which the second check keeps visible."""
     p, camera, tf = dam
-    rms, worst = errors(p, camera, RenderSettings(transfer=tf))
-    assert rms <= 5e-3 and worst <= 0.12
+    kw = {} if mode == "defaults" else EXACT
+    rms, worst, res, _ = reference_errors(p, camera, RenderSettings(transfer=tf, **kw), W, H)
+    assert rms <= 3e-4 and worst <= 1e-2
+    assert res.grid.res_z >= 3 * cubic_slices(res)
+    _, cubic_worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=1.0, **kw))
+    assert cubic_worst > 5 * worst
 
 
-def test_exact_mode_with_half_deep_slices_on_the_fluid_frame(dam):
-    """depth_scale 0.5: measured 3.4e-4 RMS, 1.6e-2 max (the issue's goals for exact mode,
-    2e-3 and 1e-2: RMS met, max not quite)."""
-    p, camera, tf = dam
-    rms, worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=0.5, **EXACT))
-    assert rms <= 1e-3 and worst <= 3e-2
-
-
-def test_defaults_on_an_astrophysics_snapshot(phantom):
-    """Central 32x24 window. Measured 1.7e-3 RMS, 7.6e-3 max."""
+@pytest.mark.parametrize("mode", ["defaults", "exact"])
+def test_an_astrophysics_snapshot(phantom, mode):
+    """Central 32x24 window, log density. Measured 5.1e-4 RMS, 2.1e-3 max in both modes
+    (the automatic depth scale: slices 0.8 of a voxel deep for the smallest particles,
+    h 1.2 voxels; cubic voxels gave 1.7e-3 / 7.6e-3): bounds 1e-3 and 5e-3, inside the
+    issue's 2e-3 / 1e-2 for exact mode."""
     p, camera, tf = phantom
-    rms, worst = errors(p, camera, RenderSettings(transfer=tf), window=(32, 24, 64, 48))
-    assert rms <= 3e-3 and worst <= 1.5e-2
+    kw = {} if mode == "defaults" else EXACT
+    rms, worst = errors(p, camera, RenderSettings(transfer=tf, **kw), window=(32, 24, 64, 48))
+    assert rms <= 1e-3 and worst <= 5e-3
 
 
-def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
+def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom, monkeypatch):
     """With opacity and colour linear in the field (no clamp: the range starts at 0) a
-    slice's optical depth is linear in the field, so averaging it over the slice is exact:
-    measured 7.7e-6 RMS (point sampling 9.1e-5) on the Phantom window. Under the log table
-    above, averaging before the table costs instead: 4.1e-3 RMS vs 1.7e-3 (why point is the
-    default; docs in sph_volume/settings.py)."""
+    slice's optical depth is linear in the field, so averaging it over the slice along
+    each pixel's ray is exact: measured 7.7e-6 RMS (point sampling 9.1e-5) on the Phantom
+    window, one ray per pixel (the sub-rays that average across pixels under 2.5 px show
+    the box-filtered picture, which the pixel-centre reference does not). Under the log
+    table above, averaging before the table costs instead: 4.1e-3 RMS vs 1.7e-3 (why
+    point is the default; docs in sph_volume/settings.py)."""
+    from sph_volume_render.sph_volume import footprint
+    monkeypatch.setattr(footprint, "AREA_UNTIL_H", 0.0)
+    monkeypatch.setattr(footprint, "RAY_FROM_H", 1e-6)
     p, camera, tf = phantom
     lut = np.zeros((256, 4), np.float32)
     lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)

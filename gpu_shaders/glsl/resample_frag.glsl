@@ -6,6 +6,9 @@
  *  1 SIMPSON  W averaged along the pixel-centre ray over the slice's depth interval, by
  *             Simpson's rule (short segments: a table difference would cancel in float32);
  *  2 TABLE    that average from the partial-column table G: (G(s1) - G(s0)) / (s1 - s0);
+ *             Both ray rules average over the pixel's area too where the particle is
+ *             under AREA_UNTIL_H pixels: N x N Gauss-Legendre sub-rays (v_area = N + c,
+ *             c the centre node's extra weight: the blend into one pixel-centre ray);
  *  3 MASS     the voxel's share of the mass from the kernel's marginal tails along x, y
  *             and depth, for particles narrower than a pixel (point samples would miss
  *             them between pixel centres), scaled so that each pixel's column is the
@@ -63,6 +66,35 @@ float segment_average(vec2 a)
 }
 #endif
 
+#if RULE == 1 || RULE == 2
+vec2 ray_slope(vec2 pixel)
+{
+  /* the ray x = a g(z) through a point of the grid's image plane (pixel units) */
+  return (pixel / (0.5 * grid_res) - 1.0) * tan_xy + shift_xy;
+}
+
+float area_average(vec2 pixel)
+{
+  /* the segment average over the pixel's area: N x N Gauss-Legendre sub-rays, the centre
+   * one (N is odd) weighted c more and the rest (1 - c) less; N = 1 is the centre ray */
+  int n = int(v_area);
+  if (n <= 1) {
+    return segment_average(ray_slope(pixel));
+  }
+  float c = v_area - float(n);
+  int base = (n == 3) ? GAUSS_START_3 : (n == 5) ? GAUSS_START_5 :
+             (n == 7) ? GAUSS_START_7 : GAUSS_START_9;
+  float sum = c * segment_average(ray_slope(pixel));
+  for (int i = 0; i < n; i++) {
+    for (int j = 0; j < n; j++) {
+      vec2 sub = pixel + vec2(GAUSS_X[base + i], GAUSS_X[base + j]);
+      sum += (1.0 - c) * GAUSS_W[base + i] * GAUSS_W[base + j] * segment_average(ray_slope(sub));
+    }
+  }
+  return sum;
+}
+#endif
+
 #if RULE == 3
 float tail(float u)
 {
@@ -101,7 +133,7 @@ float mass_share(vec2 pixel)
    * the pixel-averaged column of the particle (in units of h, whose h^3 the weights hold) */
   vec2 across = 2.0 * tan_xy / grid_res;
   float z = spread(v_centre.z) * v_inv_h;
-  float thickness = (v_depths.z - v_depths.x) * v_inv_h;
+  float thickness = v_depths.w * v_inv_h;   /* not back - front: float32 depths cancel */
   float volume = across.x * across.y * z * z * thickness;
   return px * py * pz / volume;
 }
@@ -119,7 +151,7 @@ void main()
   }
   float w = kernel_w(q);
 #elif RULE == 1 || RULE == 2
-  float w = segment_average(a);
+  float w = area_average(pixel);
 #else
   float w = mass_share(pixel);
 #endif

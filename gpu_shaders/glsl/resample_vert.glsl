@@ -15,7 +15,8 @@ void main()
   int pid = int(pair.x);
   int k = int(pair.y);
   vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
-  vec3 depths = texelFetch(slice_depths, texel_of(k + 1), 0).xyz;  /* row 0 is a ghost */
+  /* front, centre, back depth and thickness (float64 on the CPU); row 0 is a ghost */
+  vec4 depths = texelFetch(slice_depths, texel_of(k + 1), 0);
   v_centre = p.xyz;
   v_inv_h = 1.0 / p.w;
   v_depths = depths;
@@ -24,6 +25,9 @@ void main()
   v_weights = weights.xy * weights.z;
 #else
   v_weights = weights.xy * (1.0 - weights.z);
+#endif
+#if RULE == 1 || RULE == 2
+  v_area = weights.w;   /* nodes across the pixel + the centre node's extra weight */
 #endif
   float R = SUPPORT * p.w;
 #if RULE == 0   /* the centre plane only */
