@@ -101,22 +101,25 @@ SIMPSON_BELOW = 0.35
 #: centre. Between, a smooth blend of the neighbours (an image never jumps as a particle's
 #: size crosses a threshold). Why the area: one ray per pixel holds an isolated particle's
 #: mass only to the kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at 1 px,
-#: 1e-3 at 1.5 px, 2e-4 at 2 px; averaged over the pixel the lattice sum is the integral,
-#: and N x N nodes hold it to 2e-4 at every size (float64 measurements, both kernels,
-#: random offsets). The image then shows each pixel's average column, the box-filtered
-#: picture; under 2.5 px it differs from the pixel-centre one by 4e-2 of the central column
-#: and more, which is why point sampling, which the continuous reference's pixel-centre
-#: rays also see, stays the default for pictures under non-linear transfer functions.
+#: 2e-3 (cubic) at 1.25 px, 2e-4 from 2 px; averaged over the pixel the lattice sum is the
+#: integral, and the nodes hold it to 5e-4 at every size (float64 measurements, both
+#: kernels, random offsets, the blends included). The image then shows each pixel's
+#: average column, the box-filtered picture, up to 2 px; it differs from the pixel-centre
+#: one by several % of the central column there, which is one more reason why point
+#: sampling, which the continuous reference's pixel-centre rays also see, stays the
+#: default for pictures under non-linear transfer functions. The band ends as low as the
+#: mass allows because sub-rays cost: N^2 segment averages per fragment.
 MASS_UNTIL_H = 0.2
 AREA_FROM_H = 0.4
-AREA_UNTIL_H = 2.0
-RAY_FROM_H = 2.5
+AREA_UNTIL_H = 1.5
+RAY_FROM_H = 2.0
 #: (h in pixels below which, Gauss-Legendre nodes per axis): odd, so the centre node is
 #: the pixel-centre ray that the blend into RAY_FROM_H shifts weight to. Measured lattice
 #: sums (mass) and largest pixel error over the pixel-averaged column, relative to 1 and to
-#: the central column, worst of the two kernels at the band's small end: 9 nodes at 0.3 px
-#: 7e-4 / 1e-4, 7 at 0.5 px 4e-5 / 5e-5, 5 at 0.7 px 1e-4 / 5e-5, 3 at 1.25 px 1e-4 / 2e-4.
-AREA_NODES = ((0.5, 9), (0.7, 7), (1.25, 5), (np.inf, 3))
+#: the central column, worst of the two kernels at each band's small end: 7 nodes at 0.3 px
+#: 7e-4 / 1e-4 (half of it drawn as mass shares there), 5 at 0.5 px 4e-4 / 2e-4, 3 at
+#: 1.1 px 2e-4 / 2e-4.
+AREA_NODES = ((0.5, 7), (1.1, 5), (np.inf, 3))
 
 
 def _smoothstep(t):
@@ -155,7 +158,7 @@ def area_codes(view, grid, footprint="average"):
     return code.astype(np.float32)
 
 
-def gauss_nodes(counts=(3, 5, 7, 9)):
+def gauss_nodes(counts=(3, 5, 7)):
     """Gauss-Legendre nodes and weights over a pixel [-1/2, 1/2] for each node count, all
     in two flat arrays, and where each count starts: (nodes, weights, {count: start})."""
     xs, ws, start = [], [], {}

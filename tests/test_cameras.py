@@ -72,7 +72,7 @@ def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_funct
     """Opacity and colour linear in the field: a slice's optical depth is linear in the
     field, so the voxel-averaged footprint's ray rules (the kernel averaged along each
     pixel's ray through the slice) are exact, and any error in the rays' geometry shows.
-    One ray per pixel for every size here (the sub-rays across the pixel, below 2.5 px,
+    One ray per pixel for every size here (the sub-rays across the pixel, below 2 px,
     show the pixel's average, which the pixel-centre reference does not see), and kernels
     3x wider than the cloud's, so that no particle is under a pixel (those are drawn as
     mass shares). Measured on the central window (the

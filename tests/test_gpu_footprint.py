@@ -6,13 +6,13 @@ h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
   the grid's integral (sum of value x frustum voxel volume; a third of a pixel or more) is
   m / rho;
 - the column each pixel sees through the grid (sum of value x path length) is the kernel's
-  analytic column averaged over the pixel's area (particles under 2.5 px, blended into the
-  centre's from 2 px) or along the pixel-centre ray (larger ones), relative to the
+  analytic column averaged over the pixel's area (particles under 2 px, blended into the
+  centre's from 1.5 px) or along the pixel-centre ray (larger ones), relative to the
   particle's central column.
 Tolerances are the measured errors of each rule (sph_volume/footprint.py) times 2-4 (each
 test says its own), or the issue's 1e-3 where that is tighter: mass shares (under 0.2 px)
 are exact in total, their shape a product of one-axis marginals; Gauss-Legendre sub-rays
-(0.4 to 2.5 px) and one ray per pixel (from 2.5 px) are exact along each ray; between
+(0.4 to 2 px) and one ray per pixel (from 2 px) are exact along each ray; between
 are blended.
 """
 import numpy as np
@@ -74,13 +74,13 @@ def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, dep
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels", [0.3, 0.5, 0.7, 1.0, 1.5, 2.25, 3.0])
+@pytest.mark.parametrize("h_voxels", [0.3, 0.5, 0.7, 1.0, 1.5, 1.75, 3.0])
 def test_the_grid_holds_the_mass_of_particles_a_third_of_a_pixel_wide_or_more(kernel, depth,
                                                                             h_voxels):
     """The grid's integral (value x frustum voxel volume) is m / rho to the issue's 1e-3 at
-    every size: Gauss-Legendre sub-rays across the pixel below 2.5 px (one pixel-centre
-    ray alone holds only the kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at
-    1 px), one ray from there. Measured up to 4.8e-4, from 1.5 px on the same for
+    every size: Gauss-Legendre sub-rays across the pixel below 2 px (one pixel-centre ray
+    alone holds only the kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at
+    1 px), one ray from there. Measured up to 4.7e-4, from 1.5 px on the same for
     either kernel and depth: each value is a ray average, the frustum voxel weights its
     far side more (the expectation's own volume convention, not a loss of mass)."""
     res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth))
@@ -92,7 +92,7 @@ def test_the_grid_holds_the_mass_of_particles_a_third_of_a_pixel_wide_or_more(ke
 @pytest.mark.parametrize("h_voxels,tol", [(2.6, 2e-5), (3.0, 2e-4), (30.0, 2e-5),
                                           (100.0, 2e-5), (1e3, 2e-5)])
 def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels, tol):
-    """From 2.5 px (one ray per pixel) up to particles 30 to 1000 voxels wide whose
+    """From 2 px (one ray per pixel) up to particles 30 to 1000 voxels wide whose
     supports hold the eye: every pixel's column, also off-axis, equals its ray's analytic
     one. Measured, relative to the central column: 2.8e-6 with the table (2.6 voxels),
     2.1e-5 / 6.2e-5 (cubic / Wendland) with Simpson's rule on segments a third of h long
@@ -104,16 +104,16 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
-@pytest.mark.parametrize("h_voxels", [0.3, 0.5, 1.0, 1.5, 2.25])
-def test_columns_of_particles_under_two_and_a_half_pixels_are_pixel_averaged(kernel, h_voxels):
-    """Between 0.4 and 2 px every pixel shows the analytic column averaged over its area
-    (16 x 16 rays per pixel here), from 2 to 2.5 px blended into the pixel-centre column
-    with the centre node's weight footprint.area_codes gives. Measured up to 3.7e-4 of the
+@pytest.mark.parametrize("h_voxels", [0.3, 0.5, 1.0, 1.5, 1.75])
+def test_columns_of_particles_under_two_pixels_are_pixel_averaged(kernel, h_voxels):
+    """Between 0.4 and 1.5 px every pixel shows the analytic column averaged over its area
+    (16 x 16 rays per pixel here), from 1.5 to 2 px blended into the pixel-centre column
+    with the centre node's weight footprint.area_codes gives. Measured up to 4.2e-4 of the
     central column (the nodes of footprint.AREA_NODES); bound 1e-3, the issue's goal."""
     res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=11)
     code = float(footprint.area_codes(res.plan.view, res.grid)[0])
     centre_weight = code - int(code)
-    assert int(code) in (3, 5, 7, 9) and (centre_weight > 0) == (h_voxels > 2.0)
+    assert int(code) in (3, 5, 7) and (centre_weight > 0) == (h_voxels > 1.5)
     gpu, averaged, central = columns(res, centre, h, kernel, sub=16)
     _, at_centre, _ = columns(res, centre, h, kernel, sub=1)
     expected = (1.0 - centre_weight) * averaged + centre_weight * at_centre
@@ -158,12 +158,12 @@ def test_rules_follow_the_particles_size():
     rules = footprint.ray_rules(np.array([0.02, 0.2, 2.0]), np.full(3, 0.01), grid)
     assert [footprint.RULE_NAMES[r] for r in rules] == ["table", "simpson", "point"]
     assert not footprint.mass_shares(view, grid, "point").any()
-    # across the pixel: 9, 9, 9, ... Gauss nodes per axis below 0.5 px, fewer as h grows,
-    # the centre ray's share rising from 2 to 2.5 px, one ray from there
-    view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 0.6, 1.0, 2.0, 2.25, 2.4, 2.5)],
+    # across the pixel: 7 Gauss nodes per axis below 0.5 px, fewer as h grows, the centre
+    # ray's share rising from 1.5 to 2 px, one ray from there
+    view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 0.6, 1.0, 1.4, 1.75, 1.9, 2.0)],
                     np.float32)
     codes = footprint.area_codes(view, grid)
-    assert list(codes.astype(int)) == [9, 7, 5, 3, 3, 3, 1]
+    assert list(codes.astype(int)) == [7, 5, 5, 3, 3, 3, 1]
     centre = codes - codes.astype(int)
     assert np.all(centre[:4] == 0) and 0 < centre[4] < centre[5] < 1 and codes[6] == 1.0
     assert np.all(footprint.area_codes(view, grid, "point") == 1.0)

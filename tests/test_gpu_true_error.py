@@ -91,7 +91,7 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom, monk
     """With opacity and colour linear in the field (no clamp: the range starts at 0) a
     slice's optical depth is linear in the field, so averaging it over the slice along
     each pixel's ray is exact: measured 7.7e-6 RMS (point sampling 9.1e-5) on the Phantom
-    window, one ray per pixel (the sub-rays that average across pixels under 2.5 px show
+    window, one ray per pixel (the sub-rays that average across pixels under 2 px show
     the box-filtered picture, which the pixel-centre reference does not). Under the log
     table above, averaging before the table costs instead: 4.1e-3 RMS vs 1.7e-3 (why
     point is the default; docs in sph_volume/settings.py)."""

@@ -82,8 +82,7 @@ float area_average(vec2 pixel)
     return segment_average(ray_slope(pixel));
   }
   float c = v_area - float(n);
-  int base = (n == 3) ? GAUSS_START_3 : (n == 5) ? GAUSS_START_5 :
-             (n == 7) ? GAUSS_START_7 : GAUSS_START_9;
+  int base = (n == 3) ? GAUSS_START_3 : (n == 5) ? GAUSS_START_5 : GAUSS_START_7;
   float sum = c * segment_average(ray_slope(pixel));
   for (int i = 0; i < n; i++) {
     for (int j = 0; j < n; j++) {
