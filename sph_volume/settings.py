@@ -36,10 +36,12 @@ TOOLTIPS = {
     "footprint": "How a particle reaches a voxel. Point (default): the kernel at the "
                  "voxel centre, the closest to the true image under a non-linear transfer "
                  "function (log scaling, colour ramps) for particles of half a voxel or more. "
-                 "Voxel average: the kernel averaged over the voxel's depth along the pixel's "
-                 "ray (and its mass share for particles far below a pixel): exact column "
-                 "densities and mass at any size, 10-20x closer to the true image under a "
-                 "linear transfer function, 2-5x further under a log one; 1.2-1.5x the time",
+                 "Voxel average: the kernel averaged over the voxel, along the pixel's ray "
+                 "through the slice and, for particles under 2 pixels, over the pixel's "
+                 "area (its mass share far below a pixel): column densities and mass "
+                 "exact at any size (to 5e-4), the box-filtered picture; 10-20x closer to "
+                 "the true image under a linear transfer function, 2-5x further under a "
+                 "log one; slower where many particles are under 2 pixels",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
                             "size (mass kept, shape changed). Needed only with point "
                             "sampling, which loses sub-voxel particles between voxel "

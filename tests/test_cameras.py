@@ -68,7 +68,7 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
 
 @pytest.mark.parametrize("kind", ["shifted", "ortho_shifted"])
 def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(
-        cloud, kind, monkeypatch):
+        cloud, kind, one_ray_per_pixel):
     """Opacity and colour linear in the field: a slice's optical depth is linear in the
     field, so the voxel-averaged footprint's ray rules (the kernel averaged along each
     pixel's ray through the slice) are exact, and any error in the rays' geometry shows.
@@ -81,9 +81,6 @@ def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_funct
     for the plain and shifted perspective and orthographic cameras alike, where point
     sampling is off by 9e-5 / 4.6e-3 (persp) and 3.7e-4 / 2.3e-2 (ortho): bounds about
     twice the worst."""
-    from sph_volume_render.sph_volume import footprint
-    monkeypatch.setattr(footprint, "AREA_UNTIL_H", 0.0)
-    monkeypatch.setattr(footprint, "RAY_FROM_H", 1e-6)
     p, _ = cloud
     wide = type(p)(p.positions, 3.0 * p.smoothing_length, p.mass, p.density, p.fields)
     lut = np.zeros((256, 4), np.float32)

@@ -87,7 +87,8 @@ def test_an_astrophysics_snapshot(phantom, mode):
     assert rms <= 1e-3 and worst <= 5e-3
 
 
-def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom, monkeypatch):
+def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom,
+                                                                  one_ray_per_pixel):
     """With opacity and colour linear in the field (no clamp: the range starts at 0) a
     slice's optical depth is linear in the field, so averaging it over the slice along
     each pixel's ray is exact: measured 7.7e-6 RMS (point sampling 9.1e-5) on the Phantom
@@ -95,9 +96,6 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom, monk
     the box-filtered picture, which the pixel-centre reference does not). Under the log
     table above, averaging before the table costs instead: 4.1e-3 RMS vs 1.7e-3 (why
     point is the default; docs in sph_volume/settings.py)."""
-    from sph_volume_render.sph_volume import footprint
-    monkeypatch.setattr(footprint, "AREA_UNTIL_H", 0.0)
-    monkeypatch.setattr(footprint, "RAY_FROM_H", 1e-6)
     p, camera, tf = phantom
     lut = np.zeros((256, 4), np.float32)
     lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
