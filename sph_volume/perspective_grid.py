@@ -48,8 +48,10 @@ def _slice_range(camera, extent):
 #: The automatic depth scale puts this many slices across the support radius of the small
 #: particles in view. Measured on the SPlisHSPlasH frame at h = 0.5 voxel (96x72, RGB error
 #: over the peak, against the continuous reference): 1 slice per h (2 per radius) gives
-#: 1.6e-2 max, 1.5 per h gives 3.5e-3, 2 per h 1.4e-3; cubic voxels (1 per 2 h) 7.6e-2.
-AUTO_SLICES_PER_SUPPORT = 3.0
+#: 1.6e-2 max, 1.5 per h gives 3.5e-3, 2 per h 1.4e-3; cubic voxels (1 per 2 h) 7.6e-2. On
+#: a 59k-particle dam break (h 0.6-1.2 voxels) 1.5 per h still left 3.0e-2 in the worst
+#: pixel: 2 per h it is.
+AUTO_SLICES_PER_SUPPORT = 4.0
 #: ... but at most this many times the cubic grid's slices (time grows with them).
 AUTO_MAX_SLICE_FACTOR = 4.0
 #: "Small" particles: this quantile of support / voxel width over the particles in view,
@@ -61,7 +63,7 @@ def auto_depth_scale(camera, positions, support_radii, res_y):
     """Slice depth over voxel width for the particles (centres, support radii) in view.
 
     A slice centre is a point sample of the field along the ray: a kernel shorter than
-    about three slices across its support is sampled too coarsely in depth (the true-error
+    about four slices across its support is sampled too coarsely in depth (the true-error
     table above). Returns a value in [1 / AUTO_MAX_SLICE_FACTOR, 1]: never coarser than the
     paper's cubic voxels."""
     if len(positions) == 0:

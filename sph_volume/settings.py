@@ -14,7 +14,7 @@ TOOLTIPS = {
                   "between columns are interpolated bilinearly",
     "depth_scale": "Depth of a voxel relative to its width. 0 = automatic (default): cubic "
                    "voxels, or thinner slices (down to 1/4) where the particles in view are "
-                   "under 1.5 voxels in h, which slice centres would sample too coarsely "
+                   "under 2 voxels in h, which slice centres would sample too coarsely "
                    "along the ray; 1 = cubic voxels (the paper's choice); 2 = half the "
                    "slices, about 2x faster, coarser along the view",
     "terminate_transmittance": "Stop a ray once this little light gets through: the rest of the "

@@ -61,15 +61,15 @@ def cubic_slices(res):
 @pytest.mark.parametrize("mode", ["defaults", "exact"])
 def test_a_fluid_frame_with_half_voxel_particles(dam, mode):
     """The issue's goals, 1e-2 RMS / 5e-2 max (defaults) and 2e-3 / 1e-2 (exact), met by
-    the automatic depth scale: 3 slices across the support radius (perspective_grid.
-    auto_depth_scale), 3.2x the cubic grid's slices here. Measured 7.2e-5 RMS, 3.5e-3 max,
-    the same in both modes (nothing here is culled, merged or terminated): bounds 3e-4 and
-    1e-2. Cubic voxels give 2.4e-3 / 7.6e-2 (their slice centres sample a kernel of half
+    the automatic depth scale: 4 slices across the support radius (perspective_grid.
+    auto_depth_scale), 3.9x the cubic grid's slices here. Measured 3.7e-5 RMS, 1.4e-3 max,
+    the same in both modes (nothing here is culled, merged or terminated): bounds 1.5e-4 and
+    5e-3. Cubic voxels give 2.4e-3 / 7.6e-2 (their slice centres sample a kernel of half
     a voxel twice along the ray), which the second check keeps visible."""
     p, camera, tf = dam
     kw = {} if mode == "defaults" else EXACT
     rms, worst, res, _ = reference_errors(p, camera, RenderSettings(transfer=tf, **kw), W, H)
-    assert rms <= 3e-4 and worst <= 1e-2
+    assert rms <= 1.5e-4 and worst <= 5e-3
     assert res.grid.res_z >= 3 * cubic_slices(res)
     _, cubic_worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=1.0, **kw))
     assert cubic_worst > 5 * worst
@@ -77,10 +77,10 @@ def test_a_fluid_frame_with_half_voxel_particles(dam, mode):
 
 @pytest.mark.parametrize("mode", ["defaults", "exact"])
 def test_an_astrophysics_snapshot(phantom, mode):
-    """Central 32x24 window, log density. Measured 5.1e-4 RMS, 2.1e-3 max in both modes
-    (the automatic depth scale: slices 0.8 of a voxel deep for the smallest particles,
-    h 1.2 voxels; cubic voxels gave 1.7e-3 / 7.6e-3): bounds 1e-3 and 5e-3, inside the
-    issue's 2e-3 / 1e-2 for exact mode."""
+    """Central 32x24 window, log density. Measured 2.8e-4 RMS, 1.9e-3 max in both modes
+    (the automatic depth scale: slices 0.46 of a voxel deep, 2.2x the cubic grid's; cubic
+    voxels gave 1.7e-3 / 7.6e-3): bounds 1e-3 and 5e-3, inside the issue's 2e-3 / 1e-2
+    for exact mode."""
     p, camera, tf = phantom
     kw = {} if mode == "defaults" else EXACT
     rms, worst = errors(p, camera, RenderSettings(transfer=tf, **kw), window=(32, 24, 64, 48))
