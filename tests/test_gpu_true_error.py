@@ -91,11 +91,12 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom,
                                                                   one_ray_per_pixel):
     """With opacity and colour linear in the field (no clamp: the range starts at 0) a
     slice's optical depth is linear in the field, so averaging it over the slice along
-    each pixel's ray is exact: measured 7.7e-6 RMS (point sampling 9.1e-5) on the Phantom
-    window, one ray per pixel (the sub-rays that average across pixels under 2 px show
-    the box-filtered picture, which the pixel-centre reference does not). Under the log
-    table above, averaging before the table costs instead: 4.1e-3 RMS vs 1.7e-3 (why
-    point is the default; docs in sph_volume/settings.py)."""
+    each pixel's ray is exact: measured 1.5e-6 RMS, 4.9e-6 max on the Phantom window, where
+    point sampling (on the automatic slices) is 5.7e-6 / 2.8e-5; one ray per pixel (the
+    sub-rays that average across pixels under 2 px show the box-filtered picture, which
+    the pixel-centre reference does not). Under the log table above, averaging before the
+    table costs instead: 8.0e-4 RMS vs 2.7e-4 (why point is the default; docs in
+    sph_volume/settings.py)."""
     p, camera, tf = phantom
     lut = np.zeros((256, 4), np.float32)
     lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
@@ -104,5 +105,5 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom,
     window = (32, 24, 64, 48)
     avg = errors(p, camera, RenderSettings(transfer=linear, footprint="average", **EXACT), window)
     point = errors(p, camera, RenderSettings(transfer=linear, footprint="point", **EXACT), window)
-    assert avg[0] <= 2e-5 and avg[1] <= 6e-5
-    assert avg[0] < point[0] / 5
+    assert avg[0] <= 5e-6 and avg[1] <= 1.5e-5
+    assert avg[0] < point[0] / 2.5
