@@ -35,7 +35,8 @@ POINT_QUAD_MARGIN = 0.01
 
 
 #: The table each footprint rule samples, and how it is made (float64, then rounded).
-TABLE_OF_RULE = {footprint.TABLE: "column_table", footprint.MASS: "tail_table"}
+TABLE_OF_RULE = {footprint.TABLE: "column_table", footprint.TABLE_AREA: "column_table",
+                 footprint.MASS: "tail_table"}
 TABLES = {"column_table": footprint.partial_column_table,
           "tail_table": footprint.marginal_tail_table}
 
@@ -80,6 +81,7 @@ class SlabResampler:
         # one shader per footprint rule (compiled once per process), tables uploaded on use
         self.kernel = kernel
         self.mass_share = plan.mass_share
+        self.sub_rays = plan.weights[:, 3] > 1.0   # footprint.area_codes: N > 1 nodes
         self.h = plan.view[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
         self.footprint = plan.footprint
@@ -121,7 +123,8 @@ class SlabResampler:
         """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
         if self.footprint == "point":
             return [footprint.POINT]
-        return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
+        return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS,
+                footprint.SIMPSON_AREA, footprint.TABLE_AREA]
 
     def _drawn_by_rule(self, pairs):
         """Per rule, which of ``pairs`` it draws: the MASS rule the pairs of particles with
@@ -130,6 +133,10 @@ class SlabResampler:
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
         rules = footprint.ray_rules(self.h[particle], thickness, self.grid, self.footprint)
+        sub_rays = self.sub_rays[particle]   # the same ray rule, across the pixel
+        rules = np.where(sub_rays & (rules == footprint.TABLE), footprint.TABLE_AREA,
+                         np.where(sub_rays & (rules != footprint.TABLE),
+                                  footprint.SIMPSON_AREA, rules))
         share = self.mass_share[particle]
         return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
                 for rule in self.shaders}

@@ -33,12 +33,13 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
-    if rule in (footprint.SIMPSON, footprint.TABLE):
+    rule, area = footprint.BASE_RULE.get(rule, (rule, False))
+    if area:
         iface.flat("FLOAT", "v_area")
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
                     ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered))),
-                    ("RULE", int(rule)), ("SIGMA_NODES", table_shape[0]),
+                    ("RULE", int(rule)), ("AREA", int(area)), ("SIGMA_NODES", table_shape[0]),
                     ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2])))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)

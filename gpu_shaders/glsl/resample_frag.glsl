@@ -6,9 +6,10 @@
  *  1 SIMPSON  W averaged along the pixel-centre ray over the slice's depth interval, by
  *             Simpson's rule (short segments: a table difference would cancel in float32);
  *  2 TABLE    that average from the partial-column table G: (G(s1) - G(s0)) / (s1 - s0);
- *             Both ray rules average over the pixel's area too where the particle is
- *             under AREA_UNTIL_H pixels: N x N Gauss-Legendre sub-rays (v_area = N + c,
- *             c the centre node's extra weight: the blend into one pixel-centre ray);
+ *             With AREA (shaders of their own) both ray rules average over the pixel's
+ *             area too, for particles under AREA_UNTIL_H pixels: N x N Gauss-Legendre
+ *             sub-rays (v_area = N + c, c the centre node's extra weight: the blend into
+ *             one pixel-centre ray);
  *  3 MASS     the voxel's share of the mass from the kernel's marginal tails along x, y
  *             and depth, for particles narrower than a pixel (point samples would miss
  *             them between pixel centres), scaled so that each pixel's column is the
@@ -66,7 +67,7 @@ float segment_average(vec2 a)
 }
 #endif
 
-#if RULE == 1 || RULE == 2
+#if AREA
 vec2 ray_slope(vec2 pixel)
 {
   /* the ray x = a g(z) through a point of the grid's image plane (pixel units) */
@@ -78,9 +79,6 @@ float area_average(vec2 pixel)
   /* the segment average over the pixel's area: N x N Gauss-Legendre sub-rays, the centre
    * one (N is odd) weighted c more and the rest (1 - c) less; N = 1 is the centre ray */
   int n = int(v_area);
-  if (n <= 1) {
-    return segment_average(ray_slope(pixel));
-  }
   float c = v_area - float(n);
   int base = (n == 3) ? GAUSS_START_3 : (n == 5) ? GAUSS_START_5 : GAUSS_START_7;
   float sum = c * segment_average(ray_slope(pixel));
@@ -149,8 +147,10 @@ void main()
     discard;
   }
   float w = kernel_w(q);
-#elif RULE == 1 || RULE == 2
+#elif AREA
   float w = area_average(pixel);
+#elif RULE == 1 || RULE == 2
+  float w = segment_average(a);
 #else
   float w = mass_share(pixel);
 #endif

@@ -26,7 +26,7 @@ void main()
 #else
   v_weights = weights.xy * (1.0 - weights.z);
 #endif
-#if RULE == 1 || RULE == 2
+#if AREA
   v_area = weights.w;   /* nodes across the pixel + the centre node's extra weight */
 #endif
   float R = SUPPORT * p.w;
