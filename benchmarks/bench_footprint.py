@@ -70,6 +70,8 @@ def rule_mix(plan, grid):
     parts = [f"mass {np.mean(share == 1):.0%}", f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
     for rule in (footprint.POINT, footprint.SIMPSON, footprint.TABLE):
         parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
+    sub_rays = (plan.weights[particle, 3] > 1.0) & (share < 1)
+    parts.append(f"of which sub-rays across the pixel {np.mean(sub_rays):.0%}")
     return ", ".join(parts)
 
 

@@ -41,7 +41,8 @@ TOOLTIPS = {
                  "area (its mass share far below a pixel): column densities and mass "
                  "exact at any size (to 5e-4), the box-filtered picture; 10-20x closer to "
                  "the true image under a linear transfer function, 2-5x further under a "
-                 "log one; slower where many particles are under 2 pixels",
+                 "log one; where particles are under 2 pixels much slower (30-40x point "
+                 "sampling on a software GPU)",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
                             "size (mass kept, shape changed). Needed only with point "
                             "sampling, which loses sub-voxel particles between voxel "
