@@ -123,8 +123,10 @@ class SlabResampler:
         """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
         if self.footprint == "point":
             return [footprint.POINT]
-        return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS,
-                footprint.SIMPSON_AREA, footprint.TABLE_AREA]
+        rules = [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
+        if self.footprint == "area":   # the sub-ray variants across the pixel
+            rules += [footprint.SIMPSON_AREA, footprint.TABLE_AREA]
+        return rules
 
     def _drawn_by_rule(self, pairs):
         """Per rule, which of ``pairs`` it draws: the MASS rule the pairs of particles with

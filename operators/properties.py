@@ -100,8 +100,11 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
         ("point", "Point", "Kernel at voxel centres (the paper's resampling): closest to "
                            "the true image under non-linear transfer functions"),
         ("average", "Voxel Average", "Kernel averaged over each voxel's depth along the ray "
-                                     "(mass shares far below a pixel): exact columns and mass, "
-                                     "best under linear transfer functions")],
+                                     "(mass shares far below a pixel): exact columns along "
+                                     "pixel-centre rays, best under linear transfer functions"),
+        ("area", "Voxel Average, Pixel Area", "Also averaged over the pixel's area under 2 "
+                                              "pixels: the mass exact at every size, the "
+                                              "box-filtered picture; much slower there")],
         default=RenderSettings.footprint)
     min_footprint_voxels: FloatProperty(name="Min Footprint", min=0.0, max=4.0,
                                         default=RenderSettings.min_footprint_voxels,

@@ -147,12 +147,12 @@ def mass_shares(view, grid, footprint="average"):
     return _smoothstep(t).astype(np.float32)
 
 
-def area_codes(view, grid, footprint="average"):
+def area_codes(view, grid, footprint="area"):
     """Per particle, how the ray rules cover its pixels, as one float the shader reads:
     N + c, N Gauss-Legendre nodes per axis across the pixel (AREA_NODES) and c in [0, 1)
     the extra weight of the centre node (the blend into one ray, AREA_UNTIL_H to
-    RAY_FROM_H); 1.0 for the pixel-centre ray alone (and for point sampling)."""
-    if footprint == "point":
+    RAY_FROM_H); 1.0 for the pixel-centre ray alone (footprints other than "area")."""
+    if footprint != "area":
         return np.ones(len(view), np.float32)
     h_pixels = _h_pixels(view, grid)
     bounds, nodes = zip(*AREA_NODES)

@@ -36,13 +36,14 @@ TOOLTIPS = {
     "footprint": "How a particle reaches a voxel. Point (default): the kernel at the "
                  "voxel centre, the closest to the true image under a non-linear transfer "
                  "function (log scaling, colour ramps) for particles of half a voxel or more. "
-                 "Voxel average: the kernel averaged over the voxel, along the pixel's ray "
-                 "through the slice and, for particles under 2 pixels, over the pixel's "
-                 "area (its mass share far below a pixel): column densities and mass "
-                 "exact at any size (to 5e-4), the box-filtered picture; 10-20x closer to "
-                 "the true image under a linear transfer function, 2-5x further under a "
-                 "log one; where particles are under 2 pixels much slower (30-40x point "
-                 "sampling on a software GPU)",
+                 "Voxel average: the kernel averaged over the voxel's depth along the pixel's "
+                 "ray (its mass share far below a pixel): exact columns along pixel-centre "
+                 "rays, 10-20x closer to the true image under a linear transfer function, "
+                 "2-5x further under a log one; 1.2-1.5x the time. Voxel average, pixel "
+                 "area: also averaged over the pixel's area for particles under 2 pixels: "
+                 "the mass exact at every size (to 5e-4; one ray per pixel holds it only to "
+                 "the kernel's lattice sum, 30% off at 0.5 pixel), the box-filtered picture; "
+                 "where particles are under 2 pixels 20-100x point sampling on a software GPU",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
                             "size (mass kept, shape changed). Needed only with point "
                             "sampling, which loses sub-voxel particles between voxel "
@@ -60,7 +61,7 @@ TOOLTIPS = {
 
 
 MODES = ("dvr", "iso", "hybrid")
-FOOTPRINTS = ("average", "point")
+FOOTPRINTS = ("average", "point", "area")
 MAX_ISO = 4
 
 
@@ -76,7 +77,7 @@ class RenderSettings:
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
-    footprint: str = "point"               # "point" or "average" (voxel-averaged)
+    footprint: str = "point"               # "point", "average" (voxel-averaged) or "area"
     min_footprint_voxels: float = 0.0
     normalise: bool = False
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"

@@ -33,7 +33,7 @@ class SplatPlan:
                               # mass share, area code (footprint.area_codes)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
-    footprint: str            # "average" or "point" (footprint.py picks the ray rules)
+    footprint: str            # "point", "average" or "area" (footprint.py picks the rules)
     field_scale: float        # grid field channel x field_scale = sum A m/rho W
     volume_scale: float       # grid weight channel x volume_scale = sum m/rho W
     n_input: int              # particles handed in
@@ -52,14 +52,14 @@ def _common_scale(values):
 
 def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_uncovered=False):
     """The (particle, slice) pairs and per-particle data of one view. ``footprint``
-    "average" pairs a particle with every slice whose depth interval its support overlaps,
-    "point" only with the slices whose centre plane it cuts. ``drop_uncovered`` (point
+    "average" and "area" pair a particle with every slice whose depth interval its support
+    overlaps, "point" only with the slices whose centre plane it cuts. ``drop_uncovered`` (point
     footprint only): leave out the pairs that draw nothing (``covers_pixel_centre``)."""
     view = camera.to_view(particles.positions)
     h = particles.smoothing_length
     radius = kernel.support * h
     visible = in_frustum(camera, view, radius)
-    first, last = grid.slice_ranges(view[:, 2], radius, whole_slices=footprint == "average")
+    first, last = grid.slice_ranges(view[:, 2], radius, whole_slices=footprint != "point")
     visible &= last >= first
     idx = np.flatnonzero(visible)
     if len(idx) > MAX_PARTICLES:

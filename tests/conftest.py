@@ -58,12 +58,3 @@ def pytest_unconfigure(config):
         sys.stderr.flush()
         os._exit(_exit_status)
 
-
-@pytest.fixture
-def one_ray_per_pixel(monkeypatch):
-    """The voxel-averaged footprint with one pixel-centre ray per pixel at every size (no
-    Gauss-Legendre sub-rays under 2 px, which show each pixel's average): for comparisons
-    with the continuous reference, whose rays go through pixel centres."""
-    from sph_volume_render.sph_volume import footprint
-    monkeypatch.setattr(footprint, "AREA_UNTIL_H", 0.0)
-    monkeypatch.setattr(footprint, "RAY_FROM_H", 1e-6)

@@ -68,12 +68,12 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
 
 @pytest.mark.parametrize("kind", ["shifted", "ortho_shifted"])
 def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(
-        cloud, kind, one_ray_per_pixel):
+        cloud, kind):
     """Opacity and colour linear in the field: a slice's optical depth is linear in the
     field, so the voxel-averaged footprint's ray rules (the kernel averaged along each
     pixel's ray through the slice) are exact, and any error in the rays' geometry shows.
-    One ray per pixel for every size here (the sub-rays across the pixel, below 2 px,
-    show the pixel's average, which the pixel-centre reference does not see), and kernels
+    One ray per pixel at every size ("area" would average across pixels under 2 px,
+    which the pixel-centre reference does not see), and kernels
     3x wider than the cloud's, so that no particle is under a pixel (those are drawn as
     mass shares). Measured on the central window (the
     reference is slow): RMS 1.2e-6 (shifted), 2.0e-6 (ortho shifted), max 1.1e-5, 5.5e-5;

@@ -100,12 +100,10 @@ def test_the_mix_is_not_one_image_pasted_over_the_other(scene, mixed):
         assert rgb_errors(pasted, ref)[0] > 10 * rms
 
 
-def test_column_densities_match_the_reference(scene, mixed, one_ray_per_pixel):
+def test_column_densities_match_the_reference(scene, mixed):
     """Voxel-averaged footprints integrate each kernel's depth profile exactly: measured
     2.9e-5 (gas) and 1.9e-5 (dust) of each peak, the worst pixel. (Point sampling of the
-    0.4-voxel gas particles misses 11% there.) One ray per pixel at every size here: the
-    reference's rays go through pixel centres, and the sub-rays under 2 px show each
-    pixel's average instead (tests/test_gpu_footprint.py checks those)."""
+    0.4-voxel gas particles misses 11% there.) One ray per pixel, as the reference's."""
     layers, camera = scene
     _, _, columns = mixed
     res = render_layers(with_footprint(layers, "average"), camera, W, H, column_density=True)
@@ -115,14 +113,13 @@ def test_column_densities_match_the_reference(scene, mixed, one_ray_per_pixel):
     assert columns[1].max() > 1e3 * columns[0].max()     # two very different fields
 
 
-def test_a_stop_plane_inside_the_clouds(scene, one_ray_per_pixel):
+def test_a_stop_plane_inside_the_clouds(scene):
     """Rays stop at the depth of the gas cloud's median particle (its left quarter sees no
     surface). Measured 2.5e-3 RMS, 3.9e-2 max from the reference with the same stop; the
     render without a stop is 0.28 RMS away from it. Column densities (voxel-averaged) to
     the stop: 5.7e-3 (gas) and 5.1e-5 (dust) RMS of each peak; the slice holding the stop
     keeps its average over the part in front of it, so a sub-voxel particle just behind
-    the stop in that slice leaks in (11% at the worst gas pixel). One ray per pixel, as
-    the reference's."""
+    the stop in that slice leaks in (11% at the worst gas pixel)."""
     layers, camera = scene
     depth = float(np.median(camera.to_view(layers[0].particles.positions)[:, 2]))
     stop = np.full((H, W), depth)

@@ -1,4 +1,5 @@
-"""Voxel-averaged resampling (footprint="average") on the GPU, one particle at a time,
+"""Voxel-averaged resampling (footprint="area", and "average": the same without sub-rays
+across the pixel) on the GPU, one particle at a time,
 against float64 integrals that share nothing with the GPU's tables (tests/footprint_expect).
 
 h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
@@ -34,7 +35,7 @@ FOV = np.radians(30.0)
 VOLUME = 0.5          # m / rho of the test particle
 
 
-def one_particle(h_voxels, depth, kernel, seed):
+def one_particle(h_voxels, depth, kernel, seed, rule="area"):
     """Render one particle h_voxels wide (at its depth) near the view axis; return the
     render, the particle's view-space centre and h."""
     camera = Camera.look_at((0, -depth, 0), (0, 0, 0), fov_y=FOV, near=1e-6, far=1e9)
@@ -42,7 +43,7 @@ def one_particle(h_voxels, depth, kernel, seed):
     offset = np.random.default_rng(seed).uniform(-0.5, 0.5, 3) * voxel
     h = h_voxels * voxel
     p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
-    settings = RenderSettings(footprint="average", kernel=kernel, lod_threshold=0.0,
+    settings = RenderSettings(footprint=rule, kernel=kernel, lod_threshold=0.0,
                               occlusion_transmittance=0.0,
                               terminate_transmittance=0.0)
     res = render(p, camera, W, H, settings, keep_grid=True)
@@ -89,16 +90,29 @@ def test_the_grid_holds_the_mass_of_particles_a_third_of_a_pixel_wide_or_more(ke
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels,tol", [(2.6, 2e-5), (3.0, 2e-4), (30.0, 2e-5),
+@pytest.mark.parametrize("h_voxels,tol", [(1.0, 2e-2), (1.5, 3e-3), (3.0, 1e-3)])
+def test_one_ray_per_pixel_holds_the_mass_to_the_lattice_sum(kernel, depth, h_voxels, tol):
+    """footprint="average" (no sub-rays): the grid's integral is m / rho to the kernel's
+    lattice sum across the image plane. Measured up to 1.0e-2 at 1 px (Wendland; 4e-4
+    cubic), 1.3e-3 at 1.5 px, 4.6e-4 at 3 px. (Between 0.4 and 1 px the lattice sum of one
+    isolated particle is off by up to 30%: what "area" is for.)"""
+    res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth),
+                             rule="average")
+    assert abs(grid_integral(res.grid, res.read_grid()[..., 1]) / VOLUME - 1.0) <= tol
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels,tol", [(0.5, 2e-5), (2.6, 2e-5), (3.0, 2e-4), (30.0, 2e-5),
                                           (100.0, 2e-5), (1e3, 2e-5)])
 def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels, tol):
-    """From 2 px (one ray per pixel) up to particles 30 to 1000 voxels wide whose
+    """footprint="average" (one ray per pixel), from half a voxel up to particles 30 to 1000 voxels wide whose
     supports hold the eye: every pixel's column, also off-axis, equals its ray's analytic
     one. Measured, relative to the central column: 2.8e-6 with the table (2.6 voxels),
     2.1e-5 / 6.2e-5 (cubic / Wendland) with Simpson's rule on segments a third of h long
     (3 voxels, just below SIMPSON_BELOW), 1e-6 to 7e-6 on thinner segments."""
-    res, centre, h = one_particle(h_voxels, depth, kernel, seed=7)
-    assert footprint.area_codes(res.plan.view, res.grid)[0] == 1.0   # one ray per pixel
+    res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average")
+    assert np.all(res.plan.weights[:, 3] == 1.0)   # one ray per pixel
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
     assert np.abs(gpu - expected).max() <= tol * central
 
@@ -167,4 +181,5 @@ def test_rules_follow_the_particles_size():
     centre = codes - codes.astype(int)
     assert np.all(centre[:4] == 0) and 0 < centre[4] < centre[5] < 1 and codes[6] == 1.0
     assert np.all(footprint.area_codes(view, grid, "point") == 1.0)
+    assert np.all(footprint.area_codes(view, grid, "average") == 1.0)
     assert set(footprint.ray_rules(np.ones(3), np.ones(3), grid, "point")) == {footprint.POINT}

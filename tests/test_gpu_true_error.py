@@ -87,14 +87,12 @@ def test_an_astrophysics_snapshot(phantom, mode):
     assert rms <= 1e-3 and worst <= 5e-3
 
 
-def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom,
-                                                                  one_ray_per_pixel):
+def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
     """With opacity and colour linear in the field (no clamp: the range starts at 0) a
     slice's optical depth is linear in the field, so averaging it over the slice along
     each pixel's ray is exact: measured 1.5e-6 RMS, 4.9e-6 max on the Phantom window, where
-    point sampling (on the automatic slices) is 5.7e-6 / 2.8e-5; one ray per pixel (the
-    sub-rays that average across pixels under 2 px show the box-filtered picture, which
-    the pixel-centre reference does not). Under the log table above, averaging before the
+    point sampling (on the automatic slices) is 5.7e-6 / 2.8e-5 ("area" would show the
+    box-filtered picture under 2 px, which the pixel-centre reference does not). Under the log table above, averaging before the
     table costs instead: 8.0e-4 RMS vs 2.7e-4 (why point is the default; docs in
     sph_volume/settings.py)."""
     p, camera, tf = phantom
