@@ -85,9 +85,8 @@ POINT, SIMPSON, TABLE, MASS, SIMPSON_AREA, TABLE_AREA = range(6)
 RULE_NAMES = ("point", "simpson", "table", "mass", "simpson sub-rays", "table sub-rays")
 #: The ray rules with Gauss-Legendre sub-rays across the pixel (area_codes > 1): shaders of
 #: their own, since a software GPU pays for the sub-ray loop even where it is skipped
-#: (measured 1.7x the frame on llvmpipe with every particle on one ray).
-AREA_VARIANT = {SIMPSON: SIMPSON_AREA, TABLE: TABLE_AREA}
-#: Each shader's ray rule and whether it averages across the pixel.
+#: (measured 1.7x the frame on llvmpipe with every particle on one ray). Per such shader:
+#: its ray rule and that it averages across the pixel.
 BASE_RULE = {SIMPSON_AREA: (SIMPSON, True), TABLE_AREA: (TABLE, True)}
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
