@@ -1,9 +1,10 @@
 """What voxel-averaged resampling costs against point sampling, side by side in one run.
 
 For each dataset and resolution: the frame time of the default settings with
-footprint="average" and with footprint="point", rendered alternately (best of --repeat),
-their ratio, and how the particles split over the footprint rules. On llvmpipe the times
-are the CPU's; on a GPU they are the GPU's (ratios are what to compare).
+footprint="point", "average" and "area", rendered in turn (best of --repeat), the ratios to
+point sampling, and how the pairs split over the footprint rules. The dam-break frame also
+runs with h / 4 (particles under a pixel, where "area" draws pixel masses). On llvmpipe the
+times are the CPU's; on a GPU they are the GPU's (ratios are what to compare).
 
     .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 3] [--quick]
 """
@@ -51,6 +52,10 @@ def datasets(quick):
         if (SHARED / relative).exists():
             p = io.read(SHARED / relative)
             yield name, p, framed(p, direction, distance), size
+            if "dam" in name:   # the same frame with particles under a pixel
+                small = type(p)(p.positions, p.smoothing_length / 4, p.mass, p.density,
+                                p.fields)
+                yield name + ", h / 4", small, framed(p, direction, distance), size
 
 
 def best_time(particles, camera, size, settings, repeat):
@@ -67,31 +72,41 @@ def rule_mix(plan, grid):
     particle, k = plan.pairs[:, 0].astype(np.int64), plan.pairs[:, 1].astype(np.int64)
     share = plan.mass_share[particle]
     rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k], grid)
-    parts = [f"mass {np.mean(share == 1):.0%}", f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
+    parts = [f"pixel mass {np.mean(share == 1):.0%}",
+             f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
     for rule in (footprint.POINT, footprint.SIMPSON, footprint.TABLE):
         parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
-    sub_rays = (plan.weights[particle, 3] > 1.0) & (share < 1)
-    parts.append(f"of which sub-rays across the pixel {np.mean(sub_rays):.0%}")
     return ", ".join(parts)
+
+
+FOOTPRINTS = ("point", "average", "area")
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="smaller demo cloud")
+    ap.add_argument("--only", default="", help="run the data whose name holds this text")
     args = ap.parse_args()
-    print("| data | image | pairs (avg / point) | average s | point s | ratio | rules |")
-    print("|---|---|---|---|---|---|---|")
+    print("| data | image | h px (median) | pairs point / average / area | point s | "
+          "average | area | rules (area) |")
+    print("|---|---|---|---|---|---|---|---|")
     for name, particles, camera, size in datasets(args.quick):
+        if args.only not in name:
+            continue
         runs = {}
-        for _ in range(2):   # alternate, so both see the same machine load
-            for fp in ("average", "point"):
+        for _ in range(2):   # in turn, so all see the same machine load
+            for fp in FOOTPRINTS:
                 t, res = best_time(particles, camera, size, RenderSettings(footprint=fp),
                                    max(1, args.repeat // 2))
                 runs[fp] = min(runs.get(fp, (np.inf, None))[0], t), res
-        (ta, ra), (tp, rp) = runs["average"], runs["point"]
-        print(f"| {name} | {size[0]}x{size[1]} | {ra.plan.n_pairs:,} / {rp.plan.n_pairs:,} | "
-              f"{ta:.2f} | {tp:.2f} | {ta / tp:.2f}x | {rule_mix(ra.plan, ra.grid)} |", flush=True)
+        tp = runs["point"][0]
+        pairs = " / ".join(f"{runs[fp][1].plan.n_pairs:,}" for fp in FOOTPRINTS)
+        area = runs["area"][1]
+        h_px = np.median(area.plan.view[:, 3] / area.grid.voxel_width(area.plan.view[:, 2]))
+        print(f"| {name} | {size[0]}x{size[1]} | {h_px:.2f} | {pairs} | {tp:.2f} | "
+              f"{runs['average'][0] / tp:.2f}x | {runs['area'][0] / tp:.2f}x | "
+              f"{rule_mix(area.plan, area.grid)} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ class SpeedPaths:
     skip_empty_slabs: bool = True  # slabs without pairs neither resampled nor cast
     column_ranges: bool = True     # rays loop only over their tile's occupied slices
     drop_uncovered: bool = True    # point-footprint pairs whose quad holds no pixel centre
-    tight_quads: bool = True       # point-footprint quads without the 1-pixel margin
+    tight_quads: bool = True       # quads without the 1-pixel margin (resample.QUAD_MARGIN)
 
 
 SPEED = SpeedPaths()

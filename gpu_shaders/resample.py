@@ -28,17 +28,21 @@ BYTES_PER_VOXEL = 8
 MAX_ARRAY_LAYERS = 2048
 #: Pairs drawn per instanced call; each call's pair list fits one data texture.
 PAIRS_PER_DRAW = TEX_WIDTH * 1024
-#: Pixels of margin around a point-sampled pair's quad: far above float32 rounding of its
-#: corners (1e-5 px at 4096 px), so every pixel centre in the support stays inside and the
-#: image is the same as with the 1-pixel margin the area rules need, for fewer fragments.
-POINT_QUAD_MARGIN = 0.01
+#: Pixels of margin around a pair's quad (the box of the rays that meet the support): far
+#: above float32 rounding of its corners (1e-5 px at 4096 px), so every pixel centre whose
+#: ray can meet the support stays inside, and the image is the same as with a 1-pixel
+#: margin (gpu_shaders.render.SPEED.tight_quads off), for fewer fragments. The pixel-mass
+#: rule draws every pixel whose area the support reaches: half a pixel more.
+QUAD_MARGIN = {footprint.POINT: 0.01, footprint.SIMPSON: 0.01, footprint.TABLE: 0.01,
+               footprint.MASS: 0.51}
 
 
 #: The table each footprint rule samples, and how it is made (float64, then rounded).
-TABLE_OF_RULE = {footprint.TABLE: "column_table", footprint.TABLE_AREA: "column_table",
-                 footprint.MASS: "tail_table"}
+TABLES_OF_RULE = {footprint.TABLE: ("column_table",),
+                  footprint.MASS: ("line_tables", "pixel_cdf")}
 TABLES = {"column_table": footprint.partial_column_table,
-          "tail_table": footprint.marginal_tail_table}
+          "line_tables": footprint.line_tables,
+          "pixel_cdf": footprint.pixel_cdf_table}
 
 
 def slab_texture(res_x, res_y, depth):
@@ -67,7 +71,7 @@ class SlabResampler:
     def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0,
                  tight_quads=True, depth_texture=None):
         self.grid = grid
-        self.point_margin = POINT_QUAD_MARGIN if tight_quads else 1.0
+        self.margins = QUAD_MARGIN if tight_quads else dict.fromkeys(QUAD_MARGIN, 1.0)
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
@@ -81,11 +85,11 @@ class SlabResampler:
         # one shader per footprint rule (compiled once per process), tables uploaded on use
         self.kernel = kernel
         self.mass_share = plan.mass_share
-        self.sub_rays = plan.weights[:, 3] > 1.0   # footprint.area_codes: N > 1 nodes
         self.h = plan.view[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
         self.footprint = plan.footprint
-        shape = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES)
+        shape = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES,
+                 footprint.PIXEL_NODES)
         self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
                                                    self.layered, int(rule), shape)
                         for rule in self._rules_in_use()}
@@ -122,23 +126,16 @@ class SlabResampler:
     def _rules_in_use(self):
         """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
         if self.footprint == "point":
-            return [footprint.POINT]
-        rules = [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
-        if self.footprint == "area":   # the sub-ray variants across the pixel
-            rules += [footprint.SIMPSON_AREA, footprint.TABLE_AREA]
-        return rules
+            return [footprint.POINT, footprint.MASS]
+        return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
 
     def _drawn_by_rule(self, pairs):
-        """Per rule, which of ``pairs`` it draws: the MASS rule the pairs of particles with
-        a mass share, the ray rules (picked per pair by the slice's thickness over h) the
-        rest of the weight."""
+        """Per rule, which of ``pairs`` it draws: the pixel-mass rule the pairs of particles
+        with a mass share, the ray rules (picked per pair by the slice's thickness over h)
+        the rest of the weight."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
         rules = footprint.ray_rules(self.h[particle], thickness, self.grid, self.footprint)
-        sub_rays = self.sub_rays[particle]   # the same ray rule, across the pixel
-        rules = np.where(sub_rays & (rules == footprint.TABLE), footprint.TABLE_AREA,
-                         np.where(sub_rays & (rules != footprint.TABLE),
-                                  footprint.SIMPSON_AREA, rules))
         share = self.mass_share[particle]
         return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
                 for rule in self.shaders}
@@ -186,10 +183,8 @@ class SlabResampler:
             shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
             shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
             shader.uniform_sampler("slice_depths", self.depth_tex)
-            shader.uniform_float("quad_margin",
-                                 self.point_margin if rule == footprint.POINT else 1.0)
-            table = TABLE_OF_RULE.get(rule)
-            if table:
+            shader.uniform_float("quad_margin", self.margins[rule])
+            for table in TABLES_OF_RULE.get(rule, ()):
                 shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))

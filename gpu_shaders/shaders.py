@@ -5,6 +5,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import gpu
+import numpy as np
 
 from ..sph_volume import footprint
 from ..sph_volume.splatting import TEX_WIDTH
@@ -23,24 +24,22 @@ def _defines(info, defines):
 
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1, 1)):
+                    table_shape=(1, 1, 1, 1)):
     """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (sigma nodes,
-    beta nodes, tail nodes) of the footprint tables."""
+    beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables."""
     iface = gpu.types.GPUStageInterfaceInfo("sph_resample_iface")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
-    rule, area = footprint.BASE_RULE.get(rule, (rule, False))
-    if area:
-        iface.flat("FLOAT", "v_area")
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
                     ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered))),
-                    ("RULE", int(rule)), ("AREA", int(area)), ("SIGMA_NODES", table_shape[0]),
-                    ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2])))
+                    ("RULE", int(rule)), ("SIGMA_NODES", table_shape[0]),
+                    ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2]),
+                    ("PIXEL_NODES", table_shape[3]), ("EDGE_NODES", footprint.EDGE_NODES)))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     info.sampler(0, "FLOAT_2D", "pairs")
@@ -50,7 +49,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     if rule == footprint.TABLE:   # (an unused sampler is optimised away: cannot be bound)
         info.sampler(4, "FLOAT_2D", "column_table")
     if rule == footprint.MASS:
-        info.sampler(5, "FLOAT_2D", "tail_table")
+        info.sampler(5, "FLOAT_2D", "line_tables")
+        info.sampler(6, "FLOAT_2D", "pixel_cdf")
     info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
     info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
@@ -61,7 +61,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.push_constant("INT", "layer_base")
     info.fragment_out(0, "VEC4", "frag_sum")
     info.vertex_source(source("resample_vert.glsl"))
-    info.fragment_source(source("kernels.glsl") + gauss_nodes_glsl()
+    info.fragment_source(source("kernels.glsl") + edge_nodes_glsl()
                          + source("resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
@@ -71,12 +71,11 @@ def _glsl_floats(name, values):
         + ", ".join(f"{float(v):.9e}" for v in values) + ");\n"
 
 
-def gauss_nodes_glsl():
-    """The pixel's Gauss-Legendre nodes and weights (footprint.gauss_nodes, float64 rounded
-    to 9 digits) as GLSL constants, with each node count's start."""
-    x, w, start = footprint.gauss_nodes()
-    text = _glsl_floats("GAUSS_X", x) + _glsl_floats("GAUSS_W", w)
-    return text + "".join(f"#define GAUSS_START_{n} {i}\n" for n, i in start.items())
+def edge_nodes_glsl():
+    """Gauss-Legendre nodes and weights on [-1, 1] for the pixel-mass rule's edge
+    correction (footprint.EDGE_NODES; float64 rounded to 9 digits) as GLSL constants."""
+    x, w = np.polynomial.legendre.leggauss(footprint.EDGE_NODES)
+    return _glsl_floats("EDGE_X", x) + _glsl_floats("EDGE_W", w)
 
 
 @lru_cache(maxsize=None)

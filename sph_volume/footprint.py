@@ -11,9 +11,14 @@ than a pixel, over the pixel's area). Two dimensionless tables per kernel, in fl
   constant once the line leaves the support). The average of w over a ray segment
   [sigma0, sigma1] is (G(sigma1) - G(sigma0)) / (sigma1 - sigma0).
 - marginal tail T(u) = int_u^2 int int w dy dz dx: the kernel's mass beyond u along one
-  axis. For particles much smaller than a pixel the voxel's share of the mass is the
-  product of the shares along x, y and depth: exact in total (the differences telescope),
-  approximate in shape (a kernel is not a product), which matters only below the pixel.
+  axis (the slice's share of a particle's mass along depth);
+- projected column C(b) = int w(sqrt(b^2 + s^2)) ds over the whole line, and its 2D
+  cumulative P(X, Y) = int_{x<X} int_{y<Y} C(|(x, y)|) dx dy: the kernel's mass whose
+  projection along a ray falls in an axis-aligned rectangle. For particles narrower than
+  a pixel (or two, footprint "area") the voxel gets the particle's mass in the pixel
+  (four corners of P, plus a thin correction for rays that are not parallel to the depth
+  axis) times the slice's share along depth: exact in total (the differences telescope),
+  exact per pixel column, a product only in how one pixel's column splits among slices.
 
 All lengths in units of h, support 2 (the kernels of kernels.py)."""
 from __future__ import annotations
@@ -27,6 +32,13 @@ import numpy as np
 SIGMA_NODES = 1024
 BETA_NODES = 512
 CDF_NODES = 2048
+#: P's nodes per axis over [-support, support]: bilinear, it puts a pixel's mass within
+#: 4e-5 of the largest pixel's (float64 measurement, both kernels, 0.01 to 2 px).
+PIXEL_NODES = 512
+#: Gauss-Legendre nodes along a pixel's edge for the oblique-ray correction (4: pixel
+#: masses within 5e-4 of the largest for ray slopes up to 0.36, 3e-3 up to 0.64 and 1e-2
+#: up to 0.86, against 3 nodes' 2e-3 / 9e-3 / 4e-2; worst at 0.2-0.3 px).
+EDGE_NODES = 4
 _GAUSS = np.polynomial.legendre.leggauss(8)
 
 
@@ -71,6 +83,50 @@ def marginal_tail_table(kernel):
     return np.concatenate([np.cumsum(cells[::-1])[::-1], [0.0]])
 
 
+def projected_column(kernel, b):
+    """C(b): the whole column of w along a line at impact parameter b (units of h), in
+    float64, Gauss-Legendre on pieces split where the line crosses the knot spheres."""
+    b = np.asarray(b, np.float64)
+    R = kernel.support
+    end = np.sqrt(np.maximum(R * R - b * b, 0.0))
+    knots = [np.minimum(np.sqrt(np.maximum(k * k - b * b, 0.0)), end)
+             for k in kernel.knots() if k < R]
+    edges = np.sort(np.stack([np.zeros_like(b), *knots, end], axis=-1), axis=-1)
+    return 2.0 * np.sum(_cell_integrals(
+        lambda s: kernel.w(np.sqrt(b[..., None, None] ** 2 + s * s)), edges), axis=-1)
+
+
+@lru_cache(maxsize=None)
+def line_tables(kernel):
+    """The shaders' one-axis tables, one row each at CDF_NODES nodes over [0, support]:
+    row 0 the marginal tail T(u), row 1 the projected column C(b)."""
+    b = np.linspace(0.0, kernel.support, CDF_NODES)
+    return np.stack([marginal_tail_table(kernel), projected_column(kernel, b)])
+
+
+@lru_cache(maxsize=None)
+def pixel_cdf_table(kernel):
+    """P(X, Y) on a PIXEL_NODES^2 grid over [-support, support]^2 (rows Y, columns X),
+    float64: cell integrals of C (6 x 6 Gauss-Legendre, C linear between 8193 exact
+    values: 1e-8) summed up, scaled so that P(support, support) is 1 exactly."""
+    R = kernel.support
+    b = np.linspace(0.0, R, 8193)
+    column = projected_column(kernel, b)
+    x, wts = np.polynomial.legendre.leggauss(6)
+    edges = np.linspace(-R, R, PIXEL_NODES)
+    half = 0.5 * np.diff(edges)
+    nodes = ((0.5 * (edges[1:] + edges[:-1]))[:, None] + half[:, None] * x).ravel()
+    weights = (half[:, None] * wts).ravel()
+    cells = np.empty((PIXEL_NODES - 1, PIXEL_NODES - 1))
+    for row in range(PIXEL_NODES - 1):   # a row of cells at a time: bounded temporaries
+        ys = nodes[6 * row:6 * row + 6]
+        density = np.interp(np.hypot(ys[:, None], nodes[None, :]), b, column, right=0.0)
+        cells[row] = (weights[6 * row:6 * row + 6] @ density * weights).reshape(-1, 6).sum(1)
+    table = np.zeros((PIXEL_NODES, PIXEL_NODES))
+    table[1:, 1:] = np.cumsum(np.cumsum(cells, axis=0), axis=1)
+    return table / table[-1, -1]
+
+
 def _partial_shell(kernel, lo, hi):
     """2 pi int_lo^hi w(q) q dq for arrays lo <= hi (8-point Gauss)."""
     x, wts = _GAUSS
@@ -81,13 +137,8 @@ def _partial_shell(kernel, lo, hi):
 
 
 # -- which rule each particle gets (the shader variants of resample_frag.glsl) -------------
-POINT, SIMPSON, TABLE, MASS, SIMPSON_AREA, TABLE_AREA = range(6)
-RULE_NAMES = ("point", "simpson", "table", "mass", "simpson sub-rays", "table sub-rays")
-#: The ray rules with Gauss-Legendre sub-rays across the pixel (area_codes > 1): shaders of
-#: their own, since a software GPU pays for the sub-ray loop even where it is skipped
-#: (measured 1.7x the frame on llvmpipe with every particle on one ray). Per such shader:
-#: its ray rule and that it averages across the pixel.
-BASE_RULE = {SIMPSON_AREA: (SIMPSON, True), TABLE_AREA: (TABLE, True)}
+POINT, SIMPSON, TABLE, MASS = range(4)
+RULE_NAMES = ("point", "simpson", "table", "pixel mass")
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
 #: far side's): the midpoint (the voxel centre) below 0.01, error (0.01^2 / 24) |w''| /
@@ -98,33 +149,19 @@ BASE_RULE = {SIMPSON_AREA: (SIMPSON, True), TABLE_AREA: (TABLE, True)}
 #: of Simpson pairs 1.2-1.3x (benchmarks/bench_footprint.py).
 MIDPOINT_BELOW = 0.01
 SIMPSON_BELOW = 0.35
-#: Across the pixel, by h in pixels. Below MASS_UNTIL_H the voxel's share of the mass (exact
-#: in total, its shape a product of one-axis marginals: 3.8e-4 of the central column off the
-#: pixel-averaged column at 0.1 px). From AREA_FROM_H to AREA_UNTIL_H the kernel averaged
-#: over the pixel's area as well as along the ray: N x N Gauss-Legendre sub-rays, each
-#: exact along its ray, N from AREA_NODES. From RAY_FROM_H one ray through the pixel
-#: centre. Between, a smooth blend of the neighbours (an image never jumps as a particle's
-#: size crosses a threshold). Why the area: one ray per pixel holds an isolated particle's
-#: mass only to the kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at 1 px,
-#: 2e-3 (cubic) at 1.25 px, 2e-4 from 2 px; averaged over the pixel the lattice sum is the
-#: integral, and the nodes hold it to 5e-4 at every size (float64 measurements, both
-#: kernels, random offsets, the blends included). The image then shows each pixel's
-#: average column, the box-filtered picture, up to 2 px; it differs from the pixel-centre
-#: one by several % of the central column there, which is one more reason why point
-#: sampling, which the continuous reference's pixel-centre rays also see, stays the
-#: default for pictures under non-linear transfer functions. The band ends as low as the
-#: mass allows because sub-rays cost: N^2 segment averages per fragment.
-MASS_UNTIL_H = 0.2
-AREA_FROM_H = 0.4
-AREA_UNTIL_H = 1.5
-RAY_FROM_H = 2.0
-#: (h in pixels below which, Gauss-Legendre nodes per axis): odd, so the centre node is
-#: the pixel-centre ray that the blend into RAY_FROM_H shifts weight to. Measured lattice
-#: sums (mass) and largest pixel error over the pixel-averaged column, relative to 1 and to
-#: the central column, worst of the two kernels at each band's small end: 7 nodes at 0.3 px
-#: 7e-4 / 1e-4 (half of it drawn as mass shares there), 5 at 0.5 px 4e-4 / 2e-4, 3 at
-#: 1.1 px 2e-4 / 2e-4.
-AREA_NODES = ((0.5, 7), (1.1, 5), (np.inf, 3))
+#: Across the pixel, by h in pixels: (all pixel mass below, none from) per footprint, a
+#: smooth blend between (an image never jumps as a particle's size crosses a threshold).
+#: The pixel-mass rule (MASS) gives each pixel the particle's mass in it: the integral of
+#: the image is the mass at any size, each pixel shows its average column (the
+#: box-filtered picture). One ray per pixel holds an isolated particle's mass only to the
+#: kernel's lattice sum: 30% off at 0.5 px, 1e-2 (Wendland) at 1 px, 2e-3 (cubic) at
+#: 1.25 px, 2e-4 from 2 px (float64 measurements, random offsets).
+#: - "point" and "average" keep the pixel-centre picture, which the continuous
+#:   reference's rays also see, down to 0.4 px, and draw pixel masses only where one ray
+#:   would miss the particle (so no footprint loses a particle between pixel centres).
+#: - "area" draws pixel masses up to 1.5 px, for mass-exact images and column densities
+#:   at every size.
+PIXEL_MASS_BAND = {"point": (0.2, 0.4), "average": (0.2, 0.4), "area": (1.5, 2.0)}
 
 
 def _smoothstep(t):
@@ -138,41 +175,10 @@ def _h_pixels(view, grid):
 
 
 def mass_shares(view, grid, footprint="average"):
-    """The fraction of each particle's weight drawn by the MASS rule, from its view-space
-    (x, y, depth, h): 1 well below a pixel, 0 from AREA_FROM_H up, smooth between."""
-    if footprint == "point":
-        return np.zeros(len(view), np.float32)
-    t = (AREA_FROM_H - _h_pixels(view, grid)) / (AREA_FROM_H - MASS_UNTIL_H)
-    return _smoothstep(t).astype(np.float32)
-
-
-def area_codes(view, grid, footprint="area"):
-    """Per particle, how the ray rules cover its pixels, as one float the shader reads:
-    N + c, N Gauss-Legendre nodes per axis across the pixel (AREA_NODES) and c in [0, 1)
-    the extra weight of the centre node (the blend into one ray, AREA_UNTIL_H to
-    RAY_FROM_H); 1.0 for the pixel-centre ray alone (footprints other than "area")."""
-    if footprint != "area":
-        return np.ones(len(view), np.float32)
-    h_pixels = _h_pixels(view, grid)
-    bounds, nodes = zip(*AREA_NODES)
-    n = np.asarray(nodes, np.float64)[np.searchsorted(bounds, h_pixels, side="right")]
-    centre = _smoothstep((h_pixels - AREA_UNTIL_H) / (RAY_FROM_H - AREA_UNTIL_H))
-    # c is stored below 1 (float32 holds N + c to 1e-6): the last 1e-3 of the blend is
-    # a step of 1e-3 x the pixel-average / centre difference there (4e-2): 4e-5
-    code = np.where(centre >= 1.0 - 1e-3, 1.0, n + np.minimum(centre, 1.0 - 1e-3))
-    return code.astype(np.float32)
-
-
-def gauss_nodes(counts=(3, 5, 7)):
-    """Gauss-Legendre nodes and weights over a pixel [-1/2, 1/2] for each node count, all
-    in two flat arrays, and where each count starts: (nodes, weights, {count: start})."""
-    xs, ws, start = [], [], {}
-    for n in counts:
-        x, w = np.polynomial.legendre.leggauss(n)
-        start[n] = sum(len(a) for a in xs)
-        xs.append(0.5 * x)
-        ws.append(0.5 * w)
-    return np.concatenate(xs), np.concatenate(ws), start
+    """The fraction of each particle's weight drawn by the pixel-mass rule, from its
+    view-space (x, y, depth, h): 1 below the footprint's band, 0 above, smooth between."""
+    until, ends = PIXEL_MASS_BAND[footprint]
+    return _smoothstep((ends - _h_pixels(view, grid)) / (ends - until)).astype(np.float32)
 
 
 def ray_rules(h, thickness, grid, footprint="average"):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import in_frustum
-from .footprint import area_codes, mass_shares
+from .footprint import mass_shares
 
 #: Width of the float textures that carry particle and pair data to the shaders.
 TEX_WIDTH = 4096
@@ -30,7 +30,7 @@ MAX_PARTICLES = 1 << 24
 class SplatPlan:
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
     weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above),
-                              # mass share, area code (footprint.area_codes)
+                              # pixel-mass share (footprint.mass_shares), 0
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
     footprint: str            # "point", "average" or "area" (footprint.py picks the rules)
@@ -59,7 +59,7 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     h = particles.smoothing_length
     radius = kernel.support * h
     visible = in_frustum(camera, view, radius)
-    first, last = grid.slice_ranges(view[:, 2], radius, whole_slices=footprint != "point")
+    first, last = _slice_ranges(view, h, radius, grid, footprint)
     visible &= last >= first
     idx = np.flatnonzero(visible)
     if len(idx) > MAX_PARTICLES:
@@ -84,13 +84,28 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     w4[:, 1] = wv / vs
     mass_share = mass_shares(v4, grid, footprint)
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
-    w4[:, 3] = area_codes(v4, grid, footprint)   # the ray rules' nodes across the pixel
     pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":
-        pairs = _drop_uncovered(v4, pairs, grid, kernel.support)
+        pairs = _drop_uncovered(v4, pairs, grid, kernel.support, mass_share)
     return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx),
                      n_all - len(pairs))
+
+
+def _slice_ranges(view, h, radius, grid, footprint):
+    """Each particle's first and last slice: every slice its support overlaps where a
+    voxel average is drawn (the pixel-mass rule too, which point sampling uses for
+    particles a pixel-centre ray would miss), the slices whose centre plane it cuts
+    elsewhere."""
+    if footprint != "point":
+        return grid.slice_ranges(view[:, 2], radius, whole_slices=True)
+    first, last = grid.slice_ranges(view[:, 2], radius)
+    rows = np.column_stack([view[:, :3], h])
+    tiny = np.flatnonzero(mass_shares(rows, grid, footprint) > 0.0)
+    if len(tiny):
+        first[tiny], last[tiny] = grid.slice_ranges(view[tiny, 2], radius[tiny],
+                                                    whole_slices=True)
+    return first, last
 
 
 #: Grid pixels of slack in covers_pixel_centre: a centre this close to a quad keeps the
@@ -106,12 +121,13 @@ COVER_BLOCK = 1 << 20
 SMALL_VOXELS = 2.0
 
 
-def _drop_uncovered(view, pairs, grid, support):
+def _drop_uncovered(view, pairs, grid, support, mass_share):
     """``pairs`` without those of small particles that cover no pixel centre (see
-    covers_pixel_centre; which pairs are tested only decides how many go, never the image)."""
+    covers_pixel_centre; which pairs are tested only decides how many go, never the image).
+    Pairs with a pixel-mass share stay: that rule draws into every pixel the support meets."""
     radius_voxels = support * view[:, 3].astype(np.float64) / grid.voxel_width(
         view[:, 2].astype(np.float64))
-    small = radius_voxels < SMALL_VOXELS
+    small = (radius_voxels < SMALL_VOXELS) & (mass_share == 0.0)
     if not small.any():
         return pairs
     test = np.flatnonzero(small[pairs[:, 0].astype(np.int64)])

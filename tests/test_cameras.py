@@ -88,7 +88,7 @@ def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_funct
     linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear", 0.0005)
     settings = RenderSettings(transfer=linear, footprint="average", **EXACT)
     rms, worst, res, _ = errors(wide, camera(kind), settings, window=(12, 9, 36, 27))
-    assert not res.plan.mass_share.any() and np.all(res.plan.weights[:, 3] == 1.0)
+    assert not res.plan.mass_share.any()   # one ray per pixel
     assert rms <= 5e-6 and worst <= 1.2e-4, (rms, worst)
 
 

@@ -1,5 +1,5 @@
-"""Voxel-averaged resampling (footprint="area", and "average": the same without sub-rays
-across the pixel) on the GPU, one particle at a time,
+"""Voxel-averaged resampling (footprint="area", and "average": pixel masses only below
+0.4 px, one ray per pixel above) on the GPU, one particle at a time,
 against float64 integrals that share nothing with the GPU's tables (tests/footprint_expect).
 
 h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
@@ -8,13 +8,12 @@ h runs from 1e-4 to 1e3 voxels, at two depths and random sub-voxel offsets:
   m / rho;
 - the column each pixel sees through the grid (sum of value x path length) is the kernel's
   analytic column averaged over the pixel's area (particles under 2 px, blended into the
-  centre's from 1.5 px) or along the pixel-centre ray (larger ones), relative to the
-  particle's central column.
+  centre's from 1.5 px; also off the view axis, where rays are oblique) or along the
+  pixel-centre ray (larger ones), relative to the particle's central column.
 Tolerances are the measured errors of each rule (sph_volume/footprint.py) times 2-4 (each
-test says its own), or the issue's 1e-3 where that is tighter: mass shares (under 0.2 px)
-are exact in total, their shape a product of one-axis marginals; Gauss-Legendre sub-rays
-(0.4 to 2 px) and one ray per pixel (from 2 px) are exact along each ray; between
-are blended.
+test says its own), or the issue's 1e-3 where that is tighter: pixel masses (under 2 px)
+are exact in total and per pixel up to table interpolation and the oblique-ray
+correction; one ray per pixel (from 2 px) is exact along each ray; between are blended.
 """
 import numpy as np
 import pytest
@@ -35,42 +34,58 @@ FOV = np.radians(30.0)
 VOLUME = 0.5          # m / rho of the test particle
 
 
-def one_particle(h_voxels, depth, kernel, seed, rule="area"):
-    """Render one particle h_voxels wide (at its depth) near the view axis; return the
-    render, the particle's view-space centre and h."""
+def one_particle(h_voxels, depth, kernel, seed, rule="area", slope=(0.0, 0.0), size=(W, H)):
+    """Render one particle h_voxels wide (at its depth) near the ray of ``slope`` (x / depth,
+    y / depth; the view axis by default); return the render, the particle's view-space
+    centre and h."""
     camera = Camera.look_at((0, -depth, 0), (0, 0, 0), fov_y=FOV, near=1e-6, far=1e9)
-    voxel = 2.0 * depth * np.tan(FOV / 2) / H
+    voxel = 2.0 * depth * np.tan(FOV / 2) / size[1]
     offset = np.random.default_rng(seed).uniform(-0.5, 0.5, 3) * voxel
+    offset += depth * np.array([slope[0], 0.0, slope[1]])   # world x right, z up
     h = h_voxels * voxel
     p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
     settings = RenderSettings(footprint=rule, kernel=kernel, lod_threshold=0.0,
                               occlusion_transmittance=0.0,
                               terminate_transmittance=0.0)
-    res = render(p, camera, W, H, settings, keep_grid=True)
+    res = render(p, camera, *size, settings, keep_grid=True)
     return res, res.camera.to_view(offset[None, :])[0], h
 
 
-def columns(res, centre, h, kernel, sub):
-    """(GPU column image, float64 expectation, central column) in units of m / rho."""
+def columns(res, centre, h, kernel, sub, window=(slice(None), slice(None))):
+    """(GPU column image, float64 expectation, central column) in units of m / rho, over
+    ``window`` (rows, columns) of the image."""
     grid, k = res.grid, get_kernel(kernel)
-    gpu = grid_columns(grid, res.read_grid()[..., 1])
-    expected = ray_columns(k, centre, h, pixel_rays(grid, sub), grid.near, grid.far).mean(-1)
+    gpu = grid_columns(grid, res.read_grid()[..., 1])[window]
+    rays = pixel_rays(grid, sub)[window]
+    expected = ray_columns(k, centre, h, rays, grid.near, grid.far).mean(-1)
     central = ray_columns(k, centre, h, (centre[:2] / centre[2])[None], grid.near, grid.far)[0]
     return gpu, VOLUME * expected, VOLUME * central
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.15])
+@pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.15, 0.3, 0.7, 1.0, 1.5])
 def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, depth, h_voxels):
-    """Mass shares (under 0.2 px): the columns times the pixels' cross-sections give m / rho.
-    Exact up to
-    float32 sums (measured 2.4e-6): bound 1e-5. (The grid's voxel-volume integral is off
-    by up to the slice's depth over its distance, 3% here: each value is scaled to give
-    the right column, the thing the image shows.)"""
+    """Pixel masses (footprint "area" up to 1.5 px): the columns times the pixels'
+    cross-sections give m / rho, exact up to float32 sums: measured up to 4e-7, bound
+    4e-6. (The grid's voxel-volume integral differs by the slices' spread in depth
+    around the particle's, (h / depth)^2: each value is scaled to give the right column,
+    the thing the image shows.)"""
     res, centre, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth))
     image = image_mass(res.grid, grid_columns(res.grid, res.read_grid()[..., 1]), centre[2])
-    assert abs(image / VOLUME - 1.0) <= 1e-5
+    assert abs(image / VOLUME - 1.0) <= 4e-6
+
+
+@pytest.mark.parametrize("rule", ["point", "average"])
+@pytest.mark.parametrize("h_voxels", [1e-3, 0.15])
+def test_no_footprint_loses_a_particle_between_pixel_centres(rule, h_voxels):
+    """Point sampling and one ray per pixel draw pixel masses below 0.2 px too (a
+    pixel-centre ray would mostly miss such a particle): the image holds m / rho, bound
+    4e-6 as above."""
+    res, centre, _ = one_particle(h_voxels, 300.0, "cubic_spline", seed=17, rule=rule)
+    assert res.plan.mass_share[0] == 1.0
+    image = image_mass(res.grid, grid_columns(res.grid, res.read_grid()[..., 1]), centre[2])
+    assert abs(image / VOLUME - 1.0) <= 4e-6
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
@@ -79,11 +94,12 @@ def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, dep
 def test_the_grid_holds_the_mass_of_particles_a_third_of_a_pixel_wide_or_more(kernel, depth,
                                                                             h_voxels):
     """The grid's integral (value x frustum voxel volume) is m / rho to the issue's 1e-3 at
-    every size: Gauss-Legendre sub-rays across the pixel below 2 px (one pixel-centre ray
-    alone holds only the kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at
-    1 px), one ray from there. Measured up to 4.7e-4, from 1.5 px on the same for
-    either kernel and depth: each value is a ray average, the frustum voxel weights its
-    far side more (the expectation's own volume convention, not a loss of mass)."""
+    every size: pixel masses below 2 px (one pixel-centre ray alone holds only the
+    kernel's lattice sum, 30% off at 0.5 px, 1e-2 (Wendland) at 1 px), one ray from
+    there. Measured up to 9.1e-4 (1.75 px), the same for either kernel and depth: not
+    lost mass (the image holds it to 4e-7, the test above) but the expectation's volume
+    convention, frustum voxels that grow with depth around a value scaled for the
+    column at the particle's depth, a (h / depth)^2 effect, 1.7-degree pixels here."""
     res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth))
     assert abs(grid_integral(res.grid, res.read_grid()[..., 1]) / VOLUME - 1.0) <= 1e-3
 
@@ -112,37 +128,63 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
     2.1e-5 / 6.2e-5 (cubic / Wendland) with Simpson's rule on segments a third of h long
     (3 voxels, just below SIMPSON_BELOW), 1e-6 to 7e-6 on thinner segments."""
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average")
-    assert np.all(res.plan.weights[:, 3] == 1.0)   # one ray per pixel
+    assert not res.plan.mass_share.any()   # one ray per pixel
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
     assert np.abs(gpu - expected).max() <= tol * central
+
+
+def _pixel_averaged_error(res, centre, h, kernel, window=(slice(None), slice(None))):
+    """Largest |GPU - expected| over the central column: expected the pixel-averaged
+    column (16 x 16 rays per pixel) blended into the pixel-centre one by the particle's
+    pixel-mass share."""
+    share = float(footprint.mass_shares(res.plan.view, res.grid, "area")[0])
+    gpu, averaged, central = columns(res, centre, h, kernel, 16, window)
+    _, at_centre, _ = columns(res, centre, h, kernel, 1, window)
+    expected = share * averaged + (1.0 - share) * at_centre
+    return np.abs(gpu - expected).max() / central, share
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("h_voxels", [0.3, 0.5, 1.0, 1.5, 1.75])
 def test_columns_of_particles_under_two_pixels_are_pixel_averaged(kernel, h_voxels):
-    """Between 0.4 and 1.5 px every pixel shows the analytic column averaged over its area
-    (16 x 16 rays per pixel here), from 1.5 to 2 px blended into the pixel-centre column
-    with the centre node's weight footprint.area_codes gives. Measured up to 4.2e-4 of the
-    central column (the nodes of footprint.AREA_NODES); bound 1e-3, the issue's goal."""
+    """Up to 1.5 px every pixel shows the analytic column averaged over its area (16 x 16
+    rays per pixel here), from 1.5 to 2 px blended into the pixel-centre column with the
+    share footprint.mass_shares gives. Measured up to 6.5e-4 of the central column (the
+    16 x 16 expectation itself is 2e-4 from 32 x 32); bound 1e-3, the issue's goal."""
     res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=11)
-    code = float(footprint.area_codes(res.plan.view, res.grid)[0])
-    centre_weight = code - int(code)
-    assert int(code) in (3, 5, 7) and (centre_weight > 0) == (h_voxels > 1.5)
-    gpu, averaged, central = columns(res, centre, h, kernel, sub=16)
-    _, at_centre, _ = columns(res, centre, h, kernel, sub=1)
-    expected = (1.0 - centre_weight) * averaged + centre_weight * at_centre
-    assert np.abs(gpu - expected).max() <= 1e-3 * central
+    error, share = _pixel_averaged_error(res, centre, h, kernel)
+    assert (share < 1.0) == (h_voxels > 1.5)
+    assert error <= 1e-3
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
-@pytest.mark.parametrize("h_voxels,tol", [(1e-4, 1e-5), (0.1, 1e-3)])
+@pytest.mark.parametrize("h_voxels", [0.3, 1.0, 1.5])
+def test_pixel_masses_hold_on_oblique_rays(kernel, h_voxels):
+    """Off the view axis (ray slope 0.29) a pixel's rays cross the particle obliquely and
+    its cross-section is a parallelogram: the edge correction. What is left grows with
+    the pixel's angle x h in pixels x the slope (the edge planes' tilt across the
+    particle, second order): 4.7e-3 of the central column at 1.5 px with 24 x 18 pixels
+    of 1.7 degrees; at 192 x 144 (0.21 degrees, still coarser than most renders) measured
+    up to 7.2e-4, bound 1e-3, the issue's goal."""
+    size = (192, 144)
+    res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=5, slope=(0.25, 0.15),
+                                  size=size)
+    i, j = res.grid.to_grid(centre[None])[0, :2].astype(int)
+    window = (slice(j - 6, j + 7), slice(i - 6, i + 7))   # the support and a margin
+    error, _ = _pixel_averaged_error(res, centre, h, kernel, window)
+    assert error <= 1e-3
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("h_voxels,tol,sum_tol", [(1e-4, 1e-5, 1e-5), (0.1, 1e-5, 5e-4)])
 def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel, h_voxels,
-                                                                          tol):
+                                                                          tol, sum_tol):
     """A particle narrower than a pixel fills the pixels it overlaps with its mass: the
     column image is the analytic column averaged over each pixel (32 x 32 rays per pixel;
     at 1e-4 voxels no ray meets the particle, so the pixel's mass share is the answer).
-    Mass shares are a product of one-axis marginals, not the kernel: measured 3.8e-4 of the
-    central column at 0.1 px, bound 1e-3 (at 1e-4 px, float32: 1e-5)."""
+    Measured 2.1e-6 of the central column at 0.1 px (the product of one-axis shares
+    that came before gave 3.8e-4), bound 1e-5, as at 1e-4 px (float32). The central
+    column of a 0.1 px particle dwarfs its pixels' averages, hence the sum too."""
     res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=3)
     gpu, expected, central = columns(res, centre, h, kernel, sub=32)
     if h_voxels < 1e-2:   # all mass in the one pixel (and slice) that holds the centre
@@ -153,12 +195,14 @@ def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel
         expected[j, i] = VOLUME / area
         central = VOLUME / area
     assert np.abs(gpu - expected).max() <= tol * central
-    assert gpu.sum() == pytest.approx(expected.sum(), rel=max(tol, 1e-4))
+    # the image's sum: at 0.1 px the 32 x 32 rays resolve the support to 1e-4 (measured)
+    assert gpu.sum() == pytest.approx(expected.sum(), rel=sum_tol)
 
 
 def test_rules_follow_the_particles_size():
-    """The rule table: mass shares below 0.2 px, blended up to 0.4 px; along the ray the
-    midpoint, Simpson or the table by the segment a pair's slice cuts, in units of h."""
+    """The rule table: pixel masses below 0.2 px, blended up to 0.4 px (1.5 and 2 px for
+    "area"); along the ray the midpoint, Simpson or the table by the segment a pair's
+    slice cuts, in units of h."""
     from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
     grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
     pixel = 2 * 0.5 / 100   # at depth 1
@@ -171,15 +215,31 @@ def test_rules_follow_the_particles_size():
     # thickness / h: 0.5 (table), 0.05 (Simpson), 0.005 x corner 1.22 (midpoint)
     rules = footprint.ray_rules(np.array([0.02, 0.2, 2.0]), np.full(3, 0.01), grid)
     assert [footprint.RULE_NAMES[r] for r in rules] == ["table", "simpson", "point"]
-    assert not footprint.mass_shares(view, grid, "point").any()
-    # across the pixel: 7 Gauss nodes per axis below 0.5 px, fewer as h grows, the centre
-    # ray's share rising from 1.5 to 2 px, one ray from there
-    view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 0.6, 1.0, 1.4, 1.75, 1.9, 2.0)],
+    # point sampling keeps the particles a pixel-centre ray would miss the same way
+    assert np.array_equal(footprint.mass_shares(view, grid, "point"), shares)
+    # "area": pixel masses alone up to 1.5 px, blended into one ray up to 2 px
+    view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 1.4, 1.6, 1.8, 2.01, 3.0)],
                     np.float32)
-    codes = footprint.area_codes(view, grid)
-    assert list(codes.astype(int)) == [7, 5, 5, 3, 3, 3, 1]
-    centre = codes - codes.astype(int)
-    assert np.all(centre[:4] == 0) and 0 < centre[4] < centre[5] < 1 and codes[6] == 1.0
-    assert np.all(footprint.area_codes(view, grid, "point") == 1.0)
-    assert np.all(footprint.area_codes(view, grid, "average") == 1.0)
+    area = footprint.mass_shares(view, grid, "area")
+    assert np.all(area[:2] == 1.0) and 1.0 > area[2] > area[3] > 0.0
+    assert np.all(area[4:] == 0.0)
     assert set(footprint.ray_rules(np.ones(3), np.ones(3), grid, "point")) == {footprint.POINT}
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+def test_pixel_mass_table_agrees_with_the_marginal_tails(kernel):
+    """The 2D cumulative P (from projected columns) and the one-axis tails T (from spherical
+    shells) share no code: P(X, support) = 1 - T(X) for X >= 0 and T(-X) below, to
+    float64 quadrature (measured 9e-8); P is symmetric and the column holds the mass."""
+    k = get_kernel(kernel)
+    table, lines = footprint.pixel_cdf_table(k), footprint.line_tables(k)
+    x = np.linspace(-k.support, k.support, footprint.PIXEL_NODES)
+    u = np.linspace(0.0, k.support, footprint.CDF_NODES)
+    tail = np.interp(np.abs(x), u, lines[0])
+    assert np.abs(table[-1] - np.where(x >= 0, 1.0 - tail, tail)).max() <= 5e-7
+    assert np.abs(table - table.T).max() <= 1e-12 and table[-1, -1] == 1.0
+    b = np.linspace(0.0, k.support, 20001)
+    column = footprint.projected_column(k, b)
+    ring = 2 * np.pi * b * column
+    mass = np.sum(0.5 * (ring[1:] + ring[:-1]) * np.diff(b))   # trapezoid: 1e-8 here
+    assert mass == pytest.approx(1.0, abs=1e-7)

@@ -26,25 +26,29 @@ void main()
 #else
   v_weights = weights.xy * (1.0 - weights.z);
 #endif
-#if AREA
-  v_area = weights.w;   /* nodes across the pixel + the centre node's extra weight */
-#endif
   float R = SUPPORT * p.w;
 #if RULE == 0   /* the centre plane only */
   float z_lo = depths.y, z_hi = depths.y;
+#elif RULE == 3   /* a pixel's mass is its share over the whole support, in every slice */
+  float z_lo = max(p.z - R, 0.5 * p.z), z_hi = p.z + R;
 #else
   float z_lo = depths.x, z_hi = depths.z;
 #endif
+#if RULE == 3
+  float radius = R;
+#else
   float dz = max(max(z_lo - p.z, p.z - z_hi), 0.0);         /* nearest depth of the slice */
   float radius = sqrt(max(R * R - dz * dz, 0.0));
+#endif
   /* rays x = a g(z) (g = z, or 1 when orthographic) meet the support where
    * |a g(z) - p.xy| <= radius for some z in [z_lo, z_hi] */
   float g_lo = mix(1.0, z_lo, perspective), g_hi = mix(1.0, z_hi, perspective);
   vec2 a_lo = min((p.xy - radius) / g_lo, (p.xy - radius) / g_hi);
   vec2 a_hi = max((p.xy + radius) / g_lo, (p.xy + radius) / g_hi);
   vec2 half_res = 0.5 * grid_res;
-  /* quad_margin pixels of margin: every pixel centre (and, at 1, area) the support reaches
-   * is inside; point sampling needs only the centres (a margin far above rounding) */
+  /* quad_margin pixels of margin: every pixel centre whose ray the support reaches is
+   * inside (a margin far above rounding; resample.QUAD_MARGIN), and for pixel masses every
+   * pixel whose area it reaches (half a pixel more) */
   vec2 s_lo = ((a_lo - shift_xy) / tan_xy + 1.0) * half_res - quad_margin;
   vec2 s_hi = ((a_hi - shift_xy) / tan_xy + 1.0) * half_res + quad_margin;
   vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
