@@ -126,7 +126,7 @@ class SlabResampler:
     def _rules_in_use(self):
         """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
         if self.footprint == "point":
-            return [footprint.POINT, footprint.MASS]
+            return [footprint.POINT]
         return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
 
     def _drawn_by_rule(self, pairs):

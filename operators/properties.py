@@ -100,11 +100,11 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
         ("point", "Point", "Kernel at voxel centres (the paper's resampling): closest to "
                            "the true image under non-linear transfer functions"),
         ("average", "Voxel Average", "Kernel averaged over each voxel's depth along the ray "
-                                     "(mass shares far below a pixel): exact columns along "
+                                     "(pixel masses under 0.4 pixel): exact columns along "
                                      "pixel-centre rays, best under linear transfer functions"),
-        ("area", "Voxel Average, Pixel Area", "Also averaged over the pixel's area under 2 "
-                                              "pixels: the mass exact at every size, the "
-                                              "box-filtered picture; much slower there")],
+        ("area", "Voxel Average, Pixel Area", "Pixel masses up to 2 pixels: the mass exact "
+                                              "at every size, the box-filtered picture; up "
+                                              "to 4x slower there")],
         default=RenderSettings.footprint)
     min_footprint_voxels: FloatProperty(name="Min Footprint", min=0.0, max=4.0,
                                         default=RenderSettings.min_footprint_voxels,

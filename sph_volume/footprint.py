@@ -156,12 +156,13 @@ SIMPSON_BELOW = 0.35
 #: box-filtered picture). One ray per pixel holds an isolated particle's mass only to the
 #: kernel's lattice sum: 30% off at 0.5 px, 1e-2 (Wendland) at 1 px, 2e-3 (cubic) at
 #: 1.25 px, 2e-4 from 2 px (float64 measurements, random offsets).
-#: - "point" and "average" keep the pixel-centre picture, which the continuous
-#:   reference's rays also see, down to 0.4 px, and draw pixel masses only where one ray
-#:   would miss the particle (so no footprint loses a particle between pixel centres).
+#: - "average" keeps the pixel-centre picture, which the continuous reference's rays also
+#:   see, down to 0.4 px, and draws pixel masses only where one ray would miss the
+#:   particle.
 #: - "area" draws pixel masses up to 1.5 px, for mass-exact images and column densities
 #:   at every size.
-PIXEL_MASS_BAND = {"point": (0.2, 0.4), "average": (0.2, 0.4), "area": (1.5, 2.0)}
+#: - "point" is the paper's point sampling at every size (none).
+PIXEL_MASS_BAND = {"average": (0.2, 0.4), "area": (1.5, 2.0)}
 
 
 def _smoothstep(t):
@@ -177,6 +178,8 @@ def _h_pixels(view, grid):
 def mass_shares(view, grid, footprint="average"):
     """The fraction of each particle's weight drawn by the pixel-mass rule, from its
     view-space (x, y, depth, h): 1 below the footprint's band, 0 above, smooth between."""
+    if footprint == "point":
+        return np.zeros(len(view), np.float32)
     until, ends = PIXEL_MASS_BAND[footprint]
     return _smoothstep((ends - _h_pixels(view, grid)) / (ends - until)).astype(np.float32)
 

@@ -59,7 +59,7 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     h = particles.smoothing_length
     radius = kernel.support * h
     visible = in_frustum(camera, view, radius)
-    first, last = _slice_ranges(view, h, radius, grid, footprint)
+    first, last = grid.slice_ranges(view[:, 2], radius, whole_slices=footprint != "point")
     visible &= last >= first
     idx = np.flatnonzero(visible)
     if len(idx) > MAX_PARTICLES:
@@ -87,25 +87,9 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":
-        pairs = _drop_uncovered(v4, pairs, grid, kernel.support, mass_share)
+        pairs = _drop_uncovered(v4, pairs, grid, kernel.support)
     return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx),
                      n_all - len(pairs))
-
-
-def _slice_ranges(view, h, radius, grid, footprint):
-    """Each particle's first and last slice: every slice its support overlaps where a
-    voxel average is drawn (the pixel-mass rule too, which point sampling uses for
-    particles a pixel-centre ray would miss), the slices whose centre plane it cuts
-    elsewhere."""
-    if footprint != "point":
-        return grid.slice_ranges(view[:, 2], radius, whole_slices=True)
-    first, last = grid.slice_ranges(view[:, 2], radius)
-    rows = np.column_stack([view[:, :3], h])
-    tiny = np.flatnonzero(mass_shares(rows, grid, footprint) > 0.0)
-    if len(tiny):
-        first[tiny], last[tiny] = grid.slice_ranges(view[tiny, 2], radius[tiny],
-                                                    whole_slices=True)
-    return first, last
 
 
 #: Grid pixels of slack in covers_pixel_centre: a centre this close to a quad keeps the
@@ -121,13 +105,12 @@ COVER_BLOCK = 1 << 20
 SMALL_VOXELS = 2.0
 
 
-def _drop_uncovered(view, pairs, grid, support, mass_share):
+def _drop_uncovered(view, pairs, grid, support):
     """``pairs`` without those of small particles that cover no pixel centre (see
-    covers_pixel_centre; which pairs are tested only decides how many go, never the image).
-    Pairs with a pixel-mass share stay: that rule draws into every pixel the support meets."""
+    covers_pixel_centre; which pairs are tested only decides how many go, never the image)."""
     radius_voxels = support * view[:, 3].astype(np.float64) / grid.voxel_width(
         view[:, 2].astype(np.float64))
-    small = (radius_voxels < SMALL_VOXELS) & (mass_share == 0.0)
+    small = radius_voxels < SMALL_VOXELS
     if not small.any():
         return pairs
     test = np.flatnonzero(small[pairs[:, 0].astype(np.int64)])

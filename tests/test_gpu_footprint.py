@@ -76,13 +76,11 @@ def test_the_image_holds_the_mass_of_particles_narrower_than_a_pixel(kernel, dep
     assert abs(image / VOLUME - 1.0) <= 4e-6
 
 
-@pytest.mark.parametrize("rule", ["point", "average"])
 @pytest.mark.parametrize("h_voxels", [1e-3, 0.15])
-def test_no_footprint_loses_a_particle_between_pixel_centres(rule, h_voxels):
-    """Point sampling and one ray per pixel draw pixel masses below 0.2 px too (a
-    pixel-centre ray would mostly miss such a particle): the image holds m / rho, bound
-    4e-6 as above."""
-    res, centre, _ = one_particle(h_voxels, 300.0, "cubic_spline", seed=17, rule=rule)
+def test_one_ray_per_pixel_loses_no_particle_between_pixel_centres(h_voxels):
+    """footprint="average" draws pixel masses below 0.2 px too (a pixel-centre ray would
+    mostly miss such a particle): the image holds m / rho, bound 4e-6 as above."""
+    res, centre, _ = one_particle(h_voxels, 300.0, "cubic_spline", seed=17, rule="average")
     assert res.plan.mass_share[0] == 1.0
     image = image_mass(res.grid, grid_columns(res.grid, res.read_grid()[..., 1]), centre[2])
     assert abs(image / VOLUME - 1.0) <= 4e-6
@@ -215,8 +213,7 @@ def test_rules_follow_the_particles_size():
     # thickness / h: 0.5 (table), 0.05 (Simpson), 0.005 x corner 1.22 (midpoint)
     rules = footprint.ray_rules(np.array([0.02, 0.2, 2.0]), np.full(3, 0.01), grid)
     assert [footprint.RULE_NAMES[r] for r in rules] == ["table", "simpson", "point"]
-    # point sampling keeps the particles a pixel-centre ray would miss the same way
-    assert np.array_equal(footprint.mass_shares(view, grid, "point"), shares)
+    assert not footprint.mass_shares(view, grid, "point").any()
     # "area": pixel masses alone up to 1.5 px, blended into one ray up to 2 px
     view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 1.4, 1.6, 1.8, 2.01, 3.0)],
                     np.float32)

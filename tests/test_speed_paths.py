@@ -100,8 +100,8 @@ def test_each_skip_gives_the_same_image(two_clumps, mode, switch):
         assert s["slabs_resampled"] == busy < s["slabs"] and s["slabs_cast"] <= busy
     if switch == "column_ranges":
         assert s["ray_ranges"] and not s0["ray_ranges"]
-    if switch == "drop_uncovered":   # (those under 0.4 px draw pixel masses: none dropped)
-        assert s["pairs_dropped"] > 0.01 * s0["pairs"]
+    if switch == "drop_uncovered":
+        assert s["pairs_dropped"] > 0.05 * s0["pairs"]
         assert s["pairs"] == s0["pairs"] - s["pairs_dropped"] and s0["pairs_dropped"] == 0
 
 
@@ -225,9 +225,8 @@ def test_dropped_pairs_cover_no_pixel_centre(two_clumps):
     kept = plan_splats(cloud, "density", cam, grid, kernel, "point", drop_uncovered=True)
     keys = lambda pl: pl.pairs[:, 0].astype(np.int64) * grid.res_z + pl.pairs[:, 1].astype(np.int64)  # noqa
     dropped = np.setdiff1d(keys(full), keys(kept))
-    assert len(dropped) == kept.n_dropped > 0.01 * full.n_pairs
+    assert len(dropped) == kept.n_dropped > 0.05 * full.n_pairs
     pid, k = dropped // grid.res_z, dropped % grid.res_z
-    assert not full.mass_share[pid].any()   # pixel masses draw without a pixel centre
     p = full.view[pid].astype(np.float64)
     zc = grid.slice_centres()[k]
     sx, sy = np.arange(grid.res_x) + 0.5, np.arange(grid.res_y) + 0.5
