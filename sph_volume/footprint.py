@@ -4,7 +4,7 @@ Point samples at slice centres lose what lies between the planes: a particle thi
 slice is undersampled in depth, one narrower than a pixel can fall between pixel centres.
 Voxel-averaged resampling deposits, per (particle, slice) pair and pixel, the kernel
 averaged over the slice's depth interval along the pixel's ray (and, for particles narrower
-than a pixel, over the pixel's area). Two dimensionless tables per kernel, in float64:
+than a pixel, over the pixel's area). Dimensionless tables per kernel, in float64:
 
 - partial column G(sigma, beta) = int_0^sigma w(sqrt(beta^2 + s^2)) ds: the integral of
   w along a line at impact parameter beta from its closest point (G is odd in sigma and
@@ -18,7 +18,8 @@ than a pixel, over the pixel's area). Two dimensionless tables per kernel, in fl
   a pixel (or two, footprint "area") the voxel gets the particle's mass in the pixel
   (four corners of P, plus a thin correction for rays that are not parallel to the depth
   axis) times the slice's share along depth: exact in total (the differences telescope),
-  exact per pixel column, a product only in how one pixel's column splits among slices.
+  exact per pixel column up to the tables and that correction, a product only in how one
+  pixel's column splits among slices. The shader side: resample_frag.glsl, RULE 3.
 
 All lengths in units of h, support 2 (the kernels of kernels.py)."""
 from __future__ import annotations

@@ -106,8 +106,8 @@ def test_the_grid_holds_the_mass_of_particles_a_third_of_a_pixel_wide_or_more(ke
 @pytest.mark.parametrize("depth", [5.0, 300.0])
 @pytest.mark.parametrize("h_voxels,tol", [(1.0, 2e-2), (1.5, 3e-3), (3.0, 1e-3)])
 def test_one_ray_per_pixel_holds_the_mass_to_the_lattice_sum(kernel, depth, h_voxels, tol):
-    """footprint="average" (no sub-rays): the grid's integral is m / rho to the kernel's
-    lattice sum across the image plane. Measured up to 1.0e-2 at 1 px (Wendland; 4e-4
+    """footprint="average" (one ray per pixel above 0.4 px): the grid's integral is m / rho
+    to the kernel's lattice sum across the image plane. Measured up to 1.0e-2 at 1 px (Wendland; 4e-4
     cubic), 1.3e-3 at 1.5 px, 4.6e-4 at 3 px. (Between 0.4 and 1 px the lattice sum of one
     isolated particle is off by up to 30%: what "area" is for.)"""
     res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth),
