@@ -387,15 +387,22 @@ def run_dataset(ds, w, h, args):
     return ds
 
 
+#: Voxels above which no exact grid is evaluated (the float64 sum over all particles at
+#: every voxel centre: a 96x72x1024 grid of the 50 000-particle cloud ran past 20 minutes).
+MAX_EXACT_VOXELS = 3_000_000
+
+
 def exact_grids(p, budget_s):
-    """Exact field at a render grid's voxel centres, cached per grid, within a time budget."""
+    """Exact field at a render grid's voxel centres, cached per grid, within a time budget
+    (and MAX_EXACT_VOXELS)."""
     cache, spent = [], [0.0]
 
     def values(grid, camera):
         for g, vals in cache:
             if same_grid(g, grid):
                 return vals
-        if cache and spent[0] > budget_s:
+        if (cache and spent[0] > budget_s) or \
+                grid.res_x * grid.res_y * grid.res_z > MAX_EXACT_VOXELS:
             return None
         t = time.perf_counter()
         vals = reference_grid(p, "density", camera, grid)[..., 0]
