@@ -6,7 +6,7 @@ The README's footprint table: RGB RMS / max over the reference's RGB peak, exact
 pixel-centre rays, so it sees point sampling's picture; "area" shows each pixel's average
 under 2 px (the box-filtered picture) and is further from it there by design.
 
-    .venv-py313/bin/python benchmarks/bench_footprint_error.py
+    .venv-py313/bin/python benchmarks/bench_footprint_error.py [--footprints area]
 """
 from __future__ import annotations
 
@@ -53,8 +53,11 @@ def cases():
 
 
 def main():
+    import argparse
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--footprints", nargs="+", default=("point", "area", "average"))
+    footprints = tuple(ap.parse_args().footprints)
     ensure_gpu_context()
-    footprints = ("point", "area", "average")
     print("| data (h) | transfer function | " + " | ".join(footprints) + " |")
     print("|---|---|" + "---|" * len(footprints))
     for label, table, particles, camera, tf, window in cases():
