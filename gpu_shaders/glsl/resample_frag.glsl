@@ -17,6 +17,12 @@ float spread(float z)
   return mix(1.0, z, perspective);
 }
 
+vec2 ray_slope(vec2 pixel)
+{
+  /* the ray x = a g(z) through a point of the image plane, in pixel units */
+  return (pixel / (0.5 * grid_res) - 1.0) * tan_xy + shift_xy;
+}
+
 float kernel_at(float beta2, float sigma)
 {
   return kernel_w(sqrt(beta2 + sigma * sigma));
@@ -147,9 +153,8 @@ float mass_share(vec2 pixel)
 {
   /* the pixel's edge rays (slopes lo, hi: the planes x = lo.x g(z), ...), their signed
    * distances from the particle's centre, and the slice's depth interval */
-  vec2 half_res = 0.5 * grid_res;
-  vec2 lo = ((pixel - 0.5) / half_res - 1.0) * tan_xy + shift_xy;
-  vec2 hi = ((pixel + 0.5) / half_res - 1.0) * tan_xy + shift_xy;
+  vec2 lo = ray_slope(pixel - 0.5);
+  vec2 hi = ray_slope(pixel + 0.5);
   float g = spread(v_centre.z);
   vec2 to_lo = (lo * g - v_centre.xy) * inversesqrt(1.0 + perspective * lo * lo);
   vec2 to_hi = (hi * g - v_centre.xy) * inversesqrt(1.0 + perspective * hi * hi);
@@ -175,17 +180,16 @@ float mass_share(vec2 pixel)
 
 void main()
 {
-  vec2 half_res = 0.5 * grid_res;
   vec2 pixel = gl_FragCoord.xy;
-  vec2 a = (pixel / half_res - 1.0) * tan_xy + shift_xy;   /* the pixel-centre ray x = a g(z) */
 #if RULE == 0
+  vec2 a = ray_slope(pixel);   /* the pixel-centre ray */
   float q = length(vec3(a * spread(v_depths.y), v_depths.y) - v_centre) * v_inv_h;
   if (q >= SUPPORT) {
     discard;
   }
   float w = kernel_w(q);
 #elif RULE == 1 || RULE == 2
-  float w = segment_average(a);
+  float w = segment_average(ray_slope(pixel));
 #else
   float w = mass_share(pixel);
 #endif
