@@ -27,7 +27,7 @@ from sph_volume_render.gpu_shaders.render import render  # noqa: E402
 from sph_volume_render.sph_volume import footprint  # noqa: E402
 from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
-from sph_volume_render.sph_volume.settings import RenderSettings  # noqa: E402
+from sph_volume_render.sph_volume.settings import FOOTPRINTS, RenderSettings  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 
@@ -79,16 +79,13 @@ def rule_mix(plan, grid):
     return ", ".join(parts)
 
 
-FOOTPRINTS = ("point", "average", "area")
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="smaller demo cloud")
     ap.add_argument("--only", default="", help="run the data whose name holds this text")
     args = ap.parse_args()
-    print("| data | image | h px (median) | pairs point / average / area | point s | "
+    print(f"| data | image | h px (median) | pairs {' / '.join(FOOTPRINTS)} | point s | "
           "average | area | rules (area) |")
     print("|---|---|---|---|---|---|---|---|")
     for name, particles, camera, size in datasets(args.quick):
