@@ -14,10 +14,11 @@ from __future__ import annotations
 import gpu
 import numpy as np
 
-from ..sph_volume import footprint
+from ..sph_volume import footprint, pixel_tiles
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .capabilities import capabilities
+from .pixel_tiles import PixelTiles
 from .shaders import resample_shader
 from .textures import (data_texture, layer_framebuffer, read_layers, read_pixels,
                        slice_depth_texture, table_texture, unit_quad)
@@ -35,6 +36,11 @@ PAIRS_PER_DRAW = TEX_WIDTH * 1024
 #: rule draws every pixel whose area the support reaches: half a pixel more.
 QUAD_MARGIN = {footprint.POINT: 0.01, footprint.SIMPSON: 0.01, footprint.TABLE: 0.01,
                footprint.MASS: 0.51}
+
+
+#: Pixel masses once per particle into an atlas (pixel_tiles.py), fetched by each pair;
+#: False: computed by every pair's fragments (the same values; for comparisons).
+ATLAS_PIXEL_MASSES = True
 
 
 #: The table each footprint rule samples, and how it is made (float64, then rounded).
@@ -90,16 +96,18 @@ class SlabResampler:
         self.footprint = plan.footprint
         shape = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES,
                  footprint.PIXEL_NODES)
-        self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
-                                                   self.layered, int(rule), shape)
-                        for rule in self._rules_in_use()}
+        self.view_tex = data_texture(plan.view, TEX_WIDTH)
+        self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.tables = {}
+        self.pixel_tiles = self._pixel_tiles(plan)
+        self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
+                                                   self.layered, int(rule), shape,
+                                                   self.pixel_tiles is not None)
+                        for rule in self._rules_in_use()}
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
             slice_depth_texture(grid, TEX_WIDTH)
         self.batches = {rule: unit_quad(shader) for rule, shader in self.shaders.items()}
-        self.view_tex = data_texture(plan.view, TEX_WIDTH)
-        self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.pairs_drawn = 0
 
     def resample(self, pairs, layer_base):
@@ -139,6 +147,18 @@ class SlabResampler:
         share = self.mass_share[particle]
         return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
                 for rule in self.shaders}
+
+    def _pixel_tiles(self, plan):
+        """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel
+        masses, or too many for one atlas (then each pair's fragments compute them)."""
+        if footprint.MASS not in self._rules_in_use() or not ATLAS_PIXEL_MASSES:
+            return None
+        layout = pixel_tiles.tile_layout(plan.view, plan.mass_share, self.grid,
+                                         self.kernel.support, self.margins[footprint.MASS])
+        if layout is None:
+            return None
+        return PixelTiles(layout, len(plan.view), self.view_tex, self.grid, self.kernel,
+                          self._table)
 
     def _table(self, name):
         if name not in self.tables:
@@ -180,12 +200,17 @@ class SlabResampler:
             shader.uniform_sampler("particle_weight", self.weight_tex)
             shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
             shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-            shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
             shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
             shader.uniform_sampler("slice_depths", self.depth_tex)
-            shader.uniform_float("quad_margin", self.margins[rule])
+            tiles = self.pixel_tiles if rule == footprint.MASS else None
+            if not tiles:   # (a tile's pixels and quad come from the CPU's box)
+                shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
+                shader.uniform_float("quad_margin", self.margins[rule])
             for table in TABLES_OF_RULE.get(rule, ()):
-                shader.uniform_sampler(table, self._table(table))
+                if not (tiles and table == "pixel_cdf"):   # (the atlas holds what it gives)
+                    shader.uniform_sampler(table, self._table(table))
+            if tiles:
+                tiles.bind(shader)
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
             for start in range(0, len(pairs), PAIRS_PER_DRAW):

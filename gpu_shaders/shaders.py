@@ -17,6 +17,11 @@ def source(name):
     return (GLSL / name).read_text()
 
 
+def sources(*parts):
+    """GLSL files of glsl/ (names ending in .glsl) and literal snippets, joined in order."""
+    return "".join(source(p) if p.endswith(".glsl") else p for p in parts)
+
+
 def _defines(info, defines):
     for key, value in defines:
         info.define(key, str(value))
@@ -24,22 +29,26 @@ def _defines(info, defines):
 
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1, 1, 1)):
+                    table_shape=(1, 1, 1, 1), mass_tiles=False):
     """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (sigma nodes,
-    beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables."""
-    iface = gpu.types.GPUStageInterfaceInfo("sph_resample_iface")
+    beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles``
+    (pixel-mass rule): fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
+    mass_tiles = bool(mass_tiles) and rule == footprint.MASS
+    iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{int(mass_tiles)}")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
+    if mass_tiles:
+        iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
+        iface.flat("FLOAT", "v_depth_share")  # the slice's share over the pixel's volume
     info = gpu.types.GPUShaderCreateInfo()
-    _defines(info, (("KERNEL", kernel_id), ("SUPPORT", f"{float(support):.1f}"),
-                    ("TEX_WIDTH", tex_width), ("LAYERED", int(bool(layered))),
-                    ("RULE", int(rule)), ("SIGMA_NODES", table_shape[0]),
-                    ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2]),
-                    ("PIXEL_NODES", table_shape[3]), ("EDGE_NODES", footprint.EDGE_NODES)))
+    _defines(info, _table_defines(support, table_shape)
+             + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
+                ("LAYERED", int(bool(layered))), ("RULE", int(rule)),
+                ("MASS_TILES", int(mass_tiles))))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     info.sampler(0, "FLOAT_2D", "pairs")
@@ -50,7 +59,11 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.sampler(4, "FLOAT_2D", "column_table")
     if rule == footprint.MASS:
         info.sampler(5, "FLOAT_2D", "line_tables")
-        info.sampler(6, "FLOAT_2D", "pixel_cdf")
+        if mass_tiles:
+            info.sampler(7, "FLOAT_2D", "mass_tiles")
+            info.sampler(8, "FLOAT_2D", "pixel_masses")
+        else:
+            info.sampler(6, "FLOAT_2D", "pixel_cdf")
     info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
     info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
@@ -59,10 +72,53 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
     if layered:
         info.push_constant("INT", "layer_base")
+    if mass_tiles:   # (declared among the samplers above, it read 0 on OpenGL)
+        info.push_constant("INT", "tile_size")
     info.fragment_out(0, "VEC4", "frag_sum")
-    info.vertex_source(source("resample_vert.glsl"))
-    info.fragment_source(source("kernels.glsl") + edge_nodes_glsl()
-                         + source("resample_frag.glsl"))
+    mass = rule == footprint.MASS
+    info.vertex_source(sources("texel_of.glsl", "view_rays.glsl",
+                               *(("mass_lines.glsl",) if mass else ()), "resample_vert.glsl"))
+    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
+    info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
+                                 *(("mass_lines.glsl",) if mass else ()), *lateral,
+                                 "resample_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+def _table_defines(support, table_shape):
+    return (("SUPPORT", f"{float(support):.1f}"), ("SIGMA_NODES", table_shape[0]),
+            ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2]),
+            ("PIXEL_NODES", table_shape[3]), ("EDGE_NODES", footprint.EDGE_NODES))
+
+
+@lru_cache(maxsize=None)
+def pixel_tiles_shader(support, tex_width, table_shape):
+    """The pass that writes each pixel-mass particle's K x K tile of pixel masses into the
+    frame's R32F atlas (sph_volume/pixel_tiles.py), one instance per particle."""
+    iface = gpu.types.GPUStageInterfaceInfo("sph_pixel_tiles_iface")
+    iface.flat("VEC3", "v_centre")
+    iface.flat("FLOAT", "v_inv_h")
+    iface.flat("VEC2", "v_pixel_offset")   # atlas texel -> grid pixel
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
+    info.vertex_in(0, "VEC2", "corner")
+    info.vertex_out(iface)
+    info.sampler(0, "FLOAT_2D", "tile_particles")
+    info.sampler(1, "FLOAT_2D", "particle_view")
+    info.sampler(2, "FLOAT_2D", "mass_tiles")
+    info.sampler(5, "FLOAT_2D", "line_tables")
+    info.sampler(6, "FLOAT_2D", "pixel_cdf")
+    info.push_constant("VEC2", "grid_res")
+    info.push_constant("VEC2", "tan_xy")
+    info.push_constant("VEC2", "shift_xy")
+    info.push_constant("FLOAT", "perspective")
+    info.push_constant("VEC2", "atlas_res")
+    info.push_constant("INT", "tile_size")
+    info.push_constant("INT", "particle_base")
+    info.fragment_out(0, "VEC4", "frag_mass")
+    info.vertex_source(sources("texel_of.glsl", "pixel_tiles_vert.glsl"))
+    info.fragment_source(sources("view_rays.glsl", "mass_lines.glsl", edge_nodes_glsl(),
+                                 "pixel_mass.glsl", "pixel_tiles_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 

@@ -4,11 +4,6 @@
  * LAYERED is 1; where it is 0 the draw's framebuffer is that one slice's layer.
  * Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide; slice depths
  * (front, centre, back) were computed in float64 on the CPU. */
-ivec2 texel_of(int index)
-{
-  return ivec2(index % TEX_WIDTH, index / TEX_WIDTH);
-}
-
 void main()
 {
   vec2 pair = texelFetch(pairs, texel_of(gl_InstanceID + pair_base), 0).xy;
@@ -26,6 +21,14 @@ void main()
 #else
   v_weights = weights.xy * (1.0 - weights.z);
 #endif
+#if RULE == 3 && MASS_TILES
+  /* the particle's tile: its box of pixels (float64 on the CPU, the one its pixel masses
+   * were computed for), and the slice's share of the mass, once per pair */
+  vec4 tile = texelFetch(mass_tiles, texel_of(pid), 0);
+  vec2 s = tile.xy + (0.5 * corner + 0.5) * float(tile_size);
+  v_tile = tile.zw - tile.xy;
+  v_depth_share = depth_share_per_volume(p.xyz, v_inv_h, depths);
+#else
   float R = SUPPORT * p.w;
 #if RULE == 0   /* the centre plane only */
   float z_lo = depths.y, z_hi = depths.y;
@@ -52,6 +55,7 @@ void main()
   vec2 s_lo = ((a_lo - shift_xy) / tan_xy + 1.0) * half_res - quad_margin;
   vec2 s_hi = ((a_hi - shift_xy) / tan_xy + 1.0) * half_res + quad_margin;
   vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
+#endif
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
 #if LAYERED
   gl_Layer = k - layer_base; /* the slab's texture holds slices layer_base... */

@@ -1,0 +1,78 @@
+"""Where the pixel-mass rule keeps each particle's pixel masses: one tile per particle.
+
+A particle's mass in a pixel (footprint.py, RULE 3 of resample_frag.glsl) depends on the
+particle and the pixel only; each slice takes a share of it in depth. So the pixel masses
+are computed once per particle per frame into a tile of a float32 atlas (one texel per
+pixel of the particle's box), and every (particle, slice) pair fetches them: one texel
+per fragment instead of about 36 (the 2D cumulative table's corners and the oblique edge
+correction). The boxes are computed here in float64 and handed to both passes, so the
+tile a pair reads is the one the particle's pass wrote, pixel for pixel."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Texels the atlas may hold (float32: 128 MiB); above it, or above the GPU's texture
+#: size, pixel masses are computed per pair fragment as before (the same values).
+MAX_TEXELS = 1 << 25
+#: Widest atlas (OpenGL's and Vulkan's guaranteed minimum texture size is far below what
+#: every GPU we meet has; 16384 is what Blender's gpu module allows everywhere we ran).
+MAX_SIDE = 16384
+
+
+@dataclass
+class TileLayout:
+    particles: np.ndarray   # (M,) int64: plan indices of the particles with pixel masses
+    box: np.ndarray         # (M, 2) int64: each particle's first pixel (x, y) of its box
+    atlas: np.ndarray       # (M, 2) int64: the tile's first texel (x, y) in the atlas
+    size: int               # K: every tile is K x K pixels (the widest box)
+    atlas_res: tuple        # (width, height) of the atlas in texels
+
+    def rows(self, n_particles):
+        """(n_particles, 4) float32 rows for the shaders: (box x, box y, atlas x, atlas y);
+        zeros for particles without pixel masses (no pixel-mass pair reads them). Every
+        value is an integer below 2^24, exact in float32."""
+        rows = np.zeros((n_particles, 4), np.float32)
+        rows[self.particles, :2] = self.box
+        rows[self.particles, 2:] = self.atlas
+        return rows
+
+
+def support_boxes(view, grid, support, margin):
+    """Per particle, the first and last pixel (x, y) whose area its support can reach:
+    the box of the rays that meet the sphere of radius support h over its whole depth
+    (the vertex shader's quad for the pixel-mass rule), ``margin`` pixels wider (at least
+    half a pixel: a pixel's area reaches half a pixel beyond its centre), float64."""
+    p = np.asarray(view, np.float64)
+    radius = support * p[:, 3]
+    z_lo = np.maximum(p[:, 2] - radius, 0.5 * p[:, 2])
+    z_hi = p[:, 2] + radius
+    first, last = [], []
+    for axis, to_pixel in ((0, grid.s_x), (1, grid.s_y)):
+        ends = [to_pixel(p[:, axis] + side * radius, z) for side in (-1.0, 1.0)
+                for z in (z_lo, z_hi)]
+        lo = np.minimum(ends[0], ends[1]) - margin
+        hi = np.maximum(ends[2], ends[3]) + margin
+        # the pixels j whose centre j + 1/2 lies in [lo, hi]
+        first.append(np.ceil(lo - 0.5))
+        last.append(np.floor(hi - 0.5))
+    return np.column_stack(first).astype(np.int64), np.column_stack(last).astype(np.int64)
+
+
+def tile_layout(view, mass_share, grid, support, margin):
+    """The atlas layout of the particles with a pixel-mass share, or None where it would
+    not fit (MAX_TEXELS, MAX_SIDE) and the shader computes the masses per fragment."""
+    particles = np.flatnonzero(np.asarray(mass_share) > 0.0)
+    if len(particles) == 0:
+        return None
+    first, last = support_boxes(np.asarray(view)[particles], grid, support, margin)
+    size = int(np.max(last - first)) + 1
+    per_row = MAX_SIDE // size
+    rows = -(-len(particles) // per_row) if per_row else MAX_SIDE + 1
+    if len(particles) * size * size > MAX_TEXELS or rows * size > MAX_SIDE:
+        return None
+    slot = np.arange(len(particles))
+    atlas = np.column_stack([slot % per_row, slot // per_row]) * size
+    width = min(len(particles), per_row) * size
+    return TileLayout(particles, first, atlas, size, (width, rows * size))
