@@ -6,7 +6,10 @@ point sampling, and how the pairs split over the footprint rules. The dam-break 
 runs with h / 4 (particles under a pixel, where "area" draws pixel masses). On llvmpipe the
 times are the CPU's; on a GPU they are the GPU's (ratios are what to compare).
 
-    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 3] [--quick]
+    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 3] [--quick] [--per-fragment]
+
+--per-fragment adds "average" and "area" with the pixel masses computed in every pair's
+fragments, as before the per-particle atlas (sph_volume/pixel_tiles.py).
 """
 from __future__ import annotations
 
@@ -23,7 +26,8 @@ load_extension.load()
 
 import numpy as np  # noqa: E402
 
-from sph_volume_render.gpu_shaders.render import render  # noqa: E402
+from sph_volume_render.gpu_shaders.render import render  # noqa: E402  (imports bpy first)
+from sph_volume_render.gpu_shaders import resample  # noqa: E402
 from sph_volume_render.sph_volume import footprint  # noqa: E402
 from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
@@ -79,31 +83,45 @@ def rule_mix(plan, grid):
     return ", ".join(parts)
 
 
+def variants(per_fragment):
+    """(column name, footprint, pixel masses from the atlas) in the order they run."""
+    out = [(fp, fp, True) for fp in FOOTPRINTS]
+    if per_fragment:
+        out += [(f"{fp} per fragment", fp, False) for fp in FOOTPRINTS if fp != "point"]
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="smaller demo cloud")
     ap.add_argument("--only", default="", help="run the data whose name holds this text")
+    ap.add_argument("--per-fragment", action="store_true",
+                    help="also time pixel masses computed in every pair's fragments "
+                         "(no atlas), as before the atlas")
     args = ap.parse_args()
+    runs_of = variants(args.per_fragment)
+    others = [name for name, _, _ in runs_of if name != "point"]
     print(f"| data | image | h px (median) | pairs {' / '.join(FOOTPRINTS)} | point s | "
-          "average | area | rules (area) |")
-    print("|---|---|---|---|---|---|---|---|")
+          + " | ".join(others) + " | rules (area) |")
+    print("|---|---|---|---|---|" + "---|" * len(others) + "---|")
     for name, particles, camera, size in datasets(args.quick):
         if args.only not in name:
             continue
         runs = {}
         for _ in range(2):   # in turn, so all see the same machine load
-            for fp in FOOTPRINTS:
+            for column, fp, atlas in runs_of:
+                resample.ATLAS_PIXEL_MASSES = atlas
                 t, res = best_time(particles, camera, size, RenderSettings(footprint=fp),
                                    max(1, args.repeat // 2))
-                runs[fp] = min(runs.get(fp, (np.inf, None))[0], t), res
+                runs[column] = min(runs.get(column, (np.inf, None))[0], t), res
         tp = runs["point"][0]
         pairs = " / ".join(f"{runs[fp][1].plan.n_pairs:,}" for fp in FOOTPRINTS)
         area = runs["area"][1]
         h_px = np.median(area.plan.view[:, 3] / area.grid.voxel_width(area.plan.view[:, 2]))
+        ratios = " | ".join(f"{runs[c][0] / tp:.2f}x" for c in others)
         print(f"| {name} | {size[0]}x{size[1]} | {h_px:.2f} | {pairs} | {tp:.2f} | "
-              f"{runs['average'][0] / tp:.2f}x | {runs['area'][0] / tp:.2f}x | "
-              f"{rule_mix(area.plan, area.grid)} |", flush=True)
+              f"{ratios} | {rule_mix(area.plan, area.grid)} |", flush=True)
 
 
 if __name__ == "__main__":
