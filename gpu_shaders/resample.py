@@ -21,7 +21,7 @@ from .capabilities import capabilities
 from .pixel_tiles import PixelTiles
 from .shaders import resample_shader
 from .textures import (data_texture, layer_framebuffer, read_layers, read_pixels,
-                       slice_depth_texture, table_texture, unit_quad)
+                       neighbour_table_texture, slice_depth_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
@@ -49,6 +49,8 @@ TABLES_OF_RULE = {footprint.TABLE: ("column_table",),
 TABLES = {"column_table": footprint.partial_column_table,
           "line_tables": footprint.line_tables,
           "pixel_cdf": footprint.pixel_cdf_table}
+#: Axes each table is interpolated along (textures.neighbour_table_texture's packing).
+TABLE_AXES = {"column_table": 2, "line_tables": 1, "pixel_cdf": 2}
 
 
 def slab_texture(res_x, res_y, depth):
@@ -162,7 +164,8 @@ class SlabResampler:
 
     def _table(self, name):
         if name not in self.tables:
-            self.tables[name] = table_texture(TABLES[name](self.kernel))
+            self.tables[name] = neighbour_table_texture(TABLES[name](self.kernel),
+                                                        TABLE_AXES[name])
         return self.tables[name]
 
     def layer_framebuffers(self):

@@ -34,6 +34,23 @@ def table_texture(table):
                                 data=gpu.types.Buffer("FLOAT", table.size, table.ravel()))
 
 
+def neighbour_table_texture(table, axes=2):
+    """A (rows, columns) float64 table, each texel holding its interpolation neighbours:
+    axes 1, RG32F (T[j, i], T[j, i + 1]); axes 2, RGBA32F (T[j, i], T[j, i + 1],
+    T[j + 1, i], T[j + 1, i + 1]), the last column and row repeated. A linear or
+    bilinear lookup is then one texel fetch instead of two or four (the same float32
+    values, the same sums): on llvmpipe texel fetches are most of a table rule's cost."""
+    t = np.ascontiguousarray(np.atleast_2d(table), dtype=np.float32)
+    right = np.concatenate([t[:, 1:], t[:, -1:]], axis=1)
+    parts = [t, right]
+    if axes == 2:
+        parts += [np.concatenate([p[1:], p[-1:]], axis=0) for p in (t, right)]
+    packed = np.ascontiguousarray(np.stack(parts, axis=-1))
+    rows, cols = t.shape
+    return gpu.types.GPUTexture((cols, rows), format="RGBA32F" if axes == 2 else "RG32F",
+                                data=gpu.types.Buffer("FLOAT", packed.size, packed.ravel()))
+
+
 def slice_depth_texture(grid, tex_width):
     """Per slice k = -1 .. res_z (one ghost each side, for gradients at the ends), at texel
     index k + 1: front, centre and back depth and the thickness, computed in float64 and only

@@ -6,8 +6,8 @@ float line_table(int row, float u)
    * keep their digits: 1 - C would cancel), row 1 its whole column at distance u */
   float x = min(u, SUPPORT) / SUPPORT * float(CDF_NODES - 1);
   int i = min(int(x), CDF_NODES - 2);
-  return mix(texelFetch(line_tables, ivec2(i, row), 0).x,
-             texelFetch(line_tables, ivec2(i + 1, row), 0).x, x - float(i));
+  vec2 q = texelFetch(line_tables, ivec2(i, row), 0).xy;   /* node i and i + 1 */
+  return mix(q.x, q.y, x - float(i));
 }
 
 float share(float lo, float hi)

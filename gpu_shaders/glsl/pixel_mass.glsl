@@ -8,11 +8,8 @@ float below(vec2 q)
   vec2 x = (clamp(q, -SUPPORT, SUPPORT) + SUPPORT) / (2.0 * SUPPORT) * float(PIXEL_NODES - 1);
   ivec2 i = min(ivec2(x), ivec2(PIXEL_NODES - 2));
   vec2 f = x - vec2(i);
-  float a = texelFetch(pixel_cdf, i, 0).x;
-  float b = texelFetch(pixel_cdf, i + ivec2(1, 0), 0).x;
-  float c = texelFetch(pixel_cdf, i + ivec2(0, 1), 0).x;
-  float d = texelFetch(pixel_cdf, i + ivec2(1, 1), 0).x;
-  return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
+  vec4 n = texelFetch(pixel_cdf, i, 0);   /* its four corners (neighbour-packed) */
+  return mix(mix(n.x, n.y, f.x), mix(n.z, n.w, f.x), f.y);
 }
 
 float edge_gain(float X, vec2 y, float pivot, float slant)

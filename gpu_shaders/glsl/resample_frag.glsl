@@ -26,11 +26,8 @@ float table_g(float sigma, float beta)
            * vec2(SIGMA_NODES - 1, BETA_NODES - 1);
   ivec2 i = min(ivec2(x), ivec2(SIGMA_NODES - 2, BETA_NODES - 2));
   vec2 f = x - vec2(i);
-  float a = texelFetch(column_table, i, 0).x;
-  float b = texelFetch(column_table, i + ivec2(1, 0), 0).x;
-  float c = texelFetch(column_table, i + ivec2(0, 1), 0).x;
-  float d = texelFetch(column_table, i + ivec2(1, 1), 0).x;
-  return sign(sigma) * mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
+  vec4 q = texelFetch(column_table, i, 0);   /* its four corners (neighbour-packed) */
+  return sign(sigma) * mix(mix(q.x, q.y, f.x), mix(q.z, q.w, f.x), f.y);
 }
 #endif
 
