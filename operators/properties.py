@@ -97,14 +97,15 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
     cull_every: IntProperty(name="Cull Every", default=1, min=1, max=64,
                             description=TOOLTIPS["cull_every"])
     footprint: EnumProperty(name="Footprint", description=TOOLTIPS["footprint"], items=[
-        ("point", "Point", "Kernel at voxel centres (the paper's resampling): closest to "
-                           "the true image under non-linear transfer functions"),
         ("average", "Voxel Average", "Kernel averaged over each voxel's depth along the ray "
                                      "(pixel masses under 0.4 pixel): exact columns along "
-                                     "pixel-centre rays, best under linear transfer functions"),
+                                     "pixel-centre rays, no particle lost between pixels"),
+        ("point", "Point", "Kernel at voxel centres (the paper's resampling): closest to "
+                           "the pixel-centre image under non-linear transfer functions; "
+                           "particles under a pixel can vanish between pixel centres"),
         ("area", "Voxel Average, Pixel Area", "Pixel masses up to 2 pixels: the mass exact "
-                                              "at every size, the box-filtered picture; up "
-                                              "to 4x slower there")],
+                                              "at every size, the box-filtered picture; "
+                                              "slower where particles are 1-2 pixels")],
         default=RenderSettings.footprint)
     min_footprint_voxels: FloatProperty(name="Min Footprint", min=0.0, max=4.0,
                                         default=RenderSettings.min_footprint_voxels,

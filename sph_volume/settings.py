@@ -33,21 +33,21 @@ TOOLTIPS = {
                      "this are replaced by merged ones (mass and volume kept). 0 = every "
                      "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
                      "aliasing, detail below a voxel smoothed); larger = faster and coarser",
-    "footprint": "How a particle reaches a voxel. Point (default): the kernel at the "
-                 "voxel centre, the closest to the true image under a non-linear transfer "
-                 "function (log scaling, colour ramps) for particles of half a voxel or more. "
-                 "Voxel average: the kernel averaged over the voxel's depth along the pixel's "
-                 "ray: exact columns along pixel-centre rays, 10-20x closer to the true image "
-                 "under a linear transfer function, 2-5x further under a log one; 1.3x the "
-                 "time; particles under 0.4 pixel are drawn as their mass in the pixel, so "
-                 "none falls between pixel centres. Voxel average, pixel area: pixel masses "
-                 "up to 2 pixels: the mass exact at every size (one ray per pixel holds it "
-                 "only to the kernel's lattice sum, 30% off at 0.5 pixel), the box-filtered "
-                 "picture; up to 4x point sampling where particles are 1-2 pixels wide",
+    "footprint": "How a particle reaches a voxel. Voxel average (default): the kernel "
+                 "averaged over the voxel's depth along the pixel's ray, so each pixel's "
+                 "column is the kernel's exact column; particles under 0.4 pixel are drawn "
+                 "as their mass in the pixel, so none falls between pixel centres or "
+                 "flickers as it moves. Point: the kernel at the voxel centre (the "
+                 "paper's), 2-6x closer to the true pixel-centre image under a non-linear "
+                 "transfer function (log scaling, colour ramps), but particles under a "
+                 "pixel can vanish between pixel centres. Voxel average, pixel area: pixel "
+                 "masses up to 2 pixels, the mass exact at every size (one ray per pixel "
+                 "holds it only to the kernel's lattice sum, 30% off at 0.5 pixel), the "
+                 "box-filtered picture; slower where particles are 1-2 pixels wide",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
-                            "size (mass kept, shape changed). Needed only with point "
-                            "sampling, which loses sub-voxel particles between voxel "
-                            "centres; 0 = off (default)",
+                            "size (mass kept, shape changed). Only with point sampling, "
+                            "which loses sub-voxel particles between voxel centres (voxel "
+                            "averaging keeps them itself); 0 = off (default)",
     "normalise": "Shepard normalisation: divide the field by the kernel-weight sum "
                  "(sum m/rho W). Removes the fall-off at free surfaces and sparse edges, "
                  "changes the values inside where the weights do not sum to 1. Off = the "
@@ -77,7 +77,7 @@ class RenderSettings:
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0
-    footprint: str = "point"               # "point", "average" (voxel-averaged) or "area"
+    footprint: str = "average"             # "average" (voxel-averaged), "point" or "area"
     min_footprint_voxels: float = 0.0
     normalise: bool = False
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"

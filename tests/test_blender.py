@@ -259,9 +259,9 @@ def test_panel_settings_reach_the_renderer(registered, cloud_file):
         ("hybrid", [2.0, 5.0], 8.0, True)
     assert (rs.occlusion_transmittance, rs.min_footprint_voxels, rs.lod_threshold) == \
         (pytest.approx(0.01), 0.5, 2.0)
-    assert s.footprint == rs.footprint == "point"   # the property's default is the core's
-    s.footprint = "average"
-    assert render_settings(obj, dataset_particles(obj)).footprint == "average"
+    assert s.footprint == rs.footprint == "average"   # the property's default is the core's
+    s.footprint = "point"
+    assert render_settings(obj, dataset_particles(obj)).footprint == "point"
     s.iso_values = (0.0, 0.0, 0.0, 0.0)
     from sph_volume_render.sph_volume.errors import SPHVolumeError
     with pytest.raises(SPHVolumeError, match="iso value"):

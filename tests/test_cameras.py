@@ -25,6 +25,7 @@ W, H = 48, 36
 DIST = 4.0
 FOV = np.radians(45.0)
 EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
+POINT_EXACT = dict(EXACT, footprint="point")   # (geometry against pixel-centre rays)
 
 
 @pytest.fixture(scope="module")
@@ -56,11 +57,14 @@ def errors(particles, cam, settings, window=None):
 
 @pytest.mark.parametrize("kind", ["persp", "shifted", "ortho", "ortho_shifted"])
 def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
-    """Exact mode, half-deep slices. Measured (llvmpipe, 48 x 36): persp 3.8e-4 RMS /
-    2.0e-2 max, shifted 1.0e-4 / 4.2e-3, ortho 4.0e-4 / 1.9e-2, ortho shifted 3.0e-4 /
-    1.3e-2: bounds twice the perspective baseline."""
+    """Exact mode, half-deep slices, point sampling. Measured (llvmpipe, 48 x 36): persp
+    3.8e-4 RMS / 2.0e-2 max, shifted 1.0e-4 / 4.2e-3, ortho 4.0e-4 / 1.9e-2, ortho shifted
+    3.0e-4 / 1.3e-2: bounds twice the perspective baseline. (The camera's geometry against
+    pixel-centre rays: the default footprint draws the cloud's sub-pixel particles as
+    pixel masses, the box-filtered picture these rays do not see; test_gpu_true_error
+    measures that trade.)"""
     p, tf = cloud
-    settings = RenderSettings(transfer=tf, depth_scale=0.5, **EXACT)
+    settings = RenderSettings(transfer=tf, depth_scale=0.5, **POINT_EXACT)
     rms, worst, res, _ = errors(p, camera(kind), settings)
     assert rms <= 8e-4 and worst <= 4e-2, (rms, worst)
     assert res.grid.ortho == kind.startswith("ortho")
@@ -140,12 +144,12 @@ def test_a_shifted_window_is_the_crop_of_a_wider_render(cloud, kind, footprint):
 @pytest.mark.parametrize("kind", ["persp", "ortho"])
 def test_clip_planes_cut_the_cloud_like_the_reference(cloud, kind):
     """Clip start and end inside the cloud (as in Cycles: nothing outside them exists).
-    Measured 1.3e-4 RMS / 6.4e-3 max (persp), 2.9e-4 / 1.7e-2 (ortho): bounds about twice
-    the worse; the cut changes the image by more than 0.2, so the test sees a clip that is
-    ignored or misplaced."""
+    Point sampling (see above). Measured 1.3e-4 RMS / 6.4e-3 max (persp), 2.9e-4 /
+    1.7e-2 (ortho): bounds about twice the worse; the cut changes the image by more than
+    0.2, so the test sees a clip that is ignored or misplaced."""
     p, tf = cloud
     cam = camera(kind, near=DIST - 0.3, far=DIST + 0.4)
-    settings = RenderSettings(transfer=tf, depth_scale=0.5, **EXACT)
+    settings = RenderSettings(transfer=tf, depth_scale=0.5, **POINT_EXACT)
     rms, worst, res, ref = errors(p, cam, settings)
     assert (res.camera.near, res.camera.far) == (cam.near, cam.far)
     assert res.grid.near >= cam.near and res.grid.far <= cam.far * (1 + 1e-15)

@@ -58,33 +58,53 @@ def cubic_slices(res):
     return PerspectiveGrid.from_camera(res.camera, W, H, 1.0, None).res_z
 
 
+#: RMS and max bounds per footprint: "average" (the default) and point sampling.
+FLUID_BOUNDS = {"average": (5e-4, 1e-2), "point": (1.5e-4, 5e-3)}
+SNAPSHOT_BOUNDS = {"average": (2e-3, 1e-2), "point": (1e-3, 5e-3)}
+
+
+def footprint_settings(footprint, mode):
+    """The defaults (with ``footprint``) or exact mode."""
+    kw = {} if mode == "defaults" else dict(EXACT)
+    if footprint != RenderSettings.footprint:
+        kw["footprint"] = footprint
+    return kw
+
+
+@pytest.mark.parametrize("footprint", FLUID_BOUNDS)
 @pytest.mark.parametrize("mode", ["defaults", "exact"])
-def test_a_fluid_frame_with_half_voxel_particles(dam, mode):
+def test_a_fluid_frame_with_half_voxel_particles(dam, mode, footprint):
     """The issue's goals, 1e-2 RMS / 5e-2 max (defaults) and 2e-3 / 1e-2 (exact), met by
     the automatic depth scale: 4 slices across the support radius (perspective_grid.
-    auto_depth_scale), 3.9x the cubic grid's slices here. Measured 3.7e-5 RMS, 1.4e-3 max,
-    the same in both modes (nothing here is culled, merged or terminated): bounds 1.5e-4 and
-    5e-3. Cubic voxels give 2.4e-3 / 7.6e-2 (their slice centres sample a kernel of half
-    a voxel twice along the ray), which the second check keeps visible."""
+    auto_depth_scale), 3.9x the cubic grid's slices here. Measured the same in both modes
+    (nothing here is culled, merged or terminated): point sampling 3.7e-5 RMS, 1.4e-3
+    max, bounds 1.5e-4 and 5e-3; voxel averages (the default) 2.3e-4 / 5.2e-3, bounds
+    5e-4 and the issue's 1e-2 (averaging the field over a slice before the transfer
+    function's colour ramp is further from these pixel-centre rays than sampling it).
+    With point sampling, cubic voxels give 2.4e-3 / 7.6e-2 (their slice centres sample a
+    kernel of half a voxel twice along the ray), which the last check keeps visible."""
     p, camera, tf = dam
-    kw = {} if mode == "defaults" else EXACT
+    kw = footprint_settings(footprint, mode)
     rms, worst, res, _ = reference_errors(p, camera, RenderSettings(transfer=tf, **kw), W, H)
-    assert rms <= 1.5e-4 and worst <= 5e-3
+    assert rms <= FLUID_BOUNDS[footprint][0] and worst <= FLUID_BOUNDS[footprint][1]
     assert res.grid.res_z >= 3 * cubic_slices(res)
-    _, cubic_worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=1.0, **kw))
-    assert cubic_worst > 5 * worst
+    if footprint == "point":
+        _, cubic_worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=1.0, **kw))
+        assert cubic_worst > 5 * worst
 
 
+@pytest.mark.parametrize("footprint", SNAPSHOT_BOUNDS)
 @pytest.mark.parametrize("mode", ["defaults", "exact"])
-def test_an_astrophysics_snapshot(phantom, mode):
-    """Central 32x24 window, log density. Measured 2.8e-4 RMS, 1.9e-3 max in both modes
-    (the automatic depth scale: slices 0.46 of a voxel deep, 2.2x the cubic grid's; cubic
-    voxels gave 1.7e-3 / 7.6e-3): bounds 1e-3 and 5e-3, inside the issue's 2e-3 / 1e-2
-    for exact mode."""
+def test_an_astrophysics_snapshot(phantom, mode, footprint):
+    """Central 32x24 window, log density, the automatic depth scale (slices 0.46 of a
+    voxel deep, 2.2x the cubic grid's). Measured the same in both modes: point sampling
+    2.8e-4 RMS, 1.9e-3 max (cubic voxels gave 1.7e-3 / 7.6e-3), bounds 1e-3 and 5e-3;
+    voxel averages (the default) 8.0e-4 / 5.2e-3, bounds the issue's 2e-3 / 1e-2 for
+    exact mode."""
     p, camera, tf = phantom
-    kw = {} if mode == "defaults" else EXACT
+    kw = footprint_settings(footprint, mode)
     rms, worst = errors(p, camera, RenderSettings(transfer=tf, **kw), window=(32, 24, 64, 48))
-    assert rms <= 1e-3 and worst <= 5e-3
+    assert rms <= SNAPSHOT_BOUNDS[footprint][0] and worst <= SNAPSHOT_BOUNDS[footprint][1]
 
 
 def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):

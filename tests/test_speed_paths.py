@@ -85,6 +85,8 @@ HYBRID = dict(mode="hybrid", iso_values=(30.0,), iso_colours=((0.3, 0.6, 0.9, 0.
 @pytest.mark.parametrize("switch", SKIPS)
 def test_each_skip_gives_the_same_image(two_clumps, mode, switch):
     cloud, tf = two_clumps
+    if switch == "drop_uncovered":   # (a point-footprint skip: the other rules cover pixels)
+        mode = dict(mode, footprint="point")
     with paths():
         off = render(cloud, camera(), W, H, settings(tf, **mode), keep_grid=True)
     with paths(**{switch: True}):
