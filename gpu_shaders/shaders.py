@@ -49,12 +49,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)),
                 ("MASS_TILES", int(mass_tiles))))
-    info.vertex_in(0, "VEC2", "corner")
-    info.vertex_out(iface)
-    info.sampler(0, "FLOAT_2D", "pairs")
-    info.sampler(1, "FLOAT_2D", "particle_view")
-    info.sampler(2, "FLOAT_2D", "particle_weight")
-    info.sampler(3, "FLOAT_2D", "slice_depths")
+    _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
     if rule == footprint.TABLE:   # (an unused sampler is optimised away: cannot be bound)
         info.sampler(4, "FLOAT_2D", "column_table")
     if rule == footprint.MASS:
@@ -64,10 +59,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
             info.sampler(8, "FLOAT_2D", "pixel_masses")
         else:
             info.sampler(6, "FLOAT_2D", "pixel_cdf")
-    info.push_constant("VEC2", "grid_res")
-    info.push_constant("VEC2", "tan_xy")
-    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
-    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
+    _view_push_constants(info)
     info.push_constant("INT", "pair_base")
     info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
     if layered:
@@ -83,6 +75,23 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                                  *(("mass_lines.glsl",) if mass else ()), *lateral,
                                  "resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
+
+
+def _instanced_quad(info, iface, *data_textures):
+    """A unit quad per instance (attribute ``corner``), ``iface`` to the fragment stage,
+    and the 2D data textures it reads, in sampler slots 0, 1, ..."""
+    info.vertex_in(0, "VEC2", "corner")
+    info.vertex_out(iface)
+    for slot, name in enumerate(data_textures):
+        info.sampler(slot, "FLOAT_2D", name)
+
+
+def _view_push_constants(info):
+    """The grid's rays (view_rays.glsl)."""
+    info.push_constant("VEC2", "grid_res")
+    info.push_constant("VEC2", "tan_xy")
+    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
+    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
 
 
 def _table_defines(support, table_shape):
@@ -101,17 +110,10 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     iface.flat("VEC2", "v_pixel_offset")   # atlas texel -> grid pixel
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
-    info.vertex_in(0, "VEC2", "corner")
-    info.vertex_out(iface)
-    info.sampler(0, "FLOAT_2D", "tile_particles")
-    info.sampler(1, "FLOAT_2D", "particle_view")
-    info.sampler(2, "FLOAT_2D", "mass_tiles")
+    _instanced_quad(info, iface, "tile_particles", "particle_view", "mass_tiles")
     info.sampler(5, "FLOAT_2D", "line_tables")
     info.sampler(6, "FLOAT_2D", "pixel_cdf")
-    info.push_constant("VEC2", "grid_res")
-    info.push_constant("VEC2", "tan_xy")
-    info.push_constant("VEC2", "shift_xy")
-    info.push_constant("FLOAT", "perspective")
+    _view_push_constants(info)
     info.push_constant("VEC2", "atlas_res")
     info.push_constant("INT", "tile_size")
     info.push_constant("INT", "particle_base")
