@@ -38,7 +38,7 @@ TOOLTIPS = {
                  "column is the kernel's exact column; particles under 0.4 pixel are drawn "
                  "as their mass in the pixel, so none falls between pixel centres or "
                  "flickers as it moves. Point: the kernel at the voxel centre (the "
-                 "paper's), 2-6x closer to the true pixel-centre image under a non-linear "
+                 "paper's), 3-8x closer to the true pixel-centre image under a non-linear "
                  "transfer function (log scaling, colour ramps), but particles under a "
                  "pixel can vanish between pixel centres. Voxel average, pixel area: pixel "
                  "masses up to 2 pixels, the mass exact at every size (one ray per pixel "
