@@ -46,8 +46,16 @@ float segment_average(vec2 a)
   float sigma0 = ((v_depths.x - v_centre.z) * L - s_c) * v_inv_h;
   float sigma1 = ((v_depths.z - v_centre.z) * L - s_c) * v_inv_h;
 #if RULE == 2   /* (chosen per pair: sigma1 - sigma0 >= SIMPSON_BELOW, no cancellation) */
+  /* only the segment's part inside the support: where the ray misses it in this slice the
+   * table's interpolation would leave ~1e-10 instead of exactly 0 (and the quad's margin
+   * would decide which pixels get it) */
+  float chord = sqrt(SUPPORT * SUPPORT - beta2);
+  float lo = max(sigma0, -chord), hi = min(sigma1, chord);
+  if (hi <= lo) {
+    return 0.0;
+  }
   float beta = sqrt(beta2);
-  return (table_g(sigma1, beta) - table_g(sigma0, beta)) / (sigma1 - sigma0);
+  return (table_g(hi, beta) - table_g(lo, beta)) / (sigma1 - sigma0);
 #else
   float mid = 0.5 * (sigma0 + sigma1);
   return (kernel_at(beta2, sigma0) + 4.0 * kernel_at(beta2, mid) + kernel_at(beta2, sigma1))
