@@ -6,16 +6,10 @@ from __future__ import annotations
 import gpu
 import numpy as np
 
-from ..sph_volume import footprint
 from ..sph_volume.splatting import TEX_WIDTH
 
-from .shaders import pixel_tiles_shader
-from .textures import data_texture, unit_quad
-
-#: Particles per instanced draw of the tile pass (one data texture of indices).
-PARTICLES_PER_DRAW = TEX_WIDTH * 1024
-TABLE_SHAPE = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES,
-               footprint.PIXEL_NODES)
+from .shaders import TABLE_SHAPE, bind_view, pixel_tiles_shader
+from .textures import data_texture, draw_instanced_rows, unit_quad
 
 
 class PixelTiles:
@@ -31,7 +25,6 @@ class PixelTiles:
         # (the framebuffer and every texture a draw reads are kept alive on self: one freed
         # while Vulkan still has the draw queued crashes Blender)
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.atlas,))
-        self.id_textures = []
         with self.framebuffer.bind():
             gpu.state.viewport_set(0, 0, *layout.atlas_res)
             gpu.state.blend_set("NONE")
@@ -41,20 +34,13 @@ class PixelTiles:
             shader.uniform_sampler("mass_tiles", self.tile_tex)
             shader.uniform_sampler("line_tables", table("line_tables"))
             shader.uniform_sampler("pixel_cdf", table("pixel_cdf"))
-            shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
-            shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-            shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
-            shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
+            bind_view(shader, grid)
             shader.uniform_float("atlas_res", tuple(float(r) for r in layout.atlas_res))
             shader.uniform_int("tile_size", layout.size)
-            shader.uniform_int("particle_base", 0)
             self.batch = unit_quad(shader)
-            ids = layout.particles.astype(np.float32)[:, None]
-            for start in range(0, len(ids), PARTICLES_PER_DRAW):
-                chunk = ids[start:start + PARTICLES_PER_DRAW]
-                self.id_textures.append(data_texture(chunk, TEX_WIDTH, fmt="RG32F"))
-                shader.uniform_sampler("tile_particles", self.id_textures[-1])
-                self.batch.draw_instanced(shader, instance_count=len(chunk))
+            self.id_textures = draw_instanced_rows(
+                self.batch, shader, "tile_particles",
+                layout.particles.astype(np.float32)[:, None], TEX_WIDTH)
 
     def bind(self, shader):
         """Hand the atlas to a pixel-mass resampling shader (MASS_TILES)."""

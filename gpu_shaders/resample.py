@@ -19,16 +19,14 @@ from ..sph_volume.splatting import TEX_WIDTH
 
 from .capabilities import capabilities
 from .pixel_tiles import PixelTiles
-from .shaders import resample_shader
-from .textures import (data_texture, layer_framebuffer, read_layers, read_pixels,
-                       neighbour_table_texture, slice_depth_texture, unit_quad)
+from .shaders import TABLE_SHAPE, bind_view, resample_shader
+from .textures import (data_texture, draw_instanced_rows, layer_framebuffer, read_layers,
+                       neighbour_table_texture, read_pixels, slice_depth_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
 #: Layers of a 2D-array texture every backend we meet allows (OpenGL's guaranteed minimum).
 MAX_ARRAY_LAYERS = 2048
-#: Pairs drawn per instanced call; each call's pair list fits one data texture.
-PAIRS_PER_DRAW = TEX_WIDTH * 1024
 #: Pixels of margin around a pair's quad (the box of the rays that meet the support): far
 #: above float32 rounding of its corners (1e-5 px at 4096 px), so every pixel centre whose
 #: ray can meet the support stays inside, and the image is the same as with a 1-pixel
@@ -43,9 +41,11 @@ QUAD_MARGIN = {footprint.POINT: 0.01, footprint.SIMPSON: 0.01, footprint.TABLE: 
 ATLAS_PIXEL_MASSES = True
 
 
-#: The table each footprint rule samples, and how it is made (float64, then rounded).
-TABLES_OF_RULE = {footprint.TABLE: ("column_table",),
-                  footprint.MASS: ("line_tables", "pixel_cdf")}
+#: The tables each footprint rule samples, by (rule, pixel masses from the atlas), and how
+#: they are made (float64, then rounded). From the atlas, the pixel CDF is its own.
+TABLES_OF_RULE = {(footprint.TABLE, False): ("column_table",),
+                  (footprint.MASS, False): ("line_tables", "pixel_cdf"),
+                  (footprint.MASS, True): ("line_tables",)}
 TABLES = {"column_table": footprint.partial_column_table,
           "line_tables": footprint.line_tables,
           "pixel_cdf": footprint.pixel_cdf_table}
@@ -96,15 +96,13 @@ class SlabResampler:
         self.h = plan.view[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
         self.footprint = plan.footprint
-        shape = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES,
-                 footprint.PIXEL_NODES)
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.tables = {}
         self.pixel_tiles = self._pixel_tiles(plan)
         self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
-                                                   self.layered, int(rule), shape,
-                                                   self.pixel_tiles is not None)
+                                                   self.layered, int(rule), TABLE_SHAPE,
+                                                   self._tiled(rule))
                         for rule in self._rules_in_use()}
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
@@ -162,6 +160,10 @@ class SlabResampler:
         return PixelTiles(layout, len(plan.view), self.view_tex, self.grid, self.kernel,
                           self._table)
 
+    def _tiled(self, rule):
+        """Whether ``rule`` reads its pixel masses from the frame's atlas."""
+        return rule == footprint.MASS and self.pixel_tiles is not None
+
     def _table(self, name):
         if name not in self.tables:
             self.tables[name] = neighbour_table_texture(TABLES[name](self.kernel),
@@ -201,25 +203,17 @@ class SlabResampler:
             shader.bind()
             shader.uniform_sampler("particle_view", self.view_tex)
             shader.uniform_sampler("particle_weight", self.weight_tex)
-            shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
-            shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-            shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
+            tiled = self._tiled(rule)
+            bind_view(shader, grid, shift=not tiled)   # (a tile's quad is the CPU's box)
             shader.uniform_sampler("slice_depths", self.depth_tex)
-            tiles = self.pixel_tiles if rule == footprint.MASS else None
-            if not tiles:   # (a tile's pixels and quad come from the CPU's box)
-                shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
+            if tiled:
+                self.pixel_tiles.bind(shader)
+            else:
                 shader.uniform_float("quad_margin", self.margins[rule])
-            for table in TABLES_OF_RULE.get(rule, ()):
-                if not (tiles and table == "pixel_cdf"):   # (the atlas holds what it gives)
-                    shader.uniform_sampler(table, self._table(table))
-            if tiles:
-                tiles.bind(shader)
+            for table in TABLES_OF_RULE.get((rule, tiled), ()):
+                shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
-            for start in range(0, len(pairs), PAIRS_PER_DRAW):
-                chunk = pairs[start:start + PAIRS_PER_DRAW]
-                pair_tex = data_texture(chunk, TEX_WIDTH, fmt="RG32F")
-                shader.uniform_sampler("pairs", pair_tex)
-                shader.uniform_int("pair_base", 0)
-                self.batches[rule].draw_instanced(shader, instance_count=len(chunk))
+            self._pair_textures = draw_instanced_rows(self.batches[rule], shader, "pairs",
+                                                      pairs, TEX_WIDTH)
             gpu.state.blend_set("NONE")

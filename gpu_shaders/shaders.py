@@ -35,7 +35,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     Metal's declares no layer output for Python shaders). ``table_shape`` = (sigma nodes,
     beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles``
     (pixel-mass rule): fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
-    mass_tiles = bool(mass_tiles) and rule == footprint.MASS
+    if mass_tiles and rule != footprint.MASS:
+        raise ValueError("only the pixel-mass rule reads the atlas")
     iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{int(mass_tiles)}")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
@@ -60,7 +61,6 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         else:
             info.sampler(6, "FLOAT_2D", "pixel_cdf")
     _view_push_constants(info)
-    info.push_constant("INT", "pair_base")
     info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
     if layered:
         info.push_constant("INT", "layer_base")
@@ -86,8 +86,23 @@ def _instanced_quad(info, iface, *data_textures):
         info.sampler(slot, "FLOAT_2D", name)
 
 
+#: (sigma nodes, beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables.
+TABLE_SHAPE = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES,
+               footprint.PIXEL_NODES)
+
+
+def bind_view(shader, grid, shift=True):
+    """Set _view_push_constants from the grid (``shift`` False: a shader whose rays come
+    from the CPU's boxes, where shift_xy is optimised away and cannot be set)."""
+    shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
+    shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
+    if shift:
+        shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
+    shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
+
+
 def _view_push_constants(info):
-    """The grid's rays (view_rays.glsl)."""
+    """The grid's rays (view_rays.glsl); bind_view sets them."""
     info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
     info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
@@ -116,7 +131,6 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     _view_push_constants(info)
     info.push_constant("VEC2", "atlas_res")
     info.push_constant("INT", "tile_size")
-    info.push_constant("INT", "particle_base")
     info.fragment_out(0, "VEC4", "frag_mass")
     info.vertex_source(sources("texel_of.glsl", "pixel_tiles_vert.glsl"))
     info.fragment_source(sources("view_rays.glsl", "mass_lines.glsl", edge_nodes_glsl(),

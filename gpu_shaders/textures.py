@@ -26,6 +26,25 @@ def data_texture(rows, tex_width, fmt="RGBA32F"):
     return gpu.types.GPUTexture((width, height), format=fmt, data=buf)
 
 
+#: Instances per draw of the chunked instanced draws: each draw's rows fit one data texture.
+ROWS_PER_DRAW = 1024
+
+
+def draw_instanced_rows(batch, shader, sampler, rows, tex_width, fmt="RG32F"):
+    """One instance per row of ``rows``, in draws of tex_width x ROWS_PER_DRAW rows, each
+    draw's rows uploaded as the data texture ``sampler``. Returns the textures: keep them
+    until the draws are done (one freed while Vulkan still has its draw queued crashes
+    Blender)."""
+    textures = []
+    per_draw = tex_width * ROWS_PER_DRAW
+    for start in range(0, len(rows), per_draw):
+        chunk = rows[start:start + per_draw]
+        textures.append(data_texture(chunk, tex_width, fmt=fmt))
+        shader.uniform_sampler(sampler, textures[-1])
+        batch.draw_instanced(shader, instance_count=len(chunk))
+    return textures
+
+
 def table_texture(table):
     """A (rows, columns) float64 table as an R32F 2D texture, columns wide (texelFetch only)."""
     table = np.ascontiguousarray(np.atleast_2d(table), dtype=np.float32)

@@ -65,10 +65,7 @@ SNAPSHOT_BOUNDS = {"average": (2e-3, 1e-2), "point": (1e-3, 5e-3)}
 
 def footprint_settings(footprint, mode):
     """The defaults (with ``footprint``) or exact mode."""
-    kw = {} if mode == "defaults" else dict(EXACT)
-    if footprint != RenderSettings.footprint:
-        kw["footprint"] = footprint
-    return kw
+    return dict({} if mode == "defaults" else EXACT, footprint=footprint)
 
 
 @pytest.mark.parametrize("footprint", FLUID_BOUNDS)

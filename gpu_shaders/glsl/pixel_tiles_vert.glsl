@@ -2,7 +2,7 @@
  * (sph_volume/pixel_tiles.py: box and tile from the CPU, in float64). */
 void main()
 {
-  int pid = int(texelFetch(tile_particles, texel_of(gl_InstanceID + particle_base), 0).x);
+  int pid = int(texelFetch(tile_particles, texel_of(gl_InstanceID), 0).x);
   vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
   vec4 tile = texelFetch(mass_tiles, texel_of(pid), 0);     /* box x, y; atlas x, y */
   v_centre = p.xyz;

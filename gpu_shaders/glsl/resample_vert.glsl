@@ -6,7 +6,7 @@
  * (front, centre, back) were computed in float64 on the CPU. */
 void main()
 {
-  vec2 pair = texelFetch(pairs, texel_of(gl_InstanceID + pair_base), 0).xy;
+  vec2 pair = texelFetch(pairs, texel_of(gl_InstanceID), 0).xy;
   int pid = int(pair.x);
   int k = int(pair.y);
   vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
