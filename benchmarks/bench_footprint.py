@@ -1,12 +1,19 @@
 """What voxel-averaged resampling costs against point sampling, side by side in one run.
 
-For each dataset and resolution: the frame time of the default settings with
-footprint="point", "average" and "area", rendered in turn (best of --repeat), the ratios to
-point sampling, and how the pairs split over the footprint rules. The dam-break frame also
-runs with h / 4 (particles under a pixel, where "area" draws pixel masses). On llvmpipe the
-times are the CPU's; on a GPU they are the GPU's (ratios are what to compare).
+For each dataset and resolution: the frame time and the resampling stage's time (the
+particles' upload, the pixel-mass tiles and the splats, the GPU waited for at each stage's
+end) of the default settings with footprint="point", "average" and "area", rendered in turn
+--repeat rounds; the ratios to point sampling are medians over the rounds' ratios (llvmpipe
+times drift by 10-30% between rounds; within a round the footprints see the same machine).
+Also how the pairs split over the footprint rules. The dam-break frame also runs with h / 4
+(particles under a pixel, where "area" draws pixel masses). On llvmpipe the times are the
+CPU's; on a GPU they are the GPU's (ratios are what to compare).
 
-    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 3] [--quick] [--per-fragment]
+    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 5] [--quick] [--per-fragment]
+        [--exact] [--size W H]
+
+--exact renders with bench_quality.py's exact settings (no LOD, culling or early ray
+termination, min footprint 0); --size sets every image's size (bench_quality's is 96 72).
 
 --per-fragment adds "average" and "area" with the pixel masses computed in every pair's
 fragments, as before the per-particle atlas (sph_volume/pixel_tiles.py).
@@ -26,7 +33,7 @@ load_extension.load()
 
 import numpy as np  # noqa: E402
 
-from sph_volume_render.gpu_shaders.render import render  # noqa: E402  (imports bpy first)
+from sph_volume_render.gpu_shaders.render import _Slabs, render  # noqa: E402  (bpy first)
 from sph_volume_render.gpu_shaders import resample  # noqa: E402
 from sph_volume_render.sph_volume import footprint  # noqa: E402
 from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
@@ -62,23 +69,26 @@ def datasets(quick):
                 yield name + ", h / 4", small, framed(p, direction, distance), size
 
 
-def best_time(particles, camera, size, settings, repeat):
-    times, res = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        res = render(particles, camera, *size, settings)
-        times.append(time.perf_counter() - t0)
-    return min(times), res
+#: bench_quality.py's exact mode: every particle, every slice, no early stop
+EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
+             terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
+
+
+def timed(particles, camera, size, settings):
+    """(frame seconds, resampling-stage seconds, result) of one render."""
+    t0 = time.perf_counter()
+    res = render(particles, camera, *size, settings)
+    return time.perf_counter() - t0, res.timings["resample"], res
 
 
 def rule_mix(plan, grid):
-    """Shares of the (particle, slice) pairs per footprint rule."""
+    """Shares of the (particle, slice) pairs per footprint rule (the default footprint)."""
     particle, k = plan.pairs[:, 0].astype(np.int64), plan.pairs[:, 1].astype(np.int64)
     share = plan.mass_share[particle]
     rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k], grid)
     parts = [f"pixel mass {np.mean(share == 1):.0%}",
              f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
-    for rule in (footprint.POINT, footprint.SIMPSON, footprint.TABLE):
+    for rule in (footprint.POINT, footprint.GAUSS, footprint.COLUMN):
         parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
     return ", ".join(parts)
 
@@ -93,35 +103,47 @@ def variants(per_fragment):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5, help="rounds (each renders every footprint)")
     ap.add_argument("--quick", action="store_true", help="smaller demo cloud")
     ap.add_argument("--only", default="", help="run the data whose name holds this text")
     ap.add_argument("--per-fragment", action="store_true",
                     help="also time pixel masses computed in every pair's fragments "
                          "(no atlas), as before the atlas")
+    ap.add_argument("--exact", action="store_true", help="bench_quality.py's exact settings")
+    ap.add_argument("--size", type=int, nargs=2, default=None, help="every image's size")
     args = ap.parse_args()
+    _Slabs.sync_stages = True   # each stage's own time
     runs_of = variants(args.per_fragment)
     others = [name for name, _, _ in runs_of if name != "point"]
-    print(f"| data | image | h px (median) | pairs {' / '.join(FOOTPRINTS)} | point s | "
-          + " | ".join(others) + " | rules (area) |")
-    print("|---|---|---|---|---|" + "---|" * len(others) + "---|")
+    extra = EXACT if args.exact else {}
+    print(f"| data | image | h px (median) | pairs {' / '.join(FOOTPRINTS)} | point frame s | "
+          "point resampling s | " + " | ".join(f"{c} frame / resampling" for c in others)
+          + " | rules (average) |")
+    print("|---|---|---|---|---|---|" + "---|" * len(others) + "---|")
     for name, particles, camera, size in datasets(args.quick):
         if args.only not in name:
             continue
-        runs = {}
-        for _ in range(2):   # in turn, so all see the same machine load
+        size = tuple(args.size) if args.size else size
+        rounds, last = [], {}
+        for _ in range(args.repeat + 1):   # the first round warms up (shaders, tables)
+            times = {}
             for column, fp, atlas in runs_of:
                 resample.ATLAS_PIXEL_MASSES = atlas
-                t, res = best_time(particles, camera, size, RenderSettings(footprint=fp),
-                                   max(1, args.repeat // 2))
-                runs[column] = min(runs.get(column, (np.inf, None))[0], t), res
-        tp = runs["point"][0]
-        pairs = " / ".join(f"{runs[fp][1].plan.n_pairs:,}" for fp in FOOTPRINTS)
-        area = runs["area"][1]
+                frame, stage, last[column] = timed(particles, camera, size,
+                                                   RenderSettings(footprint=fp, **extra))
+                times[column] = frame, stage
+            rounds.append(times)
+        rounds = rounds[1:]
+        tp = [r["point"] for r in rounds]
+        ratio = {c: [np.median([r[c][i] / r["point"][i] for r in rounds]) for i in (0, 1)]
+                 for c in others}
+        pairs = " / ".join(f"{last[fp].plan.n_pairs:,}" for fp in FOOTPRINTS)
+        area, average = last["area"], last["average"]
         h_px = np.median(area.plan.view[:, 3] / area.grid.voxel_width(area.plan.view[:, 2]))
-        ratios = " | ".join(f"{runs[c][0] / tp:.2f}x" for c in others)
-        print(f"| {name} | {size[0]}x{size[1]} | {h_px:.2f} | {pairs} | {tp:.2f} | "
-              f"{ratios} | {rule_mix(area.plan, area.grid)} |", flush=True)
+        cells = " | ".join(f"{ratio[c][0]:.2f}x / {ratio[c][1]:.2f}x" for c in others)
+        print(f"| {name} | {size[0]}x{size[1]} | {h_px:.2f} | {pairs} | "
+              f"{np.median([t[0] for t in tp]):.3f} | {np.median([t[1] for t in tp]):.3f} | "
+              f"{cells} | {rule_mix(average.plan, average.grid)} |", flush=True)
 
 
 if __name__ == "__main__":

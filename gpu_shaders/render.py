@@ -256,6 +256,7 @@ class _Slabs:
         self.width, self.height = int(width), int(height)
         depth = layout.texture_depth
         self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared))
+        t0 = time.perf_counter()
         self.resamplers = [SlabResampler(p.plan, grid, p.kernel, depth, texture=self.texture,
                                          layer_offset=d * depth, tight_quads=SPEED.tight_quads,
                                          depth_texture=caster.depth_tex)
@@ -264,7 +265,9 @@ class _Slabs:
         self.culled = [np.zeros(p.plan.n_visible, bool) for p in prepared]
         self.grid_values = [np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
                             for _ in prepared]
-        self.t_resample = self.t_raycast = self.t_cull = 0.0
+        self._wait()   # the particles' upload and pixel-mass tiles: resampling's too
+        self.t_resample = time.perf_counter() - t0
+        self.t_raycast = self.t_cull = 0.0
         self.done = self.resampled = self.cast = self.cull_steps = self.opaque_tiles = 0
         self.tiles = None
         self.t_end = time.perf_counter()

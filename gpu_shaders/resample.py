@@ -11,6 +11,8 @@ float32, so both paths give the same sums bit for bit. Particle data is uploaded
 frame; each slab uploads only its own pair list."""
 from __future__ import annotations
 
+from functools import lru_cache
+
 import gpu
 import numpy as np
 
@@ -32,7 +34,7 @@ MAX_ARRAY_LAYERS = 2048
 #: ray can meet the support stays inside, and the image is the same as with a 1-pixel
 #: margin (gpu_shaders.render.SPEED.tight_quads off), for fewer fragments. The pixel-mass
 #: rule draws every pixel whose area the support reaches: half a pixel more.
-QUAD_MARGIN = {footprint.POINT: 0.01, footprint.SIMPSON: 0.01, footprint.TABLE: 0.01,
+QUAD_MARGIN = {footprint.POINT: 0.01, footprint.GAUSS: 0.01, footprint.COLUMN: 0.01,
                footprint.MASS: 0.51}
 
 
@@ -43,14 +45,19 @@ ATLAS_PIXEL_MASSES = True
 
 #: The tables each footprint rule samples, by (rule, pixel masses from the atlas), and how
 #: they are made (float64, then rounded). From the atlas, the pixel CDF is its own.
-TABLES_OF_RULE = {(footprint.TABLE, False): ("column_table",),
-                  (footprint.MASS, False): ("line_tables", "pixel_cdf"),
+TABLES_OF_RULE = {(footprint.MASS, False): ("line_tables", "pixel_cdf"),
                   (footprint.MASS, True): ("line_tables",)}
-TABLES = {"column_table": footprint.partial_column_table,
-          "line_tables": footprint.line_tables,
+TABLES = {"line_tables": footprint.line_tables,
           "pixel_cdf": footprint.pixel_cdf_table}
 #: Axes each table is interpolated along (textures.neighbour_table_texture's packing).
-TABLE_AXES = {"column_table": 2, "line_tables": 1, "pixel_cdf": 2}
+TABLE_AXES = {"line_tables": 1, "pixel_cdf": 2}
+
+
+@lru_cache(maxsize=None)
+def table_texture(name, kernel):
+    """A footprint table's texture, made once per process like the shaders that read it
+    (the pixel CDF alone took 3 ms a frame to pack and upload, 2% of a small frame)."""
+    return neighbour_table_texture(TABLES[name](kernel), TABLE_AXES[name])
 
 
 def slab_texture(res_x, res_y, depth):
@@ -98,7 +105,6 @@ class SlabResampler:
         self.footprint = plan.footprint
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
-        self.tables = {}
         self.pixel_tiles = self._pixel_tiles(plan)
         self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
                                                    self.layered, int(rule), TABLE_SHAPE,
@@ -135,7 +141,7 @@ class SlabResampler:
         """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
         if self.footprint == "point":
             return [footprint.POINT]
-        return [footprint.POINT, footprint.SIMPSON, footprint.TABLE, footprint.MASS]
+        return [footprint.POINT, footprint.GAUSS, footprint.COLUMN, footprint.MASS]
 
     def _drawn_by_rule(self, pairs):
         """Per rule, which of ``pairs`` it draws: the pixel-mass rule the pairs of particles
@@ -165,10 +171,7 @@ class SlabResampler:
         return rule == footprint.MASS and self.pixel_tiles is not None
 
     def _table(self, name):
-        if name not in self.tables:
-            self.tables[name] = neighbour_table_texture(TABLES[name](self.kernel),
-                                                        TABLE_AXES[name])
-        return self.tables[name]
+        return table_texture(name, self.kernel)
 
     def layer_framebuffers(self):
         """One framebuffer per layer, made once and reused by every slab."""

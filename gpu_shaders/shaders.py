@@ -29,11 +29,11 @@ def _defines(info, defines):
 
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1, 1, 1), mass_tiles=False):
+                    table_shape=(1, 1), mass_tiles=False):
     """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
-    Metal's declares no layer output for Python shaders). ``table_shape`` = (sigma nodes,
-    beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles``
+    Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
+    nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles``
     (pixel-mass rule): fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
     if mass_tiles and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas")
@@ -51,8 +51,6 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)),
                 ("MASS_TILES", int(mass_tiles))))
     _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
-    if rule == footprint.TABLE:   # (an unused sampler is optimised away: cannot be bound)
-        info.sampler(4, "FLOAT_2D", "column_table")
     if rule == footprint.MASS:
         info.sampler(5, "FLOAT_2D", "line_tables")
         if mass_tiles:
@@ -72,6 +70,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                                *(("mass_lines.glsl",) if mass else ()), "resample_vert.glsl"))
     lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
     info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
+                                 *(("partial_column.glsl",) if rule == footprint.COLUMN else ()),
                                  *(("mass_lines.glsl",) if mass else ()), *lateral,
                                  "resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
@@ -86,9 +85,8 @@ def _instanced_quad(info, iface, *data_textures):
         info.sampler(slot, "FLOAT_2D", name)
 
 
-#: (sigma nodes, beta nodes, line-table nodes, pixel-CDF nodes) of the footprint tables.
-TABLE_SHAPE = (footprint.SIGMA_NODES, footprint.BETA_NODES, footprint.CDF_NODES,
-               footprint.PIXEL_NODES)
+#: (line-table nodes, pixel-CDF nodes) of the footprint tables.
+TABLE_SHAPE = (footprint.CDF_NODES, footprint.PIXEL_NODES)
 
 
 def bind_view(shader, grid, shift=True):
@@ -110,9 +108,8 @@ def _view_push_constants(info):
 
 
 def _table_defines(support, table_shape):
-    return (("SUPPORT", f"{float(support):.1f}"), ("SIGMA_NODES", table_shape[0]),
-            ("BETA_NODES", table_shape[1]), ("CDF_NODES", table_shape[2]),
-            ("PIXEL_NODES", table_shape[3]), ("EDGE_NODES", footprint.EDGE_NODES))
+    return (("SUPPORT", f"{float(support):.1f}"), ("CDF_NODES", table_shape[0]),
+            ("PIXEL_NODES", table_shape[1]), ("EDGE_NODES", footprint.EDGE_NODES))
 
 
 @lru_cache(maxsize=None)

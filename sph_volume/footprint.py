@@ -4,12 +4,15 @@ Point samples at slice centres lose what lies between the planes: a particle thi
 slice is undersampled in depth, one narrower than a pixel can fall between pixel centres.
 Voxel-averaged resampling deposits, per (particle, slice) pair and pixel, the kernel
 averaged over the slice's depth interval along the pixel's ray (and, for particles narrower
-than a pixel, over the pixel's area). Dimensionless tables per kernel, in float64:
+than a pixel, over the pixel's area).
 
-- partial column G(sigma, beta) = int_0^sigma w(sqrt(beta^2 + s^2)) ds: the integral of
-  w along a line at impact parameter beta from its closest point (G is odd in sigma and
-  constant once the line leaves the support). The average of w over a ray segment
-  [sigma0, sigma1] is (G(sigma1) - G(sigma0)) / (sigma1 - sigma0).
+Along the ray no table is needed: the average of w over a ray segment [sigma0, sigma1] at
+impact parameter beta is either a 3-node Gauss-Legendre sum on the segment's part inside the
+support, or (long segments) (G(sigma1) - G(sigma0)) / (sigma1 - sigma0) from the partial
+column G(sigma, beta) = int_0^sigma w(sqrt(beta^2 + s^2)) ds in closed form
+(Kernel.partial_column; the shaders' twin is glsl/partial_column.glsl). Across the pixel,
+dimensionless tables per kernel, in float64:
+
 - marginal tail T(u) = int_u^2 int int w dy dz dx: the kernel's mass beyond u along one
   axis (the slice's share of a particle's mass along depth);
 - projected column C(b) = int w(sqrt(b^2 + s^2)) ds over the whole line, and its 2D
@@ -28,10 +31,8 @@ from functools import lru_cache
 
 import numpy as np
 
-#: Table sizes: nodes over [0, support] in sigma (and u) and in beta. Bilinear
-#: interpolation error ~ (step^2 / 8) |G''| <= 2e-6 * 0.4 of w(0): below float32 use here.
-SIGMA_NODES = 1024
-BETA_NODES = 512
+#: Table sizes: nodes over [0, support] in u (bilinear interpolation error ~ (step^2 / 8)
+#: |T''|: below float32 use here).
 CDF_NODES = 2048
 #: P's nodes per axis over [-support, support]: bilinear, it puts a pixel's mass within
 #: 4e-5 of the largest pixel's (float64 measurement, both kernels, 0.01 to 2 px).
@@ -51,19 +52,6 @@ def _cell_integrals(f, edges):
     half = 0.5 * (hi - lo)
     nodes = (0.5 * (hi + lo))[..., None] + half[..., None] * x
     return np.sum(f(nodes) * wts, axis=-1) * half
-
-
-@lru_cache(maxsize=None)
-def partial_column_table(kernel):
-    """G on a (BETA_NODES, SIGMA_NODES) grid, sigma and beta from 0 to the support."""
-    R = kernel.support
-    sigma = np.linspace(0.0, R, SIGMA_NODES)
-    beta = np.linspace(0.0, R, BETA_NODES)[:, None]
-    cells = _cell_integrals(lambda s: kernel.w(np.sqrt(beta[..., None] ** 2 + s * s)),
-                            np.broadcast_to(sigma, (BETA_NODES, SIGMA_NODES)))
-    table = np.zeros((BETA_NODES, SIGMA_NODES))
-    table[:, 1:] = np.cumsum(cells, axis=1)
-    return table
 
 
 @lru_cache(maxsize=None)
@@ -138,18 +126,23 @@ def _partial_shell(kernel, lo, hi):
 
 
 # -- which rule each particle gets (the shader variants of resample_frag.glsl) -------------
-POINT, SIMPSON, TABLE, MASS = range(4)
-RULE_NAMES = ("point", "simpson", "table", "pixel mass")
+POINT, GAUSS, COLUMN, MASS = range(4)
+RULE_NAMES = ("point", "gauss", "column", "pixel mass")
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
-#: far side's): the midpoint (the voxel centre) below 0.01, error (0.01^2 / 24) |w''| /
-#: w(0) = 1.3e-5; Simpson's rule below 0.35, per voxel within 3e-4 (cubic) / 9e-4
-#: (Wendland) of w(0) at 0.35 and 7e-6 / 3e-5 at 0.1, columns within 2e-5 / 6e-5 of the
-#: central column (measured); table differences above, within 1e-5 of w(0). Simpson is
-#: the fast one: on llvmpipe a frame of table pairs costs 2.5-3x a point-sampled one,
-#: of Simpson pairs 1.2-1.3x (benchmarks/bench_footprint.py).
+#: far side's):
+#: - below 0.01 the midpoint (the voxel centre): error (0.01^2 / 24) |w''| / w(0) = 1.3e-5;
+#: - below GAUSS_BELOW 3-node Gauss-Legendre on the segment's part inside the support:
+#:   per voxel within 1.5e-4 (cubic) / 4.9e-4 (Wendland) of w(0) at 0.7 and 5.6e-5 /
+#:   1.3e-4 at 0.5 (float64, random segments and impact parameters; the kernel's kinks,
+#:   at the centre and the cubic's knot, are what is left), columns within 1.2e-4 / 4.6e-4
+#:   of the central column at 0.7 (measured; errors of neighbouring slices largely cancel);
+#: - above, the closed-form partial column: exact up to float32 (~1e-6 of w(0)).
+#: The trade: on llvmpipe each kernel evaluation costs about 6% of a point-sampled
+#: frame's resampling (the 3 nodes cost 1.2-1.3x it, the closed form 1.5-1.7x);
+#: benchmarks/bench_footprint.py.
 MIDPOINT_BELOW = 0.01
-SIMPSON_BELOW = 0.35
+GAUSS_BELOW = 0.7
 #: Across the pixel, by h in pixels: (all pixel mass below, none from) per footprint, a
 #: smooth blend between (an image never jumps as a particle's size crosses a threshold).
 #: The pixel-mass rule (MASS) gives each pixel the particle's mass in it: the integral of
@@ -193,5 +186,6 @@ def ray_rules(h, thickness, grid, footprint="average"):
         return np.full(len(h), POINT, np.int8)
     corner = grid.max_length_factor()
     ratio = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
-    return np.where(ratio * corner < MIDPOINT_BELOW, POINT,
-                    np.where(ratio < SIMPSON_BELOW, SIMPSON, TABLE)).astype(np.int8)
+    length = ratio * corner   # the longest segment any of the pair's rays cuts
+    return np.where(length < MIDPOINT_BELOW, POINT,
+                    np.where(length < GAUSS_BELOW, GAUSS, COLUMN)).astype(np.int8)

@@ -58,6 +58,40 @@ class Kernel:
     def knots(self):
         return ()
 
+    #: w as polynomials in q: ((q from, q to), coefficients of q^0, q^1, ...) per piece
+    pieces = ()
+
+    def partial_column(self, beta, u):
+        """G(u) = int_0^u w(sqrt(beta^2 + s^2)) ds: w along a line at impact parameter beta
+        from its closest point, in closed form (float64; odd in u, constant outside the
+        support). Each piece of w is a polynomial in q and q^2 = beta^2 + s^2, so every power
+        integrates exactly (_line_moments). The shaders' twin: glsl/partial_column.glsl."""
+        beta = np.abs(np.asarray(beta, np.float64))
+        u = np.asarray(u, np.float64)
+        b = beta * beta
+        total = np.zeros(np.broadcast(beta, u).shape)
+        for (q_lo, q_hi), coefficients in self.pieces:
+            s_lo = np.sqrt(np.maximum(q_lo * q_lo - b, 0.0))   # where the line enters it
+            s_hi = np.sqrt(np.maximum(q_hi * q_hi - b, 0.0))
+            end = np.clip(np.abs(u), s_lo, s_hi)
+            degree = len(coefficients) - 1
+            at_end, at_start = _line_moments(b, end, degree), _line_moments(b, s_lo, degree)
+            total += sum(c * (e - a) for c, e, a in zip(coefficients, at_end, at_start))
+        return np.sign(u) * total / self.norm
+
+
+def _line_moments(b, u, degree):
+    """J_n(u) = int_0^u q^n ds, q = sqrt(b + s^2), n = 0 .. degree, for u >= 0:
+    J_n = (u q^n + n b J_(n-2)) / (n + 1), J_0 = u, J_1 from asinh(u / beta)."""
+    q = np.sqrt(b + u * u)
+    beta = np.sqrt(b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        asinh = np.where(b > 0.0, np.arcsinh(u / np.where(b > 0.0, beta, 1.0)), 0.0)
+    moments = [u, 0.5 * (u * q + b * asinh)]
+    for n in range(2, degree + 1):
+        moments.append((u * q ** n + n * b * moments[n - 2]) / (n + 1))
+    return moments[:degree + 1]
+
 
 class CubicSplineM4(Kernel):
     """Monaghan & Lattanzio M4: w(q) = (1/pi) [1 - 3/2 q^2 + 3/4 q^3] on [0,1), (1/4pi)(2-q)^3 on [1,2)."""
@@ -74,6 +108,10 @@ class CubicSplineM4(Kernel):
     def knots(self):
         return (1.0,)
 
+    norm = np.pi
+    pieces = (((0.0, 1.0), (1.0, 0.0, -1.5, 0.75)),
+              ((1.0, 2.0), (2.0, -3.0, 1.5, -0.25)))   # (2 - q)^3 / 4
+
 
 class WendlandC2(Kernel):
     """Wendland C2 with support 2h: w(q) = 21/(16 pi) (1 - q/2)^4 (1 + 2q) on [0, 2)."""
@@ -85,6 +123,9 @@ class WendlandC2(Kernel):
         q = np.asarray(q, dtype=np.float64)
         t = np.clip(1.0 - 0.5 * q, 0.0, None)
         return 21.0 / (16.0 * np.pi) * t ** 4 * (1.0 + 2.0 * q)
+
+    norm = 16.0 * np.pi / 21.0
+    pieces = (((0.0, 2.0), (1.0, 0.0, -2.5, 2.5, -15.0 / 16.0, 1.0 / 8.0)),)
 
 
 KERNELS = {k.name: k for k in (CubicSplineM4(), WendlandC2())}

@@ -34,7 +34,8 @@ FOV = np.radians(30.0)
 VOLUME = 0.5          # m / rho of the test particle
 
 
-def one_particle(h_voxels, depth, kernel, seed, rule="area", slope=(0.0, 0.0), size=(W, H)):
+def one_particle(h_voxels, depth, kernel, seed, rule="area", slope=(0.0, 0.0), size=(W, H),
+                 depth_scale=0.0):
     """Render one particle h_voxels wide (at its depth) near the ray of ``slope`` (x / depth,
     y / depth; the view axis by default); return the render, the particle's view-space
     centre and h."""
@@ -46,7 +47,7 @@ def one_particle(h_voxels, depth, kernel, seed, rule="area", slope=(0.0, 0.0), s
     p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
     settings = RenderSettings(footprint=rule, kernel=kernel, lod_threshold=0.0,
                               occlusion_transmittance=0.0,
-                              terminate_transmittance=0.0)
+                              terminate_transmittance=0.0, depth_scale=depth_scale)
     res = render(p, camera, *size, settings, keep_grid=True)
     return res, res.camera.to_view(offset[None, :])[0], h
 
@@ -117,18 +118,37 @@ def test_one_ray_per_pixel_holds_the_mass_to_the_lattice_sum(kernel, depth, h_vo
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
 @pytest.mark.parametrize("depth", [5.0, 300.0])
-@pytest.mark.parametrize("h_voxels,tol", [(0.5, 2e-5), (2.6, 2e-5), (3.0, 2e-4), (30.0, 2e-5),
-                                          (100.0, 2e-5), (1e3, 2e-5)])
-def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels, tol):
-    """footprint="average" (one ray per pixel), from half a voxel up to particles 30 to 1000 voxels wide whose
-    supports hold the eye: every pixel's column, also off-axis, equals its ray's analytic
-    one. Measured, relative to the central column: 2.8e-6 with the table (2.6 voxels),
-    2.1e-5 / 6.2e-5 (cubic / Wendland) with Simpson's rule on segments a third of h long
-    (3 voxels, just below SIMPSON_BELOW), 1e-6 to 7e-6 on thinner segments."""
+@pytest.mark.parametrize("h_voxels", [0.5, 2.6, 3.0, 30.0, 100.0, 1e3])
+def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxels):
+    """footprint="average" (one ray per pixel), from half a voxel up to particles 30 to 1000
+    voxels wide whose supports hold the eye: every pixel's column, also off-axis, equals its
+    ray's analytic one. With the automatic slice depth the segments are 0.3-0.6 h long
+    (3-node Gauss) or far shorter (midpoint). Measured, relative to the central column, up
+    to 5.9e-6 (0.5-3 voxels; 1.2e-5 at 1 and 2 voxels) and 7.2e-6 (30-1000 voxels); bound
+    2e-5."""
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average")
     assert not res.plan.mass_share.any()   # one ray per pixel
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
-    assert np.abs(gpu - expected).max() <= tol * central
+    assert np.abs(gpu - expected).max() <= 2e-5 * central
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels,depth_scale", [(0.5, 1.0), (1.2, 1.0), (1.5, 2.0),
+                                                  (3.0, 4.0)])
+def test_columns_through_thick_slices_are_the_analytic_columns(kernel, depth, h_voxels,
+                                                               depth_scale):
+    """Slices 1 to 2.7 h deep (a set depth_scale; segments over GAUSS_BELOW): the
+    closed-form partial column, whose differences telescope along each ray. Measured up to
+    6.9e-6 of the central column (float32); bound 2e-5."""
+    res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average",
+                                  depth_scale=depth_scale)
+    slices = res.plan.pairs[:, 1].astype(np.int64)
+    rules = footprint.ray_rules(np.full(len(slices), h), np.diff(res.grid.slice_edges())[slices],
+                                res.grid)
+    assert np.mean(rules == footprint.COLUMN) > 0.6
+    gpu, expected, central = columns(res, centre, h, kernel, sub=1)
+    assert np.abs(gpu - expected).max() <= 2e-5 * central
 
 
 def _pixel_averaged_error(res, centre, h, kernel, window=(slice(None), slice(None))):
@@ -199,8 +219,8 @@ def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel
 
 def test_rules_follow_the_particles_size():
     """The rule table: pixel masses below 0.2 px, blended up to 0.4 px (1.5 and 2 px for
-    "area"); along the ray the midpoint, Simpson or the table by the segment a pair's
-    slice cuts, in units of h."""
+    "area"); along the ray the midpoint, 3-node Gauss or the closed-form column by the
+    longest segment a pair's slice cuts (thickness / h x the corner rays' length factor)."""
     from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
     grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
     pixel = 2 * 0.5 / 100   # at depth 1
@@ -210,9 +230,9 @@ def test_rules_follow_the_particles_size():
     assert shares[0] == 1.0 and np.all(shares[-2:] == 0.0)
     assert np.all(np.diff(shares[:-1]) < 0)
     assert np.all((shares[1:5] > 0) & (shares[1:5] < 1))
-    # thickness / h: 0.5 (table), 0.05 (Simpson), 0.005 x corner 1.22 (midpoint)
-    rules = footprint.ray_rules(np.array([0.02, 0.2, 2.0]), np.full(3, 0.01), grid)
-    assert [footprint.RULE_NAMES[r] for r in rules] == ["table", "simpson", "point"]
+    # thickness / h x corner 1.22: 1.22 (column), 0.61 (Gauss), 0.006 (midpoint)
+    rules = footprint.ray_rules(np.array([0.01, 0.02, 2.0]), np.full(3, 0.01), grid)
+    assert [footprint.RULE_NAMES[r] for r in rules] == ["column", "gauss", "point"]
     assert not footprint.mass_shares(view, grid, "point").any()
     # "area": pixel masses alone up to 1.5 px, blended into one ray up to 2 px
     view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 1.4, 1.6, 1.8, 2.01, 3.0)],

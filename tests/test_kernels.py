@@ -61,3 +61,27 @@ def test_cubic_spline_central_column_is_analytic():
 def test_unknown_kernel_is_named():
     with pytest.raises(ValueError, match="gauss"):
         get_kernel("gauss")
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_partial_column_closed_form_is_the_line_integral(name):
+    """Kernel.partial_column (powers of q integrated exactly, pieces split at the knots)
+    against Gauss-Legendre along the line on pieces split where it crosses the knot spheres
+    and near its closest point: float64 agreement (measured 1e-15 of w(0)); odd in u; the
+    whole line is the kernel's column (Kernel.column), past the support and at beta 0."""
+    k = get_kernel(name)
+    x, wts = np.polynomial.legendre.leggauss(40)
+    rng = np.random.default_rng(3)
+    for beta, u in zip(rng.uniform(0.0, 2.2, 200), rng.uniform(0.0, 2.5, 200)):
+        chord = np.sqrt(max(4.0 - beta * beta, 0.0))
+        end = min(u, chord)
+        knots = [np.sqrt(max(kn * kn - beta * beta, 0.0)) for kn in k.knots()]
+        # (also at beta x 1, 10, 100: the integrand's near-kink at the closest point)
+        ends = sorted({0.0, end, *[min(s, end) for s in knots + [beta, 10 * beta, 100 * beta]]})
+        quad = sum(0.5 * (b - a) * np.sum(wts * k.w(np.hypot(beta, 0.5 * (b - a) * x + 0.5 * (a + b))))
+                   for a, b in zip(ends[:-1], ends[1:]))
+        assert abs(k.partial_column(beta, u) - quad) <= 1e-13 * k.w(0.0)
+        assert k.partial_column(beta, -u) == -k.partial_column(beta, u)
+    b = np.array([0.0, 0.3, 1.0, 1.7, 1.999])
+    # (absolute: near the support's edge the closed form's terms cancel to ~1e-16)
+    assert np.abs(2.0 * k.partial_column(b, 3.0) - k.column(b, 1.0)).max() <= 1e-13 * k.w(0.0)

@@ -3,9 +3,11 @@
  * RULE (one shader per rule; the CPU picks each particle's, sph_volume/footprint.py):
  *  0 POINT    W at the voxel centre (point sampling; also the midpoint rule of a depth
  *             average where the slice is much thinner than h);
- *  1 SIMPSON  W averaged along the pixel-centre ray over the slice's depth interval, by
- *             Simpson's rule (short segments: a table difference would cancel in float32);
- *  2 TABLE    that average from the partial-column table G: (G(s1) - G(s0)) / (s1 - s0);
+ *  1 GAUSS    W averaged along the pixel-centre ray over the slice's depth interval, by
+ *             3-node Gauss-Legendre on the segment's part inside the support (short
+ *             segments: a difference of G would cancel in float32);
+ *  2 COLUMN   that average from the closed-form partial column G (partial_column.glsl):
+ *             (G(s1) - G(s0)) / (s1 - s0);
  *  3 MASS     the particle's mass in the pixel (the kernel's projection along the ray
  *             integrated over the pixel, from the 2D cumulative table P) times the
  *             slice's share of its mass along depth (marginal tails), scaled so that
@@ -18,48 +20,37 @@ float kernel_at(float beta2, float sigma)
   return kernel_w(sqrt(beta2 + sigma * sigma));
 }
 
-#if RULE == 2
-float table_g(float sigma, float beta)
-{
-  /* bilinear from texel fetches: a sampler's own filtering is 8-bit on many GPUs */
-  vec2 x = vec2(min(abs(sigma), SUPPORT), min(beta, SUPPORT)) / SUPPORT
-           * vec2(SIGMA_NODES - 1, BETA_NODES - 1);
-  ivec2 i = min(ivec2(x), ivec2(SIGMA_NODES - 2, BETA_NODES - 2));
-  vec2 f = x - vec2(i);
-  vec4 q = texelFetch(column_table, i, 0);   /* its four corners (neighbour-packed) */
-  return sign(sigma) * mix(mix(q.x, q.y, f.x), mix(q.z, q.w, f.x), f.y);
-}
-#endif
-
 #if RULE == 1 || RULE == 2
 /* average of w along the ray x = a g(z) between the slice's depths, lengths in units of h */
 float segment_average(vec2 a)
 {
   vec2 slope = a * perspective;                 /* dx/dz along the ray */
-  float L = sqrt(1.0 + dot(slope, slope));
+  float L2 = 1.0 + dot(slope, slope);
+  float inv_L = inversesqrt(L2);                /* (one op where sqrt and a division were) */
   vec2 D = v_centre.xy - a * spread(v_centre.z);  /* particle's offset from the ray */
-  float s_c = dot(slope, D) / L;                /* closest approach along the ray */
+  float s_c = dot(slope, D) * inv_L;            /* closest approach along the ray */
   float beta2 = max(dot(D, D) - s_c * s_c, 0.0) * v_inv_h * v_inv_h;
   if (beta2 >= SUPPORT * SUPPORT) {
     return 0.0;
   }
+  float L = L2 * inv_L;
   float sigma0 = ((v_depths.x - v_centre.z) * L - s_c) * v_inv_h;
   float sigma1 = ((v_depths.z - v_centre.z) * L - s_c) * v_inv_h;
-#if RULE == 2   /* (chosen per pair: sigma1 - sigma0 >= SIMPSON_BELOW, no cancellation) */
-  /* only the segment's part inside the support: where the ray misses it in this slice the
-   * table's interpolation would leave ~1e-10 instead of exactly 0 (and the quad's margin
-   * would decide which pixels get it) */
+#if RULE == 2   /* (chosen per pair: segments over GAUSS_BELOW h long, no cancellation) */
+  /* only the segment's part inside the support: exactly 0 where the ray misses it in this
+   * slice (whatever the quad's margin) */
   float chord = sqrt(SUPPORT * SUPPORT - beta2);
   float lo = max(sigma0, -chord), hi = min(sigma1, chord);
   if (hi <= lo) {
     return 0.0;
   }
-  float beta = sqrt(beta2);
-  return (table_g(hi, beta) - table_g(lo, beta)) / (sigma1 - sigma0);
-#else
+  return column_between(beta2, lo, hi) / (sigma1 - sigma0);
+#else   /* the nodes' weights over the segment's length: 5/18, 8/18, 5/18 (no division);
+         * nodes outside the support add exactly 0, and clipping to it measured no closer */
   float mid = 0.5 * (sigma0 + sigma1);
-  return (kernel_at(beta2, sigma0) + 4.0 * kernel_at(beta2, mid) + kernel_at(beta2, sigma1))
-         / 6.0;
+  float x = 0.3872983346207417 * (sigma1 - sigma0);
+  return 0.2777777777777778 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x))
+         + 0.4444444444444444 * kernel_at(beta2, mid);
 #endif
 }
 #endif

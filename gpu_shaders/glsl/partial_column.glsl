@@ -1,0 +1,71 @@
+/* The kernel's partial column in closed form: G(u) = int_0^u w(sqrt(b + s^2)) ds, the
+ * integral of w along a line at impact parameter beta = sqrt(b) from its closest point to u
+ * (units of h, 0 <= u inside the support); twin of Kernel.partial_column (kernels.py).
+ * w is a polynomial in q on each piece, and q^2 = b + s^2, so each power integrates exactly:
+ *   J0 = u, J2 = b u + u^3 / 3, J4 = b^2 u + 2 b u^3 / 3 + u^5 / 5,
+ *   J1 = (u q + b asinh(u / beta)) / 2, J3 = u q^3 / 4 + 3 b J1 / 4, J5 = u q^5 / 6 + 5 b J3 / 6.
+ * (A float64 table of G cost twice this arithmetic on llvmpipe: its texel fetches.) The
+ * terms partly cancel (10-50x near the support's edge): float32 keeps ~1e-6 of w(0). */
+struct LineOdd {   /* J1 and J3 at u */
+  float j1, j3;
+};
+
+LineOdd line_odd(float b, float inv_beta, float u, float q)
+{
+  /* asinh(u / beta) = log((u + q) / beta) for u >= 0: no cancellation; b * it -> 0 with b */
+  float j1 = 0.5 * (u * q + b * log((u + q) * inv_beta));
+  return LineOdd(j1, 0.25 * u * q * q * q + 0.75 * b * j1);
+}
+
+#if KERNEL == 0
+/* M4: 1 - 3/2 q^2 + 3/4 q^3 inside q = 1, (2 - q)^3 / 4 outside; the line crosses the knot
+ * at s = c = sqrt(1 - b) (b < 1). outer_offset = int_0^c of (inner - outer) = int_0^c (q - 1)^3. */
+float knot_offset(float b, float inv_beta, out float c)
+{
+  c = sqrt(max(1.0 - b, 0.0));
+  if (b >= 1.0) {
+    return 0.0;
+  }
+  LineOdd o = line_odd(b, inv_beta, c, 1.0);
+  return -c + 3.0 * o.j1 - 3.0 * (b * c + c * c * c / 3.0) + o.j3;
+}
+
+float partial_column_at(float b, float inv_beta, float c, float offset, float u)
+{
+  float q = sqrt(b + u * u);
+  LineOdd o = line_odd(b, inv_beta, u, q);
+  float j2 = b * u + u * u * u / 3.0;
+  float g = u <= c ? u - 1.5 * j2 + 0.75 * o.j3
+                   : 2.0 * u - 3.0 * o.j1 + 1.5 * j2 - 0.25 * o.j3 + offset;
+  return 0.3183098861837907 * g;
+}
+#else
+/* Wendland C2: (1 - q/2)^4 (1 + 2q) = 1 - 5/2 q^2 + 5/2 q^3 - 15/16 q^4 + 1/8 q^5, no knot. */
+float knot_offset(float b, float inv_beta, out float c)
+{
+  c = 0.0;
+  return 0.0;
+}
+
+float partial_column_at(float b, float inv_beta, float c, float offset, float u)
+{
+  float q = sqrt(b + u * u);
+  LineOdd o = line_odd(b, inv_beta, u, q);
+  float u2 = u * u;
+  float j2 = b * u + u * u2 / 3.0;
+  float j4 = b * b * u + 2.0 * b * u * u2 / 3.0 + u * u2 * u2 / 5.0;
+  float q2 = q * q;
+  float j5 = u * q2 * q2 * q / 6.0 + 5.0 * b * o.j3 / 6.0;
+  return 0.4177817256162589 * (u - 2.5 * j2 + 2.5 * o.j3 - 0.9375 * j4 + 0.125 * j5);
+}
+#endif
+
+/* int_lo^hi w along the line (lo < hi inside the support): G is odd in s */
+float column_between(float beta2, float lo, float hi)
+{
+  float inv_beta = 1.0 / max(sqrt(beta2), 1e-30);
+  float c;
+  float offset = knot_offset(beta2, inv_beta, c);
+  return sign(hi) * partial_column_at(beta2, inv_beta, c, offset, abs(hi))
+         - sign(lo) * partial_column_at(beta2, inv_beta, c, offset, abs(lo));
+}
