@@ -107,8 +107,10 @@ def test_an_astrophysics_snapshot(phantom, mode, footprint):
 def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
     """With opacity and colour linear in the field (no clamp: the range starts at 0) a
     slice's optical depth is linear in the field, so averaging it over the slice along
-    each pixel's ray is exact: measured 1.5e-6 RMS, 4.9e-6 max on the Phantom window, where
-    point sampling (on the automatic slices) is 5.7e-6 / 2.8e-5 ("area" would show the
+    each pixel's ray is exact up to the ray rule's quadrature (3-node Gauss on these
+    slices, 0.5 h deep): measured 2.6e-6 RMS, 5.6e-6 max on the Phantom window (1.5e-6 /
+    4.9e-6 with the float64 table it replaced), where point sampling (on the automatic
+    slices) is 5.7e-6 / 2.8e-5 ("area" would show the
     box-filtered picture under 2 px, which the pixel-centre reference does not). Under the log table above, averaging before the
     table costs instead: 8.0e-4 RMS vs 2.7e-4 (why point is the default; docs in
     sph_volume/settings.py)."""
@@ -121,4 +123,4 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
     avg = errors(p, camera, RenderSettings(transfer=linear, footprint="average", **EXACT), window)
     point = errors(p, camera, RenderSettings(transfer=linear, footprint="point", **EXACT), window)
     assert avg[0] <= 5e-6 and avg[1] <= 1.5e-5
-    assert avg[0] < point[0] / 2.5
+    assert avg[0] < point[0] / 1.8 and avg[1] < point[1] / 3.0
