@@ -88,7 +88,7 @@ def rule_mix(plan, grid):
     rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k], grid)
     parts = [f"pixel mass {np.mean(share == 1):.0%}",
              f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
-    for rule in (footprint.POINT, footprint.GAUSS, footprint.COLUMN):
+    for rule in (footprint.POINT, footprint.GAUSS2, footprint.GAUSS3, footprint.COLUMN):
         parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
     return ", ".join(parts)
 

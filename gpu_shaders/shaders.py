@@ -48,7 +48,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape)
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
-                ("LAYERED", int(bool(layered))), ("RULE", int(rule)),
+                ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
                 ("MASS_TILES", int(mass_tiles))))
     _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
     if rule == footprint.MASS:
@@ -74,6 +74,12 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                                  *(("mass_lines.glsl",) if mass else ()), *lateral,
                                  "resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
+
+
+#: The footprint rules' numbers by name, for the GLSL (#if RULE == RULE_MASS ...).
+RULE_DEFINES = (("RULE_POINT", footprint.POINT), ("RULE_GAUSS2", footprint.GAUSS2),
+                ("RULE_GAUSS3", footprint.GAUSS3), ("RULE_COLUMN", footprint.COLUMN),
+                ("RULE_MASS", footprint.MASS))
 
 
 def _instanced_quad(info, iface, *data_textures):

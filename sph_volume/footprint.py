@@ -126,23 +126,24 @@ def _partial_shell(kernel, lo, hi):
 
 
 # -- which rule each particle gets (the shader variants of resample_frag.glsl) -------------
-POINT, GAUSS, COLUMN, MASS = range(4)
-RULE_NAMES = ("point", "gauss", "column", "pixel mass")
+POINT, GAUSS2, GAUSS3, COLUMN, MASS = range(5)
+RULE_NAMES = ("point", "gauss 2", "gauss 3", "column", "pixel mass")
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
 #: far side's):
 #: - below 0.01 the midpoint (the voxel centre): error (0.01^2 / 24) |w''| / w(0) = 1.3e-5;
-#: - below GAUSS_BELOW 3-node Gauss-Legendre on the segment's part inside the support:
-#:   per voxel within 1.5e-4 (cubic) / 4.9e-4 (Wendland) of w(0) at 0.7 and 5.6e-5 /
-#:   1.3e-4 at 0.5 (float64, random segments and impact parameters; the kernel's kinks,
-#:   at the centre and the cubic's knot, are what is left), columns within 1.2e-4 / 4.6e-4
-#:   of the central column at 0.7 (measured; errors of neighbouring slices largely cancel);
-#: - above, the closed-form partial column: exact up to float32 (~1e-6 of w(0)).
+#: - below GAUSS2_BELOW 2-node, below GAUSS3_BELOW 3-node Gauss-Legendre over the segment:
+#:   per voxel within 9.2e-5 / 1.9e-4 (2 nodes below 0.3) and 1.7e-4 / 3.2e-4 (3 nodes
+#:   below 0.7) of w(0) for the cubic spline / Wendland C2 (float64, random segments and
+#:   impact parameters: the kernel's kinks, at the centre and the cubic's knot, are what is
+#:   left; Simpson's rule below 0.35 was 2.6e-4 / 7.7e-4). Columns through the grid, whose
+#:   slices' errors largely cancel: within 1.5e-5 of the central column (the GPU tests);
+#: - above, the kernel's partial column in closed form: exact up to float32 (~1e-6 of w(0)).
 #: The trade: on llvmpipe each kernel evaluation costs about 6% of a point-sampled
-#: frame's resampling (the 3 nodes cost 1.2-1.3x it, the closed form 1.5-1.7x);
-#: benchmarks/bench_footprint.py.
+#: frame's resampling, the closed form about 12 evaluations (benchmarks/bench_footprint.py).
 MIDPOINT_BELOW = 0.01
-GAUSS_BELOW = 0.7
+GAUSS2_BELOW = 0.3
+GAUSS3_BELOW = 0.7
 #: Across the pixel, by h in pixels: (all pixel mass below, none from) per footprint, a
 #: smooth blend between (an image never jumps as a particle's size crosses a threshold).
 #: The pixel-mass rule (MASS) gives each pixel the particle's mass in it: the integral of
@@ -187,5 +188,5 @@ def ray_rules(h, thickness, grid, footprint="average"):
     corner = grid.max_length_factor()
     ratio = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
     length = ratio * corner   # the longest segment any of the pair's rays cuts
-    return np.where(length < MIDPOINT_BELOW, POINT,
-                    np.where(length < GAUSS_BELOW, GAUSS, COLUMN)).astype(np.int8)
+    return np.select([length < MIDPOINT_BELOW, length < GAUSS2_BELOW, length < GAUSS3_BELOW],
+                     [POINT, GAUSS2, GAUSS3], COLUMN).astype(np.int8)

@@ -123,8 +123,8 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
     """footprint="average" (one ray per pixel), from half a voxel up to particles 30 to 1000
     voxels wide whose supports hold the eye: every pixel's column, also off-axis, equals its
     ray's analytic one. With the automatic slice depth the segments are 0.3-0.6 h long
-    (3-node Gauss) or far shorter (midpoint). Measured, relative to the central column, up
-    to 5.9e-6 (0.5-3 voxels; 1.2e-5 at 1 and 2 voxels) and 7.2e-6 (30-1000 voxels); bound
+    (Gauss, 3 nodes) or far shorter (2 nodes, midpoint). Measured, relative to the central column, up
+    to 5.9e-6 (0.5-3 voxels; 1.5e-5 at 1 and 2 voxels) and 7.2e-6 (30-1000 voxels); bound
     2e-5."""
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average")
     assert not res.plan.mass_share.any()   # one ray per pixel
@@ -219,7 +219,7 @@ def test_particles_narrower_than_a_pixel_show_their_pixel_averaged_column(kernel
 
 def test_rules_follow_the_particles_size():
     """The rule table: pixel masses below 0.2 px, blended up to 0.4 px (1.5 and 2 px for
-    "area"); along the ray the midpoint, 3-node Gauss or the closed-form column by the
+    "area"); along the ray the midpoint, 2- or 3-node Gauss or the closed-form column by the
     longest segment a pair's slice cuts (thickness / h x the corner rays' length factor)."""
     from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
     grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
@@ -230,9 +230,9 @@ def test_rules_follow_the_particles_size():
     assert shares[0] == 1.0 and np.all(shares[-2:] == 0.0)
     assert np.all(np.diff(shares[:-1]) < 0)
     assert np.all((shares[1:5] > 0) & (shares[1:5] < 1))
-    # thickness / h x corner 1.22: 1.22 (column), 0.61 (Gauss), 0.006 (midpoint)
-    rules = footprint.ray_rules(np.array([0.01, 0.02, 2.0]), np.full(3, 0.01), grid)
-    assert [footprint.RULE_NAMES[r] for r in rules] == ["column", "gauss", "point"]
+    # thickness / h x corner 1.22: 1.22 (column), 0.61 (3 nodes), 0.24 (2), 0.006 (midpoint)
+    rules = footprint.ray_rules(np.array([0.01, 0.02, 0.05, 2.0]), np.full(4, 0.01), grid)
+    assert [footprint.RULE_NAMES[r] for r in rules] == ["column", "gauss 3", "gauss 2", "point"]
     assert not footprint.mass_shares(view, grid, "point").any()
     # "area": pixel masses alone up to 1.5 px, blended into one ray up to 2 px
     view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 1.4, 1.6, 1.8, 2.01, 3.0)],

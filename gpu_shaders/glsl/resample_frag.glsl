@@ -1,14 +1,14 @@
 /* The kernel's share of this voxel, accumulated additively (blend ONE, ONE) into the slice:
  * R = sum A m/rho <W>, G = sum m/rho <W> (the 1/h^3 of W is folded into the weights).
- * RULE (one shader per rule; the CPU picks each particle's, sph_volume/footprint.py):
- *  0 POINT    W at the voxel centre (point sampling; also the midpoint rule of a depth
+ * RULE (one shader per rule; the CPU picks each pair's, sph_volume/footprint.py):
+ *  POINT      W at the voxel centre (point sampling; also the midpoint rule of a depth
  *             average where the slice is much thinner than h);
- *  1 GAUSS    W averaged along the pixel-centre ray over the slice's depth interval, by
- *             3-node Gauss-Legendre on the segment's part inside the support (short
- *             segments: a difference of G would cancel in float32);
- *  2 COLUMN   that average from the closed-form partial column G (partial_column.glsl):
+ *  GAUSS2, GAUSS3  W averaged along the pixel-centre ray over the slice's depth interval
+ *             by 2- or 3-node Gauss-Legendre (short segments: a difference of G would
+ *             cancel in float32);
+ *  COLUMN     that average from the closed-form partial column G (partial_column.glsl):
  *             (G(s1) - G(s0)) / (s1 - s0);
- *  3 MASS     the particle's mass in the pixel (the kernel's projection along the ray
+ *  MASS       the particle's mass in the pixel (the kernel's projection along the ray
  *             integrated over the pixel, from the 2D cumulative table P) times the
  *             slice's share of its mass along depth (marginal tails), scaled so that
  *             each pixel's column is that mass over the pixel's cross-section: the
@@ -20,7 +20,7 @@ float kernel_at(float beta2, float sigma)
   return kernel_w(sqrt(beta2 + sigma * sigma));
 }
 
-#if RULE == 1 || RULE == 2
+#if RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3 || RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, lengths in units of h */
 float segment_average(vec2 a)
 {
@@ -36,7 +36,7 @@ float segment_average(vec2 a)
   float L = L2 * inv_L;
   float sigma0 = ((v_depths.x - v_centre.z) * L - s_c) * v_inv_h;
   float sigma1 = ((v_depths.z - v_centre.z) * L - s_c) * v_inv_h;
-#if RULE == 2   /* (chosen per pair: segments over GAUSS_BELOW h long, no cancellation) */
+#if RULE == RULE_COLUMN   /* (chosen per pair: segments over GAUSS3_BELOW h long: no cancellation) */
   /* only the segment's part inside the support: exactly 0 where the ray misses it in this
    * slice (whatever the quad's margin) */
   float chord = sqrt(SUPPORT * SUPPORT - beta2);
@@ -45,8 +45,12 @@ float segment_average(vec2 a)
     return 0.0;
   }
   return column_between(beta2, lo, hi) / (sigma1 - sigma0);
-#else   /* the nodes' weights over the segment's length: 5/18, 8/18, 5/18 (no division);
-         * nodes outside the support add exactly 0, and clipping to it measured no closer */
+#elif RULE == RULE_GAUSS2   /* the nodes' weights over the segment's length: 1/2, 1/2 */
+  float mid = 0.5 * (sigma0 + sigma1);
+  float x = 0.2886751345948129 * (sigma1 - sigma0);
+  return 0.5 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x));
+#else   /* 5/18, 8/18, 5/18 (no division). Nodes outside the support add exactly 0, and
+         * clipping to it measured no closer. */
   float mid = 0.5 * (sigma0 + sigma1);
   float x = 0.3872983346207417 * (sigma1 - sigma0);
   return 0.2777777777777778 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x))
@@ -59,14 +63,14 @@ float segment_average(vec2 a)
 void main()
 {
   vec2 pixel = gl_FragCoord.xy;
-#if RULE == 0
+#if RULE == RULE_POINT
   vec2 a = ray_slope(pixel);   /* the pixel-centre ray */
   float q = length(vec3(a * spread(v_depths.y), v_depths.y) - v_centre) * v_inv_h;
   if (q >= SUPPORT) {
     discard;
   }
   float w = kernel_w(q);
-#elif RULE == 1 || RULE == 2
+#elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3 || RULE == RULE_COLUMN
   float w = segment_average(ray_slope(pixel));
 #elif MASS_TILES   /* the pixel's mass from the particle's tile (pixel_tiles_frag.glsl) */
   float w = texelFetch(pixel_masses, ivec2(pixel + v_tile), 0).x * v_depth_share;

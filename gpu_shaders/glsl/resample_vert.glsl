@@ -16,12 +16,12 @@ void main()
   v_inv_h = 1.0 / p.w;
   v_depths = depths;
   vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
-#if RULE == 3   /* the particle's share drawn as mass shares; the ray rules draw the rest */
+#if RULE == RULE_MASS   /* the particle's share drawn as mass shares; ray rules the rest */
   v_weights = weights.xy * weights.z;
 #else
   v_weights = weights.xy * (1.0 - weights.z);
 #endif
-#if RULE == 3 && MASS_TILES
+#if RULE == RULE_MASS && MASS_TILES
   /* the particle's tile: its box of pixels (float64 on the CPU, the one its pixel masses
    * were computed for), and the slice's share of the mass, once per pair */
   vec4 tile = texelFetch(mass_tiles, texel_of(pid), 0);
@@ -30,14 +30,14 @@ void main()
   v_depth_share = depth_share_per_volume(p.xyz, v_inv_h, depths);
 #else
   float R = SUPPORT * p.w;
-#if RULE == 0   /* the centre plane only */
+#if RULE == RULE_POINT   /* the centre plane only */
   float z_lo = depths.y, z_hi = depths.y;
-#elif RULE == 3   /* a pixel's mass is its share over the whole support, in every slice */
+#elif RULE == RULE_MASS   /* a pixel's mass: its share over the whole support, any slice */
   float z_lo = max(p.z - R, 0.5 * p.z), z_hi = p.z + R;
 #else
   float z_lo = depths.x, z_hi = depths.z;
 #endif
-#if RULE == 3
+#if RULE == RULE_MASS
   float radius = R;
 #else
   float dz = max(max(z_lo - p.z, p.z - z_hi), 0.0);         /* nearest depth of the slice */
