@@ -38,7 +38,8 @@ from sph_volume_render.gpu_shaders import resample  # noqa: E402
 from sph_volume_render.sph_volume import footprint  # noqa: E402
 from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
-from sph_volume_render.sph_volume.settings import FOOTPRINTS, RenderSettings  # noqa: E402
+from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402
+                                                  RenderSettings)
 
 SHARED = ROOT.parent / "shared" / "data"
 
@@ -67,11 +68,6 @@ def datasets(quick):
                 small = type(p)(p.positions, p.smoothing_length / 4, p.mass, p.density,
                                 p.fields)
                 yield name + ", h / 4", small, framed(p, direction, distance), size
-
-
-#: bench_quality.py's exact mode: every particle, every slice, no early stop
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
-             terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
 
 
 def timed(particles, camera, size, settings):
@@ -115,7 +111,7 @@ def main():
     _Slabs.sync_stages = True   # each stage's own time
     runs_of = variants(args.per_fragment)
     others = [name for name, _, _ in runs_of if name != "point"]
-    extra = EXACT if args.exact else {}
+    extra = EXACT_MODE if args.exact else {}
     print(f"| data | image | h px (median) | pairs {' / '.join(FOOTPRINTS)} | point frame s | "
           "point resampling s | " + " | ".join(f"{c} frame / resampling" for c in others)
           + " | rules (average) |")

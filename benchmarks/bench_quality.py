@@ -59,7 +59,8 @@ from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference import reference_grid, shepard  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_image  # noqa: E402
 from sph_volume_render.sph_volume.reference_image import reference_image  # noqa: E402
-from sph_volume_render.sph_volume.settings import RenderSettings, data_extent  # noqa: E402
+from sph_volume_render.sph_volume.settings import (EXACT_MODE, RenderSettings,  # noqa: E402
+                                                  data_extent)
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 
 DATA = ROOT / "out" / "bench_data"
@@ -204,8 +205,7 @@ def datasets(args):
 #: exact mode: nothing merged, culled or terminated; the depth scale automatic (0, the
 #: default: slices thin enough for the small particles in view), which a sweep row sets to
 #: 1 (the paper's cubic voxels) to show what the automatic slices buy
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
-             terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
+EXACT = EXACT_MODE
 #: the shipped defaults of the knobs EXACT turns off, read from RenderSettings so a re-run
 #: measures whatever the defaults are then (the footprint rule is left at its default in both)
 DEFAULTS = {k: getattr(RenderSettings(), k) for k in EXACT}

@@ -60,6 +60,11 @@ TOOLTIPS = {
 }
 
 
+#: Exact mode, the benchmarks' baseline: nothing merged (LOD), culled or terminated, no
+#: widened footprints, the full grid, the automatic depth scale.
+EXACT_MODE = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
+                  terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
+
 MODES = ("dvr", "iso", "hybrid")
 FOOTPRINTS = ("average", "point", "area")
 MAX_ISO = 4
