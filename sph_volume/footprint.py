@@ -1,4 +1,5 @@
-"""The exact footprint of a particle in a voxel: kernel integrals the GPU samples from tables.
+"""The exact footprint of a particle in a voxel: kernel integrals along the pixel's ray (by
+quadrature or in closed form) and across its area (from tables the GPU samples).
 
 Point samples at slice centres lose what lies between the planes: a particle thinner than a
 slice is undersampled in depth, one narrower than a pixel can fall between pixel centres.
@@ -7,8 +8,8 @@ averaged over the slice's depth interval along the pixel's ray (and, for particl
 than a pixel, over the pixel's area).
 
 Along the ray no table is needed: the average of w over a ray segment [sigma0, sigma1] at
-impact parameter beta is either a 3-node Gauss-Legendre sum on the segment's part inside the
-support, or (long segments) (G(sigma1) - G(sigma0)) / (sigma1 - sigma0) from the partial
+impact parameter beta is either a 2- or 3-node Gauss-Legendre sum over the segment, or
+(long segments) (G(sigma1) - G(sigma0)) / (sigma1 - sigma0) from the partial
 column G(sigma, beta) = int_0^sigma w(sqrt(beta^2 + s^2)) ds in closed form
 (Kernel.partial_column; the shaders' twin is glsl/partial_column.glsl). Across the pixel,
 dimensionless tables per kernel, in float64:
@@ -22,7 +23,7 @@ dimensionless tables per kernel, in float64:
   (four corners of P, plus a thin correction for rays that are not parallel to the depth
   axis) times the slice's share along depth: exact in total (the differences telescope),
   exact per pixel column up to the tables and that correction, a product only in how one
-  pixel's column splits among slices. The shader side: resample_frag.glsl, RULE 3.
+  pixel's column splits among slices. The shader side: resample_frag.glsl, RULE_MASS.
 
 All lengths in units of h, support 2 (the kernels of kernels.py)."""
 from __future__ import annotations
