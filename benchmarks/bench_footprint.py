@@ -9,11 +9,11 @@ Also how the pairs split over the footprint rules. The dam-break frame also runs
 (particles under a pixel, where "area" draws pixel masses). On llvmpipe the times are the
 CPU's; on a GPU they are the GPU's (ratios are what to compare).
 
-    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 5] [--quick] [--per-fragment]
-        [--exact] [--size W H]
+    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 5] [--quick]
+        [--per-fragment] [--exact] [--size W H]
 
---exact renders with bench_quality.py's exact settings (no LOD, culling or early ray
-termination, min footprint 0); --size sets every image's size (bench_quality's is 96 72).
+--exact renders in exact mode (settings.EXACT_MODE, bench_quality.py's baseline: no LOD,
+culling or early ray termination, min footprint 0); --size sets every image's size (bench_quality's is 96 72).
 
 --per-fragment adds "average" and "area" with the pixel masses computed in every pair's
 fragments, as before the per-particle atlas (sph_volume/pixel_tiles.py).
@@ -84,7 +84,7 @@ def rule_mix(plan, grid):
     rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k], grid)
     parts = [f"pixel mass {np.mean(share == 1):.0%}",
              f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
-    for rule in (footprint.POINT, footprint.GAUSS2, footprint.GAUSS3, footprint.COLUMN):
+    for rule in footprint.RAY_RULES:
         parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
     return ", ".join(parts)
 

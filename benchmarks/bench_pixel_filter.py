@@ -29,12 +29,12 @@ from sph_volume_render.gpu_shaders.render import render  # noqa: E402
 from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_like  # noqa: E402
-from sph_volume_render.sph_volume.settings import FOOTPRINTS, RenderSettings  # noqa: E402
+from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402
+                                                  RenderSettings)
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 
 W, H, DIST, FOV = 48, 36, 4.0, np.radians(45.0)
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0,
-             depth_scale=0.5)
+EXACT = dict(EXACT_MODE, depth_scale=0.5)   # half-deep slices
 LENSES = {"pinhole": {}, "orthographic": dict(ortho_height=2.0 * DIST * np.tan(FOV / 2))}
 
 

@@ -59,8 +59,8 @@ from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference import reference_grid, shepard  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_image  # noqa: E402
 from sph_volume_render.sph_volume.reference_image import reference_image  # noqa: E402
-from sph_volume_render.sph_volume.settings import (EXACT_MODE, RenderSettings,  # noqa: E402
-                                                  data_extent)
+from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402
+                                                  RenderSettings, data_extent)
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 
 DATA = ROOT / "out" / "bench_data"
@@ -202,14 +202,11 @@ def datasets(args):
     return out
 
 
-#: exact mode: nothing merged, culled or terminated; the depth scale automatic (0, the
-#: default: slices thin enough for the small particles in view), which a sweep row sets to
-#: 1 (the paper's cubic voxels) to show what the automatic slices buy
-EXACT = EXACT_MODE
-#: the shipped defaults of the knobs EXACT turns off, read from RenderSettings so a re-run
-#: measures whatever the defaults are then (the footprint rule is left at its default in both)
-DEFAULTS = {k: getattr(RenderSettings(), k) for k in EXACT}
-from sph_volume_render.sph_volume.settings import FOOTPRINTS  # noqa: E402
+#: the shipped defaults of the knobs exact mode (settings.EXACT_MODE) turns off, read from
+#: RenderSettings so a re-run measures whatever the defaults are then (the footprint rule is
+#: left at its default in both; a sweep row sets depth_scale 1, the paper's cubic voxels, to
+#: show what the automatic slices buy)
+DEFAULTS = {k: getattr(RenderSettings(), k) for k in EXACT_MODE}
 
 
 def describe(kw):
@@ -342,7 +339,7 @@ def run_dataset(ds, w, h, args):
           f"   image {w}x{h}, hierarchy built in {time.perf_counter() - t:.2f} s", flush=True)
 
     def settings(**kw):
-        return RenderSettings(**dict(EXACT, transfer=tf, **kw))
+        return RenderSettings(**dict(EXACT_MODE, transfer=tf, **kw))
 
     exact, _ = timed(p, cam, w, h, settings(), hier, args.repeat)
     print(f"   grid {exact.grid.res_x}x{exact.grid.res_y}x{exact.grid.res_z}", flush=True)
@@ -425,7 +422,7 @@ def shepard_at_free_surface(ds, w, h):
     surf = (W > 0.05) & (W < 0.9)
     inner = W >= 0.9
     p, cam, tf = ds["particles"], ds["camera"], ds["tf"]
-    on = render(p, cam, w, h, RenderSettings(**dict(EXACT, transfer=tf, normalise=True)))
+    on = render(p, cam, w, h, RenderSettings(**dict(EXACT_MODE, transfer=tf, normalise=True)))
     off = ds["exact"]
     a_on, a_off = on.image.rgba[..., 3], off.image.rgba[..., 3]
     edge = (a_off > 0.02) & (a_off < 0.9)
@@ -568,7 +565,7 @@ def markdown(results, shep, env, w, h, args):
          "Written by `benchmarks/bench_quality.py` (one command; it builds its own datasets): "
          "`.venv-py313/bin/python benchmarks/bench_quality.py`. Every knob of "
          "`RenderSettings` is swept one at a time from the exact baseline "
-         f"({describe(EXACT)}; footprint rule {RenderSettings.footprint}); "
+         f"({describe(EXACT_MODE)}; footprint rule {RenderSettings.footprint}); "
          f"`combined` rows change several at once (defaults = {describe(DEFAULTS)}).", ""] + intro(env, w, h, args) + [
          f"Versions: {env['versions']}.", "",
          "![time vs RMS error, one curve per knob](quality_pareto.png)",

@@ -34,9 +34,7 @@ MAX_ARRAY_LAYERS = 2048
 #: ray can meet the support stays inside, and the image is the same as with a 1-pixel
 #: margin (gpu_shaders.render.SPEED.tight_quads off), for fewer fragments. The pixel-mass
 #: rule draws every pixel whose area the support reaches: half a pixel more.
-QUAD_MARGIN = {footprint.POINT: 0.01, footprint.GAUSS2: 0.01, footprint.GAUSS3: 0.01,
-               footprint.COLUMN: 0.01,
-               footprint.MASS: 0.51}
+QUAD_MARGIN = {**dict.fromkeys(footprint.RAY_RULES, 0.01), footprint.MASS: 0.51}
 
 
 #: Pixel masses once per particle into an atlas (pixel_tiles.py), fetched by each pair;
@@ -142,8 +140,7 @@ class SlabResampler:
         """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
         if self.footprint == "point":
             return [footprint.POINT]
-        return [footprint.POINT, footprint.GAUSS2, footprint.GAUSS3, footprint.COLUMN,
-                footprint.MASS]
+        return [*footprint.RAY_RULES, footprint.MASS]
 
     def _drawn_by_rule(self, pairs):
         """Per rule, which of ``pairs`` it draws: the pixel-mass rule the pairs of particles

@@ -58,7 +58,7 @@ def neighbour_table_texture(table, axes=2):
     axes 1, RG32F (T[j, i], T[j, i + 1]); axes 2, RGBA32F (T[j, i], T[j, i + 1],
     T[j + 1, i], T[j + 1, i + 1]), the last column and row repeated. A linear or
     bilinear lookup is then one texel fetch instead of two or four (the same float32
-    values, the same sums): on llvmpipe texel fetches are most of a table rule's cost."""
+    values, the same sums): on llvmpipe texel fetches are most of a table lookup's cost."""
     t = np.ascontiguousarray(np.atleast_2d(table), dtype=np.float32)
     right = np.concatenate([t[:, 1:], t[:, -1:]], axis=1)
     parts = [t, right]

@@ -128,6 +128,7 @@ def _partial_shell(kernel, lo, hi):
 
 # -- which rule each particle gets (the shader variants of resample_frag.glsl) -------------
 POINT, GAUSS2, GAUSS3, COLUMN, MASS = range(5)
+RAY_RULES = (POINT, GAUSS2, GAUSS3, COLUMN)   # one ray per pixel; MASS: pixel areas
 RULE_NAMES = ("point", "gauss 2", "gauss 3", "column", "pixel mass")
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its

@@ -61,7 +61,8 @@ TOOLTIPS = {
 
 
 #: Exact mode, the benchmarks' baseline: nothing merged (LOD), culled or terminated, no
-#: widened footprints, the full grid, the automatic depth scale.
+#: widened footprints, the full grid, the automatic depth scale (slices thin enough for the
+#: small particles in view).
 EXACT_MODE = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
                   terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
 

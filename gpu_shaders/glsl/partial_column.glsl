@@ -19,7 +19,8 @@ LineOdd line_odd(float b, float inv_beta, float u, float q)
 
 #if KERNEL == 0
 /* M4: 1 - 3/2 q^2 + 3/4 q^3 inside q = 1, (2 - q)^3 / 4 outside; the line crosses the knot
- * at s = c = sqrt(1 - b) (b < 1). outer_offset = int_0^c of (inner - outer) = int_0^c (q - 1)^3. */
+ * at s = c = sqrt(1 - b) (b < 1); the outer piece's offset is int_0^c (inner - outer)
+ * = int_0^c (q - 1)^3. */
 float knot_offset(float b, float inv_beta, out float c)
 {
   c = sqrt(max(1.0 - b, 0.0));
