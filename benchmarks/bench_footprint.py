@@ -81,11 +81,12 @@ def rule_mix(plan, grid):
     """Shares of the (particle, slice) pairs per footprint rule (the default footprint)."""
     particle, k = plan.pairs[:, 0].astype(np.int64), plan.pairs[:, 1].astype(np.int64)
     share = plan.mass_share[particle]
-    rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k], grid)
+    rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k],
+                                plan.weights[particle, 3])
     parts = [f"pixel mass {np.mean(share == 1):.0%}",
              f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
-    for rule in footprint.RAY_RULES:
-        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share < 1)):.0%}")
+    for rule in footprint.RAY_RULES:   # (a blend's ray part is drawn with its pixel mass)
+        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share == 0)):.0%}")
     return ", ".join(parts)
 
 

@@ -100,6 +100,7 @@ class SlabResampler:
         self.kernel = kernel
         self.mass_share = plan.mass_share
         self.h = plan.view[:, 3].astype(np.float64)
+        self.length_factor = plan.weights[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
         self.footprint = plan.footprint
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
@@ -143,14 +144,16 @@ class SlabResampler:
         return [*footprint.RAY_RULES, footprint.MASS]
 
     def _drawn_by_rule(self, pairs):
-        """Per rule, which of ``pairs`` it draws: the pixel-mass rule the pairs of particles
-        with a mass share, the ray rules (picked per pair by the slice's thickness over h)
-        the rest of the weight."""
+        """Per rule, which of ``pairs`` it draws: the pixel-mass rule every pair of a
+        particle with a mass share (its fragments add the rest of the weight along the
+        pixel's ray), the ray rules (picked per pair by the slice's thickness over h) the
+        others."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
-        rules = footprint.ray_rules(self.h[particle], thickness, self.grid, self.footprint)
+        rules = footprint.ray_rules(self.h[particle], thickness, self.length_factor[particle],
+                                    self.footprint)
         share = self.mass_share[particle]
-        return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share < 1.0)
+        return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share == 0.0)
                 for rule in self.shaders}
 
     def _pixel_tiles(self, plan):
@@ -206,12 +209,11 @@ class SlabResampler:
             shader.uniform_sampler("particle_view", self.view_tex)
             shader.uniform_sampler("particle_weight", self.weight_tex)
             tiled = self._tiled(rule)
-            bind_view(shader, grid, shift=not tiled)   # (a tile's quad is the CPU's box)
+            bind_view(shader, grid)
             shader.uniform_sampler("slice_depths", self.depth_tex)
             if tiled:
                 self.pixel_tiles.bind(shader)
-            else:
-                shader.uniform_float("quad_margin", self.margins[rule])
+            shader.uniform_float("quad_margin", self.margins[rule])
             for table in TABLES_OF_RULE.get((rule, tiled), ()):
                 shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)

@@ -37,11 +37,15 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     (pixel-mass rule): fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
     if mass_tiles and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas")
-    iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{int(mass_tiles)}")
+    mass = rule == footprint.MASS
+    iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{int(mass)}{int(mass_tiles)}")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
+    if mass:
+        iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel,
+        iface.flat("INT", "v_ray_rule")       # by this ray rule
     if mass_tiles:
         iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
         iface.flat("FLOAT", "v_depth_share")  # the slice's share over the pixel's volume
@@ -65,21 +69,23 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     if mass_tiles:   # (declared among the samplers above, it read 0 on OpenGL)
         info.push_constant("INT", "tile_size")
     info.fragment_out(0, "VEC4", "frag_sum")
-    mass = rule == footprint.MASS
     info.vertex_source(sources("texel_of.glsl", "view_rays.glsl",
                                *(("mass_lines.glsl",) if mass else ()), "resample_vert.glsl"))
     lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
     info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
-                                 *(("partial_column.glsl",) if rule == footprint.COLUMN else ()),
+                                 *(("partial_column.glsl",) if rule != footprint.POINT else ()),
                                  *(("mass_lines.glsl",) if mass else ()), *lateral,
                                  "resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
-#: The footprint rules' numbers by name, for the GLSL (#if RULE == RULE_MASS ...).
+#: The footprint rules' numbers by name, for the GLSL (#if RULE == RULE_MASS ...), and
+#: the segment lengths that pick the ray rules.
 RULE_DEFINES = (("RULE_POINT", footprint.POINT), ("RULE_GAUSS2", footprint.GAUSS2),
                 ("RULE_GAUSS3", footprint.GAUSS3), ("RULE_COLUMN", footprint.COLUMN),
-                ("RULE_MASS", footprint.MASS))
+                ("RULE_MASS", footprint.MASS),
+                ("GAUSS2_BELOW", repr(float(footprint.GAUSS2_BELOW))),
+                ("GAUSS3_BELOW", repr(float(footprint.GAUSS3_BELOW))))
 
 
 def _instanced_quad(info, iface, *data_textures):
@@ -95,13 +101,11 @@ def _instanced_quad(info, iface, *data_textures):
 TABLE_SHAPE = (footprint.CDF_NODES, footprint.PIXEL_NODES)
 
 
-def bind_view(shader, grid, shift=True):
-    """Set _view_push_constants from the grid (``shift`` False: a shader whose rays come
-    from the CPU's boxes, where shift_xy is optimised away and cannot be set)."""
+def bind_view(shader, grid):
+    """Set _view_push_constants from the grid."""
     shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
     shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-    if shift:
-        shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
+    shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
     shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
 
 

@@ -159,6 +159,10 @@ GAUSS3_BELOW = 0.7
 #: - "area" draws pixel masses up to 1.5 px, for mass-exact images and column densities
 #:   at every size.
 #: - "point" is the paper's point sampling at every size (none).
+#: In the band each (particle, slice) pair is drawn once, by the pixel-mass shader: its
+#: fragments add to the pixel mass's share the rest of the weight along the pixel-centre
+#: ray, by the closed-form partial column (the same pairs drawn by both rules cost 2.6x
+#: point sampling's resampling in bench_footprint's sub-pixel case).
 PIXEL_MASS_BAND = {"average": (0.2, 0.4), "area": (1.5, 2.0)}
 
 
@@ -173,22 +177,47 @@ def _h_pixels(view, grid):
 
 
 def mass_shares(view, grid, footprint="average"):
-    """The fraction of each particle's weight drawn by the pixel-mass rule, from its
-    view-space (x, y, depth, h): 1 below the footprint's band, 0 above, smooth between."""
+    """The fraction of each particle's weight drawn as pixel masses, from its view-space
+    (x, y, depth, h): 1 below the footprint's band, 0 above, smooth between (the rest as
+    one ray per pixel)."""
     if footprint == "point":
         return np.zeros(len(view), np.float32)
     until, ends = PIXEL_MASS_BAND[footprint]
     return _smoothstep((ends - _h_pixels(view, grid)) / (ends - until)).astype(np.float32)
 
 
-def ray_rules(h, thickness, grid, footprint="average"):
-    """The ray rule of each (particle, slice) pair from the particle's h and the slice's
-    thickness: the segment a pixel's ray crosses is thickness x L / h long in units of h,
-    L between 1 and the corner rays' length factor."""
+def ray_length_factors(view, grid, support):
+    """For each particle, from its view-space (x, y, depth, h), a bound on the length factor
+    (ray length per unit of depth, grid.ray_length_factor) of every window ray that can
+    meet its support: rays x = a z meet it only for slopes a within the support's box seen
+    from the depths it spans. Pairs near the view's centre then get the rule their own
+    segments need, not the corner rays' (20% longer at a 50-degree field of view)."""
+    view = np.asarray(view, np.float64)
+    if grid.ortho:
+        return np.ones(len(view))
+    x, y, z, radius = view[:, 0], view[:, 1], view[:, 2], support * view[:, 3]
+    z_lo = np.maximum(z - radius, grid.near * 1e-12)   # (a support that holds the eye:
+    z_hi = z + radius                                   #  the window's edges bound it)
+
+    def widest(centre, edges):
+        with np.errstate(over="ignore"):
+            lo = np.minimum((centre - radius) / z_lo, (centre - radius) / z_hi)
+            hi = np.maximum((centre + radius) / z_lo, (centre + radius) / z_hi)
+        lo, hi = np.clip(lo, *edges), np.clip(hi, *edges)
+        return np.maximum(np.abs(lo), np.abs(hi))
+
+    ax = widest(x, (grid.plane_x(0), grid.plane_x(grid.res_x)))
+    ay = widest(y, (grid.plane_y(0), grid.plane_y(grid.res_y)))
+    return np.sqrt(1.0 + ax * ax + ay * ay)
+
+
+def ray_rules(h, thickness, length_factor, footprint="average"):
+    """The ray rule of each (particle, slice) pair from the particle's h, the slice's
+    thickness and the particle's ray_length_factors: a pixel's ray cuts a segment
+    thickness x L / h long in units of h from the slice, L at most the length factor."""
     if footprint == "point":
         return np.full(len(h), POINT, np.int8)
-    corner = grid.max_length_factor()
     ratio = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
-    length = ratio * corner   # the longest segment any of the pair's rays cuts
+    length = ratio * length_factor   # the longest segment any of the pair's rays cuts
     return np.select([length < MIDPOINT_BELOW, length < GAUSS2_BELOW, length < GAUSS3_BELOW],
                      [POINT, GAUSS2, GAUSS3], COLUMN).astype(np.int8)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import in_frustum
-from .footprint import mass_shares
+from .footprint import mass_shares, ray_length_factors
 
 #: Width of the float textures that carry particle and pair data to the shaders.
 TEX_WIDTH = 4096
@@ -30,7 +30,8 @@ MAX_PARTICLES = 1 << 24
 class SplatPlan:
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
     weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above),
-                              # pixel-mass share (footprint.mass_shares), 0
+                              # pixel-mass share (footprint.mass_shares), the bound on the
+                              # length factor of its rays (footprint.ray_length_factors)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
     footprint: str            # "point", "average" or "area" (footprint.py picks the rules)
@@ -84,6 +85,9 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     w4[:, 1] = wv / vs
     mass_share = mass_shares(v4, grid, footprint)
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
+    # the ray rules' segment lengths: the CPU picks each pair's rule from it, the pixel-mass
+    # shader the rule of a blend-band particle's ray part
+    w4[:, 3] = ray_length_factors(v4, grid, kernel.support)
     pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":

@@ -25,6 +25,7 @@ from sph_volume_render.sph_volume import footprint
 from sph_volume_render.sph_volume.camera import Camera
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
+from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import RenderSettings
 from tests.footprint_expect import (grid_columns, grid_integral, image_mass, pixel_rays,
                                     ray_columns)
@@ -144,8 +145,9 @@ def test_columns_through_thick_slices_are_the_analytic_columns(kernel, depth, h_
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average",
                                   depth_scale=depth_scale)
     slices = res.plan.pairs[:, 1].astype(np.int64)
+    factor = footprint.ray_length_factors(res.plan.view, res.grid, get_kernel(kernel).support)
     rules = footprint.ray_rules(np.full(len(slices), h), np.diff(res.grid.slice_edges())[slices],
-                                res.grid)
+                                factor[0])
     assert np.mean(rules == footprint.COLUMN) > 0.6
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
     assert np.abs(gpu - expected).max() <= 2e-5 * central
@@ -221,7 +223,6 @@ def test_rules_follow_the_particles_size():
     """The rule table: pixel masses below 0.2 px, blended up to 0.4 px (1.5 and 2 px for
     "area"); along the ray the midpoint, 2- or 3-node Gauss or the closed-form column by the
     longest segment a pair's slice cuts (thickness / h x the corner rays' length factor)."""
-    from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
     grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
     pixel = 2 * 0.5 / 100   # at depth 1
     sizes = np.array([0.1, 0.24, 0.28, 0.32, 0.36, 0.45, 3.0])
@@ -231,7 +232,8 @@ def test_rules_follow_the_particles_size():
     assert np.all(np.diff(shares[:-1]) < 0)
     assert np.all((shares[1:5] > 0) & (shares[1:5] < 1))
     # thickness / h x corner 1.22: 1.22 (column), 0.61 (3 nodes), 0.24 (2), 0.006 (midpoint)
-    rules = footprint.ray_rules(np.array([0.01, 0.02, 0.05, 2.0]), np.full(4, 0.01), grid)
+    rules = footprint.ray_rules(np.array([0.01, 0.02, 0.05, 2.0]), np.full(4, 0.01),
+                                grid.max_length_factor())
     assert [footprint.RULE_NAMES[r] for r in rules] == ["column", "gauss 3", "gauss 2", "point"]
     assert not footprint.mass_shares(view, grid, "point").any()
     # "area": pixel masses alone up to 1.5 px, blended into one ray up to 2 px
@@ -240,7 +242,35 @@ def test_rules_follow_the_particles_size():
     area = footprint.mass_shares(view, grid, "area")
     assert np.all(area[:2] == 1.0) and 1.0 > area[2] > area[3] > 0.0
     assert np.all(area[4:] == 0.0)
-    assert set(footprint.ray_rules(np.ones(3), np.ones(3), grid, "point")) == {footprint.POINT}
+    assert set(footprint.ray_rules(np.ones(3), np.ones(3), 1.0, "point")) == {footprint.POINT}
+
+
+def test_ray_length_factors_bound_the_rays_that_meet_each_support():
+    """The rule's segment length uses, per particle, a bound on the length factor of the
+    pixel rays that meet its support: never below the longest such ray's (brute force over
+    every pixel centre), never above the window's corner, and close to 1 for a small
+    particle on the axis (the corner's 1.22 would give it more nodes than it needs)."""
+    grid = PerspectiveGrid(64, 48, 100, 0.6, 0.45, 1.0, 60.0, shift_x=0.1)
+    rng = np.random.default_rng(3)
+    n = 400
+    depth = np.exp(rng.uniform(np.log(0.3), np.log(50.0), n))
+    slope = rng.uniform(-1.0, 1.0, (n, 2)) * [0.7, 0.5] + [0.1, 0.0]
+    h = depth * np.exp(rng.uniform(np.log(1e-3), np.log(3.0), n))
+    view = np.column_stack([slope * depth[:, None], depth, h])
+    bound = footprint.ray_length_factors(view, grid, 2.0)
+    a = np.stack(np.meshgrid(grid.plane_x(np.arange(64) + 0.5),
+                             grid.plane_y(np.arange(48) + 0.5)), -1).reshape(-1, 2)
+    rays = np.column_stack([a, np.ones(len(a))])
+    length = np.linalg.norm(rays, axis=1)
+    along = view[:, :3] @ (rays / length[:, None]).T          # closest approach, per ray
+    miss2 = np.sum(view[:, :3] ** 2, 1)[:, None] - along ** 2
+    meets = (miss2 < (2.0 * h[:, None]) ** 2) & ((along > 0) | (depth < 2.0 * h)[:, None])
+    longest = np.where(meets, length, 0.0).max(axis=1)
+    assert meets.any(axis=1).mean() > 0.5
+    assert np.all(bound >= longest * (1 - 1e-12))
+    assert np.all(bound <= grid.max_length_factor() * (1 + 1e-12))
+    on_axis = footprint.ray_length_factors(np.array([[0.1 * 10, 0.0, 10.0, 0.01]]), grid, 2.0)
+    assert on_axis[0] < np.hypot(1.0, 0.1) * 1.002
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])

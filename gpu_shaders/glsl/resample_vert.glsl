@@ -16,19 +16,16 @@ void main()
   v_inv_h = 1.0 / p.w;
   v_depths = depths;
   vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
-#if RULE == RULE_MASS   /* the particle's share drawn as mass shares; ray rules the rest */
-  v_weights = weights.xy * weights.z;
-#else
-  v_weights = weights.xy * (1.0 - weights.z);
+  /* the whole weight: a particle with a pixel-mass share (weights.z) is drawn by RULE_MASS
+   * alone, whose fragments blend that share with one ray per pixel */
+  v_weights = weights.xy;
+#if RULE == RULE_MASS
+  v_mass_share = weights.z;
+  /* the ray rule of the rest's segment, as footprint.ray_rules picks it (weights.w: the
+   * bound on the length factor of the particle's rays) */
+  float ell = depths.w * v_inv_h * weights.w;
+  v_ray_rule = ell < GAUSS2_BELOW ? RULE_GAUSS2 : (ell < GAUSS3_BELOW ? RULE_GAUSS3 : RULE_COLUMN);
 #endif
-#if RULE == RULE_MASS && MASS_TILES
-  /* the particle's tile: its box of pixels (float64 on the CPU, the one its pixel masses
-   * were computed for), and the slice's share of the mass, once per pair */
-  vec4 tile = texelFetch(mass_tiles, texel_of(pid), 0);
-  vec2 s = tile.xy + (0.5 * corner + 0.5) * float(tile_size);
-  v_tile = tile.zw - tile.xy;
-  v_depth_share = depth_share_per_volume(p.xyz, v_inv_h, depths);
-#else
   float R = SUPPORT * p.w;
 #if RULE == RULE_POINT   /* the centre plane only */
   float z_lo = depths.y, z_hi = depths.y;
@@ -54,8 +51,18 @@ void main()
    * pixel whose area it reaches (half a pixel more) */
   vec2 s_lo = ((a_lo - shift_xy) / tan_xy + 1.0) * half_res - quad_margin;
   vec2 s_hi = ((a_hi - shift_xy) / tan_xy + 1.0) * half_res + quad_margin;
-  vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
+#if RULE == RULE_MASS && MASS_TILES
+  /* the particle's tile: its box of pixels (float64 on the CPU, the one its pixel masses
+   * were computed for) bounds the quad, so no fragment reads past it, and the slice's
+   * share of the mass, once per pair. (The tile is the widest particle's size: the
+   * particle's own box draws fewer fragments.) */
+  vec4 tile = texelFetch(mass_tiles, texel_of(pid), 0);
+  s_lo = max(s_lo, tile.xy);
+  s_hi = min(s_hi, tile.xy + float(tile_size));
+  v_tile = tile.zw - tile.xy;
+  v_depth_share = depth_share_per_volume(p.xyz, v_inv_h, depths);
 #endif
+  vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
 #if LAYERED
   gl_Layer = k - layer_base; /* the slab's texture holds slices layer_base... */
