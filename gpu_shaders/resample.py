@@ -96,7 +96,7 @@ class SlabResampler:
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
             if self.layered else None
         self._layer_framebuffers = None
-        # one shader per footprint rule (compiled once per process), tables uploaded on use
+        # one shader per footprint rule and blend (compiled once per process)
         self.kernel = kernel
         self.mass_share = plan.mass_share
         self.h = plan.view[:, 3].astype(np.float64)
@@ -106,10 +106,10 @@ class SlabResampler:
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
-        self.shaders = {int(rule): resample_shader(kernel.glsl_id, kernel.support, TEX_WIDTH,
-                                                   self.layered, int(rule), TABLE_SHAPE,
-                                                   self._tiled(rule))
-                        for rule in self._rules_in_use()}
+        self.shaders = {(rule, blend): resample_shader(kernel.glsl_id, kernel.support,
+                                                       TEX_WIDTH, self.layered, rule,
+                                                       TABLE_SHAPE, self._tiled(rule), blend)
+                        for rule, blend in self._variants_in_use()}
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
             slice_depth_texture(grid, TEX_WIDTH)
@@ -133,33 +133,39 @@ class SlabResampler:
             for layer in np.flatnonzero(np.diff(bounds)):
                 lo, hi = bounds[layer], bounds[layer + 1]
                 self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
-                                 {rule: mask[lo:hi] for rule, mask in drawn.items()})
+                                 {key: mask[lo:hi] for key, mask in drawn.items()})
         self.pairs_drawn += len(pairs)
         return self.texture
 
-    def _rules_in_use(self):
-        """Every rule a pair may need, in a fixed (ascending) order (shaders are cached)."""
+    def _variants_in_use(self):
+        """Every (rule, blend) shader variant a pair may need, in a fixed order (shaders are
+        cached): the ray rules, the pixel-mass rule alone (blend 0), and with each of
+        footprint.BLEND_RULES for the ray part of a blend-band particle."""
         if self.footprint == "point":
-            return [footprint.POINT]
-        return [*footprint.RAY_RULES, footprint.MASS]
+            return [(footprint.POINT, 0)]
+        return [*((rule, 0) for rule in footprint.RAY_RULES), (footprint.MASS, 0),
+                *((footprint.MASS, rule) for rule in footprint.BLEND_RULES)]
 
     def _drawn_by_rule(self, pairs):
-        """Per rule, which of ``pairs`` it draws: the pixel-mass rule every pair of a
-        particle with a mass share (its fragments add the rest of the weight along the
-        pixel's ray), the ray rules (picked per pair by the slice's thickness over h) the
-        others."""
+        """Per shader variant, which of ``pairs`` it draws: a particle with a mass share
+        has every pair drawn by the pixel-mass rule, alone (share 1) or with the ray part
+        of the blend band by the pair's ray rule; the others by their ray rules (picked
+        per pair by the slice's thickness over h)."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
         rules = footprint.ray_rules(self.h[particle], thickness, self.length_factor[particle],
                                     self.footprint)
         share = self.mass_share[particle]
-        return {rule: share > 0.0 if rule == footprint.MASS else (rules == rule) & (share == 0.0)
-                for rule in self.shaders}
+        blend = footprint.blend_rules(rules)
+        blended = (share > 0.0) & (share < 1.0)
+        return {(rule, part): (share == 1.0 if part == 0 else blended & (blend == part))
+                if rule == footprint.MASS else (rules == rule) & (share == 0.0)
+                for rule, part in self.shaders}
 
     def _pixel_tiles(self, plan):
         """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel
         masses, or too many for one atlas (then each pair's fragments compute them)."""
-        if footprint.MASS not in self._rules_in_use() or not ATLAS_PIXEL_MASSES:
+        if self.footprint == "point" or not ATLAS_PIXEL_MASSES:
             return None
         layout = pixel_tiles.tile_layout(plan.view, plan.mass_share, self.grid,
                                          self.kernel.support, self.margins[footprint.MASS])
@@ -192,13 +198,13 @@ class SlabResampler:
                            self.grid.res_y, 2)
 
     def _draw_rules(self, framebuffer, pairs, drawn, layer_base=0):
-        """Each rule's pairs with its own shader, rules in a fixed order: every voxel sums
+        """Each variant's pairs with its own shader, in a fixed order: every voxel sums
         its contributions in the same order on the layered and the per-slice path."""
-        for rule, mask in drawn.items():
-            self._draw(framebuffer, pairs[mask], rule, layer_base)
+        for variant, mask in drawn.items():
+            self._draw(framebuffer, pairs[mask], variant, layer_base)
 
-    def _draw(self, framebuffer, pairs, rule, layer_base=0):
-        grid, shader = self.grid, self.shaders[rule]
+    def _draw(self, framebuffer, pairs, variant, layer_base=0):
+        grid, shader, rule = self.grid, self.shaders[variant], variant[0]
         if len(pairs) == 0:
             return
         with framebuffer.bind():
@@ -218,6 +224,6 @@ class SlabResampler:
                 shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
-            self._pair_textures = draw_instanced_rows(self.batches[rule], shader, "pairs",
+            self._pair_textures = draw_instanced_rows(self.batches[variant], shader, "pairs",
                                                       pairs, TEX_WIDTH)
             gpu.state.blend_set("NONE")

@@ -29,23 +29,28 @@ def _defines(info, defines):
 
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1), mass_tiles=False):
+                    table_shape=(1, 1), mass_tiles=False, blend=0):
     """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
-    nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles``
-    (pixel-mass rule): fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
+    nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles`` (pixel-mass rule):
+    fetch the pixel masses from the frame's atlas (pixel_tiles.py). ``blend`` (pixel-mass
+    rule): 0, or the ray rule (footprint.BLEND_RULES) of a blend-band particle's rest, a
+    variant of its own: the code of a branch never taken still slowed every pixel-mass
+    fragment by a third on llvmpipe."""
     if mass_tiles and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas")
+    if blend and (rule != footprint.MASS or blend not in footprint.BLEND_RULES):
+        raise ValueError(f"no blend of rule {rule} with rule {blend}")
     mass = rule == footprint.MASS
-    iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{int(mass)}{int(mass_tiles)}")
+    iface = gpu.types.GPUStageInterfaceInfo(
+        f"sph_resample_iface_{int(mass)}{int(mass_tiles)}{int(bool(blend))}")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
-    if mass:
-        iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel,
-        iface.flat("INT", "v_ray_rule")       # by this ray rule
+    if blend:
+        iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel
     if mass_tiles:
         iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
         iface.flat("FLOAT", "v_depth_share")  # the slice's share over the pixel's volume
@@ -53,7 +58,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     _defines(info, _table_defines(support, table_shape)
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
-                ("MASS_TILES", int(mass_tiles))))
+                ("MASS_TILES", int(mass_tiles)), ("BLEND", int(blend))))
     _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
     if rule == footprint.MASS:
         info.sampler(5, "FLOAT_2D", "line_tables")
@@ -73,19 +78,17 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                                *(("mass_lines.glsl",) if mass else ()), "resample_vert.glsl"))
     lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
     info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
-                                 *(("partial_column.glsl",) if rule != footprint.POINT else ()),
+                                 *(("partial_column.glsl",) if footprint.COLUMN in (rule, blend)
+                                   else ()),
                                  *(("mass_lines.glsl",) if mass else ()), *lateral,
                                  "resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
-#: The footprint rules' numbers by name, for the GLSL (#if RULE == RULE_MASS ...), and
-#: the segment lengths that pick the ray rules.
+#: The footprint rules' numbers by name, for the GLSL (#if RULE == RULE_MASS ...).
 RULE_DEFINES = (("RULE_POINT", footprint.POINT), ("RULE_GAUSS2", footprint.GAUSS2),
                 ("RULE_GAUSS3", footprint.GAUSS3), ("RULE_COLUMN", footprint.COLUMN),
-                ("RULE_MASS", footprint.MASS),
-                ("GAUSS2_BELOW", repr(float(footprint.GAUSS2_BELOW))),
-                ("GAUSS3_BELOW", repr(float(footprint.GAUSS3_BELOW))))
+                ("RULE_MASS", footprint.MASS))
 
 
 def _instanced_quad(info, iface, *data_textures):

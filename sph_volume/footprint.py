@@ -130,6 +130,9 @@ def _partial_shell(kernel, lo, hi):
 POINT, GAUSS2, GAUSS3, COLUMN, MASS = range(5)
 RAY_RULES = (POINT, GAUSS2, GAUSS3, COLUMN)   # one ray per pixel; MASS: pixel areas
 RULE_NAMES = ("point", "gauss 2", "gauss 3", "column", "pixel mass")
+#: The ray rules a blend-band particle's ray part takes in the pixel-mass shader (one
+#: shader variant each; segments under MIDPOINT_BELOW, rare there, take 2 nodes).
+BLEND_RULES = (GAUSS2, GAUSS3, COLUMN)
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
 #: far side's):
@@ -209,6 +212,11 @@ def ray_length_factors(view, grid, support):
     ax = widest(x, (grid.plane_x(0), grid.plane_x(grid.res_x)))
     ay = widest(y, (grid.plane_y(0), grid.plane_y(grid.res_y)))
     return np.sqrt(1.0 + ax * ax + ay * ay)
+
+
+def blend_rules(rules):
+    """The ray rule of a blend-band pair's ray part (BLEND_RULES) from its ray_rules."""
+    return np.where(rules == POINT, GAUSS2, rules).astype(np.int8)
 
 
 def ray_rules(h, thickness, length_factor, footprint="average"):

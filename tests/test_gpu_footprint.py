@@ -157,7 +157,7 @@ def _pixel_averaged_error(res, centre, h, kernel, window=(slice(None), slice(Non
     """Largest |GPU - expected| over the central column: expected the pixel-averaged
     column (16 x 16 rays per pixel) blended into the pixel-centre one by the particle's
     pixel-mass share."""
-    share = float(footprint.mass_shares(res.plan.view, res.grid, "area")[0])
+    share = float(res.plan.mass_share[0])
     gpu, averaged, central = columns(res, centre, h, kernel, 16, window)
     _, at_centre, _ = columns(res, centre, h, kernel, 1, window)
     expected = share * averaged + (1.0 - share) * at_centre
@@ -174,6 +174,22 @@ def test_columns_of_particles_under_two_pixels_are_pixel_averaged(kernel, h_voxe
     res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=11)
     error, share = _pixel_averaged_error(res, centre, h, kernel)
     assert (share < 1.0) == (h_voxels > 1.5)
+    assert error <= 1e-3
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("rule,h_voxels", [("area", 1.75), ("average", 0.3)])
+@pytest.mark.parametrize("depth_scale", [0.1, 1.0, 3.0])
+def test_blend_band_columns_hold_at_every_slice_depth(kernel, rule, h_voxels, depth_scale):
+    """In either footprint's blend band the pixel-mass shader adds the ray part by the
+    segment's own ray rule (2 or 3 nodes, closed form: slices 0.06 to 10 h deep here).
+    Measured up to 7.2e-4 of the central column at 1.75 px (as above: most of it the
+    16 x 16 expectation's) and 1.3e-4 at 0.3 px; bound 1e-3 as above. Two nodes for every
+    blend's ray part instead: 3e-3 to 0.46."""
+    res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=13, rule=rule,
+                                  depth_scale=depth_scale)
+    error, share = _pixel_averaged_error(res, centre, h, kernel)
+    assert 0.0 < share < 1.0
     assert error <= 1e-3
 
 

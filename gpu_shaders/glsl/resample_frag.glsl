@@ -15,8 +15,8 @@
  *             image keeps the mass exactly and shows each pixel's average column. A
  *             particle in the blend band (pixel-mass share under 1) gets the rest of its
  *             weight in the same fragments along the pixel-centre ray, by the ray rule
- *             of its segment (its quad holds the ray rules'): one pass, not two rules
- *             drawing the same pairs.
+ *             BLEND of its segment (its quad holds the ray rules'): one pass, not two
+ *             rules drawing the same pairs.
  *             With MASS_TILES the pixel masses were computed once per particle into an
  *             atlas (sph_volume/pixel_tiles.py) and the slice's share once per pair. */
 float kernel_at(float beta2, float sigma)
@@ -25,11 +25,14 @@ float kernel_at(float beta2, float sigma)
 }
 
 #if RULE != RULE_POINT
+#if BLEND   /* the rule along the ray: a ray rule's own, or the blend band's in RULE_MASS */
+#define SEGMENT_RULE BLEND
+#else
+#define SEGMENT_RULE RULE
+#endif
 /* average of w along the ray x = a g(z) between the slice's depths, lengths in units of h,
- * by ``rule``: RULE itself in the ray rules' shaders (the compiler drops the other
- * branches), a blend-band particle's own in the pixel-mass shader (v_ray_rule: one per
- * primitive, so its fragments branch alike) */
-float segment_average(vec2 a, int rule)
+ * by SEGMENT_RULE */
+float segment_average(vec2 a)
 {
   vec2 slope = a * perspective;                 /* dx/dz along the ray */
   float L2 = 1.0 + dot(slope, slope);
@@ -44,26 +47,25 @@ float segment_average(vec2 a, int rule)
   float sigma0 = ((v_depths.x - v_centre.z) * L - s_c) * v_inv_h;
   float sigma1 = ((v_depths.z - v_centre.z) * L - s_c) * v_inv_h;
   float mid = 0.5 * (sigma0 + sigma1);
-  if (rule == RULE_COLUMN) {   /* (segments over GAUSS3_BELOW h long: no cancellation) */
-    /* only the segment's part inside the support: exactly 0 where the ray misses it in
-     * this slice (whatever the quad's margin) */
-    float chord = sqrt(SUPPORT * SUPPORT - beta2);
-    float lo = max(sigma0, -chord), hi = min(sigma1, chord);
-    if (hi <= lo) {
-      return 0.0;
-    }
-    return column_between(beta2, lo, hi) / (sigma1 - sigma0);
+#if SEGMENT_RULE == RULE_COLUMN   /* (segments over GAUSS3_BELOW h long: no cancellation) */
+  /* only the segment's part inside the support: exactly 0 where the ray misses it in this
+   * slice (whatever the quad's margin) */
+  float chord = sqrt(SUPPORT * SUPPORT - beta2);
+  float lo = max(sigma0, -chord), hi = min(sigma1, chord);
+  if (hi <= lo) {
+    return 0.0;
   }
-  if (rule == RULE_GAUSS3) {   /* 5/18, 8/18, 5/18 (no division). Nodes outside the support
-                                * add exactly 0, and clipping to it measured no closer. */
-    float x = 0.3872983346207417 * (sigma1 - sigma0);
-    return 0.2777777777777778 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x))
-           + 0.4444444444444444 * kernel_at(beta2, mid);
-  }
-  /* GAUSS2 (and, for a blend-band particle, segments under MIDPOINT_BELOW: as close):
-   * the nodes' weights over the segment's length, 1/2, 1/2 */
+  return column_between(beta2, lo, hi) / (sigma1 - sigma0);
+#elif SEGMENT_RULE == RULE_GAUSS3   /* 5/18, 8/18, 5/18 (no division). Nodes outside the
+                                     * support add exactly 0; clipping measured no closer */
+  float x = 0.3872983346207417 * (sigma1 - sigma0);
+  return 0.2777777777777778 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x))
+         + 0.4444444444444444 * kernel_at(beta2, mid);
+#else   /* GAUSS2 (a blend-band particle's segments under MIDPOINT_BELOW too: as close):
+         * the nodes' weights over the segment's length, 1/2, 1/2 */
   float x = 0.2886751345948129 * (sigma1 - sigma0);
   return 0.5 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x));
+#endif
 }
 #endif
 
@@ -79,7 +81,7 @@ void main()
   }
   float w = kernel_w(q);
 #elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3 || RULE == RULE_COLUMN
-  float w = segment_average(ray_slope(pixel), RULE);
+  float w = segment_average(ray_slope(pixel));
 #else
 #if MASS_TILES   /* the pixel's mass from the particle's tile (pixel_tiles_frag.glsl) */
   float w = texelFetch(pixel_masses, ivec2(pixel + v_tile), 0).x * v_depth_share;
@@ -87,10 +89,9 @@ void main()
   float w = lateral_mass(pixel, v_centre, v_inv_h)
             * depth_share_per_volume(v_centre, v_inv_h, v_depths);
 #endif
-  w *= v_mass_share;
-  if (v_mass_share < 1.0) {   /* the blend band: the rest along the pixel-centre ray */
-    w += (1.0 - v_mass_share) * segment_average(ray_slope(pixel), v_ray_rule);
-  }
+#if BLEND   /* the blend band: the rest along the pixel-centre ray, by the BLEND rule */
+  w = v_mass_share * w + (1.0 - v_mass_share) * segment_average(ray_slope(pixel));
+#endif
 #endif
   if (w <= 0.0) {
     discard;

@@ -19,12 +19,8 @@ void main()
   /* the whole weight: a particle with a pixel-mass share (weights.z) is drawn by RULE_MASS
    * alone, whose fragments blend that share with one ray per pixel */
   v_weights = weights.xy;
-#if RULE == RULE_MASS
+#if BLEND
   v_mass_share = weights.z;
-  /* the ray rule of the rest's segment, as footprint.ray_rules picks it (weights.w: the
-   * bound on the length factor of the particle's rays) */
-  float ell = depths.w * v_inv_h * weights.w;
-  v_ray_rule = ell < GAUSS2_BELOW ? RULE_GAUSS2 : (ell < GAUSS3_BELOW ? RULE_GAUSS3 : RULE_COLUMN);
 #endif
   float R = SUPPORT * p.w;
 #if RULE == RULE_POINT   /* the centre plane only */
