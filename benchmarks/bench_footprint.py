@@ -4,12 +4,13 @@ For each dataset and resolution: the frame time and the resampling stage's time 
 particles' upload, the pixel-mass tiles and the splats, the GPU waited for at each stage's
 end) of the default settings with footprint="point", "average" and "area", rendered in turn
 --repeat rounds; the ratios to point sampling are medians over the rounds' ratios (llvmpipe
-times drift by 10-30% between rounds; within a round the footprints see the same machine).
+times drift by 10-30% between rounds; within a round the footprints see the same machine),
+with the resampling ratio's quartiles over the rounds.
 Also how the pairs split over the footprint rules. The dam-break frame also runs with h / 4
 (particles under a pixel, where "area" draws pixel masses). On llvmpipe the times are the
 CPU's; on a GPU they are the GPU's (ratios are what to compare).
 
-    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 5] [--quick]
+    .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 7] [--quick]
         [--per-fragment] [--exact] [--size W H]
 
 --exact renders in exact mode (settings.EXACT_MODE, bench_quality.py's baseline: no LOD,
@@ -100,7 +101,7 @@ def variants(per_fragment):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=5, help="rounds (each renders every footprint)")
+    ap.add_argument("--repeat", type=int, default=7, help="rounds (each renders every footprint)")
     ap.add_argument("--quick", action="store_true", help="smaller demo cloud")
     ap.add_argument("--only", default="", help="run the data whose name holds this text")
     ap.add_argument("--per-fragment", action="store_true",
@@ -114,7 +115,8 @@ def main():
     others = [name for name, _, _ in runs_of if name != "point"]
     extra = EXACT_MODE if args.exact else {}
     print(f"| data | image | h px (median) | pairs {' / '.join(FOOTPRINTS)} | point frame s | "
-          "point resampling s | " + " | ".join(f"{c} frame / resampling" for c in others)
+          "point resampling s | " + " | ".join(f"{c} frame / resampling (quartiles)"
+                                                 for c in others)
           + " | rules (average) |")
     print("|---|---|---|---|---|---|" + "---|" * len(others) + "---|")
     for name, particles, camera, size in datasets(args.quick):
@@ -132,12 +134,15 @@ def main():
             rounds.append(times)
         rounds = rounds[1:]
         tp = [r["point"] for r in rounds]
-        ratio = {c: [np.median([r[c][i] / r["point"][i] for r in rounds]) for i in (0, 1)]
-                 for c in others}
+        per_round = {c: np.array([[r[c][i] / r["point"][i] for i in (0, 1)] for r in rounds])
+                     for c in others}
+        ratio = {c: np.median(per_round[c], axis=0) for c in others}
+        spread = {c: np.percentile(per_round[c][:, 1], [25, 75]) for c in others}
         pairs = " / ".join(f"{last[fp].plan.n_pairs:,}" for fp in FOOTPRINTS)
         area, average = last["area"], last["average"]
         h_px = np.median(area.plan.view[:, 3] / area.grid.voxel_width(area.plan.view[:, 2]))
-        cells = " | ".join(f"{ratio[c][0]:.2f}x / {ratio[c][1]:.2f}x" for c in others)
+        cells = " | ".join(f"{ratio[c][0]:.2f}x / {ratio[c][1]:.2f}x "
+                           f"({spread[c][0]:.2f}-{spread[c][1]:.2f})" for c in others)
         print(f"| {name} | {size[0]}x{size[1]} | {h_px:.2f} | {pairs} | "
               f"{np.median([t[0] for t in tp]):.3f} | {np.median([t[1] for t in tp]):.3f} | "
               f"{cells} | {rule_mix(average.plan, average.grid)} |", flush=True)

@@ -138,11 +138,14 @@ BLEND_RULES = (GAUSS2, GAUSS3, COLUMN)
 #: far side's):
 #: - below 0.01 the midpoint (the voxel centre): error (0.01^2 / 24) |w''| / w(0) = 1.3e-5;
 #: - below GAUSS2_BELOW 2-node, below GAUSS3_BELOW 3-node Gauss-Legendre over the segment:
-#:   per voxel within 9.2e-5 / 1.9e-4 (2 nodes below 0.3) and 1.7e-4 / 3.2e-4 (3 nodes
-#:   below 0.7) of w(0) for the cubic spline / Wendland C2 (float64, random segments and
-#:   impact parameters: the kernel's kinks, at the centre and the cubic's knot, are what is
-#:   left; Simpson's rule below 0.35 was 2.6e-4 / 7.7e-4). Columns through the grid, whose
-#:   slices' errors largely cancel: within 1.5e-5 of the central column (the GPU tests);
+#:   per voxel within 1.3e-4 / 3.9e-4 (2 nodes below 0.3) and 2.3e-4 / 7.7e-4 (3 nodes
+#:   below 0.7) of w(0) for the cubic spline / Wendland C2 (float64, 8000 random segments
+#:   and impact parameters in the top third of each band, where the largest are: the
+#:   kernel's kinks, at the centre and the cubic's knot, are what is left; RMS 1e-5 /
+#:   2e-5 and 4e-5 / 7e-5; Simpson's rule below 0.35 was 2.6e-4 / 7.7e-4). Columns through
+#:   the grid, whose slices' errors largely cancel: within 1.5e-5 of the central column
+#:   (the GPU tests). Per ray, the rule is picked by the longest segment any of the
+#:   particle's rays cuts (ray_length_factors);
 #: - above, the kernel's partial column in closed form: exact up to float32 (~1e-6 of w(0)).
 #: The trade: on llvmpipe each kernel evaluation costs about 6% of a point-sampled
 #: frame's resampling, the closed form about 12 evaluations (benchmarks/bench_footprint.py).
