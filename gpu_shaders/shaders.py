@@ -51,6 +51,9 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
     if blend:
         iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel
+    if rule in footprint.BLEND_RULES or blend:   # segment_average's, in units of h:
+        iface.flat("VEC3", "v_ray_centre")    # the centre's x, y and spread
+        iface.flat("VEC2", "v_faces")         # the slice's faces, depth from the centre
     if mass_tiles:
         iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
         iface.flat("FLOAT", "v_depth_share")  # the slice's share over the pixel's volume

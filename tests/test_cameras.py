@@ -18,13 +18,12 @@ from sph_volume_render.operators.api import camera_from_scene
 from sph_volume_render.sph_volume.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.errors import SPHVolumeError
-from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
 W, H = 48, 36
 DIST = 4.0
 FOV = np.radians(45.0)
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
 POINT_EXACT = dict(EXACT, footprint="point")   # (geometry against pixel-centre rays)
 
 
@@ -64,7 +63,7 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
     pixel masses, the box-filtered picture these rays do not see; test_gpu_true_error
     measures that trade.)"""
     p, tf = cloud
-    settings = RenderSettings(transfer=tf, depth_scale=0.5, **POINT_EXACT)
+    settings = RenderSettings(transfer=tf, **dict(POINT_EXACT, depth_scale=0.5))
     rms, worst, res, _ = errors(p, camera(kind), settings)
     assert rms <= 8e-4 and worst <= 4e-2, (rms, worst)
     assert res.grid.ortho == kind.startswith("ortho")
@@ -149,7 +148,7 @@ def test_clip_planes_cut_the_cloud_like_the_reference(cloud, kind):
     0.2, so the test sees a clip that is ignored or misplaced."""
     p, tf = cloud
     cam = camera(kind, near=DIST - 0.3, far=DIST + 0.4)
-    settings = RenderSettings(transfer=tf, depth_scale=0.5, **POINT_EXACT)
+    settings = RenderSettings(transfer=tf, **dict(POINT_EXACT, depth_scale=0.5))
     rms, worst, res, ref = errors(p, cam, settings)
     assert (res.camera.near, res.camera.far) == (cam.near, cam.far)
     assert res.grid.near >= cam.near and res.grid.far <= cam.far * (1 + 1e-15)

@@ -18,11 +18,10 @@ from sph_volume_render.sph_volume.errors import SPHVolumeError
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.reference.continuous import continuous_layers
-from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
 W, H = 24, 18
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
 REF_TOL = 5e-5
 
 

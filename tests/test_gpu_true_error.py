@@ -13,11 +13,10 @@ from tests.shared_data import shared_data
 
 from sph_volume_render.sph_volume.camera import Camera
 from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
-from sph_volume_render.sph_volume.settings import RenderSettings, data_extent
+from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings, data_extent
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
 W, H = 96, 72
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
 
 
 def view_camera(p, direction, up, margin):

@@ -21,13 +21,12 @@ from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.occlusion import opacity_mipmap
 from sph_volume_render.sph_volume.particles import Particles
-from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
 from sph_volume_render.sph_volume.slabs import SlabLayout, SlabPairs
 from sph_volume_render.sph_volume.splatting import plan_splats
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
 W, H = 40, 30
-EXACT = dict(lod_threshold=0.0, occlusion_transmittance=0.0, terminate_transmittance=0.0)
 PER_SLICE_MB = W * H * 8 / 2 ** 20
 SKIPS = ("skip_empty_slabs", "column_ranges", "drop_uncovered", "tight_quads")
 

@@ -24,7 +24,7 @@ float kernel_at(float beta2, float sigma)
   return kernel_w(sqrt(beta2 + sigma * sigma));
 }
 
-#if RULE != RULE_POINT
+#if RULE != RULE_POINT && (RULE != RULE_MASS || BLEND)   /* (rules along the ray) */
 #if BLEND   /* the rule along the ray: a ray rule's own, or the blend band's in RULE_MASS */
 #define SEGMENT_RULE BLEND
 #else
@@ -34,18 +34,19 @@ float kernel_at(float beta2, float sigma)
  * by SEGMENT_RULE */
 float segment_average(vec2 a)
 {
+  /* (in units of h throughout, from the pair's v_ray_centre and v_faces: what does not
+   * depend on the pixel is done once per pair, in the vertex shader) */
   vec2 slope = a * perspective;                 /* dx/dz along the ray */
   float L2 = 1.0 + dot(slope, slope);
   float inv_L = inversesqrt(L2);                /* (one op where sqrt and a division were) */
-  vec2 D = v_centre.xy - a * spread(v_centre.z);  /* particle's offset from the ray */
+  vec2 D = v_ray_centre.xy - a * v_ray_centre.z;  /* particle's offset from the ray */
   float s_c = dot(slope, D) * inv_L;            /* closest approach along the ray */
-  float beta2 = max(dot(D, D) - s_c * s_c, 0.0) * v_inv_h * v_inv_h;
+  float beta2 = max(dot(D, D) - s_c * s_c, 0.0);
   if (beta2 >= SUPPORT * SUPPORT) {
     return 0.0;
   }
-  float L = L2 * inv_L;
-  float sigma0 = ((v_depths.x - v_centre.z) * L - s_c) * v_inv_h;
-  float sigma1 = ((v_depths.z - v_centre.z) * L - s_c) * v_inv_h;
+  vec2 sigma = v_faces * (L2 * inv_L) - s_c;    /* the slice's faces along the ray */
+  float sigma0 = sigma.x, sigma1 = sigma.y;
   float mid = 0.5 * (sigma0 + sigma1);
 #if SEGMENT_RULE == RULE_COLUMN   /* (segments over GAUSS3_BELOW h long: no cancellation) */
   /* only the segment's part inside the support: exactly 0 where the ray misses it in this

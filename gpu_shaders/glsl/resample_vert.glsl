@@ -22,6 +22,10 @@ void main()
 #if BLEND
   v_mass_share = weights.z;
 #endif
+#if RULE != RULE_POINT && (RULE != RULE_MASS || BLEND)   /* segment_average's, units of h */
+  v_ray_centre = vec3(p.xy, spread(p.z)) * v_inv_h;
+  v_faces = (depths.xz - p.z) * v_inv_h;
+#endif
   float R = SUPPORT * p.w;
 #if RULE == RULE_POINT   /* the centre plane only */
   float z_lo = depths.y, z_hi = depths.y;
