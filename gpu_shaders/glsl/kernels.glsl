@@ -3,12 +3,12 @@
  * huge h never overflows float32 here. KERNEL is a define: 0 = M4 cubic spline, 1 = Wendland C2. */
 float kernel_w(float q)
 {
-#if KERNEL == 0
-  if (q < 1.0) {
-    return (1.0 - 1.5 * q * q + 0.75 * q * q * q) * 0.3183098861837907;
-  }
-  float t = max(2.0 - q, 0.0);
-  return 0.25 * t * t * t * 0.3183098861837907;
+#if KERNEL == 0   /* (2 - q)^3 / 4 - (1 - q)^3 with both cubes clamped at 0: no branch, whose
+                  * both sides SIMD lanes would run (llvmpipe: the ray rules' resampling
+                  * 3-6% closer to point sampling's, in-process A/B); float32 within 5.3e-7
+                  * of w(0), the branches' 1.5e-7 */
+  float t = max(2.0 - q, 0.0), u = max(1.0 - q, 0.0);
+  return (0.07957747154594767 * t * t * t - 0.3183098861837907 * u * u * u);
 #else
   float t = max(1.0 - 0.5 * q, 0.0);
   float t2 = t * t;
