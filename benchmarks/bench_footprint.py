@@ -14,7 +14,8 @@ CPU's; on a GPU they are the GPU's (ratios are what to compare).
         [--per-fragment] [--exact] [--size W H]
 
 --exact renders in exact mode (settings.EXACT_MODE, bench_quality.py's baseline: no LOD,
-culling or early ray termination, min footprint 0); --size sets every image's size (bench_quality's is 96 72).
+culling or early ray termination, min footprint 0); --size sets every image's size
+(bench_quality's is 96 72).
 
 --per-fragment adds "average" and "area" with the pixel masses computed in every pair's
 fragments, as before the per-particle atlas (sph_volume/pixel_tiles.py).

@@ -157,10 +157,14 @@ class SlabResampler:
                                     self.footprint)
         share = self.mass_share[particle]
         blend = footprint.blend_rules(rules)
-        blended = (share > 0.0) & (share < 1.0)
-        return {(rule, part): (share == 1.0 if part == 0 else blended & (blend == part))
-                if rule == footprint.MASS else (rules == rule) & (share == 0.0)
-                for rule, part in self.shaders}
+
+        def drawn(rule, part):
+            if rule != footprint.MASS:
+                return (rules == rule) & (share == 0.0)
+            if part == 0:
+                return share == 1.0
+            return (share > 0.0) & (share < 1.0) & (blend == part)
+        return {variant: drawn(*variant) for variant in self.shaders}
 
     def _pixel_tiles(self, plan):
         """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel

@@ -85,7 +85,8 @@ def test_a_fluid_frame_with_half_voxel_particles(dam, mode, footprint):
     assert rms <= FLUID_BOUNDS[footprint][0] and worst <= FLUID_BOUNDS[footprint][1]
     assert res.grid.res_z >= 3 * cubic_slices(res)
     if footprint == "point":
-        _, cubic_worst = errors(p, camera, RenderSettings(transfer=tf, depth_scale=1.0, **kw))
+        cubic = RenderSettings(transfer=tf, **dict(kw, depth_scale=1.0))
+        _, cubic_worst = errors(p, camera, cubic)
         assert cubic_worst > 5 * worst
 
 
