@@ -106,14 +106,11 @@ class SlabResampler:
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
-        self.shaders = {(rule, blend): resample_shader(kernel.glsl_id, kernel.support,
-                                                       TEX_WIDTH, self.layered, rule,
-                                                       TABLE_SHAPE, self._tiled(rule), blend)
-                        for rule, blend in self._variants_in_use()}
+        self.variants = self._variants_in_use()
+        self._shaders = {}   # (rule, blend) -> (shader, its quad), made on first use
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
             slice_depth_texture(grid, TEX_WIDTH)
-        self.batches = {rule: unit_quad(shader) for rule, shader in self.shaders.items()}
         self.pairs_drawn = 0
 
     def resample(self, pairs, layer_base):
@@ -146,6 +143,17 @@ class SlabResampler:
         return [*((rule, 0) for rule in footprint.RAY_RULES), (footprint.MASS, 0),
                 *((footprint.MASS, rule) for rule in footprint.BLEND_RULES)]
 
+    def _shader(self, variant):
+        """A variant's shader (compiled once per process) and its instanced quad, made when
+        a slab first draws with it: a frame without blend-band particles compiles none of
+        the blend variants."""
+        if variant not in self._shaders:
+            rule, blend = variant
+            shader = resample_shader(self.kernel.glsl_id, self.kernel.support, TEX_WIDTH,
+                                     self.layered, rule, TABLE_SHAPE, self._tiled(rule), blend)
+            self._shaders[variant] = shader, unit_quad(shader)
+        return self._shaders[variant]
+
     def _drawn_by_rule(self, pairs):
         """Per shader variant, which of ``pairs`` it draws: a particle with a mass share
         has every pair drawn by the pixel-mass rule, alone (share 1) or with the ray part
@@ -164,7 +172,7 @@ class SlabResampler:
             if part == 0:
                 return share == 1.0
             return (share > 0.0) & (share < 1.0) & (blend == part)
-        return {variant: drawn(*variant) for variant in self.shaders}
+        return {variant: drawn(*variant) for variant in self.variants}
 
     def _pixel_tiles(self, plan):
         """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel
@@ -208,9 +216,10 @@ class SlabResampler:
             self._draw(framebuffer, pairs[mask], variant, layer_base)
 
     def _draw(self, framebuffer, pairs, variant, layer_base=0):
-        grid, shader, rule = self.grid, self.shaders[variant], variant[0]
+        grid, rule = self.grid, variant[0]
         if len(pairs) == 0:
             return
+        shader, batch = self._shader(variant)
         with framebuffer.bind():
             gpu.state.viewport_set(0, 0, grid.res_x, grid.res_y)
             gpu.state.blend_set("ADDITIVE_PREMULT")
@@ -228,6 +237,6 @@ class SlabResampler:
                 shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
-            self._pair_textures = draw_instanced_rows(self.batches[variant], shader, "pairs",
+            self._pair_textures = draw_instanced_rows(batch, shader, "pairs",
                                                       pairs, TEX_WIDTH)
             gpu.state.blend_set("NONE")
