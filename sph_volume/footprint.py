@@ -201,20 +201,14 @@ def ray_length_factors(view, grid, support):
     view = np.asarray(view, np.float64)
     if grid.ortho:
         return np.ones(len(view))
-    x, y, z, radius = view[:, 0], view[:, 1], view[:, 2], support * view[:, 3]
-    z_lo = np.maximum(z - radius, grid.near * 1e-12)   # (a support that holds the eye:
-    z_hi = z + radius                                   #  the window's edges bound it)
-
-    def widest(centre, edges):
-        with np.errstate(over="ignore"):
-            lo = np.minimum((centre - radius) / z_lo, (centre - radius) / z_hi)
-            hi = np.maximum((centre + radius) / z_lo, (centre + radius) / z_hi)
-        lo, hi = np.clip(lo, *edges), np.clip(hi, *edges)
-        return np.maximum(np.abs(lo), np.abs(hi))
-
-    ax = widest(x, (grid.plane_x(0), grid.plane_x(grid.res_x)))
-    ay = widest(y, (grid.plane_y(0), grid.plane_y(grid.res_y)))
-    return np.sqrt(1.0 + ax * ax + ay * ay)
+    radius = support * view[:, 3]
+    # (a support that holds the eye: the window's edges bound it)
+    lo, hi = grid.plane_box(view, radius, np.maximum(view[:, 2] - radius, grid.near * 1e-12))
+    window_lo = [grid.plane_x(0), grid.plane_y(0)]
+    window_hi = [grid.plane_x(grid.res_x), grid.plane_y(grid.res_y)]
+    a = np.maximum(np.abs(np.clip(lo, window_lo, window_hi)),
+                   np.abs(np.clip(hi, window_lo, window_hi)))
+    return np.sqrt(1.0 + np.sum(a * a, axis=1))
 
 
 def blend_rules(rules):

@@ -164,6 +164,27 @@ class PerspectiveGrid:
     def y(self, s_y, z):
         return self.plane_y(s_y) * self.spread(z)
 
+    def plane_box(self, view, radius, z_lo):
+        """The image-plane box (x / spread, y / spread) of the rays that can meet spheres of
+        ``radius`` centred at ``view`` (x, y, depth) between depths z_lo and depth + radius:
+        (lo, hi), each (N, 2), float64. Corners of the sphere's box seen from both depths
+        (z_lo > 0; a tiny one gives huge slopes, for the caller to clip to the window)."""
+        view = np.asarray(view, np.float64)
+        radius = np.asarray(radius, np.float64)[:, None]
+        g_lo = self.spread(z_lo)[:, None]
+        g_hi = self.spread(view[:, 2] + radius[:, 0])[:, None]
+        c = view[:, :2]
+        with np.errstate(over="ignore"):
+            lo = np.minimum((c - radius) / g_lo, (c - radius) / g_hi)
+            hi = np.maximum((c + radius) / g_lo, (c + radius) / g_hi)
+        return lo, hi
+
+    def plane_to_pixel(self, a):
+        """Grid pixel coordinates (s_x, s_y) of image-plane points a (..., 2): s_x(x, z)
+        and s_y(y, z) at a = (x, y) / spread(z)."""
+        a = np.asarray(a, np.float64)   # (spread(1) = 1 for either lens)
+        return np.stack([self.s_x(a[..., 0], 1.0), self.s_y(a[..., 1], 1.0)], axis=-1)
+
     def to_grid(self, view):
         """View points (N, 3) = (x, y, depth) to grid coordinates (N, 3)."""
         view = np.asarray(view, dtype=np.float64)

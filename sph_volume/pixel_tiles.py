@@ -46,18 +46,11 @@ def support_boxes(view, grid, support, margin):
     half a pixel: a pixel's area reaches half a pixel beyond its centre), float64."""
     p = np.asarray(view, np.float64)
     radius = support * p[:, 3]
-    z_lo = np.maximum(p[:, 2] - radius, 0.5 * p[:, 2])
-    z_hi = p[:, 2] + radius
-    first, last = [], []
-    for axis, to_pixel in ((0, grid.s_x), (1, grid.s_y)):
-        ends = [to_pixel(p[:, axis] + side * radius, z) for side in (-1.0, 1.0)
-                for z in (z_lo, z_hi)]
-        lo = np.minimum(ends[0], ends[1]) - margin
-        hi = np.maximum(ends[2], ends[3]) + margin
-        # the pixels j whose centre j + 1/2 lies in [lo, hi]
-        first.append(np.ceil(lo - 0.5))
-        last.append(np.floor(hi - 0.5))
-    return np.column_stack(first).astype(np.int64), np.column_stack(last).astype(np.int64)
+    lo, hi = grid.plane_box(p, radius, np.maximum(p[:, 2] - radius, 0.5 * p[:, 2]))
+    # the pixels j whose centre j + 1/2 lies in [lo - margin, hi + margin]
+    first = np.ceil(grid.plane_to_pixel(lo) - margin - 0.5)
+    last = np.floor(grid.plane_to_pixel(hi) + margin - 0.5)
+    return first.astype(np.int64), last.astype(np.int64)
 
 
 def tile_layout(view, mass_share, grid, support, margin):

@@ -31,7 +31,8 @@ class SplatPlan:
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
     weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above),
                               # pixel-mass share (footprint.mass_shares), the bound on the
-                              # length factor of its rays (footprint.ray_length_factors)
+                              # length factor of its rays (footprint.ray_length_factors;
+                              # 0 for point sampling, which picks no ray rule)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
     footprint: str            # "point", "average" or "area" (footprint.py picks the rules)
@@ -85,9 +86,8 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     w4[:, 1] = wv / vs
     mass_share = mass_shares(v4, grid, footprint)
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
-    # the ray rules' segment lengths: the CPU picks each pair's rule from it, the pixel-mass
-    # shader the rule of a blend-band particle's ray part
-    w4[:, 3] = ray_length_factors(v4, grid, kernel.support)
+    if footprint != "point":   # the ray rules' segment lengths (point sampling has none)
+        w4[:, 3] = ray_length_factors(v4, grid, kernel.support)
     pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":

@@ -17,6 +17,7 @@ from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume import pixel_tiles
 from sph_volume_render.sph_volume.camera import Camera
 from sph_volume_render.sph_volume.particles import Particles
+from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import RenderSettings
 
 W, H = 40, 30
@@ -77,17 +78,8 @@ def test_the_layout_gives_every_particle_its_own_tile():
     view = np.array([[0.0, 0.0, 5.0, 0.01], [0.3, -0.2, 6.0, 0.02], [1.0, 1.0, 5.0, 0.5]])
     share = np.array([1.0, 0.5, 0.0], np.float32)   # the third draws no pixel masses
 
-    class Grid:   # 100 x 100 pixels over tan 1: a pixel is 0.02 depth units wide
-        res_x = res_y = 100
-        tan_x = tan_y = 1.0
-        shift_x = shift_y = 0.0
-
-        def s_x(self, x, z):
-            return (x / z + 1.0) * 50.0
-
-        s_y = s_x
-
-    layout = pixel_tiles.tile_layout(view, share, Grid(), 2.0, 0.51)
+    grid = PerspectiveGrid(100, 100, 10, 1.0, 1.0, 1.0, 10.0)   # a pixel: 0.02 x depth wide
+    layout = pixel_tiles.tile_layout(view, share, grid, 2.0, 0.51)
     assert list(layout.particles) == [0, 1]
     # particle 0: support radius 0.02 = 0.2 px about x = 50 -> pixels 49..50 with margin
     assert list(layout.box[0]) == [49, 49]
