@@ -80,15 +80,14 @@ def timed(particles, camera, size, settings):
 
 
 def rule_mix(plan, grid):
-    """Shares of the (particle, slice) pairs per footprint rule (the default footprint)."""
+    """Shares of the (particle, slice) pairs per shader variant (the default footprint)."""
     particle, k = plan.pairs[:, 0].astype(np.int64), plan.pairs[:, 1].astype(np.int64)
-    share = plan.mass_share[particle]
-    rules = footprint.ray_rules(plan.view[particle, 3], np.diff(grid.slice_edges())[k],
-                                plan.weights[particle, 3])
-    parts = [f"pixel mass {np.mean(share == 1):.0%}",
-             f"blend {np.mean((share > 0) & (share < 1)):.0%}"]
-    for rule in footprint.RAY_RULES:   # (a blend's ray part is drawn with its pixel mass)
-        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean((rules == rule) & (share == 0)):.0%}")
+    drawn = footprint.pairs_by_variant(plan.view[particle, 3], np.diff(grid.slice_edges())[k],
+                                       plan.weights[particle, 3], plan.mass_share[particle])
+    blend = sum(np.mean(drawn[(footprint.MASS, rule)]) for rule in footprint.SEGMENT_RULES)
+    parts = [f"pixel mass {np.mean(drawn[(footprint.MASS, 0)]):.0%}", f"blend {blend:.0%}"]
+    for rule in footprint.RAY_RULES:
+        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean(drawn[(rule, 0)]):.0%}")
     return ", ".join(parts)
 
 

@@ -106,7 +106,6 @@ class SlabResampler:
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
-        self.variants = self._variants_in_use()
         self._shaders = {}   # (rule, blend) -> (shader, its quad), made on first use
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
@@ -134,15 +133,6 @@ class SlabResampler:
         self.pairs_drawn += len(pairs)
         return self.texture
 
-    def _variants_in_use(self):
-        """Every (rule, blend) shader variant a pair may need, in a fixed order (shaders are
-        cached): the ray rules, the pixel-mass rule alone (blend 0), and with each of
-        footprint.BLEND_RULES for the ray part of a blend-band particle."""
-        if self.footprint == "point":
-            return [(footprint.POINT, 0)]
-        return [*((rule, 0) for rule in footprint.RAY_RULES), (footprint.MASS, 0),
-                *((footprint.MASS, rule) for rule in footprint.BLEND_RULES)]
-
     def _shader(self, variant):
         """A variant's shader (compiled once per process) and its instanced quad, made when
         a slab first draws with it: a frame without blend-band particles compiles none of
@@ -155,24 +145,12 @@ class SlabResampler:
         return self._shaders[variant]
 
     def _drawn_by_rule(self, pairs):
-        """Per shader variant, which of ``pairs`` it draws: a particle with a mass share
-        has every pair drawn by the pixel-mass rule, alone (share 1) or with the ray part
-        of the blend band by the pair's ray rule; the others by their ray rules (picked
-        per pair by the slice's thickness over h)."""
+        """Per shader variant, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
-        rules = footprint.ray_rules(self.h[particle], thickness, self.length_factor[particle],
-                                    self.footprint)
-        share = self.mass_share[particle]
-        blend = footprint.blend_rules(rules)
-
-        def drawn(rule, part):
-            if rule != footprint.MASS:
-                return (rules == rule) & (share == 0.0)
-            if part == 0:
-                return share == 1.0
-            return (share > 0.0) & (share < 1.0) & (blend == part)
-        return {variant: drawn(*variant) for variant in self.variants}
+        return footprint.pairs_by_variant(self.h[particle], thickness,
+                                          self.length_factor[particle],
+                                          self.mass_share[particle], self.footprint)
 
     def _pixel_tiles(self, plan):
         """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel

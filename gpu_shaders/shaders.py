@@ -35,23 +35,26 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
     nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles`` (pixel-mass rule):
     fetch the pixel masses from the frame's atlas (pixel_tiles.py). ``blend`` (pixel-mass
-    rule): 0, or the ray rule (footprint.BLEND_RULES) of a blend-band particle's rest, a
-    variant of its own: the code of a branch never taken still slowed every pixel-mass
+    rule): 0, or the ray rule (footprint.SEGMENT_RULES) of a blend-band particle's rest,
+    a variant of its own: the code of a branch never taken still slowed every pixel-mass
     fragment by a third on llvmpipe."""
     if mass_tiles and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas")
-    if blend and (rule != footprint.MASS or blend not in footprint.BLEND_RULES):
+    if blend and (rule != footprint.MASS or blend not in footprint.SEGMENT_RULES):
         raise ValueError(f"no blend of rule {rule} with rule {blend}")
     mass = rule == footprint.MASS
-    iface = gpu.types.GPUStageInterfaceInfo(
-        f"sph_resample_iface_{int(mass)}{int(mass_tiles)}{int(bool(blend))}")
+    # the rule segment_average integrates along the ray by (0: none in this shader)
+    segment = blend or (rule if rule in footprint.SEGMENT_RULES else 0)
+    # (named by its members: two layouts under one name can clash in the backend)
+    members = "".join(str(int(bool(flag))) for flag in (mass_tiles, blend, segment))
+    iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{members}")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
     iface.flat("FLOAT", "v_inv_h")
     iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
     if blend:
         iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel
-    if rule in footprint.BLEND_RULES or blend:   # segment_average's, in units of h:
+    if segment:   # segment_average's, in units of h:
         iface.flat("VEC3", "v_ray_centre")    # the centre's x, y and spread
         iface.flat("VEC2", "v_faces")         # the slice's faces, depth from the centre
     if mass_tiles:
@@ -61,7 +64,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     _defines(info, _table_defines(support, table_shape)
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
-                ("MASS_TILES", int(mass_tiles)), ("BLEND", int(blend))))
+                ("MASS_TILES", int(mass_tiles)), ("BLEND", int(blend)),
+                ("SEGMENT_RULE", int(segment))))
     _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
     if rule == footprint.MASS:
         info.sampler(5, "FLOAT_2D", "line_tables")
@@ -81,7 +85,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                                *(("mass_lines.glsl",) if mass else ()), "resample_vert.glsl"))
     lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
     info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
-                                 *(("partial_column.glsl",) if footprint.COLUMN in (rule, blend)
+                                 *(("partial_column.glsl",) if segment == footprint.COLUMN
                                    else ()),
                                  *(("mass_lines.glsl",) if mass else ()), *lateral,
                                  "resample_frag.glsl"))

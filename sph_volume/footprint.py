@@ -130,9 +130,11 @@ def _partial_shell(kernel, lo, hi):
 POINT, GAUSS2, GAUSS3, COLUMN, MASS = range(5)
 RAY_RULES = (POINT, GAUSS2, GAUSS3, COLUMN)   # one ray per pixel; MASS: pixel areas
 RULE_NAMES = ("point", "gauss 2", "gauss 3", "column", "pixel mass")
-#: The ray rules a blend-band particle's ray part takes in the pixel-mass shader (one
-#: shader variant each; segments under MIDPOINT_BELOW, rare there, take 2 nodes).
-BLEND_RULES = (GAUSS2, GAUSS3, COLUMN)
+#: The ray rules that average w along the slice's segment of the ray (segment_average in
+#: resample_frag.glsl); a blend-band particle's ray part takes one of them in the
+#: pixel-mass shader (one variant each; segments under MIDPOINT_BELOW, rare there, take 2
+#: nodes).
+SEGMENT_RULES = (GAUSS2, GAUSS3, COLUMN)
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
 #: far side's):
@@ -212,8 +214,37 @@ def ray_length_factors(view, grid, support):
 
 
 def blend_rules(rules):
-    """The ray rule of a blend-band pair's ray part (BLEND_RULES) from its ray_rules."""
+    """The ray rule of a blend-band pair's ray part (SEGMENT_RULES) from its ray_rules."""
     return np.where(rules == POINT, GAUSS2, rules).astype(np.int8)
+
+
+def shader_variants(footprint="average"):
+    """Every (rule, blend) shader variant a footprint's pairs may need, in the fixed order
+    they are drawn in (every voxel then sums its contributions in the same order on every
+    path): the ray rules, the pixel-mass rule alone (blend 0), and with each of
+    SEGMENT_RULES for the ray part of a blend-band particle."""
+    if footprint == "point":
+        return [(POINT, 0)]
+    return [*((rule, 0) for rule in RAY_RULES), (MASS, 0),
+            *((MASS, rule) for rule in SEGMENT_RULES)]
+
+
+def pairs_by_variant(h, thickness, length_factor, mass_share, footprint="average"):
+    """Per shader variant, which (particle, slice) pairs it draws, from each pair's
+    particle h, length factor and pixel-mass share and its slice's thickness: a particle
+    with a mass share has every pair drawn by the pixel-mass rule, alone (share 1) or with
+    the ray part of the blend band by the pair's ray rule; the others by their ray rules."""
+    rules = ray_rules(h, thickness, length_factor, footprint)
+    blend = blend_rules(rules)
+    share = np.asarray(mass_share)
+
+    def drawn(rule, part):
+        if rule != MASS:
+            return (rules == rule) & (share == 0.0)
+        if part == 0:
+            return share == 1.0
+        return (share > 0.0) & (share < 1.0) & (blend == part)
+    return {variant: drawn(*variant) for variant in shader_variants(footprint)}
 
 
 def ray_rules(h, thickness, length_factor, footprint="average"):

@@ -24,14 +24,9 @@ float kernel_at(float beta2, float sigma)
   return kernel_w(sqrt(beta2 + sigma * sigma));
 }
 
-#if RULE != RULE_POINT && (RULE != RULE_MASS || BLEND)   /* (rules along the ray) */
-#if BLEND   /* the rule along the ray: a ray rule's own, or the blend band's in RULE_MASS */
-#define SEGMENT_RULE BLEND
-#else
-#define SEGMENT_RULE RULE
-#endif
+#if SEGMENT_RULE
 /* average of w along the ray x = a g(z) between the slice's depths, lengths in units of h,
- * by SEGMENT_RULE */
+ * by SEGMENT_RULE (a ray rule's own, or the blend band's BLEND in RULE_MASS; 0: none) */
 float segment_average(vec2 a)
 {
   /* (in units of h throughout, from the pair's v_ray_centre and v_faces: what does not

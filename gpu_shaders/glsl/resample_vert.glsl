@@ -22,7 +22,7 @@ void main()
 #if BLEND
   v_mass_share = weights.z;
 #endif
-#if RULE != RULE_POINT && (RULE != RULE_MASS || BLEND)   /* segment_average's, units of h */
+#if SEGMENT_RULE   /* segment_average's, in units of h */
   v_ray_centre = vec3(p.xy, spread(p.z)) * v_inv_h;
   v_faces = (depths.xz - p.z) * v_inv_h;
 #endif
