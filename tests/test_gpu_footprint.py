@@ -26,7 +26,7 @@ from sph_volume_render.sph_volume.camera import Camera
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
-from sph_volume_render.sph_volume.settings import RenderSettings
+from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings
 from tests.footprint_expect import (grid_columns, grid_integral, image_mass, pixel_rays,
                                     ray_columns)
 
@@ -46,9 +46,8 @@ def one_particle(h_voxels, depth, kernel, seed, rule="area", slope=(0.0, 0.0), s
     offset += depth * np.array([slope[0], 0.0, slope[1]])   # world x right, z up
     h = h_voxels * voxel
     p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
-    settings = RenderSettings(footprint=rule, kernel=kernel, lod_threshold=0.0,
-                              occlusion_transmittance=0.0,
-                              terminate_transmittance=0.0, depth_scale=depth_scale)
+    settings = RenderSettings(**dict(EXACT_MODE, footprint=rule, kernel=kernel,
+                                     depth_scale=depth_scale))
     res = render(p, camera, *size, settings, keep_grid=True)
     return res, res.camera.to_view(offset[None, :])[0], h
 
@@ -145,9 +144,8 @@ def test_columns_through_thick_slices_are_the_analytic_columns(kernel, depth, h_
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average",
                                   depth_scale=depth_scale)
     slices = res.plan.pairs[:, 1].astype(np.int64)
-    factor = footprint.ray_length_factors(res.plan.view, res.grid, get_kernel(kernel).support)
     rules = footprint.ray_rules(np.full(len(slices), h), np.diff(res.grid.slice_edges())[slices],
-                                factor[0])
+                                res.plan.weights[0, 3])   # (the resampler's length factor)
     assert np.mean(rules == footprint.COLUMN) > 0.6
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
     assert np.abs(gpu - expected).max() <= 2e-5 * central
