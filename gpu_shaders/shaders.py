@@ -46,7 +46,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     # the rule segment_average integrates along the ray by (0: none in this shader)
     segment = blend or (rule if rule in footprint.SEGMENT_RULES else 0)
     # (named by its members: two layouts under one name can clash in the backend)
-    members = "".join(str(int(bool(flag))) for flag in (mass_tiles, blend, segment))
+    members = f"{int(bool(mass_tiles))}{int(bool(blend))}{segment}"
     iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{members}")
     iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
@@ -56,7 +56,10 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel
     if segment:   # segment_average's, in units of h:
         iface.flat("VEC3", "v_ray_centre")    # the centre's x, y and spread
+    if segment == footprint.COLUMN:
         iface.flat("VEC2", "v_faces")         # the slice's faces, depth from the centre
+    elif segment:
+        iface.flat("VEC3", "v_nodes")         # the Gauss nodes' depths from the centre
     if mass_tiles:
         iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
         iface.flat("FLOAT", "v_depth_share")  # the slice's share over the pixel's volume

@@ -5,7 +5,7 @@
  *             average where the slice is much thinner than h);
  *  GAUSS2, GAUSS3  W averaged along the pixel-centre ray over the slice's depth interval
  *             by 2- or 3-node Gauss-Legendre (short segments: a difference of G would
- *             cancel in float32);
+ *             cancel in float32), its nodes on depth planes the pair's rays share;
  *  COLUMN     that average from the closed-form partial column G (partial_column.glsl):
  *             (G(s1) - G(s0)) / (s1 - s0);
  *  MASS       the particle's mass in the pixel (the kernel's projection along the ray
@@ -24,13 +24,13 @@ float kernel_at(float beta2, float sigma)
   return kernel_w(sqrt(beta2 + sigma * sigma));
 }
 
-#if SEGMENT_RULE
-/* average of w along the ray x = a g(z) between the slice's depths, lengths in units of h,
- * by SEGMENT_RULE (a ray rule's own, or the blend band's BLEND in RULE_MASS; 0: none) */
+#if SEGMENT_RULE == RULE_COLUMN
+/* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
+ * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */
 float segment_average(vec2 a)
 {
-  /* (in units of h throughout, from the pair's v_ray_centre and v_faces: what does not
-   * depend on the pixel is done once per pair, in the vertex shader) */
+  /* (from the pair's v_ray_centre and v_faces: what does not depend on the pixel is done
+   * once per pair, in the vertex shader) */
   vec2 slope = a * perspective;                 /* dx/dz along the ray */
   float L2 = 1.0 + dot(slope, slope);
   float inv_L = inversesqrt(L2);                /* (one op where sqrt and a division were) */
@@ -41,26 +41,37 @@ float segment_average(vec2 a)
     return 0.0;
   }
   vec2 sigma = v_faces * (L2 * inv_L) - s_c;    /* the slice's faces along the ray */
-  float sigma0 = sigma.x, sigma1 = sigma.y;
-  float mid = 0.5 * (sigma0 + sigma1);
-#if SEGMENT_RULE == RULE_COLUMN   /* (segments over GAUSS3_BELOW h long: no cancellation) */
   /* only the segment's part inside the support: exactly 0 where the ray misses it in this
    * slice (whatever the quad's margin) */
   float chord = sqrt(SUPPORT * SUPPORT - beta2);
-  float lo = max(sigma0, -chord), hi = min(sigma1, chord);
+  float lo = max(sigma.x, -chord), hi = min(sigma.y, chord);
   if (hi <= lo) {
     return 0.0;
   }
-  return column_between(beta2, lo, hi) / (sigma1 - sigma0);
-#elif SEGMENT_RULE == RULE_GAUSS3   /* 5/18, 8/18, 5/18 (no division). Nodes outside the
-                                     * support add exactly 0; clipping measured no closer */
-  float x = 0.3872983346207417 * (sigma1 - sigma0);
-  return 0.2777777777777778 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x))
-         + 0.4444444444444444 * kernel_at(beta2, mid);
-#else   /* GAUSS2 (a blend-band particle's segments under MIDPOINT_BELOW too: as close):
-         * the nodes' weights over the segment's length, 1/2, 1/2 */
-  float x = 0.2886751345948129 * (sigma1 - sigma0);
-  return 0.5 * (kernel_at(beta2, mid - x) + kernel_at(beta2, mid + x));
+  return column_between(beta2, lo, hi) / (sigma.y - sigma.x);
+}
+#elif SEGMENT_RULE
+float node_w(vec2 offset, vec2 slope, float dz)
+{
+  /* w where the ray crosses the depth plane dz (units of h from the centre's depth) */
+  return kernel_w(length(vec3(offset + slope * dz, dz)));
+}
+
+/* average of w along the ray x = a g(z) between the slice's depths by Gauss-Legendre
+ * (SEGMENT_RULE GAUSS2 or GAUSS3: a ray rule's own, or the blend band's BLEND in
+ * RULE_MASS). Arc length along a ray is depth times its length factor, so the nodes along
+ * every ray lie on the same depth planes, v_nodes (set once per pair): w at each node is
+ * a point sample, as cheap as RULE_POINT's. */
+float segment_average(vec2 a)
+{
+  vec2 slope = a * perspective;                   /* dx/dz along the ray, units of h */
+  vec2 offset = a * v_ray_centre.z - v_ray_centre.xy;  /* the ray at the centre's depth */
+#if SEGMENT_RULE == RULE_GAUSS3   /* weights 5/18, 8/18, 5/18 */
+  return 0.2777777777777778 * (node_w(offset, slope, v_nodes.x)
+                               + node_w(offset, slope, v_nodes.z))
+         + 0.4444444444444444 * node_w(offset, slope, v_nodes.y);
+#else   /* GAUSS2 (a blend-band particle's segments under MIDPOINT_BELOW too: as close) */
+  return 0.5 * (node_w(offset, slope, v_nodes.x) + node_w(offset, slope, v_nodes.y));
 #endif
 }
 #endif

@@ -24,7 +24,14 @@ void main()
 #endif
 #if SEGMENT_RULE   /* segment_average's, in units of h */
   v_ray_centre = vec3(p.xy, spread(p.z)) * v_inv_h;
-  v_faces = (depths.xz - p.z) * v_inv_h;
+  vec2 faces = (depths.xz - p.z) * v_inv_h;   /* the slice's, depth from the centre */
+#if SEGMENT_RULE == RULE_COLUMN
+  v_faces = faces;
+#else   /* the Gauss-Legendre nodes' depth planes (GAUSS2: x and y) */
+  float node = SEGMENT_RULE == RULE_GAUSS3 ? 0.3872983346207417 : 0.2886751345948129;
+  v_nodes = 0.5 * (faces.x + faces.y) + vec3(-node, SEGMENT_RULE == RULE_GAUSS3 ? 0.0 : node,
+                                             node) * (faces.y - faces.x);
+#endif
 #endif
   float R = SUPPORT * p.w;
 #if RULE == RULE_POINT   /* the centre plane only */
