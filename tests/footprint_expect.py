@@ -66,3 +66,19 @@ def image_mass(grid, columns, depth):
     L = grid.ray_length_factor(s[0][None, :], s[1][:, None])
     area = (2.0 * grid.tan_x / grid.res_x) * (2.0 * grid.tan_y / grid.res_y) * depth ** 2
     return float(np.sum(columns * area / L))
+
+
+def ray_points(a, z):
+    """Points (a_x z, a_y z, z) of the rays a (..., 2) at depths z (n,): (..., n, 3)."""
+    a = np.asarray(a, np.float64)[..., None, :]
+    z = np.asarray(z, np.float64)
+    depth = np.broadcast_to(z[:, None], a.shape[:-2] + (len(z), 1))
+    return np.concatenate([a * z[:, None], depth], -1)
+
+
+def gauss_average(kernel, centre, h, a, z0, z1, nodes):
+    """The average of W along the rays a between depths z0 and z1 by ``nodes``-point
+    Gauss-Legendre in depth (arc length is depth times the ray's length factor)."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    r = np.linalg.norm(ray_points(a, 0.5 * (z0 + z1) + 0.5 * (z1 - z0) * x) - centre, axis=-1)
+    return np.sum(kernel(r, h) * w, axis=-1) / 2.0

@@ -27,8 +27,8 @@ from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings
-from tests.footprint_expect import (grid_columns, grid_integral, image_mass, pixel_rays,
-                                    ray_columns)
+from tests.footprint_expect import (gauss_average, grid_columns, grid_integral, image_mass,
+                                    pixel_rays, ray_columns, ray_points)
 
 W, H = 24, 18
 FOV = np.radians(30.0)
@@ -130,6 +130,58 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
     assert not res.plan.mass_share.any()   # one ray per pixel
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
     assert np.abs(gpu - expected).max() <= 2e-5 * central
+
+
+#: Per voxel, the documented bound of each ray rule against the exact average (footprint.py:
+#: the larger, Wendland C2's; 2 nodes up to 0.3 h, 3 nodes up to 0.7 h).
+VOXEL_BOUND = {footprint.GAUSS2: 3.9e-4, footprint.GAUSS3: 7.7e-4, footprint.COLUMN: 2e-6}
+
+
+def _voxel_errors(res, centre, h, kernel):
+    """Largest |GPU voxel - expected| over W(0), against the float64 twin of each slice's
+    rule (its Gauss nodes in depth, the exact average for the closed form, the centre
+    plane for the midpoint) and per rule against the exact average over the slice."""
+    grid, k = res.grid, get_kernel(kernel)
+    values = res.read_grid()[..., 1] / VOLUME
+    edges, a = grid.slice_edges(), pixel_rays(grid, 1)[:, :, 0]
+    length = np.sqrt(1.0 + np.sum(a * a, axis=-1))
+    twin_error, exact_error = 0.0, {}
+    for s in np.unique(res.plan.pairs[:, 1].astype(np.int64)):
+        z0, z1 = edges[s], edges[s + 1]
+        exact = ray_columns(k, centre, h, a, z0, z1) / (length * (z1 - z0))
+        rule = int(footprint.ray_rules(np.array([h]), np.array([z1 - z0]),
+                                       res.plan.weights[0, 3])[0])
+        if rule == footprint.POINT:
+            point = ray_points(a, [grid.slice_centres()[s]])[..., 0, :]
+            twin = k(np.linalg.norm(point - centre, axis=-1), h)
+        elif rule == footprint.COLUMN:
+            twin = exact
+        else:
+            twin = gauss_average(k, centre, h, a, z0, z1, 2 if rule == footprint.GAUSS2 else 3)
+        twin_error = max(twin_error, np.abs(values[s] - twin).max())
+        exact_error[rule] = max(exact_error.get(rule, 0.0), np.abs(values[s] - exact).max())
+    w0 = k(0.0, h)
+    return twin_error / w0, {rule: e / w0 for rule, e in exact_error.items()}
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels", [1.5, 4.0, 12.0])
+@pytest.mark.parametrize("slope", [(0.0, 0.0), (0.15, 0.1)])
+def test_voxels_hold_the_kernel_averaged_over_their_depth_interval(kernel, depth, h_voxels,
+                                                                   slope):
+    """Every voxel, not only every column: the 2- and 3-node rules sample w on their nodes'
+    depth planes, drawn over the rays that meet the support there. Against the float64
+    twin of each slice's rule, measured up to 9e-7 of W(0) (float32), bound 2e-6; quads
+    over half the nodes' depth range lose up to 1.2e-5. Against the exact average, each
+    rule within its documented bound (measured up to 9.6e-5: 3 nodes, Wendland, off axis)."""
+    res, centre, h = one_particle(h_voxels, depth, kernel, seed=17, rule="average",
+                                  slope=slope)
+    twin_error, exact_error = _voxel_errors(res, centre, h, kernel)
+    assert twin_error <= 2e-6
+    assert {footprint.GAUSS2, footprint.GAUSS3} & set(exact_error)
+    for rule, error in exact_error.items():
+        assert error <= VOXEL_BOUND[rule], footprint.RULE_NAMES[rule]
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
