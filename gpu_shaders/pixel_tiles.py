@@ -36,11 +36,11 @@ class PixelTiles:
             shader.uniform_sampler("pixel_cdf", table("pixel_cdf"))
             bind_view(shader, grid)
             shader.uniform_float("atlas_res", tuple(float(r) for r in layout.atlas_res))
-            shader.uniform_int("tile_size", layout.size)
             self.batch = unit_quad(shader)
-            self.id_textures = draw_instanced_rows(
-                self.batch, shader, "tile_particles",
-                layout.particles.astype(np.float32)[:, None], TEX_WIDTH)
+            # (plan index, box width, box height) per instance: each quad is its own box
+            rows = np.column_stack([layout.particles, layout.extent]).astype(np.float32)
+            self.id_textures = draw_instanced_rows(self.batch, shader, "tile_particles", rows,
+                                                   TEX_WIDTH, fmt="RGBA32F")
 
     def bind(self, shader):
         """Hand the atlas to a pixel-mass resampling shader (MASS_TILES)."""

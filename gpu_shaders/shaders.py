@@ -150,7 +150,6 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     info.sampler(6, "FLOAT_2D", "pixel_cdf")
     _view_push_constants(info)
     info.push_constant("VEC2", "atlas_res")
-    info.push_constant("INT", "tile_size")
     info.fragment_out(0, "VEC4", "frag_mass")
     info.vertex_source(sources("texel_of.glsl", "pixel_tiles_vert.glsl"))
     info.fragment_source(sources("view_rays.glsl", "mass_lines.glsl", edge_nodes_glsl(),

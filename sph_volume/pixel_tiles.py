@@ -28,6 +28,8 @@ class TileLayout:
     atlas: np.ndarray       # (M, 2) int64: the tile's first texel (x, y) in the atlas
     size: int               # K: every tile is K x K pixels (the widest box)
     atlas_res: tuple        # (width, height) of the atlas in texels
+    extent: np.ndarray      # (M, 2) int64: each box's width and height in pixels (<= K):
+                            # the tile pass writes only these (beyond, the masses are 0)
 
     def rows(self, n_particles):
         """(n_particles, 4) float32 rows for the shaders: (box x, box y, atlas x, atlas y);
@@ -68,4 +70,4 @@ def tile_layout(view, mass_share, grid, support, margin):
     slot = np.arange(len(particles))
     atlas = np.column_stack([slot % per_row, slot // per_row]) * size
     width = min(len(particles), per_row) * size
-    return TileLayout(particles, first, atlas, size, (width, rows * size))
+    return TileLayout(particles, first, atlas, size, (width, rows * size), last - first + 1)
