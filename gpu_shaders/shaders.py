@@ -46,12 +46,16 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     # the rule segment_average integrates along the ray by (0: none in this shader)
     segment = blend or (rule if rule in footprint.SEGMENT_RULES else 0)
     # (named by its members: two layouts under one name can clash in the backend)
-    members = f"{int(bool(mass_tiles))}{int(bool(blend))}{segment}"
+    # the particle and slice as they are (the point rule's fragments and pixel masses
+    # computed per fragment; the others read what the vertex shader made of them)
+    raw = rule == footprint.POINT or (mass and not mass_tiles)
+    members = f"{int(bool(mass_tiles))}{int(bool(blend))}{segment}{int(raw)}"
     iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{members}")
-    iface.flat("VEC3", "v_centre")
     iface.flat("VEC2", "v_weights")
-    iface.flat("FLOAT", "v_inv_h")
-    iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
+    if raw:
+        iface.flat("VEC3", "v_centre")
+        iface.flat("FLOAT", "v_inv_h")
+        iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
     if blend:
         iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel
     if segment:   # segment_average's, in units of h:
@@ -68,7 +72,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
                 ("MASS_TILES", int(mass_tiles)), ("BLEND", int(blend)),
-                ("SEGMENT_RULE", int(segment))))
+                ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
     _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
     if rule == footprint.MASS:
         info.sampler(5, "FLOAT_2D", "line_tables")

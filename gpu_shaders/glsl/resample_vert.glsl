@@ -19,9 +19,12 @@ void main()
   vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
   /* front, centre, back depth and thickness (float64 on the CPU); row 0 is a ghost */
   vec4 depths = texelFetch(slice_depths, texel_of(k + 1), 0);
+  float inv_h = 1.0 / p.w;
+#if RAW_PAIR
   v_centre = p.xyz;
-  v_inv_h = 1.0 / p.w;
+  v_inv_h = inv_h;
   v_depths = depths;
+#endif
   vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
   /* the whole weight: a particle with a pixel-mass share (weights.z) is drawn by RULE_MASS
    * alone, whose fragments blend that share with one ray per pixel */
@@ -30,8 +33,8 @@ void main()
   v_mass_share = weights.z;
 #endif
 #if SEGMENT_RULE   /* segment_average's, in units of h */
-  v_ray_centre = vec3(p.xy, spread(p.z)) * v_inv_h;
-  vec2 faces = (depths.xz - p.z) * v_inv_h;   /* the slice's, depth from the centre */
+  v_ray_centre = vec3(p.xy, spread(p.z)) * inv_h;
+  vec2 faces = (depths.xz - p.z) * inv_h;   /* the slice's, depth from the centre */
 #if SEGMENT_RULE == RULE_COLUMN
   v_faces = faces;
 #else   /* the Gauss-Legendre nodes' depth planes (GAUSS2: x and y) */
@@ -79,7 +82,7 @@ void main()
   s_lo = max(s_lo, tile.xy);
   s_hi = min(s_hi, tile.xy + float(tile_size));
   v_tile = tile.zw - tile.xy;
-  v_depth_share = depth_share_per_volume(p.xyz, v_inv_h, depths);
+  v_depth_share = depth_share_per_volume(p.xyz, inv_h, depths);
 #endif
   vec2 s = mix(s_lo, s_hi, 0.5 * corner + 0.5);
   gl_Position = vec4(s / grid_res * 2.0 - 1.0, 0.0, 1.0);
