@@ -149,8 +149,11 @@ SEGMENT_RULES = (GAUSS2, GAUSS3, COLUMN)
 #:   (the GPU tests). Per ray, the rule is picked by the longest segment any of the
 #:   particle's rays cuts (ray_length_factors);
 #: - above, the kernel's partial column in closed form: exact up to float32 (~1e-6 of w(0)).
-#: The trade: on llvmpipe each kernel evaluation costs about 6% of a point-sampled
-#: frame's resampling, the closed form about 12 evaluations (benchmarks/bench_footprint.py).
+#: Arc length along a ray is depth times its length factor, so the Gauss nodes of every
+#: ray through a slice lie on the same depth planes: each node is a point sample, as
+#: cheap as point sampling's one, drawn over the rays that meet the support on those
+#: planes (resample_vert.glsl). The closed form costs about 12 evaluations
+#: (benchmarks/bench_footprint.py has what each rule costs against point sampling).
 MIDPOINT_BELOW = 0.01
 GAUSS2_BELOW = 0.3
 GAUSS3_BELOW = 0.7
