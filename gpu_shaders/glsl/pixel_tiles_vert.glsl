@@ -1,6 +1,6 @@
-/* One instance = one particle with pixel masses: a quad over its box's corner of its K x K
- * tile of the atlas (sph_volume/pixel_tiles.py: box and tile from the CPU, in float64; the
- * texels beyond its box stay 0, its masses there). */
+/* One instance = one particle with pixel masses: a quad over its own box, the corner of its
+ * K x K tile of the atlas (sph_volume/pixel_tiles.py: box and tile from the CPU, in
+ * float64; the tile's texels beyond the box stay 0, the particle's masses there). */
 void main()
 {
   vec4 row = texelFetch(tile_particles, texel_of(gl_InstanceID), 0);   /* id, box size */

@@ -19,11 +19,6 @@
  *             rules drawing the same pairs.
  *             With MASS_TILES the pixel masses were computed once per particle into an
  *             atlas (sph_volume/pixel_tiles.py) and the slice's share once per pair. */
-float kernel_at(float beta2, float sigma)
-{
-  return kernel_w(sqrt(beta2 + sigma * sigma));
-}
-
 #if SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
  * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */

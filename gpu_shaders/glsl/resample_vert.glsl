@@ -1,7 +1,8 @@
 /* One instance = one (particle, slice) pair: a quad over every pixel whose ray can meet the
  * particle's support inside the slice's depth interval [z0, z1] (point sampling: its
- * centre plane; the Gauss rules: between their outer nodes' planes), routed to that slice with gl_Layer (relative to the resident slab) where
- * LAYERED is 1; where it is 0 the draw's framebuffer is that one slice's layer.
+ * centre plane; the Gauss rules: between their outer nodes' planes), routed to that slice
+ * with gl_Layer (relative to the resident slab) where LAYERED is 1; where it is 0 the
+ * draw's framebuffer is that one slice's layer.
  * Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide; slice depths
  * (front, centre, back) were computed in float64 on the CPU. */
 #if SEGMENT_RULE == RULE_GAUSS3   /* the outer Gauss-Legendre nodes, from the segment's middle
