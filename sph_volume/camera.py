@@ -73,6 +73,11 @@ class Camera:
         """Width of a pixel's column at depth z for an image res_y pixels high."""
         return 2.0 * self.tan_y * self.spread(depth) / float(res_y)
 
+    def voxel_width_at(self, points, res_y):
+        """voxel_width at each world point's depth (points behind the near plane: at it),
+        before any grid is fitted (a voxel is as deep as it is wide)."""
+        return self.voxel_width(np.maximum(self.to_view(points)[:, 2], self.near), res_y)
+
     def to_view(self, points):
         """World points (N, 3) to view coordinates (x, y, depth) with depth > 0 in front."""
         v = (np.asarray(points, dtype=np.float64) - self.position) @ self.rotation

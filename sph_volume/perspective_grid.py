@@ -68,8 +68,7 @@ def auto_depth_scale(camera, positions, support_radii, res_y):
     paper's cubic voxels."""
     if len(positions) == 0:
         return 1.0
-    depth = np.maximum(camera.to_view(positions)[:, 2], camera.near)
-    voxels = np.asarray(support_radii, np.float64) / camera.voxel_width(depth, res_y)
+    voxels = np.asarray(support_radii, np.float64) / camera.voxel_width_at(positions, res_y)
     small = float(np.quantile(voxels, AUTO_QUANTILE))
     return float(np.clip(small / AUTO_SLICES_PER_SUPPORT, 1.0 / AUTO_MAX_SLICE_FACTOR, 1.0))
 

@@ -166,8 +166,8 @@ def with_min_footprint(particles, camera, grid_res_y, min_voxels, depth_scale=1.
     # a voxel at depth z is 2 z tan(fov_y / 2) / res_y wide (and as deep; ortho: the same
     # at every depth): no need to know near and far yet, which are fitted afterwards to
     # the widened supports
-    depth = np.maximum(camera.to_view(particles.positions)[:, 2], camera.near)
-    floor = min_voxels * camera.voxel_width(depth, grid_res_y) * max(1.0, depth_scale)
+    floor = min_voxels * camera.voxel_width_at(particles.positions, grid_res_y) \
+        * max(1.0, depth_scale)
     h = particles.smoothing_length
     if not np.any(h < floor):
         return particles
