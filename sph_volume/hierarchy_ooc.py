@@ -117,6 +117,25 @@ def plan_buckets(counts, max_bucket):
     return bucket, sizes
 
 
+def scatter(cols, names, bucket_of, n_buckets, tmp, chunk):
+    """Append each chunk's rows of the columns ``names`` to their buckets' files
+    ``tmp / f"{bucket}.{name}.bin"``, in the input's own dtype (float32 input scatters at
+    half the bytes); ``bucket_of(positions)`` gives each row's bucket."""
+    for a, b in _chunks(len(cols["positions"]), chunk):
+        blocks = {name: cols[name].read(a, b) for name in names}
+        which = bucket_of(blocks["positions"])
+        order = np.argsort(which, kind="stable")
+        cuts = np.searchsorted(which[order], np.arange(n_buckets + 1))
+        blocks = {name: block[order] for name, block in blocks.items()}
+        for k in np.flatnonzero(np.diff(cuts)):
+            s, e = cuts[k], cuts[k + 1]
+            for name in names:
+                # one file open at a time: buckets x columns held open at once passed the
+                # usual limit of 1024 open files from about 10^9 particles
+                with open(tmp / f"{k}.{name}.bin", "ab") as f:
+                    blocks[name][s:e].tofile(f)
+
+
 def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
                  chunk=1 << 22):
     """Build the forest of the columns in ``folder`` into ``out_dir``; returns its Forest
@@ -140,25 +159,8 @@ def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
     shutil.rmtree(tmp, ignore_errors=True)      # (left by an interrupted build)
     tmp.mkdir()
     names = ["positions", "smoothing_length", "mass", "density", *fields]
-    files = {}
-    try:
-        for a, b in _chunks(n, chunk):
-            blocks = {name: cols[name].read(a, b) for name in names}
-            which = cell_bucket[_cells(blocks["positions"], lo, size, level)]
-            order = np.argsort(which, kind="stable")
-            cuts = np.searchsorted(which[order], np.arange(len(sizes) + 1))
-            # (in the input's own dtype: float32 input scatters at half the bytes)
-            blocks = {name: block[order] for name, block in blocks.items()}
-            for k in np.flatnonzero(np.diff(cuts)):
-                s, e = cuts[k], cuts[k + 1]
-                for name in names:
-                    key = (int(k), name)
-                    if key not in files:
-                        files[key] = open(tmp / f"{k}.{name}.bin", "ab")
-                    blocks[name][s:e].tofile(files[key])
-    finally:
-        for f in files.values():
-            f.close()
+    scatter(cols, names, lambda p: cell_bucket[_cells(p, lo, size, level)], len(sizes), tmp,
+            chunk)
 
     buckets = []
     for k, count in enumerate(sizes):

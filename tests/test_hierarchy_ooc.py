@@ -1,5 +1,9 @@
 """The out-of-core forest (sph_volume/hierarchy_ooc.py, issue 16): small data, small chunks
 and buckets, so that every pass runs over many chunks and the forest has many buckets."""
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -17,13 +21,18 @@ def cloud():
     return random_cloud(n=20000, seed=8)
 
 
-@pytest.fixture(scope="module")
-def forest_dir(cloud, tmp_path_factory):
-    src = tmp_path_factory.mktemp("columns")
+def write_columns(cloud, src):
+    """The cloud as a folder of float32 .npy columns (the forest's input); returns it."""
     np.save(src / "positions.npy", cloud.positions.astype(np.float32))
     for name in ("smoothing_length", "mass", "density"):
         np.save(src / f"{name}.npy", getattr(cloud, name).astype(np.float32))
     np.save(src / "temperature.npy", cloud.fields["temperature"].astype(np.float32))
+    return src
+
+
+@pytest.fixture(scope="module")
+def forest_dir(cloud, tmp_path_factory):
+    src = write_columns(cloud, tmp_path_factory.mktemp("columns"))
     out = tmp_path_factory.mktemp("forest")
     build_forest(src, out, max_bucket=MAX_BUCKET, level=4, chunk=1777,
                  settings=HierarchySettings(max_leaf_size=32))
@@ -83,3 +92,26 @@ def test_plan_buckets_cuts_runs_of_cells():
     bucket, sizes = plan_buckets(np.array([2, 2, 0, 5, 1, 1, 3, 0]), 4)
     assert bucket.tolist() == [0, 0, 0, 1, 2, 2, 3, 3]
     assert sizes.tolist() == [4, 5, 2, 3]
+
+
+def test_the_scatter_holds_one_bucket_file_open_at_a_time(cloud, tmp_path):
+    """Rows scattered into 40 buckets of 5 columns each under a limit of 32 open files
+    (the limit is the process's, so the scatter runs in a child), every row once. Holding
+    every bucket's files open at once failed with "Too many open files"."""
+    resource = pytest.importorskip("resource")
+    src = write_columns(cloud, tmp_path)
+    out = tmp_path / "scatter"
+    out.mkdir()
+    code = (f"import resource; resource.setrlimit(resource.RLIMIT_NOFILE, (32, "
+            f"{resource.getrlimit(resource.RLIMIT_NOFILE)[1]}))\n"
+            "import numpy as np\n"
+            "from pathlib import Path\n"
+            "from sph_volume.hierarchy_ooc import open_columns, scatter\n"
+            f"cols, out = open_columns({str(src)!r}), Path({str(out)!r})\n"
+            "names = ['positions', 'smoothing_length', 'mass', 'density', 'temperature']\n"
+            "scatter(cols, names, lambda p: np.arange(len(p)) % 40, 40, out, 1777)\n"
+            "print(sum(len(np.fromfile(f, np.float32)) for f in out.glob('*.mass.bin')))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert int(run.stdout.split()[-1]) == len(cloud)
