@@ -183,6 +183,30 @@ def build_forest(folder, out_dir, max_bucket=8_000_000, level=7, settings=None,
     return Forest.open(out_dir)
 
 
+#: Open files left for everything else once a forest's arrays are mapped.
+SPARE_OPEN_FILES = 256
+
+
+def allow_open_files(mapped, where):
+    """Raise the process's soft limit on open files (up to its hard limit) so that
+    ``mapped`` memory-mapped arrays and SPARE_OPEN_FILES more fit; a clear error where the
+    hard limit is lower. (13 arrays a bucket: 125 buckets of 8 million particles passed
+    the usual soft limit of 1024.)"""
+    try:
+        import resource
+    except ImportError:   # (Windows: no such per-process limit to raise)
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    want = mapped + SPARE_OPEN_FILES
+    if soft == resource.RLIM_INFINITY or soft >= want:
+        return
+    if hard != resource.RLIM_INFINITY and hard < want:
+        raise OSError(f"{where}: memory-mapping the forest needs {want} open files, the "
+                      f"system allows {hard}: rebuild it with a larger max_bucket, raise "
+                      "the hard limit (ulimit -Hn), or open it with mmap=False")
+    resource.setrlimit(resource.RLIMIT_NOFILE, (want, hard))
+
+
 @dataclass
 class Forest:
     hierarchies: list
@@ -193,8 +217,10 @@ class Forest:
         out_dir = Path(out_dir)
         with open(out_dir / "forest.json") as f:
             meta = json.load(f)
-        return cls([hierarchy_cache.load(out_dir / b["dir"], mmap=mmap)
-                    for b in meta["buckets"]])
+        dirs = [out_dir / b["dir"] for b in meta["buckets"]]
+        if mmap:   # every mapped array holds a file descriptor while it lives
+            allow_open_files(sum(len(list(d.glob("*.npy"))) for d in dirs), out_dir)
+        return cls([hierarchy_cache.load(d, mmap=mmap) for d in dirs])
 
     @property
     def n_original(self):

@@ -115,3 +115,31 @@ def test_the_scatter_holds_one_bucket_file_open_at_a_time(cloud, tmp_path):
                          cwd=Path(__file__).resolve().parents[1], timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     assert int(run.stdout.split()[-1]) == len(cloud)
+
+
+def _open_forest_under(forest_dir, soft, hard):
+    """Forest.open in a child whose open-file limit is (soft, hard): (returncode, output)."""
+    code = ("import resource\n"
+            f"resource.setrlimit(resource.RLIMIT_NOFILE, ({soft}, {hard}))\n"
+            "from sph_volume.hierarchy_ooc import Forest\n"
+            f"f = Forest.open({str(forest_dir)!r})\n"
+            "print(len(f.hierarchies), resource.getrlimit(resource.RLIMIT_NOFILE)[0])")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], timeout=300)
+    return run.returncode, run.stdout + run.stderr
+
+
+def test_a_forest_opens_past_the_soft_open_file_limit(forest_dir):
+    """Every memory-mapped array holds a file descriptor: the forest raises the soft limit
+    (here 64, far below its arrays) up to the hard limit, or says what to do where the
+    hard limit is too low, in one line naming the forest."""
+    resource = pytest.importorskip("resource")
+    hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+    mapped = sum(len(list(d.glob("*.npy"))) for d in forest_dir.glob("bucket_*"))
+    assert mapped > 64
+    code, out = _open_forest_under(forest_dir, 64, hard)
+    assert code == 0, out[-2000:]
+    assert int(out.split()[0]) == len(list(forest_dir.glob("bucket_*")))
+    code, out = _open_forest_under(forest_dir, 64, 64)
+    assert code != 0
+    assert f"{forest_dir}: memory-mapping the forest needs" in out
