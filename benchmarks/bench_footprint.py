@@ -140,7 +140,7 @@ def main():
         spread = {c: np.percentile(per_round[c][:, 1], [25, 75]) for c in others}
         pairs = " / ".join(f"{last[fp].plan.n_pairs:,}" for fp in FOOTPRINTS)
         area, average = last["area"], last["average"]
-        h_px = np.median(area.plan.view[:, 3] / area.grid.voxel_width(area.plan.view[:, 2]))
+        h_px = np.median(footprint.h_pixels(area.plan.view, area.grid))
         cells = " | ".join(f"{ratio[c][0]:.2f}x / {ratio[c][1]:.2f}x "
                            f"({spread[c][0]:.2f}-{spread[c][1]:.2f})" for c in others)
         print(f"| {name} | {size[0]}x{size[1]} | {h_px:.2f} | {pairs} | "

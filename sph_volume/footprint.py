@@ -182,7 +182,8 @@ def _smoothstep(t):
     return t * t * (3.0 - 2.0 * t)   # C1 in h
 
 
-def _h_pixels(view, grid):
+def h_pixels(view, grid):
+    """Each particle's h in pixels at its depth, from its view-space (x, y, depth, h)."""
     return (np.asarray(view[:, 3], np.float64)
             / grid.voxel_width(np.asarray(view[:, 2], np.float64)))
 
@@ -194,7 +195,7 @@ def mass_shares(view, grid, footprint="average"):
     if footprint == "point":
         return np.zeros(len(view), np.float32)
     until, ends = PIXEL_MASS_BAND[footprint]
-    return _smoothstep((ends - _h_pixels(view, grid)) / (ends - until)).astype(np.float32)
+    return _smoothstep((ends - h_pixels(view, grid)) / (ends - until)).astype(np.float32)
 
 
 def ray_length_factors(view, grid, support):

@@ -5,13 +5,6 @@
  * draw's framebuffer is that one slice's layer.
  * Pair and particle data come from RGBA32F/RG32F textures TEX_WIDTH wide; slice depths
  * (front, centre, back) were computed in float64 on the CPU. */
-#if SEGMENT_RULE == RULE_GAUSS3   /* the outer Gauss-Legendre nodes, from the segment's middle
-                                 * in units of its length */
-#define GAUSS_NODE 0.3872983346207417
-#else
-#define GAUSS_NODE 0.2886751345948129
-#endif
-
 void main()
 {
   vec2 pair = texelFetch(pairs, texel_of(gl_InstanceID), 0).xy;
@@ -38,10 +31,10 @@ void main()
   vec2 faces = (depths.xz - p.z) * inv_h;   /* the slice's, depth from the centre */
 #if SEGMENT_RULE == RULE_COLUMN
   v_faces = faces;
-#else   /* the Gauss-Legendre nodes' depth planes (GAUSS2: x and y) */
+#else   /* the Gauss-Legendre nodes' depth planes, outer ones in x and z (GAUSS2: y = z) */
+  float node = SEGMENT_RULE == RULE_GAUSS3 ? 0.3872983346207417 : 0.2886751345948129;
   v_nodes = 0.5 * (faces.x + faces.y)
-            + vec3(-GAUSS_NODE, SEGMENT_RULE == RULE_GAUSS3 ? 0.0 : GAUSS_NODE, GAUSS_NODE)
-              * (faces.y - faces.x);
+            + vec3(-node, SEGMENT_RULE == RULE_GAUSS3 ? 0.0 : node, node) * (faces.y - faces.x);
 #endif
 #endif
   float R = SUPPORT * p.w;
@@ -50,10 +43,9 @@ void main()
 #elif RULE == RULE_MASS   /* a pixel's mass: its share over the whole support, any slice */
   float z_lo = max(p.z - R, 0.5 * p.z), z_hi = p.z + R;
 #elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3
-  /* the Gauss nodes' planes: w is sampled nowhere else, so a ray that meets the support
-   * only between them and the faces adds nothing */
-  float z_lo = 0.5 * (depths.x + depths.z) - GAUSS_NODE * (depths.z - depths.x);
-  float z_hi = 0.5 * (depths.x + depths.z) + GAUSS_NODE * (depths.z - depths.x);
+  /* the outer Gauss nodes' planes: w is sampled nowhere else, so a ray that meets the
+   * support only between them and the faces adds nothing */
+  float z_lo = p.z + v_nodes.x * p.w, z_hi = p.z + v_nodes.z * p.w;
 #else
   float z_lo = depths.x, z_hi = depths.z;
 #endif
