@@ -83,11 +83,13 @@ def rule_mix(plan, grid):
     """Shares of the (particle, slice) pairs per shader variant (the default footprint)."""
     particle, k = plan.pairs[:, 0].astype(np.int64), plan.pairs[:, 1].astype(np.int64)
     drawn = footprint.pairs_by_variant(plan.view[particle, 3], np.diff(grid.slice_edges())[k],
-                                       plan.weights[particle, 3], plan.mass_share[particle])
-    blend = sum(np.mean(drawn[(footprint.MASS, rule)]) for rule in footprint.SEGMENT_RULES)
-    parts = [f"pixel mass {np.mean(drawn[(footprint.MASS, 0)]):.0%}", f"blend {blend:.0%}"]
+                                       plan.weights[particle, 3], plan.mass_share[particle],
+                                       plan.centre_ray_share[particle])
+    share = plan.mass_share[particle]
+    blend = np.mean((share > 0.0) & (share < 1.0))
+    parts = [f"pixel mass {np.mean(drawn[footprint.MASS]):.0%} (blend band {blend:.0%})"]
     for rule in footprint.RAY_RULES:
-        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean(drawn[(rule, 0)]):.0%}")
+        parts.append(f"{footprint.RULE_NAMES[rule]} {np.mean(drawn[rule]):.0%}")
     return ", ".join(parts)
 
 

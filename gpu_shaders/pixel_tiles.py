@@ -13,12 +13,15 @@ from .textures import data_texture, draw_instanced_rows, unit_quad
 
 
 class PixelTiles:
-    """The atlas (R32F) and the per-particle tile rows (RGBA32F: box x, y; atlas x, y)."""
+    """The atlas (R32F) and the per-particle tile rows (RGBA32F: box x, y; atlas x, y) and
+    box sizes (RG32F)."""
 
-    def __init__(self, layout, n_particles, view_tex, grid, kernel, table):
-        """``table(name)``: the resampler's uploaded footprint table of that name."""
+    def __init__(self, layout, n_particles, view_tex, weight_tex, grid, kernel, table):
+        """``weight_tex``: the plan's shader_weights (pixel-mass and centre-ray shares);
+        ``table(name)``: the resampler's uploaded footprint table of that name."""
         self.layout = layout
         self.tile_tex = data_texture(layout.rows(n_particles), TEX_WIDTH)
+        self.extent_tex = data_texture(layout.extent_rows(n_particles), TEX_WIDTH, fmt="RG32F")
         self.atlas = gpu.types.GPUTexture(layout.atlas_res, format="R32F")
         self.atlas.clear(format="FLOAT", value=(0.0,))
         shader = pixel_tiles_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
@@ -32,6 +35,7 @@ class PixelTiles:
             shader.bind()
             shader.uniform_sampler("particle_view", view_tex)
             shader.uniform_sampler("mass_tiles", self.tile_tex)
+            shader.uniform_sampler("particle_weight", weight_tex)
             shader.uniform_sampler("line_tables", table("line_tables"))
             shader.uniform_sampler("pixel_cdf", table("pixel_cdf"))
             bind_view(shader, grid)
@@ -45,5 +49,5 @@ class PixelTiles:
     def bind(self, shader):
         """Hand the atlas to a pixel-mass resampling shader (MASS_TILES)."""
         shader.uniform_sampler("mass_tiles", self.tile_tex)
+        shader.uniform_sampler("mass_extents", self.extent_tex)
         shader.uniform_sampler("pixel_masses", self.atlas)
-        shader.uniform_int("tile_size", self.layout.size)

@@ -96,17 +96,18 @@ class SlabResampler:
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
             if self.layered else None
         self._layer_framebuffers = None
-        # one shader per footprint rule and blend (compiled once per process)
+        # one shader per footprint rule (compiled once per process)
         self.kernel = kernel
         self.mass_share = plan.mass_share
+        self.centre_ray_share = plan.centre_ray_share
         self.h = plan.view[:, 3].astype(np.float64)
         self.length_factor = plan.weights[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
         self.footprint = plan.footprint
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
-        self.weight_tex = data_texture(plan.weights, TEX_WIDTH)
+        self.weight_tex = data_texture(plan.shader_weights(), TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
-        self._shaders = {}   # (rule, blend) -> (shader, its quad), made on first use
+        self._shaders = {}   # rule -> (shader, its quad), made on first use
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
             slice_depth_texture(grid, TEX_WIDTH)
@@ -133,24 +134,23 @@ class SlabResampler:
         self.pairs_drawn += len(pairs)
         return self.texture
 
-    def _shader(self, variant):
-        """A variant's shader (compiled once per process) and its instanced quad, made when
-        a slab first draws with it: a frame without blend-band particles compiles none of
-        the blend variants."""
-        if variant not in self._shaders:
-            rule, blend = variant
+    def _shader(self, rule):
+        """A rule's shader (compiled once per process) and its instanced quad, made when a
+        slab first draws with it."""
+        if rule not in self._shaders:
             shader = resample_shader(self.kernel.glsl_id, self.kernel.support, TEX_WIDTH,
-                                     self.layered, rule, TABLE_SHAPE, self._tiled(rule), blend)
-            self._shaders[variant] = shader, unit_quad(shader)
-        return self._shaders[variant]
+                                     self.layered, rule, TABLE_SHAPE, self._tiled(rule))
+            self._shaders[rule] = shader, unit_quad(shader)
+        return self._shaders[rule]
 
     def _drawn_by_rule(self, pairs):
-        """Per shader variant, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
+        """Per rule, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
         return footprint.pairs_by_variant(self.h[particle], thickness,
                                           self.length_factor[particle],
-                                          self.mass_share[particle], self.footprint)
+                                          self.mass_share[particle],
+                                          self.centre_ray_share[particle], self.footprint)
 
     def _pixel_tiles(self, plan):
         """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel
@@ -161,8 +161,8 @@ class SlabResampler:
                                          self.kernel.support, self.margins[footprint.MASS])
         if layout is None:
             return None
-        return PixelTiles(layout, len(plan.view), self.view_tex, self.grid, self.kernel,
-                          self._table)
+        return PixelTiles(layout, len(plan.view), self.view_tex, self.weight_tex, self.grid,
+                          self.kernel, self._table)
 
     def _tiled(self, rule):
         """Whether ``rule`` reads its pixel masses from the frame's atlas."""
@@ -188,16 +188,17 @@ class SlabResampler:
                            self.grid.res_y, 2)
 
     def _draw_rules(self, framebuffer, pairs, drawn, layer_base=0):
-        """Each variant's pairs with its own shader, in a fixed order: every voxel sums
-        its contributions in the same order on the layered and the per-slice path."""
-        for variant, mask in drawn.items():
-            self._draw(framebuffer, pairs[mask], variant, layer_base)
+        """Each rule's pairs with its own shader, in a fixed order: every voxel sums its
+        contributions in the same order on the layered and the per-slice path."""
+        for rule, mask in drawn.items():
+            self._draw(framebuffer, pairs[mask], rule, layer_base)
 
-    def _draw(self, framebuffer, pairs, variant, layer_base=0):
-        grid, rule = self.grid, variant[0]
+    def _draw(self, framebuffer, pairs, rule, layer_base=0):
+        grid = self.grid
         if len(pairs) == 0:
             return
-        shader, batch = self._shader(variant)
+        shader, batch = self._shader(rule)
+        tiled = self._tiled(rule)
         with framebuffer.bind():
             gpu.state.viewport_set(0, 0, grid.res_x, grid.res_y)
             gpu.state.blend_set("ADDITIVE_PREMULT")
@@ -205,16 +206,17 @@ class SlabResampler:
             shader.bind()
             shader.uniform_sampler("particle_view", self.view_tex)
             shader.uniform_sampler("particle_weight", self.weight_tex)
-            tiled = self._tiled(rule)
-            bind_view(shader, grid)
             shader.uniform_sampler("slice_depths", self.depth_tex)
+            # (from the atlas no ray is traced: the lens shift is in the boxes)
+            bind_view(shader, grid, skip=("shift_xy",) if tiled else ())
             if tiled:
                 self.pixel_tiles.bind(shader)
-            shader.uniform_float("quad_margin", self.margins[rule])
+            else:
+                shader.uniform_float("quad_margin", self.margins[rule])
             for table in TABLES_OF_RULE.get((rule, tiled), ()):
                 shader.uniform_sampler(table, self._table(table))
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
-            self._pair_textures = draw_instanced_rows(batch, shader, "pairs",
-                                                      pairs, TEX_WIDTH)
+            self._pair_textures = draw_instanced_rows(batch, shader, "pairs", pairs,
+                                                      TEX_WIDTH)
             gpu.state.blend_set("NONE")

@@ -27,37 +27,70 @@ def _defines(info, defines):
         info.define(key, str(value))
 
 
+#: The per-instance data textures every resampling variant reads, in sampler slots 0, 1, ...
+#: ("pairs" first: the instances' rows); pixel masses from the atlas add its boxes and tiles.
+DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
+ATLAS_TEXTURES = ("mass_tiles", "mass_extents")
+
+
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1), mass_tiles=False, blend=0):
+                    table_shape=(1, 1), mass_tiles=False):
     """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
     nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles`` (pixel-mass rule):
-    fetch the pixel masses from the frame's atlas (pixel_tiles.py). ``blend`` (pixel-mass
-    rule): 0, or the ray rule (footprint.SEGMENT_RULES) of a blend-band particle's rest,
-    a variant of its own: the code of a branch never taken still slowed every pixel-mass
-    fragment by a third on llvmpipe."""
+    fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
     if mass_tiles and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas")
-    if blend and (rule != footprint.MASS or blend not in footprint.SEGMENT_RULES):
-        raise ValueError(f"no blend of rule {rule} with rule {blend}")
     mass = rule == footprint.MASS
     # the rule segment_average integrates along the ray by (0: none in this shader)
-    segment = blend or (rule if rule in footprint.SEGMENT_RULES else 0)
-    # (named by its members: two layouts under one name can clash in the backend)
+    segment = rule if rule in footprint.SEGMENT_RULES else 0
     # the particle and slice as they are (the point rule's fragments and pixel masses
     # computed per fragment; the others read what the vertex shader made of them)
     raw = rule == footprint.POINT or (mass and not mass_tiles)
-    members = f"{int(bool(mass_tiles))}{int(bool(blend))}{segment}{int(raw)}"
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, _table_defines(support, table_shape)
+             + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
+                ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
+                ("MASS_TILES", int(mass_tiles)),
+                ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
+    _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw),
+                    *DATA_TEXTURES, *(ATLAS_TEXTURES if mass_tiles else ()))
+    if mass:
+        info.sampler(7, "FLOAT_2D", "line_tables")
+        info.sampler(8, "FLOAT_2D", "pixel_masses" if mass_tiles else "pixel_cdf")
+    _view_push_constants(info)
+    if not mass_tiles:   # (the atlas's boxes come from the CPU)
+        info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
+    if layered:
+        info.push_constant("INT", "layer_base")
+    info.fragment_out(0, "VEC4", "frag_sum")
+    info.vertex_source(sources("texel_of.glsl", "view_rays.glsl", "support_quad.glsl",
+                               *(("mass_lines.glsl", "pixel_mass_vert.glsl") if mass
+                                 else ("resample_vert.glsl",))))
+    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
+    info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
+                                 *(("partial_column.glsl",) if segment == footprint.COLUMN
+                                   else ()),
+                                 *(("mass_lines.glsl",) if mass else ()), *lateral,
+                                 "resample_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+def _resample_interface(rule, mass_tiles, segment, raw):
+    """The flat values a resampling variant's vertex stage hands its fragments (named by
+    its members: two layouts under one name can clash in the backend)."""
+    members = f"{int(rule == footprint.MASS)}{int(bool(mass_tiles))}{segment}{int(raw)}"
     iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{members}")
     iface.flat("VEC2", "v_weights")
     if raw:
         iface.flat("VEC3", "v_centre")
         iface.flat("FLOAT", "v_inv_h")
-        iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
-    if blend:
-        iface.flat("FLOAT", "v_mass_share")   # the rest of the weight: one ray per pixel
+        if rule == footprint.MASS:
+            iface.flat("VEC2", "v_shares")   # pixel-mass and centre-ray shares
+        else:
+            iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
     if segment:   # segment_average's, in units of h:
         iface.flat("VEC3", "v_ray_centre")    # the centre's x, y and spread
     if segment == footprint.COLUMN:
@@ -66,37 +99,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         iface.flat("VEC3", "v_nodes")         # the Gauss nodes' depths from the centre
     if mass_tiles:
         iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
-        iface.flat("FLOAT", "v_depth_share")  # the slice's share over the pixel's volume
-    info = gpu.types.GPUShaderCreateInfo()
-    _defines(info, _table_defines(support, table_shape)
-             + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
-                ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
-                ("MASS_TILES", int(mass_tiles)), ("BLEND", int(blend)),
-                ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
-    _instanced_quad(info, iface, "pairs", "particle_view", "particle_weight", "slice_depths")
-    if rule == footprint.MASS:
-        info.sampler(5, "FLOAT_2D", "line_tables")
-        if mass_tiles:
-            info.sampler(7, "FLOAT_2D", "mass_tiles")
-            info.sampler(8, "FLOAT_2D", "pixel_masses")
-        else:
-            info.sampler(6, "FLOAT_2D", "pixel_cdf")
-    _view_push_constants(info)
-    info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
-    if layered:
-        info.push_constant("INT", "layer_base")
-    if mass_tiles:   # (declared among the samplers above, it read 0 on OpenGL)
-        info.push_constant("INT", "tile_size")
-    info.fragment_out(0, "VEC4", "frag_sum")
-    info.vertex_source(sources("texel_of.glsl", "view_rays.glsl",
-                               *(("mass_lines.glsl",) if mass else ()), "resample_vert.glsl"))
-    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
-    info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
-                                 *(("partial_column.glsl",) if segment == footprint.COLUMN
-                                   else ()),
-                                 *(("mass_lines.glsl",) if mass else ()), *lateral,
-                                 "resample_frag.glsl"))
-    return gpu.shader.create_from_info(info)
+    return iface
 
 
 #: The footprint rules' numbers by name, for the GLSL (#if RULE == RULE_MASS ...).
@@ -118,12 +121,16 @@ def _instanced_quad(info, iface, *data_textures):
 TABLE_SHAPE = (footprint.CDF_NODES, footprint.PIXEL_NODES)
 
 
-def bind_view(shader, grid):
-    """Set _view_push_constants from the grid."""
-    shader.uniform_float("grid_res", (float(grid.res_x), float(grid.res_y)))
-    shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-    shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
-    shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
+def bind_view(shader, grid, skip=()):
+    """Set _view_push_constants from the grid, but those named in ``skip``: constants a
+    shader never reads are optimised away, and setting one then fails."""
+    values = {"grid_res": (float(grid.res_x), float(grid.res_y)),
+              "tan_xy": (grid.tan_x, grid.tan_y),
+              "shift_xy": (grid.shift_x, grid.shift_y),   # the window's centre (lens shift)
+              "perspective": 0.0 if grid.ortho else 1.0}
+    for name, value in values.items():
+        if name not in skip:
+            shader.uniform_float(name, value)
 
 
 def _view_push_constants(info):
@@ -141,15 +148,18 @@ def _table_defines(support, table_shape):
 
 @lru_cache(maxsize=None)
 def pixel_tiles_shader(support, tex_width, table_shape):
-    """The pass that writes each pixel-mass particle's K x K tile of pixel masses into the
-    frame's R32F atlas (sph_volume/pixel_tiles.py), one instance per particle."""
+    """The pass that writes each pixel-mass particle's values in the pixels of its box
+    into its K x K tile of the frame's R32F atlas (sph_volume/pixel_tiles.py), one
+    instance per particle."""
     iface = gpu.types.GPUStageInterfaceInfo("sph_pixel_tiles_iface")
     iface.flat("VEC3", "v_centre")
     iface.flat("FLOAT", "v_inv_h")
+    iface.flat("VEC2", "v_shares")         # pixel-mass and centre-ray shares
     iface.flat("VEC2", "v_pixel_offset")   # atlas texel -> grid pixel
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
-    _instanced_quad(info, iface, "tile_particles", "particle_view", "mass_tiles")
+    _instanced_quad(info, iface, "tile_particles", "particle_view", "mass_tiles",
+                    "particle_weight")
     info.sampler(5, "FLOAT_2D", "line_tables")
     info.sampler(6, "FLOAT_2D", "pixel_cdf")
     _view_push_constants(info)

@@ -131,9 +131,7 @@ POINT, GAUSS2, GAUSS3, COLUMN, MASS = range(5)
 RAY_RULES = (POINT, GAUSS2, GAUSS3, COLUMN)   # one ray per pixel; MASS: pixel areas
 RULE_NAMES = ("point", "gauss 2", "gauss 3", "column", "pixel mass")
 #: The ray rules that average w along the slice's segment of the ray (segment_average in
-#: resample_frag.glsl); a blend-band particle's ray part takes one of them in the
-#: pixel-mass shader (one variant each; segments under MIDPOINT_BELOW, rare there, take 2
-#: nodes).
+#: resample_frag.glsl).
 SEGMENT_RULES = (GAUSS2, GAUSS3, COLUMN)
 #: Along the pixel's ray, by the length of the segment a pair's slice cuts from it, in
 #: units of h (chosen per pair: a particle near the eye meets slices far thinner than its
@@ -170,11 +168,22 @@ GAUSS3_BELOW = 0.7
 #: - "area" draws pixel masses up to 1.5 px, for mass-exact images and column densities
 #:   at every size.
 #: - "point" is the paper's point sampling at every size (none).
-#: In the band each (particle, slice) pair is drawn once, by the pixel-mass shader: its
-#: fragments add to the pixel mass's share the rest of the weight along the pixel-centre
-#: ray, by the closed-form partial column (the same pairs drawn by both rules cost 2.6x
-#: point sampling's resampling in bench_footprint's sub-pixel case).
+#: In the band each pixel gets the blend of both pictures: the pixel-mass rule draws its
+#: share of the weight, and the rest goes
+#: - under CENTRE_RAY_BELOW ("average"'s band) into the same fragments, as the kernel's
+#:   whole column along the pixel-centre ray (one ray per pixel's column, exactly: C at
+#:   the ray's impact parameter) split among the slices like the pixel mass, by the
+#:   particle's depth marginal (mass_lines.glsl). Columns are exact; only how a
+#:   pixel's column splits among the two or three slices such a particle spans is the
+#:   marginal's, not the ray's own profile. Per pair that is one atlas texel, the pixel
+#:   masses' cost: the rest by a ray rule in the pixel-mass fragments cost 1.8-2.1x point
+#:   sampling's resampling in bench_footprint's sub-pixel case;
+#: - from it ("area"'s band, 1.5-2 px, particles 6-8 slices deep) to the ray rules, drawn
+#:   by their own shaders: there the depth split shows in the grid's integral, a
+#:   (h x pixel angle)^2 effect (2.3e-3 at 1.75 px on the tests' 1.7-degree pixels, 6e-4
+#:   by the ray rules).
 PIXEL_MASS_BAND = {"average": (0.2, 0.4), "area": (1.5, 2.0)}
+CENTRE_RAY_BELOW = 1.0
 
 
 def _smoothstep(t):
@@ -198,6 +207,23 @@ def mass_shares(view, grid, footprint="average"):
     return _smoothstep((ends - h_pixels(view, grid)) / (ends - until)).astype(np.float32)
 
 
+def centre_ray_shares(view, grid, mass_share):
+    """The share of each particle's weight the pixel-mass rule draws as the pixel-centre
+    ray's column (PIXEL_MASS_BAND): the rest of a blend-band particle under
+    CENTRE_RAY_BELOW px, 0 for every other."""
+    share = np.asarray(mass_share)
+    band = (share > 0.0) & (share < 1.0) & (h_pixels(view, grid) < CENTRE_RAY_BELOW)
+    return np.where(band, 1.0 - share.astype(np.float64), 0.0).astype(np.float32)
+
+
+def ray_rule_shares(mass_share, centre_ray_share):
+    """The share of each particle's weight the ray rules draw (float64): all of it without
+    pixel masses, the rest of an "area"-band particle, none where the pixel-mass rule
+    draws the whole weight (the centre ray's part included)."""
+    return np.where(np.asarray(centre_ray_share) > 0.0, 0.0,
+                    1.0 - np.asarray(mass_share, np.float64))
+
+
 def ray_length_factors(view, grid, support):
     """For each particle, from its view-space (x, y, depth, h), a bound on the length factor
     (ray length per unit of depth, grid.ray_length_factor) of every window ray that can
@@ -217,38 +243,26 @@ def ray_length_factors(view, grid, support):
     return np.sqrt(1.0 + np.sum(a * a, axis=1))
 
 
-def blend_rules(rules):
-    """The ray rule of a blend-band pair's ray part (SEGMENT_RULES) from its ray_rules."""
-    return np.where(rules == POINT, GAUSS2, rules).astype(np.int8)
-
-
 def shader_variants(footprint="average"):
-    """Every (rule, blend) shader variant a footprint's pairs may need, in the fixed order
-    they are drawn in (every voxel then sums its contributions in the same order on every
-    path): the ray rules, the pixel-mass rule alone (blend 0), and with each of
-    SEGMENT_RULES for the ray part of a blend-band particle."""
+    """Every shader variant (rule) a footprint's pairs may need, in the fixed order they
+    are drawn in (every voxel then sums its contributions in the same order on every
+    path): the ray rules, then the pixel-mass rule (which draws the blend band too)."""
     if footprint == "point":
-        return [(POINT, 0)]
-    return [*((rule, 0) for rule in RAY_RULES), (MASS, 0),
-            *((MASS, rule) for rule in SEGMENT_RULES)]
+        return [POINT]
+    return [*RAY_RULES, MASS]
 
 
-def pairs_by_variant(h, thickness, length_factor, mass_share, footprint="average"):
+def pairs_by_variant(h, thickness, length_factor, mass_share, centre_ray_share,
+                     footprint="average"):
     """Per shader variant, which (particle, slice) pairs it draws, from each pair's
-    particle h, length factor and pixel-mass share and its slice's thickness: a particle
-    with a mass share has every pair drawn by the pixel-mass rule, alone (share 1) or with
-    the ray part of the blend band by the pair's ray rule; the others by their ray rules."""
+    particle h, length factor, pixel-mass and centre-ray shares and its slice's thickness:
+    the pixel-mass rule every pair of a particle with a mass share, the ray rules those
+    with a ray-rule share (ray_rule_shares), each by the pair's rule."""
     rules = ray_rules(h, thickness, length_factor, footprint)
-    blend = blend_rules(rules)
-    share = np.asarray(mass_share)
-
-    def drawn(rule, part):
-        if rule != MASS:
-            return (rules == rule) & (share == 0.0)
-        if part == 0:
-            return share == 1.0
-        return (share > 0.0) & (share < 1.0) & (blend == part)
-    return {variant: drawn(*variant) for variant in shader_variants(footprint)}
+    massive = np.asarray(mass_share) > 0.0
+    rays = ray_rule_shares(mass_share, centre_ray_share) > 0.0
+    return {rule: massive if rule == MASS else (rules == rule) & rays
+            for rule in shader_variants(footprint)}
 
 
 def ray_rules(h, thickness, length_factor, footprint="average"):

@@ -1,12 +1,14 @@
 """Where the pixel-mass rule keeps each particle's pixel masses: one tile per particle.
 
-A particle's mass in a pixel (footprint.py, RULE 3 of resample_frag.glsl) depends on the
-particle and the pixel only; each slice takes a share of it in depth. So the pixel masses
-are computed once per particle per frame into a tile of a float32 atlas (one texel per
-pixel of the particle's box), and every (particle, slice) pair fetches them: one texel
-per fragment instead of about 36 (the 2D cumulative table's corners and the oblique edge
-correction). The boxes are computed here in float64 and handed to both passes, so the
-tile a pair reads is the one the particle's pass wrote, pixel for pixel."""
+A particle's mass in a pixel (footprint.py, RULE_MASS of resample_frag.glsl; blended with
+the pixel-centre ray's column in the blend band) depends on the particle and the pixel
+only; each slice takes a share of it in depth. So the pixel masses are computed once per
+particle per frame into a tile of a float32 atlas (one texel per pixel of the particle's
+box), and every (particle, slice) pair fetches them: one texel per fragment instead of
+about 36 (the 2D cumulative table's corners and the oblique edge correction). The boxes
+are computed here in float64 and handed to both passes: the tile pass writes each box,
+and each pair's quad is its particle's box, so the tile a pair reads is the one the
+particle's pass wrote, pixel for pixel."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -40,11 +42,18 @@ class TileLayout:
         rows[self.particles, 2:] = self.atlas
         return rows
 
+    def extent_rows(self, n_particles):
+        """(n_particles, 2) float32 rows: each box's width and height (zeros for particles
+        without pixel masses): a pair's quad is its particle's box."""
+        rows = np.zeros((n_particles, 2), np.float32)
+        rows[self.particles] = self.extent
+        return rows
+
 
 def support_boxes(view, grid, support, margin):
     """Per particle, the first and last pixel (x, y) whose area its support can reach:
     the box of the rays that meet the sphere of radius support h over its whole depth
-    (the vertex shader's quad for the pixel-mass rule), ``margin`` pixels wider (at least
+    (pixel_mass_vert.glsl's quad without the atlas), ``margin`` pixels wider (at least
     half a pixel: a pixel's area reaches half a pixel beyond its centre), float64."""
     p = np.asarray(view, np.float64)
     radius = support * p[:, 3]

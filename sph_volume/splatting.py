@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import in_frustum
-from .footprint import mass_shares, ray_length_factors
+from .footprint import centre_ray_shares, mass_shares, ray_length_factors
 
 #: Width of the float textures that carry particle and pair data to the shaders.
 TEX_WIDTH = 4096
@@ -35,6 +35,8 @@ class SplatPlan:
                               # 0 for point sampling, which picks no ray rule)
     pairs: np.ndarray         # (P, 2) float32: particle index, slice index
     mass_share: np.ndarray    # (N,) float32: share of the weight drawn by the MASS rule
+    centre_ray_share: np.ndarray  # (N,) float32: share the MASS rule draws as the pixel-
+                              # centre ray's column (footprint.centre_ray_shares)
     footprint: str            # "point", "average" or "area" (footprint.py picks the rules)
     field_scale: float        # grid field channel x field_scale = sum A m/rho W
     volume_scale: float       # grid weight channel x volume_scale = sum m/rho W
@@ -45,6 +47,15 @@ class SplatPlan:
     @property
     def n_pairs(self):
         return len(self.pairs)
+
+    def shader_weights(self):
+        """(N, 4) float32 rows the resampling shaders read per particle: the field and
+        volume weights, the pixel-mass share and the centre-ray share (the ray rules draw
+        what is left of an "area"-band particle, 1 - the pixel-mass share:
+        footprint.ray_rule_shares)."""
+        rows = self.weights.copy()
+        rows[:, 3] = self.centre_ray_share
+        return rows
 
 
 def _common_scale(values):
@@ -92,8 +103,8 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":
         pairs = _drop_uncovered(v4, pairs, grid, kernel.support)
-    return SplatPlan(v4, w4, pairs, mass_share, footprint, fs, vs, len(particles), len(idx),
-                     n_all - len(pairs))
+    return SplatPlan(v4, w4, pairs, mass_share, centre_ray_shares(v4, grid, mass_share),
+                     footprint, fs, vs, len(particles), len(idx), n_all - len(pairs))
 
 
 #: Grid pixels of slack in covers_pixel_centre: a centre this close to a quad keeps the

@@ -82,3 +82,33 @@ def gauss_average(kernel, centre, h, a, z0, z1, nodes):
     x, w = np.polynomial.legendre.leggauss(nodes)
     r = np.linalg.norm(ray_points(a, 0.5 * (z0 + z1) + 0.5 * (z1 - z0) * x) - centre, axis=-1)
     return np.sum(kernel(r, h) * w, axis=-1) / 2.0
+
+
+def _gauss_pieces(f, lo, hi, breaks):
+    """int_lo^hi f (arrays lo <= hi), split at ``breaks``: 48-point Gauss-Legendre per
+    piece, so each piece is one polynomial of the kernel."""
+    cuts = np.sort(np.concatenate([lo[..., None], np.clip(np.broadcast_to(
+        breaks, lo.shape + (len(breaks),)), lo[..., None], hi[..., None]), hi[..., None]],
+        -1), -1)
+    total = np.zeros(lo.shape)
+    for i in range(cuts.shape[-1] - 1):
+        a, b = cuts[..., i], cuts[..., i + 1]
+        half = 0.5 * (b - a)
+        total += half * np.sum(f((0.5 * (a + b))[..., None] + half[..., None] * _X) * _W, -1)
+    return total
+
+
+def depth_shares(kernel, depth, h, edges):
+    """The share of a particle's mass (centre at ``depth``) between consecutive depth
+    planes ``edges``: each slab's integral of the marginal M(u) = 2 pi int_|u|^R w(q) q dq
+    (u, q in units of h), nested Gauss-Legendre split at the kernel's knots."""
+    R = kernel.support
+    knots = np.array([0.0, *kernel.knots(), R])
+
+    def marginal(u):
+        q_lo = np.minimum(np.abs(u), R)
+        return 2.0 * np.pi * _gauss_pieces(lambda q: kernel.w(q) * q, q_lo,
+                                           np.full(q_lo.shape, R), knots)
+
+    u = np.clip((np.asarray(edges, np.float64) - depth) / h, -R, R)
+    return _gauss_pieces(marginal, u[:-1], u[1:], np.concatenate([-knots[::-1], knots]))

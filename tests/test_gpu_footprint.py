@@ -27,8 +27,8 @@ from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings
-from tests.footprint_expect import (gauss_average, grid_columns, grid_integral, image_mass,
-                                    pixel_rays, ray_columns, ray_points)
+from tests.footprint_expect import (depth_shares, gauss_average, grid_columns, grid_integral,
+                                    image_mass, pixel_rays, ray_columns, ray_points)
 
 W, H = 24, 18
 FOV = np.radians(30.0)
@@ -231,16 +231,44 @@ def test_columns_of_particles_under_two_pixels_are_pixel_averaged(kernel, h_voxe
 @pytest.mark.parametrize("rule,h_voxels", [("area", 1.75), ("average", 0.3)])
 @pytest.mark.parametrize("depth_scale", [0.1, 1.0, 3.0])
 def test_blend_band_columns_hold_at_every_slice_depth(kernel, rule, h_voxels, depth_scale):
-    """In either footprint's blend band the pixel-mass shader adds the ray part by the
-    segment's own ray rule (2 or 3 nodes, closed form: slices 0.06 to 10 h deep here).
-    Measured up to 7.2e-4 of the central column at 1.75 px (as above: most of it the
-    16 x 16 expectation's) and 1.3e-4 at 0.3 px; bound 1e-3 as above. Two nodes for every
-    blend's ray part instead: 3e-3 to 0.46."""
+    """In "area"'s blend band the ray rules draw the rest of the weight (2 or 3 nodes,
+    closed form: slices 0.06 to 10 h deep here), in "average"'s the pixel-mass rule adds
+    it as the pixel-centre ray's whole column. Measured up to 7.2e-4 of the central column
+    at 1.75 px (as above: most of it the 16 x 16 expectation's) and 1.3e-4 at 0.3 px, as
+    with the ray part by a ray rule in every slice; bound 1e-3 as above."""
     res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=13, rule=rule,
                                   depth_scale=depth_scale)
     error, share = _pixel_averaged_error(res, centre, h, kernel)
     assert 0.0 < share < 1.0
     assert error <= 1e-3
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels,depth_scale,slope", [(0.3, 1.0, (0.0, 0.0)),
+                                                        (0.25, 0.3, (0.0, 0.0)),
+                                                        (0.35, 0.6, (0.2, -0.15))])
+def test_blend_band_voxels_split_each_column_by_the_depth_marginal(kernel, depth, h_voxels,
+                                                                   depth_scale, slope):
+    """In "average"'s blend band the pixel-mass rule draws the whole particle, its centre
+    ray's column too: every slice holds the share of each pixel's column (value x path
+    length over the column) that the slice holds of the particle's mass in depth, the
+    kernel's marginal between the slice's depth planes (tests/footprint_expect, float64,
+    no table). Measured up to 4.8e-6 (the float32 depths and the GPU's table); bound 2e-5.
+    (Slices 0.3 to 1 voxel deep, also off the axis.)"""
+    res, centre, h = one_particle(h_voxels, depth, kernel, seed=17, rule="average",
+                                  depth_scale=depth_scale, slope=slope)
+    assert 0.0 < res.plan.mass_share[0] < 1.0 and res.plan.centre_ray_share[0] > 0.0
+    grid = res.grid
+    s = np.arange(grid.res_x) + 0.5, np.arange(grid.res_y) + 0.5
+    path = (np.diff(grid.slice_edges())[:, None, None]
+            * grid.ray_length_factor(s[0][None, :], s[1][:, None])[None])
+    per_slice = res.read_grid()[..., 1] * path
+    column = per_slice.sum(axis=0)
+    seen = column > 1e-3 * column.max()
+    expected = depth_shares(get_kernel(kernel), centre[2], h, grid.slice_edges())
+    assert np.sum(expected > 1e-3) >= 2   # the particle spans slices
+    assert np.abs(per_slice[:, seen] / column[seen] - expected[:, None]).max() <= 2e-5
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])

@@ -72,3 +72,32 @@ float lateral_mass(vec2 pixel, vec3 centre, float inv_h)
   }
   return pixel_mass(X, Y, c);
 }
+
+float centre_ray_mass(vec2 pixel, vec3 centre, float inv_h)
+{
+  /* one ray per pixel's picture as a pixel mass: the kernel's whole column along the
+   * pixel-centre ray (C at the ray's impact parameter) times the pixel's cross-section
+   * across that ray at the particle's depth, units of h (the share of the mass the
+   * pixel-centre column holds) */
+  vec2 a = ray_slope(pixel);
+  vec2 slope = a * perspective;                 /* dx/dz along the ray */
+  float inv_L = inversesqrt(1.0 + dot(slope, slope));
+  float g = spread(centre.z);
+  vec2 D = (centre.xy - a * g) * inv_h;         /* the particle's offset from the ray */
+  float s_c = dot(slope, D) * inv_L;            /* closest approach along the ray */
+  float b = sqrt(max(dot(D, D) - s_c * s_c, 0.0));
+  vec2 across = 2.0 * tan_xy / grid_res * (g * inv_h);
+  return line_table(1, b) * across.x * across.y * inv_L;
+}
+
+float band_pixel_mass(vec2 pixel, vec3 centre, float inv_h, vec2 shares)
+{
+  /* the pixel-mass rule's value of a pixel: its pixel-mass share (shares.x) of the
+   * particle's mass in it, and in "average"'s blend band its centre-ray share (shares.y)
+   * of the pixel-centre ray's column (footprint.PIXEL_MASS_BAND) */
+  float m = shares.x * lateral_mass(pixel, centre, inv_h);
+  if (shares.y > 0.0) {   /* (the same branch for every pixel of a particle) */
+    m += shares.y * centre_ray_mass(pixel, centre, inv_h);
+  }
+  return m;
+}

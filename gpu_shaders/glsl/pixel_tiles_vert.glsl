@@ -9,6 +9,7 @@ void main()
   vec4 tile = texelFetch(mass_tiles, texel_of(pid), 0);     /* box x, y; atlas x, y */
   v_centre = p.xyz;
   v_inv_h = 1.0 / p.w;
+  v_shares = texelFetch(particle_weight, texel_of(pid), 0).zw;
   v_pixel_offset = tile.xy - tile.zw;
   vec2 s = tile.zw + (0.5 * corner + 0.5) * row.yz;
   gl_Position = vec4(s / atlas_res * 2.0 - 1.0, 0.0, 1.0);

@@ -9,16 +9,13 @@
  *  COLUMN     that average from the closed-form partial column G (partial_column.glsl):
  *             (G(s1) - G(s0)) / (s1 - s0);
  *  MASS       the particle's mass in the pixel (the kernel's projection along the ray
- *             integrated over the pixel, from the 2D cumulative table P) times the
- *             slice's share of its mass along depth (marginal tails), scaled so that
- *             each pixel's column is that mass over the pixel's cross-section: the
- *             image keeps the mass exactly and shows each pixel's average column. A
- *             particle in the blend band (pixel-mass share under 1) gets the rest of its
- *             weight in the same fragments along the pixel-centre ray, by the ray rule
- *             BLEND of its segment (its quad holds the ray rules'): one pass, not two
- *             rules drawing the same pairs.
- *             With MASS_TILES the pixel masses were computed once per particle into an
- *             atlas (sph_volume/pixel_tiles.py) and the slice's share once per pair. */
+ *             integrated over the pixel, from the 2D cumulative table P; in the blend
+ *             band, blended with the pixel-centre ray's whole column: pixel_mass.glsl)
+ *             times the slice's share of its mass along depth (footprint.py, in the
+ *             pair's weights), scaled so that each pixel's column is that mass over the
+ *             pixel's cross-section: the image keeps the mass exactly and shows each
+ *             pixel's average column. With MASS_TILES the pixel masses were computed once
+ *             per particle into an atlas (sph_volume/pixel_tiles.py). */
 #if SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
  * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */
@@ -53,8 +50,7 @@ float node_w(vec2 offset, vec2 slope, float dz)
 }
 
 /* average of w along the ray x = a g(z) between the slice's depths by Gauss-Legendre
- * (SEGMENT_RULE GAUSS2 or GAUSS3: a ray rule's own, or the blend band's BLEND in
- * RULE_MASS). Arc length along a ray is depth times its length factor, so the nodes along
+ * (SEGMENT_RULE GAUSS2 or GAUSS3). Arc length along a ray is depth times its length factor, so the nodes along
  * every ray lie on the same depth planes, v_nodes (set once per pair): w at each node is
  * a point sample, as cheap as RULE_POINT's. */
 float segment_average(vec2 a)
@@ -65,7 +61,7 @@ float segment_average(vec2 a)
   return 0.2777777777777778 * (node_w(offset, slope, v_nodes.x)
                                + node_w(offset, slope, v_nodes.z))
          + 0.4444444444444444 * node_w(offset, slope, v_nodes.y);
-#else   /* GAUSS2 (a blend-band particle's segments under MIDPOINT_BELOW too: as close) */
+#else   /* GAUSS2 */
   return 0.5 * (node_w(offset, slope, v_nodes.x) + node_w(offset, slope, v_nodes.y));
 #endif
 }
@@ -84,15 +80,11 @@ void main()
   float w = kernel_w(q);
 #elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3 || RULE == RULE_COLUMN
   float w = segment_average(ray_slope(pixel));
-#else
-#if MASS_TILES   /* the pixel's mass from the particle's tile (pixel_tiles_frag.glsl) */
-  float w = texelFetch(pixel_masses, ivec2(pixel + v_tile), 0).x * v_depth_share;
-#else   /* no atlas (too many particles for one): the pixel's mass computed here */
-  float w = lateral_mass(pixel, v_centre, v_inv_h)
-            * depth_share_per_volume(v_centre, v_inv_h, v_depths);
-#endif
-#if BLEND   /* the blend band: the rest along the pixel-centre ray, by the BLEND rule */
-  w = v_mass_share * w + (1.0 - v_mass_share) * segment_average(ray_slope(pixel));
+#else   /* RULE_MASS: the pixel's mass (and in the blend band the centre ray's column) */
+#if MASS_TILES   /* from the particle's tile (pixel_tiles_frag.glsl) */
+  float w = texelFetch(pixel_masses, ivec2(pixel + v_tile), 0).x;
+#else   /* no atlas (too many particles for one): computed here */
+  float w = band_pixel_mass(pixel, v_centre, v_inv_h, v_shares);
 #endif
 #endif
   if (w <= 0.0) {
