@@ -9,7 +9,7 @@ import numpy as np
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .shaders import TABLE_SHAPE, bind_view, pixel_tiles_shader
-from .textures import data_texture, draw_instanced_rows, unit_quad
+from .textures import data_texture, unit_quad
 
 
 class PixelTiles:
@@ -24,6 +24,8 @@ class PixelTiles:
         self.extent_tex = data_texture(layout.extent_rows(n_particles), TEX_WIDTH, fmt="RG32F")
         self.atlas = gpu.types.GPUTexture(layout.atlas_res, format="R32F")
         self.atlas.clear(format="FLOAT", value=(0.0,))
+        # slot -> plan index (the layout's particles are in slot order)
+        self.slot_tex = data_texture(layout.particles[:, None], TEX_WIDTH, fmt="RG32F")
         shader = pixel_tiles_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
         # (the framebuffer and every texture a draw reads are kept alive on self: one freed
         # while Vulkan still has the draw queued crashes Blender)
@@ -33,18 +35,19 @@ class PixelTiles:
             gpu.state.blend_set("NONE")
             gpu.state.depth_test_set("NONE")
             shader.bind()
-            shader.uniform_sampler("particle_view", view_tex)
-            shader.uniform_sampler("mass_tiles", self.tile_tex)
-            shader.uniform_sampler("particle_weight", weight_tex)
-            shader.uniform_sampler("line_tables", table("line_tables"))
-            shader.uniform_sampler("pixel_cdf", table("pixel_cdf"))
+            for name, texture in (("tile_particles", self.slot_tex),
+                                  ("mass_extents", self.extent_tex),
+                                  ("mass_tiles", self.tile_tex), ("particle_view", view_tex),
+                                  ("particle_weight", weight_tex),
+                                  ("line_tables", table("line_tables")),
+                                  ("pixel_cdf", table("pixel_cdf"))):
+                shader.uniform_sampler(name, texture)
             bind_view(shader, grid)
-            shader.uniform_float("atlas_res", tuple(float(r) for r in layout.atlas_res))
-            self.batch = unit_quad(shader)
-            # (plan index, box width, box height) per instance: each quad is its own box
-            rows = np.column_stack([layout.particles, layout.extent]).astype(np.float32)
-            self.id_textures = draw_instanced_rows(self.batch, shader, "tile_particles", rows,
-                                                   TEX_WIDTH, fmt="RGBA32F")
+            shader.uniform_int("tile_size", layout.size)
+            shader.uniform_int("tiles_per_row", layout.atlas_res[0] // layout.size)
+            shader.uniform_int("tile_count", len(layout.particles))
+            self.batch = unit_quad(shader)   # one quad over the whole atlas
+            self.batch.draw(shader)
 
     def bind(self, shader):
         """Hand the atlas to a pixel-mass resampling shader (MASS_TILES)."""

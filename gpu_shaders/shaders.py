@@ -149,25 +149,25 @@ def _table_defines(support, table_shape):
 @lru_cache(maxsize=None)
 def pixel_tiles_shader(support, tex_width, table_shape):
     """The pass that writes each pixel-mass particle's values in the pixels of its box
-    into its K x K tile of the frame's R32F atlas (sph_volume/pixel_tiles.py), one
-    instance per particle."""
-    iface = gpu.types.GPUStageInterfaceInfo("sph_pixel_tiles_iface")
-    iface.flat("VEC3", "v_centre")
-    iface.flat("FLOAT", "v_inv_h")
-    iface.flat("VEC2", "v_shares")         # pixel-mass and centre-ray shares
-    iface.flat("VEC2", "v_pixel_offset")   # atlas texel -> grid pixel
+    into its K x K tile of the frame's R32F atlas (sph_volume/pixel_tiles.py): one quad
+    over the whole atlas, each fragment one texel of one particle's tile."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
-    _instanced_quad(info, iface, "tile_particles", "particle_view", "mass_tiles",
-                    "particle_weight")
+    info.vertex_in(0, "VEC2", "corner")
+    for slot, name in enumerate(("tile_particles", "mass_extents", "mass_tiles",
+                                 "particle_view", "particle_weight")):
+        info.sampler(slot, "FLOAT_2D", name)
     info.sampler(5, "FLOAT_2D", "line_tables")
     info.sampler(6, "FLOAT_2D", "pixel_cdf")
     _view_push_constants(info)
-    info.push_constant("VEC2", "atlas_res")
+    info.push_constant("INT", "tile_size")      # K: each slot's tile is K x K texels
+    info.push_constant("INT", "tiles_per_row")
+    info.push_constant("INT", "tile_count")     # slots in use
     info.fragment_out(0, "VEC4", "frag_mass")
-    info.vertex_source(sources("texel_of.glsl", "pixel_tiles_vert.glsl"))
-    info.fragment_source(sources("view_rays.glsl", "mass_lines.glsl", edge_nodes_glsl(),
-                                 "pixel_mass.glsl", "pixel_tiles_frag.glsl"))
+    info.vertex_source(source("fullscreen_vert.glsl"))
+    info.fragment_source(sources("texel_of.glsl", "view_rays.glsl", "mass_lines.glsl",
+                                 edge_nodes_glsl(), "pixel_mass.glsl",
+                                 "pixel_tiles_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 

@@ -6,9 +6,10 @@ only; each slice takes a share of it in depth. So the pixel masses are computed 
 particle per frame into a tile of a float32 atlas (one texel per pixel of the particle's
 box), and every (particle, slice) pair fetches them: one texel per fragment instead of
 about 36 (the 2D cumulative table's corners and the oblique edge correction). The boxes
-are computed here in float64 and handed to both passes: the tile pass writes each box,
-and each pair's quad is its particle's box, so the tile a pair reads is the one the
-particle's pass wrote, pixel for pixel."""
+are computed here in float64 and handed to both passes: the tile pass (one quad over the
+whole atlas, each texel finding its slot's particle) writes each box, and each pair's
+quad is its particle's box, so the tile a pair reads is the one the particle's pass wrote,
+pixel for pixel."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -72,7 +73,9 @@ def tile_layout(view, mass_share, grid, support, margin):
         return None
     first, last = support_boxes(np.asarray(view)[particles], grid, support, margin)
     size = int(np.max(last - first)) + 1
-    per_row = MAX_SIDE // size
+    # about square: the tile pass is one quad over the atlas, rasterised in 4 x 4 blocks
+    # (a strip K texels tall left a quarter of each block empty; 20% slower on llvmpipe)
+    per_row = min(MAX_SIDE // size, int(np.ceil(np.sqrt(len(particles)))))
     rows = -(-len(particles) // per_row) if per_row else MAX_SIDE + 1
     if len(particles) * size * size > MAX_TEXELS or rows * size > MAX_SIDE:
         return None
