@@ -339,6 +339,30 @@ def test_rules_follow_the_particles_size():
     assert set(footprint.ray_rules(np.ones(3), np.ones(3), 1.0, "point")) == {footprint.POINT}
 
 
+@pytest.mark.parametrize("fp,sizes", [("average", (0.1, 0.3, 0.45)), ("area", (1.0, 1.75, 2.5))])
+def test_every_share_of_a_particle_is_drawn_once(fp, sizes):
+    """Pixel masses alone, the blend band, one ray per pixel: in "average"'s band the
+    pixel-mass rule draws the whole weight (the rest as the centre ray's column), in
+    "area"'s the ray rules draw the rest; every pair with a share of either goes to its
+    rule, none twice by one rule, and the shares add up to 1."""
+    grid = PerspectiveGrid(100, 100, 400, 0.5, 0.5, 1.0, float(np.exp(4.0)))
+    pixel = 2 * 0.5 / 100   # at depth 1
+    view = np.array([[0, 0, 1.0, h * pixel] for h in sizes], np.float32)
+    mass = footprint.mass_shares(view, grid, fp)
+    centre = footprint.centre_ray_shares(view, grid, mass)
+    ray = footprint.ray_rule_shares(mass, centre)
+    assert mass[0] == 1.0 and 0.0 < mass[1] < 1.0 and mass[2] == 0.0
+    assert np.allclose(mass.astype(np.float64) + centre + ray, 1.0, rtol=0, atol=1e-7)
+    band_in_tile = fp == "average"
+    assert (centre[1] > 0.0) == band_in_tile and (ray[1] > 0.0) != band_in_tile
+    drawn = footprint.pairs_by_variant(view[:, 3], np.full(3, pixel), np.ones(3), mass,
+                                       centre, fp)
+    assert list(drawn) == [*footprint.RAY_RULES, footprint.MASS]
+    by_rays = np.sum([drawn[rule] for rule in footprint.RAY_RULES], axis=0)
+    assert list(drawn[footprint.MASS]) == [True, True, False]
+    assert list(by_rays) == [0, 0 if band_in_tile else 1, 1]
+
+
 def test_ray_length_factors_bound_the_rays_that_meet_each_support():
     """The rule's segment length uses, per particle, a bound on the length factor of the
     pixel rays that meet its support: never below the longest such ray's (brute force over

@@ -11,11 +11,11 @@
  *  MASS       the particle's mass in the pixel (the kernel's projection along the ray
  *             integrated over the pixel, from the 2D cumulative table P; in the blend
  *             band, blended with the pixel-centre ray's whole column: pixel_mass.glsl)
- *             times the slice's share of its mass along depth (footprint.py, in the
- *             pair's weights), scaled so that each pixel's column is that mass over the
- *             pixel's cross-section: the image keeps the mass exactly and shows each
- *             pixel's average column. With MASS_TILES the pixel masses were computed once
- *             per particle into an atlas (sph_volume/pixel_tiles.py). */
+ *             times the slice's share of its mass along depth (pixel_mass_vert.glsl
+ *             folds it into v_weights), scaled so that each pixel's column is that mass
+ *             over the pixel's cross-section: the image keeps the mass exactly and shows
+ *             each pixel's average column. With MASS_TILES the pixel masses were
+ *             computed once per particle into an atlas (sph_volume/pixel_tiles.py). */
 #if SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
  * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */
@@ -50,9 +50,9 @@ float node_w(vec2 offset, vec2 slope, float dz)
 }
 
 /* average of w along the ray x = a g(z) between the slice's depths by Gauss-Legendre
- * (SEGMENT_RULE GAUSS2 or GAUSS3). Arc length along a ray is depth times its length factor, so the nodes along
- * every ray lie on the same depth planes, v_nodes (set once per pair): w at each node is
- * a point sample, as cheap as RULE_POINT's. */
+ * (SEGMENT_RULE GAUSS2 or GAUSS3). Arc length along a ray is depth times its length
+ * factor, so the nodes along every ray lie on the same depth planes, v_nodes (set once per
+ * pair): w at each node is a point sample, as cheap as RULE_POINT's. */
 float segment_average(vec2 a)
 {
   vec2 slope = a * perspective;                   /* dx/dz along the ray, units of h */
