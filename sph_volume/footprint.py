@@ -176,12 +176,12 @@ GAUSS3_BELOW = 0.7
 #:   particle's depth marginal (mass_lines.glsl). Columns are exact; only how a
 #:   pixel's column splits among the slices such a particle spans is the
 #:   marginal's, not the ray's own profile. Per pair that is one atlas texel, the pixel
-#:   masses' cost: the rest by a ray rule in the pixel-mass fragments cost 1.8-2.1x point
-#:   sampling's resampling in bench_footprint's sub-pixel case;
+#:   masses' cost: 1.83x point sampling's resampling in bench_footprint's sub-pixel case,
+#:   where the rest by a ray rule in the pixel-mass fragments cost 2.1x;
 #: - from it ("area"'s band, 1.5-2 px, particles 6-8 slices deep) to the ray rules, drawn
 #:   by their own shaders: there the depth split shows in the grid's integral, a
 #:   (h x pixel angle)^2 effect (2.3e-3 at 1.75 px on the tests' 1.7-degree pixels, 5.6e-4
-#:   by the ray rules).
+#:   by the ray rules). Two draws per pair there cost "area" about 0.2 of the ratio.
 PIXEL_MASS_BAND = {"average": (0.2, 0.4), "area": (1.5, 2.0)}
 CENTRE_RAY_BELOW = 1.0
 
