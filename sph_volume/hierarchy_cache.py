@@ -91,6 +91,12 @@ def save(hierarchy, directory, key=None, source_path=None, time_step=None):
     return directory
 
 
+def array_files(directory):
+    """The .npy files of an entry: every array load maps (each mapped one holds a file
+    descriptor while it lives)."""
+    return sorted(Path(directory).glob("*.npy"))
+
+
 def load(directory, mmap=True):
     """The Hierarchy stored in ``directory``; arrays memory-mapped read-only by default."""
     directory = Path(directory)
@@ -101,7 +107,7 @@ def load(directory, mmap=True):
                          f"expected {_h.FORMAT_VERSION}")
     mode = "r" if mmap else None
     arr = {p.stem: np.load(p, mmap_mode=mode, allow_pickle=False)
-           for p in directory.glob("*.npy")}
+           for p in array_files(directory)}
     s = dict(meta["settings"])
     s.pop("format_version", None)
     return _h.Hierarchy(settings=_h.HierarchySettings(**s), lo=np.array(arr.pop("lo")),

@@ -219,7 +219,7 @@ class Forest:
             meta = json.load(f)
         dirs = [out_dir / b["dir"] for b in meta["buckets"]]
         if mmap:   # every mapped array holds a file descriptor while it lives
-            allow_open_files(sum(len(list(d.glob("*.npy"))) for d in dirs), out_dir)
+            allow_open_files(sum(len(hierarchy_cache.array_files(d)) for d in dirs), out_dir)
         return cls([hierarchy_cache.load(d, mmap=mmap) for d in dirs])
 
     @property
