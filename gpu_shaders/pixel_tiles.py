@@ -1,10 +1,10 @@
-"""The frame's pixel-mass atlas: each pixel-mass particle's masses in the pixels of its box,
-computed once on the GPU (pixel_tiles_frag.glsl) and fetched by every (particle, slice)
-pair of the pixel-mass rule (sph_volume/pixel_tiles.py has the layout and why)."""
+"""The frame's pixel-mass boxes and atlas: each pixel-mass particle's box of pixels (from
+the CPU, the quad of each of its pairs) and, where they fit, its values in the pixels of
+its box, computed once on the GPU (pixel_tiles_frag.glsl) and fetched by every (particle,
+slice) pair of the pixel-mass rule (sph_volume/pixel_tiles.py has the layout and why)."""
 from __future__ import annotations
 
 import gpu
-import numpy as np
 
 from ..sph_volume.splatting import TEX_WIDTH
 
@@ -13,19 +13,23 @@ from .textures import data_texture, unit_quad
 
 
 class PixelTiles:
-    """The atlas (R32F) and the per-particle tile rows (RGBA32F: box x, y; atlas x, y) and
-    box sizes (RG32F)."""
+    """The boxes (RGBA32F: first pixel x, y; width, height) and, with a ``layout``, the
+    atlas (R32F) and each tile's first texel (RG32F)."""
 
-    def __init__(self, layout, n_particles, view_tex, weight_tex, grid, kernel, table):
-        """``weight_tex``: the plan's shader_weights (pixel-mass and centre-ray shares);
-        ``table(name)``: the resampler's uploaded footprint table of that name."""
+    def __init__(self, boxes, layout, n_particles, view_tex, weight_tex, grid, kernel, table):
+        """``layout``: the boxes' atlas (sph_volume.pixel_tiles.tile_layout), or None:
+        the pairs' fragments compute the values. ``weight_tex``: the plan's
+        shader_weights (pixel-mass and centre-ray shares); ``table(name)``: the
+        resampler's uploaded footprint table of that name."""
         self.layout = layout
-        self.tile_tex = data_texture(layout.rows(n_particles), TEX_WIDTH)
-        self.extent_tex = data_texture(layout.extent_rows(n_particles), TEX_WIDTH, fmt="RG32F")
+        self.box_tex = data_texture(boxes.rows(n_particles), TEX_WIDTH)
+        if layout is None:
+            return
+        self.tile_tex = data_texture(layout.rows(n_particles), TEX_WIDTH, fmt="RG32F")
         self.atlas = gpu.types.GPUTexture(layout.atlas_res, format="R32F")
         self.atlas.clear(format="FLOAT", value=(0.0,))
-        # slot -> plan index (the layout's particles are in slot order)
-        self.slot_tex = data_texture(layout.particles[:, None], TEX_WIDTH, fmt="RG32F")
+        # slot -> plan index (the boxes' particles are in slot order)
+        self.slot_tex = data_texture(boxes.particles[:, None], TEX_WIDTH, fmt="RG32F")
         shader = pixel_tiles_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
         # (the framebuffer and every texture a draw reads are kept alive on self: one freed
         # while Vulkan still has the draw queued crashes Blender)
@@ -36,8 +40,7 @@ class PixelTiles:
             gpu.state.depth_test_set("NONE")
             shader.bind()
             for name, texture in (("tile_particles", self.slot_tex),
-                                  ("mass_extents", self.extent_tex),
-                                  ("mass_tiles", self.tile_tex), ("particle_view", view_tex),
+                                  ("mass_boxes", self.box_tex), ("particle_view", view_tex),
                                   ("particle_weight", weight_tex),
                                   ("line_tables", table("line_tables")),
                                   ("pixel_cdf", table("pixel_cdf"))):
@@ -45,12 +48,13 @@ class PixelTiles:
             bind_view(shader, grid)
             shader.uniform_int("tile_size", layout.size)
             shader.uniform_int("tiles_per_row", layout.atlas_res[0] // layout.size)
-            shader.uniform_int("tile_count", len(layout.particles))
+            shader.uniform_int("tile_count", len(boxes.particles))
             self.batch = unit_quad(shader)   # one quad over the whole atlas
             self.batch.draw(shader)
 
     def bind(self, shader):
-        """Hand the atlas to a pixel-mass resampling shader (MASS_TILES)."""
-        shader.uniform_sampler("mass_tiles", self.tile_tex)
-        shader.uniform_sampler("mass_extents", self.extent_tex)
-        shader.uniform_sampler("pixel_masses", self.atlas)
+        """Hand the boxes (and the atlas, MASS_TILES) to a pixel-mass resampling shader."""
+        shader.uniform_sampler("mass_boxes", self.box_tex)
+        if self.layout is not None:
+            shader.uniform_sampler("mass_tiles", self.tile_tex)
+            shader.uniform_sampler("pixel_masses", self.atlas)

@@ -153,20 +153,23 @@ class SlabResampler:
                                           self.centre_ray_share[particle], self.footprint)
 
     def _pixel_tiles(self, plan):
-        """The frame's pixel-mass atlas (once per frame), or None: no particle has pixel
-        masses, or too many for one atlas (then each pair's fragments compute them)."""
-        if self.footprint == "point" or not ATLAS_PIXEL_MASSES:
+        """The frame's pixel-mass boxes and atlas (once per frame), or None: no particle
+        has pixel masses. The atlas is left out where too many particles would not fit it
+        (or ATLAS_PIXEL_MASSES is off): then each pair's fragments compute the values."""
+        if self.footprint == "point":
             return None
-        layout = pixel_tiles.tile_layout(plan.view, plan.mass_share, self.grid,
-                                         self.kernel.support, self.margins[footprint.MASS])
-        if layout is None:
+        boxes = pixel_tiles.pixel_boxes(plan.view, plan.mass_share, self.grid,
+                                        self.kernel.support, self.margins[footprint.MASS])
+        if boxes is None:
             return None
-        return PixelTiles(layout, len(plan.view), self.view_tex, self.weight_tex, self.grid,
-                          self.kernel, self._table)
+        layout = pixel_tiles.tile_layout(boxes) if ATLAS_PIXEL_MASSES else None
+        return PixelTiles(boxes, layout, len(plan.view), self.view_tex, self.weight_tex,
+                          self.grid, self.kernel, self._table)
 
     def _tiled(self, rule):
         """Whether ``rule`` reads its pixel masses from the frame's atlas."""
-        return rule == footprint.MASS and self.pixel_tiles is not None
+        return (rule == footprint.MASS and self.pixel_tiles is not None
+                and self.pixel_tiles.layout is not None)
 
     def _table(self, name):
         return table_texture(name, self.kernel)
@@ -209,7 +212,7 @@ class SlabResampler:
             shader.uniform_sampler("slice_depths", self.depth_tex)
             # (from the atlas no ray is traced: the lens shift is in the boxes)
             bind_view(shader, grid, skip=("shift_xy",) if tiled else ())
-            if tiled:
+            if rule == footprint.MASS:
                 self.pixel_tiles.bind(shader)
             else:
                 shader.uniform_float("quad_margin", self.margins[rule])

@@ -28,9 +28,9 @@ def _defines(info, defines):
 
 
 #: The per-instance data textures every resampling variant reads, in sampler slots 0, 1, ...
-#: ("pairs" first: the instances' rows); pixel masses from the atlas add its boxes and tiles.
+#: ("pairs" first: the instances' rows); the pixel-mass rule adds its boxes, and with the
+#: atlas each tile's place.
 DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
-ATLAS_TEXTURES = ("mass_tiles", "mass_extents")
 
 
 @lru_cache(maxsize=None)
@@ -56,12 +56,13 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                 ("MASS_TILES", int(mass_tiles)),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
     _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw),
-                    *DATA_TEXTURES, *(ATLAS_TEXTURES if mass_tiles else ()))
+                    *DATA_TEXTURES, *(("mass_boxes",) if mass else ()),
+                    *(("mass_tiles",) if mass_tiles else ()))
     if mass:
         info.sampler(7, "FLOAT_2D", "line_tables")
         info.sampler(8, "FLOAT_2D", "pixel_masses" if mass_tiles else "pixel_cdf")
     _view_push_constants(info)
-    if not mass_tiles:   # (the atlas's boxes come from the CPU)
+    if not mass:   # (the pixel-mass boxes come from the CPU)
         info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
     if layered:
         info.push_constant("INT", "layer_base")
@@ -154,8 +155,8 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
     info.vertex_in(0, "VEC2", "corner")
-    for slot, name in enumerate(("tile_particles", "mass_extents", "mass_tiles",
-                                 "particle_view", "particle_weight")):
+    for slot, name in enumerate(("tile_particles", "mass_boxes", "particle_view",
+                                 "particle_weight")):
         info.sampler(slot, "FLOAT_2D", name)
     info.sampler(5, "FLOAT_2D", "line_tables")
     info.sampler(6, "FLOAT_2D", "pixel_cdf")

@@ -25,36 +25,43 @@ MAX_SIDE = 16384
 
 
 @dataclass
-class TileLayout:
+class PixelBoxes:
+    """The pixel-mass particles' boxes: the pixels whose area each one's support can reach
+    (float64 here: every pass that draws a particle's pixel masses draws exactly these)."""
     particles: np.ndarray   # (M,) int64: plan indices of the particles with pixel masses
-    box: np.ndarray         # (M, 2) int64: each particle's first pixel (x, y) of its box
-    atlas: np.ndarray       # (M, 2) int64: the tile's first texel (x, y) in the atlas
-    size: int               # K: every tile is K x K pixels (the widest box)
-    atlas_res: tuple        # (width, height) of the atlas in texels
-    extent: np.ndarray      # (M, 2) int64: each box's width and height in pixels (<= K):
-                            # the tile pass writes only these (beyond, the masses are 0)
+    first: np.ndarray       # (M, 2) int64: each box's first pixel (x, y)
+    extent: np.ndarray      # (M, 2) int64: each box's width and height in pixels
 
     def rows(self, n_particles):
-        """(n_particles, 4) float32 rows for the shaders: (box x, box y, atlas x, atlas y);
-        zeros for particles without pixel masses (no pixel-mass pair reads them). Every
-        value is an integer below 2^24, exact in float32."""
+        """(n_particles, 4) float32 rows for the shaders: (first x, first y, width,
+        height); zeros for particles without pixel masses (no pixel-mass pair reads
+        them). Every value is an integer below 2^24, exact in float32."""
         rows = np.zeros((n_particles, 4), np.float32)
-        rows[self.particles, :2] = self.box
-        rows[self.particles, 2:] = self.atlas
+        rows[self.particles, :2] = self.first
+        rows[self.particles, 2:] = self.extent
         return rows
 
-    def extent_rows(self, n_particles):
-        """(n_particles, 2) float32 rows: each box's width and height (zeros for particles
-        without pixel masses): a pair's quad is its particle's box."""
+
+@dataclass
+class TileLayout:
+    boxes: PixelBoxes
+    atlas: np.ndarray       # (M, 2) int64: the tile's first texel (x, y) in the atlas
+    size: int               # K: every tile is K x K texels (the widest box; beyond a box
+                            # its texels stay 0, the masses there)
+    atlas_res: tuple        # (width, height) of the atlas in texels
+
+    def rows(self, n_particles):
+        """(n_particles, 2) float32 rows: each tile's first texel (zeros for particles
+        without pixel masses)."""
         rows = np.zeros((n_particles, 2), np.float32)
-        rows[self.particles] = self.extent
+        rows[self.boxes.particles] = self.atlas
         return rows
 
 
 def support_boxes(view, grid, support, margin):
     """Per particle, the first and last pixel (x, y) whose area its support can reach:
     the box of the rays that meet the sphere of radius support h over its whole depth
-    (pixel_mass_vert.glsl's quad without the atlas), ``margin`` pixels wider (at least
+    (each pixel-mass pair's quad), ``margin`` pixels wider (at least
     half a pixel: a pixel's area reaches half a pixel beyond its centre), float64."""
     p = np.asarray(view, np.float64)
     radius = support * p[:, 3]
@@ -65,21 +72,26 @@ def support_boxes(view, grid, support, margin):
     return first.astype(np.int64), last.astype(np.int64)
 
 
-def tile_layout(view, mass_share, grid, support, margin):
-    """The atlas layout of the particles with a pixel-mass share, or None where it would
-    not fit (MAX_TEXELS, MAX_SIDE) and the shader computes the masses per fragment."""
+def pixel_boxes(view, mass_share, grid, support, margin):
+    """The boxes (support_boxes) of the particles with a pixel-mass share, or None."""
     particles = np.flatnonzero(np.asarray(mass_share) > 0.0)
     if len(particles) == 0:
         return None
     first, last = support_boxes(np.asarray(view)[particles], grid, support, margin)
-    size = int(np.max(last - first)) + 1
+    return PixelBoxes(particles, first, last - first + 1)
+
+
+def tile_layout(boxes):
+    """The atlas layout of the boxes, or None where it would not fit (MAX_TEXELS,
+    MAX_SIDE) and the shader computes the masses per fragment."""
+    n = len(boxes.particles)
+    size = int(np.max(boxes.extent))
     # about square: the tile pass is one quad over the atlas, rasterised in 4 x 4 blocks
     # (a strip K texels tall left a quarter of each block empty; 20% slower on llvmpipe)
-    per_row = min(MAX_SIDE // size, int(np.ceil(np.sqrt(len(particles)))))
-    rows = -(-len(particles) // per_row) if per_row else MAX_SIDE + 1
-    if len(particles) * size * size > MAX_TEXELS or rows * size > MAX_SIDE:
+    per_row = min(MAX_SIDE // size, int(np.ceil(np.sqrt(n))))
+    rows = -(-n // per_row) if per_row else MAX_SIDE + 1
+    if n * size * size > MAX_TEXELS or rows * size > MAX_SIDE:
         return None
-    slot = np.arange(len(particles))
+    slot = np.arange(n)
     atlas = np.column_stack([slot % per_row, slot // per_row]) * size
-    width = min(len(particles), per_row) * size
-    return TileLayout(particles, first, atlas, size, (width, rows * size), last - first + 1)
+    return TileLayout(boxes, atlas, size, (min(n, per_row) * size, rows * size))

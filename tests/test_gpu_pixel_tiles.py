@@ -1,10 +1,10 @@
 """Pixel masses computed once per particle into the frame's atlas (sph_volume/pixel_tiles.py)
 give the grid that computing them in every pair's fragments gives.
 
-The two paths share the pixel-mass GLSL but not the pixel boxes: the atlas's come from the
-CPU in float64, the per-fragment quads from the vertex shader. A box one pixel too small
-drops that pixel's mass, so comparing the grids checks the boxes too. The accuracy of
-the pixel masses themselves is tests/test_gpu_footprint.py's."""
+The two paths share the pixel-mass GLSL and the boxes (from the CPU in float64), not the
+way a texel finds its particle and pixel: comparing the grids checks the atlas's slots and
+tiles. That the boxes hold every pixel with mass, and the accuracy of the pixel masses
+themselves, is tests/test_gpu_footprint.py's (the image holds the mass to 4e-6)."""
 import dataclasses
 
 import numpy as np
@@ -21,9 +21,9 @@ from sph_volume_render.sph_volume.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import RenderSettings
 
 W, H = 40, 30
-#: Relative to the grid's peak. The paths differ only in where the slice's depth share
-#: is computed (vertex or fragment shader), in float32: measured 0 on llvmpipe and
-#: lavapipe; a GPU may fuse multiply-adds differently in the two stages (a few ulp).
+#: Relative to the grid's peak. The paths compute the same float32 values in different
+#: passes: measured 0 on llvmpipe and lavapipe; a GPU may fuse multiply-adds differently
+#: in the two (a few ulp).
 AGREE = 1e-5
 
 
@@ -79,11 +79,14 @@ def test_the_layout_gives_every_particle_its_own_tile():
     share = np.array([1.0, 0.5, 0.0], np.float32)   # the third draws no pixel masses
 
     grid = PerspectiveGrid(100, 100, 10, 1.0, 1.0, 1.0, 10.0)   # a pixel: 0.02 x depth wide
-    layout = pixel_tiles.tile_layout(view, share, grid, 2.0, 0.51)
-    assert list(layout.particles) == [0, 1]
+    boxes = pixel_tiles.pixel_boxes(view, share, grid, 2.0, 0.51)
+    assert list(boxes.particles) == [0, 1]
     # particle 0: support radius 0.02 = 0.2 px about x = 50 -> pixels 49..50 with margin
-    assert list(layout.box[0]) == [49, 49]
+    assert list(boxes.first[0]) == [49, 49] and list(boxes.extent[0]) == [2, 2]
+    layout = pixel_tiles.tile_layout(boxes)
     tiles = {tuple(t) for t in layout.atlas}
     assert len(tiles) == 2 and all(x % layout.size == 0 for t in tiles for x in t)
-    rows = layout.rows(3)
-    assert np.all(rows[2] == 0) and list(rows[0, :2]) == [49, 49]
+    assert layout.size == boxes.extent.max()
+    rows = boxes.rows(3)
+    assert np.all(rows[2] == 0) and list(rows[0]) == [49, 49, 2, 2]
+    assert np.all(layout.rows(3)[2] == 0)

@@ -14,14 +14,13 @@ void main()
     discard;
   }
   int pid = int(texelFetch(tile_particles, texel_of(slot), 0).x);
-  vec2 extent = texelFetch(mass_extents, texel_of(pid), 0).xy;    /* box width, height */
+  vec4 box = texelFetch(mass_boxes, texel_of(pid), 0);   /* first pixel x, y; width, height */
   vec2 local = vec2(texel - cell * tile_size);
-  if (local.x >= extent.x || local.y >= extent.y) {
+  if (local.x >= box.z || local.y >= box.w) {
     discard;
   }
-  vec2 box = texelFetch(mass_tiles, texel_of(pid), 0).xy;         /* the box's first pixel */
   vec4 p = texelFetch(particle_view, texel_of(pid), 0);           /* x, y, depth, h */
   vec2 shares = texelFetch(particle_weight, texel_of(pid), 0).zw;
-  frag_mass = vec4(band_pixel_mass(box + local + 0.5, p.xyz, 1.0 / p.w, shares), 0.0, 0.0,
+  frag_mass = vec4(band_pixel_mass(box.xy + local + 0.5, p.xyz, 1.0 / p.w, shares), 0.0, 0.0,
                    0.0);
 }
