@@ -207,12 +207,14 @@ def mass_shares(view, grid, footprint="average"):
     return _smoothstep((ends - h_pixels(view, grid)) / (ends - until)).astype(np.float32)
 
 
-def centre_ray_shares(view, grid, mass_share):
+def centre_ray_shares(mass_share, footprint="average"):
     """The share of each particle's weight the pixel-mass rule draws as the pixel-centre
-    ray's column (PIXEL_MASS_BAND): the rest of a blend-band particle under
-    CENTRE_RAY_BELOW px, 0 for every other."""
+    ray's column (PIXEL_MASS_BAND): the rest of a blend-band particle where the band lies
+    under CENTRE_RAY_BELOW px (its particles' sizes are the band's), 0 for every other."""
     share = np.asarray(mass_share)
-    band = (share > 0.0) & (share < 1.0) & (h_pixels(view, grid) < CENTRE_RAY_BELOW)
+    if footprint not in PIXEL_MASS_BAND or PIXEL_MASS_BAND[footprint][1] > CENTRE_RAY_BELOW:
+        return np.zeros(share.shape, np.float32)
+    band = (share > 0.0) & (share < 1.0)
     return np.where(band, 1.0 - share.astype(np.float64), 0.0).astype(np.float32)
 
 

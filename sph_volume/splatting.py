@@ -103,7 +103,7 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":
         pairs = _drop_uncovered(v4, pairs, grid, kernel.support)
-    return SplatPlan(v4, w4, pairs, mass_share, centre_ray_shares(v4, grid, mass_share),
+    return SplatPlan(v4, w4, pairs, mass_share, centre_ray_shares(mass_share, footprint),
                      footprint, fs, vs, len(particles), len(idx), n_all - len(pairs))
 
 

@@ -349,7 +349,7 @@ def test_every_share_of_a_particle_is_drawn_once(fp, sizes):
     pixel = 2 * 0.5 / 100   # at depth 1
     view = np.array([[0, 0, 1.0, h * pixel] for h in sizes], np.float32)
     mass = footprint.mass_shares(view, grid, fp)
-    centre = footprint.centre_ray_shares(view, grid, mass)
+    centre = footprint.centre_ray_shares(mass, fp)
     ray = footprint.ray_rule_shares(mass, centre)
     assert mass[0] == 1.0 and 0.0 < mass[1] < 1.0 and mass[2] == 0.0
     assert np.allclose(mass.astype(np.float64) + centre + ray, 1.0, rtol=0, atol=1e-7)
