@@ -16,19 +16,12 @@ def ray_columns(kernel, centre, h, a, z_near, z_far):
     t_c = d @ centre                                   # closest approach along the ray
     b2 = np.maximum(centre @ centre - t_c ** 2, 0.0)
     t_lo, t_hi = z_near * L, z_far * L
-    edges = [t_lo]
+    breaks = []
     for radius in [k * h for k in kernel.knots()] + [kernel.support * h]:
         half = np.sqrt(np.maximum(radius ** 2 - b2, 0.0))
-        edges += [t_c - half, t_c + half]
-    edges = np.sort(np.clip(np.stack(edges + [t_hi], -1), t_lo[..., None], t_hi[..., None]), -1)
-    total = np.zeros(a.shape[:-1])
-    for i in range(edges.shape[-1] - 1):
-        lo, hi = edges[..., i], edges[..., i + 1]
-        half = 0.5 * (hi - lo)
-        t = (0.5 * (hi + lo))[..., None] + half[..., None] * _X
-        r = np.sqrt(b2[..., None] + (t - t_c[..., None]) ** 2)
-        total += half * np.sum(kernel(r, h) * _W, axis=-1)
-    return total
+        breaks += [t_c - half, t_c + half]
+    return _gauss_pieces(lambda t: kernel(np.sqrt(b2[..., None] + (t - t_c[..., None]) ** 2),
+                                          h), t_lo, t_hi, np.stack(breaks, -1))
 
 
 def pixel_rays(grid, sub=1):
@@ -85,10 +78,12 @@ def gauss_average(kernel, centre, h, a, z0, z1, nodes):
 
 
 def _gauss_pieces(f, lo, hi, breaks):
-    """int_lo^hi f (arrays lo <= hi), split at ``breaks``: 48-point Gauss-Legendre per
-    piece, so each piece is one polynomial of the kernel."""
+    """int_lo^hi f (arrays lo <= hi), split at ``breaks`` (one list for all, or one per
+    element: lo.shape + (n,)): 48-point Gauss-Legendre per piece, so each piece is one
+    polynomial of the kernel."""
+    breaks = np.asarray(breaks, np.float64)
     cuts = np.sort(np.concatenate([lo[..., None], np.clip(np.broadcast_to(
-        breaks, lo.shape + (len(breaks),)), lo[..., None], hi[..., None]), hi[..., None]],
+        breaks, lo.shape + breaks.shape[-1:]), lo[..., None], hi[..., None]), hi[..., None]],
         -1), -1)
     total = np.zeros(lo.shape)
     for i in range(cuts.shape[-1] - 1):
