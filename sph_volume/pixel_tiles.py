@@ -34,12 +34,9 @@ class PixelBoxes:
 
     def rows(self, n_particles):
         """(n_particles, 4) float32 rows for the shaders: (first x, first y, width,
-        height); zeros for particles without pixel masses (no pixel-mass pair reads
-        them). Every value is an integer below 2^24, exact in float32."""
-        rows = np.zeros((n_particles, 4), np.float32)
-        rows[self.particles, :2] = self.first
-        rows[self.particles, 2:] = self.extent
-        return rows
+        height); zeros for particles without pixel masses. Every value is an integer
+        below 2^24, exact in float32."""
+        return _plan_rows(n_particles, self.particles, np.hstack([self.first, self.extent]))
 
 
 @dataclass
@@ -53,9 +50,15 @@ class TileLayout:
     def rows(self, n_particles):
         """(n_particles, 2) float32 rows: each tile's first texel (zeros for particles
         without pixel masses)."""
-        rows = np.zeros((n_particles, 2), np.float32)
-        rows[self.boxes.particles] = self.atlas
-        return rows
+        return _plan_rows(n_particles, self.boxes.particles, self.atlas)
+
+
+def _plan_rows(n_particles, particles, values):
+    """(n_particles, C) float32 rows: ``values`` at the plan indices ``particles``, zeros
+    elsewhere (no pixel-mass pair reads those)."""
+    rows = np.zeros((n_particles, values.shape[1]), np.float32)
+    rows[particles] = values
+    return rows
 
 
 def support_boxes(view, grid, support, margin):
