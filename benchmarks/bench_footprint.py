@@ -23,6 +23,7 @@ fragments, as before the per-particle atlas (sph_volume/pixel_tiles.py).
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import time
 from pathlib import Path
@@ -37,6 +38,9 @@ import numpy as np  # noqa: E402
 
 from sph_volume_render.gpu_shaders.render import _Slabs, render  # noqa: E402  (bpy first)
 from sph_volume_render.gpu_shaders import resample  # noqa: E402
+from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
+from sph_volume_render.gpu_shaders.textures import read_pixels  # noqa: E402
+import gpu  # noqa: E402  (after bpy)
 from sph_volume_render.sph_volume import footprint  # noqa: E402
 from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
@@ -72,8 +76,22 @@ def datasets(quick):
                 yield name + ", h / 4", small, framed(p, direction, distance), size
 
 
+def collect_gpu_garbage():
+    """Free what earlier renders left (Python's cycles, then the GPU's deferred deletes,
+    which the backend carries out at its next submission: a 1-pixel draw and read)."""
+    gc.collect()
+    ensure_gpu_context()
+    texture = gpu.types.GPUTexture((1, 1), format="RGBA32F")
+    texture.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
+    read_pixels(gpu.types.GPUFrameBuffer(color_slots=(texture,)), 1, 1)
+
+
 def timed(particles, camera, size, settings):
-    """(frame seconds, resampling-stage seconds, result) of one render."""
+    """(frame seconds, resampling-stage seconds, result) of one render, the previous
+    renders' garbage collected and freed on the GPU first, outside the timing (else a
+    render pays for freeing another's textures whenever Python's collector happens to
+    run, and the point renders' times were bimodal, 27 or 47 ms)."""
+    collect_gpu_garbage()
     t0 = time.perf_counter()
     res = render(particles, camera, *size, settings)
     return time.perf_counter() - t0, res.timings["resample"], res

@@ -21,7 +21,7 @@ class PixelTiles:
         the pairs' fragments compute the values. ``weight_tex``: the plan's
         shader_weights (pixel-mass and centre-ray shares); ``table(name)``: the
         resampler's uploaded footprint table of that name."""
-        self.layout = layout
+        self.boxes, self.layout = boxes, layout
         self.box_tex = data_texture(boxes.rows(n_particles), TEX_WIDTH)
         if layout is None:
             return

@@ -11,6 +11,7 @@ float32, so both paths give the same sums bit for bit. Particle data is uploaded
 frame; each slab uploads only its own pair list."""
 from __future__ import annotations
 
+from contextlib import contextmanager
 from functools import lru_cache
 
 import gpu
@@ -20,10 +21,12 @@ from ..sph_volume import footprint, pixel_tiles
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .capabilities import capabilities
+from .mass_blocks import MassScratch
 from .pixel_tiles import PixelTiles
-from .shaders import TABLE_SHAPE, bind_view, resample_shader
+from .shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
 from .textures import (data_texture, draw_instanced_rows, layer_framebuffer, read_layers,
-                       neighbour_table_texture, read_pixels, slice_depth_texture, unit_quad)
+                       neighbour_table_texture, one_point, read_pixels, slice_depth_texture,
+                       unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
@@ -42,10 +45,8 @@ QUAD_MARGIN = {**dict.fromkeys(footprint.RAY_RULES, 0.01), footprint.MASS: 0.51}
 ATLAS_PIXEL_MASSES = True
 
 
-#: The tables each footprint rule samples, by (rule, pixel masses from the atlas), and how
-#: they are made (float64, then rounded). From the atlas, the pixel CDF is its own.
-TABLES_OF_RULE = {(footprint.MASS, False): ("line_tables", "pixel_cdf"),
-                  (footprint.MASS, True): ("line_tables",)}
+#: The footprint tables the pixel-mass rule samples (shaders.resample_samplers names which
+#: variant reads which), and how they are made (float64, then rounded).
 TABLES = {"line_tables": footprint.line_tables,
           "pixel_cdf": footprint.pixel_cdf_table}
 #: Axes each table is interpolated along (textures.neighbour_table_texture's packing).
@@ -107,6 +108,7 @@ class SlabResampler:
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.shader_weights(), TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
+        self._scratch = None   # the pixel-mass blocks' (mass_blocks.py), on first use
         self._shaders = {}   # rule -> (shader, its quad), made on first use
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
@@ -120,8 +122,11 @@ class SlabResampler:
         return self.draw(pairs, layer_base)
 
     def draw(self, pairs, layer_base):
-        """``resample`` without the clear (the texture shared by several datasets)."""
+        """``resample`` without the clear (the texture shared by several datasets). The
+        ray rules first, then the pixel-mass rule's blocks (on either path: every voxel
+        sums in the same order)."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
+        massive = drawn.pop(footprint.MASS, None)
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -131,8 +136,27 @@ class SlabResampler:
                 lo, hi = bounds[layer], bounds[layer + 1]
                 self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
                                  {key: mask[lo:hi] for key, mask in drawn.items()})
+        if massive is not None and massive.any():
+            self._mass_scratch().draw(pairs[massive], layer_base, self._draw_mass,
+                                      self._slab_target)
         self.pairs_drawn += len(pairs)
         return self.texture
+
+    def _slab_target(self, layer):
+        """The framebuffer that draws into slab layer ``layer`` (the layered one routes by
+        gl_Layer)."""
+        return self.framebuffer if self.layered else self.layer_framebuffers()[layer]
+
+    def _mass_scratch(self):
+        """The pixel-mass blocks' scratch, made when a slab first has pixel-mass pairs."""
+        if self._scratch is None:
+            res = (self.grid.res_x, self.grid.res_y)
+            self._scratch = MassScratch(self.grid, self.depth, self.layered,
+                                        self.layer_offset,
+                                        self.pixel_tiles.boxes.plan_boxes(len(self.h), res),
+                                        self.kernel, self.view_tex, self.depth_tex,
+                                        self._table("line_tables"))
+        return self._scratch
 
     def _shader(self, rule):
         """A rule's shader (compiled once per process) and its instanced quad, made when a
@@ -140,7 +164,8 @@ class SlabResampler:
         if rule not in self._shaders:
             shader = resample_shader(self.kernel.glsl_id, self.kernel.support, TEX_WIDTH,
                                      self.layered, rule, TABLE_SHAPE, self._tiled(rule))
-            self._shaders[rule] = shader, unit_quad(shader)
+            batch = one_point(shader) if rule == footprint.MASS else unit_quad(shader)
+            self._shaders[rule] = shader, batch
         return self._shaders[rule]
 
     def _drawn_by_rule(self, pairs):
@@ -197,29 +222,50 @@ class SlabResampler:
             self._draw(framebuffer, pairs[mask], rule, layer_base)
 
     def _draw(self, framebuffer, pairs, rule, layer_base=0):
-        grid = self.grid
+        """A ray rule's pairs, one instance each."""
         if len(pairs) == 0:
             return
         shader, batch = self._shader(rule)
-        tiled = self._tiled(rule)
-        with framebuffer.bind():
-            gpu.state.viewport_set(0, 0, grid.res_x, grid.res_y)
-            gpu.state.blend_set("ADDITIVE_PREMULT")
-            gpu.state.depth_test_set("NONE")
-            shader.bind()
-            shader.uniform_sampler("particle_view", self.view_tex)
-            shader.uniform_sampler("particle_weight", self.weight_tex)
-            shader.uniform_sampler("slice_depths", self.depth_tex)
-            # (from the atlas no ray is traced: the lens shift is in the boxes)
-            bind_view(shader, grid, skip=("shift_xy",) if tiled else ())
-            if rule == footprint.MASS:
-                self.pixel_tiles.bind(shader)
-            else:
-                shader.uniform_float("quad_margin", self.margins[rule])
-            for table in TABLES_OF_RULE.get((rule, tiled), ()):
-                shader.uniform_sampler(table, self._table(table))
+        with self._bound(framebuffer, shader, rule):
+            shader.uniform_float("quad_margin", self.margins[rule])
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
             self._pair_textures = draw_instanced_rows(batch, shader, "pairs", pairs,
                                                       TEX_WIDTH)
+
+    def _draw_mass(self, framebuffer, rows, shares, count):
+        """``count`` pixel-mass instances (a particle in a block of slices each:
+        mass_blocks.py): ``rows`` their texture, ``shares`` their slices' shares in
+        depth (the shares pass's two textures), one point sprite each."""
+        shader, batch = self._shader(footprint.MASS)
+        with self._bound(framebuffer, shader, footprint.MASS):
+            self.pixel_tiles.bind(shader)
+            for name, texture in zip(("pairs", "slice_shares", "slice_shares_45"),
+                                     (rows, *shares)):
+                shader.uniform_sampler(name, texture)
+            gpu.state.program_point_size_set(True)
+            batch.draw_instanced(shader, instance_count=count)
+            gpu.state.program_point_size_set(False)
+
+    @contextmanager
+    def _bound(self, framebuffer, shader, rule):
+        """``framebuffer`` bound for additive splats with ``shader``, the frame's
+        particle, slice and table textures and the view handed to it."""
+        tiled = self._tiled(rule)
+        frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
+                          "slice_depths": self.depth_tex}
+        with framebuffer.bind():
+            gpu.state.viewport_set(0, 0, self.grid.res_x, self.grid.res_y)
+            gpu.state.blend_set("ADDITIVE_PREMULT")
+            gpu.state.depth_test_set("NONE")
+            shader.bind()
+            for name in resample_samplers(rule, tiled):
+                if name in frame_textures:
+                    shader.uniform_sampler(name, frame_textures[name])
+                elif name in TABLES:
+                    shader.uniform_sampler(name, self._table(name))
+            # (from the atlas no ray is traced: the lens shift is in the boxes)
+            bind_view(shader, self.grid, skip=("shift_xy", "tan_xy", "perspective")
+                      if tiled else ())
+            yield
             gpu.state.blend_set("NONE")

@@ -8,6 +8,7 @@ import gpu
 import numpy as np
 
 from ..sph_volume import footprint
+from ..sph_volume.mass_blocks import BLOCK_SLICES
 from ..sph_volume.splatting import TEX_WIDTH
 
 GLSL = Path(__file__).with_name("glsl")
@@ -53,29 +54,90 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     _defines(info, _table_defines(support, table_shape)
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
-                ("MASS_TILES", int(mass_tiles)),
+                ("MASS_TILES", int(mass_tiles)), ("BLOCK_SLICES", BLOCK_SLICES),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
     _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw),
-                    *DATA_TEXTURES, *(("mass_boxes",) if mass else ()),
-                    *(("mass_tiles",) if mass_tiles else ()))
-    if mass:
-        info.sampler(7, "FLOAT_2D", "line_tables")
-        info.sampler(8, "FLOAT_2D", "pixel_masses" if mass_tiles else "pixel_cdf")
+                    *resample_samplers(rule, mass_tiles))
     _view_push_constants(info)
     if not mass:   # (the pixel-mass boxes come from the CPU)
         info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
-    if layered:
+    if layered and not mass:   # (a pixel-mass instance names its scratch layer)
         info.push_constant("INT", "layer_base")
-    info.fragment_out(0, "VEC4", "frag_sum")
-    info.vertex_source(sources("texel_of.glsl", "view_rays.glsl", "support_quad.glsl",
-                               *(("mass_lines.glsl", "pixel_mass_vert.glsl") if mass
-                                 else ("resample_vert.glsl",))))
-    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "pixel_mass.glsl")
+    for slot, name in enumerate(_resample_targets(mass)):
+        info.fragment_out(slot, "VEC4", name)
+    info.vertex_source(sources("texel_of.glsl", "view_rays.glsl",
+                               *(("pixel_mass_vert.glsl",) if mass
+                                 else ("support_quad.glsl", "resample_vert.glsl"))))
+    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "mass_lines.glsl",
+                                                 "pixel_mass.glsl")
     info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
                                  *(("partial_column.glsl",) if segment == footprint.COLUMN
                                    else ()),
-                                 *(("mass_lines.glsl",) if mass else ()), *lateral,
-                                 "resample_frag.glsl"))
+                                 *lateral, "resample_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+def resample_samplers(rule, mass_tiles):
+    """The textures a resampling variant reads, in sampler slots 0, 1, ... ("pairs"
+    first: the instances' rows). A pixel-mass instance is a particle in a block of
+    slices with its slices' shares in depth (mass_shares_shader), and either the atlas
+    (``mass_tiles``) or what the fragments compute its pixel masses from. (A sampler a
+    shader does not read is optimised away, and binding it then fails: only these.)"""
+    if rule != footprint.MASS:
+        return DATA_TEXTURES
+    own = ("mass_tiles", "pixel_masses") if mass_tiles else \
+        ("particle_view", "line_tables", "pixel_cdf")
+    return ("pairs", "particle_weight", "mass_boxes", "slice_shares",
+            "slice_shares_45") + own
+
+
+@lru_cache(maxsize=None)
+def mass_shares_shader(support, tex_width, table_shape):
+    """The pass before the pixel-mass rule's draws: one fragment per instance row (a
+    particle in a block of slices) writes each slice's share of the particle's mass in
+    depth (two RGBA32F targets, slices 0-3 and 4-5)."""
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, _table_defines(support, table_shape)
+             + (("TEX_WIDTH", tex_width), ("BLOCK_SLICES", BLOCK_SLICES)))
+    info.vertex_in(0, "VEC2", "corner")
+    for slot, name in enumerate(("pairs", "particle_view", "slice_depths", "line_tables")):
+        info.sampler(slot, "FLOAT_2D", name)
+    _view_push_constants(info)
+    info.fragment_out(0, "VEC4", "shares")
+    info.fragment_out(1, "VEC4", "shares_45")
+    info.vertex_source(source("fullscreen_vert.glsl"))
+    info.fragment_source(sources("texel_of.glsl", "view_rays.glsl", "mass_lines.glsl",
+                                 "mass_shares_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+def _resample_targets(mass):
+    """The fragment outputs: the pixel-mass rule writes a block of slices, one target per
+    slice (sph_volume/mass_blocks.py); the ray rules one slice."""
+    return tuple(f"block_sum{i}" for i in range(BLOCK_SLICES)) if mass else ("frag_sum",)
+
+
+@lru_cache(maxsize=None)
+def mass_flush_shader(layered):
+    """Adds the pixel-mass blocks' scratch (BLOCK_SLICES 2D-array textures) into a slab's
+    layers, one instance per layer (gl_Layer where ``layered``)."""
+    iface = gpu.types.GPUStageInterfaceInfo("sph_mass_flush_iface")
+    iface.flat("INT", "v_layer")
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, (("BLOCK_SLICES", BLOCK_SLICES), ("LAYERED", int(bool(layered)))))
+    info.vertex_in(0, "VEC2", "corner")
+    info.vertex_out(iface)
+    for slot in range(BLOCK_SLICES):
+        info.sampler(slot, "FLOAT_2D_ARRAY", f"block_scratch{slot}")
+    info.push_constant("VEC2", "grid_res")
+    info.push_constant("VEC4", "box")            # pixels: first x, y; stop x, y
+    info.push_constant("INT", "first_layer")     # from the slab's first resident slice
+    info.push_constant("INT", "window_blocks")   # the scratch textures' layers
+    if layered:
+        info.push_constant("INT", "layer_offset")   # the dataset's first layer
+    info.fragment_out(0, "VEC4", "frag_sum")
+    info.vertex_source(source("mass_flush_vert.glsl"))
+    info.fragment_source(source("mass_flush_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
@@ -85,6 +147,10 @@ def _resample_interface(rule, mass_tiles, segment, raw):
     members = f"{int(rule == footprint.MASS)}{int(bool(mass_tiles))}{segment}{int(raw)}"
     iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{members}")
     iface.flat("VEC2", "v_weights")
+    if rule == footprint.MASS:   # each slice of the block's share in depth
+        iface.flat("VEC4", "v_slice_shares")
+        iface.flat("VEC2", "v_slice_shares_45")
+        iface.flat("VEC4", "v_box")
     if raw:
         iface.flat("VEC3", "v_centre")
         iface.flat("FLOAT", "v_inv_h")

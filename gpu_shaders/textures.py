@@ -13,6 +13,11 @@ def unit_quad(shader):
     return batch_for_shader(shader, "TRI_STRIP", {"corner": QUAD_CORNERS})
 
 
+def one_point(shader):
+    """A single point at the origin (attribute ``corner``): an instanced point sprite."""
+    return batch_for_shader(shader, "POINTS", {"corner": [(0.0, 0.0)]})
+
+
 def data_texture(rows, tex_width, fmt="RGBA32F"):
     """Pack (N, C) float32 rows into a 2D float texture tex_width wide, row-major."""
     rows = np.asarray(rows, dtype=np.float32)
@@ -108,17 +113,23 @@ def array_texture(values, fmt="RG32F"):
 
 
 def layer_framebuffer(texture, layer):
-    """A framebuffer whose colour slot is one layer of a 2D-array texture.
+    """A framebuffer whose colour slot is one layer of a 2D-array texture (or whose slots
+    are that layer of each of a list of them, in order).
 
     (Of a 2D array, not a 3D texture: on Vulkan, read_color of a 3D-texture layer reads
     layer 0, and such single-layer views are not valid on strict drivers.)
 
     bpy 4.5 reads the attachment dict's "texture" and "layer" values swapped (measured:
     {"texture": tex, "layer": k} raises TypeError there); try the documented form first."""
+    textures = texture if isinstance(texture, (list, tuple)) else [texture]
+
+    def slots(texture_key, layer_key):
+        dicts = tuple({texture_key: t, layer_key: layer} for t in textures)
+        return dicts if len(dicts) > 1 else dicts[0]
     try:
-        return gpu.types.GPUFrameBuffer(color_slots={"texture": texture, "layer": layer})
-    except TypeError:
-        return gpu.types.GPUFrameBuffer(color_slots={"texture": layer, "layer": texture})
+        return gpu.types.GPUFrameBuffer(color_slots=slots("texture", "layer"))
+    except TypeError:   # bpy 4.5: the two values swapped
+        return gpu.types.GPUFrameBuffer(color_slots=slots("layer", "texture"))
 
 
 def read_layers(framebuffers, width, height, channels):

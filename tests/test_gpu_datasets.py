@@ -212,7 +212,13 @@ from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.slabs import SlabPairs
 from sph_volume_render.sph_volume.splatting import plan_splats
 ensure_gpu_context()
-clouds = [clustered_cloud(n=800, seed=5), clustered_cloud(n=800, seed=6)]
+from sph_volume_render.sph_volume.particles import Particles
+second = clustered_cloud(n=800, seed=6)
+# the second's particles under a pixel: its pairs are mostly pixel masses, drawn in
+# blocks of slices through its scratch and added into its own layers (mass_blocks.py)
+clouds = [clustered_cloud(n=800, seed=5),
+          Particles(second.positions, second.smoothing_length / 6, second.mass,
+                    second.density)]
 camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
 kernel = get_kernel("cubic_spline")
 cam, grid, _ = frame_grid(clouds[0], camera, 24, 18, RenderSettings(max_slices=30))
@@ -237,7 +243,9 @@ alone = SlabResampler(plans[1], grid, kernel, depth, layered=True).resample(
 from sph_volume_render.gpu_shaders.textures import layer_framebuffer, read_layers
 single = read_layers([layer_framebuffer(alone, k) for k in range(depth)], 24, 18, 2)
 same = np.array_equal(grids[0], grids[1]) and np.array_equal(grids[0][1], single)
-print("SAME" if same and grids[0].max() > 0 else "DIFFERENT", flush=True)
+massive = np.mean(plans[1].mass_share[plans[1].pairs[:, 0].astype(int)] > 0)
+print("SAME" if same and grids[0].max() > 0 and massive > 0.5 else "DIFFERENT", massive,
+      flush=True)
 os._exit(0)
 """
 

@@ -109,19 +109,25 @@ from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.slabs import SlabPairs
 from sph_volume_render.sph_volume.splatting import plan_splats
 ensure_gpu_context()
+from sph_volume_render.sph_volume.particles import Particles
 cloud = clustered_cloud(n=1500, seed=5)
+# the same cloud with particles under a pixel: most pairs are pixel masses, drawn in blocks
+# of slices through the scratch (mass_blocks.py), several scratch windows per slab
+small = Particles(cloud.positions, cloud.smoothing_length / 6, cloud.mass, cloud.density)
 camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
 kernel = get_kernel("cubic_spline")
-cam, grid, _ = frame_grid(cloud, camera, 24, 18, RenderSettings(max_slices=40))
-plan = plan_splats(cloud, "density", cam, grid, kernel, "average")   # every rule
-pairs = SlabPairs(plan.pairs).pairs
-grids = []
-for layered in (True, False):
-    tex = SlabResampler(plan, grid, kernel, grid.res_z, layered=layered).resample(pairs, 0)
-    grids.append(np.stack([read_pixels(layer_framebuffer(tex, k), 24, 18, 2)
-                           for k in range(grid.res_z)]))
-print("SAME" if grids[0].max() > 0 and np.array_equal(grids[0], grids[1]) else "DIFFERENT",
-      flush=True)
+for particles, max_slices in ((cloud, 40), (small, 200)):
+    cam, grid, _ = frame_grid(particles, camera, 24, 18, RenderSettings(max_slices=max_slices))
+    plan = plan_splats(particles, "density", cam, grid, kernel, "average")   # every rule
+    pairs = SlabPairs(plan.pairs).pairs
+    grids = []
+    for layered in (True, False):
+        tex = SlabResampler(plan, grid, kernel, grid.res_z, layered=layered).resample(pairs, 0)
+        grids.append(np.stack([read_pixels(layer_framebuffer(tex, k), 24, 18, 2)
+                               for k in range(grid.res_z)]))
+    same = grids[0].max() > 0 and np.array_equal(grids[0], grids[1])
+    print("SAME" if same else "DIFFERENT", f"slices {grid.res_z}",
+          f"mass {np.mean(plan.mass_share[plan.pairs[:, 0].astype(int)] > 0):.2f}", flush=True)
 os._exit(0)
 """
 
@@ -135,4 +141,7 @@ def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(tmp_pat
     RenderEngine's own GPU context in the same process gave empty engine renders
     (seen with bpy 4.5 and 5.3 on llvmpipe; on OpenGL the fallback is never chosen)."""
     stdout, stderr = run_in_fresh_process(tmp_path, FALLBACK_SCRIPT, "fallback.py")
-    assert "SAME" in stdout, stdout[-2000:] + stderr[-2000:]
+    lines = [line.split() for line in stdout.splitlines() if "SAME" in line or "DIFF" in line]
+    assert [line[0] for line in lines] == ["SAME", "SAME"], stdout[-2000:] + stderr[-2000:]
+    # the sub-pixel cloud's pairs are mostly pixel masses, over many scratch windows
+    assert float(lines[1][-1]) > 0.5 and int(lines[1][2]) > 100, stdout[-2000:]

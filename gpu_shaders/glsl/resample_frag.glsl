@@ -11,10 +11,11 @@
  *  MASS       the particle's mass in the pixel (the kernel's projection along the ray
  *             integrated over the pixel, from the 2D cumulative table P; in the blend
  *             band, blended with the pixel-centre ray's whole column: pixel_mass.glsl)
- *             times the slice's share of its mass along depth (pixel_mass_vert.glsl
- *             folds it into v_weights), scaled so that each pixel's column is that mass
- *             over the pixel's cross-section: the image keeps the mass exactly and shows
- *             each pixel's average column. With MASS_TILES the pixel masses were
+ *             times each slice's share of its mass along depth (a block of slices
+ *             per instance: pixel_mass_vert.glsl, sph_volume/mass_blocks.py), scaled
+ *             so that each pixel's column is that mass over the pixel's
+ *             cross-section: the image keeps the mass exactly and shows each pixel's
+ *             average column. With MASS_TILES the pixel masses were
  *             computed once per particle into an atlas (sph_volume/pixel_tiles.py). */
 #if SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
@@ -81,6 +82,9 @@ void main()
 #elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3 || RULE == RULE_COLUMN
   float w = segment_average(ray_slope(pixel));
 #else   /* RULE_MASS: the pixel's mass (and in the blend band the centre ray's column) */
+  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
+    discard;
+  }
 #if MASS_TILES   /* from the particle's tile (pixel_tiles_frag.glsl) */
   float w = texelFetch(pixel_masses, ivec2(pixel + v_tile), 0).x;
 #else   /* no atlas (too many particles for one): computed here */
@@ -90,5 +94,15 @@ void main()
   if (w <= 0.0) {
     discard;
   }
+#if RULE == RULE_MASS   /* into each slice of the block its share in depth */
+  vec2 value = v_weights * w;
+  block_sum0 = vec4(value * v_slice_shares.x, 0.0, 0.0);
+  block_sum1 = vec4(value * v_slice_shares.y, 0.0, 0.0);
+  block_sum2 = vec4(value * v_slice_shares.z, 0.0, 0.0);
+  block_sum3 = vec4(value * v_slice_shares.w, 0.0, 0.0);
+  block_sum4 = vec4(value * v_slice_shares_45.x, 0.0, 0.0);
+  block_sum5 = vec4(value * v_slice_shares_45.y, 0.0, 0.0);
+#else
   frag_sum = vec4(v_weights * w, 0.0, 0.0);
+#endif
 }

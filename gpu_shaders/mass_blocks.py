@@ -1,0 +1,129 @@
+"""The pixel-mass rule's scratch: its instances draw a block of slices each, one colour
+target per slice (sph_volume/mass_blocks.py has why), into BLOCK_SLICES 2D-array textures;
+then one pass adds them into the slab's layers. Per window of blocks: clear, the shares
+pass (each instance's slices' shares in depth), draw, add."""
+from __future__ import annotations
+
+import gpu
+import numpy as np
+
+from ..sph_volume import mass_blocks
+from ..sph_volume.mass_blocks import BLOCK_SLICES
+from ..sph_volume.splatting import TEX_WIDTH
+
+from .shaders import TABLE_SHAPE, bind_view, mass_flush_shader, mass_shares_shader
+from .textures import ROWS_PER_DRAW, data_texture, layer_framebuffer, unit_quad
+
+#: Instances per rows texture (one shares pass and one draw each).
+ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
+
+
+class MassScratch:
+    """The scratch of one dataset's slab resampler (``slab_depth`` slices from its
+    ``layer_offset`` in the slab texture), the shares pass before its draws and the pass
+    that adds it into the slab. ``boxes``: (particles, 4) int64, the pixels each plan
+    particle reaches (first x, first y, stop x, stop y): each block's add pass draws
+    only its particles' pixels. ``view_tex``, ``depth_tex``, ``line_tables``: the
+    resampler's particle, slice-depth and line-table textures."""
+
+    def __init__(self, grid, slab_depth, layered, layer_offset, boxes, kernel, view_tex,
+                 depth_tex, line_tables):
+        self.grid, self.layered, self.layer_offset = grid, layered, int(layer_offset)
+        self.res = (grid.res_x, grid.res_y)
+        self.slab_depth = int(slab_depth)
+        self.window_blocks = mass_blocks.window_blocks(slab_depth)
+        self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
+                                              format="RG32F")
+                         for _ in range(BLOCK_SLICES)]
+        self.boxes = boxes
+        self._framebuffers = {}   # scratch layer (None: all, layered) -> framebuffer
+        self.shader = mass_flush_shader(layered)
+        self.batch = unit_quad(self.shader)
+        self.shares_shader = mass_shares_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
+        self.shares_batch = unit_quad(self.shares_shader)
+        self.share_inputs = {"particle_view": view_tex, "slice_depths": depth_tex,
+                             "line_tables": line_tables}
+        self._alive = []   # every texture a queued draw reads (freed early, Vulkan crashes)
+
+    def draw(self, pairs, layer_base, draw_instances, slab_target):
+        """Draw the pixel-mass ``pairs`` of a slab (first resident slice ``layer_base``)
+        block by block: ``draw_instances(framebuffer, rows, shares, count)`` draws
+        ``count`` instances (their rows' texture, their shares' two) into a scratch
+        framebuffer; ``slab_target(layer)`` is the slab's framebuffer for a layer
+        (relative to the slab; the layered one whatever the layer where ``layered``)."""
+        blocks = mass_blocks.mass_blocks(pairs, layer_base)
+        rows = blocks.rows(self.window_blocks)
+        self._alive = []
+        for (lo, hi), adds in mass_blocks.windows(blocks, self.window_blocks,
+                                                  self.slab_depth, self.boxes):
+            for texture in self.textures:
+                texture.clear(format="FLOAT", value=(0.0, 0.0))
+            for framebuffer, part in self._targets(rows[lo:hi]):
+                for start in range(0, len(part), ROWS_PER_TEXTURE):
+                    chunk = part[start:start + ROWS_PER_TEXTURE]
+                    rows_tex = data_texture(chunk, TEX_WIDTH)
+                    shares = self._shares(rows_tex)
+                    self._alive += [rows_tex, *shares]
+                    draw_instances(framebuffer, rows_tex, shares, len(chunk))
+            for first, stop, box in adds:
+                self._add_into_slab(first, stop, box, slab_target)
+
+    def _shares(self, rows_tex):
+        """Each instance's slices' shares in depth (slices 0-3, 4-5 of its block), one
+        fragment per row of ``rows_tex``, in two RGBA32F textures of its size."""
+        size = (rows_tex.width, rows_tex.height)
+        shares = [gpu.types.GPUTexture(size, format="RGBA32F") for _ in range(2)]
+        framebuffer = gpu.types.GPUFrameBuffer(color_slots=tuple(shares))
+        self._alive.append(framebuffer)
+        shader = self.shares_shader
+        with framebuffer.bind():
+            gpu.state.viewport_set(0, 0, *size)
+            gpu.state.blend_set("NONE")
+            gpu.state.depth_test_set("NONE")
+            shader.bind()
+            shader.uniform_sampler("pairs", rows_tex)
+            for name, texture in self.share_inputs.items():
+                shader.uniform_sampler(name, texture)
+            bind_view(shader, self.grid, skip=("shift_xy",))
+            self.shares_batch.draw(shader)
+        return shares
+
+    def _targets(self, rows):
+        """(scratch framebuffer, its rows): all at once with gl_Layer, else per layer."""
+        if self.layered:
+            yield self._framebuffer(None), rows
+            return
+        layer = rows[:, 3].astype(np.int64)
+        bounds = mass_blocks._runs(layer)
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            yield self._framebuffer(int(layer[lo])), rows[lo:hi]
+
+    def _framebuffer(self, layer):
+        if layer not in self._framebuffers:
+            self._framebuffers[layer] = (
+                gpu.types.GPUFrameBuffer(color_slots=tuple(self.textures)) if layer is None
+                else layer_framebuffer(self.textures, layer))
+        return self._framebuffers[layer]
+
+    def _add_into_slab(self, first, stop, box, slab_target):
+        """Add the scratch's slices into slab layers [first, stop) over ``box`` (pixels:
+        first x, y, stop x, y; blend ONE, ONE)."""
+        shader = self.shader
+        passes = [(first, stop - first)] if self.layered else \
+            [(layer, 1) for layer in range(first, stop)]
+        for layer, count in passes:
+            with slab_target(layer).bind():
+                gpu.state.viewport_set(0, 0, *self.res)
+                gpu.state.blend_set("ADDITIVE_PREMULT")
+                gpu.state.depth_test_set("NONE")
+                shader.bind()
+                for slot, texture in enumerate(self.textures):
+                    shader.uniform_sampler(f"block_scratch{slot}", texture)
+                shader.uniform_float("grid_res", tuple(float(r) for r in self.res))
+                shader.uniform_float("box", tuple(float(v) for v in box))
+                shader.uniform_int("first_layer", layer)
+                shader.uniform_int("window_blocks", self.window_blocks)
+                if self.layered:
+                    shader.uniform_int("layer_offset", self.layer_offset)
+                self.batch.draw_instanced(self.shader, instance_count=count)
+                gpu.state.blend_set("NONE")

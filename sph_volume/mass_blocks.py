@@ -1,0 +1,90 @@
+"""The pixel-mass rule's pairs drawn a block of slices at a time.
+
+A pixel-mass particle (footprint.MASS) deposits the same pixel masses in every slice it
+spans, times each slice's share of its mass in depth. Sub-pixel particles span many thin
+slices (about 7 in exact mode), and on llvmpipe each instanced quad costs about the same
+whatever it writes: drawing one quad per (particle, slice) pair made those particles the
+slowest part of a frame. So one instance draws a particle into BLOCK_SLICES slices at once,
+one colour attachment per slice (multiple render targets), and carries a mask of the slices
+its pairs name. Blender's gpu module attaches a texture to a framebuffer once only, so the
+slices of a block cannot be layers of the slab texture itself: the blocks are drawn into
+BLOCK_SLICES scratch array textures (slice i of block b in texture i, layer b of the
+window) and then added into the slab's layers (gpu_shaders/mass_blocks.py).
+
+Everything here is integers: which instances, which slices, which scratch layer."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Slices one instance writes: the colour attachments Blender's gpu module allows a
+#: framebuffer (6; measured on llvmpipe, one quad into 6 targets costs 1.1-1.3x one
+#: into one).
+BLOCK_SLICES = 6
+#: The scratch holds at most this fraction of the slab's slices (more blocks per window,
+#: fewer clears and flushes; the scratch is GPU memory beside the slab's).
+SCRATCH_FRACTION = 0.25
+
+
+@dataclass
+class MassBlocks:
+    """One slab's pixel-mass pairs as (particle, block) instances, sorted by block then
+    particle (the order each voxel's sum is taken in, on either drawing path)."""
+    particle: np.ndarray   # (B,) int64 plan index
+    block: np.ndarray      # (B,) int64: slices layer_base + block * BLOCK_SLICES + i
+    mask: np.ndarray       # (B,) int64: bit i set where the pair of slice i is drawn
+    layer_base: int        # the slab's first resident slice
+
+    def rows(self, window_blocks):
+        """(B, 4) float32 instance rows: particle, the block's first slice, its mask and
+        its layer in the scratch (block modulo the window's blocks). Integers below 2^24,
+        exact in float32."""
+        first = self.layer_base + self.block * BLOCK_SLICES
+        return np.column_stack([self.particle, first, self.mask,
+                                self.block % window_blocks]).astype(np.float32)
+
+
+def mass_blocks(pairs, layer_base):
+    """The pixel-mass ``pairs`` (P, 2) (particle, slice) of a slab whose first resident
+    slice is ``layer_base``, grouped into blocks of BLOCK_SLICES slices from it."""
+    particle = np.asarray(pairs[:, 0]).astype(np.int64)
+    local = np.asarray(pairs[:, 1]).astype(np.int64) - int(layer_base)
+    stride = int(particle.max(initial=0)) + 1
+    key = (local // BLOCK_SLICES) * stride + particle
+    keys, inverse = np.unique(key, return_inverse=True)
+    mask = np.zeros(len(keys), np.int64)
+    np.bitwise_or.at(mask, inverse.ravel(), np.left_shift(1, local % BLOCK_SLICES))
+    return MassBlocks(keys % stride, keys // stride, mask, int(layer_base))
+
+
+def window_blocks(slab_depth):
+    """Blocks per scratch window (the scratch textures' layers) for a slab of
+    ``slab_depth`` slices: its SCRATCH_FRACTION, at least one block."""
+    blocks = -(-int(slab_depth) // BLOCK_SLICES)
+    return max(1, min(blocks, int(slab_depth * SCRATCH_FRACTION) // BLOCK_SLICES))
+
+
+def windows(blocks, per_window, slab_depth, boxes):
+    """Per scratch window that has instances: the instances' index range, and per block
+    of it the slab layers [first, stop) to add the scratch into (relative to the slab's
+    first slice) with the box of pixels its particles reach (first x, y, stop x, y).
+    ``boxes``: (particles, 4) int64, each plan particle's box in that form."""
+    starts = _runs(blocks.block)
+    window = blocks.block[starts[:-1]] // per_window
+    for w in np.unique(window):
+        in_window = np.flatnonzero(window == w)
+        lo, hi = starts[in_window[0]], starts[in_window[-1] + 1]
+        adds = []
+        for a, b in zip(starts[in_window], starts[in_window + 1]):
+            first = int(blocks.block[a]) * BLOCK_SLICES
+            reach = boxes[blocks.particle[a:b]]
+            box = np.r_[reach[:, :2].min(axis=0), reach[:, 2:].max(axis=0)]
+            adds.append((first, min(first + BLOCK_SLICES, int(slab_depth)), box))
+        yield (int(lo), int(hi)), adds
+
+
+def _runs(values):
+    """Where each run of equal ``values`` starts, and len(values) at the end."""
+    return np.flatnonzero(np.r_[True, np.diff(values) != 0, True]) if len(values) \
+        else np.zeros(1, np.int64)
