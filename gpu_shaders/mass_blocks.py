@@ -31,7 +31,8 @@ class MassScratch:
         self.grid, self.layered, self.layer_offset = grid, layered, int(layer_offset)
         self.res = (grid.res_x, grid.res_y)
         self.slab_depth = int(slab_depth)
-        self.window_blocks = mass_blocks.window_blocks(slab_depth)
+        self.window_blocks = mass_blocks.window_blocks(slab_depth,
+                                                       self.res[0] * self.res[1] * 8)
         self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
                                               format="RG32F")
                          for _ in range(BLOCK_SLICES)]
@@ -54,8 +55,8 @@ class MassScratch:
         blocks = mass_blocks.mass_blocks(pairs, layer_base)
         rows = blocks.rows(self.window_blocks)
         self._alive = []
-        for (lo, hi), adds in mass_blocks.windows(blocks, self.window_blocks,
-                                                  self.slab_depth, self.boxes):
+        for (lo, hi), layers, boxes in mass_blocks.windows(blocks, self.window_blocks,
+                                                           self.slab_depth, self.boxes):
             for texture in self.textures:
                 texture.clear(format="FLOAT", value=(0.0, 0.0))
             for framebuffer, part in self._targets(rows[lo:hi]):
@@ -65,8 +66,7 @@ class MassScratch:
                     shares = self._shares(rows_tex)
                     self._alive += [rows_tex, *shares]
                     draw_instances(framebuffer, rows_tex, shares, len(chunk))
-            for first, stop, box in adds:
-                self._add_into_slab(first, stop, box, slab_target)
+            self._add_into_slab(*layers, data_texture(boxes, TEX_WIDTH), slab_target)
 
     def _shares(self, rows_tex):
         """Each instance's slices' shares in depth (slices 0-3, 4-5 of its block), one
@@ -105,9 +105,10 @@ class MassScratch:
                 else layer_framebuffer(self.textures, layer))
         return self._framebuffers[layer]
 
-    def _add_into_slab(self, first, stop, box, slab_target):
-        """Add the scratch's slices into slab layers [first, stop) over ``box`` (pixels:
-        first x, y, stop x, y; blend ONE, ONE)."""
+    def _add_into_slab(self, first, stop, boxes, slab_target):
+        """Add the scratch's slices into slab layers [first, stop) (blend ONE, ONE), each
+        block's over its box (``boxes``: a texture, one row per block from the first)."""
+        self._alive.append(boxes)
         shader = self.shader
         passes = [(first, stop - first)] if self.layered else \
             [(layer, 1) for layer in range(first, stop)]
@@ -119,8 +120,9 @@ class MassScratch:
                 shader.bind()
                 for slot, texture in enumerate(self.textures):
                     shader.uniform_sampler(f"block_scratch{slot}", texture)
+                shader.uniform_sampler("block_boxes", boxes)
                 shader.uniform_float("grid_res", tuple(float(r) for r in self.res))
-                shader.uniform_float("box", tuple(float(v) for v in box))
+                shader.uniform_int("first_block", first // BLOCK_SLICES)
                 shader.uniform_int("first_layer", layer)
                 shader.uniform_int("window_blocks", self.window_blocks)
                 if self.layered:

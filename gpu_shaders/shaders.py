@@ -124,19 +124,21 @@ def mass_flush_shader(layered):
     iface = gpu.types.GPUStageInterfaceInfo("sph_mass_flush_iface")
     iface.flat("INT", "v_layer")
     info = gpu.types.GPUShaderCreateInfo()
-    _defines(info, (("BLOCK_SLICES", BLOCK_SLICES), ("LAYERED", int(bool(layered)))))
+    _defines(info, (("BLOCK_SLICES", BLOCK_SLICES), ("LAYERED", int(bool(layered))),
+                    ("TEX_WIDTH", TEX_WIDTH)))
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     for slot in range(BLOCK_SLICES):
         info.sampler(slot, "FLOAT_2D_ARRAY", f"block_scratch{slot}")
+    info.sampler(BLOCK_SLICES, "FLOAT_2D", "block_boxes")   # per block: its pixels' box
     info.push_constant("VEC2", "grid_res")
-    info.push_constant("VEC4", "box")            # pixels: first x, y; stop x, y
+    info.push_constant("INT", "first_block")     # the boxes' first row's block
     info.push_constant("INT", "first_layer")     # from the slab's first resident slice
     info.push_constant("INT", "window_blocks")   # the scratch textures' layers
     if layered:
         info.push_constant("INT", "layer_offset")   # the dataset's first layer
     info.fragment_out(0, "VEC4", "frag_sum")
-    info.vertex_source(source("mass_flush_vert.glsl"))
+    info.vertex_source(sources("texel_of.glsl", "mass_flush_vert.glsl"))
     info.fragment_source(source("mass_flush_frag.glsl"))
     return gpu.shader.create_from_info(info)
 

@@ -22,9 +22,11 @@ import numpy as np
 #: framebuffer (6; measured on llvmpipe, one quad into 6 targets costs 1.1-1.3x one
 #: into one).
 BLOCK_SLICES = 6
-#: The scratch holds at most this fraction of the slab's slices (more blocks per window,
-#: fewer clears and flushes; the scratch is GPU memory beside the slab's).
+#: The scratch holds a quarter of the slab's slices or SCRATCH_BYTES, whichever is more
+#: (more blocks per window: fewer clears, draws and adds; it is GPU memory beside the
+#: slab's, which memory_budget_mb sizes).
 SCRATCH_FRACTION = 0.25
+SCRATCH_BYTES = 32 << 20
 
 
 @dataclass
@@ -58,30 +60,37 @@ def mass_blocks(pairs, layer_base):
     return MassBlocks(keys % stride, keys // stride, mask, int(layer_base))
 
 
-def window_blocks(slab_depth):
+def window_blocks(slab_depth, slice_bytes):
     """Blocks per scratch window (the scratch textures' layers) for a slab of
-    ``slab_depth`` slices: its SCRATCH_FRACTION, at least one block."""
+    ``slab_depth`` slices of ``slice_bytes`` each: SCRATCH_FRACTION of the slab or
+    SCRATCH_BYTES, whichever holds more, at least one block, at most the slab."""
     blocks = -(-int(slab_depth) // BLOCK_SLICES)
-    return max(1, min(blocks, int(slab_depth * SCRATCH_FRACTION) // BLOCK_SLICES))
+    slices = max(slab_depth * SCRATCH_FRACTION, SCRATCH_BYTES // max(int(slice_bytes), 1))
+    return max(1, min(blocks, int(slices) // BLOCK_SLICES))
 
 
 def windows(blocks, per_window, slab_depth, boxes):
-    """Per scratch window that has instances: the instances' index range, and per block
-    of it the slab layers [first, stop) to add the scratch into (relative to the slab's
-    first slice) with the box of pixels its particles reach (first x, y, stop x, y).
+    """Per scratch window that has instances: the instances' index range, the slab
+    layers [first, stop) to add the scratch into (relative to the slab's first slice:
+    the window's blocks from its first to its last with instances) and per block of
+    them the box of pixels its particles reach ((n, 4) float32: first x, y, stop x, y;
+    zeros for a block without instances: the add draws nothing there).
     ``boxes``: (particles, 4) int64, each plan particle's box in that form."""
     starts = _runs(blocks.block)
-    window = blocks.block[starts[:-1]] // per_window
+    block_of_run = blocks.block[starts[:-1]]
+    window = block_of_run // per_window
     for w in np.unique(window):
-        in_window = np.flatnonzero(window == w)
-        lo, hi = starts[in_window[0]], starts[in_window[-1] + 1]
-        adds = []
-        for a, b in zip(starts[in_window], starts[in_window + 1]):
-            first = int(blocks.block[a]) * BLOCK_SLICES
-            reach = boxes[blocks.particle[a:b]]
-            box = np.r_[reach[:, :2].min(axis=0), reach[:, 2:].max(axis=0)]
-            adds.append((first, min(first + BLOCK_SLICES, int(slab_depth)), box))
-        yield (int(lo), int(hi)), adds
+        runs = np.flatnonzero(window == w)
+        lo, hi = starts[runs[0]], starts[runs[-1] + 1]
+        first_block = int(block_of_run[runs[0]])
+        span = np.zeros((int(block_of_run[runs[-1]]) - first_block + 1, 4), np.float32)
+        for run in runs:
+            reach = boxes[blocks.particle[starts[run]:starts[run + 1]]]
+            span[block_of_run[run] - first_block] = np.r_[reach[:, :2].min(axis=0),
+                                                          reach[:, 2:].max(axis=0)]
+        first = first_block * BLOCK_SLICES
+        stop = min((first_block + len(span)) * BLOCK_SLICES, int(slab_depth))
+        yield (int(lo), int(hi)), (first, stop), span
 
 
 def _runs(values):

@@ -116,7 +116,10 @@ cloud = clustered_cloud(n=1500, seed=5)
 small = Particles(cloud.positions, cloud.smoothing_length / 6, cloud.mass, cloud.density)
 camera = Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
 kernel = get_kernel("cubic_spline")
+from sph_volume_render.sph_volume import mass_blocks
 for particles, max_slices in ((cloud, 40), (small, 200)):
+    # (the small cloud's scratch a quarter of the slab: several windows per slab)
+    mass_blocks.SCRATCH_BYTES = 0 if particles is small else 32 << 20
     cam, grid, _ = frame_grid(particles, camera, 24, 18, RenderSettings(max_slices=max_slices))
     plan = plan_splats(particles, "density", cam, grid, kernel, "average")   # every rule
     pairs = SlabPairs(plan.pairs).pairs

@@ -3,8 +3,8 @@ pair drawn once, in its own slice, and every block's slices added back into the 
 import numpy as np
 import pytest
 
-from sph_volume.mass_blocks import (BLOCK_SLICES, SCRATCH_FRACTION, mass_blocks,
-                                    window_blocks, windows)
+from sph_volume.mass_blocks import (BLOCK_SLICES, SCRATCH_BYTES, SCRATCH_FRACTION,
+                                    mass_blocks, window_blocks, windows)
 
 
 def random_pairs(rng, n_particles, layer_base, depth):
@@ -46,11 +46,17 @@ def test_blocks_name_every_pair_once_and_nothing_else(layer_base, depth):
 
 
 @pytest.mark.parametrize("depth", [1, 5, 6, 24, 40, 171, 2048])
-def test_the_scratch_window_is_a_quarter_of_the_slab_at_most_and_one_block_at_least(depth):
-    per_window = window_blocks(depth)
-    assert per_window >= 1
-    assert per_window <= -(-depth // BLOCK_SLICES)
-    assert per_window == 1 or per_window * BLOCK_SLICES <= SCRATCH_FRACTION * depth
+@pytest.mark.parametrize("slice_bytes", [96 * 72 * 8, 1920 * 1080 * 8])
+def test_the_scratch_window_is_a_quarter_of_the_slab_or_its_bytes_and_one_block_at_least(
+        depth, slice_bytes):
+    per_window = window_blocks(depth, slice_bytes)
+    assert 1 <= per_window <= -(-depth // BLOCK_SLICES)
+    slices = per_window * BLOCK_SLICES
+    assert per_window == 1 or slices <= max(SCRATCH_FRACTION * depth,
+                                            SCRATCH_BYTES / slice_bytes)
+    # small images: the whole slab in one window (one clear, draw and add per slab)
+    if slice_bytes * depth <= SCRATCH_BYTES:
+        assert slices >= depth
 
 
 @pytest.mark.parametrize("per_window, depth", [(1, 40), (3, 40), (7, 171), (2, 13)])
@@ -63,17 +69,24 @@ def test_windows_add_back_every_slice_their_blocks_draw_and_the_pixels_they_reac
     boxes = np.hstack([first, first + rng.integers(1, 4, (n, 2))])
     blocks = mass_blocks(pairs, 0)
     seen, added = 0, set()
-    for (lo, hi), adds in windows(blocks, per_window, depth, boxes):
+    for (lo, hi), (first_layer, stop), block_boxes in windows(blocks, per_window, depth,
+                                                              boxes):
         assert lo == seen   # the windows split the instances in order, none left out
         seen = hi
         in_window = blocks.block[lo:hi]
         assert len(set(in_window // per_window)) == 1   # one window's scratch layers
-        for first_layer, stop, box in adds:
-            block = first_layer // BLOCK_SLICES
-            assert first_layer == block * BLOCK_SLICES and stop <= depth
-            assert stop == min(first_layer + BLOCK_SLICES, depth)
+        first_block = first_layer // BLOCK_SLICES
+        assert first_layer == first_block * BLOCK_SLICES == in_window.min() * BLOCK_SLICES
+        assert stop == min((in_window.max() + 1) * BLOCK_SLICES, depth)
+        assert len(block_boxes) == in_window.max() - first_block + 1
+        for block, box in enumerate(block_boxes, first_block):
             mine = blocks.particle[lo:hi][in_window == block]
+            if len(mine) == 0:
+                assert not box.any()   # nothing to add: an empty quad
+                continue
+            # the box holds every particle's box, and is their union's bounds
             assert np.all(boxes[mine, :2] >= box[:2]) and np.all(boxes[mine, 2:] <= box[2:])
-            added.update(range(first_layer, stop))
+            assert np.array_equal(box, np.r_[boxes[mine, :2].min(0), boxes[mine, 2:].max(0)])
+        added.update(range(first_layer, stop))
     assert seen == len(blocks.particle)
     assert {int(k) for k in pairs[:, 1]} <= added
