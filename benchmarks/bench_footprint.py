@@ -8,7 +8,9 @@ times drift by 10-30% between rounds; within a round the footprints see the same
 with the resampling ratio's quartiles over the rounds.
 Also how the pairs split over the footprint rules. The dam-break frame also runs with h / 4
 (particles under a pixel, where "area" draws pixel masses). On llvmpipe the times are the
-CPU's; on a GPU they are the GPU's (ratios are what to compare).
+CPU's; on a GPU they are the GPU's (ratios are what to compare). The first line names the
+backend (bpy 5.3 picks Vulkan where lavapipe is installed; VK_ICD_FILENAMES=/nonexistent
+gives OpenGL): on the same CPU the two give different ratios.
 
     .venv-py313/bin/python benchmarks/bench_footprint.py [--repeat 7] [--quick]
         [--per-fragment] [--exact] [--size W H]
@@ -38,6 +40,7 @@ import numpy as np  # noqa: E402
 
 from sph_volume_render.gpu_shaders.render import _Slabs, render  # noqa: E402  (bpy first)
 from sph_volume_render.gpu_shaders import resample  # noqa: E402
+from sph_volume_render.gpu_shaders.capabilities import capabilities  # noqa: E402
 from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
 from sph_volume_render.gpu_shaders.textures import read_pixels  # noqa: E402
 import gpu  # noqa: E402  (after bpy)
@@ -131,6 +134,9 @@ def main():
     ap.add_argument("--size", type=int, nargs=2, default=None, help="every image's size")
     args = ap.parse_args()
     _Slabs.sync_stages = True   # each stage's own time
+    ensure_gpu_context()
+    # (the backend changes the ratios: llvmpipe's OpenGL and lavapipe's Vulkan differ)
+    print(f"GPU: {capabilities().describe()}\n")
     runs_of = variants(args.per_fragment)
     others = [name for name, _, _ in runs_of if name != "point"]
     extra = EXACT_MODE if args.exact else {}

@@ -176,8 +176,10 @@ GAUSS3_BELOW = 0.7
 #:   particle's depth marginal (mass_lines.glsl). Columns are exact; only how a
 #:   pixel's column splits among the slices such a particle spans is the
 #:   marginal's, not the ray's own profile. Per pair that is one atlas texel, the pixel
-#:   masses' cost: 1.83x point sampling's resampling in bench_footprint's sub-pixel case,
-#:   where the rest by a ray rule in the pixel-mass fragments cost 2.1x;
+#:   masses' cost (drawn a block of slices per instance, mass_blocks.py: 1.18x point
+#:   sampling's resampling in bench_footprint's exact sub-pixel case on Vulkan, 1.52x on
+#:   OpenGL; with the rest by a ray rule in the pixel-mass fragments, before the blocks,
+#:   2.1x);
 #: - from it ("area"'s band, 1.5-2 px, particles 6-8 slices deep) to the ray rules, drawn
 #:   by their own shaders: there the depth split shows in the grid's integral, a
 #:   (h x pixel angle)^2 effect (2.3e-3 at 1.75 px on the tests' 1.7-degree pixels, 5.6e-4
