@@ -14,6 +14,8 @@ from ..sph_volume.splatting import TEX_WIDTH
 from .shaders import TABLE_SHAPE, bind_view, mass_flush_shader, mass_shares_shader
 from .textures import ROWS_PER_DRAW, data_texture, layer_framebuffer, unit_quad
 
+#: The scratch's voxels are the slab's: RG32F (resample.GRID_FORMAT).
+SCRATCH_BYTES_PER_VOXEL = 8
 #: Instances per rows texture (one shares pass and one draw each).
 ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
 
@@ -31,8 +33,8 @@ class MassScratch:
         self.grid, self.layered, self.layer_offset = grid, layered, int(layer_offset)
         self.res = (grid.res_x, grid.res_y)
         self.slab_depth = int(slab_depth)
-        self.window_blocks = mass_blocks.window_blocks(slab_depth,
-                                                       self.res[0] * self.res[1] * 8)
+        self.window_blocks = mass_blocks.window_blocks(
+            slab_depth, self.res[0] * self.res[1] * SCRATCH_BYTES_PER_VOXEL)
         self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
                                               format="RG32F")
                          for _ in range(BLOCK_SLICES)]
@@ -94,7 +96,7 @@ class MassScratch:
             yield self._framebuffer(None), rows
             return
         layer = rows[:, 3].astype(np.int64)
-        bounds = mass_blocks._runs(layer)
+        bounds = mass_blocks.run_starts(layer)
         for lo, hi in zip(bounds[:-1], bounds[1:]):
             yield self._framebuffer(int(layer[lo])), rows[lo:hi]
 

@@ -76,7 +76,7 @@ def windows(blocks, per_window, slab_depth, boxes):
     them the box of pixels its particles reach ((n, 4) float32: first x, y, stop x, y;
     zeros for a block without instances: the add draws nothing there).
     ``boxes``: (particles, 4) int64, each plan particle's box in that form."""
-    starts = _runs(blocks.block)
+    starts = run_starts(blocks.block)
     block_of_run = blocks.block[starts[:-1]]
     window = block_of_run // per_window
     for w in np.unique(window):
@@ -93,7 +93,7 @@ def windows(blocks, per_window, slab_depth, boxes):
         yield (int(lo), int(hi)), (first, stop), span
 
 
-def _runs(values):
+def run_starts(values):
     """Where each run of equal ``values`` starts, and len(values) at the end."""
     return np.flatnonzero(np.r_[True, np.diff(values) != 0, True]) if len(values) \
         else np.zeros(1, np.int64)
