@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import gpu
 import numpy as np
 
-from .textures import layer_framebuffer, read_pixels, unit_quad
+from .textures import drawing, layer_framebuffer, read_pixels, unit_quad
 
 _PROBE_VERT = """
 void main()
@@ -67,16 +67,11 @@ def probe_shader(layered):
 
 
 def _draw(framebuffer, shader, value, instances, times=1):
-    with framebuffer.bind():
-        gpu.state.viewport_set(0, 0, 2, 2)
-        gpu.state.blend_set("ADDITIVE_PREMULT")
-        gpu.state.depth_test_set("NONE")
-        shader.bind()
+    with drawing(framebuffer, (2, 2), shader, "ADDITIVE_PREMULT"):
         shader.uniform_float("value", value)
         batch = unit_quad(shader)
         for _ in range(times):
             batch.draw_instanced(shader, instance_count=instances)
-        gpu.state.blend_set("NONE")
 
 
 def _layers(texture, n):

@@ -12,7 +12,7 @@ from ..sph_volume.mass_blocks import BLOCK_SLICES
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .shaders import TABLE_SHAPE, bind_view, mass_flush_shader, mass_shares_shader
-from .textures import ROWS_PER_DRAW, data_texture, layer_framebuffer, unit_quad
+from .textures import ROWS_PER_DRAW, data_texture, drawing, layer_framebuffer, unit_quad
 
 #: The scratch's voxels are the slab's: RG32F (resample.GRID_FORMAT).
 SCRATCH_BYTES_PER_VOXEL = 8
@@ -23,9 +23,9 @@ ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
 class MassScratch:
     """The scratch of one dataset's slab resampler (``slab_depth`` slices from its
     ``layer_offset`` in the slab texture), the shares pass before its draws and the pass
-    that adds it into the slab. ``boxes``: (particles, 4) int64, the pixels each plan
-    particle reaches (first x, first y, stop x, stop y): each block's add pass draws
-    only its particles' pixels. ``view_tex``, ``depth_tex``, ``line_tables``: the
+    that adds it into the slab. ``boxes``: the pixel-mass boxes' rows per plan particle
+    (sph_volume.pixel_tiles.PixelBoxes.rows): each block's add pass draws only its
+    particles' pixels. ``view_tex``, ``depth_tex``, ``line_tables``: the
     resampler's particle, slice-depth and line-table textures."""
 
     def __init__(self, grid, slab_depth, layered, layer_offset, boxes, kernel, view_tex,
@@ -78,11 +78,7 @@ class MassScratch:
         framebuffer = gpu.types.GPUFrameBuffer(color_slots=tuple(shares))
         self._alive.append(framebuffer)
         shader = self.shares_shader
-        with framebuffer.bind():
-            gpu.state.viewport_set(0, 0, *size)
-            gpu.state.blend_set("NONE")
-            gpu.state.depth_test_set("NONE")
-            shader.bind()
+        with drawing(framebuffer, size, shader):
             shader.uniform_sampler("pairs", rows_tex)
             for name, texture in self.share_inputs.items():
                 shader.uniform_sampler(name, texture)
@@ -115,11 +111,7 @@ class MassScratch:
         passes = [(first, stop - first)] if self.layered else \
             [(layer, 1) for layer in range(first, stop)]
         for layer, count in passes:
-            with slab_target(layer).bind():
-                gpu.state.viewport_set(0, 0, *self.res)
-                gpu.state.blend_set("ADDITIVE_PREMULT")
-                gpu.state.depth_test_set("NONE")
-                shader.bind()
+            with drawing(slab_target(layer), self.res, shader, "ADDITIVE_PREMULT"):
                 for slot, texture in enumerate(self.textures):
                     shader.uniform_sampler(f"block_scratch{slot}", texture)
                 shader.uniform_sampler("block_boxes", boxes)
@@ -130,4 +122,3 @@ class MassScratch:
                 if self.layered:
                     shader.uniform_int("layer_offset", self.layer_offset)
                 self.batch.draw_instanced(self.shader, instance_count=count)
-                gpu.state.blend_set("NONE")

@@ -12,7 +12,7 @@ import gpu
 
 from ..sph_volume.occlusion import opacity_mipmap
 from .shaders import source
-from .textures import read_pixels, unit_quad
+from .textures import drawing, read_pixels, unit_quad
 
 #: Pixels per side of a texel of the level read back (its mip level is log2 of this).
 TILE = 4
@@ -54,11 +54,7 @@ class OpacityTiles:
         """(rows, cols) bottom-up: the largest T of each tile (with a stop texture: 0 where
         the surface is at or in front of the depth ``front``)."""
         w, h = self.size
-        with self.framebuffer.bind():
-            gpu.state.viewport_set(0, 0, w, h)
-            gpu.state.blend_set("NONE")
-            gpu.state.depth_test_set("NONE")
-            self.shader.bind()
+        with drawing(self.framebuffer, (w, h), self.shader):
             self.shader.uniform_sampler("aux_image", aux_texture)
             if self.stop_texture is not None:
                 self.shader.uniform_sampler("stop_depth", self.stop_texture)

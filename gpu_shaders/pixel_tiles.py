@@ -9,7 +9,7 @@ import gpu
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .shaders import TABLE_SHAPE, bind_view, pixel_tiles_shader
-from .textures import data_texture, unit_quad
+from .textures import data_texture, drawing, unit_quad
 
 
 class PixelTiles:
@@ -21,8 +21,9 @@ class PixelTiles:
         the pairs' fragments compute the values. ``weight_tex``: the plan's
         shader_weights (pixel-mass and centre-ray shares); ``table(name)``: the
         resampler's uploaded footprint table of that name."""
-        self.boxes, self.layout = boxes, layout
-        self.box_tex = data_texture(boxes.rows(n_particles), TEX_WIDTH)
+        self.layout = layout
+        self.box_rows = boxes.rows(n_particles)   # (the blocks' add pass reads them too)
+        self.box_tex = data_texture(self.box_rows, TEX_WIDTH)
         if layout is None:
             return
         self.tile_tex = data_texture(layout.rows(n_particles), TEX_WIDTH, fmt="RG32F")
@@ -34,11 +35,7 @@ class PixelTiles:
         # (the framebuffer and every texture a draw reads are kept alive on self: one freed
         # while Vulkan still has the draw queued crashes Blender)
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.atlas,))
-        with self.framebuffer.bind():
-            gpu.state.viewport_set(0, 0, *layout.atlas_res)
-            gpu.state.blend_set("NONE")
-            gpu.state.depth_test_set("NONE")
-            shader.bind()
+        with drawing(self.framebuffer, layout.atlas_res, shader):
             for name, texture in (("tile_particles", self.slot_tex),
                                   ("mass_boxes", self.box_tex), ("particle_view", view_tex),
                                   ("particle_weight", weight_tex),

@@ -15,7 +15,7 @@ from ..sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
 from ..sph_volume.splatting import TEX_WIDTH
 
 from .shaders import raycast_shader
-from .textures import (data_texture, lut_rows_texture, lut_texture, read_pixels,
+from .textures import (data_texture, drawing, lut_rows_texture, lut_texture, read_pixels,
                        slice_depth_texture, table_texture, unit_quad)
 
 
@@ -114,11 +114,7 @@ class SlabRayCaster:
         src, _ = self.buffers[self.current]
         _, dst = self.buffers[1 - self.current]
         shader, grid = self.shader, self.grid
-        with dst.bind():
-            gpu.state.viewport_set(0, 0, self.width, self.height)
-            gpu.state.blend_set("NONE")
-            gpu.state.depth_test_set("NONE")
-            shader.bind()
+        with drawing(dst, (self.width, self.height), shader):
             shader.uniform_sampler("grid", slab_texture)
             shader.uniform_sampler("prev_colour", src[0])
             shader.uniform_sampler("prev_aux", src[1])

@@ -24,9 +24,9 @@ from .capabilities import capabilities
 from .mass_blocks import MassScratch
 from .pixel_tiles import PixelTiles
 from .shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
-from .textures import (data_texture, draw_instanced_rows, layer_framebuffer, read_layers,
-                       neighbour_table_texture, one_point, read_pixels, slice_depth_texture,
-                       unit_quad)
+from .textures import (data_texture, draw_instanced_rows, drawing, layer_framebuffer,
+                       neighbour_table_texture, one_point, read_layers, read_pixels,
+                       slice_depth_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
 BYTES_PER_VOXEL = 8
@@ -150,10 +150,8 @@ class SlabResampler:
     def _mass_scratch(self):
         """The pixel-mass blocks' scratch, made when a slab first has pixel-mass pairs."""
         if self._scratch is None:
-            res = (self.grid.res_x, self.grid.res_y)
             self._scratch = MassScratch(self.grid, self.depth, self.layered,
-                                        self.layer_offset,
-                                        self.pixel_tiles.boxes.plan_boxes(len(self.h), res),
+                                        self.layer_offset, self.pixel_tiles.box_rows,
                                         self.kernel, self.view_tex, self.depth_tex,
                                         self._table("line_tables"))
         return self._scratch
@@ -254,11 +252,8 @@ class SlabResampler:
         tiled = self._tiled(rule)
         frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
                           "slice_depths": self.depth_tex}
-        with framebuffer.bind():
-            gpu.state.viewport_set(0, 0, self.grid.res_x, self.grid.res_y)
-            gpu.state.blend_set("ADDITIVE_PREMULT")
-            gpu.state.depth_test_set("NONE")
-            shader.bind()
+        with drawing(framebuffer, (self.grid.res_x, self.grid.res_y), shader,
+                     "ADDITIVE_PREMULT"):
             for name in resample_samplers(rule, tiled):
                 if name in frame_textures:
                     shader.uniform_sampler(name, frame_textures[name])
@@ -268,4 +263,3 @@ class SlabResampler:
             bind_view(shader, self.grid, skip=("shift_xy", "tan_xy", "perspective")
                       if tiled else ())
             yield
-            gpu.state.blend_set("NONE")

@@ -54,7 +54,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     _defines(info, _table_defines(support, table_shape)
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
-                ("MASS_TILES", int(mass_tiles)), ("BLOCK_SLICES", BLOCK_SLICES),
+                ("MASS_TILES", int(mass_tiles)),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
     _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw),
                     *resample_samplers(rule, mass_tiles))
@@ -97,8 +97,7 @@ def mass_shares_shader(support, tex_width, table_shape):
     particle in a block of slices) writes each slice's share of the particle's mass in
     depth (two RGBA32F targets, slices 0-3 and 4-5)."""
     info = gpu.types.GPUShaderCreateInfo()
-    _defines(info, _table_defines(support, table_shape)
-             + (("TEX_WIDTH", tex_width), ("BLOCK_SLICES", BLOCK_SLICES)))
+    _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
     info.vertex_in(0, "VEC2", "corner")
     for slot, name in enumerate(("pairs", "particle_view", "slice_depths", "line_tables")):
         info.sampler(slot, "FLOAT_2D", name)

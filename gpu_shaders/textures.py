@@ -1,6 +1,8 @@
 """Small helpers between NumPy arrays and gpu textures (and the traps around them)."""
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import gpu
 import numpy as np
 from gpu_extras.batch import batch_for_shader
@@ -11,6 +13,20 @@ QUAD_CORNERS = [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
 def unit_quad(shader):
     """A two-triangle strip over [-1, 1]^2 (attribute ``corner``)."""
     return batch_for_shader(shader, "TRI_STRIP", {"corner": QUAD_CORNERS})
+
+
+@contextmanager
+def drawing(framebuffer, size, shader, blend="NONE"):
+    """``framebuffer`` bound with a viewport of ``size`` (width, height), ``blend``
+    ("ADDITIVE_PREMULT": splats summed in float32), no depth test and ``shader`` bound;
+    blending off again after."""
+    with framebuffer.bind():
+        gpu.state.viewport_set(0, 0, *size)
+        gpu.state.blend_set(blend)
+        gpu.state.depth_test_set("NONE")
+        shader.bind()
+        yield
+        gpu.state.blend_set("NONE")
 
 
 def one_point(shader):

@@ -75,7 +75,8 @@ def windows(blocks, per_window, slab_depth, boxes):
     the window's blocks from its first to its last with instances) and per block of
     them the box of pixels its particles reach ((n, 4) float32: first x, y, stop x, y;
     zeros for a block without instances: the add draws nothing there).
-    ``boxes``: (particles, 4) int64, each plan particle's box in that form."""
+    ``boxes``: (particles, 4), each plan particle's box as its first pixel (x, y), width
+    and height (pixel_tiles.PixelBoxes.rows)."""
     starts = run_starts(blocks.block)
     block_of_run = blocks.block[starts[:-1]]
     window = block_of_run // per_window
@@ -86,8 +87,8 @@ def windows(blocks, per_window, slab_depth, boxes):
         span = np.zeros((int(block_of_run[runs[-1]]) - first_block + 1, 4), np.float32)
         for run in runs:
             reach = boxes[blocks.particle[starts[run]:starts[run + 1]]]
-            span[block_of_run[run] - first_block] = np.r_[reach[:, :2].min(axis=0),
-                                                          reach[:, 2:].max(axis=0)]
+            span[block_of_run[run] - first_block] = np.r_[
+                reach[:, :2].min(axis=0), (reach[:, :2] + reach[:, 2:]).max(axis=0)]
         first = first_block * BLOCK_SLICES
         stop = min((first_block + len(span)) * BLOCK_SLICES, int(slab_depth))
         yield (int(lo), int(hi)), (first, stop), span

@@ -38,14 +38,6 @@ class PixelBoxes:
         below 2^24, exact in float32."""
         return _plan_rows(n_particles, self.particles, np.hstack([self.first, self.extent]))
 
-    def plan_boxes(self, n_particles, res):
-        """(n_particles, 4) int64: each box's first and stop pixel (x, y), inside the
-        image ``res`` (width, height); zeros for particles without pixel masses."""
-        boxes = np.zeros((n_particles, 4), np.int64)
-        boxes[self.particles] = np.clip(np.hstack([self.first, self.first + self.extent]),
-                                        0, np.r_[res, res])
-        return boxes
-
 
 @dataclass
 class TileLayout:

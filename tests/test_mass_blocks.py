@@ -66,7 +66,8 @@ def test_windows_add_back_every_slice_their_blocks_draw_and_the_pixels_they_reac
     n = 200
     pairs = random_pairs(rng, n, 0, depth)
     first = rng.integers(0, 90, (n, 2))
-    boxes = np.hstack([first, first + rng.integers(1, 4, (n, 2))])
+    boxes = np.hstack([first, rng.integers(1, 4, (n, 2))])   # first pixel, width, height
+    stops = boxes[:, :2] + boxes[:, 2:]
     blocks = mass_blocks(pairs, 0)
     seen, added = 0, set()
     for (lo, hi), (first_layer, stop), block_boxes in windows(blocks, per_window, depth,
@@ -85,8 +86,8 @@ def test_windows_add_back_every_slice_their_blocks_draw_and_the_pixels_they_reac
                 assert not box.any()   # nothing to add: an empty quad
                 continue
             # the box holds every particle's box, and is their union's bounds
-            assert np.all(boxes[mine, :2] >= box[:2]) and np.all(boxes[mine, 2:] <= box[2:])
-            assert np.array_equal(box, np.r_[boxes[mine, :2].min(0), boxes[mine, 2:].max(0)])
+            assert np.all(boxes[mine, :2] >= box[:2]) and np.all(stops[mine] <= box[2:])
+            assert np.array_equal(box, np.r_[boxes[mine, :2].min(0), stops[mine].max(0)])
         added.update(range(first_layer, stop))
     assert seen == len(blocks.particle)
     assert {int(k) for k in pairs[:, 1]} <= added
