@@ -50,9 +50,9 @@ class MassScratch:
 
     def draw(self, pairs, layer_base, draw_instances, slab_target):
         """Draw the pixel-mass ``pairs`` of a slab (first resident slice ``layer_base``)
-        block by block: ``draw_instances(framebuffer, rows, shares, count)`` draws
-        ``count`` instances (their rows' texture, their shares' two) into a scratch
-        framebuffer; ``slab_target(layer)`` is the slab's framebuffer for a layer
+        block by block: ``draw_instances(framebuffer, rows, shares, first, count)``
+        draws ``count`` instances from row ``first`` of a rows texture (with its shares'
+        two) into a scratch framebuffer; ``slab_target(layer)`` is the slab's framebuffer for a layer
         (relative to the slab; the layered one whatever the layer where ``layered``)."""
         blocks = mass_blocks.mass_blocks(pairs, layer_base)
         rows = blocks.rows(self.window_blocks)
@@ -61,13 +61,13 @@ class MassScratch:
                                                            self.slab_depth, self.boxes):
             for texture in self.textures:
                 texture.clear(format="FLOAT", value=(0.0, 0.0))
-            for framebuffer, part in self._targets(rows[lo:hi]):
-                for start in range(0, len(part), ROWS_PER_TEXTURE):
-                    chunk = part[start:start + ROWS_PER_TEXTURE]
-                    rows_tex = data_texture(chunk, TEX_WIDTH)
-                    shares = self._shares(rows_tex)
-                    self._alive += [rows_tex, *shares]
-                    draw_instances(framebuffer, rows_tex, shares, len(chunk))
+            for start in range(lo, hi, ROWS_PER_TEXTURE):
+                chunk = rows[start:min(start + ROWS_PER_TEXTURE, hi)]
+                rows_tex = data_texture(chunk, TEX_WIDTH)
+                shares = self._shares(rows_tex)   # once for every target's draw
+                self._alive += [rows_tex, *shares]
+                for framebuffer, first, count in self._targets(chunk):
+                    draw_instances(framebuffer, rows_tex, shares, first, count)
             self._add_into_slab(*layers, data_texture(boxes, TEX_WIDTH), slab_target)
 
     def _shares(self, rows_tex):
@@ -87,14 +87,15 @@ class MassScratch:
         return shares
 
     def _targets(self, rows):
-        """(scratch framebuffer, its rows): all at once with gl_Layer, else per layer."""
+        """(scratch framebuffer, first row, rows) of ``rows``' draws: all at once with
+        gl_Layer, else one per scratch layer."""
         if self.layered:
-            yield self._framebuffer(None), rows
+            yield self._framebuffer(None), 0, len(rows)
             return
         layer = rows[:, 3].astype(np.int64)
         bounds = mass_blocks.run_starts(layer)
         for lo, hi in zip(bounds[:-1], bounds[1:]):
-            yield self._framebuffer(int(layer[lo])), rows[lo:hi]
+            yield self._framebuffer(int(layer[lo])), int(lo), int(hi - lo)
 
     def _framebuffer(self, layer):
         if layer not in self._framebuffers:

@@ -231,16 +231,17 @@ class SlabResampler:
             self._pair_textures = draw_instanced_rows(batch, shader, "pairs", pairs,
                                                       TEX_WIDTH)
 
-    def _draw_mass(self, framebuffer, rows, shares, count):
+    def _draw_mass(self, framebuffer, rows, shares, first, count):
         """``count`` pixel-mass instances (a particle in a block of slices each:
-        mass_blocks.py): ``rows`` their texture, ``shares`` their slices' shares in
-        depth (the shares pass's two textures), one point sprite each."""
+        mass_blocks.py) from row ``first`` of ``rows``, their texture; ``shares`` their
+        slices' shares in depth (the shares pass's two textures); a point sprite each."""
         shader, batch = self._shader(footprint.MASS)
         with self._bound(framebuffer, shader, footprint.MASS):
             self.pixel_tiles.bind(shader)
             for name, texture in zip(("pairs", "slice_shares", "slice_shares_45"),
                                      (rows, *shares)):
                 shader.uniform_sampler(name, texture)
+            shader.uniform_int("first_instance", int(first))
             gpu.state.program_point_size_set(True)
             batch.draw_instanced(shader, instance_count=count)
             gpu.state.program_point_size_set(False)

@@ -63,6 +63,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
     if layered and not mass:   # (a pixel-mass instance names its scratch layer)
         info.push_constant("INT", "layer_base")
+    if mass:   # the draw's first row (per scratch layer, without gl_Layer)
+        info.push_constant("INT", "first_instance")
     for slot, name in enumerate(_resample_targets(mass)):
         info.fragment_out(slot, "VEC4", name)
     info.vertex_source(sources("texel_of.glsl", "view_rays.glsl",
