@@ -1,4 +1,4 @@
-/* The quad of a particle's pair (both resampling vertex shaders; needs view_rays.glsl). */
+/* The quad of a ray rule's pair (resample_vert.glsl; needs view_rays.glsl). */
 vec4 support_quad(vec2 centre, float radius, float z_lo, float z_hi, float margin)
 {
   /* The grid-pixel box (lo in xy, hi in zw) of the rays x = a g(z) that meet a sphere of
