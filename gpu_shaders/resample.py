@@ -25,7 +25,7 @@ from .mass_blocks import MassScratch
 from .pixel_tiles import PixelTiles
 from .shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
 from .textures import (data_texture, draw_instanced_rows, drawing, layer_framebuffer,
-                       neighbour_table_texture, one_point, read_layers, read_pixels,
+                       neighbour_table_texture, point_list, read_layers, read_pixels,
                        slice_depth_texture, unit_quad)
 
 GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
@@ -157,13 +157,13 @@ class SlabResampler:
         return self._scratch
 
     def _shader(self, rule):
-        """A rule's shader (compiled once per process) and its instanced quad, made when a
-        slab first draws with it."""
+        """A rule's shader (compiled once per process) and its instanced quad (None for the
+        pixel-mass rule's point lists), made when a slab first draws with it."""
         if rule not in self._shaders:
             shader = resample_shader(self.kernel.glsl_id, self.kernel.support, TEX_WIDTH,
                                      self.layered, rule, TABLE_SHAPE, self._tiled(rule))
-            batch = one_point(shader) if rule == footprint.MASS else unit_quad(shader)
-            self._shaders[rule] = shader, batch
+            # (the pixel-mass rule's point lists are made per draw: textures.point_list)
+            self._shaders[rule] = shader, None if rule == footprint.MASS else unit_quad(shader)
         return self._shaders[rule]
 
     def _drawn_by_rule(self, pairs):
@@ -235,7 +235,7 @@ class SlabResampler:
         """``count`` pixel-mass instances (a particle in a block of slices each:
         mass_blocks.py) from row ``first`` of ``rows``, their texture; ``shares`` their
         slices' shares in depth (the shares pass's two textures); a point sprite each."""
-        shader, batch = self._shader(footprint.MASS)
+        shader, _ = self._shader(footprint.MASS)
         with self._bound(framebuffer, shader, footprint.MASS):
             self.pixel_tiles.bind(shader)
             for name, texture in zip(("pairs", "slice_shares", "slice_shares_45"),
@@ -243,7 +243,7 @@ class SlabResampler:
                 shader.uniform_sampler(name, texture)
             shader.uniform_int("first_instance", int(first))
             gpu.state.program_point_size_set(True)
-            batch.draw_instanced(shader, instance_count=count)
+            point_list(shader, count).draw_range(shader, elem_start=0, elem_count=count)
             gpu.state.program_point_size_set(False)
 
     @contextmanager

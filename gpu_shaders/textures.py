@@ -29,9 +29,25 @@ def drawing(framebuffer, size, shader, blend="NONE"):
         gpu.state.blend_set("NONE")
 
 
-def one_point(shader):
-    """A single point at the origin (attribute ``corner``): an instanced point sprite."""
-    return batch_for_shader(shader, "POINTS", {"corner": [(0.0, 0.0)]})
+#: Point lists made so far, by (shader, vertices): kept, not evicted (one freed while
+#: Vulkan still has its draw queued crashes Blender); sizes are powers of two, so a process
+#: holds a few, at most twice the largest draw (8 bytes a point).
+_POINT_LISTS = {}
+
+
+def point_list(shader, count):
+    """A batch of at least ``count`` points at the origin (attribute ``corner``), for
+    ``draw_range(shader, elem_count=count)``: one point sprite per vertex, its row
+    gl_VertexID. Not an instanced single point: llvmpipe runs an instanced draw's vertex
+    stage once per instance, a lone vertex in its SIMD lanes, and a point list's in
+    batches of vertices (the pixel-mass blocks' draws 7.3 -> 3.8 ms on a sub-pixel
+    frame)."""
+    size = 1 << max(int(count - 1).bit_length(), 10)
+    key = (shader, size)
+    if key not in _POINT_LISTS:
+        _POINT_LISTS[key] = batch_for_shader(shader, "POINTS",
+                                             {"corner": np.zeros((size, 2), np.float32)})
+    return _POINT_LISTS[key]
 
 
 def data_texture(rows, tex_width, fmt="RGBA32F"):

@@ -1,7 +1,8 @@
-/* One instance = one particle in one block of BLOCK_SLICES slices of the pixel-mass rule
- * (RULE_MASS; sph_volume/mass_blocks.py): a point sprite over the particle's box, every
- * pixel whose area its support reaches at any depth (one vertex, not a quad's four: on
- * llvmpipe an instance's vertices run alone). Each fragment writes the particle's value in
+/* One vertex of a point list = one particle in one block of BLOCK_SLICES slices of the
+ * pixel-mass rule (RULE_MASS; sph_volume/mass_blocks.py): a point sprite over the
+ * particle's box, every pixel whose area its support reaches at any depth (one vertex, not
+ * an instanced quad's four: on llvmpipe an instance's vertices run alone, a point list's
+ * run in SIMD batches; textures.point_list). Each fragment writes the particle's value in
  * the pixel (pixel_mass.glsl) times each slice's share of its mass in depth (from the
  * shares pass, mass_shares_frag.glsl) into that slice's scratch target: slice i of the
  * block into target i, the block's scratch layer by gl_Layer where LAYERED is 1. */
@@ -9,7 +10,7 @@ void main()
 {
   /* the particle, the block's first slice, the mask of its slices drawn, its scratch
    * layer */
-  int instance = first_instance + gl_InstanceID;
+  int instance = first_instance + gl_VertexID;
   vec4 row = texelFetch(pairs, texel_of(instance), 0);
   int pid = int(row.x);
   v_slice_shares = texelFetch(slice_shares, texel_of(instance), 0);
