@@ -93,11 +93,16 @@ def timed(particles, camera, size, settings):
     """(frame seconds, resampling-stage seconds, result) of one render, the previous
     renders' garbage collected and freed on the GPU first, outside the timing (else a
     render pays for freeing another's textures whenever Python's collector happens to
-    run, and the point renders' times were bimodal, 27 or 47 ms)."""
+    run, and the point renders' times were bimodal, 27 or 47 ms); the collector is off
+    during the render."""
     collect_gpu_garbage()
-    t0 = time.perf_counter()
-    res = render(particles, camera, *size, settings)
-    return time.perf_counter() - t0, res.timings["resample"], res
+    gc.disable()   # (as timeit does: the collector's passes land in whichever render runs)
+    try:
+        t0 = time.perf_counter()
+        res = render(particles, camera, *size, settings)
+        return time.perf_counter() - t0, res.timings["resample"], res
+    finally:
+        gc.enable()
 
 
 def rule_mix(plan, grid):

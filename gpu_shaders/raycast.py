@@ -14,7 +14,7 @@ import numpy as np
 from ..sph_volume.reference import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image
 from ..sph_volume.splatting import TEX_WIDTH
 
-from .shaders import raycast_shader
+from .shaders import bind_view, raycast_shader
 from .textures import (data_texture, drawing, lut_rows_texture, lut_texture, read_pixels,
                        slice_depth_texture, table_texture, unit_quad)
 
@@ -119,9 +119,7 @@ class SlabRayCaster:
             shader.uniform_sampler("prev_colour", src[0])
             shader.uniform_sampler("prev_aux", src[1])
             shader.uniform_float("image_res", (float(self.width), float(self.height)))
-            shader.uniform_float("tan_xy", (grid.tan_x, grid.tan_y))
-            shader.uniform_float("shift_xy", (grid.shift_x, grid.shift_y))
-            shader.uniform_float("perspective", 0.0 if grid.ortho else 1.0)
+            bind_view(shader, grid, skip=("grid_res",))
             shader.uniform_sampler("slice_depths", self.depth_tex)
             shader.uniform_sampler("layer_params", self.params)
             if self.dvr:   # (samplers a shader does not use are optimised away)

@@ -203,9 +203,10 @@ def bind_view(shader, grid, skip=()):
             shader.uniform_float(name, value)
 
 
-def _view_push_constants(info):
-    """The grid's rays (view_rays.glsl); bind_view sets them."""
-    info.push_constant("VEC2", "grid_res")
+def _view_push_constants(info, grid_res=True):
+    """The grid's rays (view_rays.glsl); bind_view sets them (skip grid_res without it)."""
+    if grid_res:
+        info.push_constant("VEC2", "grid_res")
     info.push_constant("VEC2", "tan_xy")
     info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
     info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
@@ -288,10 +289,8 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
         info.sampler(9, "FLOAT_2D", "prev_column1")
     if range_tile:
         info.sampler(10, "FLOAT_2D", "slice_ranges")
-    info.push_constant("VEC2", "image_res")
-    info.push_constant("VEC2", "tan_xy")
-    info.push_constant("VEC2", "shift_xy")     # the window's centre (lens shift)
-    info.push_constant("FLOAT", "perspective")  # 1 pinhole, 0 orthographic
+    info.push_constant("VEC2", "image_res")   # (its pixels: the grid's may differ)
+    _view_push_constants(info, grid_res=False)
     info.push_constant("INT", "slice_begin")
     info.push_constant("INT", "slice_end")
     info.push_constant("INT", "layer_base")

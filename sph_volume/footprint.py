@@ -176,8 +176,8 @@ GAUSS3_BELOW = 0.7
 #:   particle's depth marginal (mass_lines.glsl). Columns are exact; only how a
 #:   pixel's column splits among the slices such a particle spans is the
 #:   marginal's, not the ray's own profile. Per pair that is one atlas texel, the pixel
-#:   masses' cost (drawn a block of slices per instance, mass_blocks.py: 1.18x point
-#:   sampling's resampling in bench_footprint's exact sub-pixel case on Vulkan, 1.52x on
+#:   masses' cost (drawn a block of slices per point, mass_blocks.py: 1.19x point
+#:   sampling's resampling in bench_footprint's exact sub-pixel case on Vulkan, 1.21x on
 #:   OpenGL; with the rest by a ray rule in the pixel-mass fragments, before the blocks,
 #:   2.1x);
 #: - from it ("area"'s band, 1.5-2 px, particles 6-8 slices deep) to the ray rules, drawn
