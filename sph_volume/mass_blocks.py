@@ -56,7 +56,7 @@ def mass_blocks(pairs, layer_base):
     stride = int(particle.max(initial=0)) + 1
     key = block * stride + particle
     # a stable sort, not np.unique: the pairs come sorted by slice, so the keys are
-    # BLOCK_SLICES sorted runs per block (3x faster; this was 5% of a sub-pixel frame)
+    # BLOCK_SLICES sorted runs per block (2x faster: 1.8 -> 0.8 ms on a sub-pixel frame)
     order = np.argsort(key, kind="stable")
     key = key[order]
     starts = run_starts(key)
