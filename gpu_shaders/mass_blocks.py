@@ -4,8 +4,6 @@ then one pass adds them into the slab's layers. Per window of blocks: clear, the
 pass (each instance's slices' shares in depth), draw, add."""
 from __future__ import annotations
 
-from functools import lru_cache
-
 import gpu
 import numpy as np
 
@@ -20,16 +18,6 @@ from .textures import ROWS_PER_DRAW, data_texture, drawing, layer_framebuffer, u
 SCRATCH_BYTES_PER_VOXEL = 8
 #: Instances per rows texture (one shares pass and one draw each).
 ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
-
-
-@lru_cache(maxsize=1)
-def scratch_textures(res, layers):
-    """The BLOCK_SLICES scratch textures, kept from frame to frame while the image size and
-    the window stay (making them took 0.8 ms of a 96 x 72 frame on llvmpipe, 2%). One set
-    at a time: the scratch is up to SCRATCH_FRACTION of a slab's GPU memory. Datasets
-    sharing a frame share it too: each one's draw clears, draws and adds before the next."""
-    return tuple(gpu.types.GPUTexture(res, layers=layers, format="RG32F")
-                 for _ in range(BLOCK_SLICES))
 
 
 class MassScratch:
@@ -47,7 +35,11 @@ class MassScratch:
         self.slab_depth = int(slab_depth)
         self.window_blocks = mass_blocks.window_blocks(
             slab_depth, self.res[0] * self.res[1] * SCRATCH_BYTES_PER_VOXEL)
-        self.textures = scratch_textures(self.res, self.window_blocks)
+        # (made per frame: kept from one render to the next, the render engine's F12
+        # and viewport images came out wrong on OpenGL; tests/test_render_engine.py)
+        self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
+                                              format="RG32F")
+                         for _ in range(BLOCK_SLICES)]
         self.boxes = boxes
         self._framebuffers = {}   # scratch layer (None: all, layered) -> framebuffer
         self.shader = mass_flush_shader(layered)
