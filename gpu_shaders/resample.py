@@ -109,7 +109,8 @@ class SlabResampler:
         self.weight_tex = data_texture(plan.shader_weights(), TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
         self._scratch = None   # the pixel-mass blocks' (mass_blocks.py), on first use
-        self._shaders = {}   # rule -> (shader, its quad), made on first use
+        self._shaders = {}   # rule -> shader, made on first use
+        self._quads = {}     # ray rule -> its instanced quad
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
         self.depth_tex = depth_texture if depth_texture is not None else \
             slice_depth_texture(grid, TEX_WIDTH)
@@ -157,14 +158,20 @@ class SlabResampler:
         return self._scratch
 
     def _shader(self, rule):
-        """A rule's shader (compiled once per process) and its instanced quad (None for the
-        pixel-mass rule's point lists), made when a slab first draws with it."""
+        """A rule's shader (compiled once per process), looked up when a slab first draws
+        with it."""
         if rule not in self._shaders:
-            shader = resample_shader(self.kernel.glsl_id, self.kernel.support, TEX_WIDTH,
-                                     self.layered, rule, TABLE_SHAPE, self._tiled(rule))
-            # (the pixel-mass rule's point lists are made per draw: textures.point_list)
-            self._shaders[rule] = shader, None if rule == footprint.MASS else unit_quad(shader)
+            self._shaders[rule] = resample_shader(self.kernel.glsl_id, self.kernel.support,
+                                                  TEX_WIDTH, self.layered, rule, TABLE_SHAPE,
+                                                  self._tiled(rule))
         return self._shaders[rule]
+
+    def _quad(self, rule):
+        """A ray rule's instanced quad (the pixel-mass rule draws point lists instead:
+        textures.point_list)."""
+        if rule not in self._quads:
+            self._quads[rule] = unit_quad(self._shader(rule))
+        return self._quads[rule]
 
     def _drawn_by_rule(self, pairs):
         """Per rule, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
@@ -223,7 +230,7 @@ class SlabResampler:
         """A ray rule's pairs, one instance each."""
         if len(pairs) == 0:
             return
-        shader, batch = self._shader(rule)
+        shader, batch = self._shader(rule), self._quad(rule)
         with self._bound(framebuffer, shader, rule):
             shader.uniform_float("quad_margin", self.margins[rule])
             if self.layered:   # (per slice, the attachment picks the layer)
@@ -235,7 +242,7 @@ class SlabResampler:
         """``count`` pixel-mass instances (a particle in a block of slices each:
         mass_blocks.py) from row ``first`` of ``rows``, their texture; ``shares`` their
         slices' shares in depth (the shares pass's two textures); a point sprite each."""
-        shader, _ = self._shader(footprint.MASS)
+        shader = self._shader(footprint.MASS)
         with self._bound(framebuffer, shader, footprint.MASS):
             self.pixel_tiles.bind(shader)
             for name, texture in zip(("pairs", "slice_shares", "slice_shares_45"),
