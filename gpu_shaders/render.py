@@ -14,12 +14,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..sph_volume.camera import fit_near_far
-from ..sph_volume.hierarchy import build as build_hierarchy
 from ..sph_volume.kernels import get_kernel
 from ..sph_volume.layers import (Layer, camera_in_layer, check_layers, moved, moved_settings,
                                  stop_depths)
-from ..sph_volume.lod import select
-from ..sph_volume.perspective_grid import PerspectiveGrid, auto_depth_scale
+from ..sph_volume.frame_budget import Candidate, choose_detail, frame_detail
+from ..sph_volume.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.splatting import plan_splats, with_min_footprint
 
@@ -93,37 +92,27 @@ class RenderResult:
 
 
 def frame_grid(particles, camera, width, height, settings):
-    """Fitted camera and perspective grid for one view (pure CPU)."""
-    kernel = get_kernel(settings.kernel)
-    return fit_grid(particles.positions, kernel.support * particles.smoothing_length, camera,
-                    width, height, settings)
+    """Fitted camera and perspective grid for one view of one dataset, unmerged (pure CPU):
+    the grid ``render`` uses when the frame needs no level of detail."""
+    support = get_kernel(settings.kernel).support
+    candidate = Candidate(camera, particles.positions, support * particles.smoothing_length,
+                          settings.footprint != "point")
+    grid_res_y = max(1, int(round(height * settings.grid_scale)))
+    detail = choose_detail([candidate], grid_res_y, settings.pair_budget, settings.depth_scale)
+    return fit_grid(candidate.positions, candidate.support_radii, camera, width, height,
+                    settings, detail.depth_scale)
 
 
-def fit_grid(positions, support_radii, camera, width, height, settings):
-    """frame_grid for spheres (centres, support radii): of every dataset of a frame."""
+def fit_grid(positions, support_radii, camera, width, height, settings, depth_scale):
+    """Fitted camera, perspective grid (``depth_scale`` slices, the frame's Detail) and the
+    mask of the spheres (centres, support radii) in view: of every dataset of a frame."""
     cam, visible = fit_near_far(camera, positions, support_radii)
     gx = max(1, int(round(width * settings.grid_scale)))
     gy = max(1, int(round(height * settings.grid_scale)))
     if not visible.any():   # nothing to see: one slice, no resampling work
         return cam, PerspectiveGrid.from_camera(cam, gx, gy, max_slices=1), visible
-    depth_scale = settings.depth_scale
-    if depth_scale <= 0:   # automatic: as thin as the small particles in view need
-        depth_scale = auto_depth_scale(cam, positions[visible],
-                                       np.broadcast_to(support_radii, len(visible))[visible], gy)
     grid = PerspectiveGrid.from_camera(cam, gx, gy, depth_scale, settings.max_slices)
     return cam, grid, visible
-
-
-def level_of_detail(particles, camera, grid_res_y, settings, hierarchy=None):
-    """(particles to resample, selection counts): the hierarchy's per-view selection, or
-    the particles themselves when LOD is off. ``hierarchy`` is built here if not given
-    (callers that render a dataset more than once pass a cached one)."""
-    if settings.lod_threshold <= 0 or len(particles) == 0:
-        return particles, {"resampled": len(particles), "represented": len(particles)}
-    hierarchy = hierarchy if hierarchy is not None else build_hierarchy(particles)
-    selection = select(hierarchy, camera, grid_res_y, settings.lod_threshold)
-    return selection.particles(), selection.counts_report()
-
 
 
 def render(particles, camera, width, height, settings=None, keep_grid=False, hierarchy=None,
@@ -148,27 +137,29 @@ class _Prepared:
     plan: object = None
 
 
-def _prepare(layer, camera, grid_res_y, depth_scale):
-    """LOD selection in the dataset's own space (its cached hierarchy fits there), then the
-    selection moved to the common space."""
+def _prepare(layer, camera, selections, detail):
+    """LOD selection in the dataset's own space (its cached hierarchy fits there), at the
+    frame's threshold (never above the dataset's own lod_threshold), then the selection
+    moved to the common space."""
     settings = layer.settings or RenderSettings()
     particles = layer.particles
     tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
                                             extent=data_extent(particles))
     own = camera_in_layer(camera, layer.to_world)
-    resampled, lod = level_of_detail(particles, own, grid_res_y, settings, layer.hierarchy)
-    resampled = with_min_footprint(resampled, own, grid_res_y, settings.min_footprint_voxels,
-                                   depth_scale)
+    threshold = min(settings.lod_threshold, detail.lod_threshold)
+    resampled, lod = selections.at(threshold)
+    resampled = with_min_footprint(resampled, own, selections.res_y,
+                                   settings.min_footprint_voxels, detail.depth_scale)
     resampled = moved(resampled, settings.field, layer.to_world)
     settings, tf = moved_settings(settings, tf, layer.to_world)
     return _Prepared(layer.name, settings, tf, resampled, lod, get_kernel(settings.kernel))
 
 
-def _shared_grid(prepared, camera, width, height, frame):
+def _shared_grid(prepared, camera, width, height, frame, depth_scale):
     """One grid for all datasets: near and far fit the union of their supports."""
     positions = np.concatenate([p.resampled.positions for p in prepared])
     radii = np.concatenate([p.kernel.support * p.resampled.smoothing_length for p in prepared])
-    return fit_grid(positions, radii, camera, width, height, frame)[:2]
+    return fit_grid(positions, radii, camera, width, height, frame, depth_scale)[:2]
 
 
 def render_layers(layers, camera, width, height, stop_depth=None, column_density=False,
@@ -191,9 +182,11 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
     frame = layers[0].settings or RenderSettings()
     t0 = time.perf_counter()
     grid_res_y = max(1, int(round(height * frame.grid_scale)))
-    prepared = [_prepare(layer, camera, grid_res_y, frame.depth_scale) for layer in layers]
+    detail, selections = frame_detail(layers, camera, grid_res_y)
+    prepared = [_prepare(layer, camera, chosen, detail)
+                for layer, chosen in zip(layers, selections)]
     t_select = time.perf_counter()
-    cam, grid = _shared_grid(prepared, camera, width, height, frame)
+    cam, grid = _shared_grid(prepared, camera, width, height, frame, detail.depth_scale)
     for p in prepared:
         p.plan = plan_splats(p.resampled, p.settings.field, cam, grid, p.kernel,
                              p.settings.footprint, drop_uncovered=SPEED.drop_uncovered)
@@ -233,7 +226,9 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
              "slabs_resampled": slabs.resampled, "slabs_cast": slabs.cast,
              "cull_steps": slabs.cull_steps,
              "pairs_dropped": sum(p.plan.n_dropped for p in prepared),
-             "ray_ranges": ranges is not None}
+             "ray_ranges": ranges is not None,
+             "depth_scale": detail.depth_scale, "lod_threshold": detail.lod_threshold,
+             "estimated_pairs": detail.estimated_pairs, "over_budget": detail.over_budget}
     results = [LayerResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
                for p, g in zip(prepared, slabs.grid_values)]
     first = results[0]

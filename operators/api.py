@@ -78,6 +78,7 @@ def render_settings(obj, particles):
     return RenderSettings(field=s.field, kernel=s.kernel, grid_scale=s.grid_scale,
                           depth_scale=s.depth_scale, max_slices=s.max_slices,
                           lod_threshold=s.lod_threshold, memory_budget_mb=s.memory_budget_mb,
+                          pair_budget=s.pair_budget_millions * 1e6,
                           occlusion_transmittance=s.occlusion_transmittance,
                           terminate_transmittance=s.terminate_transmittance,
                           cull_every=s.cull_every, footprint=s.footprint,
@@ -163,9 +164,30 @@ def render_dataset(scene=None, obj=None, frame=None, depsgraph=None, stop_depth=
         layers = [Layer(view[0], s, h, o.name, file_to_world(p))
                   for o, p, view, s, h in zip(objs, posed, views, settings, hierarchies)]
     result = render_layers(layers, camera, width, height, stop, column_density)
+    note_last_frame(objs, result)
     to_world_units(result, scale)
     timings = {"read": t1 - t0, "hierarchy": t2 - t1, **result.timings}
     return result, timings
+
+
+def frame_summary(result):
+    """One line for the panel: the frame's pairs, slices and the level of detail used."""
+    st = result.stats
+    lod = st.get("lod_threshold", 0.0)
+    text = (f"Last frame: {st['pairs'] / 1e6:.2f}M pairs, {result.grid.res_z} slices "
+            f"(depth {st.get('depth_scale', 1.0):.2f}), LOD {f'{lod:g}' if lod else 'off'}")
+    return text + (" (over the pair budget)" if st.get("over_budget") else "")
+
+
+def note_last_frame(objs, result):
+    """Keep frame_summary on each dataset for the panel (not where Blender forbids
+    writing data, as in some render contexts: the line is only a hint)."""
+    text = frame_summary(result)
+    for obj in objs:
+        try:
+            obj.sph_volume.last_frame = text
+        except (AttributeError, RuntimeError):
+            pass
 
 
 def file_to_world(posed):
@@ -204,10 +226,12 @@ def dataset_view(obj, posed, camera, frame):
 
 
 def dataset_hierarchy(obj, particles, source, settings):
-    """The LOD hierarchy for the render (None when LOD is off)."""
+    """The LOD hierarchy for the render, as a function that loads or builds it: the frame
+    asks for it only when it is over its pair budget (None when LOD is off)."""
     if settings.lod_threshold <= 0:
         return None
-    return particle_hierarchy(particles, source, extra={"format": obj.sph_volume.format})
+    fmt = obj.sph_volume.format
+    return lambda: particle_hierarchy(particles, source, extra={"format": fmt})
 
 
 def column_channels(result):

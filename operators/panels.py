@@ -46,7 +46,10 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "max_opacity")
         col.prop(s, "unit_length")
         col.separator()
+        col.prop(s, "pair_budget_millions")
         col.prop(s, "lod_threshold")
+        if s.last_frame:   # what the budget chose for the last render of this dataset
+            col.label(text=s.last_frame, icon="INFO")
         col.prop(s, "grid_scale")
         col.prop(s, "depth_scale")
         col.prop(s, "max_slices")

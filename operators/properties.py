@@ -6,7 +6,7 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
                        IntProperty, PointerProperty, StringProperty)
 
 from ..sph_volume.kernels import KERNELS
-from ..sph_volume.settings import TOOLTIPS, RenderSettings
+from ..sph_volume.settings import DEFAULT_PAIR_BUDGET, TOOLTIPS, RenderSettings
 
 # Blender keeps only pointers to dynamic enum strings: hold them here so they stay alive
 _field_items = {}
@@ -48,6 +48,9 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
     import_info: StringProperty(name="Import Info", description="What the reader chose or "
                                 "inferred (h, mass, density, conventions) and its warnings, "
                                 "one per line")
+    last_frame: StringProperty(name="Last Frame", options={"SKIP_SAVE"},
+                               description="What the last render of this dataset drew: "
+                                           "particle-slice pairs, slices, the LOD used")
     series_timing: EnumProperty(name="Timing", items=[
         ("numbers", "File Numbers", "Steps spaced by the file numbers: a gap holds the last "
                                     "existing file"),
@@ -83,6 +86,9 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                description=TOOLTIPS["depth_scale"])
     lod_threshold: FloatProperty(name="LOD Threshold", default=1.0, min=0.0, max=16.0,
                                  description=TOOLTIPS["lod_threshold"])
+    pair_budget_millions: FloatProperty(name="Pair Budget (millions)", min=0.0,
+                                        default=DEFAULT_PAIR_BUDGET / 1e6, precision=2,
+                                        description=TOOLTIPS["pair_budget"])
     max_slices: IntProperty(name="Max Slices", default=1024, min=1, max=100000,
                             description=TOOLTIPS["max_slices"])
     memory_budget_mb: FloatProperty(name="Slab Memory (MiB)", default=256.0, min=0.01,

@@ -265,6 +265,11 @@ class Hierarchy:
         return Particles(pos, cols[0], cols[1], cols[2], fields,
                          source=self.source, attributes=dict(self.attributes or {}))
 
+    def spheres(self, index):
+        """(centres, smoothing lengths) of the items ``index``: two columns of ``items``."""
+        index = np.asarray(index)
+        return self.records[index, _X], self.records[index, _H]
+
     def originals(self):
         """All original particles, in Morton order (``order`` maps back to the input)."""
         return self.items(np.arange(self.n_original))

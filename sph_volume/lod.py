@@ -71,6 +71,10 @@ class Selection:
         """The particle arrays to resample, as a Particles object."""
         return self.hierarchy.items(self.index() if index is None else index)
 
+    def spheres(self):
+        """(centres (N, 3), smoothing lengths (N,)) of the selected items."""
+        return self.hierarchy.spheres(self.index())
+
     def source_index(self, index=None):
         """For each selected item, its index in the input particles; -1 for merged items."""
         idx = self.index() if index is None else index
@@ -155,3 +159,42 @@ def select(hierarchy, camera, res_y, threshold=1.0):
         starts, ends = starts[first], ends[last]
     return Selection(h, starts.astype(np.int64), (ends - starts).astype(np.int64), rep_nodes,
                      leaf_nodes, visited, culled, threshold, int(res_y))
+
+
+class Selections:
+    """One dataset's LOD selections for one view, by threshold, each made once: the
+    frame's work budget (sph_volume.frame_budget) tries several and the render takes one.
+    The hierarchy is built only when a threshold above 0 is asked for: ``hierarchy`` is
+    a Hierarchy, a function that loads one (a cache), or None (built here)."""
+
+    def __init__(self, particles, camera, res_y, hierarchy=None):
+        self.particles, self.camera, self.res_y = particles, camera, int(res_y)
+        self._hierarchy, self._made = hierarchy, {}
+
+    def selection(self, threshold):
+        """The Selection at ``threshold`` (> 0) voxels, made once."""
+        threshold = float(threshold)
+        if threshold not in self._made:
+            if self._hierarchy is None:
+                from .hierarchy import build
+                self._hierarchy = build(self.particles)
+            elif callable(self._hierarchy):
+                self._hierarchy = self._hierarchy()
+            self._made[threshold] = select(self._hierarchy, self.camera, self.res_y, threshold)
+        return self._made[threshold]
+
+    def spheres(self, threshold):
+        """(centres, smoothing lengths) of the items at ``threshold``: what the budget's
+        estimate needs, without gathering every field."""
+        if threshold <= 0 or len(self.particles) == 0:
+            return self.particles.positions, self.particles.smoothing_length
+        return self.selection(threshold).spheres()
+
+    def at(self, threshold):
+        """(Particles to resample, selection counts) at ``threshold`` voxels; threshold 0
+        (or no particles) gives the particles themselves."""
+        if threshold <= 0 or len(self.particles) == 0:
+            n = len(self.particles)
+            return self.particles, {"resampled": n, "represented": n, "threshold": 0.0}
+        selection = self.selection(threshold)
+        return selection.particles(), dict(selection.counts_report(), threshold=float(threshold))

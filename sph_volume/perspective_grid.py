@@ -19,8 +19,8 @@ rays: x / z above becomes x, and the slices are spaced linearly, s_z = (z - n) /
 dz = 2 tan_y / res_y x depth_scale, so voxels are cubic and all the same size. ``spread(z)``
 (z, or 1) is the factor that separates the two everywhere below.
 
-depth_scale = 0 (the default) is chosen per view by ``auto_depth_scale``: slices thin enough
-for the smallest particles in view, since slice centres are point samples along the ray.
+depth_scale = 0 (the default) is chosen per frame by ``frame_budget.choose_detail``: slices
+thin enough for the small particles in view, within the frame's work budget.
 """
 from __future__ import annotations
 
@@ -43,34 +43,6 @@ def _slice_range(camera, extent):
     if grow_near >= lo and grow_near > 0.0:
         return float(grow_near), f
     return n, f
-
-
-#: The automatic depth scale puts this many slices across the support radius of the small
-#: particles in view. Measured on the SPlisHSPlasH frame at h = 0.5 voxel (96x72, RGB error
-#: over the peak, against the continuous reference): 1 slice per h (2 per radius) gives
-#: 1.6e-2 max, 1.5 per h gives 3.5e-3, 2 per h 1.4e-3; cubic voxels (1 per 2 h) 7.6e-2. On
-#: a 59k-particle dam break (h 0.6-1.2 voxels) 1.5 per h still left 3.0e-2 in the worst
-#: pixel: 2 per h it is.
-AUTO_SLICES_PER_SUPPORT = 4.0
-#: ... but at most this many times the cubic grid's slices (time grows with them).
-AUTO_MAX_SLICE_FACTOR = 4.0
-#: "Small" particles: this quantile of support / voxel width over the particles in view,
-#: so that a few strays do not set the grid of millions.
-AUTO_QUANTILE = 0.05
-
-
-def auto_depth_scale(camera, positions, support_radii, res_y):
-    """Slice depth over voxel width for the particles (centres, support radii) in view.
-
-    A slice centre is a point sample of the field along the ray: a kernel shorter than
-    about four slices across its support is sampled too coarsely in depth (the true-error
-    table above). Returns a value in [1 / AUTO_MAX_SLICE_FACTOR, 1]: never coarser than the
-    paper's cubic voxels."""
-    if len(positions) == 0:
-        return 1.0
-    voxels = np.asarray(support_radii, np.float64) / camera.voxel_width_at(positions, res_y)
-    small = float(np.quantile(voxels, AUTO_QUANTILE))
-    return float(np.clip(small / AUTO_SLICES_PER_SUPPORT, 1.0 / AUTO_MAX_SLICE_FACTOR, 1.0))
 
 
 @dataclass(frozen=True)

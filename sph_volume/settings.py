@@ -12,11 +12,17 @@ TOOLTIPS = {
     "grid_scale": "Grid columns per image pixel. 1 = one grid column per pixel (exact at pixel "
                   "centres); 0.5 = 4x fewer columns and about 4x faster resampling, values "
                   "between columns are interpolated bilinearly",
-    "depth_scale": "Depth of a voxel relative to its width. 0 = automatic (default): cubic "
-                   "voxels, or thinner slices (down to 1/4) where the particles in view are "
-                   "under 2 voxels in h, which slice centres would sample too coarsely "
-                   "along the ray; 1 = cubic voxels (the paper's choice); 2 = half the "
-                   "slices, about 2x faster, coarser along the view",
+    "depth_scale": "Depth of a voxel relative to its width. 0 = automatic (default): "
+                   "thinner slices (down to 1/4) where the smallest 5% of the particles in "
+                   "view are under 2 voxels in h, as thin as the pair budget allows, "
+                   "else cubic voxels; 1 = cubic voxels (the paper's choice); "
+                   "2 = half the slices, about 2x faster, coarser along the view",
+    "pair_budget": "Work budget of a frame, in particle-slice pairs (each particle is drawn "
+                   "once per slice it reaches; the GPU time follows them). Under it "
+                   "nothing is merged; over it the automatic slices are thickened to "
+                   "cubic first, then particles are merged at the smallest LOD threshold "
+                   "that fits (up to LOD Threshold). 0 = no budget: always merge at LOD "
+                   "Threshold",
     "terminate_transmittance": "Stop a ray once this little light gets through: the rest of the "
                                "ray could change the pixel by at most this much. 0 = never stop "
                                "(exact); 1e-4 (default) is below 8-bit and half-float precision",
@@ -29,10 +35,11 @@ TOOLTIPS = {
                                "through; particles seen only through opaque pixels are not "
                                "resampled. The image changes by less than this value "
                                "(0 = culling off, exact)",
-    "lod_threshold": "Level of detail, in voxels: far from the camera, particles smaller than "
-                     "this are replaced by merged ones (mass and volume kept). 0 = every "
-                     "particle (exact, slowest); 1 = the paper's rule (fewer particles, less "
-                     "aliasing, detail below a voxel smoothed); larger = faster and coarser",
+    "lod_threshold": "Coarsest level of detail, in voxels: particles smaller than this may "
+                     "be replaced by merged ones (mass and volume kept), only when the frame "
+                     "is over its pair budget, and then at the smallest threshold that fits. "
+                     "0 = never merge (exact); 1 = the paper's rule (default); larger = "
+                     "faster and coarser on frames far over the budget",
     "footprint": "How a particle reaches a voxel. Voxel average (default): the kernel "
                  "averaged over the voxel's depth along the pixel's ray, so each pixel's "
                  "column is the kernel's exact column; particles under 0.4 pixel are drawn "
@@ -62,9 +69,13 @@ TOOLTIPS = {
 
 #: Exact mode, the benchmarks' baseline: nothing merged (LOD), culled or terminated, no
 #: widened footprints, the full grid, the automatic depth scale (slices thin enough for the
-#: small particles in view).
+#: small particles in view, within the pair budget).
 EXACT_MODE = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_voxels=0.0,
                   terminate_transmittance=0.0, grid_scale=1.0, depth_scale=0.0)
+
+#: Particle-slice pairs a frame may draw before its slices thicken and LOD merges: on
+#: llvmpipe (2 cores) about 1 us a pair, so about 2 s of resampling.
+DEFAULT_PAIR_BUDGET = 2_000_000
 
 MODES = ("dvr", "iso", "hybrid")
 FOOTPRINTS = ("average", "point", "area")
@@ -76,13 +87,14 @@ class RenderSettings:
     field: str = "density"
     kernel: str = "cubic_spline"
     grid_scale: float = 1.0
-    depth_scale: float = 0.0               # 0 = automatic (perspective_grid.auto_depth_scale)
+    depth_scale: float = 0.0               # 0 = automatic (frame_budget.choose_detail)
     max_slices: Optional[int] = 1024
     memory_budget_mb: float = 256.0
     cull_every: int = 1
     occlusion_transmittance: float = 1e-3
     terminate_transmittance: float = 1e-4
-    lod_threshold: float = 1.0
+    lod_threshold: float = 1.0             # the coarsest merging the budget may use
+    pair_budget: float = DEFAULT_PAIR_BUDGET   # 0 = none: always merge at lod_threshold
     footprint: str = "average"             # "average" (voxel-averaged), "point" or "area"
     min_footprint_voxels: float = 0.0
     normalise: bool = False
@@ -95,6 +107,8 @@ class RenderSettings:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if not self.depth_scale >= 0:
             raise ValueError(f"depth_scale must be 0 (automatic) or positive, got {self.depth_scale}")
+        if not self.pair_budget >= 0:
+            raise ValueError(f"pair_budget must be 0 (none) or positive, got {self.pair_budget}")
         if self.footprint not in FOOTPRINTS:
             raise ValueError(f"footprint must be one of {FOOTPRINTS}, got {self.footprint!r}")
         if self.mode != "dvr" and not 0 < len(self.iso_values) <= MAX_ISO:

@@ -198,10 +198,9 @@ def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, mo
     """A fresh cache folder: the first session builds the hierarchy exactly once and stores
     one entry for this file's content; the next session (memory caches gone) builds
     nothing and loads that entry. Every route to a build is counted (the cache's own, the
-    dataset layer's and the renderer's fallback), so a bypassed cache or a skipped LOD fails."""
+    dataset layer's and the LOD selection's fallback), so a bypassed cache or a skipped LOD fails."""
     import json
 
-    from sph_volume_render.gpu_shaders import render as render_module
     from sph_volume_render.operators import datasets
     from sph_volume_render.operators.api import render_dataset
     from sph_volume_render.sph_volume import hierarchy, hierarchy_cache
@@ -215,7 +214,7 @@ def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, mo
         return real_build(*a, **k)
 
     for module, name in ((hierarchy, "build"), (hierarchy_cache._h, "build"),
-                         (datasets, "build_hierarchy"), (render_module, "build_hierarchy")):
+                         (datasets, "build_hierarchy")):
         monkeypatch.setattr(module, name, counting_build)
     loads = []
     real_load = hierarchy_cache.load
@@ -224,6 +223,7 @@ def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, mo
     scene = empty_scene()
     bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
     scene.objects[0].sph_volume.lod_threshold = 1.0
+    scene.objects[0].sph_volume.pair_budget_millions = 0.0   # no budget: always merged
     set_resolution(scene, 16, 12)
     add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
     results = []

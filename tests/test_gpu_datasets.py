@@ -448,6 +448,7 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     assert np.abs(by_hand.image.rgba - both.image.rgba).max() < 1e-5
     for obj in (left, right):   # LOD chosen in each file's own space, cached hierarchy
         obj.sph_volume.lod_threshold = 1.0
+        obj.sph_volume.pair_budget_millions = 0.0   # no budget: merged at the threshold
     lod, _ = render_dataset(scene)
     counts = [l.lod for l in lod.layers]
     assert all(c["resampled"] < c["represented"] == CLOUD_PARTICLES for c in counts)
