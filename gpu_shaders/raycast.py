@@ -55,10 +55,13 @@ class SlabRayCaster:
     is drawn; ``stop_depth`` (height, width) top-down view depths where rays end (inf: no
     surface); ``column_density`` adds each dataset's field x length along the ray;
     ``ranges`` = (tile, (tiles_y, tiles_x, 2) bottom-up (first, stop) slices): each ray
-    loops only over its tile's slices (where values elsewhere add nothing)."""
+    loops only over its tile's slices (where values elsewhere add nothing);
+    ``preintegrate`` integrates each table over the half slices (the field linear between
+    slice centres): the slab texture must then hold a ghost slice on each side."""
 
     def __init__(self, grid, looks, width, height, terminate_transmittance=0.0, dvr=True,
-                 iso=((), ()), stop_depth=None, column_density=False, ranges=None):
+                 iso=((), ()), stop_depth=None, column_density=False, ranges=None,
+                 preintegrate=False):
         self.grid, self.width, self.height = grid, int(width), int(height)
         self.looks, self.dvr, self.columns = list(looks), dvr, bool(column_density)
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
@@ -67,7 +70,13 @@ class SlabRayCaster:
                                      terminate_transmittance, dvr, len(iso_values),
                                      n_layers=len(self.looks), stop_depth=stop_depth is not None,
                                      column=self.columns,
-                                     range_tile=ranges[0] if ranges is not None else 0)
+                                     range_tile=ranges[0] if ranges is not None else 0,
+                                     preintegrate=preintegrate)
+        self.integrals = None
+        if preintegrate and dvr:   # rows 2d, 2d + 1: extinction table, running integrals
+            self.integrals = lut_rows_texture([table for look in self.looks for table in
+                                               (look.tf.extinction_table(),
+                                                look.tf.integral_table())])
         self.ranges_tex = None
         if ranges is not None:   # exact small integers in float32
             table = np.clip(ranges[1], 0, grid.res_z).astype(np.float32)
@@ -124,6 +133,8 @@ class SlabRayCaster:
             shader.uniform_sampler("layer_params", self.params)
             if self.dvr:   # (samplers a shader does not use are optimised away)
                 shader.uniform_sampler("lut", self.lut)
+            if self.integrals is not None:
+                shader.uniform_sampler("tf_integrals", self.integrals)
             if self.iso_table is not None:
                 shader.uniform_sampler("iso_table", self.iso_table)
             if self.stop_tex is not None:

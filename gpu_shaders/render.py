@@ -191,11 +191,16 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
         p.plan = plan_splats(p.resampled, p.settings.field, cam, grid, p.kernel,
                              p.settings.footprint, drop_uncovered=SPEED.drop_uncovered)
     iso = frame.iso_table()
-    # iso normals reach two slices across a slab border: keep them resident as ghosts
     n = len(prepared)
+    # pre-integration reconstructs voxel averages; point samples are best left to the
+    # midpoint rule they already are
+    preintegrate = frame.preintegrate and frame.mode != "iso" and all(
+        p.settings.footprint != "point" for p in prepared)
+    # iso normals reach two slices across a slab border, pre-integration the next slice:
+    # keep them resident as ghosts
     layout = SlabLayout.from_budget(grid.res_x, grid.res_y, grid.res_z,
                                     frame.memory_budget_mb * 2 ** 20 / n, BYTES_PER_VOXEL,
-                                    overlap=2 if iso[0] else 0,
+                                    overlap=2 if iso[0] else int(preintegrate),
                                     max_depth=MAX_ARRAY_LAYERS // n)
     t1 = time.perf_counter()
     looks = [Look(p.transfer, p.plan.field_scale,
@@ -207,10 +212,11 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
         zero_adds_nothing(p.transfer) for p in prepared))
     circles = circles_of(prepared, grid, width, height) \
         if culling or (empty_clear and SPEED.column_ranges) else None
-    ranges = ray_ranges(prepared, circles, grid, width, height, bool(iso[0])) \
+    ranges = ray_ranges(prepared, circles, grid, width, height, bool(iso[0]), preintegrate) \
         if empty_clear and SPEED.column_ranges else None
     caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
-                           frame.mode != "iso", iso, stop, column_density, ranges)
+                           frame.mode != "iso", iso, stop, column_density, ranges,
+                           preintegrate)
     slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid, stop)
     slabs.run(frame, culling, circles, empty_clear)
     image = caster.image()
@@ -288,8 +294,10 @@ class _Slabs:
             self._wait()
             tb = time.perf_counter()
             k0, k1 = layout.core(i)
-            if skip_empty:
-                k0, k1 = (max(k0, int(occupied.min())), min(k1, int(occupied.max()) + 1)) \
+            if skip_empty:   # (pre-integration: the slices either side reach into them)
+                reach = int(self.caster.integrals is not None)
+                k0, k1 = (max(k0, int(occupied.min()) - reach),
+                          min(k1, int(occupied.max()) + 1 + reach)) \
                     if len(occupied) else (k0, k0)
             if k1 > k0:
                 self.caster.composite(self.texture, k0, k1, layout.layer_base(i),

@@ -257,17 +257,19 @@ def edge_nodes_glsl():
 @lru_cache(maxsize=None)
 def raycast_shader(same_res, background_depth, depth_transmittance, terminate_transmittance,
                    dvr=True, iso_count=0, ambient=0.3, n_layers=1, stop_depth=False,
-                   column=False, range_tile=0):
+                   column=False, range_tile=0, preintegrate=False):
     """The slab ray caster of ``n_layers`` datasets sharing the slices (per-dataset value
     mappings and transfer functions come in textures); ``stop_depth`` reads a per-pixel
     view depth to stop at, ``column`` adds the column-density targets; ``range_tile`` > 0
-    reads each range_tile x range_tile pixel tile's (first, stop) slice from slice_ranges."""
+    reads each range_tile x range_tile pixel tile's (first, stop) slice from slice_ranges;
+    ``preintegrate`` integrates the tables over linear segments (tf_integrals; DVR)."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("DVR", int(bool(dvr))), ("ISO_COUNT", int(iso_count)),
                     ("AMBIENT", repr(float(ambient))), ("N_LAYERS", int(n_layers)),
                     ("STOP_DEPTH", int(bool(stop_depth))), ("COLUMN", int(bool(column))),
                     ("SAME_RES", int(bool(same_res))),
                     ("RANGES", int(range_tile > 0)), ("RANGE_TILE", max(int(range_tile), 1)),
+                    ("PREINTEGRATE", int(bool(preintegrate and dvr))),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance))),
@@ -289,6 +291,8 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
         info.sampler(9, "FLOAT_2D", "prev_column1")
     if range_tile:
         info.sampler(10, "FLOAT_2D", "slice_ranges")
+    if preintegrate and dvr:
+        info.sampler(11, "FLOAT_2D", "tf_integrals")   # rows 2d, 2d + 1: dataset d
     info.push_constant("VEC2", "image_res")   # (its pixels: the grid's may differ)
     _view_push_constants(info, grid_res=False)
     info.push_constant("INT", "slice_begin")

@@ -55,6 +55,11 @@ TOOLTIPS = {
                             "size (mass kept, shape changed). Only with point sampling, "
                             "which loses sub-voxel particles between voxel centres (voxel "
                             "averaging keeps them itself); 0 = off (default)",
+    "preintegrate": "Pre-integrated transfer function (default): the field is taken linear "
+                    "between slice centres and the table integrated over each half slice "
+                    "(Engel et al. 2001), so a slice's colour follows the field's change "
+                    "inside it and cubic voxels need no thin slices for a steep table. "
+                    "Off: the table at each slice's value (the paper's)",
     "normalise": "Shepard normalisation: divide the field by the kernel-weight sum "
                  "(sum m/rho W). Removes the fall-off at free surfaces and sparse edges, "
                  "changes the values inside where the weights do not sum to 1. Off = the "
@@ -98,6 +103,7 @@ class RenderSettings:
     footprint: str = "average"             # "average" (voxel-averaged), "point" or "area"
     min_footprint_voxels: float = 0.0
     normalise: bool = False
+    preintegrate: bool = True              # DVR: the table integrated over linear segments
     mode: str = "dvr"                      # "dvr", "iso" or "hybrid"
     iso_values: Sequence[float] = ()       # field values of the surfaces (up to MAX_ISO)
     iso_colours: Sequence[Tuple[float, float, float, float]] = ()   # RGBA per surface

@@ -42,15 +42,18 @@ class TransferFunction:
             lo, hi = self.vmin, self.vmax
         return 1.0 / (hi - lo), -lo / (hi - lo)
 
-    def normalise(self, v):
+    def position(self, v):
+        """t of values v before the clamp to [0, 1] (0 for v <= 0 under log scaling): what
+        pre-integration takes as linear along a segment."""
         v = np.asarray(v, dtype=np.float64)
         scale, offset = self.scale_offset
         if self.scaling == "log":
             with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)) * scale + offset, 0.0)
-        else:
-            t = v * scale + offset
-        return np.clip(t, 0.0, 1.0)
+                return np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)) * scale + offset, 0.0)
+        return v * scale + offset
+
+    def normalise(self, v):
+        return np.clip(self.position(v), 0.0, 1.0)
 
     def lookup(self, t):
         """RGBA (…, 4) at normalised t by linear interpolation of the table."""
@@ -59,6 +62,49 @@ class TransferFunction:
         f = (x - i0)[..., None]
         lut = self.lut.astype(np.float64)
         return lut[i0] * (1.0 - f) + lut[i0 + 1] * f
+
+    # -- pre-integration (Engel, Kraus & Ertl 2001) ---------------------------------------
+    def extinction_table(self):
+        """(N, 4) per table entry: (kappa r, kappa g, kappa b, kappa), kappa = -ln(1 - A)
+        the extinction per unit_length (capped where A = 1, as the shader's
+        optical_depth). Between entries both are taken linear in t, so their integrals
+        over any t interval are exact quadratics (``integral_table``)."""
+        lut = self.lut.astype(np.float64)
+        kappa = -np.log(np.maximum(1.0 - np.clip(lut[:, 3], 0.0, 1.0), 1e-30))
+        return np.column_stack([lut[:, :3] * kappa[:, None], kappa])
+
+    def integral_table(self):
+        """(N, 4) running integrals over t of extinction_table, from t = 0 to each entry."""
+        f = self.extinction_table()
+        step = 1.0 / (len(f) - 1)
+        prefix = np.zeros_like(f)
+        prefix[1:] = np.cumsum(0.5 * step * (f[1:] + f[:-1]), axis=0)
+        return prefix
+
+    def _running_integral(self, t):
+        """int_0^t of the piecewise-linear extinction_table (constant beyond the ends, as
+        the table is clamped): (…, 4) for t (…)."""
+        f, prefix = self.extinction_table(), self.integral_table()
+        n = len(f)
+        t = np.asarray(t, dtype=np.float64)
+        x = np.clip(t, 0.0, 1.0) * (n - 1)
+        i = np.clip(np.floor(x).astype(np.int64), 0, n - 2)
+        u = (x - i)[..., None]
+        inner = prefix[i] + (f[i] * u + 0.5 * (f[i + 1] - f[i]) * u * u) / (n - 1)
+        return inner + f[0] * np.minimum(t, 0.0)[..., None] \
+            + f[-1] * np.maximum(t - 1.0, 0.0)[..., None]
+
+    def segment_means(self, t_a, t_b):
+        """Mean of extinction_table over t from t_a to t_b (the field linear along a ray
+        segment): (…, 4) = (mean kappa rgb, mean kappa). Equal ends: the entry at t."""
+        t_a, t_b = np.asarray(t_a, np.float64), np.asarray(t_b, np.float64)
+        span = t_b - t_a
+        close = np.abs(span) < 1e-9    # (float64 cancellation; the mean is the midpoint's)
+        safe = np.where(close, 1.0, span)[..., None]
+        mean = (self._running_integral(t_b) - self._running_integral(t_a)) / safe
+        mid = self._running_integral(0.5 * (t_a + t_b) + 5e-10) \
+            - self._running_integral(0.5 * (t_a + t_b) - 5e-10)
+        return np.where(close[..., None], mid / 1e-9, mean)
 
     @staticmethod
     def preset(name, vmin, vmax, scaling="log", unit_length=1.0, n=256, max_opacity=0.9):

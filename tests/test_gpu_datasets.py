@@ -161,14 +161,15 @@ def slab_budget(slices, datasets=2):
 
 
 def test_datasets_share_the_slab_budget_and_slabs_change_nothing(scene):
-    """A budget of 12 slices for two datasets: 6 each per slab; measured bit-identical to
+    """A budget of 12 slices for two datasets: 6 each per slab, 4 of them its own and a
+    ghost either side (pre-integration reads the neighbours); measured bit-identical to
     the one-slab image on llvmpipe and lavapipe (the same sums in the same order)."""
     layers, camera = scene
     whole = render_layers(layers, camera, W, H, column_density=True)
     sliced = render_layers(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
                            W, H, column_density=True)
-    assert whole.stats["slabs"] == 1 and sliced.stats["slab_slices"] == 6
-    assert sliced.stats["slabs"] == -(-sliced.grid.res_z // 6) > 5
+    assert whole.stats["slabs"] == 1 and sliced.stats["slab_slices"] == 4
+    assert sliced.stats["slabs"] == -(-sliced.grid.res_z // 4) > 5
     assert np.abs(sliced.image.rgba - whole.image.rgba).max() <= 1e-6
     assert np.abs(sliced.column_density - whole.column_density).max() <= \
         1e-6 * whole.column_density.max()

@@ -39,9 +39,10 @@ def test_many_slabs_render_what_one_slab_renders(cloud):
     one = render(cloud, camera(), 32, 24, settings(cloud), keep_grid=True)
     per_slice = 32 * 24 * 8
     # a budget smaller than one slab of the grid: 7 slices per slab, borders everywhere
+    # (5 of them the slab's own and a ghost each side, which pre-integration reads)
     many = render(cloud, camera(), 32, 24, settings(cloud, memory_budget_mb=7 * per_slice / 2**20),
                   keep_grid=True)
-    assert one.stats["slabs"] == 1 and many.stats["slabs"] == -(-one.grid.res_z // 7)
+    assert one.stats["slabs"] == 1 and many.stats["slabs"] == -(-one.grid.res_z // 5)
     assert np.array_equal(one.grid_values, many.grid_values)
     assert np.abs(one.image.rgba - many.image.rgba).max() < IMAGE_TOL
     assert np.abs(one.image.transmittance - many.image.transmittance).max() < IMAGE_TOL

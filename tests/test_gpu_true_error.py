@@ -116,7 +116,10 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
     sph_volume/settings.py)."""
     p, camera, tf = phantom
     lut = np.zeros((256, 4), np.float32)
-    lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
+    # extinction -ln(1 - A) linear in t (A = 1 - e^-kappa, up to 0.05): the optical depth
+    # is then linear in the field, and the mean of any profile's is its mean's
+    lut[:, 0], lut[:, 1] = 1.0, 0.5
+    lut[:, 3] = -np.expm1(-np.linspace(0.0, -np.log(0.95), 256))
     linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear",
                               tf.unit_length / 20)
     window = (32, 24, 64, 48)

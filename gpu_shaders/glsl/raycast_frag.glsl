@@ -86,6 +86,90 @@ void add_optical_depth(inout vec2 tau, float dtau)
   tau.x = t;
 }
 
+#if PREINTEGRATE
+vec4 tf_entry(int i, int d)
+{
+  return texelFetch(tf_integrals, ivec2(i, 2 * d), 0);
+}
+
+vec4 tf_running(int i, int d)
+{
+  return texelFetch(tf_integrals, ivec2(i, 2 * d + 1), 0);
+}
+
+vec4 segment_mean(float ta, float tb, int d, int size)
+{
+  /* mean (kappa rgb, kappa) over t running linearly from ta to tb (ta != tb): in units of
+   * table entries (x = t (size - 1)); the table is clamped, so beyond its ends the end
+   * entries hold. Every piece is weighted by its own length and the sum divided by the
+   * sum of those lengths (not by tb - ta): the float32 rounding of where the pieces meet
+   * then moves the mean by an ulp, however short the segment */
+  float n = float(size - 1);
+  float lo = min(ta, tb) * n;
+  float hi = max(ta, tb) * n;
+  float below = max(min(hi, 0.0) - lo, 0.0);
+  float above = max(hi - max(lo, n), 0.0);
+  vec4 sum = tf_entry(0, d) * below + tf_entry(size - 1, d) * above;
+  float total = below + above;
+  float a = clamp(lo, 0.0, n);
+  float b = clamp(hi, 0.0, n);
+  int ia = min(int(floor(a)), size - 2);
+  float ua = a - float(ia);
+  vec4 fa0 = tf_entry(ia, d);
+  vec4 fa1 = tf_entry(ia + 1, d);
+  if (b > a) {
+    int ib = min(int(floor(b)), size - 2);
+    float ub = b - float(ib);
+    if (ia == ib) {   /* within one entry's interval: in closed form */
+      sum += (ub - ua) * (fa0 + (fa1 - fa0) * (0.5 * (ua + ub)));
+      total += ub - ua;
+    }
+    else {   /* the partial intervals at the ends, the running integral between */
+      vec4 fb0 = tf_entry(ib, d);
+      vec4 fb1 = tf_entry(ib + 1, d);
+      sum += (1.0 - ua) * (fa0 + (fa1 - fa0) * (0.5 * (ua + 1.0))) +
+             ub * (fb0 + (fb1 - fb0) * (0.5 * ub)) +
+             (tf_running(ib, d) - tf_running(ia + 1, d)) * n;
+      total += (1.0 - ua) + float(ib - ia - 1) + ub;
+    }
+  }
+  return total > 0.0 ? sum / total : mix(fa0, fa1, ua);
+}
+
+void add_linear_segment(float va[N_LAYERS], float vb[N_LAYERS], float ds, vec4 params[N_LAYERS],
+                        vec4 flags[N_LAYERS], inout vec3 colour, inout vec2 tau,
+                        inout float trans)
+{
+  /* one ray segment of length ds along which each dataset's field runs linearly from va
+   * to vb: mean extinction and extinction-weighted colour, mixed as the media are */
+  float dtau = 0.0;
+  vec3 emitted = vec3(0.0);   /* sum dtau_d rgb_d */
+  for (int d = 0; d < N_LAYERS; d++) {
+    float ta = scale_value(va[d], params[d], flags[d].y > 0.5);
+    float tb = scale_value(vb[d], params[d], flags[d].y > 0.5);
+    if (flags[d].z > 0.5 && ta <= 0.0 && tb <= 0.0) {
+      continue; /* below the range and the table starts transparent: nothing to add */
+    }
+    float length = ds * params[d].z;   /* in units of the opacity length */
+    if (ta == tb) {   /* a flat segment: the table's own rule, as without pre-integration */
+      vec4 rgba = lut_lookup(ta, d, int(flags[d].x));
+      float dtau_d = optical_depth(rgba.a, length);
+      dtau += dtau_d;
+      emitted += dtau_d * rgba.rgb;
+      continue;
+    }
+    vec4 mean = segment_mean(ta, tb, d, int(flags[d].x));
+    dtau += mean.a * length;
+    emitted += mean.rgb * length;
+  }
+  if (dtau > 0.0) {
+    colour += trans * one_minus_exp(dtau) * (emitted / dtau);
+    add_optical_depth(tau, dtau);
+    trans = exp(-tau.x);
+  }
+}
+#endif
+
 float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d, float weight_scale)
 {
 #if N_LAYERS > 1
@@ -188,6 +272,15 @@ void main()
   vec3 ray_dir = normalize(vec3(a * perspective, 1.0));
   float previous = fetch_column(i0, i1, f, max(begin - 1, 0), 0, params[0].w);
 #endif
+#if DVR && PREINTEGRATE
+  /* the field at the centres of the slice before, this one and the next (ghosts) */
+  float v_before[N_LAYERS];
+  float v_here[N_LAYERS];
+  for (int d = 0; d < N_LAYERS; d++) {
+    v_before[d] = fetch_column(i0, i1, f, begin - 1, d, params[d].w);
+    v_here[d] = fetch_column(i0, i1, f, begin, d, params[d].w);
+  }
+#endif
   for (int k = begin; k < end; k++) {
     vec4 slice = slice_depth(k);
 #if STOP_DEPTH
@@ -237,7 +330,47 @@ void main()
     }
     previous = v;
 #endif
-#if DVR || COLUMN
+#if DVR && PREINTEGRATE
+    /* the slice's value is its field's mean over the slice: the field is taken linear in
+     * depth across it, with that mean and the central slope of its neighbours, limited so
+     * that neither edge goes negative (flat under log scaling: a linear rise from near 0
+     * would spread over decades of t where the table is transparent, a poor model) */
+    float v_after[N_LAYERS];
+    float v_front[N_LAYERS];
+    float v_back[N_LAYERS];
+    for (int d = 0; d < N_LAYERS; d++) {
+      v_after[d] = fetch_column(i0, i1, f, k + 1, d, params[d].w);
+      float half_rise = flags[d].y > 0.5 ? 0.0 :
+                        clamp(0.25 * (v_after[d] - v_before[d]), -abs(v_here[d]), abs(v_here[d]));
+      v_front[d] = v_here[d] - half_rise;
+      v_back[d] = v_here[d] + half_rise;
+    }
+    if (live) {
+      float ds_slice = slice.w * length_factor;
+#if STOP_DEPTH
+      if (stop < slice.z) {   /* a surface inside the slice ends it there */
+        float cut = (stop - slice.x) / (slice.z - slice.x);
+        ds_slice = (stop - slice.x) * length_factor;
+        for (int d = 0; d < N_LAYERS; d++) {
+          v_back[d] = mix(v_front[d], v_back[d], cut);
+        }
+      }
+#endif
+      add_linear_segment(v_front, v_back, ds_slice, params, flags, colour, tau, trans);
+      if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
+#if STOP_DEPTH
+        depth = min(slice.y, stop);
+#else
+        depth = slice.y;
+#endif
+      }
+    }
+    for (int d = 0; d < N_LAYERS; d++) {
+      v_before[d] = v_here[d];
+      v_here[d] = v_after[d];
+    }
+#endif
+#if (DVR && !PREINTEGRATE) || COLUMN
     float dtau = 0.0;
     vec3 emitted = vec3(0.0);   /* sum dtau_d rgb_d */
     for (int d = 0; d < N_LAYERS; d++) {
@@ -255,7 +388,7 @@ void main()
         columns[d / 2].zw = sum;
       }
 #endif
-#if DVR
+#if DVR && !PREINTEGRATE
       float t = scale_value(value, params[d], flags[d].y > 0.5);
       if (!live || (flags[d].z > 0.5 && t <= 0.0)) {
         continue; /* below the range and the table starts transparent: nothing to add */
@@ -270,7 +403,7 @@ void main()
 #endif
 #endif
     }
-#if DVR
+#if DVR && !PREINTEGRATE
     if (dtau > 0.0) {
 #if N_LAYERS > 1
       emitted /= dtau;

@@ -96,9 +96,28 @@ class FrontToBack:
     def add(self, values, ds, depth):
         """Composite one segment per ray: field ``values``, path length ``ds``, at ``depth``."""
         rgba = self.tf.lookup(self.tf.normalise(values))
-        alpha = corrected_opacity(rgba[..., 3], ds, self.tf.unit_length)
+        self._composite(corrected_opacity(rgba[..., 3], ds, self.tf.unit_length),
+                        rgba[..., :3], depth)
+
+    def add_linear(self, values_a, values_b, ds, depth):
+        """Composite one segment per ray along which the field runs linearly from
+        ``values_a`` to ``values_b``: the table pre-integrated over it (its mean extinction
+        and extinction-weighted colour, TransferFunction.segment_means)."""
+        tf = self.tf
+        t_a, t_b = tf.position(values_a), tf.position(values_b)
+        mean = tf.segment_means(t_a, t_b)
+        kappa = mean[..., 3]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rgb = np.where(kappa[..., None] > 0, mean[..., :3] / kappa[..., None], 0.0)
+        alpha = -np.expm1(-kappa * ds / tf.unit_length)
+        flat = t_a == t_b   # the table's own rule there, as ``add``
+        rgba = tf.lookup(np.clip(t_a, 0.0, 1.0))
+        alpha = np.where(flat, corrected_opacity(rgba[..., 3], ds, tf.unit_length), alpha)
+        self._composite(alpha, np.where(flat[..., None], rgba[..., :3], rgb), depth)
+
+    def _composite(self, alpha, rgb, depth):
         alpha = np.where(self.trans < self.terminate, 0.0, alpha)
-        self.colour += (self.trans * alpha)[..., None] * rgba[..., :3]
+        self.colour += (self.trans * alpha)[..., None] * rgb
         self.trans *= 1.0 - alpha
         hit = (self.depth == BACKGROUND_DEPTH) & (self.trans < DEPTH_TRANSMITTANCE)
         self.depth[hit] = depth
@@ -110,12 +129,17 @@ class FrontToBack:
 
 
 def raycast_grid(grid, values, tf, image_width=None, image_height=None,
-                 terminate_transmittance=0.0):
+                 terminate_transmittance=0.0, preintegrate=True):
     """Front-to-back emission-absorption through the slices of ``values`` (res_z, res_y, res_x).
 
-    Each slice is one ray segment from its front edge to its back edge, sampled at its centre
-    plane; the opacity is corrected for the segment's length along the ray. A ray stops (adds
-    nothing more) once its transmittance is below ``terminate_transmittance``."""
+    Each slice is one ray segment from its front edge to its back edge; the opacity is
+    corrected for the segment's length along the ray. With ``preintegrate`` (for grids of
+    voxel averages) the field inside each slice is taken linear in depth, its mean the
+    slice's value and its slope the central difference of the neighbours (0 beyond the
+    grid), limited so that neither edge goes below 0 (flat under log scaling, where a
+    linear rise from near 0 is a poor model), and the table is integrated over the slice
+    (the GPU's PREINTEGRATE); without, the slice is sampled at its centre plane. A ray stops (adds nothing more) once its transmittance is
+    below ``terminate_transmittance``."""
     w = grid.res_x if image_width is None else int(image_width)
     h = grid.res_y if image_height is None else int(image_height)
     cols, sx, sy = sample_columns(grid, np.asarray(values, dtype=np.float64), w, h)
@@ -123,8 +147,16 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
     edges = grid.slice_edges()
     centres = grid.slice_centres()
     rays = FrontToBack((h, w), tf, terminate_transmittance)
+    padded = np.concatenate([np.zeros_like(cols[:1]), cols, np.zeros_like(cols[:1])])
     for k in range(grid.res_z):
-        rays.add(cols[k], (edges[k + 1] - edges[k]) * length, centres[k])
+        if not preintegrate:
+            rays.add(cols[k], (edges[k + 1] - edges[k]) * length, centres[k])
+            continue
+        here = cols[k]
+        half_rise = np.zeros_like(here) if tf.scaling == "log" else \
+            np.clip(0.25 * (padded[k + 2] - padded[k]), -np.abs(here), np.abs(here))
+        rays.add_linear(here - half_rise, here + half_rise, (edges[k + 1] - edges[k]) * length,
+                        centres[k])
     return rays.image(flip_rows=True)   # grid rows are bottom-up, images top-down
 
 
