@@ -71,8 +71,8 @@ def footprint_settings(footprint, mode):
 @pytest.mark.parametrize("mode", ["defaults", "exact"])
 def test_a_fluid_frame_with_half_voxel_particles(dam, mode, footprint):
     """The issue's goals, 1e-2 RMS / 5e-2 max (defaults) and 2e-3 / 1e-2 (exact), met by
-    the automatic depth scale: 4 slices across the support radius (perspective_grid.
-    auto_depth_scale), 3.9x the cubic grid's slices here. Measured the same in both modes
+    the automatic depth scale: 4 slices across the support radius (frame_budget.
+    needed_depth_scale), 3.9x the cubic grid's slices here. Measured the same in both modes
     (nothing here is culled, merged or terminated): point sampling 3.7e-5 RMS, 1.4e-3
     max, bounds 1.5e-4 and 5e-3; voxel averages (the default) 2.3e-4 / 5.2e-3, bounds
     5e-4 and the issue's 1e-2 (averaging the field over a slice before the transfer
