@@ -83,7 +83,8 @@ def render_settings(obj, particles):
                           terminate_transmittance=s.terminate_transmittance,
                           cull_every=s.cull_every, footprint=s.footprint,
                           min_footprint_voxels=s.min_footprint_voxels,
-                          normalise=s.normalise, mode=s.mode, iso_values=iso,
+                          normalise=s.normalise, preintegrate=s.preintegrate,
+                          mode=s.mode, iso_values=iso,
                           iso_colours=[tuple(s.iso_colour)] * len(iso), transfer=tf)
 
 

@@ -62,6 +62,9 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         sub.enabled = s.footprint == "point"   # voxel averaging keeps sub-voxel mass itself
         sub.prop(s, "min_footprint_voxels")
         col.prop(s, "normalise")
+        sub = col.row()
+        sub.enabled = s.mode != "iso" and s.footprint != "point"   # (voxel averages, DVR)
+        sub.prop(s, "preintegrate")
         col.separator()
         col.prop(s, "mode")
         if s.mode != "dvr":

@@ -118,6 +118,8 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                                         description=TOOLTIPS["min_footprint_voxels"])
     normalise: BoolProperty(name="Shepard Normalisation", default=False,
                             description=TOOLTIPS["normalise"])
+    preintegrate: BoolProperty(name="Pre-integrate Table", default=RenderSettings.preintegrate,
+                               description=TOOLTIPS["preintegrate"])
     mode: EnumProperty(name="Mode", description=TOOLTIPS["mode"], items=[
         ("dvr", "Volume", "Direct volume rendering"),
         ("iso", "Iso-surfaces", "Surfaces at the iso values"),

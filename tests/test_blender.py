@@ -260,9 +260,35 @@ def test_panel_settings_reach_the_renderer(registered, cloud_file):
     assert (rs.occlusion_transmittance, rs.min_footprint_voxels, rs.lod_threshold) == \
         (pytest.approx(0.01), 0.5, 2.0)
     assert s.footprint == rs.footprint == "average"   # the property's default is the core's
+    assert s.preintegrate == rs.preintegrate is True
+    assert rs.pair_budget == pytest.approx(2e6) and rs.depth_scale == 0.0
+    s.preintegrate, s.pair_budget_millions = False, 0.5
+    rs = render_settings(obj, dataset_particles(obj))
+    assert rs.preintegrate is False and rs.pair_budget == pytest.approx(5e5)
     s.footprint = "point"
     assert render_settings(obj, dataset_particles(obj)).footprint == "point"
     s.iso_values = (0.0, 0.0, 0.0, 0.0)
     from sph_volume_render.sph_volume.errors import SPHVolumeError
     with pytest.raises(SPHVolumeError, match="iso value"):
         render_settings(obj, dataset_particles(obj))
+
+
+def test_the_panel_names_what_the_last_frame_drew(registered, cloud_file):
+    """After a render the dataset's panel line gives the frame's pairs, slices and the LOD
+    the pair budget chose: none under the budget; over a budget no LOD can meet, merged at
+    LOD Threshold and said to be over it."""
+    from sph_volume_render.operators.api import render_dataset
+    scene = empty_scene()
+    bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
+    obj = scene.objects[0]
+    set_resolution(scene, 16, 12)
+    add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
+    result, _ = render_dataset(scene)
+    line = obj.sph_volume.last_frame
+    assert f"{result.stats['pairs'] / 1e6:.2f}M pairs, {result.grid.res_z} slices" in line
+    assert "LOD off" in line and "over" not in line and result.lod["resampled"] == CLOUD_PARTICLES
+    obj.sph_volume.pair_budget_millions = 1e-6   # one pair
+    result, _ = render_dataset(scene)
+    line = obj.sph_volume.last_frame
+    assert "LOD 1, " not in line and "LOD 1 (over the pair budget)" in line
+    assert result.lod["resampled"] < CLOUD_PARTICLES
