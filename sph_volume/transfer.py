@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 SCALINGS = ("linear", "log")
+#: Entries of the pre-integration tables (TransferFunction.extinction_table).
+INTEGRAL_ENTRIES = 4096
 
 
 @dataclass
@@ -64,14 +66,17 @@ class TransferFunction:
         return lut[i0] * (1.0 - f) + lut[i0 + 1] * f
 
     # -- pre-integration (Engel, Kraus & Ertl 2001) ---------------------------------------
-    def extinction_table(self):
-        """(N, 4) per table entry: (kappa r, kappa g, kappa b, kappa), kappa = -ln(1 - A)
-        the extinction per unit_length (capped where A = 1, as the shader's
-        optical_depth). Between entries both are taken linear in t, so their integrals
-        over any t interval are exact quadratics (``integral_table``)."""
-        lut = self.lut.astype(np.float64)
-        kappa = -np.log(np.maximum(1.0 - np.clip(lut[:, 3], 0.0, 1.0), 1e-30))
-        return np.column_stack([lut[:, :3] * kappa[:, None], kappa])
+    def extinction_table(self, entries=INTEGRAL_ENTRIES):
+        """(entries, 4) at evenly spaced t: (kappa r, kappa g, kappa b, kappa), with kappa =
+        -ln(1 - A) the extinction per unit_length (capped where A = 1, as the shader's
+        optical_depth) and RGBA the table's own linear interpolation there. Between
+        entries both are taken linear in t, so their integrals over any t interval are
+        exact quadratics (``integral_table``); the entries are many more than the table's,
+        so that this model stays within a few 1e-6 of kappa(A(t)) (where A is small,
+        kappa's chord across an entry's interval is off by A / 2 of itself)."""
+        rgba = self.lookup(np.linspace(0.0, 1.0, int(entries)))
+        kappa = -np.log(np.maximum(1.0 - np.clip(rgba[:, 3], 0.0, 1.0), 1e-30))
+        return np.column_stack([rgba[:, :3] * kappa[:, None], kappa])
 
     def integral_table(self):
         """(N, 4) running integrals over t of extinction_table, from t = 0 to each entry."""
@@ -102,9 +107,11 @@ class TransferFunction:
         close = np.abs(span) < 1e-9    # (float64 cancellation; the mean is the midpoint's)
         safe = np.where(close, 1.0, span)[..., None]
         mean = (self._running_integral(t_b) - self._running_integral(t_a)) / safe
-        mid = self._running_integral(0.5 * (t_a + t_b) + 5e-10) \
-            - self._running_integral(0.5 * (t_a + t_b) - 5e-10)
-        return np.where(close[..., None], mid / 1e-9, mean)
+        f = self.extinction_table()
+        x = np.clip(0.5 * (t_a + t_b), 0.0, 1.0) * (len(f) - 1)
+        i = np.clip(np.floor(x).astype(np.int64), 0, len(f) - 2)
+        u = (x - i)[..., None]
+        return np.where(close[..., None], f[i] * (1.0 - u) + f[i + 1] * u, mean)
 
     @staticmethod
     def preset(name, vmin, vmax, scaling="log", unit_length=1.0, n=256, max_opacity=0.9):

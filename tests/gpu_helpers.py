@@ -38,3 +38,14 @@ def run_in_fresh_process(tmp_path, source, name="script.py"):
     out = subprocess.run([sys.executable, str(script), str(tools)], capture_output=True,
                          text=True, timeout=300, env=dict(os.environ))
     return out.stdout, out.stderr
+
+
+def linear_extinction_table(top_opacity=0.05, rgb=(1.0, 0.5, 0.0)):
+    """A 256-entry table of constant colour whose extinction -ln(1 - A) is linear in t up
+    to the opacity ``top_opacity``: the optical depth is then linear in the field, so the
+    mean over any profile is its mean's (what "a linear transfer function" claims)."""
+    import numpy as np
+    lut = np.zeros((256, 4), np.float32)
+    lut[:, :3] = rgb
+    lut[:, 3] = -np.expm1(-np.linspace(0.0, -np.log1p(-top_opacity), 256))
+    return lut

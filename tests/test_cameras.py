@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
-from tests.gpu_helpers import reference_errors
+from tests.gpu_helpers import linear_extinction_table, reference_errors
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.operators.api import camera_from_scene
@@ -72,7 +72,7 @@ def test_every_camera_renders_like_the_continuous_reference(cloud, kind):
 @pytest.mark.parametrize("kind", ["shifted", "ortho_shifted"])
 def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_function(
         cloud, kind):
-    """Opacity and colour linear in the field: a slice's optical depth is linear in the
+    """Extinction and colour linear in the field: a slice's optical depth is linear in the
     field, so the voxel-averaged footprint's ray rules (the kernel averaged along each
     pixel's ray through the slice) are exact, and any error in the rays' geometry shows.
     One ray per pixel at every size ("area" would average across pixels under 2 px,
@@ -86,9 +86,8 @@ def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_funct
     twice the worst."""
     p, _ = cloud
     wide = type(p)(p.positions, 3.0 * p.smoothing_length, p.mass, p.density, p.fields)
-    lut = np.zeros((256, 4), np.float32)
-    lut[:, 0], lut[:, 1], lut[:, 3] = 1.0, 0.5, np.linspace(0.0, 0.05, 256)
-    linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear", 0.0005)
+    linear = TransferFunction(linear_extinction_table(), 0.0, 3.0 * float(p.density.max()),
+                              "linear", 0.0005)
     settings = RenderSettings(transfer=linear, footprint="average", **EXACT)
     rms, worst, res, _ = errors(wide, camera(kind), settings, window=(12, 9, 36, 27))
     assert not res.plan.mass_share.any()   # one ray per pixel

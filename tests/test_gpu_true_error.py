@@ -8,7 +8,8 @@ RGB error over the reference's RGB peak, RMS and max. Bounds are the measured er
 import numpy as np
 import pytest
 
-from tests.gpu_helpers import bpy, reference_errors  # noqa: F401  (sets up the GPU context)
+from tests.gpu_helpers import (bpy, linear_extinction_table,  # noqa: F401  (bpy: GPU context)
+                               reference_errors)
 from tests.shared_data import shared_data
 
 from sph_volume_render.sph_volume.camera import Camera
@@ -105,7 +106,7 @@ def test_an_astrophysics_snapshot(phantom, mode, footprint):
 
 
 def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
-    """With opacity and colour linear in the field (no clamp: the range starts at 0) a
+    """With extinction and colour linear in the field (no clamp: the range starts at 0) a
     slice's optical depth is linear in the field, so averaging it over the slice along
     each pixel's ray is exact up to the ray rule's quadrature (3-node Gauss on these
     slices, 0.5 h deep): measured 2.6e-6 RMS, 5.6e-6 max on the Phantom window (1.5e-6 /
@@ -115,13 +116,8 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
     table costs instead: 8.0e-4 RMS vs 2.7e-4 (why point is the default; docs in
     sph_volume/settings.py)."""
     p, camera, tf = phantom
-    lut = np.zeros((256, 4), np.float32)
-    # extinction -ln(1 - A) linear in t (A = 1 - e^-kappa, up to 0.05): the optical depth
-    # is then linear in the field, and the mean of any profile's is its mean's
-    lut[:, 0], lut[:, 1] = 1.0, 0.5
-    lut[:, 3] = -np.expm1(-np.linspace(0.0, -np.log(0.95), 256))
-    linear = TransferFunction(lut, 0.0, 3.0 * float(p.density.max()), "linear",
-                              tf.unit_length / 20)
+    linear = TransferFunction(linear_extinction_table(), 0.0, 3.0 * float(p.density.max()),
+                              "linear", tf.unit_length / 20)
     window = (32, 24, 64, 48)
     avg = errors(p, camera, RenderSettings(transfer=linear, footprint="average", **EXACT), window)
     point = errors(p, camera, RenderSettings(transfer=linear, footprint="point", **EXACT), window)

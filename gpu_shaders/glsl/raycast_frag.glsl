@@ -158,7 +158,7 @@ void add_linear_segment(float va[N_LAYERS], float vb[N_LAYERS], float ds, vec4 p
       emitted += dtau_d * rgba.rgb;
       continue;
     }
-    vec4 mean = segment_mean(ta, tb, d, int(flags[d].x));
+    vec4 mean = segment_mean(ta, tb, d, textureSize(tf_integrals, 0).x);
     dtau += mean.a * length;
     emitted += mean.rgb * length;
   }
