@@ -342,8 +342,12 @@ def main():
                     help="the cloud frames' reference window size")
     ap.add_argument("--only", nargs="+", type=int, metavar="I",
                     help="only these FRAMES (indices, 0-based), e.g. to rerun one")
+    ap.add_argument("--tag", default="", help="suffix of the results file (runs of a day)")
+    ap.add_argument("--rows", nargs="+", type=int, metavar="I",
+                    help="only these SETTINGS rows (indices, 0-based; extras always run)")
     args = ap.parse_args()
-    rows = SETTINGS + [parse_extra(s) for s in args.extra]
+    rows = [r for i, r in enumerate(SETTINGS) if args.rows is None or i in args.rows]
+    rows += [parse_extra(s) for s in args.extra]
     runs = {"quick"} if args.quick else {"quick", "default"} | ({"full"} if args.full else set())
     todo = [f for i, f in enumerate(FRAMES)
             if (f["when"] in runs if args.only is None else i in args.only)]
@@ -360,7 +364,8 @@ def main():
         f"- {fr['note']}" for fr in frames) + "\n\n" + table(frames) + "\n"
     print("\n" + text, flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"bench_scale_{datetime.date.today().isoformat()}.md"
+    tag = f"_{args.tag}" if args.tag else ""
+    path = RESULTS / f"bench_scale_{datetime.date.today().isoformat()}{tag}.md"
     path.write_text(text)
     print(f"wrote {path.relative_to(ROOT)}; total {time.perf_counter() - t0:.0f} s", flush=True)
 

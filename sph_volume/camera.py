@@ -154,7 +154,7 @@ def in_frustum(camera, view, radius):
     return inside
 
 
-def fit_near_far(camera, positions, support_radius, min_near_ratio=1e-6):
+def fit_near_far(camera, positions, support_radius, min_near_ratio=1e-6, view=None):
     """Camera with near/far hugging the supports of the particles in view.
 
     The camera's own near/far (Blender's clip start/end) bound the fit: near = the smallest
@@ -163,10 +163,11 @@ def fit_near_far(camera, positions, support_radius, min_near_ratio=1e-6):
     data, pinhole only); far = the largest depth any visible support reaches, at most
     camera.far. So the volume is exactly the part of the data between the clip planes, a
     support straddling one included up to the plane. Returns (camera, mask of particles in view); unchanged when nothing is in view.
+    ``view``: camera.to_view(positions), where the caller has it already.
     """
     if camera.is_ortho:   # linear slices: no ln(f/n) to keep finite
         min_near_ratio = 0.0
-    view = camera.to_view(positions)
+    view = camera.to_view(positions) if view is None else view
     r = np.broadcast_to(np.asarray(support_radius, dtype=np.float64), (view.shape[0],))
     visible = in_frustum(camera, view, r)
     visible &= (view[:, 2] - r < camera.far) & (view[:, 2] + r > camera.near)

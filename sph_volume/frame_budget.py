@@ -17,7 +17,7 @@ over the particles per candidate.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
@@ -53,11 +53,12 @@ class Detail:
     over_budget: bool = False   # even the coarsest allowed LOD did not fit
 
 
-def slices_spanned(camera, positions, support_radii, res_y, depth_scale):
+def slices_spanned(camera, positions, support_radii, res_y, depth_scale, depth=None):
     """Slice thicknesses each support spans in depth (float), before any grid is fitted:
     its depth extent over the slice thickness there (log-spaced slices are z x step
-    thick, so a pinhole's count is ln((z + r) / (z - r)) / step)."""
-    z = camera.to_view(positions)[:, 2]
+    thick, so a pinhole's count is ln((z + r) / (z - r)) / step). ``depth``: the centres'
+    view depths, where the caller has them."""
+    z = camera.to_view(positions)[:, 2] if depth is None else depth
     r = np.asarray(support_radii, np.float64)
     width_per_depth = 2.0 * camera.tan_y / float(res_y) * depth_scale
     if camera.is_ortho:
@@ -74,13 +75,14 @@ def estimate_pairs(camera, positions, support_radii, res_y, depth_scale, whole_s
     return float(span.sum() + (len(span) if whole_slices else 0.0))
 
 
-def needed_depth_scale(camera, positions, support_radii, res_y):
-    """The depth scale the small particles in view ask for: SLICES_PER_SUPPORT slices
-    across the support at the SMALL_QUANTILE of the supports in voxels, in
-    [MIN_DEPTH_SCALE, 1] (never coarser than the paper's cubic voxels)."""
-    if len(positions) == 0:
+def needed_depth_scale(camera, depth, support_radii, res_y):
+    """The depth scale the small particles in view (view depths, support radii) ask for:
+    SLICES_PER_SUPPORT slices across the support at the SMALL_QUANTILE of the supports in
+    voxels, in [MIN_DEPTH_SCALE, 1] (never coarser than the paper's cubic voxels)."""
+    if len(depth) == 0:
         return 1.0
-    voxels = np.asarray(support_radii, np.float64) / camera.voxel_width_at(positions, res_y)
+    width = camera.voxel_width(np.maximum(depth, camera.near), res_y)
+    voxels = np.asarray(support_radii, np.float64) / width
     small = float(np.quantile(voxels, SMALL_QUANTILE))
     return float(np.clip(small / SLICES_PER_SUPPORT, MIN_DEPTH_SCALE, 1.0))
 
@@ -96,22 +98,30 @@ class Candidate:
     whole_slices: bool
     lod_max: float = 0.0
     merged: Optional[Callable] = None
+    _unmerged: Optional[tuple] = field(default=None, repr=False)   # in_view(0), made once
 
-    def in_view(self):
-        """Fitted camera and (positions, radii) of the particles in view."""
-        cam, visible = fit_near_far(self.camera, self.positions, self.support_radii)
-        return cam, self.positions[visible], self.support_radii[visible]
+    def in_view(self, threshold=0.0):
+        """Fitted camera, view depths and support radii of the particles in view, merged
+        at ``threshold`` (up to lod_max) when LOD is allowed. The unmerged ones' are kept:
+        every estimate of the frame starts from them."""
+        merge = threshold > 0 and self.merged is not None
+        if not merge and self._unmerged is not None:
+            return self._unmerged
+        positions, radii = self.merged(min(threshold, self.lod_max)) if merge \
+            else (self.positions, self.support_radii)
+        view = self.camera.to_view(positions)
+        cam, visible = fit_near_far(self.camera, positions, radii, view=view)
+        found = cam, view[visible, 2], radii[visible]
+        if not merge:
+            self._unmerged = found
+        return found
 
     def work(self, res_y, threshold=0.0):
         """(slices spanned at cubic voxels, pairs independent of the slices) of the
-        particles in view, merged at ``threshold`` (up to lod_max) when LOD is allowed:
-        the frame's pairs at depth scale d are span / d + fixed."""
-        if threshold > 0 and self.merged is not None:
-            positions, radii = self.merged(min(threshold, self.lod_max))
-        else:
-            positions, radii = self.positions, self.support_radii
-        cam, visible = fit_near_far(self.camera, positions, radii)
-        span = slices_spanned(cam, positions[visible], radii[visible], res_y, 1.0)
+        particles in view, merged at ``threshold`` when LOD is allowed: the frame's pairs
+        at depth scale d are span / d + fixed."""
+        cam, depth, radii = self.in_view(threshold)
+        span = slices_spanned(cam, None, radii, res_y, 1.0, depth=depth)
         return float(span.sum()), float(len(span) if self.whole_slices else 0)
 
 
@@ -127,8 +137,8 @@ def choose_detail(candidates, res_y, budget_pairs, depth_scale=0.0):
     auto = depth_scale <= 0
     if auto:
         views = [c.in_view() for c in candidates]
-        depth_scale = min((needed_depth_scale(cam, p, r, res_y) for cam, p, r in views
-                           if len(p)), default=1.0)
+        depth_scale = min((needed_depth_scale(cam, z, r, res_y) for cam, z, r in views
+                           if len(z)), default=1.0)
     if budget_pairs <= 0:
         lod = max((c.lod_max for c in candidates), default=0.0)
         return Detail(depth_scale, lod, float("nan"))

@@ -59,7 +59,7 @@ def test_a_frame_under_the_budget_is_never_merged(cloud, camera):
     detail, _ = frame_detail([Layer(cloud, settings)], camera, RES_Y)
     radii = KERNEL.support * cloud.smoothing_length
     cam, vis = fit_near_far(camera, cloud.positions, radii)
-    want = needed_depth_scale(cam, cloud.positions[vis], radii[vis], RES_Y)
+    want = needed_depth_scale(cam, cam.to_view(cloud.positions[vis])[:, 2], radii[vis], RES_Y)
     assert want < 1.0    # the cloud's cores ask for thin slices: the test means something
     assert detail.lod_threshold == 0.0 and detail.depth_scale == want
     assert not detail.over_budget
