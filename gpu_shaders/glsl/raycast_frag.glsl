@@ -283,6 +283,13 @@ void main()
 #endif
   for (int k = begin; k < end; k++) {
     vec4 slice = slice_depth(k);
+    /* the depth a pixel gets where its transmittance first falls below DEPTH_TRANSMITTANCE
+     * in this slice: the slice's centre, or the scene's surface in front of it */
+#if STOP_DEPTH
+    float depth_here = min(slice.y, stop);
+#else
+    float depth_here = slice.y;
+#endif
 #if STOP_DEPTH
     if (slice.x >= stop) {
       break;   /* the rest of the ray is behind the surface */
@@ -358,11 +365,7 @@ void main()
 #endif
       add_linear_segment(v_front, v_back, ds_slice, params, flags, colour, tau, trans);
       if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
-#if STOP_DEPTH
-        depth = min(slice.y, stop);
-#else
-        depth = slice.y;
-#endif
+        depth = depth_here;
       }
     }
     for (int d = 0; d < N_LAYERS; d++) {
@@ -412,11 +415,7 @@ void main()
       add_optical_depth(tau, dtau);
       trans = exp(-tau.x);
       if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
-#if STOP_DEPTH
-        depth = min(slice.y, stop);
-#else
-        depth = slice.y;
-#endif
+        depth = depth_here;
       }
     }
 #endif
