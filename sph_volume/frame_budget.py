@@ -158,13 +158,18 @@ def _merged_detail(candidates, res_y, budget_pairs, depth_scale, total):
     lod_max = max((c.lod_max for c in candidates if c.merged is not None), default=0.0)
     if lod_max <= 0:
         return Detail(depth_scale, 0.0, total, over_budget=True)
-    ladder = [t for t in LOD_LADDER if t < lod_max] + [lod_max]
-    for threshold in ladder:
+    def pairs_at(threshold):
         span, fixed = _frame_work(candidates, res_y, threshold)
-        total = span / depth_scale + fixed
+        return span / depth_scale + fixed
+
+    coarsest = pairs_at(lod_max)   # first: a frame far over the budget needs no ladder
+    if coarsest > budget_pairs:
+        return Detail(depth_scale, lod_max, coarsest, over_budget=True)
+    for threshold in (t for t in LOD_LADDER if t < lod_max):
+        total = pairs_at(threshold)
         if total <= budget_pairs:
             return Detail(depth_scale, threshold, total)
-    return Detail(depth_scale, lod_max, total, over_budget=True)
+    return Detail(depth_scale, lod_max, coarsest)
 
 
 def frame_detail(layers, camera, grid_res_y):
