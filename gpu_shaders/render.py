@@ -212,7 +212,7 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
         zero_adds_nothing(p.transfer) for p in prepared))
     circles = circles_of(prepared, grid, width, height) \
         if culling or (empty_clear and SPEED.column_ranges) else None
-    ranges = ray_ranges(prepared, circles, grid, width, height, bool(iso[0]), preintegrate) \
+    ranges = ray_ranges(prepared, circles, grid, width, height, bool(iso[0])) \
         if empty_clear and SPEED.column_ranges else None
     caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
                            frame.mode != "iso", iso, stop, column_density, ranges,
@@ -294,10 +294,8 @@ class _Slabs:
             self._wait()
             tb = time.perf_counter()
             k0, k1 = layout.core(i)
-            if skip_empty:   # (pre-integration: the slices either side reach into them)
-                reach = int(self.caster.integrals is not None)
-                k0, k1 = (max(k0, int(occupied.min()) - reach),
-                          min(k1, int(occupied.max()) + 1 + reach)) \
+            if skip_empty:   # (pre-integration: an empty slice stays flat at 0)
+                k0, k1 = (max(k0, int(occupied.min())), min(k1, int(occupied.max()) + 1)) \
                     if len(occupied) else (k0, k0)
             if k1 > k0:
                 self.caster.composite(self.texture, k0, k1, layout.layer_base(i),

@@ -26,13 +26,13 @@ def circles_of(prepared, grid, width, height):
             for p in prepared]
 
 
-def ray_ranges(prepared, circles, grid, width, height, iso, preintegrate=False):
+def ray_ranges(prepared, circles, grid, width, height, iso):
     """(RANGE_TILE, (tiles_y, tiles_x, 2) first/stop slice) over all datasets, or None.
 
     A ray reads the grid within 1 column of its own (bilinear) and 1 more for iso normals:
     circles grow by that many grid columns and half a pixel. Iso rays also need the slice
-    after the last occupied one (where the surface is left); pre-integrated ones the slice
-    on either side (the field runs linearly into them, half a slice deep)."""
+    after the last occupied one (where the surface is left). (Pre-integrated rays need no
+    more: an empty slice's field stays flat at 0 whatever its neighbours.)"""
     margin = (2.0 if iso else 1.0) * max(width / grid.res_x, height / grid.res_y) + 0.5
     tables = []
     for p, (cx, cy, r) in zip(prepared, circles):
@@ -45,8 +45,6 @@ def ray_ranges(prepared, circles, grid, width, height, iso, preintegrate=False):
     for other in tables[1:]:
         table[..., 0] = np.minimum(table[..., 0], other[..., 0])
         table[..., 1] = np.maximum(table[..., 1], other[..., 1])
-    if iso or preintegrate:
+    if iso:
         table[..., 1] += 1
-    if preintegrate:
-        table[..., 0] = np.maximum(table[..., 0] - 1, 0)
     return RANGE_TILE, table
