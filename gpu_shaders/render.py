@@ -17,7 +17,7 @@ from ..sph_volume.camera import fit_near_far
 from ..sph_volume.kernels import get_kernel
 from ..sph_volume.layers import (Layer, camera_in_layer, check_layers, moved, moved_settings,
                                  stop_depths)
-from ..sph_volume.frame_budget import Candidate, choose_detail, frame_detail
+from ..sph_volume.frame_budget import frame_detail
 from ..sph_volume.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.splatting import plan_splats, with_min_footprint
@@ -94,13 +94,13 @@ class RenderResult:
 def frame_grid(particles, camera, width, height, settings):
     """Fitted camera and perspective grid for one view of one dataset, unmerged (pure CPU):
     the grid ``render`` uses when the frame needs no level of detail."""
-    support = get_kernel(settings.kernel).support
-    candidate = Candidate(camera, particles.positions, support * particles.smoothing_length,
-                          settings.footprint != "point")
     grid_res_y = max(1, int(round(height * settings.grid_scale)))
-    detail = choose_detail([candidate], grid_res_y, settings.pair_budget, settings.depth_scale)
-    return fit_grid(candidate.positions, candidate.support_radii, camera, width, height,
-                    settings, detail.depth_scale)
+    # (the slices are chosen before any merging: no LOD selection is needed for them)
+    unmerged = replace(settings, lod_threshold=0.0)
+    detail, _ = frame_detail([Layer(particles, unmerged)], camera, grid_res_y)
+    support = get_kernel(settings.kernel).support
+    return fit_grid(particles.positions, support * particles.smoothing_length, camera, width,
+                    height, settings, detail.depth_scale)
 
 
 def fit_grid(positions, support_radii, camera, width, height, settings, depth_scale):
