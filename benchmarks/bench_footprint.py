@@ -20,7 +20,7 @@ culling or early ray termination, min footprint 0); --size sets every image's si
 (bench_quality's is 96 72).
 
 --per-fragment adds "average" and "area" with the pixel masses computed in every pair's
-fragments, as before the per-particle atlas (sph_volume/pixel_tiles.py).
+fragments, as before the per-particle atlas (gpu_shaders/resample/pixel_tiles_plan.py).
 """
 from __future__ import annotations
 
@@ -39,13 +39,13 @@ load_extension.load()
 import numpy as np  # noqa: E402
 
 from sph_volume_render.gpu_shaders.render import _Slabs, render  # noqa: E402  (bpy first)
-from sph_volume_render.gpu_shaders import resample  # noqa: E402
-from sph_volume_render.gpu_shaders.capabilities import capabilities  # noqa: E402
-from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
-from sph_volume_render.gpu_shaders.textures import read_pixels  # noqa: E402
+from sph_volume_render.gpu_shaders.resample import resampler as resample  # noqa: E402
+from sph_volume_render.gpu_shaders.device.capabilities import capabilities  # noqa: E402
+from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context  # noqa: E402
+from sph_volume_render.gpu_shaders.device.textures import read_pixels  # noqa: E402
 import gpu  # noqa: E402  (after bpy)
-from sph_volume_render.sph_volume import footprint  # noqa: E402
-from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.plan import footprint  # noqa: E402
+from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402
                                                   RenderSettings)

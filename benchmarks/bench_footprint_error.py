@@ -22,14 +22,14 @@ load_extension.load()
 
 import numpy as np  # noqa: E402
 
-from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
+from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context  # noqa: E402
 from sph_volume_render.sph_volume.settings import RenderSettings, data_extent  # noqa: E402
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 from tests.gpu_helpers import reference_errors  # noqa: E402
 from tests.test_gpu_true_error import EXACT, H, W, view_camera  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
-WINDOW = (32, 24, 64, 48)   # Phantom: the central window of tests/test_gpu_true_error.py
+WINDOW = (32, 24, 64, 48)   # Phantom: the central window of tests/gpu_shaders/test_gpu_true_error.py
 
 
 def cases():

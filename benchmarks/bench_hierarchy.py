@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from sph_volume.camera import Camera  # noqa: E402
+from sph_volume.view.camera import Camera  # noqa: E402
 from sph_volume.particles import Particles  # noqa: E402
 
 
@@ -113,8 +113,8 @@ def views():
 
 
 def bench(n, res_y=(1024, 512, 256), threshold=1.0, repeats=5, seed=0):
-    from sph_volume.hierarchy import build
-    from sph_volume.lod import select
+    from sph_volume.lod.hierarchy import build
+    from sph_volume.lod.select import select
 
     t0 = time.perf_counter()
     p = make_particles(n, seed)

@@ -35,10 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sph_volume import io as sph_io  # noqa: E402
-from sph_volume.camera import Camera  # noqa: E402
-from sph_volume.hierarchy import build  # noqa: E402
-from sph_volume.hierarchy_refit import drift, refit  # noqa: E402
-from sph_volume.lod import select  # noqa: E402
+from sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume.lod.hierarchy import build  # noqa: E402
+from sph_volume.lod.refit import drift, refit  # noqa: E402
+from sph_volume.lod.select import select  # noqa: E402
 
 DATA = ROOT / "out" / "bench_data"
 

@@ -4,7 +4,7 @@
 
 1. writes a synthetic clustered snapshot (float32 .npy columns, written chunk by chunk:
    Plummer clumps and a Gaussian halo, h from the analytic density) under out/bench_data/;
-2. builds its forest (sph_volume/hierarchy_ooc.py) in a child process;
+2. builds its forest (sph_volume/lod/out_of_core.py) in a child process;
 3. renders one frame from it, in child processes:
    * "cold": the forest's files dropped from the page cache first (posix_fadvise on our
      own files), so every selected item is read from disk;
@@ -89,14 +89,14 @@ def drop_from_page_cache(folder):
 
 
 def camera():
-    from sph_volume.camera import Camera
+    from sph_volume.view.camera import Camera
     return Camera.look_at((1.2, -2.6, 1.0), (0.0, 0.0, 0.0), (0, 0, 1), np.radians(45), 4 / 3,
                           0.05, 20.0)
 
 
 # -- the child steps ----------------------------------------------------------------------
 def step_build(columns, forest, max_bucket):
-    from sph_volume.hierarchy_ooc import build_forest
+    from sph_volume.lod.out_of_core import build_forest
     t = time.perf_counter()
     f = build_forest(columns, forest, max_bucket=max_bucket)
     sizes = [h.n_original for h in f.hierarchies]
@@ -106,7 +106,7 @@ def step_build(columns, forest, max_bucket):
 
 
 def step_frame(forest, width, height, mmap, render, threshold):
-    from sph_volume.hierarchy_ooc import Forest
+    from sph_volume.lod.out_of_core import Forest
     t0 = time.perf_counter()
     f = Forest.open(forest, mmap=mmap)
     t1 = time.perf_counter()

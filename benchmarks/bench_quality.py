@@ -27,7 +27,7 @@ Errors
            is half as wide and high: its halo of large particles makes rays costly).
            RGB RMS / peak = RMS over RGB of the difference / the reference's RGB peak; RGB
            max / peak likewise; alpha max = max |difference| of alpha; PSNR for RGBA in [0, 1].
-  same planes (diagnostic only) against sph_volume.reference_image: the float64 SPH sum
+  same planes (diagnostic only) against sph_volume.reference.same_planes: the float64 SPH sum
            sampled on the exact render grid's own slice planes. It shares the grid's depth
            discretisation, so it cannot see it; it isolates how the field was resampled.
   grid     the resampled field against the exact field at the render grid's voxel centres
@@ -53,12 +53,12 @@ import load_extension  # noqa: E402
 load_extension.load()
 from sph_volume_render.gpu_shaders.render import render  # noqa: E402
 from sph_volume_render.sph_volume import io as sph_io  # noqa: E402
-from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
-from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
+from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference import reference_grid, shepard  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_image  # noqa: E402
-from sph_volume_render.sph_volume.reference_image import reference_image  # noqa: E402
+from sph_volume_render.sph_volume.reference.same_planes import reference_image  # noqa: E402
 from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402
                                                   RenderSettings, data_extent)
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
@@ -499,7 +499,7 @@ def intro(env, w, h, args):
         "`RGB RMS / peak` and `RGB max / peak` are the RMS and max over RGB of the difference, "
         "divided by the reference's RGB peak; `alpha max` is absolute; PSNR is for RGBA in "
         "[0, 1]. **Same planes (diagnostic)** is the RGB RMS / peak against "
-        "`sph_volume.reference_image`, the float64 SPH sum sampled on the exact render grid's "
+        "`sph_volume.reference.same_planes`, the float64 SPH sum sampled on the exact render grid's "
         "own slice planes: it shares the grid's depth sampling and so cannot see it; it only "
         "isolates how the field was resampled. **Whole image** compares the full frame with "
         "the exact baseline's GPU frame, for parts the reference window does not cover. "

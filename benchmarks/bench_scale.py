@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_speed import DAM, cloud_scene, dam_break_scene, swift_deposition  # noqa: E402
 import load_extension  # noqa: E402  (on sys.path through bench_speed)
 from sph_volume_render.gpu_shaders.render import frame_grid, render  # noqa: E402
-from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
+from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_like  # noqa: E402
 from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings  # noqa: E402
 
@@ -354,7 +354,7 @@ def main():
     if not DAM.exists():
         print(f"no {DAM}: the fluid frames are skipped", flush=True)
         todo = [f for f in todo if f["scene"] == "cloud"]
-    from sph_volume_render.gpu_shaders.context import ensure_gpu_context
+    from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context
     ensure_gpu_context()
     print(f"device: {device()}", flush=True)
     t0 = time.perf_counter()

@@ -26,9 +26,9 @@ import load_extension  # noqa: E402
 load_extension.load()
 from sph_volume_render.gpu_shaders import render as render_mod  # noqa: E402
 from sph_volume_render.sph_volume import io  # noqa: E402
-from sph_volume_render.sph_volume.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
-from sph_volume_render.sph_volume.hierarchy import build  # noqa: E402
+from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.settings import RenderSettings, data_extent  # noqa: E402
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 
@@ -117,9 +117,9 @@ def pair_costs(res, kernel_name="cubic_spline", bins=4, per_draw=(16, 4096)):
     the vertex shader's box with its one-pixel margin): the frame's pairs split into
     area quantiles, each drawn alone between GPU waits; then the same pairs in draws of
     ``per_draw`` pairs, for the overhead of a draw."""
-    from sph_volume_render.gpu_shaders.resample import SlabResampler
+    from sph_volume_render.gpu_shaders.resample.resampler import SlabResampler
     from sph_volume_render.sph_volume.kernels import get_kernel
-    from sph_volume_render.sph_volume.splatting import centre_plane_boxes
+    from sph_volume_render.sph_volume.plan.splatting import centre_plane_boxes
     plan, grid, kernel = res.plan, res.grid, get_kernel(kernel_name)
     if plan.footprint != "point":
         return
@@ -138,7 +138,7 @@ def pair_costs(res, kernel_name="cubic_spline", bins=4, per_draw=(16, 4096)):
         dt = time.perf_counter() - t
         print(f"    area {lo:8.1f}-{hi:8.1f}: {len(sel)} pairs, {1e6 * dt / len(sel):.2f} us/pair",
               flush=True)
-    from sph_volume_render.sph_volume import footprint
+    from sph_volume_render.sph_volume.plan import footprint
     pick = np.random.default_rng(0).choice(len(pairs), min(20000, len(pairs)), replace=False)
     sample = pairs[np.sort(pick)]   # (in slice order, as the slabs draw them)
     for size in per_draw:
@@ -183,7 +183,7 @@ def main():
     ap.add_argument("--skip-dam", action="store_true")
     args = ap.parse_args()
     import gpu
-    from sph_volume_render.gpu_shaders.context import ensure_gpu_context
+    from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context
     ensure_gpu_context()
     print(f"renderer: {gpu.platform.renderer_get()}, {os.cpu_count()} CPU cores; stage "
           "times with a GPU wait at every stage boundary", flush=True)

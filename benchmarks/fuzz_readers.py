@@ -9,7 +9,7 @@ and ``ok_changed`` (a flipped value is still a valid file) are counted separatel
     python benchmarks/fuzz_readers.py [--cases 20000] [--seed 1] [--out report.json]
                                       [--memory]   # + peak allocation per seed and mutation
 
-tests/test_readers_fuzz.py runs a few thousand cases through :func:`run`.
+tests/sph_volume/io/test_readers_fuzz.py runs a few thousand cases through :func:`run`.
 """
 from __future__ import annotations
 

@@ -40,7 +40,7 @@ def leave_when_orphaned(parent, poll_s=0.5):
 
 def prepare(args):
     """The scene of tools/example_render_script.py (its own prepare()), so frames made here
-    are the frames that script makes (tests/test_farm_dask.py compares the bytes)."""
+    are the frames that script makes (tests/farm/test_farm_dask.py compares the bytes)."""
     return script.prepare(args, temp_prefix="sph_farm_")
 
 

@@ -13,22 +13,22 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..sph_volume.camera import fit_near_far
+from ..sph_volume.view.camera import fit_near_far
 from ..sph_volume.kernels import get_kernel
 from ..sph_volume.layers import (Layer, camera_in_layer, check_layers, moved, moved_settings,
                                  stop_depths)
-from ..sph_volume.frame_budget import frame_detail
-from ..sph_volume.perspective_grid import PerspectiveGrid
+from ..sph_volume.plan.frame_budget import frame_detail
+from ..sph_volume.view.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
-from ..sph_volume.splatting import plan_splats, with_min_footprint
+from ..sph_volume.plan.splatting import plan_splats, with_min_footprint
 
-from .context import ensure_gpu_context
-from ..sph_volume.occlusion import occluded, opacity_mipmap
-from ..sph_volume.slabs import SlabLayout, SlabPairs
-from .opacity import FIRST_LEVEL, OpacityTiles
-from .raycast import Look, SlabRayCaster
-from .resample import BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear, slab_texture
-from .skipping import circles_of, ray_ranges, zero_adds_nothing
+from .device.context import ensure_gpu_context
+from .culling.occlusion import occluded, opacity_mipmap
+from .slabs import SlabLayout, SlabPairs
+from .culling.opacity import FIRST_LEVEL, OpacityTiles
+from .raycast.raycaster import Look, SlabRayCaster
+from .resample.resampler import BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear, slab_texture
+from .raycast.skipping import circles_of, ray_ranges, zero_adds_nothing
 
 __all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "frame_grid"]
 
@@ -36,7 +36,7 @@ __all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "f
 @dataclass
 class SpeedPaths:
     """Switches of the speed paths (issue 14), all on by default; tests and benchmarks turn
-    them off to compare. Each gives the same image (see tests/test_speed_paths.py)."""
+    them off to compare. Each gives the same image (see tests/gpu_shaders/test_speed_paths.py)."""
     gpu_mipmap: bool = True        # opacity map reduced on the GPU, only a coarse level read
     cull_auto_off: bool = True     # no more cull steps after one that culled nothing new
     skip_empty_slabs: bool = True  # slabs without pairs neither resampled nor cast

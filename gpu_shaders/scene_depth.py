@@ -13,9 +13,9 @@ from gpu_extras.batch import batch_for_shader
 
 from ..sph_volume.reference import BACKGROUND_DEPTH
 from ..sph_volume.scene.occluders import clip_coordinates, no_surface
-from .context import ensure_gpu_context
+from .device.context import ensure_gpu_context
 from .shaders import source
-from .textures import read_pixels
+from .device.textures import read_pixels
 
 
 @lru_cache(maxsize=None)
@@ -27,8 +27,8 @@ def scene_depth_shader():
     info.vertex_in(1, "FLOAT", "view_depth")
     info.vertex_out(iface)
     info.fragment_out(0, "VEC4", "frag_depth")
-    info.vertex_source(source("scene_depth_vert.glsl"))
-    info.fragment_source(source("scene_depth_frag.glsl"))
+    info.vertex_source(source("scene/scene_depth_vert.glsl"))
+    info.fragment_source(source("scene/scene_depth_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 

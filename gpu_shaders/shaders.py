@@ -7,9 +7,9 @@ from pathlib import Path
 import gpu
 import numpy as np
 
-from ..sph_volume import footprint
-from ..sph_volume.mass_blocks import BLOCK_SLICES
-from ..sph_volume.splatting import TEX_WIDTH
+from ..sph_volume.plan import footprint
+from .resample.mass_blocks_plan import BLOCK_SLICES
+from ..sph_volume.plan.splatting import TEX_WIDTH
 
 GLSL = Path(__file__).with_name("glsl")
 
@@ -37,7 +37,7 @@ DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
                     table_shape=(1, 1), mass_tiles=False):
-    """The splatting shader of one footprint rule (sph_volume/footprint.py); ``layered``
+    """The splatting shader of one footprint rule (sph_volume/plan/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
     nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles`` (pixel-mass rule):
@@ -67,15 +67,15 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.push_constant("INT", "first_instance")
     for slot, name in enumerate(_resample_targets(mass)):
         info.fragment_out(slot, "VEC4", name)
-    info.vertex_source(sources("texel_of.glsl", "view_rays.glsl",
-                               *(("pixel_mass_vert.glsl",) if mass
-                                 else ("support_quad.glsl", "resample_vert.glsl"))))
-    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "mass_lines.glsl",
-                                                 "pixel_mass.glsl")
-    info.fragment_source(sources("kernels.glsl", "view_rays.glsl",
-                                 *(("partial_column.glsl",) if segment == footprint.COLUMN
+    info.vertex_source(sources("common/texel_of.glsl", "common/view_rays.glsl",
+                               *(("resample/pixel_mass_vert.glsl",) if mass
+                                 else ("resample/support_quad.glsl", "resample/resample_vert.glsl"))))
+    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "resample/mass_lines.glsl",
+                                                 "resample/pixel_mass.glsl")
+    info.fragment_source(sources("common/kernels.glsl", "common/view_rays.glsl",
+                                 *(("resample/partial_column.glsl",) if segment == footprint.COLUMN
                                    else ()),
-                                 *lateral, "resample_frag.glsl"))
+                                 *lateral, "resample/resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
@@ -106,15 +106,15 @@ def mass_shares_shader(support, tex_width, table_shape):
     _view_push_constants(info)
     info.fragment_out(0, "VEC4", "shares")
     info.fragment_out(1, "VEC4", "shares_45")
-    info.vertex_source(source("fullscreen_vert.glsl"))
-    info.fragment_source(sources("texel_of.glsl", "view_rays.glsl", "mass_lines.glsl",
-                                 "mass_shares_frag.glsl"))
+    info.vertex_source(source("common/fullscreen_vert.glsl"))
+    info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl", "resample/mass_lines.glsl",
+                                 "resample/mass_shares_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
 def _resample_targets(mass):
     """The fragment outputs: the pixel-mass rule writes a block of slices, one target per
-    slice (sph_volume/mass_blocks.py); the ray rules one slice."""
+    slice (gpu_shaders/resample/mass_blocks_plan.py); the ray rules one slice."""
     return tuple(f"block_sum{i}" for i in range(BLOCK_SLICES)) if mass else ("frag_sum",)
 
 
@@ -139,8 +139,8 @@ def mass_flush_shader(layered):
     if layered:
         info.push_constant("INT", "layer_offset")   # the dataset's first layer
     info.fragment_out(0, "VEC4", "frag_sum")
-    info.vertex_source(sources("texel_of.glsl", "mass_flush_vert.glsl"))
-    info.fragment_source(source("mass_flush_frag.glsl"))
+    info.vertex_source(sources("common/texel_of.glsl", "resample/mass_flush_vert.glsl"))
+    info.fragment_source(source("resample/mass_flush_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
@@ -220,7 +220,7 @@ def _table_defines(support, table_shape):
 @lru_cache(maxsize=None)
 def pixel_tiles_shader(support, tex_width, table_shape):
     """The pass that writes each pixel-mass particle's values in the pixels of its box
-    into its K x K tile of the frame's R32F atlas (sph_volume/pixel_tiles.py): one quad
+    into its K x K tile of the frame's R32F atlas (gpu_shaders/resample/pixel_tiles_plan.py): one quad
     over the whole atlas, each fragment one texel of one particle's tile."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
@@ -235,10 +235,10 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     info.push_constant("INT", "tiles_per_row")
     info.push_constant("INT", "tile_count")     # slots in use
     info.fragment_out(0, "VEC4", "frag_mass")
-    info.vertex_source(source("fullscreen_vert.glsl"))
-    info.fragment_source(sources("texel_of.glsl", "view_rays.glsl", "mass_lines.glsl",
-                                 edge_nodes_glsl(), "pixel_mass.glsl",
-                                 "pixel_tiles_frag.glsl"))
+    info.vertex_source(source("common/fullscreen_vert.glsl"))
+    info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl", "resample/mass_lines.glsl",
+                                 edge_nodes_glsl(), "resample/pixel_mass.glsl",
+                                 "resample/pixel_tiles_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
@@ -305,8 +305,8 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
     if column:
         info.fragment_out(2, "VEC4", "frag_column0")
         info.fragment_out(3, "VEC4", "frag_column1")
-    info.vertex_source(source("fullscreen_vert.glsl"))
-    info.fragment_source(source("raycast_frag.glsl"))
+    info.vertex_source(source("common/fullscreen_vert.glsl"))
+    info.fragment_source(source("raycast/raycast_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
@@ -326,6 +326,6 @@ def composite_shader():
     info.push_constant("INT", "use_depth")
     info.fragment_out(0, "VEC4", "frag_colour")
     info.depth_write("ANY")
-    info.vertex_source(source("composite_vert.glsl"))
-    info.fragment_source(source("composite_frag.glsl"))
+    info.vertex_source(source("raycast/composite_vert.glsl"))
+    info.fragment_source(source("raycast/composite_frag.glsl"))
     return gpu.shader.create_from_info(info)

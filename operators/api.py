@@ -13,12 +13,12 @@ import bpy
 import numpy as np
 
 from ..gpu_shaders.render import Layer, render_layers
-from ..sph_volume.camera import Camera, blender_lens
+from ..sph_volume.view.camera import Camera, blender_lens
 from ..sph_volume.errors import SPHVolumeError
-from ..sph_volume.exr import write_exr
+from ..sph_volume.write.exr import write_exr
 from ..sph_volume.layers import camera_in_layer
 from ..sph_volume.reference import BACKGROUND_DEPTH
-from ..sph_volume.png import to_srgb8, write_png
+from ..sph_volume.write.png import to_srgb8, write_png
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.transfer import TransferFunction
 from .datasets import (create_dataset_object, dataset_objects, dataset_particles,

@@ -9,8 +9,8 @@ import tempfile
 import bpy
 import numpy as np
 
-from ..sph_volume.hierarchy import build as build_hierarchy
-from ..sph_volume.hierarchy_cache import HierarchyCache
+from ..sph_volume.lod.hierarchy import build as build_hierarchy
+from ..sph_volume.lod.cache import HierarchyCache
 from ..sph_volume.io import read, sniff
 from ..sph_volume.io._common import check_file
 from ..sph_volume.io.options import inferred_summary

@@ -1,7 +1,7 @@
 """Object properties panel of a dataset: its file and fields, and the render settings."""
 import bpy
 
-from ..gpu_shaders.capabilities import cached_capabilities
+from ..gpu_shaders.device.capabilities import cached_capabilities
 
 
 class SPHVOLUME_PT_dataset(bpy.types.Panel):

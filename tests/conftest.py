@@ -19,7 +19,29 @@ import load_extension  # noqa: E402
 
 load_extension.load()
 
+import re  # noqa: E402
+
 import pytest  # noqa: E402
+
+# A test module touches the GPU or Blender when it uses the bpy helpers, the registered
+# extension or the extension package; tools/test.sh runs those on every backend (-m gpu)
+# and the rest once.
+_TOUCHES_GPU = re.compile(r"gpu_helpers|\bregistered\b|import bpy|sph_volume_render|blender_scene")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "gpu: touches the GPU or bpy (run on every backend)")
+
+
+def pytest_collection_modifyitems(config, items):
+    touches = {}
+    for item in items:
+        path = Path(str(item.fspath))
+        if path not in touches:
+            touches[path] = bool(_TOUCHES_GPU.search(path.read_text()))
+        if touches[path]:
+            item.add_marker(pytest.mark.gpu)
+
 
 @pytest.fixture
 def registered():

@@ -1,7 +1,7 @@
 """Independent float64 expectations for one particle seen through a perspective grid:
 the kernel's integral along any ray between two depths (Gauss-Legendre on pieces split
 where the ray crosses the kernel's knot spheres, no tables), and what a read-back grid
-says about mass and columns. Shares nothing with sph_volume/footprint.py."""
+says about mass and columns. Shares nothing with sph_volume/plan/footprint.py."""
 import numpy as np
 
 _X, _W = np.polynomial.legendre.leggauss(48)

@@ -3,7 +3,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy", reason="headless bpy is not installed; run tools/test.sh")
 
-from sph_volume_render.gpu_shaders.context import ensure_gpu_context  # noqa: E402
+from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context  # noqa: E402
 
 ensure_gpu_context()
 

@@ -6,7 +6,7 @@
 #   bash tools/gpu_check.sh            # needs the package registries once (tools/setup.sh)
 #
 # Backends: bpy 5.3 on Vulkan (the GPU's own Vulkan driver, which bpy picks by itself) and on
-# OpenGL (VK_ICD_FILENAMES pointed at no driver), bpy 4.5 on OpenGL. tests/test_backend.py
+# OpenGL (VK_ICD_FILENAMES pointed at no driver), bpy 4.5 on OpenGL. tests/gpu_shaders/test_backend.py
 # checks each run got the backend it was started for and that Vulkan and OpenGL images agree.
 # Not run yet: no GPU has been lent to this project's sessions (see docs/backends.md).
 set -uo pipefail
@@ -15,9 +15,9 @@ out=out/gpu_check
 mkdir -p "$out"
 report=$out/report.md
 bash tools/setup.sh > "$out/setup.log" 2>&1 || { echo "setup failed: $out/setup.log"; exit 1; }
-GPU_TESTS="tests/test_backend.py tests/test_gpu_render.py tests/test_gpu_footprint.py \
-  tests/test_gpu_compositing.py tests/test_gpu_slabs.py tests/test_gpu_iso.py tests/test_extremes.py \
-  tests/test_speed_paths.py tests/test_gpu_datasets.py"
+GPU_TESTS="tests/gpu_shaders/test_backend.py tests/gpu_shaders/test_gpu_render.py tests/gpu_shaders/resample/test_gpu_footprint.py \
+  tests/gpu_shaders/test_gpu_compositing.py tests/gpu_shaders/test_gpu_slabs.py tests/gpu_shaders/raycast/test_gpu_iso.py tests/gpu_shaders/test_extremes.py \
+  tests/gpu_shaders/test_speed_paths.py tests/gpu_shaders/test_gpu_datasets.py"
 
 {
   echo "# GPU check, $(date -u +%Y-%m-%dT%H:%MZ)"

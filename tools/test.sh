@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The whole test suite on every GPU backend each end of the supported range uses:
+# The whole test suite once, and the GPU and Blender tests on every GPU backend each end of the supported range uses:
 #   bpy 4.5 (Python 3.11) on OpenGL; bpy 5.3 (Python 3.13) on Vulkan and on OpenGL.
 # The backend is chosen through the Vulkan loader: pointing it at lavapipe's driver file
 # gives Vulkan (bpy 5.3 prefers it), pointing it at no driver makes bpy fall back to OpenGL.
-# SPH_VOLUME_EXPECT_BACKEND makes tests/test_backend.py check that the run got that backend.
+# SPH_VOLUME_EXPECT_BACKEND makes tests/gpu_shaders/test_backend.py check that the run got that backend.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh || exit 1
@@ -17,7 +17,9 @@ run() {   # run ENV BACKEND ICD [pytest args]
     "$env/bin/python" -m pytest tests -q -o faulthandler_timeout=600 -p no:cacheprovider "$@" \
     || status=1
 }
+# Every test once (bpy 4.5 on OpenGL); then the tests that touch the GPU or bpy (marked gpu
+# by tests/conftest.py) on the other two backends.
 run .venv-py311 OPENGL /nonexistent "$@"
-run .venv-py313 VULKAN "${lvp_icd:-/lavapipe-not-installed}" "$@"
-run .venv-py313 OPENGL /nonexistent "$@"
+run .venv-py313 VULKAN "${lvp_icd:-/lavapipe-not-installed}" -m gpu "$@"
+run .venv-py313 OPENGL /nonexistent -m gpu "$@"
 exit $status

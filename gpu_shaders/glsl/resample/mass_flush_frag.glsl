@@ -1,0 +1,30 @@
+/* A slab layer's pixel-mass sums from the scratch: slice i of a block is target i, the
+ * block's layer its place in the window (gpu_shaders/resample/mass_blocks_plan.py). */
+void main()
+{
+  ivec3 texel = ivec3(ivec2(gl_FragCoord.xy), (v_layer / BLOCK_SLICES) % window_blocks);
+  int target = v_layer % BLOCK_SLICES;
+  vec2 sum;
+  if (target == 0) {
+    sum = texelFetch(block_scratch0, texel, 0).xy;
+  }
+  else if (target == 1) {
+    sum = texelFetch(block_scratch1, texel, 0).xy;
+  }
+  else if (target == 2) {
+    sum = texelFetch(block_scratch2, texel, 0).xy;
+  }
+  else if (target == 3) {
+    sum = texelFetch(block_scratch3, texel, 0).xy;
+  }
+  else if (target == 4) {
+    sum = texelFetch(block_scratch4, texel, 0).xy;
+  }
+  else {
+    sum = texelFetch(block_scratch5, texel, 0).xy;
+  }
+  if (sum == vec2(0.0)) {
+    discard;   /* (adding zero changes nothing) */
+  }
+  frag_sum = vec4(sum, 0.0, 0.0);
+}

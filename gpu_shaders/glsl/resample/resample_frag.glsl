@@ -1,0 +1,108 @@
+/* The kernel's share of this voxel, accumulated additively (blend ONE, ONE) into the slice:
+ * R = sum A m/rho <W>, G = sum m/rho <W> (the 1/h^3 of W is folded into the weights).
+ * RULE (one shader per rule; the CPU picks each pair's, sph_volume/plan/footprint.py):
+ *  POINT      W at the voxel centre (point sampling; also the midpoint rule of a depth
+ *             average where the slice is much thinner than h);
+ *  GAUSS2, GAUSS3  W averaged along the pixel-centre ray over the slice's depth interval
+ *             by 2- or 3-node Gauss-Legendre (short segments: a difference of G would
+ *             cancel in float32), its nodes on depth planes the pair's rays share;
+ *  COLUMN     that average from the closed-form partial column G (partial_column.glsl):
+ *             (G(s1) - G(s0)) / (s1 - s0);
+ *  MASS       the particle's mass in the pixel (the kernel's projection along the ray
+ *             integrated over the pixel, from the 2D cumulative table P; in the blend
+ *             band, blended with the pixel-centre ray's whole column: pixel_mass.glsl)
+ *             times each slice's share of its mass along depth (a block of slices
+ *             per instance: pixel_mass_vert.glsl, gpu_shaders/resample/mass_blocks_plan.py), scaled
+ *             so that each pixel's column is that mass over the pixel's
+ *             cross-section: the image keeps the mass exactly and shows each pixel's
+ *             average column. With MASS_TILES the pixel masses were
+ *             computed once per particle into an atlas (gpu_shaders/resample/pixel_tiles_plan.py). */
+#if SEGMENT_RULE == RULE_COLUMN
+/* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
+ * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */
+float segment_average(vec2 a)
+{
+  /* (from the pair's v_ray_centre and v_faces: what does not depend on the pixel is done
+   * once per pair, in the vertex shader) */
+  vec2 slope = a * perspective;                 /* dx/dz along the ray */
+  float L2 = 1.0 + dot(slope, slope);
+  float inv_L = inversesqrt(L2);                /* (one op where sqrt and a division were) */
+  vec2 D = v_ray_centre.xy - a * v_ray_centre.z;  /* particle's offset from the ray */
+  float s_c = dot(slope, D) * inv_L;            /* closest approach along the ray */
+  float beta2 = max(dot(D, D) - s_c * s_c, 0.0);
+  if (beta2 >= SUPPORT * SUPPORT) {
+    return 0.0;
+  }
+  vec2 sigma = v_faces * (L2 * inv_L) - s_c;    /* the slice's faces along the ray */
+  /* only the segment's part inside the support: exactly 0 where the ray misses it in this
+   * slice (whatever the quad's margin) */
+  float chord = sqrt(SUPPORT * SUPPORT - beta2);
+  float lo = max(sigma.x, -chord), hi = min(sigma.y, chord);
+  if (hi <= lo) {
+    return 0.0;
+  }
+  return column_between(beta2, lo, hi) / (sigma.y - sigma.x);
+}
+#elif SEGMENT_RULE
+float node_w(vec2 offset, vec2 slope, float dz)
+{
+  /* w where the ray crosses the depth plane dz (units of h from the centre's depth) */
+  return kernel_w(length(vec3(offset + slope * dz, dz)));
+}
+
+/* average of w along the ray x = a g(z) between the slice's depths by Gauss-Legendre
+ * (SEGMENT_RULE GAUSS2 or GAUSS3). Arc length along a ray is depth times its length
+ * factor, so the nodes along every ray lie on the same depth planes, v_nodes (set once per
+ * pair): w at each node is a point sample, as cheap as RULE_POINT's. */
+float segment_average(vec2 a)
+{
+  vec2 slope = a * perspective;                   /* dx/dz along the ray, units of h */
+  vec2 offset = a * v_ray_centre.z - v_ray_centre.xy;  /* the ray at the centre's depth */
+#if SEGMENT_RULE == RULE_GAUSS3   /* weights 5/18, 8/18, 5/18 */
+  return 0.2777777777777778 * (node_w(offset, slope, v_nodes.x)
+                               + node_w(offset, slope, v_nodes.z))
+         + 0.4444444444444444 * node_w(offset, slope, v_nodes.y);
+#else   /* GAUSS2 */
+  return 0.5 * (node_w(offset, slope, v_nodes.x) + node_w(offset, slope, v_nodes.y));
+#endif
+}
+#endif
+
+
+void main()
+{
+  vec2 pixel = gl_FragCoord.xy;
+#if RULE == RULE_POINT
+  vec2 a = ray_slope(pixel);   /* the pixel-centre ray */
+  float q = length(vec3(a * spread(v_depths.y), v_depths.y) - v_centre) * v_inv_h;
+  if (q >= SUPPORT) {
+    discard;
+  }
+  float w = kernel_w(q);
+#elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3 || RULE == RULE_COLUMN
+  float w = segment_average(ray_slope(pixel));
+#else   /* RULE_MASS: the pixel's mass (and in the blend band the centre ray's column) */
+  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
+    discard;
+  }
+#if MASS_TILES   /* from the particle's tile (pixel_tiles_frag.glsl) */
+  float w = texelFetch(pixel_masses, ivec2(pixel + v_tile), 0).x;
+#else   /* no atlas (too many particles for one): computed here */
+  float w = band_pixel_mass(pixel, v_centre, v_inv_h, v_shares);
+#endif
+#endif
+  if (w <= 0.0) {
+    discard;
+  }
+#if RULE == RULE_MASS   /* into each slice of the block its share in depth */
+  vec2 value = v_weights * w;
+  block_sum0 = vec4(value * v_slice_shares.x, 0.0, 0.0);
+  block_sum1 = vec4(value * v_slice_shares.y, 0.0, 0.0);
+  block_sum2 = vec4(value * v_slice_shares.z, 0.0, 0.0);
+  block_sum3 = vec4(value * v_slice_shares.w, 0.0, 0.0);
+  block_sum4 = vec4(value * v_slice_shares_45.x, 0.0, 0.0);
+  block_sum5 = vec4(value * v_slice_shares_45.y, 0.0, 0.0);
+#else
+  frag_sum = vec4(v_weights * w, 0.0, 0.0);
+#endif
+}

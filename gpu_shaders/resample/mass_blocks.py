@@ -1,0 +1,127 @@
+"""The pixel-mass rule's scratch: its instances draw a block of slices each, one colour
+target per slice (gpu_shaders/resample/mass_blocks_plan.py has why), into BLOCK_SLICES 2D-array textures;
+then one pass adds them into the slab's layers. Per window of blocks: clear, the shares
+pass (each instance's slices' shares in depth), draw, add."""
+from __future__ import annotations
+
+import gpu
+import numpy as np
+
+from . import mass_blocks_plan as mass_blocks
+from .mass_blocks_plan import BLOCK_SLICES
+from ...sph_volume.plan.splatting import TEX_WIDTH
+
+from ..shaders import TABLE_SHAPE, bind_view, mass_flush_shader, mass_shares_shader
+from ..device.textures import ROWS_PER_DRAW, data_texture, drawing, layer_framebuffer, unit_quad
+
+#: The scratch's voxels are the slab's: RG32F (resample.GRID_FORMAT).
+SCRATCH_BYTES_PER_VOXEL = 8
+#: Instances per rows texture (one shares pass and one draw each).
+ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
+
+
+class MassScratch:
+    """The scratch of one dataset's slab resampler (``slab_depth`` slices from its
+    ``layer_offset`` in the slab texture), the shares pass before its draws and the pass
+    that adds it into the slab. ``boxes``: the pixel-mass boxes' rows per plan particle
+    (pixel_tiles_plan.PixelBoxes.rows): each block's add pass draws only its
+    particles' pixels. ``view_tex``, ``depth_tex``, ``line_tables``: the
+    resampler's particle, slice-depth and line-table textures."""
+
+    def __init__(self, grid, slab_depth, layered, layer_offset, boxes, kernel, view_tex,
+                 depth_tex, line_tables):
+        self.grid, self.layered, self.layer_offset = grid, layered, int(layer_offset)
+        self.res = (grid.res_x, grid.res_y)
+        self.slab_depth = int(slab_depth)
+        self.window_blocks = mass_blocks.window_blocks(
+            slab_depth, self.res[0] * self.res[1] * SCRATCH_BYTES_PER_VOXEL)
+        # (made per frame: kept from one render to the next, the render engine's F12
+        # and viewport images came out wrong on OpenGL; tests/operators/test_render_engine.py)
+        self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
+                                              format="RG32F")
+                         for _ in range(BLOCK_SLICES)]
+        self.boxes = boxes
+        self._framebuffers = {}   # scratch layer (None: all, layered) -> framebuffer
+        self.shader = mass_flush_shader(layered)
+        self.batch = unit_quad(self.shader)
+        self.shares_shader = mass_shares_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
+        self.shares_batch = unit_quad(self.shares_shader)
+        self.share_inputs = {"particle_view": view_tex, "slice_depths": depth_tex,
+                             "line_tables": line_tables}
+        self._alive = []   # every texture a queued draw reads (freed early, Vulkan crashes)
+
+    def draw(self, pairs, layer_base, draw_instances, slab_target):
+        """Draw the pixel-mass ``pairs`` of a slab (first resident slice ``layer_base``)
+        block by block: ``draw_instances(framebuffer, rows, shares, first, count)``
+        draws ``count`` instances from row ``first`` of a rows texture (with its shares'
+        two) into a scratch framebuffer; ``slab_target(layer)`` is the slab's framebuffer for a layer
+        (relative to the slab; the layered one whatever the layer where ``layered``)."""
+        blocks = mass_blocks.mass_blocks(pairs, layer_base)
+        rows = blocks.rows(self.window_blocks)
+        self._alive = []
+        for (lo, hi), layers, boxes in mass_blocks.windows(blocks, self.window_blocks,
+                                                           self.slab_depth, self.boxes):
+            for texture in self.textures:
+                texture.clear(format="FLOAT", value=(0.0, 0.0))
+            for start in range(lo, hi, ROWS_PER_TEXTURE):
+                chunk = rows[start:min(start + ROWS_PER_TEXTURE, hi)]
+                rows_tex = data_texture(chunk, TEX_WIDTH)
+                shares = self._shares(rows_tex)   # once for every target's draw
+                self._alive += [rows_tex, *shares]
+                for framebuffer, first, count in self._targets(chunk):
+                    draw_instances(framebuffer, rows_tex, shares, first, count)
+            self._add_into_slab(*layers, data_texture(boxes, TEX_WIDTH), slab_target)
+
+    def _shares(self, rows_tex):
+        """Each instance's slices' shares in depth (slices 0-3, 4-5 of its block), one
+        fragment per row of ``rows_tex``, in two RGBA32F textures of its size."""
+        size = (rows_tex.width, rows_tex.height)
+        shares = [gpu.types.GPUTexture(size, format="RGBA32F") for _ in range(2)]
+        framebuffer = gpu.types.GPUFrameBuffer(color_slots=tuple(shares))
+        self._alive.append(framebuffer)
+        shader = self.shares_shader
+        with drawing(framebuffer, size, shader):
+            shader.uniform_sampler("pairs", rows_tex)
+            for name, texture in self.share_inputs.items():
+                shader.uniform_sampler(name, texture)
+            bind_view(shader, self.grid, skip=("shift_xy",))
+            self.shares_batch.draw(shader)
+        return shares
+
+    def _targets(self, rows):
+        """(scratch framebuffer, first row, rows) of ``rows``' draws: all at once with
+        gl_Layer, else one per scratch layer."""
+        if self.layered:
+            yield self._framebuffer(None), 0, len(rows)
+            return
+        layer = rows[:, 3].astype(np.int64)
+        bounds = mass_blocks.run_starts(layer)
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            yield self._framebuffer(int(layer[lo])), int(lo), int(hi - lo)
+
+    def _framebuffer(self, layer):
+        if layer not in self._framebuffers:
+            self._framebuffers[layer] = (
+                gpu.types.GPUFrameBuffer(color_slots=tuple(self.textures)) if layer is None
+                else layer_framebuffer(self.textures, layer))
+        return self._framebuffers[layer]
+
+    def _add_into_slab(self, first, stop, boxes, slab_target):
+        """Add the scratch's slices into slab layers [first, stop) (blend ONE, ONE), each
+        block's over its box (``boxes``: a texture, one row per block from the first)."""
+        self._alive.append(boxes)
+        shader = self.shader
+        passes = [(first, stop - first)] if self.layered else \
+            [(layer, 1) for layer in range(first, stop)]
+        for layer, count in passes:
+            with drawing(slab_target(layer), self.res, shader, "ADDITIVE_PREMULT"):
+                for slot, texture in enumerate(self.textures):
+                    shader.uniform_sampler(f"block_scratch{slot}", texture)
+                shader.uniform_sampler("block_boxes", boxes)
+                shader.uniform_float("grid_res", tuple(float(r) for r in self.res))
+                shader.uniform_int("first_block", first // BLOCK_SLICES)
+                shader.uniform_int("first_layer", layer)
+                shader.uniform_int("window_blocks", self.window_blocks)
+                if self.layered:
+                    shader.uniform_int("layer_offset", self.layer_offset)
+                self.batch.draw_instanced(self.shader, instance_count=count)

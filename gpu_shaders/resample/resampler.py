@@ -1,0 +1,274 @@
+"""GPU resampling: splat (particle, slice) pairs into the resident slab's 2D-array texture.
+
+The slab is a 2D-array texture (one layer per slice), not a 3D texture: a single-layer
+attachment of a 2D array is a valid view on OpenGL, Vulkan and Metal, and a per-layer
+framebuffer reads back the right layer on all of them (3D-texture layers read layer 0 on
+Vulkan). Where the backend's self-test says gl_Layer works (capabilities.py), all pairs of
+a slab go out in instanced draws layered into the whole array (layer = slice -
+layer_base); elsewhere each slice is drawn into its own single-layer attachment. Either
+way the pairs of a slice are drawn in the same order, blended additively (ONE, ONE) in
+float32, so both paths give the same sums bit for bit. Particle data is uploaded once per
+frame; each slab uploads only its own pair list."""
+from __future__ import annotations
+
+from contextlib import contextmanager
+from functools import lru_cache
+
+import gpu
+import numpy as np
+
+from ...sph_volume.plan import footprint
+from . import pixel_tiles_plan as pixel_tiles
+from ...sph_volume.plan.splatting import TEX_WIDTH
+
+from ..device.capabilities import capabilities
+from .mass_blocks import MassScratch
+from .pixel_tiles import PixelTiles
+from ..shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
+from ..device.textures import (data_texture, draw_instanced_rows, drawing, layer_framebuffer,
+                       neighbour_table_texture, point_list, read_layers, read_pixels,
+                       slice_depth_texture, unit_quad)
+
+GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
+BYTES_PER_VOXEL = 8
+#: Layers of a 2D-array texture every backend we meet allows (OpenGL's guaranteed minimum).
+MAX_ARRAY_LAYERS = 2048
+#: Pixels of margin around a pair's quad (the box of the rays that meet the support): far
+#: above float32 rounding of its corners (1e-5 px at 4096 px), so every pixel centre whose
+#: ray can meet the support stays inside, and the image is the same as with a 1-pixel
+#: margin (gpu_shaders.render.SPEED.tight_quads off), for fewer fragments. The pixel-mass
+#: rule draws every pixel whose area the support reaches: half a pixel more.
+QUAD_MARGIN = {**dict.fromkeys(footprint.RAY_RULES, 0.01), footprint.MASS: 0.51}
+
+
+#: Pixel masses once per particle into an atlas (pixel_tiles.py), fetched by each pair;
+#: False: computed by every pair's fragments (the same values; for comparisons).
+ATLAS_PIXEL_MASSES = True
+
+
+#: The footprint tables the pixel-mass rule samples (shaders.resample_samplers names which
+#: variant reads which), and how they are made (float64, then rounded).
+TABLES = {"line_tables": footprint.line_tables,
+          "pixel_cdf": footprint.pixel_cdf_table}
+#: Axes each table is interpolated along (textures.neighbour_table_texture's packing).
+TABLE_AXES = {"line_tables": 1, "pixel_cdf": 2}
+
+
+@lru_cache(maxsize=None)
+def table_texture(name, kernel):
+    """A footprint table's texture, made once per process like the shaders that read it
+    (the pixel CDF alone took 3 ms a frame to pack and upload, 2% of a small frame)."""
+    return neighbour_table_texture(TABLES[name](kernel), TABLE_AXES[name])
+
+
+def slab_texture(res_x, res_y, depth):
+    """A cleared RG32F 2D-array texture of ``depth`` layers (one per resident slice)."""
+    texture = gpu.types.GPUTexture((res_x, res_y), layers=depth, format=GRID_FORMAT)
+    clear(texture)
+    return texture
+
+
+def clear(texture):
+    """Zero every layer (a framebuffer clear on Vulkan touches layer 0 only)."""
+    texture.clear(format="FLOAT", value=(0.0, 0.0))
+
+
+def check_float_blending(caps):
+    if not caps.float_blending:
+        raise RuntimeError(f"this GPU backend ({caps.describe()}) does not add float32 "
+                           "values with blending; SPH resampling needs it")
+
+
+class SlabResampler:
+    """The frame's particle textures of one dataset, and the slab texture it splats into:
+    its own, or (several datasets in one frame) ``depth`` layers of a shared one from
+    ``layer_offset`` on, which the caller clears once per slab."""
+
+    def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0,
+                 tight_quads=True, depth_texture=None):
+        self.grid = grid
+        self.margins = QUAD_MARGIN if tight_quads else dict.fromkeys(QUAD_MARGIN, 1.0)
+        self.depth = depth
+        caps = capabilities()
+        check_float_blending(caps)
+        self.layered = caps.layered if layered is None else layered
+        self.texture = texture if texture is not None else slab_texture(grid.res_x, grid.res_y,
+                                                                         depth)
+        self.layer_offset = int(layer_offset)
+        self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
+            if self.layered else None
+        self._layer_framebuffers = None
+        # one shader per footprint rule (compiled once per process)
+        self.kernel = kernel
+        self.mass_share = plan.mass_share
+        self.centre_ray_share = plan.centre_ray_share
+        self.h = plan.view[:, 3].astype(np.float64)
+        self.length_factor = plan.weights[:, 3].astype(np.float64)
+        self.thickness = np.diff(grid.slice_edges())
+        self.footprint = plan.footprint
+        self.view_tex = data_texture(plan.view, TEX_WIDTH)
+        self.weight_tex = data_texture(plan.shader_weights(), TEX_WIDTH)
+        self.pixel_tiles = self._pixel_tiles(plan)
+        self._scratch = None   # the pixel-mass blocks' (mass_blocks.py), on first use
+        self._shaders = {}   # rule -> shader, made on first use
+        self._quads = {}     # ray rule -> its instanced quad
+        # the grid's slice depths (a frame's ray caster and resamplers share one upload)
+        self.depth_tex = depth_texture if depth_texture is not None else \
+            slice_depth_texture(grid, TEX_WIDTH)
+        self.pairs_drawn = 0
+
+    def resample(self, pairs, layer_base):
+        """Clear the texture and splat ``pairs`` (P, 2), sorted by slice, whose slices are
+        resident (layer = slice - layer_base)."""
+        clear(self.texture)
+        return self.draw(pairs, layer_base)
+
+    def draw(self, pairs, layer_base):
+        """``resample`` without the clear (the texture shared by several datasets). The
+        ray rules first, then the pixel-mass rule's blocks (on either path: every voxel
+        sums in the same order)."""
+        drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
+        massive = drawn.pop(footprint.MASS, None)
+        if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
+            self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
+        else:   # one single-layer attachment per slice that has pairs
+            slices = pairs[:, 1].astype(np.int64)
+            bounds = np.searchsorted(slices, layer_base + np.arange(self.depth + 1))
+            for layer in np.flatnonzero(np.diff(bounds)):
+                lo, hi = bounds[layer], bounds[layer + 1]
+                self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
+                                 {key: mask[lo:hi] for key, mask in drawn.items()})
+        if massive is not None and massive.any():
+            self._mass_scratch().draw(pairs[massive], layer_base, self._draw_mass,
+                                      self._slab_target)
+        self.pairs_drawn += len(pairs)
+        return self.texture
+
+    def _slab_target(self, layer):
+        """The framebuffer that draws into slab layer ``layer`` (the layered one routes by
+        gl_Layer)."""
+        return self.framebuffer if self.layered else self.layer_framebuffers()[layer]
+
+    def _mass_scratch(self):
+        """The pixel-mass blocks' scratch, made when a slab first has pixel-mass pairs."""
+        if self._scratch is None:
+            self._scratch = MassScratch(self.grid, self.depth, self.layered,
+                                        self.layer_offset, self.pixel_tiles.box_rows,
+                                        self.kernel, self.view_tex, self.depth_tex,
+                                        self._table("line_tables"))
+        return self._scratch
+
+    def _shader(self, rule):
+        """A rule's shader (compiled once per process), looked up when a slab first draws
+        with it."""
+        if rule not in self._shaders:
+            self._shaders[rule] = resample_shader(self.kernel.glsl_id, self.kernel.support,
+                                                  TEX_WIDTH, self.layered, rule, TABLE_SHAPE,
+                                                  self._tiled(rule))
+        return self._shaders[rule]
+
+    def _quad(self, rule):
+        """A ray rule's instanced quad (the pixel-mass rule draws point lists instead:
+        textures.point_list)."""
+        if rule not in self._quads:
+            self._quads[rule] = unit_quad(self._shader(rule))
+        return self._quads[rule]
+
+    def _drawn_by_rule(self, pairs):
+        """Per rule, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
+        particle = pairs[:, 0].astype(np.int64)
+        thickness = self.thickness[pairs[:, 1].astype(np.int64)]
+        return footprint.pairs_by_variant(self.h[particle], thickness,
+                                          self.length_factor[particle],
+                                          self.mass_share[particle],
+                                          self.centre_ray_share[particle], self.footprint)
+
+    def _pixel_tiles(self, plan):
+        """The frame's pixel-mass boxes and atlas (once per frame), or None: no particle
+        has pixel masses. The atlas is left out where too many particles would not fit it
+        (or ATLAS_PIXEL_MASSES is off): then each pair's fragments compute the values."""
+        if self.footprint == "point":
+            return None
+        boxes = pixel_tiles.pixel_boxes(plan.view, plan.mass_share, self.grid,
+                                        self.kernel.support, self.margins[footprint.MASS])
+        if boxes is None:
+            return None
+        layout = pixel_tiles.tile_layout(boxes) if ATLAS_PIXEL_MASSES else None
+        return PixelTiles(boxes, layout, len(plan.view), self.view_tex, self.weight_tex,
+                          self.grid, self.kernel, self._table)
+
+    def _tiled(self, rule):
+        """Whether ``rule`` reads its pixel masses from the frame's atlas."""
+        return (rule == footprint.MASS and self.pixel_tiles is not None
+                and self.pixel_tiles.layout is not None)
+
+    def _table(self, name):
+        return table_texture(name, self.kernel)
+
+    def layer_framebuffers(self):
+        """One framebuffer per layer, made once and reused by every slab."""
+        if self._layer_framebuffers is None:
+            self._layer_framebuffers = [layer_framebuffer(self.texture, self.layer_offset + k)
+                                        for k in range(self.depth)]
+        return self._layer_framebuffers
+
+    def wait(self):
+        """Block until every queued splat into the slab texture is done (a 1-pixel read)."""
+        read_pixels(self.framebuffer or self.layer_framebuffers()[0], 1, 1, 2)
+
+    def read_layers(self, first, stop):
+        """Layers [first, stop) of the slab texture: (stop - first, res_y, res_x, 2)."""
+        return read_layers(self.layer_framebuffers()[first:stop], self.grid.res_x,
+                           self.grid.res_y, 2)
+
+    def _draw_rules(self, framebuffer, pairs, drawn, layer_base=0):
+        """Each rule's pairs with its own shader, in a fixed order: every voxel sums its
+        contributions in the same order on the layered and the per-slice path."""
+        for rule, mask in drawn.items():
+            self._draw(framebuffer, pairs[mask], rule, layer_base)
+
+    def _draw(self, framebuffer, pairs, rule, layer_base=0):
+        """A ray rule's pairs, one instance each."""
+        if len(pairs) == 0:
+            return
+        shader, batch = self._shader(rule), self._quad(rule)
+        with self._bound(framebuffer, shader, rule):
+            shader.uniform_float("quad_margin", self.margins[rule])
+            if self.layered:   # (per slice, the attachment picks the layer)
+                shader.uniform_int("layer_base", int(layer_base))
+            self._pair_textures = draw_instanced_rows(batch, shader, "pairs", pairs,
+                                                      TEX_WIDTH)
+
+    def _draw_mass(self, framebuffer, rows, shares, first, count):
+        """``count`` pixel-mass instances (a particle in a block of slices each:
+        mass_blocks.py) from row ``first`` of ``rows``, their texture; ``shares`` their
+        slices' shares in depth (the shares pass's two textures); a point sprite each."""
+        shader = self._shader(footprint.MASS)
+        with self._bound(framebuffer, shader, footprint.MASS):
+            self.pixel_tiles.bind(shader)
+            for name, texture in zip(("pairs", "slice_shares", "slice_shares_45"),
+                                     (rows, *shares)):
+                shader.uniform_sampler(name, texture)
+            shader.uniform_int("first_instance", int(first))
+            gpu.state.program_point_size_set(True)
+            point_list(shader, count).draw_range(shader, elem_start=0, elem_count=count)
+            gpu.state.program_point_size_set(False)
+
+    @contextmanager
+    def _bound(self, framebuffer, shader, rule):
+        """``framebuffer`` bound for additive splats with ``shader``, the frame's
+        particle, slice and table textures and the view handed to it."""
+        tiled = self._tiled(rule)
+        frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
+                          "slice_depths": self.depth_tex}
+        with drawing(framebuffer, (self.grid.res_x, self.grid.res_y), shader,
+                     "ADDITIVE_PREMULT"):
+            for name in resample_samplers(rule, tiled):
+                if name in frame_textures:
+                    shader.uniform_sampler(name, frame_textures[name])
+                elif name in TABLES:
+                    shader.uniform_sampler(name, self._table(name))
+            # (from the atlas no ray is traced: the lens shift is in the boxes)
+            bind_view(shader, self.grid, skip=("shift_xy", "tan_xy", "perspective")
+                      if tiled else ())
+            yield

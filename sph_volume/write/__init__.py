@@ -1,0 +1,1 @@
+"""Write images: the renderer's EXR files (exr.py) and 8-bit PNG previews (png.py)."""

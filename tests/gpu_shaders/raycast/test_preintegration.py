@@ -1,0 +1,107 @@
+"""Pre-integrated transfer functions (TransferFunction.segment_means, the GPU's PREINTEGRATE,
+the CPU twin raycast_grid(preintegrate=True)): the table's integral against brute-force
+quadrature, the GPU against its float64 twin, and on a real SPlisHSPlasH frame the image
+against the continuous reference (its own ray steps through the exact field), with and
+without pre-integration."""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy, reference_errors  # noqa: F401  (sets up the GPU context)
+from tests.shared_data import shared_data
+
+from sph_volume_render.gpu_shaders.render import render
+from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.demo import clustered_cloud
+from sph_volume_render.sph_volume.reference import FrontToBack, raycast_grid
+from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings, data_extent
+from sph_volume_render.sph_volume.transfer import TransferFunction
+
+
+def fire(vmin, vmax, scaling="linear", unit=1.0):
+    return TransferFunction.preset("fire", vmin, vmax, scaling, unit)
+
+
+def brute_mean(tf, t_a, t_b, n=400_001):
+    """Mean of the piecewise-linear extinction table along t from t_a to t_b, by the
+    trapezoid rule on n points (the table clamped beyond [0, 1])."""
+    f = tf.extinction_table()
+    t = np.linspace(t_a, t_b, n)
+    x = np.clip(t, 0.0, 1.0) * (len(f) - 1)
+    i = np.clip(np.floor(x).astype(int), 0, len(f) - 2)
+    u = (x - i)[:, None]
+    values = f[i] * (1.0 - u) + f[i + 1] * u
+    return 0.5 * (values[1:] + values[:-1]).mean(axis=0)
+
+
+@pytest.mark.parametrize("t_a, t_b", [(0.1, 0.7), (0.5, 0.2), (-0.5, 0.4), (0.9, 1.6),
+                                      (-0.3, -0.1), (0.3, 0.3000001), (0.0, 1.0)])
+def test_segment_means_integrate_the_table(t_a, t_b):
+    """Closed-form means against quadrature (exact for the piecewise-linear table but for
+    float64 rounding over 400 000 points): measured within 1.8e-11; bound 2e-10."""
+    tf = fire(1.0, 10.0)
+    got = tf.segment_means(np.array(t_a), np.array(t_b))
+    want = brute_mean(tf, t_a, t_b)
+    assert np.abs(got - want).max() <= 2e-10 * max(1.0, np.abs(want).max())
+
+
+def test_a_flat_segment_is_the_table_rule():
+    """Where the field does not change along a segment the pre-integrated rule is the
+    table's own (``add``), to the bit: images of flat fields do not move."""
+    tf = fire(0.0, 2.0, unit=0.3)
+    values = np.linspace(0.0, 2.5, 64)
+    a, b = FrontToBack(values.shape, tf), FrontToBack(values.shape, tf)
+    a.add(values, 0.1, 1.0)
+    b.add_linear(values, values, 0.1, 1.0)
+    assert np.array_equal(a.colour, b.colour) and np.array_equal(a.trans, b.trans)
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    return clustered_cloud(n=2000, seed=4)
+
+
+@pytest.mark.parametrize("slab_mb", [256.0, 0.05])
+def test_gpu_matches_its_float64_twin(cloud, slab_mb):
+    """A linear table (the slopes are used: under log scaling slices stay flat), one slab
+    and slabs of a few slices (the neighbours come from ghost slices): the GPU image
+    against raycast_grid(preintegrate=True) on the GPU's own grid. Measured 3.1e-7 of
+    RGBA with one slab and with 342 (float32 sums against float64); bound 3e-6."""
+    tf = fire(0.0, float(np.quantile(cloud.density, 0.9)), unit=0.05)
+    settings = RenderSettings(transfer=tf, memory_budget_mb=slab_mb,
+                              **dict(EXACT, depth_scale=0.25))
+    res = render(cloud, Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45),
+                                       near=1e-3, far=1e3), 40, 30, settings, keep_grid=True)
+    twin = raycast_grid(res.grid, res.read_grid()[..., 0], res.transfer, 40, 30)
+    assert res.image.rgba[..., 3].max() > 0.5   # opaque enough for the slopes to matter
+    assert (res.stats["slabs"] > 100) == (slab_mb < 1)
+    assert np.abs(res.image.rgba - twin.rgba).max() <= 3e-6
+
+
+@pytest.fixture(scope="module")
+def dam():
+    """The SPlisHSPlasH frame at 128x96 (h about 2 voxels), an ocean table linear in
+    density from 0.3 to 1.05 of the rest density (the water's surface layer is where the
+    field crosses it)."""
+    import sph_volume_render.sph_volume.io as io
+    p = io.read(shared_data("splishsplash/dam_break_frame_9_6859_particles.bgeo"))
+    tf = TransferFunction.preset("ocean", 300.0, 1050.0, "linear", 0.4, max_opacity=0.6)
+    c = p.positions.mean(axis=0)
+    d = np.array([0.35, 0.55, 0.75]) / np.linalg.norm([0.35, 0.55, 0.75])
+    dist = 0.5 * data_extent(p) / np.sin(np.radians(20.0))
+    return p, Camera.look_at(c + dist * d, c, up=(0, 1, 0), fov_y=np.radians(40.0),
+                             near=dist * 0.01, far=dist * 10), tf
+
+
+def test_cubic_voxels_with_pre_integration_beat_thinner_slices_without(dam):
+    """Cubic voxels (70 slices): pre-integrated 2.1e-4 RMS / 4.4e-3 max of the peak, the
+    table at each slice's value 1.24e-3 / 1.73e-2, half-voxel slices without it 3.2e-4 /
+    3.6e-3 (measured, llvmpipe). Bounds: 2x the pre-integrated error, and at least 4x
+    (RMS) better than the sampled rule on the same grid."""
+    p, camera, tf = dam
+    cubic = dict(EXACT, depth_scale=1.0)
+    pre = reference_errors(p, camera, RenderSettings(transfer=tf, **cubic), 128, 96)
+    flat = reference_errors(p, camera, RenderSettings(transfer=tf, preintegrate=False,
+                                                      **cubic), 128, 96)
+    assert pre[2].grid.res_z == flat[2].grid.res_z < 100
+    assert pre[0] <= 4.5e-4 and pre[1] <= 9e-3
+    assert flat[0] > 4 * pre[0] and flat[1] > 2 * pre[1]
