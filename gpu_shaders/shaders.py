@@ -36,12 +36,14 @@ DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
 
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1), mass_tiles=False):
+                    table_shape=(1, 1), mass_tiles=False, emulate_point_clipping=False):
     """The splatting shader of one footprint rule (sph_volume/plan/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
     nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles`` (pixel-mass rule):
-    fetch the pixel masses from the frame's atlas (pixel_tiles.py)."""
+    fetch the pixel masses from the frame's atlas (pixel_tiles.py).
+    ``emulate_point_clipping`` (pixel-mass rule, for tests): drop a point sprite whose
+    centre is off the image, as a hardware GPU may."""
     if mass_tiles and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas")
     mass = rule == footprint.MASS
@@ -55,6 +57,7 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
                 ("MASS_TILES", int(mass_tiles)),
+                ("EMULATE_POINT_CLIPPING", int(bool(emulate_point_clipping))),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
     _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw),
                     *resample_samplers(rule, mass_tiles))
@@ -65,16 +68,20 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
         info.push_constant("INT", "layer_base")
     if mass:   # the draw's first row (per scratch layer, without gl_Layer)
         info.push_constant("INT", "first_instance")
+        info.push_constant("INT", "sprite_part")     # this draw's square of the box ...
+        info.push_constant("INT", "sprite_parts")    # ... of sprite_parts^2 ...
+        info.push_constant("FLOAT", "max_point")     # ... max_point pixels wide
     for slot, name in enumerate(_resample_targets(mass)):
         info.fragment_out(slot, "VEC4", name)
     info.vertex_source(sources("common/texel_of.glsl", "common/view_rays.glsl",
                                *(("resample/pixel_mass_vert.glsl",) if mass
-                                 else ("resample/support_quad.glsl", "resample/resample_vert.glsl"))))
-    lateral = () if mass_tiles or not mass else (edge_nodes_glsl(), "resample/mass_lines.glsl",
-                                                 "resample/pixel_mass.glsl")
+                                 else ("resample/support_quad.glsl",
+                                       "resample/resample_vert.glsl"))))
+    lateral = () if mass_tiles or not mass else (
+        edge_nodes_glsl(), "resample/mass_lines.glsl", "resample/pixel_mass.glsl")
     info.fragment_source(sources("common/kernels.glsl", "common/view_rays.glsl",
-                                 *(("resample/partial_column.glsl",) if segment == footprint.COLUMN
-                                   else ()),
+                                 *(("resample/partial_column.glsl",)
+                                   if segment == footprint.COLUMN else ()),
                                  *lateral, "resample/resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
 

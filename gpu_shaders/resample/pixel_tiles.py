@@ -24,6 +24,7 @@ class PixelTiles:
         self.layout = layout
         self.box_rows = boxes.rows(n_particles)   # (the blocks' add pass reads them too)
         self.box_tex = data_texture(self.box_rows, TEX_WIDTH)
+        self.widest = int(boxes.extent.max())   # pixels: the widest box's side
         if layout is None:
             return
         self.tile_tex = data_texture(layout.rows(n_particles), TEX_WIDTH, fmt="RG32F")

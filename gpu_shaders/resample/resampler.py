@@ -12,6 +12,7 @@ frame; each slab uploads only its own pair list."""
 from __future__ import annotations
 
 from contextlib import contextmanager
+from dataclasses import dataclass
 from functools import lru_cache
 
 import gpu
@@ -39,6 +40,19 @@ MAX_ARRAY_LAYERS = 2048
 #: margin (gpu_shaders.render.SPEED.tight_quads off), for fewer fragments. The pixel-mass
 #: rule draws every pixel whose area the support reaches: half a pixel more.
 QUAD_MARGIN = {**dict.fromkeys(footprint.RAY_RULES, 0.01), footprint.MASS: 0.51}
+
+
+@dataclass
+class PointRules:
+    """What the pixel-mass point sprites must respect: the widest point the device draws
+    whole, and whether a point whose centre leaves the image is dropped (a hardware GPU
+    may; llvmpipe never does, so the tests turn it on to see it)."""
+
+    max_point_size: float | None = None   # None: the device's probed limit
+    clip_by_centre: bool = False
+
+
+POINT_RULES = PointRules()
 
 
 #: Pixel masses once per particle into an atlas (pixel_tiles.py), fetched by each pair;
@@ -109,6 +123,10 @@ class SlabResampler:
         self.view_tex = data_texture(plan.view, TEX_WIDTH)
         self.weight_tex = data_texture(plan.shader_weights(), TEX_WIDTH)
         self.pixel_tiles = self._pixel_tiles(plan)
+        self.max_point = POINT_RULES.max_point_size or caps.max_point_size
+        # a box wider than the widest point is drawn as sprite_parts^2 squares
+        self.sprite_parts = 1 if self.pixel_tiles is None else \
+            max(1, -(-self.pixel_tiles.widest // int(self.max_point)))
         self._scratch = None   # the pixel-mass blocks' (mass_blocks.py), on first use
         self._shaders = {}   # rule -> shader, made on first use
         self._quads = {}     # ray rule -> its instanced quad
@@ -162,9 +180,10 @@ class SlabResampler:
         """A rule's shader (compiled once per process), looked up when a slab first draws
         with it."""
         if rule not in self._shaders:
-            self._shaders[rule] = resample_shader(self.kernel.glsl_id, self.kernel.support,
-                                                  TEX_WIDTH, self.layered, rule, TABLE_SHAPE,
-                                                  self._tiled(rule))
+            self._shaders[rule] = resample_shader(
+                self.kernel.glsl_id, self.kernel.support, TEX_WIDTH, self.layered, rule,
+                TABLE_SHAPE, self._tiled(rule),
+                rule == footprint.MASS and POINT_RULES.clip_by_centre)
         return self._shaders[rule]
 
     def _quad(self, rule):
@@ -250,8 +269,12 @@ class SlabResampler:
                                      (rows, *shares)):
                 shader.uniform_sampler(name, texture)
             shader.uniform_int("first_instance", int(first))
+            shader.uniform_int("sprite_parts", self.sprite_parts)
+            shader.uniform_float("max_point", float(self.max_point))
             gpu.state.program_point_size_set(True)
-            point_list(shader, count).draw_range(shader, elem_start=0, elem_count=count)
+            for part in range(self.sprite_parts ** 2):
+                shader.uniform_int("sprite_part", part)
+                point_list(shader, count).draw_range(shader, elem_start=0, elem_count=count)
             gpu.state.program_point_size_set(False)
 
     @contextmanager
