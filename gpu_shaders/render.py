@@ -27,7 +27,8 @@ from .culling.occlusion import occluded, opacity_mipmap
 from .slabs import SlabLayout, SlabPairs
 from .culling.opacity import FIRST_LEVEL, OpacityTiles
 from .raycast.raycaster import Look, SlabRayCaster
-from .resample.resampler import BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear, slab_texture
+from .resample.resampler import (BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear,
+                                 slab_texture)
 from .raycast.skipping import circles_of, ray_ranges, zero_adds_nothing
 
 __all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "frame_grid"]
@@ -37,6 +38,7 @@ __all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "f
 class SpeedPaths:
     """Switches of the speed paths (issue 14), all on by default; tests and benchmarks turn
     them off to compare. Each gives the same image (see tests/gpu_shaders/test_speed_paths.py)."""
+
     gpu_mipmap: bool = True        # opacity map reduced on the GPU, only a coarse level read
     cull_auto_off: bool = True     # no more cull steps after one that culled nothing new
     skip_empty_slabs: bool = True  # slabs without pairs neither resampled nor cast
@@ -58,6 +60,7 @@ def _true_grid(grid_values, plan):
 @dataclass
 class LayerResult:
     """One dataset's part of a frame."""
+
     name: str
     settings: object              # RenderSettings it was resampled with (common space)
     plan: object                  # SplatPlan
@@ -73,6 +76,8 @@ class LayerResult:
 
 @dataclass
 class RenderResult:
+    """One frame: its image, the camera and grid it was made with, and each dataset's part."""
+
     image: object                 # sph_volume.reference.Image
     camera: object                # camera with fitted near/far
     grid: object                  # PerspectiveGrid
@@ -128,6 +133,7 @@ def render(particles, camera, width, height, settings=None, keep_grid=False, hie
 @dataclass
 class _Prepared:
     """One dataset ready to plan: LOD selection in the common space and its settings."""
+
     name: str
     settings: object
     transfer: object

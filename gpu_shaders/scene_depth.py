@@ -20,6 +20,7 @@ from .device.textures import read_pixels
 
 @lru_cache(maxsize=None)
 def scene_depth_shader():
+    """The shader that rasterises scene triangles into their view depth (made once)."""
     iface = gpu.types.GPUStageInterfaceInfo("sph_scene_depth_iface")
     iface.smooth("FLOAT", "v_depth")
     info = gpu.types.GPUShaderCreateInfo()

@@ -15,6 +15,7 @@ GLSL = Path(__file__).with_name("glsl")
 
 
 def source(name):
+    """The text of one GLSL file, by its path under glsl/ (e.g. "common/kernels.glsl")."""
     return (GLSL / name).read_text()
 
 
@@ -114,7 +115,8 @@ def mass_shares_shader(support, tex_width, table_shape):
     info.fragment_out(0, "VEC4", "shares")
     info.fragment_out(1, "VEC4", "shares_45")
     info.vertex_source(source("common/fullscreen_vert.glsl"))
-    info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl", "resample/mass_lines.glsl",
+    info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl",
+                                 "resample/mass_lines.glsl",
                                  "resample/mass_shares_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
@@ -227,8 +229,8 @@ def _table_defines(support, table_shape):
 @lru_cache(maxsize=None)
 def pixel_tiles_shader(support, tex_width, table_shape):
     """The pass that writes each pixel-mass particle's values in the pixels of its box
-    into its K x K tile of the frame's R32F atlas (gpu_shaders/resample/pixel_tiles_plan.py): one quad
-    over the whole atlas, each fragment one texel of one particle's tile."""
+    into its K x K tile of the frame's R32F atlas (gpu_shaders/resample/pixel_tiles_plan.py):
+    one quad over the whole atlas, each fragment one texel of one particle's tile."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
     info.vertex_in(0, "VEC2", "corner")
@@ -243,7 +245,8 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     info.push_constant("INT", "tile_count")     # slots in use
     info.fragment_out(0, "VEC4", "frag_mass")
     info.vertex_source(source("common/fullscreen_vert.glsl"))
-    info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl", "resample/mass_lines.glsl",
+    info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl",
+                                 "resample/mass_lines.glsl",
                                  edge_nodes_glsl(), "resample/pixel_mass.glsl",
                                  "resample/pixel_tiles_frag.glsl"))
     return gpu.shader.create_from_info(info)

@@ -15,6 +15,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class SlabLayout:
+    """The grid's slices cut into slabs of ``slab_slices``, with ``overlap`` ghosts each side."""
+
     res_z: int
     slab_slices: int     # core slices per slab
     overlap: int = 0     # ghost slices on each side
@@ -34,6 +36,7 @@ class SlabLayout:
 
     @property
     def n_slabs(self):
+        """How many slabs cover the grid's slices."""
         return -(-self.res_z // self.slab_slices)
 
     @property
@@ -74,6 +77,7 @@ class SlabPairs:
         return np.unique(self.pairs[start:, 0].astype(np.int64))
 
     def for_slab(self, layout, i, culled=None):
+        """The pairs whose slices are resident in slab ``i`` (less the ``culled`` particles)."""
         a, b = layout.resident(i)
         lo, hi = np.searchsorted(self.slices, [a, b], side="left")
         chunk = self.pairs[lo:hi]

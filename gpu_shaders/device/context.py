@@ -1,13 +1,15 @@
 """Make sure Blender's gpu module has a context, also under `blender -b` and the bpy module.
 
 In background mode every gpu call raises SystemError until something has created a GPU
-context. Blender 5.3 has gpu.init() for that; before it, one tiny Workbench render of a throw-away scene does, and the context then stays
-for the rest of the process (see shared notes, "Getting a GPU context").
+context. Blender 5.3 has gpu.init() for that; before it, one tiny Workbench render of a
+throw-away scene does, and the context then stays for the rest of the process (see the
+shared notes, "Getting a GPU context").
 """
 import bpy
 import gpu
 
 def gpu_available():
+    """Whether a GPU context is active now (a 1x1 texture can be made)."""
     try:
         gpu.platform.renderer_get()
         gpu.types.GPUTexture((1, 1), format="RGBA8")
@@ -17,6 +19,7 @@ def gpu_available():
 
 
 def ensure_gpu_context():
+    """Make a GPU context active if none is (gpu.init, or a throw-away Workbench render)."""
     # asked every time, not remembered: a render engine's context is active only inside its
     # render(), so a process whose first GPU work ran there has none afterwards
     if gpu_available():

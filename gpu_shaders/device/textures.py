@@ -118,6 +118,7 @@ def slice_depth_texture(grid, tex_width):
 
 
 def lut_texture(lut):
+    """A 1D RGBA32F texture of a transfer function's table (entries, 4)."""
     lut = np.ascontiguousarray(lut, dtype=np.float32)
     return gpu.types.GPUTexture(len(lut), format="RGBA32F",
                                 data=gpu.types.Buffer("FLOAT", lut.size, lut.ravel()))

@@ -36,6 +36,7 @@ FAR_AWAY = 1e30
 class Look:
     """How the ray caster sees one dataset's grid: its transfer function, the grid's field
     scale, and the Shepard weight scale (None: the plain SPH sum)."""
+
     tf: object
     field_scale: float
     weight_scale: Optional[float] = None
@@ -168,6 +169,7 @@ class SlabRayCaster:
         return self._read(1)[..., 1]
 
     def image(self):
+        """The image so far: RGBA, depth and transmittance, top row first."""
         rgba, extra = self._read(0), self._read(1)
         return Image(rgba[::-1].copy(), extra[::-1, :, 0].copy(), extra[::-1, :, 1].copy())
 

@@ -1,7 +1,7 @@
 """The pixel-mass rule's scratch: its instances draw a block of slices each, one colour
-target per slice (gpu_shaders/resample/mass_blocks_plan.py has why), into BLOCK_SLICES 2D-array textures;
-then one pass adds them into the slab's layers. Per window of blocks: clear, the shares
-pass (each instance's slices' shares in depth), draw, add."""
+target per slice (gpu_shaders/resample/mass_blocks_plan.py has why), into BLOCK_SLICES
+2D-array textures; then one pass adds them into the slab's layers. Per window of blocks:
+clear, the shares pass (each instance's slices' shares in depth), draw, add."""
 from __future__ import annotations
 
 import gpu
@@ -54,8 +54,9 @@ class MassScratch:
         """Draw the pixel-mass ``pairs`` of a slab (first resident slice ``layer_base``)
         block by block: ``draw_instances(framebuffer, rows, shares, first, count)``
         draws ``count`` instances from row ``first`` of a rows texture (with its shares'
-        two) into a scratch framebuffer; ``slab_target(layer)`` is the slab's framebuffer for a layer
-        (relative to the slab; the layered one whatever the layer where ``layered``)."""
+        two) into a scratch framebuffer; ``slab_target(layer)`` is the slab's framebuffer
+        for a layer (relative to the slab; the layered one whatever the layer where
+        ``layered``)."""
         blocks = mass_blocks.mass_blocks(pairs, layer_base)
         rows = blocks.rows(self.window_blocks)
         self._alive = []

@@ -33,6 +33,7 @@ SCRATCH_BYTES = 32 << 20
 class MassBlocks:
     """One slab's pixel-mass pairs as (particle, block) instances, sorted by block then
     particle (the order each voxel's sum is taken in, on either drawing path)."""
+
     particle: np.ndarray   # (B,) int64 plan index
     block: np.ndarray      # (B,) int64: slices layer_base + block * BLOCK_SLICES + i
     mask: np.ndarray       # (B,) int64: bit i set where the pair of slice i is drawn

@@ -1,7 +1,8 @@
 """The frame's pixel-mass boxes and atlas: each pixel-mass particle's box of pixels (from
 the CPU, the quad of each of its pairs) and, where they fit, its values in the pixels of
 its box, computed once on the GPU (pixel_tiles_frag.glsl) and fetched by every (particle,
-slice) pair of the pixel-mass rule (gpu_shaders/resample/pixel_tiles_plan.py has the layout and why)."""
+slice) pair of the pixel-mass rule (gpu_shaders/resample/pixel_tiles_plan.py has the layout
+and why)."""
 from __future__ import annotations
 
 import gpu

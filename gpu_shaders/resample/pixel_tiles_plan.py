@@ -28,6 +28,7 @@ MAX_SIDE = 16384
 class PixelBoxes:
     """The pixel-mass particles' boxes: the pixels whose area each one's support can reach
     (float64 here: every pass that draws a particle's pixel masses draws exactly these)."""
+
     particles: np.ndarray   # (M,) int64: plan indices of the particles with pixel masses
     first: np.ndarray       # (M, 2) int64: each box's first pixel (x, y)
     extent: np.ndarray      # (M, 2) int64: each box's width and height in pixels
@@ -41,6 +42,8 @@ class PixelBoxes:
 
 @dataclass
 class TileLayout:
+    """Where each pixel-mass particle's tile of pixel masses lies in the frame's atlas."""
+
     boxes: PixelBoxes
     atlas: np.ndarray       # (M, 2) int64: the tile's first texel (x, y) in the atlas
     size: int               # K: every tile is K x K texels (the widest box; beyond a box

@@ -88,6 +88,7 @@ def clear(texture):
 
 
 def check_float_blending(caps):
+    """Refuse a backend that cannot add float32 values by blending (resampling needs it)."""
     if not caps.float_blending:
         raise RuntimeError(f"this GPU backend ({caps.describe()}) does not add float32 "
                            "values with blending; SPH resampling needs it")
