@@ -62,7 +62,8 @@ def main():
     last = stages[-1]
     total = sum(last.values())
     print("volume stages in the composite (share of the composite's time): " +
-          ", ".join(f"{k} {v / b:.1%}" for k, v in last.items()) + f"; volume total {total / b:.1%}")
+          ", ".join(f"{k} {v / b:.1%}" for k, v in last.items()) +
+          f"; volume total {total / b:.1%}")
     ext.unregister()
 
 

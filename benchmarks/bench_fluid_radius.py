@@ -44,12 +44,14 @@ cfg = scene["Configuration"]
 cfg.update(particleRadius=radius, particleAttributes="density;velocity",
            enablePartioExport=True, enableVTKExport=False, dataExportFPS=2.0 / stop)
 for rb in scene.get("RigidBodies", []):
-    rb["geometryFile"] = os.path.abspath(os.path.join(os.path.dirname(scene_src), rb["geometryFile"]))
+    rb["geometryFile"] = os.path.abspath(os.path.join(os.path.dirname(scene_src),
+                                                      rb["geometryFile"]))
 os.makedirs(out, exist_ok=True)
 path = os.path.join(out, "scene.json")
 json.dump(scene, open(path, "w"))
 base = sph.Exec.SimulatorBase()
-base.init(sceneFile=path, useGui=False, outputDir=out, stopAt=stop, initialPause=False, useCache=False)
+base.init(sceneFile=path, useGui=False, outputDir=out, stopAt=stop, initialPause=False,
+          useCache=False)
 base.setValueFloat(base.STOP_AT, stop)
 base.run()
 '''

@@ -29,7 +29,8 @@ from tests.gpu_helpers import reference_errors  # noqa: E402
 from tests.test_gpu_true_error import EXACT, H, W, view_camera  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
-WINDOW = (32, 24, 64, 48)   # Phantom: the central window of tests/gpu_shaders/test_gpu_true_error.py
+# Phantom: the central window of tests/gpu_shaders/test_gpu_true_error.py
+WINDOW = (32, 24, 64, 48)
 
 
 def cases():

@@ -20,7 +20,8 @@ for comparison, built afresh. Per step it prints:
   build afresh (with membership; the next refits start from it): its choice, its time
   (refit, drift check and any build, one run) and what it resamples.
 
-Timings are the best of --repeat runs (the policy's: one run). The machine's load average is printed too.
+Timings are the best of --repeat runs (the policy's: one run). The machine's load average is
+printed too.
 """
 import argparse
 import os

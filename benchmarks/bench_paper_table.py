@@ -95,8 +95,8 @@ def main():
         t = time.perf_counter()
         hier = build(p)
         t_build = time.perf_counter() - t
-        print(f"<!-- {n} particles generated in {t_gen:.1f} s, hierarchy built in {t_build:.1f} s -->",
-              flush=True)
+        print(f"<!-- {n} particles generated in {t_gen:.1f} s, "
+              f"hierarchy built in {t_build:.1f} s -->", flush=True)
         cam = camera_for(p)
         tf = TransferFunction.preset("fire", float(np.quantile(p.density, 0.3)),
                                      float(p.density.max()), "log", data_extent(p) / 20)
@@ -114,15 +114,18 @@ def main():
             pg = paper.get(v)
             ref = (f"{v}^2 x {pg[0]} | {pg[1]} | {pg[2]} | {pg[3]}" if pg else
                    "- | - | - | -")
-            row = (f"| {n:,} ({name}) | {v}^2 | {res.grid.res_x}x{res.grid.res_y}x{res.grid.res_z} | "
+            row = (f"| {n:,} ({name}) | {v}^2 | "
+                   f"{res.grid.res_x}x{res.grid.res_y}x{res.grid.res_z} | "
                    f"{len(res.resampled):,} | {1e3 * (tm['select'] + tm['plan']):.0f} | "
-                   f"{1e3 * tm['resample']:.0f} | {1e3 * tm['raycast']:.0f} | {1e3 * tm['cull']:.0f} | "
+                   f"{1e3 * tm['resample']:.0f} | {1e3 * tm['raycast']:.0f} | "
+                   f"{1e3 * tm['cull']:.0f} | "
                    f"{1e3 * wall:.0f} | {ref} |")
             lines.append(row)
             print(row, flush=True)
     note = ("Resampling = the GPU splatting of all slabs, rendering = ray casting and "
             "compositing (read-backs included), total = the whole frame's wall time "
-            "(selection, planning, occlusion culling and the Python between passes included). The paper's numbers are averages over "
+            "(selection, planning, occlusion culling and the Python between passes included). "
+            "The paper's numbers are averages over "
             "all time steps of its real data sets on a GTX 280; ours are one view of a "
             "generated clustered cloud of the same particle count. The 256^2 row has no paper "
             "counterpart (it is the --quick stand-in for 1024^2).")

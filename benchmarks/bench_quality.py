@@ -90,7 +90,8 @@ def png_path(w, h):
 SIM_CODE = r'''
 import json, os, sys, time
 import pysplishsplash as sph
-scene_src, out_dir, radius, stop_at = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
+scene_src, out_dir, radius, stop_at = (sys.argv[1], sys.argv[2], float(sys.argv[3]),
+                                       float(sys.argv[4]))
 scene = json.load(open(scene_src))
 cfg = scene["Configuration"]
 cfg["particleRadius"] = radius
@@ -99,7 +100,8 @@ cfg["enablePartioExport"] = True
 cfg["enableVTKExport"] = False
 cfg["dataExportFPS"] = 1.0 / stop_at              # frames at t = 0 and t = stop_at
 for rb in scene.get("RigidBodies", []):
-    rb["geometryFile"] = os.path.abspath(os.path.join(os.path.dirname(scene_src), rb["geometryFile"]))
+    rb["geometryFile"] = os.path.abspath(os.path.join(os.path.dirname(scene_src),
+                                                      rb["geometryFile"]))
 os.makedirs(out_dir, exist_ok=True)
 path = os.path.join(out_dir, "scene.json")
 json.dump(scene, open(path, "w"), indent=1)
@@ -295,7 +297,8 @@ def pick_window(rgba, ww, wh, stride=4):
     H, W = rgba.shape[:2]
     for y in range(0, max(1, H - wh + 1), stride):
         for x in range(0, max(1, W - ww + 1), stride):
-            s = rgba[y:y + wh, x:x + ww].var(axis=(0, 1)).sum() + rgba[y:y + wh, x:x + ww, 3].mean() * 1e-3
+            s = (rgba[y:y + wh, x:x + ww].var(axis=(0, 1)).sum()
+                 + rgba[y:y + wh, x:x + ww, 3].mean() * 1e-3)
             if s > best:
                 best, at = s, (x, y)
     x, y = at
@@ -356,7 +359,8 @@ def run_dataset(ds, w, h, args):
             dict(rms=0.0)
         row = dict(knob=knob, label=label, total=total, **{k: res.timings[k] for k in
                    ("select", "plan", "resample", "raycast", "cull")}, resampled=len(res.resampled),
-                   grid=f"{res.grid.res_x}x{res.grid.res_y}x{res.grid.res_z}", slabs=res.stats["slabs"],
+                   grid=f"{res.grid.res_x}x{res.grid.res_y}x{res.grid.res_z}",
+                   slabs=res.stats["slabs"],
                    culled=res.stats["particles_culled"], grms=None, gmax=None, gnote="",
                    full_rms=full["rms"], sp_rms=sp["rms"], **e)
         if knob in ("occlusion_transmittance", "terminate_transmittance"):
@@ -427,10 +431,12 @@ def shepard_at_free_surface(ds, w, h):
     a_on, a_off = on.image.rgba[..., 3], off.image.rgba[..., 3]
     edge = (a_off > 0.02) & (a_off < 0.9)
     return dict(surf_voxels=int(surf.sum()), inner_voxels=int(inner.sum()),
-                plain_surf=float(np.median(F[surf]) / rho0), norm_surf=float(np.median(norm[surf]) / rho0),
+                plain_surf=float(np.median(F[surf]) / rho0),
+                norm_surf=float(np.median(norm[surf]) / rho0),
                 plain_surf_p10=float(np.quantile(F[surf], 0.1) / rho0),
                 norm_surf_p10=float(np.quantile(norm[surf], 0.1) / rho0),
-                plain_inner=float(np.median(F[inner]) / rho0), norm_inner=float(np.median(norm[inner]) / rho0),
+                plain_inner=float(np.median(F[inner]) / rho0),
+                norm_inner=float(np.median(norm[inner]) / rho0),
                 edge_pixels=int(edge.sum()), alpha_off=float(a_off[edge].mean()),
                 alpha_on=float(a_on[edge].mean()),
                 image_rms=float(np.sqrt(np.mean((on.image.rgba - off.image.rgba) ** 2))))
@@ -499,7 +505,8 @@ def intro(env, w, h, args):
         "`RGB RMS / peak` and `RGB max / peak` are the RMS and max over RGB of the difference, "
         "divided by the reference's RGB peak; `alpha max` is absolute; PSNR is for RGBA in "
         "[0, 1]. **Same planes (diagnostic)** is the RGB RMS / peak against "
-        "`sph_volume.reference.same_planes`, the float64 SPH sum sampled on the exact render grid's "
+        "`sph_volume.reference.same_planes`, the float64 SPH sum sampled on the exact render "
+        "grid's "
         "own slice planes: it shares the grid's depth sampling and so cannot see it; it only "
         "isolates how the field was resampled. **Whole image** compares the full frame with "
         "the exact baseline's GPU frame, for parts the reference window does not cover. "
@@ -510,7 +517,8 @@ def intro(env, w, h, args):
 
 
 def summary_rows(results):
-    L = ["| dataset | particles | reference window (x0, y0, x1, y1) | reference levels (samples per h) "
+    L = ["| dataset | particles | reference window (x0, y0, x1, y1) "
+         "| reference levels (samples per h) "
          "| reference error estimate | exact: RGB RMS / peak | exact: RGB max / peak | "
          "defaults: RGB RMS / peak | defaults: RGB max / peak | exact vs same planes (diagnostic) "
          "| best time at <= 1% RMS | best time at <= 5% RMS |",
@@ -528,7 +536,8 @@ def summary_rows(results):
         L.append(f"| {ds['name']} | {len(ds['particles'])} | {ds['window']} | "
                  f"{', '.join(f'{v:g}' for v in c.samples_per_h)} ({c.seconds:.0f} s) | "
                  f"{c.error_estimate:.1e}{'' if c.converged else ' (NOT converged)'} | "
-                 f"{b['rms']:.2e} | {b['max']:.2e} | {fmt(d and d['rms'])} | {fmt(d and d['max'])} | "
+                 f"{b['rms']:.2e} | {b['max']:.2e} | "
+                 f"{fmt(d and d['rms'])} | {fmt(d and d['max'])} | "
                  f"{b['sp_rms']:.1e} | {cells[0]} | {cells[1]} |")
     return L
 
@@ -546,8 +555,10 @@ def dataset_table(ds):
     for r in ds["rows"]:
         gr = fmt(r["grms"]) if r["grms"] is not None else r["gnote"]
         gm = fmt(r["gmax"]) if r["gmax"] is not None else ""
-        L.append(f"| {r['knob']} | {r['label']} | {r['resampled']} | {r['slabs']} | {r['culled']} | "
-                 f"{r['select']:.3f} | {r['plan']:.3f} | {r['resample']:.3f} | {r['raycast']:.3f} | "
+        L.append(f"| {r['knob']} | {r['label']} | {r['resampled']} | {r['slabs']} | "
+                 f"{r['culled']} | "
+                 f"{r['select']:.3f} | {r['plan']:.3f} | {r['resample']:.3f} | "
+                 f"{r['raycast']:.3f} | "
                  f"{r['cull']:.3f} | {r['total']:.3f} | {r['rms']:.2e} | {r['max']:.2e} | "
                  f"{r['amax']:.1e} | {r['psnr']:.1f} | {r['sp_rms']:.1e} | {r['full_rms']:.2e} | "
                  f"{gr} | {gm} |")
@@ -566,7 +577,8 @@ def markdown(results, shep, env, w, h, args):
          "`.venv-py313/bin/python benchmarks/bench_quality.py`. Every knob of "
          "`RenderSettings` is swept one at a time from the exact baseline "
          f"({describe(EXACT_MODE)}; footprint rule {RenderSettings.footprint}); "
-         f"`combined` rows change several at once (defaults = {describe(DEFAULTS)}).", ""] + intro(env, w, h, args) + [
+         f"`combined` rows change several at once (defaults = {describe(DEFAULTS)}).", ""
+         ] + intro(env, w, h, args) + [
          f"Versions: {env['versions']}.", "",
          "![time vs RMS error, one curve per knob](quality_pareto.png)",
          "", "## Summary", ""] + summary_rows(results) + [
@@ -582,11 +594,14 @@ def markdown(results, shep, env, w, h, args):
               "| voxels | count | plain SPH sum, median (10th pct) | Shepard, median (10th pct) |",
               "|---|---|---|---|",
               f"| free-surface layer | {shep['surf_voxels']} | {shep['plain_surf']:.3f} "
-              f"({shep['plain_surf_p10']:.3f}) | {shep['norm_surf']:.3f} ({shep['norm_surf_p10']:.3f}) |",
-              f"| interior | {shep['inner_voxels']} | {shep['plain_inner']:.3f} | {shep['norm_inner']:.3f} |",
+              f"({shep['plain_surf_p10']:.3f}) | {shep['norm_surf']:.3f} "
+              f"({shep['norm_surf_p10']:.3f}) |",
+              f"| interior | {shep['inner_voxels']} | {shep['plain_inner']:.3f} | "
+              f"{shep['norm_inner']:.3f} |",
               "",
               f"In the image, the {shep['edge_pixels']} silhouette pixels (alpha 0.02-0.9 with the "
-              f"plain sum) have mean alpha {shep['alpha_off']:.3f} plain and {shep['alpha_on']:.3f} "
+              f"plain sum) have mean alpha {shep['alpha_off']:.3f} plain and "
+              f"{shep['alpha_on']:.3f} "
               f"normalised; the whole image changes by RMS {shep['image_rms']:.3f} (RGBA).", ""]
     for other in OTHER_SIZES:
         L += [*size_markers(*other), ""]

@@ -56,7 +56,8 @@ def main():
     cam = Camera.look_at((1.8, -3.4, 1.3), (0, 0, 0), fov_y=np.radians(40), near=0.5, far=100)
     t = time.perf_counter()
     hier = build(cloud)
-    print(f"{len(cloud)} particles, image {w}x{h}, hierarchy built in {time.perf_counter() - t:.2f} s")
+    print(f"{len(cloud)} particles, image {w}x{h}, "
+          f"hierarchy built in {time.perf_counter() - t:.2f} s")
 
     def settings(unit_length=0.05, **kw):
         tf = TransferFunction.preset("fire", np.quantile(rho, 0.3), rho.max(), "log", unit_length)
@@ -66,7 +67,8 @@ def main():
 
     exact, t_exact = timed(cloud, cam, w, h, settings())
     print("\nLOD threshold (culling off)")
-    print("| threshold | resampled | select s | resample s | raycast s | total s | image RMS | image max |")
+    print("| threshold | resampled | select s | resample s | raycast s | total s | image RMS "
+          "| image max |")
     print("|---|---|---|---|---|---|---|---|")
     for thr in (0.0, 0.5, 1.0, 2.0, 4.0):
         res, tt = timed(cloud, cam, w, h, settings(lod_threshold=thr), hier)
@@ -77,7 +79,8 @@ def main():
 
     print("\nOcclusion culling (LOD off, 16-slice slabs, cull after every slab, a 10x denser "
           "transfer function so the clumps turn opaque)")
-    print("| T threshold | pairs drawn | particles culled | slabs rendered | resample s | total s | image max err | bound |")
+    print("| T threshold | pairs drawn | particles culled | slabs rendered | resample s | total s "
+          "| image max err | bound |")
     print("|---|---|---|---|---|---|---|---|")
     budget = 16 * w * h * 8 / 2 ** 20
     base, _ = timed(cloud, cam, w, h, settings(0.005, memory_budget_mb=budget))

@@ -196,8 +196,8 @@ def main():
                 print(f"  target: dam-break hybrid <= 2 s; measured {t:.2f} s here (software "
                       "GPU: not judged)")
                 slabs = dict(kw, memory_budget_mb=16 * 480 * 270 * 8 / 2 ** 20)
-                compare("dam-break (hybrid, 16-slice slabs: a cull step after each)", p, cam, 480, 270,
-                        slabs)
+                compare("dam-break (hybrid, 16-slice slabs: a cull step after each)", p, cam,
+                        480, 270, slabs)
     p, cam, kw = cloud_scene(args.particles)
     t_default, before = compare("clustered cloud (defaults)", p, cam, args.res, args.res, kw)
     pair_costs(before)

@@ -38,10 +38,12 @@ def main():
     print("| scene | kernel | grid | grid max rel | grid RMS rel | image max | image RMS |"
           " plan s | resample s | raycast s | reference s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, offset in (("at origin", np.zeros(3)), ("3e7 from origin", np.array([1e7, -3e7, 2e7]))):
+    for name, offset in (("at origin", np.zeros(3)),
+                         ("3e7 from origin", np.array([1e7, -3e7, 2e7]))):
         for kernel in ("cubic_spline", "wendland_c2"):
             from sph_volume_render.sph_volume.particles import Particles
-            p = Particles(cloud.positions + offset, cloud.smoothing_length, cloud.mass, cloud.density)
+            p = Particles(cloud.positions + offset, cloud.smoothing_length, cloud.mass,
+                          cloud.density)
             cam = Camera.look_at(offset + (1.8, -3.4, 1.3), offset, fov_y=np.radians(40),
                                  near=0.1, far=100)
             # LOD and the minimum footprint off: this measures the GPU against the exact sum
@@ -56,7 +58,8 @@ def main():
             cpu = raycast_grid(res.grid, grid, tf, w, h, 0.0)
             i_err = res.image.rgba - cpu.rgba
             g = res.grid
-            print(f"| {name} | {kernel} | {g.res_x}x{g.res_y}x{g.res_z} | {np.abs(g_err).max():.2e} "
+            print(f"| {name} | {kernel} | {g.res_x}x{g.res_y}x{g.res_z} "
+                  f"| {np.abs(g_err).max():.2e} "
                   f"| {np.sqrt(np.mean(g_err ** 2)):.2e} | {np.abs(i_err).max():.2e} "
                   f"| {np.sqrt(np.mean(i_err ** 2)):.2e} | {res.timings['plan']:.3f} "
                   f"| {res.timings['resample']:.3f} | {res.timings['raycast']:.3f} | {t_ref:.2f} |")

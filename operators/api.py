@@ -6,8 +6,11 @@
 
 or, from Python, ``render_to_exr(path, scene, obj)`` below, which returns the timings.
 """
+from __future__ import annotations
+
 import os
 import time
+from typing import TYPE_CHECKING, Callable, Iterator, Optional, Sequence, Union
 
 import bpy
 import numpy as np
@@ -25,10 +28,19 @@ from .datasets import (create_dataset_object, dataset_objects, dataset_particles
                        file_particles, object_motion, particle_hierarchy, particles_source,
                        similarity_parts)
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
-def import_dataset(filepath, fmt=None, context=None, name=None, series=False, start_frame=1,
-                   frames_per_step=1.0, mode="hold", options=None, up_axis="Z",
-                   unit_scale=1.0, timing="numbers"):
+    from ..gpu_shaders.render import RenderResult
+    from ..sph_volume.lod.hierarchy import Hierarchy
+    from ..sph_volume.particles import Particles
+
+
+def import_dataset(filepath: str, fmt: Optional[str] = None,
+                   context: Optional[bpy.types.Context] = None, name: Optional[str] = None,
+                   series: bool = False, start_frame: int = 1, frames_per_step: float = 1.0,
+                   mode: str = "hold", options: Optional[dict] = None, up_axis: str = "Z",
+                   unit_scale: float = 1.0, timing: str = "numbers") -> bpy.types.Object:
     """Read an SPH file (or, with ``series``, the numbered files beside it as time steps)
     and link one dataset object for it; returns the object. ``options`` go to the reader
     (``particle_radius=``, ``types=``, ...); ``up_axis="Y"`` turns a Y-up file upright,
@@ -38,13 +50,16 @@ def import_dataset(filepath, fmt=None, context=None, name=None, series=False, st
                                  up_axis=up_axis, unit_scale=unit_scale, timing=timing)
 
 
-def scene_resolution(scene):
+def scene_resolution(scene: bpy.types.Scene) -> tuple[int, int]:
+    """(width, height) of the scene's render in pixels: its resolution times its
+    resolution percentage, at least 1 each."""
     r = scene.render
     pct = r.resolution_percentage / 100.0
     return max(1, int(r.resolution_x * pct)), max(1, int(r.resolution_y * pct))
 
 
-def camera_from_scene(scene, width, height, depsgraph=None):
+def camera_from_scene(scene: bpy.types.Scene, width: int, height: int,
+                      depsgraph: Optional[bpy.types.Depsgraph] = None) -> Camera:
     """The scene camera as our Camera (for ``depsgraph``: its evaluated pose at that frame):
     perspective or orthographic, with lens shift and clip range; panoramic ones refused."""
     cam_obj = scene.camera
@@ -61,7 +76,10 @@ def camera_from_scene(scene, width, height, depsgraph=None):
     return Camera(m[:3, 3], rot, near=data.clip_start, far=data.clip_end, **lens)
 
 
-def render_settings(obj, particles):
+def render_settings(obj: bpy.types.Object, particles: Particles) -> RenderSettings:
+    """RenderSettings from the dataset object's panel settings, with its transfer function
+    (fitted to ``particles``' field values when the range is automatic); SPHVolumeError for
+    an iso or hybrid mode without a non-zero iso value."""
     s = obj.sph_volume
     values = particles.scalar(s.field)
     extent = data_extent(particles)
@@ -88,7 +106,10 @@ def render_settings(obj, particles):
                           iso_colours=[tuple(s.iso_colour)] * len(iso), transfer=tf)
 
 
-def find_dataset(scene, obj=None):
+def find_dataset(scene: bpy.types.Scene,
+                 obj: Optional[bpy.types.Object] = None) -> bpy.types.Object:
+    """``obj`` when it is a dataset object, else the scene's first dataset object
+    (SPHVolumeError when the scene has none)."""
     if obj is not None and obj.sph_volume.is_dataset:
         return obj
     found = dataset_objects(scene)
@@ -97,7 +118,8 @@ def find_dataset(scene, obj=None):
     return found[0]
 
 
-def render_objects(scene, depsgraph=None):
+def render_objects(scene: bpy.types.Scene,
+                   depsgraph: Optional[bpy.types.Depsgraph] = None) -> list[bpy.types.Object]:
     """The dataset objects a render of the scene draws: enabled for render (not
     hide_render) and in the view layer (its collections not excluded), in scene order."""
     find_dataset(scene)   # the clear message when there is none at all
@@ -115,14 +137,17 @@ def render_objects(scene, depsgraph=None):
     return found
 
 
-def camera_in_file_space(camera, rel):
+def camera_in_file_space(camera: Camera, rel: np.ndarray) -> Camera:
     """The camera seen from the data: world camera mapped back by the object's similarity
     motion ``rel`` (rotation R, uniform scale s, translation t): x_file = R^T (x - t) / s."""
     return camera_in_layer(camera, similarity_parts(rel))
 
 
-def render_dataset(scene=None, obj=None, frame=None, depsgraph=None, stop_depth=None,
-                   column_density=False):
+def render_dataset(scene: Optional[bpy.types.Scene] = None,
+                   obj: Optional[bpy.types.Object] = None, frame: Optional[int] = None,
+                   depsgraph: Optional[bpy.types.Depsgraph] = None,
+                   stop_depth: Optional[ArrayLike] = None,
+                   column_density: bool = False) -> tuple[RenderResult, dict[str, float]]:
     """Render from the scene camera at the scene resolution: (RenderResult, timings).
 
     ``obj``: that dataset alone; None: every dataset object the render draws
@@ -171,7 +196,7 @@ def render_dataset(scene=None, obj=None, frame=None, depsgraph=None, stop_depth=
     return result, timings
 
 
-def frame_summary(result):
+def frame_summary(result: RenderResult) -> str:
     """One line for the panel: the frame's pairs, slices and the level of detail used."""
     st = result.stats
     lod = st.get("lod_threshold", 0.0)
@@ -180,7 +205,7 @@ def frame_summary(result):
     return text + (" (over the pair budget)" if st.get("over_budget") else "")
 
 
-def note_last_frame(objs, result):
+def note_last_frame(objs: Sequence[bpy.types.Object], result: RenderResult) -> None:
     """Keep frame_summary on each dataset for the panel (not where Blender forbids
     writing data, as in some render contexts: the line is only a hint)."""
     text = frame_summary(result)
@@ -191,20 +216,20 @@ def note_last_frame(objs, result):
             pass
 
 
-def file_to_world(posed):
+def file_to_world(posed: bpy.types.Object) -> Optional[tuple[np.ndarray, float, np.ndarray]]:
     """(R, s, t) of a moved object's similarity motion; None when unmoved or sheared (its
     particles are then in world coordinates as they come)."""
     rel = object_motion(posed)
     return None if np.array_equal(rel, np.eye(4)) else similarity_parts(rel)
 
 
-def world_scale(posed):
+def world_scale(posed: bpy.types.Object) -> float:
     """The uniform scale of an object's similarity motion (1 for a shear: rendered in world)."""
     parts = similarity_parts(object_motion(posed))
     return 1.0 if parts is None else float(parts[1])
 
 
-def to_world_units(result, scale):
+def to_world_units(result: RenderResult, scale: float) -> None:
     """Depth and column densities of a render made in a file's space, in world lengths."""
     if scale == 1.0:
         return
@@ -214,7 +239,8 @@ def to_world_units(result, scale):
         result.column_density *= scale
 
 
-def dataset_view(obj, posed, camera, frame):
+def dataset_view(obj: bpy.types.Object, posed: bpy.types.Object, camera: Camera,
+                 frame: Optional[int]) -> tuple[Particles, Camera, Optional[str]]:
     """(particles, camera, source file or None) for a render of ``obj`` at ``frame`` by a
     world camera; ``posed`` is the object whose matrix_world counts (an evaluated copy).
     A similarity move maps the camera into the file's frame (cached particles, source
@@ -226,7 +252,8 @@ def dataset_view(obj, posed, camera, frame):
     return dataset_particles(posed, frame), camera, None   # sheared: built in memory
 
 
-def dataset_hierarchy(obj, particles, source, settings):
+def dataset_hierarchy(obj: bpy.types.Object, particles: Particles, source: Optional[str],
+                      settings: RenderSettings) -> Optional[Callable[[], Hierarchy]]:
     """The LOD hierarchy for the render, as a function that loads or builds it: the frame
     asks for it only when it is over its pair budget (None when LOD is off)."""
     if settings.lod_threshold <= 0:
@@ -235,7 +262,7 @@ def dataset_hierarchy(obj, particles, source, settings):
     return lambda: particle_hierarchy(particles, source, extra={"format": fmt})
 
 
-def column_channels(result):
+def column_channels(result: RenderResult) -> dict[str, np.ndarray]:
     """EXR channels ColumnDensity.<dataset> of a render that integrated them, else none."""
     if result.column_density is None:
         return {}
@@ -243,7 +270,9 @@ def column_channels(result):
             for layer, values in zip(result.layers, result.column_density)}
 
 
-def render_to_exr(filepath=None, scene=None, obj=None, png=None):
+def render_to_exr(filepath: Optional[str] = None, scene: Optional[bpy.types.Scene] = None,
+                  obj: Optional[bpy.types.Object] = None,
+                  png: Optional[bool] = None) -> dict[str, Union[str, float]]:
     """Render and write the EXR (and a PNG preview); returns {stage: seconds, 'exr': path}."""
     scene = scene or bpy.context.scene
     path = bpy.path.abspath(filepath or scene.sph_volume.output_path)
@@ -266,7 +295,7 @@ def render_to_exr(filepath=None, scene=None, obj=None, png=None):
 DEFAULT_FRAME_NAME = "frame_####.exr"
 
 
-def frame_path(directory_or_pattern, frame):
+def frame_path(directory_or_pattern: Union[str, os.PathLike], frame: int) -> str:
     """The EXR path of ``frame``: a pattern's last run of '#' becomes the zero-padded frame
     number ("//out/cloud_####.exr" -> ".../cloud_0042.exr"); anything else is a folder that
     gets frame_0042.exr. Blender's "//" (relative to the .blend) is resolved."""
@@ -282,8 +311,11 @@ def frame_path(directory_or_pattern, frame):
     return os.path.join(head, name)
 
 
-def iter_render_animation(directory_or_pattern, scene=None, obj=None, frame_start=None,
-                          frame_end=None, skip_existing=True):
+def iter_render_animation(directory_or_pattern: Union[str, os.PathLike],
+                          scene: Optional[bpy.types.Scene] = None,
+                          obj: Optional[bpy.types.Object] = None,
+                          frame_start: Optional[int] = None, frame_end: Optional[int] = None,
+                          skip_existing: bool = True) -> Iterator[dict]:
     """Render frames one at a time; yields {'frame', 'exr', 'skipped', stage timings} after
     each. Each frame is a complete EXR (written to a temporary name, then renamed), so
     stopping between two yields, or an error in a frame, leaves every earlier frame whole.
@@ -315,8 +347,11 @@ def iter_render_animation(directory_or_pattern, scene=None, obj=None, frame_star
             scene.frame_set(original)
 
 
-def render_animation(directory_or_pattern, scene=None, obj=None, frame_start=None,
-                     frame_end=None, skip_existing=True, should_stop=None):
+def render_animation(directory_or_pattern: Union[str, os.PathLike],
+                     scene: Optional[bpy.types.Scene] = None,
+                     obj: Optional[bpy.types.Object] = None, frame_start: Optional[int] = None,
+                     frame_end: Optional[int] = None, skip_existing: bool = True,
+                     should_stop: Optional[Callable[[], bool]] = None) -> dict:
     """Render frame_start..frame_end (default: the scene's range) to one EXR per frame
     (RGBA, Z, T); see ``frame_path`` for the names. Frames whose file exists are skipped
     when ``skip_existing``. ``should_stop()`` is asked between frames. Progress goes to the

@@ -230,8 +230,8 @@ def _tag_viewports():
 
 
 def _preview_particles(obj, frame):
-    """(particles, motion or None, source file or None): file coordinates when the object's move is a
-    similarity (the camera is mapped instead), else world particles (kept per motion)."""
+    """(particles, motion or None, source file or None): file coordinates when the object's move
+    is a similarity (the camera is mapped instead), else world particles (kept per motion)."""
     rel = object_motion(obj)
     if similarity_parts(rel) is not None:
         return (file_particles(obj, frame), None if np.array_equal(rel, np.eye(4)) else rel,

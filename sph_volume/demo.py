@@ -14,6 +14,28 @@ from .particles import Particles
 
 
 def clustered_cloud(n=20000, clumps=6, seed=1, hfact=1.2, iterations=3, total_mass=1.0):
+    """A reproducible clustered gas cloud: Plummer-like clumps plus a Gaussian halo.
+
+    Parameters
+    ----------
+    n : int
+        Number of particles; a fifth of them form the halo, the rest the clumps.
+    clumps : int
+        Number of Plummer-like clumps.
+    seed : int
+        Seed of the random generator (the same seed gives the same cloud).
+    hfact : float
+        Phantom's smoothing-length factor in h = hfact (m / rho)^(1/3).
+    iterations : int
+        Fixed-point iterations of the SPH density sum and h.
+    total_mass : float
+        Mass of the whole cloud, shared equally between the particles.
+
+    Returns
+    -------
+    Particles
+        Positions, h, mass, SPH-consistent density and a ``temperature`` field.
+    """
     rng = np.random.default_rng(seed)
     n_halo = n // 5
     n_clump = n - n_halo

@@ -1,4 +1,5 @@
-"""SPH kernels in 3D, all in the *support 2h* convention: W(r, h) = w(r / h) / h^3, zero for r >= 2h.
+"""SPH kernels in 3D, all in the *support 2h* convention: W(r, h) = w(r / h) / h^3, zero for
+r >= 2h.
 
 Conventions of other codes (SWIFT's gamma_K, GADGET's HSML = full support, yt's
 "smoothing length" = full support) are converted to this one by the readers.
@@ -14,6 +15,9 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Kernel:
+    """An SPH kernel: its name, support radius (in units of h) and id in the shaders, with
+    its dimensionless profile ``w(q)``, ``W(r, h)`` (call) and line integrals."""
+
     name: str
     support: float  # support radius in units of h (2 for both kernels here)
     glsl_id: int    # selects the kernel in kernels.glsl
@@ -23,6 +27,7 @@ class Kernel:
         raise NotImplementedError
 
     def __call__(self, r, h):
+        """W(r, h) = w(r / h) / h^3 at distance ``r`` for smoothing length ``h``."""
         h = np.asarray(h, dtype=np.float64)
         return self.w(np.asarray(r, dtype=np.float64) / h) / h ** 3
 
@@ -56,6 +61,7 @@ class Kernel:
         return out
 
     def knots(self):
+        """Values of q inside the support where w has a kink (none for the base class)."""
         return ()
 
     #: w as polynomials in q: ((q from, q to), coefficients of q^0, q^1, ...) per piece
@@ -94,18 +100,21 @@ def _line_moments(b, u, degree):
 
 
 class CubicSplineM4(Kernel):
-    """Monaghan & Lattanzio M4: w(q) = (1/pi) [1 - 3/2 q^2 + 3/4 q^3] on [0,1), (1/4pi)(2-q)^3 on [1,2)."""
+    """Monaghan & Lattanzio M4: w(q) = (1/pi) [1 - 3/2 q^2 + 3/4 q^3] on [0,1),
+    (1/4pi)(2-q)^3 on [1,2)."""
 
     def __init__(self):
         super().__init__("cubic_spline", 2.0, 0)
 
     def w(self, q):
+        """The M4 profile w(q), zero for q >= 2."""
         q = np.asarray(q, dtype=np.float64)
         out = np.where(q < 1.0, 1.0 - 1.5 * q * q + 0.75 * q ** 3,
                        0.25 * np.clip(2.0 - q, 0.0, None) ** 3)
         return out / np.pi
 
     def knots(self):
+        """The M4 spline's inner knot, q = 1."""
         return (1.0,)
 
     norm = np.pi
@@ -120,6 +129,7 @@ class WendlandC2(Kernel):
         super().__init__("wendland_c2", 2.0, 1)
 
     def w(self, q):
+        """The Wendland C2 profile w(q), zero for q >= 2."""
         q = np.asarray(q, dtype=np.float64)
         t = np.clip(1.0 - 0.5 * q, 0.0, None)
         return 21.0 / (16.0 * np.pi) * t ** 4 * (1.0 + 2.0 * q)
@@ -132,6 +142,7 @@ KERNELS = {k.name: k for k in (CubicSplineM4(), WendlandC2())}
 
 
 def get_kernel(name):
+    """The kernel called ``name`` (a key of ``KERNELS``); ValueError for an unknown name."""
     try:
         return KERNELS[name]
     except KeyError:

@@ -31,6 +31,7 @@ NO_SURFACE = 1e9
 class Layer:
     """One dataset of a frame: its particles, its settings (field, transfer function,
     mode, kernel, ...), an optional prebuilt LOD hierarchy of ``particles`` and a name."""
+
     particles: object
     settings: object = None                 # RenderSettings; None = defaults
     hierarchy: object = None
@@ -71,6 +72,8 @@ def moved_settings(settings, tf, to_world):
 
 
 def check_layers(layers):
+    """Raise SPHVolumeError unless a frame has 1 to MAX_LAYERS layers and, when it has
+    more than one, every layer is in "dvr" mode (iso and hybrid render one dataset)."""
     if not 1 <= len(layers) <= MAX_LAYERS:
         raise SPHVolumeError(f"a frame mixes 1 to {MAX_LAYERS} datasets, got {len(layers)}")
     if len(layers) > 1 and any(getattr(l.settings, "mode", "dvr") != "dvr" for l in layers):

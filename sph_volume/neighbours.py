@@ -111,7 +111,8 @@ def sph_sum(centres, h, weights, points, kernel):
     """sum_j weights[j, c] W(|p - r_j|, h_j) at each point: shape (P, C), float64."""
     weights = np.asarray(weights, dtype=np.float64)
     squeeze = weights.ndim == 1
-    weights = weights.reshape(len(centres), -1) if weights.size else weights.reshape(len(centres), 1)
+    weights = (weights.reshape(len(centres), -1) if weights.size
+               else weights.reshape(len(centres), 1))
     h = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(centres),))
     out = np.zeros((len(points), weights.shape[1]))
     for qi, pid, d in pairs_within(centres, kernel.support * h, points):

@@ -2,9 +2,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Optional, Sequence, Tuple
 
 from .transfer import TransferFunction
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from .particles import Particles
 
 TOOLTIPS = {
     "field": "Scalar field to render, summed as A(r) = sum A_j m_j/rho_j W(|r - r_j|, h_j)",
@@ -91,6 +96,10 @@ MAX_ISO = 4
 
 @dataclass
 class RenderSettings:
+    """Every knob of one render (``TOOLTIPS`` says what each costs and buys), checked on
+    construction: ValueError for an unknown mode or footprint, a negative depth scale or
+    pair budget, or iso values and colours that do not fit the mode."""
+
     field: str = "density"
     kernel: str = "cubic_spline"
     grid_scale: float = 1.0
@@ -110,11 +119,12 @@ class RenderSettings:
     iso_values: Sequence[float] = ()       # field values of the surfaces (up to MAX_ISO)
     iso_colours: Sequence[Tuple[float, float, float, float]] = ()   # RGBA per surface
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if not self.depth_scale >= 0:
-            raise ValueError(f"depth_scale must be 0 (automatic) or positive, got {self.depth_scale}")
+            raise ValueError(f"depth_scale must be 0 (automatic) or positive, "
+                             f"got {self.depth_scale}")
         if not self.pair_budget >= 0:
             raise ValueError(f"pair_budget must be 0 (none) or positive, got {self.pair_budget}")
         if self.footprint not in FOOTPRINTS:
@@ -124,7 +134,7 @@ class RenderSettings:
         if self.iso_colours and len(self.iso_colours) != len(self.iso_values):
             raise ValueError("give one RGBA colour per iso value")
 
-    def iso_table(self):
+    def iso_table(self) -> tuple[list[float], list[tuple[float, ...]]]:
         """(values ascending, RGBA colours) of the surfaces to draw (none in DVR mode)."""
         if self.mode == "dvr":
             return [], []
@@ -134,7 +144,7 @@ class RenderSettings:
     transfer: Optional[TransferFunction] = None   # None: chosen from the data (auto_transfer)
 
 
-def data_extent(particles, support=2.0):
+def data_extent(particles: Particles, support: float = 2.0) -> float:
     """Diameter of the sphere about the centroid that holds every particle's support.
 
     Unlike a bounding box's diagonal it does not change when the data is rotated, so the
@@ -148,8 +158,9 @@ def data_extent(particles, support=2.0):
     return float(2.0 * r.max())
 
 
-def auto_transfer(values, positive_fraction=0.999, preset="fire", unit_length=None,
-                  scaling="log", extent=1.0):
+def auto_transfer(values: ArrayLike, positive_fraction: float = 0.999, preset: str = "fire",
+                  unit_length: Optional[float] = None, scaling: str = "log",
+                  extent: float = 1.0) -> TransferFunction:
     """A transfer function fitted to the field's particle values.
 
     Log scaling over [vmin, vmax] = the 0.1 and 99.9 percentiles of the positive values;

@@ -20,6 +20,9 @@ INTEGRAL_ENTRIES = 4096
 
 @dataclass
 class TransferFunction:
+    """An RGBA lookup table over [vmin, vmax] (linear or log scaling); A is the opacity of
+    a path of ``unit_length`` (see the module docstring)."""
+
     lut: np.ndarray            # (N, 4) RGBA, float32 values in [0, 1]
     vmin: float
     vmax: float
@@ -31,13 +34,15 @@ class TransferFunction:
         if self.scaling not in SCALINGS:
             raise ValueError(f"scaling must be one of {SCALINGS}, got {self.scaling!r}")
         if not (self.vmax > self.vmin) or (self.scaling == "log" and self.vmin <= 0):
-            raise ValueError(f"bad value range [{self.vmin}, {self.vmax}] for {self.scaling} scaling")
+            raise ValueError(f"bad value range [{self.vmin}, {self.vmax}] for {self.scaling} "
+                             f"scaling")
         if not self.unit_length > 0:
             raise ValueError(f"unit_length must be > 0, got {self.unit_length}")
 
     # the two numbers the shader needs to scale: t = v * scale + offset (of log10 v for log)
     @property
     def scale_offset(self):
+        """(scale, offset) with t = v * scale + offset (of log10 v under log scaling)."""
         if self.scaling == "log":
             lo, hi = np.log10(self.vmin), np.log10(self.vmax)
         else:
@@ -55,6 +60,7 @@ class TransferFunction:
         return v * scale + offset
 
     def normalise(self, v):
+        """t of values v in [0, 1]: :meth:`position` clamped."""
         return np.clip(self.position(v), 0.0, 1.0)
 
     def lookup(self, t):
@@ -119,7 +125,8 @@ class TransferFunction:
         or 'grey'; opacity ramps with t."""
         t = np.linspace(0.0, 1.0, n)
         if name == "fire":
-            rgb = np.stack([np.clip(3 * t, 0, 1), np.clip(3 * t - 1, 0, 1), np.clip(3 * t - 2, 0, 1)], 1)
+            rgb = np.stack([np.clip(3 * t, 0, 1), np.clip(3 * t - 1, 0, 1),
+                            np.clip(3 * t - 2, 0, 1)], 1)
         elif name == "grey":
             rgb = np.stack([t, t, t], 1)
         elif name == "ocean":   # deep blue through cyan to white: water, cold gas

@@ -3,8 +3,9 @@
 ``read(path)`` picks the reader from the file's extension and its magic bytes (HDF5
 files are told apart by their groups: Phantom's ``particles/`` vs GADGET-style
 ``PartType0/`` vs PySPH's ``particles/`` + ``solver_data``; zip archives by their members:
-PySPH's ``solver_data`` vs ours); ``read(path, format="npz")`` forces one. ``FORMATS`` lists every format
-(name, extensions, reader, description) for menus such as Blender's File > Import.
+PySPH's ``solver_data`` vs ours); ``read(path, format="npz")`` forces one. ``FORMATS`` lists
+every format (name, extensions, reader, description) for menus such as Blender's File >
+Import.
 Extensions are name suffixes that may hold glob classes (Phantom's binary dumps have no
 extension: ``*_[0-9][0-9][0-9][0-9][0-9]`` matches ``disc_00042``); see
 :func:`matches_extension`.
@@ -15,9 +16,10 @@ Heavy optional dependencies (h5py, meshio) are imported inside the readers.
 from __future__ import annotations
 
 import inspect
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple, Union
 
 from ..errors import ReaderError
 from ._common import (GZIP_MAGIC, HDF5_MAGIC, NPY_MAGIC, ZIP_MAGIC, check_file,
@@ -30,6 +32,9 @@ from .gadget import read_gadget, write_gadget
 from .gadget_hdf5 import read_gadget_hdf5
 from .bgeo import read_bgeo
 from .points import read_csv, read_npy, read_vtk, read_vtu
+
+if TYPE_CHECKING:
+    from ..particles import Particles
 
 
 @dataclass(frozen=True)
@@ -44,7 +49,7 @@ class Format:
     options: Tuple[str, ...] = field(default_factory=tuple)  # keyword options of reader
 
     @property
-    def filter_glob(self):
+    def filter_glob(self) -> str:
         """``*.h5;*.hdf5`` style pattern for file browsers."""
         return ";".join(f"*{e}" for e in self.extensions) or "*"
 
@@ -98,11 +103,12 @@ def _register(fmt):
     FORMATS.append(fmt)
 
 
-def formats_by_name():
+def formats_by_name() -> dict[str, Format]:
+    """{name: Format} of every registered format."""
     return {f.name: f for f in FORMATS}
 
 
-def get_format(name, path="<format>"):
+def get_format(name: str, path: Union[str, os.PathLike] = "<format>") -> Format:
     """The Format called ``name`` (ReaderError naming ``path`` if there is none)."""
     try:
         return formats_by_name()[name]
@@ -117,7 +123,7 @@ def _lower_name(path):
     return name
 
 
-def sniff(path):
+def sniff(path: Union[str, os.PathLike]) -> str:
     """The format name for ``path`` from its magic bytes and extension (ReaderError if none)."""
     path = check_file(path)
     head = read_head(path, 512)
@@ -178,7 +184,8 @@ def _sniff_hdf5(path):
                             f"found groups {sorted(keys)}", field="format")
 
 
-def read(path, format=None, **options):
+def read(path: Union[str, os.PathLike], format: Optional[str] = None,
+         **options: Any) -> Particles:
     """Read one SPH snapshot into Particles.
 
     ``format``: a name from ``FORMATS`` (None: detect from magic bytes and extension);
@@ -199,5 +206,6 @@ def read(path, format=None, **options):
 
 __all__ = ["FORMATS", "Format", "read", "sniff", "get_format", "formats_by_name",
            "read_npz", "write_npz", "read_phantom_hdf5", "read_phantom_binary",
-           "write_phantom_binary", "read_pysph", "matches_extension", "read_gadget", "write_gadget", "read_gadget_hdf5",
-           "read_bgeo", "read_vtk", "read_vtu", "read_csv", "read_npy"]
+           "write_phantom_binary", "read_pysph", "matches_extension", "read_gadget",
+           "write_gadget", "read_gadget_hdf5", "read_bgeo", "read_vtk", "read_vtu", "read_csv",
+           "read_npy"]

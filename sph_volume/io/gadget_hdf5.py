@@ -22,8 +22,8 @@ spline reaches zero at r = 2h)::
 
 Override with ``code=`` (``"gadget"``, ``"gizmo"``, ``"eagle"``, ``"swift"``,
 ``"arepo"``); otherwise the code is recognised from the file (SWIFT: ``Code`` attribute or
-``SmoothingLengths``; EAGLE: ``Constants`` and ``RuntimePars`` groups; GIZMO: ``GIZMO_version`` header attribute; AREPO: no smoothing length but a
-density; else GADGET).
+``SmoothingLengths``; EAGLE: ``Constants`` and ``RuntimePars`` groups; GIZMO:
+``GIZMO_version`` header attribute; AREPO: no smoothing length but a density; else GADGET).
 
 Density: the stored one, else rho = m (hfact / h)^3. Fields: every other 1-D dataset
 under its own name; ``Velocities`` -> vx, vy, vz, speed; other (N, 3) datasets ->
@@ -49,8 +49,8 @@ import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles, read_head,
-                      require_finite, require_positive, vector_to_fields, wrap_errors)
+from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles,
+                      read_head, require_finite, require_positive, vector_to_fields, wrap_errors)
 
 SWIFT_GAMMA = {"cubic": 1.825742, "quartic": 2.018932, "quintic": 2.195775,
                "wendland c2": 1.936492, "wendland c4": 2.207940, "wendland c6": 2.449490}
@@ -255,7 +255,8 @@ def _read(path, f, ptype, code, hfact, fields, physical, h5py):
         mt = None if mt is None else np.asarray(mt, dtype=np.float64).reshape(-1)
         if mt is None or ptype >= len(mt) or not mt[ptype] > 0:
             raise ReaderError(path, f"required dataset missing: no Masses and Header "
-                                    f"MassTable[{ptype}] is {None if mt is None else mt[ptype:ptype + 1].tolist()}",
+                                    f"MassTable[{ptype}] is "
+                                    f"{None if mt is None else mt[ptype:ptype + 1].tolist()}",
                               field=f"{gname}/Masses")
         mass = np.full(n, mt[ptype])
         mass_field = "Header/MassTable"

@@ -49,8 +49,8 @@ import numpy as np
 from ..errors import ReaderError
 from ..particles import density_from_h
 from .phantom_sinks import build_sink_particles, wants_sinks
-from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles, read_head,
-                      require_finite, vector_to_fields, wrap_errors)
+from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles,
+                      read_head, require_finite, vector_to_fields, wrap_errors)
 
 #: Phantom's particle type numbers (part.F90); dust numbers come from the header.
 PHANTOM_TYPES = {"gas": 1, "boundary": 3, "star": 4, "darkmatter": 5, "bulge": 6,

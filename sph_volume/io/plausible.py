@@ -45,6 +45,8 @@ def _median(a):
 
 
 def data_scale(positions, h):
+    """The data's length scale: twice the largest per-axis interquartile range of the
+    positions (on a sample of them), or the median smoothing length if that is larger."""
     return _centre_and_scale(positions, h)[1]
 
 

@@ -116,6 +116,8 @@ def _unbox(obj):
 
 
 def is_pysph_npz(path):
+    """Whether ``path`` is a zip archive with PySPH's members (``solver_data.npy`` and
+    ``particles.npy`` or ``arrays.npy``); False for a file that cannot be read as a zip."""
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())

@@ -40,6 +40,8 @@ _BRACE = re.compile(r"\{:?0?(\d*)d?\}")
 
 
 def natural_key(p):
+    """Sort key of a path that orders its digit runs as numbers ("snap_9" before "snap_10")
+    and the rest case-insensitively."""
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", str(p))]
 
 
@@ -165,12 +167,16 @@ class Series:
 
     @property
     def end_frame(self):
+        """The frame of the last step."""
         return self.frame_for_step(len(self) - 1)
 
     def frame_for_step(self, i):
+        """The frame at which step ``i`` begins."""
         return self.start_frame + i * self.frames_per_step
 
     def step_for_frame(self, frame):
+        """The step shown at ``frame``: the last one begun (``mode="hold"``) or the nearest
+        (``mode="nearest"``), clamped to the series."""
         t = (frame - self.start_frame) / self.frames_per_step
         i = math.floor(t + 1e-9) if self.mode == "hold" else math.floor(t + 0.5)
         return min(max(int(i), 0), len(self) - 1)
@@ -219,9 +225,11 @@ class Series:
         return parts
 
     def read_frame(self, frame):
+        """The particles shown at ``frame`` (see :meth:`step_for_frame`)."""
         return self.read_step(self.step_for_frame(frame))
 
     def close(self):
+        """Stop the prefetching thread, if any (waits for a read in progress)."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None

@@ -45,6 +45,8 @@ def file_digest(path):
 
 
 def cache_key(content_digest, settings, time_step=None, extra=None):
+    """BLAKE2b-128 hex key of a source's content digest, its time step, the build settings
+    (``settings.as_dict()``) and any ``extra`` (JSON-serialised, sorted keys)."""
     blob = json.dumps({"content": content_digest, "time_step": time_step,
                        "settings": settings.as_dict(), "extra": extra},
                       sort_keys=True, default=str)
@@ -130,6 +132,8 @@ class HierarchyCache:
         return self.root / "digests.json"
 
     def digest(self, path, verify=False):
+        """The file's content digest, memoised in ``digests.json`` under the root by size,
+        mtime and inode; ``verify`` recomputes it anyway."""
         path = Path(path)
         st = path.stat()
         real = str(path.resolve())
@@ -154,6 +158,8 @@ class HierarchyCache:
 
     # -- entries ---------------------------------------------------------------------------
     def entry_dir(self, source_path, settings, time_step=None, extra=None, verify=False):
+        """(directory, key) of the cache entry for this source content, settings, time step
+        and ``extra``; the directory need not exist."""
         key = cache_key(self.digest(source_path, verify), settings, time_step, extra)
         stem = Path(source_path).name.replace(os.sep, "_")
         ts = "" if time_step is None else f"-t{time_step}"

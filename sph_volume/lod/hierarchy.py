@@ -102,9 +102,12 @@ class HierarchySettings:
 
     @property
     def depth_limit(self):
+        """The deepest node level a build may reach: max_depth, capped at
+        MORTON_BITS - bin_level."""
         return int(min(self.max_depth, MORTON_BITS - self.bin_level))
 
     def as_dict(self):
+        """The settings as a dict with the FORMAT_VERSION added (the cache key's part)."""
         d = asdict(self)
         d["format_version"] = FORMAT_VERSION
         return d
@@ -204,18 +207,22 @@ class Hierarchy:
     # -- views of the item records -------------------------------------------------------
     @property
     def positions(self):
+        """(N + R, 3) positions of every item."""
         return self.records[:, _X]
 
     @property
     def smoothing_length(self):
+        """(N + R,) smoothing lengths of every item."""
         return self.records[:, _H]
 
     @property
     def mass(self):
+        """(N + R,) masses of every item."""
         return self.records[:, _M]
 
     @property
     def density(self):
+        """(N + R,) densities of every item."""
         return self.records[:, _RHO]
 
     @property
@@ -231,14 +238,17 @@ class Hierarchy:
     # -- derived ------------------------------------------------------------------------
     @property
     def n_items(self):
+        """Number of items: originals plus reps."""
         return self.records.shape[0]
 
     @property
     def n_nodes(self):
+        """Number of octree nodes."""
         return self.level.shape[0]
 
     @property
     def depth(self):
+        """The deepest node level (0: the root alone)."""
         return len(self.level_start) - 2
 
     def bin_size(self, level):
@@ -246,6 +256,7 @@ class Hierarchy:
         return self.size / 2.0 ** (np.asarray(level, dtype=np.float64) + self.settings.bin_level)
 
     def is_leaf(self):
+        """(K,) bool: True for the nodes without children."""
         return self.child_count == 0
 
     def items(self, index):
@@ -599,7 +610,8 @@ def build(particles, settings=None, keep_membership=False):
         lo_arr = np.array(level_off, dtype=np.int64)
         feeds[:n] = lo_arr[feeds_orig_level] + feeds_orig
         for d in range(1, depth + 1):
-            feeds[level_off[d]:level_off[d] + len(feeds_child[d])] = level_off[d - 1] + feeds_child[d]
+            feeds[level_off[d]:level_off[d] + len(feeds_child[d])] = (level_off[d - 1]
+                                                                      + feeds_child[d])
 
     return Hierarchy(settings=settings, lo=lo, size=float(size), hfact=hfact, n_original=n,
                      field_names=field_names, records=records, order=order,

@@ -62,6 +62,7 @@ class Column:
         return self.shape[0]
 
     def read(self, a, b):
+        """Rows ``a`` to ``b`` (exclusive) of the column, read from the file."""
         with open(self.path, "rb") as f:
             f.seek(self.offset + a * self.row * self.dtype.itemsize)
             out = np.fromfile(f, dtype=self.dtype, count=(b - a) * self.row)
@@ -209,6 +210,9 @@ def allow_open_files(mapped, where):
 
 @dataclass
 class Forest:
+    """The bucket hierarchies of a snapshot built by ``build_forest``; together they hold
+    every original particle exactly once."""
+
     hierarchies: list
 
     @classmethod
@@ -224,6 +228,7 @@ class Forest:
 
     @property
     def n_original(self):
+        """Number of original particles over all buckets."""
         return sum(h.n_original for h in self.hierarchies)
 
     def select(self, camera, res_y, threshold=1.0):

@@ -114,6 +114,8 @@ _plan_cache = [None]     # the plan of the last octree refit (a chain refits one
 
 
 def plan_for(h: Hierarchy) -> RefitPlan:
+    """The RefitPlan of ``h``'s octree: the last one made, while it is for the same octree
+    (the same ``feeds`` array), else a new one that replaces it."""
     plan = _plan_cache[0]
     if plan is None or plan.feeds is not h.feeds:
         plan = _plan_cache[0] = RefitPlan(h)

@@ -6,12 +6,13 @@ per-node Python recursion):
 1. culling: a node is dropped when its bound box (which holds the full support of every
    original and merged particle below it) lies entirely outside one of the four side
    planes of the view pyramid (a box for an orthographic camera), or entirely before the
-   camera's near or beyond its far plane. A particle outside the frustum whose support reaches into it therefore keeps its
-   node, and its node's items are emitted whole.
+   camera's near or beyond its far plane. A particle outside the frustum whose support
+   reaches into it therefore keeps its node, and its node's items are emitted whole.
 2. level of detail: with z the nearest depth of the node's bound box (at least
    camera.near), the voxel of the perspective grid there is w(z) = 2 z tan(fov_y/2) / res_y
-   wide (camera.voxel_width: the same at every depth for an orthographic camera). The node's rep is used when bin_size / w(z) < threshold; otherwise its children
-   are visited, and a leaf that is still too coarse emits its original particles.
+   wide (camera.voxel_width: the same at every depth for an orthographic camera). The
+   node's rep is used when bin_size / w(z) < threshold; otherwise its children are
+   visited, and a leaf that is still too coarse emits its original particles.
    threshold = 1 is the paper's rule (merged particles no smaller than a voxel);
    threshold = 0 never uses a rep: the result is the original particles, exactly.
 
@@ -35,6 +36,9 @@ from .hierarchy import _range_index
 
 @dataclass
 class Selection:
+    """The items of a Hierarchy one view selects (see the module docstring), as item
+    ranges, with the selected nodes and the walk's counts."""
+
     hierarchy: object
     starts: np.ndarray          # item ranges [starts, starts + counts), sorted, coalesced
     counts: np.ndarray
@@ -85,6 +89,7 @@ class Selection:
         return out
 
     def counts_report(self):
+        """The selection's counts (items, originals represented, nodes) as a dict."""
         return dict(resampled=self.n_particles, represented=self.n_represented,
                     full_resolution=self.n_full_resolution,
                     rep_nodes=len(self.rep_nodes), leaf_nodes=len(self.leaf_nodes),

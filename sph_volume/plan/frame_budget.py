@@ -47,6 +47,7 @@ LOD_LADDER = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
 class Detail:
     """The frame's choice: slice depth over voxel width, LOD threshold (0 = every
     particle) and the estimated particle-slice pairs with them."""
+
     depth_scale: float
     lod_threshold: float
     estimated_pairs: float
@@ -92,6 +93,7 @@ class Candidate:
     """One dataset's particles for the budget: the unmerged ones in its own space, its
     camera there, kernel support, footprint, and ``merged(threshold)`` giving (positions,
     support radii) of its LOD selection (None: LOD not allowed for it)."""
+
     camera: object
     positions: np.ndarray
     support_radii: np.ndarray

@@ -28,6 +28,9 @@ MAX_PARTICLES = 1 << 24
 
 @dataclass
 class SplatPlan:
+    """What the GPU resampling uploads: per-particle view-space rows and weights, the
+    (particle, slice) pairs to draw and the scales of the grid's channels."""
+
     view: np.ndarray          # (N, 4) float32: x, y, depth, h (view space, camera-relative)
     weights: np.ndarray       # (N, 4) float32: scaled field and volume weights (see above),
                               # pixel-mass share (footprint.mass_shares), the bound on the
@@ -46,6 +49,7 @@ class SplatPlan:
 
     @property
     def n_pairs(self):
+        """Number of (particle, slice) pairs to draw."""
         return len(self.pairs)
 
     def shader_weights(self):

@@ -138,8 +138,8 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
     slice's value and its slope the central difference of the neighbours (0 beyond the
     grid), limited so that neither edge goes below 0 (flat under log scaling, where a
     linear rise from near 0 is a poor model), and the table is integrated over the slice
-    (the GPU's PREINTEGRATE); without, the slice is sampled at its centre plane. A ray stops (adds nothing more) once its transmittance is
-    below ``terminate_transmittance``."""
+    (the GPU's PREINTEGRATE); without, the slice is sampled at its centre plane. A ray stops
+    (adds nothing more) once its transmittance is below ``terminate_transmittance``."""
     w = grid.res_x if image_width is None else int(image_width)
     h = grid.res_y if image_height is None else int(image_height)
     cols, sx, sy = sample_columns(grid, np.asarray(values, dtype=np.float64), w, h)

@@ -11,8 +11,9 @@ which is what the GPU's alpha = 1 - (1 - A)^(ds / L) per slice composites to as 
 get thin. Here each step (sph_volume.reference.samples) adds tau = kappa ds of optical depth
 at its midpoint and colour T (1 - e^-tau) c, so a step of constant field is exact and the
 error is the midpoint rule's: O(step^2), or about O(step^4) where the integrand is smooth
-and vanishes smoothly at the supports' ends, where the steps begin (Euler-Maclaurin). ``continuous_image`` halves the step until the
-estimated error is below a tolerance and reports the convergence.
+and vanishes smoothly at the supports' ends, where the steps begin (Euler-Maclaurin).
+``continuous_image`` halves the step until the estimated error is below a tolerance and
+reports the convergence.
 
 Several datasets (``continuous_layers``) share the rays and the steps (placed from all their
 supports), each with its own field, kernel and transfer function; within a step their
@@ -114,6 +115,7 @@ class Scene:
     """What one image needs, in view space: every dataset's particles one after the other
     (``owner`` says whose), with their weights (field, and kernel weight where a dataset
     normalises), kernel and Shepard switch per dataset."""
+
     view: np.ndarray
     h: np.ndarray
     radius: np.ndarray
@@ -126,6 +128,7 @@ class Scene:
 
     @property
     def n_datasets(self):
+        """Number of datasets in the scene (one kernel each)."""
         return len(self.kernels)
 
 
@@ -182,7 +185,8 @@ def _render_rays(sc, rays, pairs, tfs, samples_per_h, terminate, t_far):
     colour, trans, dist = np.zeros((n, 3)), np.ones(n), np.full(n, np.inf)
     columns = np.zeros((sc.n_datasets, n))
     load = np.cumsum(cost(pairs, sc.h, n, samples_per_h))
-    bounds = np.searchsorted(load, np.arange(WORK_BUDGET, load[-1] + WORK_BUDGET, WORK_BUDGET)) if n else []
+    bounds = (np.searchsorted(load, np.arange(WORK_BUDGET, load[-1] + WORK_BUDGET, WORK_BUDGET))
+              if n else [])
     edges = np.unique(np.concatenate([[0], np.minimum(np.asarray(bounds, int) + 1, n), [n]]))
     for a, b in zip(edges[:-1], edges[1:]):
         p0, p1 = np.searchsorted(pairs.ray, [a, b])
@@ -222,7 +226,8 @@ def _level(sc, tfs, width, height, window, samples_per_h, terminate=0.0):
         colour, trans, dist, col = _render_rays(sc, rays, pairs, tfs, samples_per_h,
                                                 terminate, t_far)
         shape = rays.shape
-        rgba[r0 - y0:r1 - y0] = np.concatenate([colour, (1.0 - trans)[:, None]], 1).reshape(shape + (4,))
+        rgba[r0 - y0:r1 - y0] = np.concatenate([colour, (1.0 - trans)[:, None]],
+                                               1).reshape(shape + (4,))
         z = np.where(np.isfinite(dist), dist / rays.length, BACKGROUND_DEPTH)
         depth[r0 - y0:r1 - y0] = z.reshape(shape)
         columns[:, r0 - y0:r1 - y0] = col.reshape((-1,) + shape)
@@ -232,6 +237,7 @@ def _level(sc, tfs, width, height, window, samples_per_h, terminate=0.0):
 @dataclass
 class Convergence:
     """How the image changed as the step was halved (max over pixels and RGBA)."""
+
     samples_per_h: list = dc_field(default_factory=list)   # per level
     change: list = dc_field(default_factory=list)          # max |I_k - I_(k-1)|, from level 1
     order: list = dc_field(default_factory=list)           # log2 of successive change ratios
@@ -240,6 +246,8 @@ class Convergence:
     seconds: float = 0.0
 
     def summary(self):
+        """One line: the levels' samples per h, the changes, the orders, the error estimate,
+        whether it converged and the time taken."""
         steps = ", ".join(f"{s:g}" for s in self.samples_per_h)
         ch = ", ".join(f"{c:.1e}" for c in self.change)
         od = ", ".join(f"{p:.2f}" for p in self.order)

@@ -20,6 +20,7 @@ import numpy as np
 @dataclass
 class Rays:
     """Rays of the pixels of ``window`` = (x0, y0, x1, y1), row-major from the top."""
+
     window: tuple
     dirs: np.ndarray     # (N, 3) view-space (x/z, y/z, 1), or (0, 0, 1) if orthographic
     length: np.ndarray   # (N,) |dirs|: ray length per unit of depth
@@ -27,11 +28,14 @@ class Rays:
 
     @property
     def shape(self):
+        """(rows, columns) of the window."""
         x0, y0, x1, y1 = self.window
         return (y1 - y0, x1 - x0)
 
 
 def pixel_rays(camera, width, height, window):
+    """The pixel-centre rays of ``window`` = (x0, y0, x1, y1) of a ``width`` x ``height``
+    image of ``camera`` (see the module docstring)."""
     x0, y0, x1, y1 = window
     rows, cols = np.meshgrid(np.arange(y0, y1), np.arange(x0, x1), indexing="ij")
     u = 2.0 * (cols + 0.5) / width - 1.0
@@ -88,6 +92,7 @@ def pixel_bounds(camera, view, radius, width, height, window):
 class Pairs:
     """Every (ray, particle) crossing, sorted by ray; t in ray distance, clipped to the
     rays' [near, far] depth range."""
+
     ray: np.ndarray       # (P,) index into Rays
     particle: np.ndarray  # (P,)
     t_mid: np.ndarray     # closest approach t_j

@@ -18,6 +18,9 @@ import numpy as np
 
 @dataclass
 class Samples:
+    """Sample points along rays: each one's ray, midpoint distance and step length, and
+    which of them lie inside each (ray, particle) pair's support."""
+
     ray: np.ndarray   # (S,) ray index, non-decreasing
     t: np.ndarray     # midpoint, ray distance
     ds: np.ndarray    # step length

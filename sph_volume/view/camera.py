@@ -24,6 +24,9 @@ from ..errors import SPHVolumeError
 
 @dataclass(frozen=True)
 class Camera:
+    """A pinhole or orthographic camera with an off-centre window and near/far planes (see
+    the module docstring); position and rotation are made float64 on construction."""
+
     position: np.ndarray           # (3,) world position of the eye
     rotation: np.ndarray           # (3, 3) camera-to-world; columns are right, up, backward
     fov_y: float                   # full vertical field of view, radians (pinhole only)
@@ -36,8 +39,10 @@ class Camera:
     clip: tuple = None             # the camera's own (start, end) once near/far are fitted
 
     def __post_init__(self):
-        object.__setattr__(self, "position", np.asarray(self.position, dtype=np.float64).reshape(3))
-        object.__setattr__(self, "rotation", np.asarray(self.rotation, dtype=np.float64).reshape(3, 3))
+        object.__setattr__(self, "position",
+                           np.asarray(self.position, dtype=np.float64).reshape(3))
+        object.__setattr__(self, "rotation",
+                           np.asarray(self.rotation, dtype=np.float64).reshape(3, 3))
         if not (self.ortho_height >= 0.0 and np.isfinite(self.ortho_height)):
             raise ValueError(f"ortho_height must be >= 0 (0: perspective), got {self.ortho_height}")
         if not self.is_ortho and not (0.0 < self.fov_y < np.pi):
@@ -47,6 +52,7 @@ class Camera:
 
     @property
     def is_ortho(self):
+        """True for an orthographic camera (ortho_height > 0)."""
         return self.ortho_height > 0.0
 
     @property
@@ -58,10 +64,12 @@ class Camera:
 
     @property
     def tan_x(self):
+        """Half the window's width on the image plane (tan_y x aspect)."""
         return self.tan_y * self.aspect
 
     @property
     def shift(self):
+        """(shift_x, shift_y): the window's centre on the image plane, as an array."""
         return np.array([self.shift_x, self.shift_y], dtype=np.float64)
 
     def spread(self, depth):
@@ -85,6 +93,7 @@ class Camera:
         return v
 
     def to_world(self, view):
+        """View coordinates (x, y, depth) to world points (N, 3): the inverse of to_view."""
         v = np.array(view, dtype=np.float64, copy=True).reshape(-1, 3)
         v[:, 2] *= -1.0
         return v @ self.rotation.T + self.position
@@ -133,7 +142,8 @@ def side_planes(camera):
     a pinhole (a plane through the eye) and 0 for an orthographic camera (a box side)."""
     p = 0.0 if camera.is_ortho else 1.0
     rows = []
-    for axis, half, centre in ((0, camera.tan_x, camera.shift_x), (1, camera.tan_y, camera.shift_y)):
+    for axis, half, centre in ((0, camera.tan_x, camera.shift_x),
+                               (1, camera.tan_y, camera.shift_y)):
         for sign in (1.0, -1.0):
             a = centre + sign * half
             n = np.zeros(3)
@@ -162,7 +172,8 @@ def fit_near_far(camera, positions, support_radius, min_near_ratio=1e-6, view=No
     ``min_near_ratio`` x far (which keeps ln(f/n) finite when the eye sits inside the
     data, pinhole only); far = the largest depth any visible support reaches, at most
     camera.far. So the volume is exactly the part of the data between the clip planes, a
-    support straddling one included up to the plane. Returns (camera, mask of particles in view); unchanged when nothing is in view.
+    support straddling one included up to the plane. Returns (camera, mask of particles in
+    view); unchanged when nothing is in view.
     ``view``: camera.to_view(positions), where the caller has it already.
     """
     if camera.is_ortho:   # linear slices: no ln(f/n) to keep finite

@@ -47,6 +47,9 @@ def _slice_range(camera, extent):
 
 @dataclass(frozen=True)
 class PerspectiveGrid:
+    """A res_x x res_y x res_z grid aligned with the camera's pixel rays: slices evenly
+    spaced in log depth (pinhole) or in depth (orthographic) between near and far."""
+
     res_x: int
     res_y: int
     res_z: int
@@ -102,14 +105,17 @@ class PerspectiveGrid:
 
     # -- the mapping and its inverse ------------------------------------------------------
     def s_x(self, x, z):
+        """Grid column coordinate of view x at depth z."""
         a = np.asarray(x) / self.spread(z)
         return ((a - self.shift_x) / self.tan_x + 1.0) * (0.5 * self.res_x)
 
     def s_y(self, y, z):
+        """Grid row coordinate of view y at depth z."""
         a = np.asarray(y) / self.spread(z)
         return ((a - self.shift_y) / self.tan_y + 1.0) * (0.5 * self.res_y)
 
     def s_z(self, z):
+        """Grid slice coordinate of view depth z (log in depth, or linear if orthographic)."""
         z = np.asarray(z, dtype=np.float64)
         if self.ortho:
             return (z - self.near) / self.depth_step
@@ -127,12 +133,15 @@ class PerspectiveGrid:
         return (np.asarray(s_x) / (0.5 * self.res_x) - 1.0) * self.tan_x + self.shift_x
 
     def plane_y(self, s_y):
+        """Image-plane coordinate (y / spread) of the rays of grid row s_y."""
         return (np.asarray(s_y) / (0.5 * self.res_y) - 1.0) * self.tan_y + self.shift_y
 
     def x(self, s_x, z):
+        """View x at depth z of the rays of grid column s_x."""
         return self.plane_x(s_x) * self.spread(z)
 
     def y(self, s_y, z):
+        """View y at depth z of the rays of grid row s_y."""
         return self.plane_y(s_y) * self.spread(z)
 
     def plane_box(self, view, radius, z_lo):
@@ -163,6 +172,7 @@ class PerspectiveGrid:
         return np.stack([self.s_x(view[..., 0], z), self.s_y(view[..., 1], z), self.s_z(z)], -1)
 
     def to_view(self, s):
+        """Grid coordinates (N, 3) to view points (x, y, depth): the inverse of to_grid."""
         s = np.asarray(s, dtype=np.float64)
         z = self.depth(s[..., 2])
         return np.stack([self.x(s[..., 0], z), self.y(s[..., 1], z), z], -1)
@@ -173,6 +183,7 @@ class PerspectiveGrid:
         return self.depth(np.arange(self.res_z) + 0.5)
 
     def slice_edges(self):
+        """Depths of the res_z + 1 slice boundaries, near to far."""
         return self.depth(np.arange(self.res_z + 1))
 
     def voxel_width(self, z):

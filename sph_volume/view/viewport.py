@@ -113,4 +113,5 @@ class Refinement:
         return max(0.0, self.settle_seconds - (self._now(now) - self._changed_at))
 
     def reset(self):
+        """Forget the view and the last factor: the next redraw counts as a new view."""
         self._key = self._changed_at = self._last_factor = None

@@ -12,6 +12,23 @@ import numpy as np
 
 
 def write_exr(path, image, compression="ZIP", extra_header=None, extra_channels=None):
+    """Write ``image`` (rgba, depth, transmittance) to the EXR file ``path``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write; written under a temporary name, then renamed, so an interrupted
+        write never leaves a half file.
+    image : Image
+        Its ``rgba`` (H, W, 4), ``depth`` and ``transmittance`` (H, W) become the R, G, B,
+        A, Z and T channels (float32).
+    compression : str
+        ``"ZIP"`` or ``"NONE"``.
+    extra_header : dict, optional
+        Header entries added to (or replacing) the compression and image type.
+    extra_channels : dict, optional
+        {channel name: (H, W) array} written beside the others (e.g. column densities).
+    """
     import OpenEXR  # bundled wheel; imported here so sph_volume loads without it
 
     rgba = np.asarray(image.rgba, dtype=np.float32)

@@ -24,6 +24,8 @@ def to_srgb8(rgba_linear, background=None):
 
 
 def write_png(path, rgba8):
+    """Write an (H, W, 4) uint8 RGBA array (rows top-down, e.g. from :func:`to_srgb8`) to
+    ``path`` as an 8-bit RGBA PNG."""
     rgba8 = np.ascontiguousarray(rgba8, dtype=np.uint8)
     h, w, _ = rgba8.shape
     raw = b"".join(b"\x00" + rgba8[r].tobytes() for r in range(h))

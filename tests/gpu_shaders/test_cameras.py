@@ -99,8 +99,8 @@ def test_the_default_settings_hold_for_every_camera(cloud, kind):
     """LOD, occlusion culling and ray termination on (their bins, circles and frustum are
     the orthographic ones), through 8 (ortho) and 27 (persp) slabs so that culling runs
     (this translucent cloud gives it nothing to cull; the orthographic screen circles are
-    tested in tests/sph_volume/view/test_camera_grid.py). Measured 1.5e-3 RMS / 4.8e-2 max (persp: 2.0e-3 /
-    5.9e-2): bounds twice the perspective baseline."""
+    tested in tests/sph_volume/view/test_camera_grid.py). Measured 1.5e-3 RMS / 4.8e-2 max
+    (persp: 2.0e-3 / 5.9e-2): bounds twice the perspective baseline."""
     p, tf = cloud
     settings = RenderSettings(transfer=tf, memory_budget_mb=0.2)   # slabs, so culling runs
     rms, worst, res, _ = errors(p, camera(kind), settings)
@@ -180,13 +180,14 @@ def test_an_orthographic_image_holds_the_mass_of_a_sub_pixel_particle(h_pixels):
 
 def test_an_orthographic_iso_surface_is_the_analytic_sphere_and_shaded_by_its_normal():
     """One particle's iso-surface W = W(q h) through a shifted orthographic camera: hit
-    points on the sphere r = q h to the linear-refinement bound of tests/gpu_shaders/raycast/test_gpu_iso.py
-    (slices one voxel apart: Delta^2 / 8 max(|w''/w'| / h, 1 / r), plus the float32 grid;
-    measured 0.030 voxel, bound 0.032, a derived bound); every ray passing a voxel inside
-    the sphere hits it, none passing a voxel outside; and the shading, ambient + (1 -
-    ambient) |n . ray| with parallel rays (0, 0, 1), within 0.049 of the analytic normal's
-    (as for a pinhole: normals within 4 degrees; measured 0.031), so the gradient's voxel
-    widths and depth component are the orthographic ones."""
+    points on the sphere r = q h to the linear-refinement bound of
+    tests/gpu_shaders/raycast/test_gpu_iso.py (slices one voxel apart: Delta^2 / 8
+    max(|w''/w'| / h, 1 / r), plus the float32 grid; measured 0.030 voxel, bound 0.032, a
+    derived bound); every ray passing a voxel inside the sphere hits it, none passing a
+    voxel outside; and the shading, ambient + (1 - ambient) |n . ray| with parallel rays
+    (0, 0, 1), within 0.049 of the analytic normal's (as for a pinhole: normals within 4
+    degrees; measured 0.031), so the gradient's voxel widths and depth component are the
+    orthographic ones."""
     from sph_volume_render.sph_volume.kernels import get_kernel
     from sph_volume_render.sph_volume.particles import Particles
     from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH

@@ -54,7 +54,8 @@ def test_gpu_grid_equals_reference_at_voxel_centres(cloud, kernel):
     for c in range(2):
         err = np.abs(gpu_grid[..., c] - ref[..., c]).max() / ref[..., c].max()
         assert err < VOXEL_CENTRE_TOL, (c, err)
-    assert res.plan.n_visible == len(res.resampled) or res.plan.n_visible > 0.95 * len(res.resampled)
+    assert (res.plan.n_visible == len(res.resampled)
+            or res.plan.n_visible > 0.95 * len(res.resampled))
 
 
 def test_far_from_origin_data_resamples_like_data_at_the_origin(cloud):
@@ -71,7 +72,8 @@ def test_far_from_origin_data_resamples_like_data_at_the_origin(cloud):
 @pytest.mark.parametrize("grid_scale", [1.0, 0.5])
 def test_gpu_image_equals_cpu_raycast_of_the_gpu_grid(cloud, scaling, grid_scale):
     rho = cloud.density
-    lo, hi = (np.quantile(rho, 0.05), rho.max()) if scaling == "log" else (0.0, np.quantile(rho, 0.7))
+    lo, hi = ((np.quantile(rho, 0.05), rho.max()) if scaling == "log"
+              else (0.0, np.quantile(rho, 0.7)))
     tf = TransferFunction.preset("fire", lo, hi, scaling, unit_length=0.1)
     settings = RenderSettings(transfer=tf, grid_scale=grid_scale)
     res = render(cloud, view_camera(), 40, 30, settings, keep_grid=True)
@@ -185,7 +187,8 @@ def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
     volume) = the particle's mass, for h from 1e-4 to 4 voxels. Sub-voxel particles are
     widened to one voxel, whose lattice sum holds the mass to 0.2%; we allow 0.5% (the
     grid's voxels are not exactly cubic and the particle is placed off the voxel centres).
-    (Voxel averaging keeps the mass without widening: tests/gpu_shaders/resample/test_gpu_footprint.py.)"""
+    (Voxel averaging keeps the mass without widening:
+    tests/gpu_shaders/resample/test_gpu_footprint.py.)"""
     cam = Camera.look_at((0.0, -10.0, 0.0), (0, 0, 0), fov_y=np.radians(30), near=1e-3, far=1e3)
     voxel = 2 * 10 * np.tan(np.radians(15)) / 32
     rng = np.random.default_rng(int(h_voxels * 1e4) + 1)

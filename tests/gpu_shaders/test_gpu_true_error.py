@@ -111,10 +111,10 @@ def test_voxel_averaging_is_exact_under_a_linear_transfer_function(phantom):
     each pixel's ray is exact up to the ray rule's quadrature (3-node Gauss on these
     slices, 0.5 h deep): measured 2.6e-6 RMS, 5.6e-6 max on the Phantom window (1.5e-6 /
     4.9e-6 with the float64 table it replaced), where point sampling (on the automatic
-    slices) is 5.7e-6 / 2.8e-5 ("area" would show the
-    box-filtered picture under 2 px, which the pixel-centre reference does not). Under the log table above, averaging before the
-    table costs instead: 8.0e-4 RMS vs 2.7e-4 (why point is the default; docs in
-    sph_volume/settings.py)."""
+    slices) is 5.7e-6 / 2.8e-5 ("area" would show the box-filtered picture under 2 px,
+    which the pixel-centre reference does not). Under the log table above, averaging
+    before the table costs instead: 8.0e-4 RMS vs 2.7e-4 (why point is the default; docs
+    in sph_volume/settings.py)."""
     p, camera, tf = phantom
     linear = TransferFunction(linear_extinction_table(), 0.0, 3.0 * float(p.density.max()),
                               "linear", tf.unit_length / 20)

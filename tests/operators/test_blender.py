@@ -7,7 +7,6 @@ from tests.blender_scene import CLOUD_PARTICLES, add_camera, bpy, empty_scene, s
 import sph_volume_render as ext
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.operators.api import camera_from_scene, render_settings
-from sph_volume_render.sph_volume.view.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.write.exr import read_exr
 from sph_volume_render.sph_volume.io.npz import write_npz
@@ -56,7 +55,8 @@ def test_import_creates_one_object_and_a_bad_file_creates_none(registered, cloud
     objs = list(scene.objects)
     assert len(objs) == 1 and objs[0].type == "EMPTY"
     s = objs[0].sph_volume
-    assert s.is_dataset and s.n_particles == CLOUD_PARTICLES and "temperature" in s.fields.split(",")
+    assert (s.is_dataset and s.n_particles == CLOUD_PARTICLES
+            and "temperature" in s.fields.split(","))
     bad = tmp_path / "bad.npz"
     bad.write_bytes(cloud_file.read_bytes()[:500])     # truncated
     with pytest.raises(RuntimeError, match="bad.npz"):  # the operator's ERROR report
@@ -198,7 +198,8 @@ def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, mo
     """A fresh cache folder: the first session builds the hierarchy exactly once and stores
     one entry for this file's content; the next session (memory caches gone) builds
     nothing and loads that entry. Every route to a build is counted (the cache's own, the
-    dataset layer's and the LOD selection's fallback), so a bypassed cache or a skipped LOD fails."""
+    dataset layer's and the LOD selection's fallback), so a bypassed cache or a skipped LOD
+    fails."""
     import json
 
     from sph_volume_render.operators import datasets
@@ -252,7 +253,8 @@ def test_panel_settings_reach_the_renderer(registered, cloud_file):
     bpy.ops.sph_volume.import_file(filepath=str(cloud_file))
     obj = scene.objects[0]
     s = obj.sph_volume
-    s.mode, s.iso_values, s.memory_budget_mb, s.normalise = "hybrid", (2.0, 0.0, 5.0, 0.0), 8.0, True
+    s.mode, s.iso_values, s.memory_budget_mb, s.normalise = ("hybrid", (2.0, 0.0, 5.0, 0.0),
+                                                             8.0, True)
     s.occlusion_transmittance, s.min_footprint_voxels, s.lod_threshold = 0.01, 0.5, 2.0
     rs = render_settings(obj, dataset_particles(obj))
     assert (rs.mode, list(rs.iso_values), rs.memory_budget_mb, rs.normalise) == \

@@ -36,7 +36,8 @@ def test_zip_bundles_wheels_for_every_platform_and_python(built_zip):
                 assert any(w.startswith(f"wheels/{package}-") and py in w
                            and all(t in w for t in platform)
                            for w in wheels), (package, py, platform)
-    assert "blender_manifest.toml" in names and "gpu_shaders/glsl/raycast/raycast_frag.glsl" in names
+    assert ("blender_manifest.toml" in names
+            and "gpu_shaders/glsl/raycast/raycast_frag.glsl" in names)
     assert not any(n.startswith(("tests/", ".venv", "tools/")) for n in names)
 
 

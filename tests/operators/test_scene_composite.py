@@ -164,7 +164,8 @@ def test_render_animation_composites_every_frame(extension, ball_file, tmp_path)
     own = next(n for n in tree.nodes if n.bl_idname == "CompositorNodeRLayers"
                and n.scene == scene)
     file_output_node(tree, tmp_path, "passes_", {
-        "Scene": own.outputs["Image"], "Volume": tree.nodes[scene_composite.LAYERS_NODE].outputs["Image"]})
+        "Scene": own.outputs["Image"],
+        "Volume": tree.nodes[scene_composite.LAYERS_NODE].outputs["Image"]})
     s = scene.render.image_settings
     s.file_format, s.color_depth, s.color_mode = "OPEN_EXR", "32", "RGBA"
     scene.render.filepath = str(tmp_path / "frame_")

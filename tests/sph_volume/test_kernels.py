@@ -78,7 +78,8 @@ def test_partial_column_closed_form_is_the_line_integral(name):
         knots = [np.sqrt(max(kn * kn - beta * beta, 0.0)) for kn in k.knots()]
         # (also at beta x 1, 10, 100: the integrand's near-kink at the closest point)
         ends = sorted({0.0, end, *[min(s, end) for s in knots + [beta, 10 * beta, 100 * beta]]})
-        quad = sum(0.5 * (b - a) * np.sum(wts * k.w(np.hypot(beta, 0.5 * (b - a) * x + 0.5 * (a + b))))
+        quad = sum(0.5 * (b - a)
+                   * np.sum(wts * k.w(np.hypot(beta, 0.5 * (b - a) * x + 0.5 * (a + b))))
                    for a, b in zip(ends[:-1], ends[1:]))
         assert abs(k.partial_column(beta, u) - quad) <= 1e-13 * k.w(0.0)
         assert k.partial_column(beta, -u) == -k.partial_column(beta, u)

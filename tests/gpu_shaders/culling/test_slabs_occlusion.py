@@ -79,7 +79,8 @@ def test_a_particle_is_culled_only_when_all_it_covers_is_opaque():
 
 def test_screen_circle_bounds_the_projected_sphere():
     rng = np.random.default_rng(4)
-    view = np.column_stack([rng.uniform(-2, 2, 200), rng.uniform(-2, 2, 200), rng.uniform(1, 9, 200)])
+    view = np.column_stack([rng.uniform(-2, 2, 200), rng.uniform(-2, 2, 200),
+                            rng.uniform(1, 9, 200)])
     R = rng.uniform(0.05, 0.8, 200)
     tx, ty, w, h = 0.5, 0.4, 80, 64
     cx, cy, r = screen_circles(view, R, PerspectiveGrid(w, h, 1, tx, ty, 1.0, 9.0), w, h)

@@ -108,9 +108,9 @@ def test_the_grid_holds_the_mass_of_particles_a_third_of_a_pixel_wide_or_more(ke
 @pytest.mark.parametrize("h_voxels,tol", [(1.0, 2e-2), (1.5, 3e-3), (3.0, 1e-3)])
 def test_one_ray_per_pixel_holds_the_mass_to_the_lattice_sum(kernel, depth, h_voxels, tol):
     """footprint="average" (one ray per pixel above 0.4 px): the grid's integral is m / rho
-    to the kernel's lattice sum across the image plane. Measured up to 1.0e-2 at 1 px (Wendland; 4e-4
-    cubic), 1.3e-3 at 1.5 px, 4.6e-4 at 3 px. (Between 0.4 and 1 px the lattice sum of one
-    isolated particle is off by up to 30%: what "area" is for.)"""
+    to the kernel's lattice sum across the image plane. Measured up to 1.0e-2 at 1 px
+    (Wendland; 4e-4 cubic), 1.3e-3 at 1.5 px, 4.6e-4 at 3 px. (Between 0.4 and 1 px the
+    lattice sum of one isolated particle is off by up to 30%: what "area" is for.)"""
     res, _, _ = one_particle(h_voxels, depth, kernel, seed=int(h_voxels * 1e4) + int(depth),
                              rule="average")
     assert abs(grid_integral(res.grid, res.read_grid()[..., 1]) / VOLUME - 1.0) <= tol
@@ -123,8 +123,8 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
     """footprint="average" (one ray per pixel), from half a voxel up to particles 30 to 1000
     voxels wide whose supports hold the eye: every pixel's column, also off-axis, equals its
     ray's analytic one. With the automatic slice depth the segments are 0.3-0.6 h long
-    (Gauss, 3 nodes) or far shorter (2 nodes, midpoint). Measured, relative to the central column, up
-    to 5.9e-6 (0.5-3 voxels; 1.5e-5 at 1 and 2 voxels) and 7.2e-6 (30-1000 voxels); bound
+    (Gauss, 3 nodes) or far shorter (2 nodes, midpoint). Measured, relative to the central
+    column, up to 5.9e-6 (0.5-3 voxels; 1.5e-5 at 1 and 2 voxels) and 7.2e-6 (30-1000 voxels); bound
     2e-5."""
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=7, rule="average")
     assert not res.plan.mass_share.any()   # one ray per pixel

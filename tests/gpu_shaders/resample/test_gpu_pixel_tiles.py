@@ -1,10 +1,12 @@
-"""Pixel masses computed once per particle into the frame's atlas (gpu_shaders/resample/pixel_tiles_plan.py)
-give the grid that computing them in every pair's fragments gives.
+"""Pixel masses computed once per particle into the frame's atlas
+(gpu_shaders/resample/pixel_tiles_plan.py) give the grid that computing them in every pair's
+fragments gives.
 
 The two paths share the pixel-mass GLSL and the boxes (from the CPU in float64), not the
 way a texel finds its particle and pixel: comparing the grids checks the atlas's slots and
 tiles. That the boxes hold every pixel with mass, and the accuracy of the pixel masses
-themselves, is tests/gpu_shaders/resample/test_gpu_footprint.py's (the image holds the mass to 4e-6)."""
+themselves, is tests/gpu_shaders/resample/test_gpu_footprint.py's (the image holds the mass
+to 4e-6)."""
 import dataclasses
 
 import numpy as np

@@ -1,5 +1,6 @@
-"""The pixel-mass pairs grouped into blocks of slices (gpu_shaders/resample/mass_blocks_plan.py): every
-pair drawn once, in its own slice, and every block's slices added back into the slab."""
+"""The pixel-mass pairs grouped into blocks of slices
+(gpu_shaders/resample/mass_blocks_plan.py): every pair drawn once, in its own slice, and
+every block's slices added back into the slab."""
 import numpy as np
 import pytest
 

@@ -118,9 +118,11 @@ def test_bounds_hold_the_support_of_everything_below(steps):
     eps = 1e-12
     for k in range(h.n_nodes):
         r = slice(h.rep_start[k], h.rep_end[k])
-        assert np.all(x[r] - rad[r, None] >= lo[k] - eps) and np.all(x[r] + rad[r, None] <= hi[k] + eps)
+        assert (np.all(x[r] - rad[r, None] >= lo[k] - eps)
+                and np.all(x[r] + rad[r, None] <= hi[k] + eps))
         o = slice(h.orig_start[k], h.orig_end[k])            # every original of the subtree
-        assert np.all(x[o] - rad[o, None] >= lo[k] - eps) and np.all(x[o] + rad[o, None] <= hi[k] + eps)
+        assert (np.all(x[o] - rad[o, None] >= lo[k] - eps)
+                and np.all(x[o] + rad[o, None] <= hi[k] + eps))
         c = slice(h.child_start[k], h.child_start[k] + h.child_count[k])
         assert np.all(lo[c] >= lo[k]) and np.all(hi[c] <= hi[k])
     assert drift(h0, h) > 1.0             # the particles did move apart from their leaves

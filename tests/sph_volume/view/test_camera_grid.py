@@ -29,6 +29,7 @@ def test_mapping_matches_the_papers_formulas():
     x, y, z = 0.3, -0.2, 7.0
     k = g.res_x / 2
     assert np.isclose(g.s_x(x, z), (x / (z * cam.tan_x) + 1) * k, rtol=1e-14)
+    assert np.isclose(g.s_y(y, z), (y / (z * cam.tan_y) + 1) * (g.res_y / 2), rtol=1e-14)
     m = g.res_y / (2 * cam.tan_y) * np.log(g.far / g.near)
     assert np.isclose(g.s_z(z), m * np.log(z / g.near) / np.log(g.far / g.near), rtol=1e-12)
     assert np.isclose(m, g.res_z, rtol=1e-9)  # far was moved to the last slice's edge
