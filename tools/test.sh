@@ -9,6 +9,8 @@ cd "$(dirname "$0")/.."
 bash tools/setup.sh || exit 1
 lvp_icd=${SPH_VOLUME_LVP_ICD:-$(ls /usr/share/vulkan/icd.d/lvp_icd*.json 2>/dev/null | head -1)}
 status=0
+echo "=== ruff (pyproject.toml) ==="
+.venv-py313/bin/ruff check . || status=1
 run() {   # run ENV BACKEND ICD [pytest args]
   local env=$1 backend=$2 icd=$3; shift 3
   echo "=== tests with $env ($("$env/bin/python" -c 'import sys; print(sys.version.split()[0])')) on $backend ==="
