@@ -121,13 +121,13 @@ def fit_grid(positions, support_radii, camera, width, height, settings, depth_sc
 
 
 def render(particles, camera, width, height, settings=None, keep_grid=False, hierarchy=None,
-           stop_depth=None, column_density=False):
+           stop_depth=None, column_density=False, grid=None):
     """One frame of one dataset: ``render_layers`` with a single layer.
 
     keep_grid: also read back every slab's core slices into ``RenderResult.grid_values``
     (tests and benchmarks; costs a read-back per slice)."""
     return render_layers([Layer(particles, settings, hierarchy)], camera, width, height,
-                         stop_depth, column_density, keep_grid)
+                         stop_depth, column_density, keep_grid, grid)
 
 
 @dataclass
@@ -169,7 +169,7 @@ def _shared_grid(prepared, camera, width, height, frame, depth_scale):
 
 
 def render_layers(layers, camera, width, height, stop_depth=None, column_density=False,
-                  keep_grid=False):
+                  keep_grid=False, grid=None):
     """Several datasets (``Layer``s, up to layers.MAX_LAYERS) in one frame, resampled into
     grids that share the slices of one PerspectiveGrid and mixed slice by slice
     (emission-absorption: optical depths add, emission weighted by each one's).
@@ -179,7 +179,9 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
     ``stop_depth``: (height, width) top-down view depths (Blender's Z pass) where rays end;
     >= 1e9 or inf for no surface. ``column_density``: also each dataset's field integrated
     along the pixel-centre ray up to the stop or the far end (RenderResult.column_density);
-    occlusion culling is then off and termination stops only the colour."""
+    occlusion culling is then off and termination stops only the colour. ``grid``: a
+    PerspectiveGrid to resample into as it is, its near and far not fitted to the data
+    (a bake's world-aligned box: gpu_shaders/bake.py); it must match the camera."""
     check_layers(layers)
     stop = stop_depths(stop_depth, width, height)
     # the image decides the aspect; the camera's vertical field of view is kept
@@ -192,7 +194,10 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
     prepared = [_prepare(layer, camera, chosen, detail)
                 for layer, chosen in zip(layers, selections)]
     t_select = time.perf_counter()
-    cam, grid = _shared_grid(prepared, camera, width, height, frame, detail.depth_scale)
+    if grid is None:
+        cam, grid = _shared_grid(prepared, camera, width, height, frame, detail.depth_scale)
+    else:
+        cam = camera.with_clip(grid.near, grid.far)
     for p in prepared:
         p.plan = plan_splats(p.resampled, p.settings.field, cam, grid, p.kernel,
                              p.settings.footprint, drop_uncovered=SPEED.drop_uncovered)

@@ -1,0 +1,257 @@
+"""Bake a dataset's SPH field to OpenVDB files, and the Volume object that shows them, so
+that Cycles and EEVEE light, shadow and scatter it (issue 31).
+
+The values come from gpu_shaders/bake.py (the field averaged over each world-aligned
+voxel); this module writes them with Blender's bundled ``openvdb`` module, one file per
+time step, each under a temporary name and then renamed (an interrupted bake leaves no
+partial file, and a re-run skips the steps already written), and makes or updates the
+Volume object and its Principled Volume material from the dataset's transfer function."""
+from __future__ import annotations
+
+import os
+from typing import Iterator, Optional, Sequence
+
+import bpy
+import numpy as np
+
+from ..gpu_shaders.bake import voxel_averages
+from ..sph_volume.errors import SPHVolumeError
+from ..sph_volume.kernels import get_kernel
+from ..sph_volume.write.voxel_box import VoxelBox, default_voxel_size, voxel_box
+from .datasets import dataset_particles, open_series
+
+#: Velocity components a file may carry (readers name them so), baked as one vec3 grid.
+VELOCITY = ("vx", "vy", "vz")
+#: Voxels below this fraction of a grid's peak are inactive (sparse files; background 0).
+DEFAULT_TOLERANCE = 1e-6
+#: Custom property of a Volume object: the dataset object it shows.
+SOURCE_KEY = "sph_volume_source"
+
+
+def openvdb_module():
+    """Blender's bundled ``openvdb`` (the bpy module exposes it on request, 4.4 and up)."""
+    expose = getattr(bpy.utils, "expose_bundled_modules", None)
+    if expose is not None:
+        expose()
+    try:
+        import openvdb
+    except ImportError:
+        try:
+            import pyopenvdb as openvdb   # Blender before 4.4 named it so
+        except ImportError:
+            raise SPHVolumeError("this Blender has no openvdb Python module; "
+                                 "OpenVDB bakes need Blender 4.4 or later") from None
+    return openvdb
+
+
+def bake_frames(obj: bpy.types.Object, scene: bpy.types.Scene,
+                frames: Optional[Sequence[int]]) -> list[int]:
+    """The frames to bake: ``frames``, else every step's first frame of a series, else the
+    scene's current frame."""
+    if frames is not None:
+        return [int(f) for f in frames]
+    s = obj.sph_volume
+    if s.series:
+        series = open_series(s)
+        return [series.frame_for_step(i) for i in range(len(series))]
+    return [scene.frame_current]
+
+
+def file_for_frame(filepath: str, frame: int, many: bool) -> str:
+    """The .vdb path of ``frame``: ``filepath`` itself for one frame; for a sequence its
+    stem + the frame number (4 digits, as Blender's volume sequences read them)."""
+    path = bpy.path.abspath(filepath)
+    root, ext = os.path.splitext(path)
+    ext = ext or ".vdb"
+    if not many:
+        return root + ext
+    return f"{root.rstrip('_')}_{frame:04d}{ext}"
+
+
+def bake_box(particles, kernel: str, voxel_size: Optional[float],
+             camera_pixel: Optional[float]) -> VoxelBox:
+    """The world box of whole voxels that holds every particle's support."""
+    support = get_kernel(kernel).support
+    lo, hi = particles.bounds(support)
+    voxel = voxel_size or default_voxel_size(lo, hi, camera_pixel)
+    return voxel_box(lo, hi, voxel)
+
+
+def nearest_pixel(scene: bpy.types.Scene, particles) -> Optional[float]:
+    """A pixel's footprint (world units) at the nearest particle the scene camera sees,
+    or None without a camera or with nothing in view."""
+    from .api import camera_from_scene, scene_resolution
+    if scene.camera is None:
+        return None
+    width, height = scene_resolution(scene)
+    camera = camera_from_scene(scene, width, height)
+    view = camera.to_view(particles.positions)
+    ahead = view[:, 2] > 0
+    if not ahead.any():
+        return None
+    nearest = float(view[ahead, 2].min()) if not camera.is_ortho else 1.0
+    return float(camera.voxel_width(nearest, height))
+
+
+def field_grids(particles, box: VoxelBox, fields: Sequence[str], kernel: str,
+                normalise: bool) -> dict[str, np.ndarray]:
+    """Each asked scalar field averaged over the voxels, and ``velocity`` (nx, ny, nz, 3),
+    the kernel-weighted mean velocity, where the particles carry vx, vy, vz."""
+    grids = {}
+    for name in fields:
+        particles.scalar(name)    # a clear error naming the field when the file lacks it
+        grids[name] = voxel_averages(particles, box, name, kernel,
+                                     normalise=normalise and name != "density")
+    if all(c in particles.fields for c in VELOCITY):
+        grids["velocity"] = np.stack([voxel_averages(particles, box, c, kernel,
+                                                     normalise=True) for c in VELOCITY], -1)
+    return grids
+
+
+def write_vdb(path: str, grids: dict[str, np.ndarray], box: VoxelBox,
+              tolerance: float = DEFAULT_TOLERANCE) -> None:
+    """One .vdb of float grids (and a vec3 ``velocity``), voxel (i, j, k) of each array at
+    index box.first + (i, j, k), a linear transform of the box's voxel size. Written to a
+    temporary name in the same folder, then renamed: never a partial file at ``path``."""
+    vdb = openvdb_module()
+    out = []
+    for name, values in grids.items():
+        grid = vdb.Vec3SGrid() if values.ndim == 4 else vdb.FloatGrid()
+        grid.name = name
+        peak = float(np.abs(values).max()) if values.size else 0.0
+        grid.copyFromArray(np.ascontiguousarray(values, np.float32), ijk=box.first,
+                           tolerance=tolerance * peak)
+        grid.transform = vdb.createLinearTransform(voxelSize=box.voxel)
+        grid.gridClass = vdb.GridClass.FOG_VOLUME if values.ndim == 3 else grid.gridClass
+        out.append(grid)
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    temporary = f"{path}.part{os.getpid()}"
+    try:
+        vdb.write(temporary, grids=out)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
+def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Scene,
+                      voxel_size: Optional[float] = None,
+                      fields: Sequence[str] = ("density",),
+                      frames: Optional[Sequence[int]] = None,
+                      skip_existing: bool = True) -> Iterator[dict]:
+    """Bake one frame at a time; yields {'frame', 'file', 'skipped', 'voxel_size', 'shape',
+    'active'} after each (stop between two: every yielded file is whole)."""
+    todo = bake_frames(obj, scene, frames)
+    original = scene.frame_current
+    try:
+        for frame in todo:
+            path = file_for_frame(filepath, frame, len(todo) > 1)
+            if skip_existing and os.path.exists(path):
+                yield {"frame": frame, "file": path, "skipped": True}
+                continue
+            if scene.frame_current != frame:
+                scene.frame_set(frame)
+            particles = dataset_particles(obj, frame)
+            s = obj.sph_volume
+            box = bake_box(particles, s.kernel, voxel_size,
+                           None if voxel_size else nearest_pixel(scene, particles))
+            grids = field_grids(particles, box, fields, s.kernel, s.normalise)
+            write_vdb(path, grids, box)
+            yield {"frame": frame, "file": path, "skipped": False, "voxel_size": box.voxel,
+                   "shape": box.shape, "grids": sorted(grids)}
+    finally:
+        if scene.frame_current != original:
+            scene.frame_set(original)
+
+
+def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
+                 scene: Optional[bpy.types.Scene] = None, voxel_size: Optional[float] = None,
+                 fields: Sequence[str] = ("density",), frames: Optional[Sequence[int]] = None,
+                 skip_existing: bool = True, volume_object: bool = True) -> dict:
+    """Bake ``obj``'s SPH field to OpenVDB and show it in the scene.
+
+    Parameters
+    ----------
+    filepath : the .vdb path (a sequence gets ``<stem>_<frame>.vdb`` beside it).
+    obj : the dataset object (default: the active one, or the scene's only dataset).
+    voxel_size : world units; None: about a pixel at the nearest particle the scene camera
+        sees, coarse enough for at most 256^3 voxels.
+    fields : scalar fields, one float grid each (a vec3 ``velocity`` comes with vx, vy, vz).
+    frames : scene frames (default: every step of a series, else the current frame).
+    skip_existing : keep files already written (resumes an interrupted bake).
+    volume_object : make or update the Volume object and its material.
+
+    Returns
+    -------
+    dict with ``files``, ``written``, ``skipped``, ``voxel_size``, ``shape`` and
+    ``volume`` (the Volume object, or None).
+    """
+    from .api import find_dataset
+    scene = scene or bpy.context.scene
+    obj = find_dataset(scene, obj)
+    info = list(iter_bake_openvdb(filepath, obj, scene, voxel_size, fields, frames,
+                                  skip_existing))
+    done = [i for i in info if not i["skipped"]]
+    volume = show_volume(obj, scene, [i["file"] for i in info], [i["frame"] for i in info]) \
+        if volume_object else None
+    return {"files": [i["file"] for i in info], "written": [i["file"] for i in done],
+            "skipped": [i["file"] for i in info if i["skipped"]],
+            "voxel_size": done[0]["voxel_size"] if done else None,
+            "shape": done[0]["shape"] if done else None, "volume": volume}
+
+
+def show_volume(obj: bpy.types.Object, scene: bpy.types.Scene, files: Sequence[str],
+                frames: Sequence[int]) -> bpy.types.Object:
+    """The Volume object on the baked files (made once per dataset, updated after), mapped to
+    the dataset's frames, with a material from its transfer function."""
+    vol_obj = next((o for o in scene.objects if o.get(SOURCE_KEY) == obj.name
+                    and o.type == "VOLUME"), None)
+    if vol_obj is None:
+        data = bpy.data.volumes.new(f"{obj.name} volume")
+        vol_obj = bpy.data.objects.new(f"{obj.name} volume", data)
+        vol_obj[SOURCE_KEY] = obj.name
+        scene.collection.objects.link(vol_obj)
+    volume = vol_obj.data
+    volume.filepath = files[0]
+    volume.is_sequence = len(files) > 1
+    if volume.is_sequence:
+        first, last = min(frames), max(frames)
+        volume.frame_start = first
+        volume.frame_offset = first - 1        # file number = scene frame
+        volume.frame_duration = last - first + 1
+        volume.sequence_mode = "EXTEND"
+        link_held_frames(files, frames)
+    volume.grids.load()
+    from .volume_material import volume_material
+    material = volume_material(obj, scene, vol_obj.name)
+    if volume.materials:
+        volume.materials[0] = material
+    else:
+        volume.materials.append(material)
+    return vol_obj
+
+
+def link_held_frames(files: Sequence[str], frames: Sequence[int]) -> None:
+    """A series whose steps last several frames: the frames between two steps get links to
+    the step's file (Blender's volume sequence wants one file per frame)."""
+    order = sorted(zip(frames, files))
+    for (frame, path), (following, _) in zip(order, order[1:] + [(order[-1][0] + 1, None)]):
+        root = path[: -len(f"{frame:04d}.vdb")]
+        for held in range(frame + 1, following):
+            target = f"{root}{held:04d}.vdb"
+            if os.path.lexists(target):
+                os.remove(target)
+            try:
+                os.link(path, target)
+            except OSError:
+                import shutil
+                shutil.copyfile(path, target)
+
+
+def estimate(obj: bpy.types.Object, scene: bpy.types.Scene,
+             voxel_size: Optional[float] = None) -> tuple[VoxelBox, float]:
+    """(box, MiB of one dense float grid) a bake of the current frame would make."""
+    particles = dataset_particles(obj)
+    box = bake_box(particles, obj.sph_volume.kernel, voxel_size,
+                   None if voxel_size else nearest_pixel(scene, particles))
+    return box, box.voxels * 4 / 2 ** 20

@@ -1,0 +1,77 @@
+"""The world-aligned voxel box an OpenVDB bake fills (pure maths; the bake itself is
+gpu_shaders/bake.py, the file and the Blender objects operators/bake.py).
+
+Voxel (i, j, k) is the cube [origin + (i, j, k) * voxel, origin + (i + 1, j + 1, k + 1) *
+voxel); its value is the SPH field averaged over that cube. OpenVDB's linear transform of
+voxel size ``voxel`` puts index (i, j, k) at world (i, j, k) * voxel, the cube's centre, so
+the box's origin is a whole number of voxels away from the world's: ``first`` is the index
+of the box's first voxel, and index space is world / voxel - 0.5."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SPHVolumeError
+
+#: Voxels a bake may hold without the user asking for it (float32 each: 512 MiB).
+MAX_VOXELS = 512 ** 3
+
+
+@dataclass(frozen=True)
+class VoxelBox:
+    """``shape`` = (nx, ny, nz) voxels of side ``voxel`` from index ``first`` (i, j, k)."""
+
+    first: tuple[int, int, int]
+    shape: tuple[int, int, int]
+    voxel: float
+
+    @property
+    def lo(self) -> np.ndarray:
+        """World corner of the first voxel (its lower faces)."""
+        return (np.asarray(self.first, np.float64) - 0.5) * self.voxel
+
+    @property
+    def hi(self) -> np.ndarray:
+        """World corner opposite ``lo``."""
+        return self.lo + np.asarray(self.shape, np.float64) * self.voxel
+
+    @property
+    def voxels(self) -> int:
+        """How many voxels the box holds."""
+        return int(np.prod(self.shape))
+
+    def centres(self, axis: int) -> np.ndarray:
+        """World coordinates of the voxel centres along ``axis`` (0, 1, 2)."""
+        return (self.first[axis] + np.arange(self.shape[axis])) * self.voxel
+
+
+def voxel_box(lo, hi, voxel: float, max_voxels: int = MAX_VOXELS) -> VoxelBox:
+    """The smallest box of whole voxels (on the world lattice of ``voxel``) that holds the
+    world box [lo, hi]; a clear error when it would hold more than ``max_voxels``."""
+    voxel = float(voxel)
+    if not (np.isfinite(voxel) and voxel > 0.0):
+        raise SPHVolumeError(f"voxel size must be a positive number, got {voxel}")
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    first = np.floor(lo / voxel + 0.5).astype(np.int64)
+    stop = np.ceil(hi / voxel + 0.5).astype(np.int64)
+    shape = np.maximum(stop - first, 1)
+    count = int(np.prod(shape.astype(np.float64)))
+    if count > max_voxels:
+        raise SPHVolumeError(
+            f"a bake at voxel size {voxel:g} would hold {count:,} voxels "
+            f"({' x '.join(str(int(n)) for n in shape)}), over the limit of {max_voxels:,}: "
+            "choose a larger voxel size")
+    return VoxelBox(tuple(int(v) for v in first), tuple(int(v) for v in shape), voxel)
+
+
+def default_voxel_size(lo, hi, nearest_pixel: float | None = None,
+                       max_voxels: int = 256 ** 3) -> float:
+    """A voxel size a user need not think about: about a pixel's footprint at the nearest
+    visible particles (``nearest_pixel``, world units) when a camera sees the data, never
+    finer than ``max_voxels`` over the box [lo, hi] allows."""
+    extent = np.maximum(np.asarray(hi, np.float64) - np.asarray(lo, np.float64), 1e-30)
+    coarsest = float(np.prod(extent) / max_voxels) ** (1.0 / 3.0)
+    if nearest_pixel is None or not np.isfinite(nearest_pixel) or nearest_pixel <= 0.0:
+        return coarsest
+    return max(float(nearest_pixel), coarsest)
