@@ -53,7 +53,7 @@ def bake_frames(obj: bpy.types.Object, scene: bpy.types.Scene,
     s = obj.sph_volume
     if s.series:
         series = open_series(s)
-        return [series.frame_for_step(i) for i in range(len(series))]
+        return sorted({int(round(series.frame_for_step(i))) for i in range(len(series))})
     return [scene.frame_current]
 
 
@@ -119,8 +119,9 @@ def write_vdb(path: str, grids: dict[str, np.ndarray], box: VoxelBox,
         grid = vdb.Vec3SGrid() if values.ndim == 4 else vdb.FloatGrid()
         grid.name = name
         peak = float(np.abs(values).max()) if values.size else 0.0
+        cut = tolerance * peak
         grid.copyFromArray(np.ascontiguousarray(values, np.float32), ijk=box.first,
-                           tolerance=tolerance * peak)
+                           tolerance=(cut, cut, cut) if values.ndim == 4 else cut)
         grid.transform = vdb.createLinearTransform(voxelSize=box.voxel)
         grid.gridClass = vdb.GridClass.FOG_VOLUME if values.ndim == 3 else grid.gridClass
         out.append(grid)

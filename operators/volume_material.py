@@ -73,7 +73,8 @@ def volume_material(obj: bpy.types.Object, scene: bpy.types.Scene,
     function and field."""
     tf = baked_transfer(obj)
     material = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    material.use_nodes = True
+    if bpy.app.version < (5, 0, 0):   # (always node-based from Blender 5)
+        material.use_nodes = True
     tree = material.node_tree
     tree.nodes.clear()
     links = tree.links
