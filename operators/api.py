@@ -379,3 +379,6 @@ def render_animation(directory_or_pattern: Union[str, os.PathLike],
         if wm is not None:
             wm.progress_end()
     return out
+
+
+from .bake import bake_openvdb  # noqa: E402,F401  (the scripting API's bake)

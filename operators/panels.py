@@ -2,6 +2,34 @@
 import bpy
 
 from ..gpu_shaders.device.capabilities import cached_capabilities
+from ..sph_volume.errors import SPHVolumeError
+from .bake import estimate
+
+
+_estimates = {}   # (dataset, frame, voxel size, camera pose) -> the line (panels redraw often)
+
+
+def bake_estimate(context):
+    """"Bake: nx x ny x nz voxels of 0.02, 120 MiB" for the current frame (or why not)."""
+    scene, obj = context.scene, context.object
+    camera = scene.camera
+    key = (obj.name, obj.sph_volume.filepath, scene.frame_current,
+           scene.sph_volume.vdb_voxel_size, tuple(map(tuple, obj.matrix_world)),
+           tuple(map(tuple, camera.matrix_world)) if camera else None)
+    if key not in _estimates:
+        if len(_estimates) > 64:
+            _estimates.clear()
+        _estimates[key] = _estimate_line(obj, scene)
+    return _estimates[key]
+
+
+def _estimate_line(obj, scene):
+    try:
+        box, mib = estimate(obj, scene, scene.sph_volume.vdb_voxel_size or None)
+    except (SPHVolumeError, OSError, ValueError) as exc:
+        return f"Bake: {exc}"
+    shape = " x ".join(str(n) for n in box.shape)
+    return f"Bake: {shape} voxels of {box.voxel:.3g}, {mib:,.0f} MiB a dense grid"
 
 
 class SPHVOLUME_PT_dataset(bpy.types.Panel):
@@ -81,6 +109,13 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         op = col.operator("sph_volume.render_animation", icon="RENDER_ANIMATION")
         op.skip_existing = scene.skip_existing
         col.prop(scene, "column_density_pass")
+        col.separator()
+        col.prop(scene, "vdb_output")
+        col.prop(scene, "vdb_voxel_size")
+        col.prop(scene, "vdb_fields")
+        col.label(text=bake_estimate(context), icon="INFO")
+        col.operator("sph_volume.bake_openvdb", icon="VOLUME_DATA")
+        col.operator("sph_volume.volume_to_mesh", icon="MESH_DATA")
         col.separator()
         if scene.composite_scene is None:
             col.operator("sph_volume.composite_enable", icon="NODE_COMPOSITING")

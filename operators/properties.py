@@ -167,6 +167,20 @@ class SPHVolumeScene(bpy.types.PropertyGroup):
         description="Render a Column Density pass per dataset: its field integrated along "
                     "each pixel's ray (field x length), for quantitative maps. Turns "
                     "occlusion culling off (hidden particles still add to the column)")
+    vdb_output: StringProperty(
+        name="OpenVDB", default="//sph_vdb/volume.vdb", subtype="FILE_PATH",
+        description="OpenVDB file of a bake (a series gets one per step: volume_0001.vdb, "
+                    "...). Each is written whole (temporary name, then renamed); files "
+                    "already there are kept, so a re-run resumes")
+    vdb_voxel_size: FloatProperty(
+        name="Voxel Size", default=0.0, min=0.0, precision=4, unit="LENGTH",
+        description="Voxel side of the bake in world units. 0 = about a pixel at the "
+                    "nearest particle the scene camera sees, never more than 256^3 voxels. "
+                    "Halving it gives 8x the voxels, memory and bake time")
+    vdb_fields: StringProperty(
+        name="Fields", default="density",
+        description="Scalar fields to bake, comma-separated, one grid each (velocity comes "
+                    "as a vector grid when the file has one)")
     composite_scene: PointerProperty(
         type=bpy.types.Scene, name="Volume Scene",
         description="Companion scene that renders this scene's SPH volume with the SPH Volume "

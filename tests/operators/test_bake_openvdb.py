@@ -154,3 +154,28 @@ def test_a_write_that_fails_half_way_leaves_no_file(registered, tmp_path, monkey
     out = bake_openvdb(str(target), obj, scene, voxel_size=0.05)
     assert out["written"] == [str(target)]
     assert vdb.readAll(str(target))[0][0].activeVoxelCount() > 0
+
+
+def test_the_panel_button_bakes_and_the_estimate_names_the_voxels(registered, tmp_path):
+    """The operator (background: at once) writes the scene's OpenVDB path and shows the
+    Volume object; the panel's line names the box the bake makes at that voxel size."""
+    from sph_volume_render.operators.panels import bake_estimate
+    empty_scene()
+    scene, obj = imported(one_particle_file(tmp_path / "one.npz", [0.0, 0.0, 0.0]))
+    scene.sph_volume.vdb_output = str(tmp_path / "panel.vdb")
+    scene.sph_volume.vdb_voxel_size = 0.05
+    bpy.context.view_layer.objects.active = obj
+
+    class Context:
+        pass
+    context = Context()
+    context.scene, context.object = scene, obj
+    line = bake_estimate(context)
+    assert bpy.ops.sph_volume.bake_openvdb() == {"FINISHED"}
+    assert (tmp_path / "panel.vdb").exists()
+    grid = openvdb_module().readAll(str(tmp_path / "panel.vdb"))[0][0]
+    (i0, j0, k0), (i1, j1, k1) = grid.evalActiveVoxelBoundingBox()
+    shape = [int(v) for v in line.split(": ")[1].split(" voxels")[0].split(" x ")]
+    assert all(a <= s for a, s in zip((i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1), shape))
+    assert "of 0.05" in line
+    assert any(o.get(bake.SOURCE_KEY) == obj.name for o in scene.objects)
