@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the GPU context)
+from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_grids_in_float32,
+                               assert_same_hits, assert_same_in_float32, image_roundings)
 
 from sph_volume_render.gpu_shaders.render import Layer, render, render_layers
 from sph_volume_render.sph_volume.view.camera import Camera
@@ -135,18 +137,30 @@ def test_a_stop_plane_inside_the_clouds(scene):
     assert rms <= 5e-3 and worst <= 8e-2
     unstopped = render_layers(layers, camera, W, H).image.rgba
     assert rgb_errors(unstopped, ref)[0] > 0.05
-    assert np.array_equal(unstopped[:, :W // 4], res.image.rgba[:, :W // 4])
+    # the left quarter (no surface) composites the same slices without and with the
+    # STOP_DEPTH shader variant: to float32 rounding (image_roundings, 8 per slice)
+    assert_same_in_float32(unstopped[:, :W // 4], res.image.rgba[:, :W // 4],
+                           image_roundings(res.grid), what="no surface, no stop")
     hit = res.image.depth < 1e9
     assert hit.any() and np.all(res.image.depth[hit] <= stop[hit] * (1 + 1e-6))
 
 
 def test_no_surface_is_no_stop(scene):
+    """A stop beyond everything composites the same slices as none, but through the
+    STOP_DEPTH shader variant (which a GPU's compiler may round apart): the images to
+    float32 rounding, res_z slices of SLICE_ROUNDINGS (image_roundings); the depths are
+    slice centres, the same but where a ray's T passes within that bound of 1/2."""
     layers, camera = scene
-    plain = render_layers(layers, camera, W, H).image
+    plain_res = render_layers(layers, camera, W, H)
+    plain = plain_res.image
+    roundings = image_roundings(plain_res.grid)
     for far in (np.inf, 1e10):
         stopped = render_layers(layers, camera, W, H, stop_depth=np.full((H, W), far)).image
-        assert np.array_equal(stopped.rgba, plain.rgba)
-        assert np.array_equal(stopped.depth, plain.depth)
+        assert_same_in_float32(stopped.rgba, plain.rgba, roundings, what=f"rgba, stop {far}")
+        assert_same_in_float32(stopped.transmittance, plain.transmittance, roundings,
+                               what=f"transmittance, stop {far}")
+        assert_same_depths(stopped.depth, plain.depth, stopped.transmittance,
+                           plain.transmittance, roundings * EPS32, what=f"depth, stop {far}")
 
 
 def frame_settings(layers, **changes):
@@ -163,7 +177,9 @@ def slab_budget(slices, datasets=2):
 def test_datasets_share_the_slab_budget_and_slabs_change_nothing(scene):
     """A budget of 12 slices for two datasets: 6 each per slab, 4 of them its own and a
     ghost either side (pre-integration reads the neighbours); measured bit-identical to
-    the one-slab image on llvmpipe and lavapipe (the same sums in the same order)."""
+    the one-slab image on llvmpipe and lavapipe (the same sums in the same order); the
+    bounds, 1e-6 of the image and of the column density's peak, leave a hardware GPU room
+    to round the passes apart."""
     layers, camera = scene
     whole = render_layers(layers, camera, W, H, column_density=True)
     sliced = render_layers(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
@@ -243,21 +259,36 @@ alone = SlabResampler(plans[1], grid, kernel, depth, layered=True).resample(
     SlabPairs(plans[1].pairs).pairs, 0)
 from sph_volume_render.gpu_shaders.device.textures import layer_framebuffer, read_layers
 single = read_layers([layer_framebuffer(alone, k) for k in range(depth)], 24, 18, 2)
-same = np.array_equal(grids[0], grids[1]) and np.array_equal(grids[0][1], single)
 massive = np.mean(plans[1].mass_share[plans[1].pairs[:, 0].astype(int)] > 0)
-print("SAME" if same and grids[0].max() > 0 and massive > 0.5 else "DIFFERENT", massive,
-      flush=True)
+# compared in the test (tests.gpu_helpers' float32 bounds: the test's own imports)
+np.savez(os.path.join(os.path.dirname(os.path.abspath(__file__)), "shared.npz"),
+         layered=grids[0], per_slice=grids[1], single=single, pairs0=plans[0].pairs,
+         pairs1=plans[1].pairs)
+print("GRIDS", massive, flush=True)
 os._exit(0)
 """
 
 
 def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_path):
     """Two datasets splatted into one 2D-array slab, dataset d from layer d x depth on,
-    through gl_Layer and through per-slice attachments: the same layers bit for bit, and
-    the second dataset's layers equal its own texture's. (A fresh process, as in
-    test_gpu_slabs.py: the per-slice path forced on OpenGL spoils later engine renders.)"""
+    through gl_Layer and through per-slice attachments: the same layers, and the second
+    dataset's layers equal its own texture's (bit for bit on llvmpipe; elsewhere to float32
+    rounding, PAIR_ROUNDINGS per pair of a voxel's slice, of that slice's peak: the paths
+    draw the same pairs in the same order, but another vertex path or scratch layout may
+    round apart). (A fresh process, as in test_gpu_slabs.py: the per-slice path forced on
+    OpenGL spoils later engine renders.)"""
     stdout, stderr = run_in_fresh_process(tmp_path, SHARED_FALLBACK_SCRIPT, "shared.py")
-    assert "SAME" in stdout, stdout[-2000:] + stderr[-2000:]
+    lines = [line.split() for line in stdout.splitlines() if line.startswith("GRIDS")]
+    assert len(lines) == 1, stdout[-2000:] + stderr[-2000:]
+    assert float(lines[0][1]) > 0.5      # the second dataset's pairs: mostly pixel masses
+    saved = np.load(tmp_path / "shared.npz")
+    layered, per_slice = saved["layered"], saved["per_slice"]
+    assert layered[0].max() > 0 and layered[1].max() > 0
+    for d in (0, 1):
+        assert_same_grids_in_float32(layered[d], per_slice[d], saved[f"pairs{d}"],
+                                     what=f"dataset {d}: layered against per-slice")
+    assert_same_grids_in_float32(layered[1], saved["single"], saved["pairs1"],
+                                 what="dataset 1: shared slab against its own texture")
 
 
 @pytest.mark.parametrize("mode", ["iso", "hybrid"])
@@ -271,7 +302,8 @@ def test_iso_surfaces_behind_the_stop_are_not_drawn(scene, mode):
     camera = replace(camera, near=1.0)
     gas = layers[0].particles
     settings = RenderSettings(mode=mode, iso_values=[float(np.median(gas.density))], **EXACT)
-    whole = render(gas, camera, W, H, settings).image
+    whole_res = render(gas, camera, W, H, settings)
+    whole = whole_res.image
     hit = whole.depth < 1e9
     stop = np.where(hit, whole.depth * (1 - 1e-4), np.inf)
     cut = render(gas, camera, W, H, settings, stop_depth=stop).image
@@ -279,8 +311,10 @@ def test_iso_surfaces_behind_the_stop_are_not_drawn(scene, mode):
     assert hit.sum() > 20
     assert np.all(cut.depth[cut.depth < 1e9] <= stop[cut.depth < 1e9])
     assert cut.rgba[..., 3][hit].mean() < 0.5 * whole.rgba[..., 3][hit].mean()
-    assert np.array_equal(cut.rgba[~hit], whole.rgba[~hit])
-    assert none.rgba.max() == 0.0
+    # no surface there: the same slices, with and without the STOP_DEPTH shader variant
+    assert_same_in_float32(cut.rgba[~hit], whole.rgba[~hit], image_roundings(whole_res.grid),
+                           what="pixels without a surface")
+    assert none.rgba.max() == 0.0    # (exact: every ray stops before its first slice)
 
 
 # -- one particle: closed forms -------------------------------------------------------------
@@ -435,8 +469,10 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
                           column_density=True)
     # measured 4e-7 (RGBA), 1.5e-7 of the depth, 1.4e-5 of the peak (columns: float32)
     assert np.abs(named.image.rgba - moved.image.rgba).max() < 1e-5
-    hit = named.image.depth < 1e9
-    assert hit.any() and np.array_equal(hit, moved.image.depth < 1e9)
+    # (a pixel may hit on one side only where both T lie within the RGBA bound of 1/2)
+    hit = assert_same_hits(named.image.depth, moved.image.depth, named.image.transmittance,
+                           moved.image.transmittance, 1e-5)
+    assert hit.any()
     assert np.abs(named.image.depth - moved.image.depth)[hit].max() <= 1e-5 * stop.max()
     assert np.abs(named.column_density - 1.5 ** 3 * moved.column_density).max() <= \
         1e-4 * named.column_density.max()

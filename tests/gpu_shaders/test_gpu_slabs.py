@@ -2,11 +2,14 @@
 
 Slabs change only where the work happens: every voxel is still the float32 sum of the same
 particles' weights, so the grid is equal to float rounding (same pairs, same order within a
-slice) and the image to the compositing rounding (IMAGE_TOL, see test_gpu_render.py)."""
+slice: bit for bit on llvmpipe; a hardware GPU's compiler may round each path apart, so
+tests.gpu_helpers bounds it by counted float32 roundings) and the image to the compositing
+rounding (IMAGE_TOL, see test_gpu_render.py)."""
 import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the GPU context)
+from tests.gpu_helpers import assert_same_depths, assert_same_grids_in_float32
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.view.camera import Camera
@@ -43,10 +46,14 @@ def test_many_slabs_render_what_one_slab_renders(cloud):
     many = render(cloud, camera(), 32, 24, settings(cloud, memory_budget_mb=7 * per_slice / 2**20),
                   keep_grid=True)
     assert one.stats["slabs"] == 1 and many.stats["slabs"] == -(-one.grid.res_z // 5)
-    assert np.array_equal(one.grid_values, many.grid_values)
+    # each voxel: at most its slice's pairs, PAIR_ROUNDINGS each, of the slice's peak
+    assert_same_grids_in_float32(one.grid_values, many.grid_values, one.plan.pairs)
     assert np.abs(one.image.rgba - many.image.rgba).max() < IMAGE_TOL
     assert np.abs(one.image.transmittance - many.image.transmittance).max() < IMAGE_TOL
-    assert np.array_equal(one.image.depth, many.image.depth)
+    # DVR depths are slice centres: the same, but where a ray's T passes within IMAGE_TOL
+    # of 1/2 at a slice edge (it may then cross a slice earlier or later)
+    assert_same_depths(one.image.depth, many.image.depth, one.image.transmittance,
+                       many.image.transmittance, IMAGE_TOL)
 
 
 def test_one_slice_per_slab_still_renders_the_same_image(cloud):
@@ -129,8 +136,11 @@ for particles, max_slices in ((cloud, 40), (small, 200)):
         tex = SlabResampler(plan, grid, kernel, grid.res_z, layered=layered).resample(pairs, 0)
         grids.append(np.stack([read_pixels(layer_framebuffer(tex, k), 24, 18, 2)
                                for k in range(grid.res_z)]))
-    same = grids[0].max() > 0 and np.array_equal(grids[0], grids[1])
-    print("SAME" if same else "DIFFERENT", f"slices {grid.res_z}",
+    # compared in the test (tests.gpu_helpers' float32 bounds: the test's own imports)
+    name = "small" if particles is small else "cloud"
+    np.savez(os.path.join(os.path.dirname(os.path.abspath(__file__)), name + ".npz"),
+             layered=grids[0], per_slice=grids[1], pairs=pairs)
+    print("GRIDS", name, f"slices {grid.res_z}",
           f"mass {np.mean(plan.mass_share[plan.pairs[:, 0].astype(int)] > 0):.2f}", flush=True)
 os._exit(0)
 """
@@ -139,13 +149,20 @@ os._exit(0)
 def test_per_slice_fallback_resamples_the_same_grid_as_layered_rendering(tmp_path):
     """Backends whose self-test finds no working gl_Layer (Metal's Python shaders) get one
     single-layer attachment of the 2D-array slab per slice; the pairs and their order per
-    slice are the same, so the sums are bit for bit the same.
+    slice are the same, so the sums are the same (bit for bit on llvmpipe) but for float32
+    rounding, which another vertex path may do apart: at most PAIR_ROUNDINGS per pair of a
+    voxel's slice, of that slice's peak (tests.gpu_helpers).
 
     Run in a fresh process: forcing the fallback on OpenGL and then rendering through a
     RenderEngine's own GPU context in the same process gave empty engine renders
     (seen with bpy 4.5 and 5.3 on llvmpipe; on OpenGL the fallback is never chosen)."""
     stdout, stderr = run_in_fresh_process(tmp_path, FALLBACK_SCRIPT, "fallback.py")
-    lines = [line.split() for line in stdout.splitlines() if "SAME" in line or "DIFF" in line]
-    assert [line[0] for line in lines] == ["SAME", "SAME"], stdout[-2000:] + stderr[-2000:]
+    lines = [line.split() for line in stdout.splitlines() if line.startswith("GRIDS")]
+    assert [line[1] for line in lines] == ["cloud", "small"], stdout[-2000:] + stderr[-2000:]
+    for name in ("cloud", "small"):
+        saved = np.load(tmp_path / f"{name}.npz")
+        assert saved["layered"].max() > 0, name
+        assert_same_grids_in_float32(saved["layered"], saved["per_slice"], saved["pairs"],
+                                     what=f"{name}: layered against per-slice")
     # the sub-pixel cloud's pairs are mostly pixel masses, over many scratch windows
-    assert float(lines[1][-1]) > 0.5 and int(lines[1][2]) > 100, stdout[-2000:]
+    assert float(lines[1][-1]) > 0.5 and int(lines[1][3]) > 100, stdout[-2000:]

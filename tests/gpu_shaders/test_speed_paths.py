@@ -1,10 +1,16 @@
 """The speed paths of issue 14 (gpu_shaders.render.SPEED) give the images they replace.
 
-Skipping work that adds exactly nothing must give bit-identical images, depths,
-transmittances and column densities: empty slabs left out, rays looping only over their
-tile's occupied slices, pairs whose quad covers no pixel centre dropped. Culling changes
-the image by less than its threshold (occlusion.py); the GPU-reduced opacity map equals the
-CPU one at its levels exactly. Each test also counts that the skipped work was skipped."""
+Skipping work that adds exactly nothing through the same shaders must give bit-identical
+images, depths, transmittances, column densities and grids: empty slabs left out (their
+pass would return its input), pairs whose quad covers no pixel centre dropped and quads
+without the margin (their fragments are discarded or add 0.0). Rays looping only over their
+tile's occupied slices (column_ranges) run another ray-casting shader variant (RANGES): the
+same slices add the same values, but a GPU's compiler may round that variant apart, so its
+images agree to float32 rounding (tests.gpu_helpers: image_roundings, depths within it) and
+its grid, resampled by the same shaders, bit for bit. Culling changes the image by less than
+its threshold (occlusion.py); the GPU-reduced opacity map equals the CPU one at its levels
+exactly (maxima of the same float32 values round nothing). Each test also counts that the
+skipped work was skipped."""
 import contextlib
 from dataclasses import fields, replace
 
@@ -12,6 +18,8 @@ import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_in_float32,
+                               image_roundings)
 
 from sph_volume_render.gpu_shaders import render as render_mod
 from sph_volume_render.gpu_shaders.culling.opacity import FIRST_LEVEL, TILE, OpacityTiles
@@ -67,12 +75,27 @@ def settings(tf, **kw):
     return RenderSettings(**dict(EXACT, transfer=tf, memory_budget_mb=10 * PER_SLICE_MB, **kw))
 
 
-def same(a, b):
+def same(a, b, variants=False):
+    """The same image, bit for bit where both renders ran the same shaders (``variants``
+    False: the skipped work added exactly 0.0); where one ran the RANGES variant, to
+    float32 rounding: every ray composites at most res_z slices (image_roundings), and a
+    depth is a slice centre or an iso crossing interpolated from the same grid values (a
+    few roundings of the depth), but where T passes within that bound of 1/2."""
     for name in ("rgba", "depth", "transmittance"):
         # (finite: a zero-gradient iso crossing once gave a NaN normal in the hybrid scene)
         assert np.isfinite(getattr(a.image, name)).all(), name
-        assert np.array_equal(getattr(a.image, name), getattr(b.image, name)), name
+        if not variants:
+            assert np.array_equal(getattr(a.image, name), getattr(b.image, name)), name
+    if variants:
+        roundings = image_roundings(a.grid)
+        assert_same_in_float32(a.image.rgba, b.image.rgba, roundings, what="rgba")
+        assert_same_in_float32(a.image.transmittance, b.image.transmittance, roundings,
+                               what="transmittance")
+        peak = max(a.image.transmittance.max(), b.image.transmittance.max())
+        assert_same_depths(a.image.depth, b.image.depth, a.image.transmittance,
+                           b.image.transmittance, roundings * EPS32 * peak)
     if a.column_density is not None:
+        # (column density keeps every slice: never the RANGES variant)
         assert np.array_equal(a.column_density, b.column_density)
 
 
@@ -90,7 +113,9 @@ def test_each_skip_gives_the_same_image(two_clumps, mode, switch):
         off = render(cloud, camera(), W, H, settings(tf, **mode), keep_grid=True)
     with paths(**{switch: True}):
         on = render(cloud, camera(), W, H, settings(tf, **mode), keep_grid=True)
-    same(on, off)
+    same(on, off, variants=switch == "column_ranges")
+    # every switch resamples the same pairs through the same shaders (ranges only change
+    # the ray caster; the dropped pairs and the margin's fragments add 0.0): bit for bit
     assert np.array_equal(on.grid_values, off.grid_values)
     s, s0 = on.stats, off.stats
     if switch == "skip_empty_slabs":   # the gap between the clumps is neither drawn nor cast
@@ -118,7 +143,8 @@ def test_all_skips_with_stop_depth_column_density_and_two_datasets(two_clumps):
             off = render_layers(layers, camera(), W, H, stop, columns)
         with paths(**{k: True for k in SKIPS}):
             on = render_layers(layers, camera(), W, H, stop, columns)
-        same(on, off)
+        # without column density the ranges (another shader variant) are on
+        same(on, off, variants=not columns)
         # column density keeps every slice of every ray (the ranges are off for it)
         assert on.stats["ray_ranges"] is (not columns)
         assert on.stats["slabs_resampled"] < off.stats["slabs_resampled"] or columns
@@ -131,7 +157,7 @@ def test_ranges_also_hold_when_the_grid_is_coarser_than_the_image(two_clumps):
         off = render(cloud, camera(), W, H, s)
     with paths(column_ranges=True):
         on = render(cloud, camera(), W, H, s)
-    same(on, off)
+    same(on, off, variants=True)
 
 
 def test_the_gpu_opacity_tiles_equal_the_cpu_mipmap():
@@ -198,7 +224,8 @@ def test_culling_ends_after_a_step_that_culls_nothing_new(wall_and_cloud):
         ends = render(scene, camera(), W, H, cull_settings(tf, 1e-3))
     assert every.stats["cull_steps"] == every.stats["slabs_cast"] - 1
     assert ends.stats["cull_steps"] < every.stats["cull_steps"]
-    # here the steps left out would have culled nothing that still had pairs to draw
+    # here the steps left out would have culled nothing that still had pairs to draw: the
+    # same pairs through the same shaders (a cull step only reads), so bit for bit
     assert ends.stats["pairs_drawn"] == every.stats["pairs_drawn"]
     assert np.array_equal(ends.image.rgba, every.image.rgba)
 
@@ -212,7 +239,7 @@ def test_nothing_opaque_costs_only_the_reduction(two_clumps):
     with paths():
         ref = render(cloud, camera(), W, H, replace(s, occlusion_transmittance=0.0))
     assert res.stats["particles_culled"] == 0 and res.stats["cull_steps"] > 0
-    same(res, ref)
+    same(res, ref)   # (the same pairs and shaders: culling steps only read the image)
 
 
 def test_dropped_pairs_cover_no_pixel_centre(two_clumps):
@@ -261,4 +288,4 @@ def test_ranges_reach_every_slice_a_ray_reads(monkeypatch, grid_scale):
         on = render(few, camera(), W, H, s)
     assert on.stats["ray_ranges"]
     assert (off.image.rgba[..., 3] > 0).mean() > 0.1     # the surface covers part of the view
-    same(on, off)
+    same(on, off, variants=True)

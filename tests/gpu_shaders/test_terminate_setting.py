@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
+from tests.gpu_helpers import assert_same_in_float32, image_roundings
 
 from sph_volume_render.operators.api import render_dataset, render_settings
 from sph_volume_render.operators.datasets import dataset_particles
@@ -54,16 +55,23 @@ def test_the_panel_draws_it(registered, cloud_file):
 def test_the_setting_reaches_the_render(registered, cloud_file):
     # off, no ray stops; at 0.5 a ray stops once less than half the light gets through, so
     # the images differ where the exact image is more than half opaque and nowhere else
+    # (but for float32 rounding: TERMINATE_TRANSMITTANCE is compiled into the shader, so the
+    # two are different shader variants, which a GPU's compiler may round apart)
     scene, obj = imported(cloud_file)
     set_resolution(scene, 16, 12)
     add_camera(scene, (0.5, -5.0, 1.0), (0.0, 0.0, 0.0))
     obj.sph_volume.lod_threshold = 0.0
     obj.sph_volume.unit_length = 0.02            # opaque enough for rays to stop
     obj.sph_volume.terminate_transmittance = 0.0
-    exact = render_dataset(scene, obj)[0].image.rgba
+    res = render_dataset(scene, obj)[0]
+    exact = res.image.rgba
     obj.sph_volume.terminate_transmittance = 0.5
     stopped = render_dataset(scene, obj)[0].image.rgba
     opaque = exact[..., 3] > 0.5 + 1e-3
     assert opaque.sum() >= 5, exact[..., 3].max()
     assert np.abs(stopped - exact)[opaque].max() > 1e-4
-    assert np.array_equal(stopped[exact[..., 3] < 0.4], exact[exact[..., 3] < 0.4])
+    # rays that never stop composite the same res_z slices in both variants: image_roundings
+    # (8 per slice) of the peak of those pixels (their running values never exceed it)
+    light = exact[..., 3] < 0.4
+    assert_same_in_float32(stopped[light], exact[light], image_roundings(res.grid),
+                           what="pixels that never stop")

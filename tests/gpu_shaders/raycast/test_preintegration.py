@@ -46,7 +46,8 @@ def test_segment_means_integrate_the_table(t_a, t_b):
 
 def test_a_flat_segment_is_the_table_rule():
     """Where the field does not change along a segment the pre-integrated rule is the
-    table's own (``add``), to the bit: images of flat fields do not move."""
+    table's own (``add``), to the bit: images of flat fields do not move. (Exact: one CPU
+    code path, NumPy in float64; the flat branch evaluates add's very expressions.)"""
     tf = fire(0.0, 2.0, unit=0.3)
     values = np.linspace(0.0, 2.5, 64)
     a, b = FrontToBack(values.shape, tf), FrontToBack(values.shape, tf)
