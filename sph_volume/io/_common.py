@@ -164,7 +164,8 @@ def make_particles(path, positions, h, mass, density, fields=None, attributes=No
     attrs = dict(attributes or {})
     warnings = list(attrs.get("warnings", [])) + check_plausible(
         path, pos, cols["smoothing_length"], cols["mass"],
-        {k: fname(k) for k in ("smoothing_length", "mass")})
+        {k: fname(k) for k in ("positions", "smoothing_length", "mass", "density")},
+        density=cols["density"])
     if warnings:
         attrs["warnings"] = warnings
     try:

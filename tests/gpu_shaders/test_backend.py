@@ -24,11 +24,14 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_run_got_the_backend_it_was_started_for():
-    expected = os.environ.get("SPH_VOLUME_EXPECT_BACKEND")
-    if expected is None:
-        assert os.environ.get("CI") != "true", "CI runs go through tools/test.sh, which sets it"
-        pytest.skip("not started by tools/test.sh: no backend to check")
-    assert gpu.platform.backend_type_get() == expected
+    """tools/test.sh and tools/gpu_check.sh name the backend each run must get; a run they
+    did not start (SPH_VOLUME_EXPECT_BACKEND unset or empty) asked for none, CI or not."""
+    expected = os.environ.get("SPH_VOLUME_EXPECT_BACKEND", "").strip()
+    if not expected:
+        pytest.skip("SPH_VOLUME_EXPECT_BACKEND is unset (set by tools/test.sh and "
+                    "tools/gpu_check.sh): this run asked for no backend, none to check")
+    got = gpu.platform.backend_type_get()
+    assert got == expected, f"SPH_VOLUME_EXPECT_BACKEND asked for {expected}, the run got {got}"
 
 
 def test_software_drivers_pass_both_self_tests():

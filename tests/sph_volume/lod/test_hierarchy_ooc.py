@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from sph_volume.view.camera import Camera
-from sph_volume.lod.hierarchy import HierarchySettings
+from sph_volume.lod.hierarchy import HierarchySettings, build
 from sph_volume.lod.out_of_core import Forest, build_forest, plan_buckets
+from sph_volume.lod.select import select
+from sph_volume.particles import Particles
 from tests.sph_volume.lod.test_hierarchy import random_cloud
 
 RTOL = 1e-12
@@ -143,3 +145,183 @@ def test_a_forest_opens_past_the_soft_open_file_limit(forest_dir):
     code, out = _open_forest_under(forest_dir, 64, 64)
     assert code != 0
     assert f"{forest_dir}: memory-mapping the forest needs" in out
+
+
+# -- every record is its own particle's (issue 16 review) ---------------------------------
+# The tests above check totals, the set of positions and the field names: a scatter or a
+# column write that moved one column against the others (a particle carrying another's
+# mass, h, density or fields) passed them all. Here every original record is matched to
+# its input particle by position and each of its columns compared, and the forest's view
+# compared with one in-memory hierarchy of the same particles (select(build(...))).
+TAGGED_FIELDS = ("temperature", "vx", "index")
+
+
+def tagged(cloud):
+    """The cloud as the float32 columns hold it (float64 again), with a third field
+    ``index`` = the particle's input row (exact in float32 below 2^24): every column of
+    every particle is its own, and ``index`` is unique."""
+    f32 = lambda a: np.asarray(a, dtype=np.float32).astype(np.float64)  # noqa: E731
+    fields = {k: f32(cloud.fields[k]) for k in ("temperature", "vx")}
+    fields["index"] = np.arange(len(cloud), dtype=np.float64)
+    return Particles(f32(cloud.positions), f32(cloud.smoothing_length), f32(cloud.mass),
+                     f32(cloud.density), fields)
+
+
+@pytest.fixture(scope="module")
+def tagged_cloud(cloud):
+    return tagged(cloud)
+
+
+@pytest.fixture(scope="module")
+def tagged_forest_dir(tagged_cloud, tmp_path_factory):
+    """The tagged cloud's forest: many buckets (3000 of 20000), many chunks (1777 rows),
+    so that rows cross chunks and buckets on their way."""
+    src = tmp_path_factory.mktemp("tagged_columns")
+    p = tagged_cloud
+    np.save(src / "positions.npy", p.positions.astype(np.float32))
+    for name in ("smoothing_length", "mass", "density"):
+        np.save(src / f"{name}.npy", getattr(p, name).astype(np.float32))
+    for name in TAGGED_FIELDS:
+        np.save(src / f"{name}.npy", p.fields[name].astype(np.float32))
+    out = tmp_path_factory.mktemp("tagged_forest")
+    build_forest(src, out, max_bucket=MAX_BUCKET, level=4, chunk=1777,
+                 settings=HierarchySettings(max_leaf_size=32))
+    return out
+
+
+def columns(p):
+    """name -> (N,) column of a Particles: the three base columns and every field."""
+    out = {name: getattr(p, name) for name in ("smoothing_length", "mass", "density")}
+    out.update(p.fields)
+    return out
+
+
+def assert_records_are_their_inputs(q, ref):
+    """Every particle of ``q`` is a particle of ``ref`` found by its position, and every
+    column of it equals that particle's: exact, as an original's record is the input's
+    float32 values copied (no arithmetic). Returns the input rows of ``q``."""
+    assert set(q.fields) == set(ref.fields)
+    key = lambda p: np.lexsort(p.positions.T[::-1])  # noqa: E731  (sort rows by x, y, z)
+    rk = key(ref)
+    rpos = ref.positions[rk]
+    assert len(np.unique(rpos, axis=0)) == len(ref)          # a position names one particle
+    qpos = q.positions
+    # rows of ref with q's positions: binary search on the sorted rows, via a view of
+    # each row as one void scalar (byte order is no order; equality is all that is used)
+    void = np.dtype((np.void, 3 * 8))
+    rv = np.ascontiguousarray(rpos).view(void).ravel()
+    qv = np.ascontiguousarray(qpos).view(void).ravel()
+    sorter = np.argsort(rv)
+    at = sorter[np.searchsorted(rv, qv, sorter=sorter).clip(0, len(rv) - 1)]
+    found = rv[at] == qv
+    assert found.all(), f"{(~found).sum()} of {len(q)} positions are no input particle's"
+    rows = rk[at]
+    assert len(np.unique(rows)) == len(rows)                 # no particle twice
+    want = columns(ref)
+    for name, got in columns(q).items():
+        wrong = np.flatnonzero(got != want[name][rows])
+        assert len(wrong) == 0, (f"{name}: {len(wrong)} of {len(q)} records carry another "
+                                 f"particle's value (first at {wrong[0]})")
+    return rows
+
+
+def test_the_tagged_columns_can_tell_particles_apart(tagged_cloud):
+    """The comparisons below can fail: each column varies from particle to particle (a
+    column moved against the positions changes almost every record) and ``index`` is
+    unique."""
+    n = len(tagged_cloud)
+    for name, col in columns(tagged_cloud).items():
+        assert len(np.unique(col)) > 0.99 * n, name
+    assert np.array_equal(np.unique(tagged_cloud.fields["index"]), np.arange(n))
+
+
+def test_every_original_record_in_the_forest_is_its_own_particles(tagged_cloud,
+                                                                  tagged_forest_dir):
+    forest = Forest.open(tagged_forest_dir)
+    assert len(forest.hierarchies) > 6
+    parts = [h.originals() for h in forest.hierarchies]
+    q = Particles(np.concatenate([p.positions for p in parts]),
+                  np.concatenate([p.smoothing_length for p in parts]),
+                  np.concatenate([p.mass for p in parts]),
+                  np.concatenate([p.density for p in parts]),
+                  {k: np.concatenate([p.fields[k] for p in parts]) for k in TAGGED_FIELDS})
+    rows = assert_records_are_their_inputs(q, tagged_cloud)
+    assert np.array_equal(np.sort(rows), np.arange(len(tagged_cloud)))     # each once
+    assert np.array_equal(q.fields["index"], rows)
+
+
+def test_full_resolution_view_is_the_input_and_the_in_memory_selection(tagged_cloud,
+                                                                        tagged_forest_dir):
+    """Threshold 0 over a view of everything: the forest's particles (Forest.particles,
+    the path a render takes) and those of one in-memory hierarchy of the same particles
+    are both the input exactly, record by record."""
+    camera = camera_on_everything()
+    forest = Forest.open(tagged_forest_dir)
+    q = forest.particles(forest.select(camera, 64, 0.0))
+    mem = select(build(tagged_cloud, HierarchySettings(max_leaf_size=32)), camera, 64, 0.0)
+    for p in (q, mem.particles()):
+        rows = assert_records_are_their_inputs(p, tagged_cloud)
+        assert np.array_equal(np.sort(rows), np.arange(len(tagged_cloud)))
+
+
+def integrals(p, absolute=False):
+    """What every merge keeps (hierarchy.py, "Merging rule"), summed over the items of a
+    view: mass, volume m / rho, the mass moment m x (3), and each field's integral A V
+    (``absolute``: of |A|, the scale of a sum whose terms cancel, such as vx's)."""
+    v = p.mass / p.density
+    a = np.abs if absolute else np.asarray
+    return np.concatenate([[p.mass.sum(), v.sum()], p.mass @ p.positions,
+                           [a(p.fields[k]) @ v for k in TAGGED_FIELDS]])
+
+
+#: Largest difference of the integrals below from the input's, relative to the sum of
+#: the terms' magnitudes (a field such as vx sums to near 0): measured 3.1e-15 for the
+#: forest and 2.0e-15 for the in-memory hierarchy (the merges' and sums' float64 rounding
+#: over 20000 items); bound about 3x that. Records moved to other particles changed them by
+#: 1e-3 to 5e-3 (scatter reordering the positions only; one field's column rolled by one).
+INTEGRAL_RTOL = 1e-14
+
+
+@pytest.mark.parametrize("threshold", [1.0, 1e9])
+def test_merged_view_of_everything_keeps_what_the_in_memory_hierarchy_keeps(
+        tagged_cloud, tagged_forest_dir, threshold):
+    """A view of everything at LOD thresholds that merge: the forest's buckets and one
+    in-memory hierarchy merge differently (other trees, other bins), but every merge keeps
+    mass, volume, mass moment and the field integrals, so both equal the input's. A record
+    moved to another particle keeps the totals but not the moments m x or A V."""
+    camera = camera_on_everything()
+    forest = Forest.open(tagged_forest_dir)
+    sels = forest.select(camera, 64, threshold)
+    q = forest.particles(sels)
+    mem = select(build(tagged_cloud, HierarchySettings(max_leaf_size=32)), camera, 64,
+                 threshold)
+    pm = mem.particles()
+    assert len(q) < 0.9 * len(tagged_cloud) > len(pm)         # merged (measured: 79%, 78%)
+    assert sum(s.n_represented for s in sels) == mem.n_represented == len(tagged_cloud)
+    want = integrals(tagged_cloud)
+    scale = integrals(tagged_cloud, absolute=True)
+    for got in (integrals(q), integrals(pm)):
+        err = np.abs(got - want) / scale
+        assert err.max() < INTEGRAL_RTOL, (err.max(), err)
+
+
+def test_a_partial_view_selects_every_particle_it_touches_as_in_memory(tagged_cloud,
+                                                                       tagged_forest_dir):
+    """A view of part of the cloud at full resolution (culls 23% of it): the
+    forest's and the in-memory hierarchy's selections both hold every particle whose
+    support touches the frustum, each record its own particle's; they differ only in
+    particles outside it that their (different) culled boxes keep."""
+    from tests.sph_volume.lod.test_hierarchy import cameras, touches_frustum
+    camera = cameras()[2]
+    forest = Forest.open(tagged_forest_dir)
+    q = forest.particles(forest.select(camera, 32, 0.0))
+    mem = select(build(tagged_cloud, HierarchySettings(max_leaf_size=32)), camera, 32, 0.0)
+    touching = np.flatnonzero(touches_frustum(camera, tagged_cloud))
+    assert 0 < len(touching) and len(q) < 0.9 * len(tagged_cloud) > len(mem.particles())
+    chosen = []
+    for p in (q, mem.particles()):
+        rows = assert_records_are_their_inputs(p, tagged_cloud)
+        assert np.isin(touching, rows).all()
+        chosen.append(rows)
+    differ = np.setxor1d(*chosen)
+    assert not np.isin(differ, touching).any()
