@@ -108,10 +108,18 @@ def field_grids(particles, box: VoxelBox, fields: Sequence[str], kernel: str,
     return grids
 
 
+def blender_cell_offset() -> float:
+    """Where this Blender reads a voxel's value, in voxels from its index: 0 as OpenVDB does
+    (Blender 5.3, measured), 0.5 (the cube from index (i, j, k) to (i, j, k) + 1) in Blender
+    4.5 (measured; 5.0-5.2 taken as 5.3). Measured by the bake in Cycles against our column
+    density, tests/operators/test_bake_cycles.py."""
+    return 0.5 if bpy.app.version < (5, 0, 0) else 0.0
+
+
 def write_vdb(path: str, grids: dict[str, np.ndarray], box: VoxelBox,
               tolerance: float = DEFAULT_TOLERANCE) -> None:
     """One .vdb of float grids (and a vec3 ``velocity``), voxel (i, j, k) of each array at
-    index box.first + (i, j, k), a linear transform of the box's voxel size. Written to a
+    index box.first + (i, j, k), centred at world index x voxel (OpenVDB's convention). Written to a
     temporary name in the same folder, then renamed: never a partial file at ``path``."""
     vdb = openvdb_module()
     out = []
@@ -145,6 +153,8 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
     todo = bake_frames(obj, scene, frames)
     original = scene.frame_current
     try:
+        if voxel_size is None:   # one voxel size for the whole sequence (the first step's)
+            voxel_size = sequence_voxel_size(obj, scene, todo[0])
         for frame in todo:
             path = file_for_frame(filepath, frame, len(todo) > 1)
             if skip_existing and os.path.exists(path):
@@ -163,6 +173,22 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
     finally:
         if scene.frame_current != original:
             scene.frame_set(original)
+
+
+def sequence_voxel_size(obj: bpy.types.Object, scene: bpy.types.Scene, frame: int) -> float:
+    """The automatic voxel size at ``frame`` (the whole sequence is baked with it, so every
+    file's voxels line up and one Volume object places them all)."""
+    if scene.frame_current != frame:
+        scene.frame_set(frame)
+    particles = dataset_particles(obj, frame)
+    return bake_box(particles, obj.sph_volume.kernel, None,
+                    nearest_pixel(scene, particles)).voxel
+
+
+def file_voxel_size(path: str) -> float:
+    """The voxel size of a baked file's first grid (its metadata only)."""
+    grids = openvdb_module().readAllGridMetadata(path)
+    return float(grids[0].transform.voxelSize()[0])
 
 
 def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
@@ -212,6 +238,8 @@ def show_volume(obj: bpy.types.Object, scene: bpy.types.Scene, files: Sequence[s
         vol_obj = bpy.data.objects.new(f"{obj.name} volume", data)
         vol_obj[SOURCE_KEY] = obj.name
         scene.collection.objects.link(vol_obj)
+    # this Blender's reading of a voxel's place, made up by the object (files stay standard)
+    vol_obj.location = (-blender_cell_offset() * file_voxel_size(files[0]),) * 3
     volume = vol_obj.data
     volume.filepath = files[0]
     volume.is_sequence = len(files) > 1

@@ -29,17 +29,15 @@ def imported(path):
     return scene, [o for o in scene.objects if o.sph_volume.is_dataset][-1]
 
 
-def peak_world(path, voxel):
-    """World position of the brightest voxel's centre of the file's density grid, as
-    OpenVDB's own transform places it."""
+def peak_index(path):
+    """Index (i, j, k) of the brightest voxel of the file's density grid."""
     vdb = openvdb_module()
     grids, _ = vdb.readAll(path)
     grid = next(g for g in grids if g.name == "density")
     (i0, j0, k0), (i1, j1, k1) = grid.evalActiveVoxelBoundingBox()
     values = np.zeros((i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1), np.float32)
     grid.copyToArray(values, ijk=(i0, j0, k0))
-    i, j, k = np.unravel_index(np.argmax(values), values.shape)
-    return np.array(grid.transform.indexToWorld((int(i + i0), int(j + j0), int(k + k0))))
+    return np.array(np.unravel_index(np.argmax(values), values.shape)) + (i0, j0, k0)
 
 
 def test_a_particle_lands_in_the_voxel_blender_reports(registered, tmp_path):
@@ -47,7 +45,7 @@ def test_a_particle_lands_in_the_voxel_blender_reports(registered, tmp_path):
     the brightest voxel is the one holding the particle, by OpenVDB's transform and by the
     grid matrix Blender reads (VolumeGrid.matrix_object)."""
     empty_scene()
-    scene, obj = imported(one_particle_file(tmp_path / "one.npz", [0.31, -0.17, 0.52]))
+    scene, obj = imported(one_particle_file(tmp_path / "one.npz", [0.313, -0.171, 0.523]))
     obj.location.x += 2.0
     obj.scale *= 1.5        # about the Empty's origin, the data's centre
     bpy.context.view_layer.update()
@@ -55,15 +53,17 @@ def test_a_particle_lands_in_the_voxel_blender_reports(registered, tmp_path):
     where = dataset_particles(obj).positions[0]
     out = bake_openvdb(str(tmp_path / "one.vdb"), obj, scene, voxel_size=0.02)
     assert out["written"] == [str(tmp_path / "one.vdb")]
-    assert np.all(np.abs(peak_world(out["files"][0], 0.02) - where) <= 0.5 * 0.02 + 1e-9)
     volume = out["volume"]
     grid = volume.data.grids["density"]
     assert grid.data_type == "FLOAT"
-    matrix = np.array(grid.matrix_object)
-    assert np.allclose(np.diag(matrix)[:3], 0.02) and np.array(volume.matrix_world) == \
-        pytest.approx(np.eye(4))
-    # index (0, 0, 0) -> the world lattice point 0: the voxels sit on the world's lattice
-    assert np.allclose(matrix[:3, 3], 0.0, atol=1e-9)
+    # where this Blender reads a voxel's value (the Cycles test measures it), in world
+    bpy.context.view_layer.update()
+    index = np.r_[peak_index(out["files"][0]) + bake.blender_cell_offset(), 1.0]
+    centre = np.array(volume.matrix_world) @ np.array(grid.matrix_object) @ index
+    assert np.allclose(np.array(grid.matrix_object), np.diag([0.02, 0.02, 0.02, 1.0]))
+    assert np.all(np.abs(centre[:3] - where) <= 0.5 * 0.02 + 1e-9)
+    # on the world's lattice: the particle's voxel is the one whose centre is nearest
+    assert np.allclose(centre[:3] / 0.02, np.round(where / 0.02), atol=1e-6)
 
 
 def test_blender_loads_every_grid_with_its_name_and_type(registered, tmp_path):
