@@ -17,7 +17,8 @@ import numpy as np
 from ..gpu_shaders.bake import voxel_averages
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.kernels import get_kernel
-from ..sph_volume.write.voxel_box import VoxelBox, default_voxel_size, voxel_box
+from ..sph_volume.write.voxel_box import (VoxelBox, camera_view, default_voxel_size,
+                                           voxel_box)
 from .datasets import dataset_particles, open_series
 
 #: Velocity components a file may carry (readers name them so), baked as one vec3 grid.
@@ -69,28 +70,28 @@ def file_for_frame(filepath: str, frame: int, many: bool) -> str:
 
 
 def bake_box(particles, kernel: str, voxel_size: Optional[float],
-             camera_pixel: Optional[float]) -> VoxelBox:
-    """The world box of whole voxels that holds every particle's support."""
+             view: Optional[tuple] = None) -> VoxelBox:
+    """The world box of whole voxels a bake fills: every particle's support, or with the
+    scene camera's ``view`` (voxel_box.camera_view) the part of the data it sees plus a
+    margin; voxels of ``voxel_size``, else about a pixel at the nearest visible support."""
     support = get_kernel(kernel).support
     lo, hi = particles.bounds(support)
-    voxel = voxel_size or default_voxel_size(lo, hi, camera_pixel)
-    return voxel_box(lo, hi, voxel)
+    pixel = None
+    if view is not None:
+        lo, hi, pixel = view
+    return voxel_box(lo, hi, voxel_size or default_voxel_size(lo, hi, pixel))
 
 
-def nearest_pixel(scene: bpy.types.Scene, particles) -> Optional[float]:
-    """A pixel's footprint (world units) at the nearest particle the scene camera sees,
-    or None without a camera or with nothing in view."""
+def scene_view(scene: bpy.types.Scene, particles, kernel: str) -> Optional[tuple]:
+    """voxel_box.camera_view for the scene camera at the scene's resolution, or None
+    without a camera or with nothing in its view."""
     from .api import camera_from_scene, scene_resolution
     if scene.camera is None:
         return None
     width, height = scene_resolution(scene)
     camera = camera_from_scene(scene, width, height)
-    view = camera.to_view(particles.positions)
-    ahead = view[:, 2] > 0
-    if not ahead.any():
-        return None
-    nearest = float(view[ahead, 2].min()) if not camera.is_ortho else 1.0
-    return float(camera.voxel_width(nearest, height))
+    radii = get_kernel(kernel).support * particles.smoothing_length
+    return camera_view(camera, particles.positions, radii, height)
 
 
 def field_grids(particles, box: VoxelBox, fields: Sequence[str], kernel: str,
@@ -153,7 +154,8 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
     todo = bake_frames(obj, scene, frames)
     original = scene.frame_current
     try:
-        if voxel_size is None:   # one voxel size for the whole sequence (the first step's)
+        from_camera = voxel_size is None   # the view decides the box and the voxels
+        if from_camera:   # one voxel size for the whole sequence (the first step's)
             voxel_size = sequence_voxel_size(obj, scene, todo[0])
         for frame in todo:
             path = file_for_frame(filepath, frame, len(todo) > 1)
@@ -165,7 +167,7 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
             particles = dataset_particles(obj, frame)
             s = obj.sph_volume
             box = bake_box(particles, s.kernel, voxel_size,
-                           None if voxel_size else nearest_pixel(scene, particles))
+                           scene_view(scene, particles, s.kernel) if from_camera else None)
             grids = field_grids(particles, box, fields, s.kernel, s.normalise)
             write_vdb(path, grids, box)
             yield {"frame": frame, "file": path, "skipped": False, "voxel_size": box.voxel,
@@ -182,7 +184,7 @@ def sequence_voxel_size(obj: bpy.types.Object, scene: bpy.types.Scene, frame: in
         scene.frame_set(frame)
     particles = dataset_particles(obj, frame)
     return bake_box(particles, obj.sph_volume.kernel, None,
-                    nearest_pixel(scene, particles)).voxel
+                    scene_view(scene, particles, obj.sph_volume.kernel)).voxel
 
 
 def file_voxel_size(path: str) -> float:
@@ -201,8 +203,9 @@ def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
     ----------
     filepath : the .vdb path (a sequence gets ``<stem>_<frame>.vdb`` beside it).
     obj : the dataset object (default: the active one, or the scene's only dataset).
-    voxel_size : world units; None: about a pixel at the nearest particle the scene camera
-        sees, coarse enough for at most 256^3 voxels.
+    voxel_size : world units; None: the part of the data the scene camera sees (plus a
+        margin for shadows) at about a pixel of its nearest visible particle, coarse enough
+        for at most 256^3 voxels (the whole data, without a camera).
     fields : scalar fields, one float grid each (a vec3 ``velocity`` comes with vx, vy, vz).
     frames : scene frames (default: every step of a series, else the current frame).
     skip_existing : keep files already written (resumes an interrupted bake).
@@ -282,5 +285,5 @@ def estimate(obj: bpy.types.Object, scene: bpy.types.Scene,
     """(box, MiB of one dense float grid) a bake of the current frame would make."""
     particles = dataset_particles(obj)
     box = bake_box(particles, obj.sph_volume.kernel, voxel_size,
-                   None if voxel_size else nearest_pixel(scene, particles))
+                   None if voxel_size else scene_view(scene, particles, obj.sph_volume.kernel))
     return box, box.voxels * 4 / 2 ** 20

@@ -13,9 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SPHVolumeError
+from ..view.camera import fit_near_far
 
 #: Voxels a bake may hold without the user asking for it (float32 each: 512 MiB).
 MAX_VOXELS = 512 ** 3
+#: Margin around the camera's view a bake keeps, as a fraction of the view box's size on
+#: each side: the volume just outside the frame still casts shadows and scatters into it.
+VIEW_MARGIN = 0.25
 
 
 @dataclass(frozen=True)
@@ -75,3 +79,32 @@ def default_voxel_size(lo, hi, nearest_pixel: float | None = None,
     if nearest_pixel is None or not np.isfinite(nearest_pixel) or nearest_pixel <= 0.0:
         return coarsest
     return max(float(nearest_pixel), coarsest)
+
+
+def camera_view(camera, positions, support_radii, res_y: int,
+                margin: float = VIEW_MARGIN):
+    """What a bake for ``camera`` needs: (lo, hi) of the world box around the part of the
+    view that holds visible supports, ``margin`` of its size added on each side, and a
+    pixel's footprint at the nearest visible support (world units); None when the camera
+    sees no particle."""
+    fitted, visible = fit_near_far(camera, positions, support_radii)
+    if not visible.any():
+        return None
+    corners = []     # the window's corners (lens shift included) at the near and far depth
+    for depth in (fitted.near, fitted.far):
+        g = float(camera.spread(np.float64(depth)))
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                corners.append([(sx * camera.tan_x + camera.shift_x) * g,
+                                (sy * camera.tan_y + camera.shift_y) * g, depth])
+    world = camera.to_world(np.array(corners))
+    lo, hi = world.min(axis=0), world.max(axis=0)
+    pad = margin * (hi - lo)
+    r = np.asarray(support_radii, np.float64)
+    r = np.broadcast_to(r, (len(positions),))
+    data_lo = (positions[visible] - r[visible, None]).min(axis=0)
+    data_hi = (positions[visible] + r[visible, None]).max(axis=0)
+    lo, hi = np.maximum(lo - pad, data_lo), np.minimum(hi + pad, data_hi)
+    pixel = float(camera.voxel_width(fitted.near, res_y)) if not camera.is_ortho else \
+        float(camera.voxel_width(1.0, res_y))
+    return lo, hi, pixel
