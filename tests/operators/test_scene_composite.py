@@ -8,7 +8,11 @@ volume's colour), so each link of the chain is checked on its own:
   render with the depth our rasteriser gives, and that depth equals Cycles' Z pass away
   from silhouettes (where Cycles averages several surfaces into a pixel);
 - the cube inside the cloud is seen through the part in front of it only: the composite
-  differs clearly from the full column pasted over the scene.
+  differs clearly from the full column pasted over the scene;
+- and against a reference that shares nothing with the renderer: Cycles' Z pass (checked
+  against the cube's faces hit by Blender's own camera rays) stops the continuous
+  emission-absorption integral of the exact SPH field (sph_volume.reference.continuous),
+  and our volume image is that integral.
 Small on purpose (llvmpipe, 2 shared cores): 48x36 pixels, 1500 particles, 2 Cycles samples.
 """
 import glob
@@ -22,21 +26,29 @@ from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
 from sph_volume_render.gpu_shaders.scene_depth import scene_depth
 from sph_volume_render.operators import scene_composite
 from sph_volume_render.operators.pass_output import file_output_node, volume_layers_node
-from sph_volume_render.operators.api import camera_from_scene, render_dataset
+from sph_volume_render.operators.api import camera_from_scene, render_dataset, render_settings
+from sph_volume_render.gpu_shaders.render import Layer
 from sph_volume_render.operators.scene_geometry import scene_triangles
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.write.exr import read_exr
 from sph_volume_render.sph_volume.io.npz import write_npz
 from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH
+from sph_volume_render.sph_volume.reference.continuous import continuous_layers
+from sph_volume_render.sph_volume.reference.rays import pixel_rays
 from sph_volume_render.sph_volume.scene.occluders import composite_over
 
 W, H = 48, 36
+CUBE_SIZE, CUBE_CENTRE = 0.8, (0.35, 0.1, 0.25)
+
+
+def ball_particles():
+    return clustered_cloud(n=1500, clumps=1, seed=3)
 
 
 @pytest.fixture(scope="module")
 def ball_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("composite") / "ball.npz"
-    write_npz(path, clustered_cloud(n=1500, clumps=1, seed=3))
+    write_npz(path, ball_particles())
     return path
 
 
@@ -44,10 +56,10 @@ def cube_in_cloud_scene(path):
     """Cycles scene: the cloud, a cube of side 0.8 with a corner in its middle, a sun."""
     scene = empty_scene()
     assert bpy.ops.sph_volume.import_file(filepath=str(path)) == {"FINISHED"}
-    cloud = scene.objects[0]
+    cloud, = [o for o in scene.objects if o.sph_volume.is_dataset]
     cloud.sph_volume.field = "density"
     cloud.sph_volume.unit_length = 0.3
-    bpy.ops.mesh.primitive_cube_add(size=0.8, location=(0.35, 0.1, 0.25))
+    bpy.ops.mesh.primitive_cube_add(size=CUBE_SIZE, location=CUBE_CENTRE)
     sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
     scene.collection.objects.link(sun)
     sun.rotation_euler = (0.6, 0.2, 0.3)
@@ -58,6 +70,31 @@ def cube_in_cloud_scene(path):
     add_camera(scene, (0.4, -4.0, 0.9), (0.0, 0.0, 0.0), clip=(0.1, 100.0))
     scene.view_layers[0].use_pass_z = True
     return scene, cloud
+
+
+def camera_rays(scene, width, height):
+    """Blender's own pixel-centre rays of the scene camera (Camera.view_frame, no code of
+    ours): world origin (3,), world directions (height, width, 3) top-down, and the view
+    depth per unit of the ray parameter (height, width)."""
+    cam = scene.camera
+    right_top, right_bottom, left_bottom, left_top = (np.array(v, np.float64) for v in
+                                                      cam.data.view_frame(scene=scene))
+    u = ((np.arange(width) + 0.5) / width)[None, :, None]
+    v = ((np.arange(height) + 0.5) / height)[:, None, None]
+    on_frame = left_top + u * (right_top - left_top) + v * (left_bottom - left_top)
+    m = np.array(cam.matrix_world, np.float64)
+    return m[:3, 3], on_frame @ m[:3, :3].T, -on_frame[..., 2]
+
+
+def box_view_depth(scene, width, height, centre, size):
+    """View depth of an axis-aligned box's nearest face along each of Blender's rays (slab
+    method), BACKGROUND_DEPTH where a ray misses it."""
+    origin, dirs, depth_per_s = camera_rays(scene, width, height)
+    lo, hi = np.asarray(centre) - size / 2, np.asarray(centre) + size / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = (lo - origin) / dirs, (hi - origin) / dirs
+    enter, leave = np.minimum(a, b).max(-1), np.maximum(a, b).min(-1)
+    return np.where((enter < leave) & (enter > 0), enter * depth_per_s, BACKGROUND_DEPTH)
 
 
 def read_layers(folder, name):
@@ -150,6 +187,59 @@ def test_the_cube_inside_shows_through_the_front_part_only(composite_render):
     assert np.abs(composite - pasted)[~on_cube].max() < 1e-5
 
 
+def test_the_volume_before_the_cube_is_the_continuous_integral_stopped_at_cycles_z(
+        composite_render):
+    """The composited volume against the continuous reference (the exact float64 field,
+    integrated along each pixel-centre ray by its own steps) stopped at Cycles' Z.
+
+    Cycles' Z is the view depth (distance along the camera axis, what the reference's
+    stop_depth takes), not the distance along the ray: away from silhouettes it is the
+    depth of the cube's faces hit by Blender's own rays to 2.7e-6 relative (measured;
+    float32, bound 1e-5), where the distance along the ray is up to 2.5% longer (taken
+    as the stop instead, it puts the reference 7e-3 away on the cube). The reference's
+    rays are Blender's (view_frame) to 1.5e-8 rad (its float32 matrices; bound 1e-7).
+
+    RGBA error, max over the channels, measured (llvmpipe, Blender 4.5 and 5.3): 5.3e-5
+    on the cube away from its silhouette, 3.0e-4 elsewhere away from it (and the
+    composite over Cycles' colour the same); bounds 3e-4 and 1.5e-3, about 5x (the GPU's
+    float32 slices, pre-integrated per slice; the reference is converged to 6e-6). The
+    cube cuts 0.19 of alpha off the whole column there, and a slice holding the cube's
+    surface counted whole instead of cut at it adds up to 4e-3 (a mutation of
+    raycast_frag.glsl, measured: 13x the cube's bound). Silhouette pixels are left out:
+    Cycles' Z there is the surface one jittered sample hit, the volume's the one at
+    the one at the pixel centre."""
+    scene, cloud, companion, composite, colour, z, volume = composite_render
+    hit = z < 1e9
+    analytic = box_view_depth(scene, W, H, CUBE_CENTRE, CUBE_SIZE)
+    on_cube, off_cube = away_from_edges(hit), away_from_edges(~hit)
+    assert on_cube.sum() > 100 and off_cube.sum() > 1000
+    assert np.all(analytic[on_cube] < 1e9) and np.all(analytic[off_cube] == BACKGROUND_DEPTH)
+    assert np.abs(z[on_cube] - analytic[on_cube]).max() < 1e-5 * analytic[on_cube].max()
+
+    camera = camera_from_scene(scene, W, H)
+    _, blender_dirs, _ = camera_rays(scene, W, H)
+    view_dirs = pixel_rays(camera, W, H, (0, 0, W, H)).dirs.reshape(H, W, 3)
+    ours = (view_dirs * [1.0, 1.0, -1.0]) @ camera.rotation.T     # (x, y, depth) -> world
+    unit = np.linalg.norm
+    assert np.abs(ours / unit(ours, axis=-1, keepdims=True)
+                  - blender_dirs / unit(blender_dirs, axis=-1, keepdims=True)).max() < 1e-7
+
+    particles = ball_particles()
+    layer = Layer(particles, render_settings(cloud, particles), name=cloud.name)
+    stop = np.where(hit, z.astype(np.float64), np.inf)
+    ref, _, conv = continuous_layers([layer], camera, W, H, stop_depth=stop, tol=1e-4)
+    assert conv.converged and conv.error_estimate < 2e-5, conv.summary()
+    err = np.abs(volume - ref.rgba).max(axis=-1)
+    assert err[on_cube].max() < 3e-4, err[on_cube].max()
+    assert err[off_cube].max() < 1.5e-3, err[off_cube].max()
+    # the stop matters: the whole column differs by far more on the cube
+    full, _ = render_dataset(scene, cloud)
+    assert np.abs(full.image.rgba - ref.rgba)[on_cube].max() > 0.1
+    # and the composite is the reference composited over Cycles' colour the same way
+    expected = composite_over(ref.rgba, colour)
+    assert np.abs(composite - expected)[on_cube | off_cube].max() < 1.5e-3
+
+
 def test_render_animation_composites_every_frame(extension, ball_file, tmp_path):
     """Render Animation with the user's engine: each frame is the composite of that frame's
     two renders, and the cube's move between frames shows in the volume (its stop depth)."""
@@ -233,3 +323,4 @@ def test_the_stop_depth_is_cycles_z_for_every_camera(extension, ball_file, tmp_p
     assert np.abs(ours[inner] - z[inner]).max() < tolerance * z[inner].max()
     # and not merely the same picture: a window moved by one pixel would not match
     assert (ours < 1e9).sum() == pytest.approx(hit.sum(), rel=0.15)
+
