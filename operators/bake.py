@@ -1,5 +1,6 @@
 """Bake a dataset's SPH field to OpenVDB files, and the Volume object that shows them, so
-that Cycles and EEVEE light, shadow and scatter it (issue 31).
+that Cycles lights, shadows and scatters it (EEVEE lights it and shadows it within itself,
+but casts no volume shadow onto surfaces: a documented EEVEE limit) (issue 31).
 
 The values come from gpu_shaders/bake.py (the field averaged over each world-aligned
 voxel); this module writes them with Blender's bundled ``openvdb`` module, one file per

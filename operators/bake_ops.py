@@ -21,8 +21,8 @@ def _fields(scene):
 class SPHVOLUME_OT_bake_openvdb(bpy.types.Operator):
     """Bake the dataset's SPH field, averaged over each voxel, to OpenVDB files (one per time
     step) and show them as a Volume object with a material from the transfer function, so
-    Cycles and EEVEE light, shadow and scatter it. Esc stops between steps; every file
-    written is whole, and a re-run keeps them"""
+    Cycles lights, shadows and scatters it (EEVEE lights it). Esc stops between steps;
+    every file written is whole, and a re-run keeps them"""
     bl_idname = "sph_volume.bake_openvdb"
     bl_label = "Bake to OpenVDB"
 
@@ -117,12 +117,14 @@ class SPHVOLUME_OT_volume_to_mesh(bpy.types.Operator):
 
 
 def iso_value(obj):
-    """The dataset's first non-zero iso value, else the middle of its range (log or
-    linear, as the transfer function scales)."""
+    """The dataset's first non-zero iso value in the bake's world units, else the middle of
+    its (world) range, log or linear as the transfer function scales."""
     s = obj.sph_volume
     iso = [v for v in s.iso_values if v != 0.0]
-    if iso:
-        return float(iso[0])
+    if iso:   # in the file's units, as the engine renders; the bake holds world density
+        from .api import world_scale
+        scale = world_scale(obj) ** 3 if s.field == "density" else 1.0
+        return float(iso[0]) / scale
     from .volume_material import baked_transfer
     tf = baked_transfer(obj)
     if tf.scaling == "log":
