@@ -155,7 +155,8 @@ def render_dataset(scene: Optional[bpy.types.Scene] = None,
     depth; the first one's grid, memory and culling settings rule the frame).
     ``frame`` picks the time step of a series (default: the scene's current frame);
     ``depsgraph`` (what a RenderEngine is given) supplies the evaluated camera and object
-    poses of that frame, for renders whose frame the window's depsgraph has not evaluated.
+    poses of that frame, for renders whose frame the window's depsgraph has not evaluated;
+    without one, the view layer is updated first (objects moved since, as Blender renders).
     ``stop_depth``: (height, width) top-down camera-space depth (Blender's Z pass) where
     the volume's rays end; ``column_density``: also each dataset's field x length along
     the ray. Depth, stop depth and column densities are in world units.
@@ -167,6 +168,10 @@ def render_dataset(scene: Optional[bpy.types.Scene] = None,
     own file space (camera mapped, cached hierarchy), then only the chosen particles move
     to the world (sph_volume.layers)."""
     scene = scene or bpy.context.scene
+    if depsgraph is None:   # evaluated first, as Blender's render is: a script's moves since
+        # the last update (camera.location = ...) count without a view_layer.update() of its own
+        in_context = bpy.context.scene == scene and bpy.context.view_layer is not None
+        (bpy.context.view_layer if in_context else scene.view_layers[0]).update()
     objs = [find_dataset(scene, obj)] if obj is not None else render_objects(scene, depsgraph)
     frame = scene.frame_current if frame is None else frame
     t0 = time.perf_counter()
@@ -382,3 +387,4 @@ def render_animation(directory_or_pattern: Union[str, os.PathLike],
 
 
 from .bake import bake_openvdb  # noqa: E402,F401  (the scripting API's bake)
+from .framing import frame_camera  # noqa: E402,F401  (the scripting API's framing)

@@ -65,6 +65,11 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         ("Y", "Y Up", "Y-up file (SPlisHSPlasH, DualSPHysics): turned upright")])
     unit_scale: FloatProperty(name="Unit Scale", default=1.0, min=1e-30,
                               description="Blender units per file length unit")
+    frame_camera: BoolProperty(
+        name="Frame Camera", default=True,
+        description="When the scene camera is inside the data or sees none of it, move it "
+                    "so that the data fills the frame (as Frame Selected does). An animated "
+                    "camera is never moved")
 
     def format_name(self):
         """The format chosen, or detected once (the options and the read both use it)."""
@@ -89,6 +94,11 @@ class SPHVOLUME_OT_import_file(bpy.types.Operator, ImportHelper):
         except (SPHVolumeError, OSError) as exc:
             self.report({"ERROR"}, one_line(exc))
             return {"CANCELLED"}
+        if self.frame_camera:
+            from .framing import frame_camera
+            if frame_camera(obj, context.scene, force=False):
+                self.report({"INFO"}, f"Camera '{context.scene.camera.name}' framed on the "
+                                      "data (it was inside it or saw none of it)")
         for o in context.selected_objects:
             o.select_set(False)
         obj.select_set(True)

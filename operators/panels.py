@@ -4,23 +4,30 @@ import bpy
 from ..gpu_shaders.device.capabilities import cached_capabilities
 from ..sph_volume.errors import SPHVolumeError
 from .bake import estimate
+from .framing import camera_warning
 
 
-_estimates = {}   # (dataset, frame, voxel size, camera pose) -> the line (panels redraw often)
+_lines = {}   # (what, dataset, frame, camera, ...) -> a panel line (panels redraw often)
+
+
+def _memo(context, what, make, *extra):
+    """``make(obj, scene)``, remembered while the dataset, frame and camera stay put."""
+    scene, obj = context.scene, context.object
+    camera = scene.camera
+    key = (what, obj.name, obj.sph_volume.filepath, scene.frame_current,
+           tuple(map(tuple, obj.matrix_world)), scene.render.resolution_x,
+           scene.render.resolution_y, camera.data.lens if camera else None,
+           tuple(map(tuple, camera.matrix_world)) if camera else None, *extra)
+    if key not in _lines:
+        if len(_lines) > 64:
+            _lines.clear()
+        _lines[key] = make(obj, scene)
+    return _lines[key]
 
 
 def bake_estimate(context):
     """"Bake: nx x ny x nz voxels of 0.02, 120 MiB" for the current frame (or why not)."""
-    scene, obj = context.scene, context.object
-    camera = scene.camera
-    key = (obj.name, obj.sph_volume.filepath, scene.frame_current,
-           scene.sph_volume.vdb_voxel_size, tuple(map(tuple, obj.matrix_world)),
-           tuple(map(tuple, camera.matrix_world)) if camera else None)
-    if key not in _estimates:
-        if len(_estimates) > 64:
-            _estimates.clear()
-        _estimates[key] = _estimate_line(obj, scene)
-    return _estimates[key]
+    return _memo(context, "bake", _estimate_line, context.scene.sph_volume.vdb_voxel_size)
 
 
 def _estimate_line(obj, scene):
@@ -62,6 +69,10 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
             row.prop(s, "frames_per_step")
             box.prop(s, "series_mode")
         col = layout.column()
+        warning = _memo(context, "camera", lambda obj, scene: camera_warning(scene, obj))
+        if warning:
+            col.label(text=warning, icon="ERROR")
+        col.operator("sph_volume.frame_camera", icon="CAMERA_DATA")
         col.prop(s, "field")
         col.prop(s, "kernel")
         col.prop(s, "scaling")
