@@ -196,11 +196,16 @@ def render_frames(client, job: FrameJob, frames=None, overwrite=False, on_frame=
     # previous run that the scheduler may still remember
     # retries=1: a frame whose Blender crashed is tried once more, in a fresh Blender
     run = uuid.uuid4().hex[:8]
-    futures = [client.submit(render_frame, job, f, key=f"sph-frame-{run}-{f}", pure=False,
-                             retries=1) for f in todo]
+    # Each frame's future is let go as soon as its result is here: a finished frame's
+    # result lives on the worker that rendered it, and while a client holds the future, the
+    # scheduler recomputes it when that worker dies, which renders the finished frame again
+    # (with overwrite, or wherever its file was moved away meanwhile).
+    futures = as_completed([client.submit(render_frame, job, f, key=f"sph-frame-{run}-{f}",
+                                          pure=False, retries=1) for f in todo])
     results = []
-    for future in as_completed(futures):
+    for future in futures:
         result = future.result()
+        future.release()
         results.append(result)
         if on_frame is not None:
             on_frame(result)

@@ -42,9 +42,16 @@ def write_exr(path, image, compression="ZIP", extra_header=None, extra_channels=
     header.update(extra_header or {})
     # a temporary name and a rename: an interrupted write never leaves a half file
     tmp = f"{path}.part{os.getpid()}"
-    with OpenEXR.File(header, channels) as f:
-        f.write(tmp)
-    os.replace(tmp, path)
+    try:
+        with OpenEXR.File(header, channels) as f:
+            f.write(tmp)
+        os.replace(tmp, path)
+    except BaseException:   # a failed write (disk full, Ctrl+C) leaves no half file either
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+        raise
 
 
 def read_exr(path):

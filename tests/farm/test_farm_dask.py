@@ -1,9 +1,10 @@
 """Frames of a series on Dask workers (farm/dask_frames.py), each with its own headless bpy.
 
 A LocalCluster of two worker processes renders a small series; the frames must be the very
-bytes tools/example_render_script.py writes in one process. One worker is killed while it
-holds frames: no finished frame is lost or rewritten, and its frames are done elsewhere. A
-re-run after deleting frames renders exactly those frames."""
+bytes tools/example_render_script.py writes in one process. A worker is killed after it
+finished frames, holding more: no finished frame is lost or rewritten, and its frames are
+done elsewhere. A worker and its Blender killed half-way through writing a frame leave no
+partial frame file. A re-run after deleting frames renders exactly those frames."""
 import os
 import signal
 import subprocess
@@ -66,45 +67,165 @@ def stamps(paths):
     return {f: (p.stat().st_ino, p.stat().st_mtime_ns) for f, p in paths.items()}
 
 
-def test_frames_survive_a_killed_worker_and_match_one_process(client, data, reference,
-                                                              tmp_path):
+def read_back(path):
+    """The channels of an EXR as OpenEXR reads them ({} for a cut-off file: OpenEXR only
+    warns)."""
+    from sph_volume.write.exr import read_exr
+    return read_exr(path)
+
+
+def assert_only_whole_frames(folder, reference, allowed_leftovers=()):
+    """Every frame's file is there and whole (reads back as the one-process frame), and the
+    folder holds nothing else named like an output frame (a partial file or a temporary
+    with the frames' name); ``allowed_leftovers``: other names that may remain."""
+    names = set(os.listdir(folder))
+    finals = {f"f_{f:04d}.exr" for f in FRAMES}
+    assert finals <= names, sorted(finals - names)
+    for f in FRAMES:
+        channels = read_back(folder / f"f_{f:04d}.exr")
+        assert set("RGBAZT") <= set(channels) and channels["A"].shape == (72, 96), f
+        assert (folder / f"f_{f:04d}.exr").read_bytes() == reference[f], f
+    assert names - finals == set(allowed_leftovers)
+
+
+@pytest.mark.parametrize("overwrite", [False, True], ids=["resume", "overwrite"])
+def test_a_killed_worker_loses_none_of_its_frames_and_none_is_rendered_again(
+        client, data, reference, tmp_path, overwrite):
+    """Kill a worker once it has finished frames and holds more: the frames it (and the
+    other) finished stay the very files they were (same inode, same mtime: not written
+    again, not even with overwrite=True, where only the scheduler forgetting finished
+    frames keeps them from being recomputed), and every frame is there at the end."""
     job = FrameJob(script_args(data, tmp_path / "f_####.exr"))
-    assert list(job.frames()) == FRAMES
     pids = client.run(os.getpid)                       # worker address -> process id
-    killed = {}
+    address = {pid: w for w, pid in pids.items()}
+    arrived, killed = [], {}
 
-    def kill_a_busy_worker(first):
-        """On the first finished frame: kill a worker that still holds frames."""
-        if killed:
+    def remembered(dask_scheduler, keys):
+        return [k for k in keys if k in dask_scheduler.tasks]
+
+    def kill_a_worker_with_finished_frames(result):
+        arrived.append(result)
+        w = address.get(result["worker_pid"])
+        mine = [r["frame"] for r in arrived if r["worker_pid"] == result["worker_pid"]]
+        held = client.processing().get(w, []) if w else []
+        if killed or len(mine) < 2 or not held:
             return
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            busy = {w: keys for w, keys in client.processing().items() if keys}
-            # prefer the worker that did not just answer: it is in the middle of a frame
-            order = sorted(busy, key=lambda w: pids[w] == first["worker_pid"])
-            if order:
-                w = order[0]
-                killed.update(pid=pids[w], frames={int(k.rsplit("-", 1)[1]) for k in busy[w]},
-                              finished=stamps(files(tmp_path)))
-                os.kill(pids[w], signal.SIGKILL)
-                return
+        # the finished frames' keys (render_frames lets each go once it has its result):
+        # give that message time to reach the scheduler before the kill
+        run = held[0].rsplit("-", 1)[0]
+        done_keys = [f"{run}-{r['frame']}" for r in arrived]
+        deadline = time.monotonic() + 3
+        while client.run_on_scheduler(remembered, keys=done_keys) and \
+                time.monotonic() < deadline:
             time.sleep(0.01)
+        killed.update(pid=result["worker_pid"], finished=mine,
+                      held={int(k.rsplit("-", 1)[1]) for k in held},
+                      stamps=stamps({r["frame"]: Path(r["exr"]) for r in arrived}))
+        os.kill(result["worker_pid"], signal.SIGKILL)
 
-    report = render_frames(client, job, on_frame=kill_a_busy_worker)
+    report = render_frames(client, job, overwrite=overwrite,
+                           on_frame=kill_a_worker_with_finished_frames)
 
-    assert killed, "no worker held a frame to kill"
-    assert killed["frames"] and killed["finished"]
+    assert killed, "no worker finished two frames while holding another"
+    assert len(killed["finished"]) >= 2 and killed["held"]
     # (a frame the dead worker's Blender finished before it noticed counts as found)
     assert sorted(report["rendered"] + report["found"]) == FRAMES
     assert report["existing"] == []
-    done = files(tmp_path)
-    assert sorted(done) == FRAMES
-    assert {f: p.read_bytes() for f, p in done.items()} == reference
+    assert_only_whole_frames(tmp_path, reference)
+    # let anything the scheduler recomputes for the dead worker run before looking
+    deadline = time.monotonic() + 10
+    while any(client.processing().values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
     # frames finished before the kill are the same files, never written again
-    assert {f: stamps(done)[f] for f in killed["finished"]} == killed["finished"]
+    now = stamps(files(tmp_path))
+    assert {f: now[f] for f in killed["stamps"]} == killed["stamps"]
     # the frames the dead worker held came from the other workers
     by_frame = {r["frame"]: r for r in report["results"]}
-    assert all(by_frame[f]["worker_pid"] != killed["pid"] for f in killed["frames"])
+    assert all(by_frame[f]["worker_pid"] != killed["pid"] for f in killed["held"])
+
+
+# Loaded by the frame servers of the test below (PYTHONPATH): the first time a frame
+# server writes frame DIE_IN's file, it writes half of it, then kills its Dask worker and
+# itself: a node lost in the middle of a write.
+DIE_IN_WRITE = """
+import os
+import signal
+
+MARK = os.environ.get("SPH_TEST_DIE_WRITING")
+if MARK:
+    import OpenEXR
+
+    _File = OpenEXR.File
+
+    class File:
+        def __init__(self, *args, **kwargs):
+            self._file = _File(*args, **kwargs)
+
+        def __enter__(self):
+            self._file.__enter__()
+            return self
+
+        def __exit__(self, *exc):
+            return self._file.__exit__(*exc)
+
+        def __getattr__(self, name):
+            return getattr(self._file, name)
+
+        def write(self, path):
+            self._file.write(path)
+            if not os.path.basename(str(path)).startswith(os.environ["SPH_TEST_DIE_IN"]):
+                return
+            try:
+                fd = os.open(MARK, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:        # once: the frame's second try is let through
+                return
+            os.truncate(path, os.path.getsize(path) // 2)
+            os.write(fd, os.path.abspath(str(path)).encode())
+            os.close(fd)
+            os.kill(os.getppid(), signal.SIGKILL)      # the Dask worker
+            os.kill(os.getpid(), signal.SIGKILL)       # and this Blender
+
+    OpenEXR.File = File
+"""
+
+
+def test_a_worker_killed_mid_write_leaves_no_partial_frame(client, data, reference,
+                                                           tmp_path):
+    out, hook = tmp_path / "frames", tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(DIE_IN_WRITE)
+    mark = tmp_path / "died_writing"
+    env = {"PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
+           "SPH_TEST_DIE_WRITING": str(mark), "SPH_TEST_DIE_IN": "f_0004"}
+
+    def set_env(values):       # the workers' frame servers started from now inherit it
+        saved = {k: os.environ.get(k) for k in values}
+        for k, v in values.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        return saved
+
+    saved = client.run(set_env, env)
+    try:
+        report = render_frames(client, FrameJob(script_args(data, out / "f_####.exr")))
+    finally:          # (the killed worker's replacement never had it)
+        alive = client.scheduler_info()["workers"]
+        for w, values in saved.items():
+            if w in alive:
+                client.run(set_env, values, workers=[w])
+
+    # the fault happened: a worker and its Blender died with frame 4's file half written
+    assert mark.exists(), "no frame server died writing frame 4"
+    half = Path(mark.read_text())
+    assert half.parent == out and half.exists()
+    assert "A" not in read_back(half), "the file left by the kill is not partial"
+    assert sorted(report["rendered"] + report["found"]) == FRAMES
+    # no partial frame: every frame whole, the cut-off file a temporary of another name
+    assert_only_whole_frames(out, reference, allowed_leftovers={half.name})
+    assert not half.name.endswith(".exr")
+    assert 4 in report["rendered"]           # written again whole, not found half-written
 
 
 def test_a_rerun_renders_exactly_the_missing_frames(client, data, reference, tmp_path):

@@ -2,6 +2,7 @@
 frame handler, the animation operator and clean (un)registration, in headless bpy.
 
 Small on purpose (llvmpipe on 2 shared cores): images <= 48x36, <= 2000 particles."""
+import errno
 import os
 
 import numpy as np
@@ -105,41 +106,81 @@ def test_frame_path_patterns(tmp_path):
     assert frame_path(str(tmp_path), 42) == str(tmp_path / "frame_0042.exr")
 
 
+class _WriteCutOff:
+    """OpenEXR.File whose write of a file named ``name*`` stops half-way: it writes the
+    file, cuts it to half its bytes and raises ENOSPC (a disk that fills up). Reading and
+    the other files go through as they are."""
+
+    real = None
+    name = ""
+    cut = []
+
+    def __init__(self, *args, **kwargs):
+        self._file = self.real(*args, **kwargs)
+
+    def __enter__(self):
+        self._file.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self._file.__exit__(*exc)
+
+    def __getattr__(self, attr):
+        return getattr(self._file, attr)
+
+    def write(self, path):
+        self._file.write(path)
+        if os.path.basename(str(path)).startswith(self.name):
+            size = os.path.getsize(path)
+            os.truncate(path, size // 2)
+            self.cut.append((str(path), size))
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+
 def test_interrupted_animation_keeps_finished_frames_and_rerun_skips_them(
         registered, series_dir, tmp_path, monkeypatch):
+    """Frame 3's EXR write fails half-way through the file: frames 1 and 2 stay whole, no
+    partial file of frame 3 stays (under its name or a temporary one), and a re-run renders
+    frames 3 and 4 only, leaving 1 and 2 as they were."""
+    import OpenEXR
     scene, obj = _scene_with(series_dir / "snap_0000.npz", series=True)
-    pattern = str(tmp_path / "out" / "f_####.exr")
+    folder = tmp_path / "out"
+    pattern = str(folder / "f_####.exr")
     real = api.render_dataset
     rendered = []
 
-    def failing_in_frame_3(scene, obj=None, frame=None, depsgraph=None, **options):
-        if frame == 3:
-            raise RuntimeError("power cut in frame 3")
-        rendered.append(frame)
-        return real(scene, obj, frame, depsgraph, **options)
+    def counted(*args, **kwargs):
+        rendered.append(args[2])
+        return real(*args, **kwargs)
 
-    monkeypatch.setattr(api, "render_dataset", failing_in_frame_3)
+    monkeypatch.setattr(api, "render_dataset", counted)
+    cut_off = type("CutOff", (_WriteCutOff,), {"real": OpenEXR.File, "name": "f_0003",
+                                               "cut": []})
+    monkeypatch.setattr(OpenEXR, "File", cut_off)
     scene.frame_set(1)
-    with pytest.raises(RuntimeError, match="frame 3"):
+    with pytest.raises(OSError, match="No space left"):
         render_animation(pattern, scene, obj, 1, 4)
+    # the fault happened: frame 3's file was half written when the write failed
+    assert rendered == [1, 2, 3] and len(cut_off.cut) == 1
+    assert os.path.dirname(cut_off.cut[0][0]) == str(folder)
     assert scene.frame_current == 1                      # the frame is restored
-    done = sorted(os.listdir(tmp_path / "out"))
+    done = sorted(os.listdir(folder))
     assert done == ["f_0001.exr", "f_0002.exr"]          # no partial file of frame 3
-    first = {f: read_exr(tmp_path / "out" / f) for f in done}
+    first = {f: read_exr(folder / f) for f in done}
     for name, ch in first.items():
         assert set("RGBAZT") <= set(ch) and ch["A"].shape == (H, W)
-    mtimes = {f: os.stat(tmp_path / "out" / f).st_mtime_ns for f in done}
+    mtimes = {f: os.stat(folder / f).st_mtime_ns for f in done}
 
-    monkeypatch.setattr(api, "render_dataset", lambda *a, **k: (rendered.append(a[2]),
-                                                                real(*a, **k))[1])
+    monkeypatch.setattr(OpenEXR, "File", cut_off.real)   # the disk has room again
     rendered.clear()
     out = render_animation(pattern, scene, obj, 1, 4)
     assert rendered == [3, 4]
     assert [os.path.basename(p) for p in out["skipped"]] == ["f_0001.exr", "f_0002.exr"]
-    assert {f: os.stat(tmp_path / "out" / f).st_mtime_ns for f in done} == mtimes
+    assert {f: os.stat(folder / f).st_mtime_ns for f in done} == mtimes
+    assert sorted(os.listdir(folder)) == [f"f_{f:04d}.exr" for f in (1, 2, 3, 4)]
     # each written frame is that frame's step (frame 3 -> step 2, 900 particles)
     monkeypatch.setattr(api, "render_dataset", real)
-    ch = read_exr(tmp_path / "out" / "f_0003.exr")
+    ch = read_exr(folder / "f_0003.exr")
     direct, _ = real(scene, obj, 3)
     assert np.array_equal(_rgba(ch), direct.image.rgba)
     assert np.array_equal(ch["T"], direct.image.transmittance)
