@@ -1,5 +1,5 @@
 """One frame: particles + camera + settings -> Image, through the GPU; or several datasets
-sharing one grid (``render_layers``), mixed slice by slice inside the volume.
+sharing one grid (``render_datasets``), mixed slice by slice inside the volume.
 
 The stages and their timings (seconds) are kept apart so callers can report them:
 select (level of detail in the particle hierarchy; CPU), plan (near/far fit, grid, splat
@@ -15,8 +15,8 @@ import numpy as np
 
 from ..sph_volume.view.camera import fit_near_far
 from ..sph_volume.kernels import get_kernel
-from ..sph_volume.layers import (Layer, camera_in_layer, check_layers, moved, moved_settings,
-                                 stop_depths)
+from ..sph_volume.datasets import (Dataset, camera_in_dataset, check_datasets, moved,
+                                   moved_settings, stop_depths)
 from ..sph_volume.plan.frame_budget import frame_detail
 from ..sph_volume.view.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
@@ -31,7 +31,7 @@ from .resample.resampler import (BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResample
                                  slab_texture)
 from .raycast.skipping import circles_of, ray_ranges, zero_adds_nothing
 
-__all__ = ["Layer", "LayerResult", "RenderResult", "render", "render_layers", "frame_grid"]
+__all__ = ["Dataset", "DatasetResult", "RenderResult", "render", "render_datasets", "frame_grid"]
 
 
 @dataclass
@@ -58,7 +58,7 @@ def _true_grid(grid_values, plan):
 
 
 @dataclass
-class LayerResult:
+class DatasetResult:
     """One dataset's part of a frame."""
 
     name: str
@@ -88,7 +88,7 @@ class RenderResult:
     resampled: object = None      # the Particles that were splatted (the LOD selection)
     lod: dict = field(default_factory=dict)     # counts from the selection
     stats: dict = field(default_factory=dict)   # slabs, pairs drawn, particles culled
-    layers: list = field(default_factory=list)  # LayerResult per dataset, in input order
+    datasets: list = field(default_factory=list)  # DatasetResult per dataset, in order
     column_density: object = None  # (datasets, H, W) float64 top-down, when asked for
 
     def read_grid(self):
@@ -102,7 +102,7 @@ def frame_grid(particles, camera, width, height, settings):
     grid_res_y = max(1, int(round(height * settings.grid_scale)))
     # (the slices are chosen before any merging: no LOD selection is needed for them)
     unmerged = replace(settings, lod_threshold=0.0)
-    detail, _ = frame_detail([Layer(particles, unmerged)], camera, grid_res_y)
+    detail, _ = frame_detail([Dataset(particles, unmerged)], camera, grid_res_y)
     support = get_kernel(settings.kernel).support
     return fit_grid(particles.positions, support * particles.smoothing_length, camera, width,
                     height, settings, detail.depth_scale)
@@ -122,11 +122,11 @@ def fit_grid(positions, support_radii, camera, width, height, settings, depth_sc
 
 def render(particles, camera, width, height, settings=None, keep_grid=False, hierarchy=None,
            stop_depth=None, column_density=False, grid=None):
-    """One frame of one dataset: ``render_layers`` with a single layer.
+    """One frame of one dataset: ``render_datasets`` with a single layer.
 
     keep_grid: also read back every slab's core slices into ``RenderResult.grid_values``
     (tests and benchmarks; costs a read-back per slice)."""
-    return render_layers([Layer(particles, settings, hierarchy)], camera, width, height,
+    return render_datasets([Dataset(particles, settings, hierarchy)], camera, width, height,
                          stop_depth, column_density, keep_grid, grid)
 
 
@@ -151,7 +151,7 @@ def _prepare(layer, camera, selections, detail):
     particles = layer.particles
     tf = settings.transfer or auto_transfer(particles.scalar(settings.field),
                                             extent=data_extent(particles))
-    own = camera_in_layer(camera, layer.to_world)
+    own = camera_in_dataset(camera, layer.to_world)
     threshold = min(settings.lod_threshold, detail.lod_threshold)
     resampled, lod = selections.at(threshold)
     resampled = with_min_footprint(resampled, own, selections.res_y,
@@ -168,9 +168,9 @@ def _shared_grid(prepared, camera, width, height, frame, depth_scale):
     return fit_grid(positions, radii, camera, width, height, frame, depth_scale)[:2]
 
 
-def render_layers(layers, camera, width, height, stop_depth=None, column_density=False,
+def render_datasets(datasets, camera, width, height, stop_depth=None, column_density=False,
                   keep_grid=False, grid=None):
-    """Several datasets (``Layer``s, up to layers.MAX_LAYERS) in one frame, resampled into
+    """Several datasets (``Dataset``s, up to datasets.MAX_DATASETS) in one frame, resampled into
     grids that share the slices of one PerspectiveGrid and mixed slice by slice
     (emission-absorption: optical depths add, emission weighted by each one's).
 
@@ -182,17 +182,17 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
     occlusion culling is then off and termination stops only the colour. ``grid``: a
     PerspectiveGrid to resample into as it is, its near and far not fitted to the data
     (a bake's world-aligned box: gpu_shaders/bake.py); it must match the camera."""
-    check_layers(layers)
+    check_datasets(datasets)
     stop = stop_depths(stop_depth, width, height)
     # the image decides the aspect; the camera's vertical field of view is kept
     camera = replace(camera, aspect=float(width) / float(height))
     ensure_gpu_context()
-    frame = layers[0].settings or RenderSettings()
+    frame = datasets[0].settings or RenderSettings()
     t0 = time.perf_counter()
     grid_res_y = max(1, int(round(height * frame.grid_scale)))
-    detail, selections = frame_detail(layers, camera, grid_res_y)
+    detail, selections = frame_detail(datasets, camera, grid_res_y)
     prepared = [_prepare(layer, camera, chosen, detail)
-                for layer, chosen in zip(layers, selections)]
+                for layer, chosen in zip(datasets, selections)]
     t_select = time.perf_counter()
     if grid is None:
         cam, grid = _shared_grid(prepared, camera, width, height, frame, detail.depth_scale)
@@ -246,7 +246,7 @@ def render_layers(layers, camera, width, height, stop_depth=None, column_density
              "ray_ranges": ranges is not None,
              "depth_scale": detail.depth_scale, "lod_threshold": detail.lod_threshold,
              "estimated_pairs": detail.estimated_pairs, "over_budget": detail.over_budget}
-    results = [LayerResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
+    results = [DatasetResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
                for p, g in zip(prepared, slabs.grid_values)]
     first = results[0]
     return RenderResult(image, cam, grid, first.plan, first.transfer, timings,

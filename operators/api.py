@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Callable, Iterator, Optional, Sequence, Union
 import bpy
 import numpy as np
 
-from ..gpu_shaders.render import Layer, render_layers
+from ..gpu_shaders.render import Dataset, render_datasets
 from ..sph_volume.view.camera import Camera, blender_lens
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.write.exr import write_exr
-from ..sph_volume.layers import camera_in_layer
+from ..sph_volume.datasets import camera_in_dataset
 from ..sph_volume.reference import BACKGROUND_DEPTH
 from ..sph_volume.write.png import to_srgb8, write_png
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
@@ -140,7 +140,7 @@ def render_objects(scene: bpy.types.Scene,
 def camera_in_file_space(camera: Camera, rel: np.ndarray) -> Camera:
     """The camera seen from the data: world camera mapped back by the object's similarity
     motion ``rel`` (rotation R, uniform scale s, translation t): x_file = R^T (x - t) / s."""
-    return camera_in_layer(camera, similarity_parts(rel))
+    return camera_in_dataset(camera, similarity_parts(rel))
 
 
 def render_dataset(scene: Optional[bpy.types.Scene] = None,
@@ -151,7 +151,7 @@ def render_dataset(scene: Optional[bpy.types.Scene] = None,
     """Render from the scene camera at the scene resolution: (RenderResult, timings).
 
     ``obj``: that dataset alone; None: every dataset object the render draws
-    (``render_objects``) together in one frame (render_layers: shared slices, mixed in
+    (``render_objects``) together in one frame (render_datasets: shared slices, mixed in
     depth; the first one's grid, memory and culling settings rule the frame).
     ``frame`` picks the time step of a series (default: the scene's current frame);
     ``depsgraph`` (what a RenderEngine is given) supplies the evaluated camera and object
@@ -166,7 +166,7 @@ def render_dataset(scene: Optional[bpy.types.Scene] = None,
     cached particles and their LOD hierarchy are reused as they are. Several datasets
     share one grid in the world camera's view: each chooses its level of detail in its
     own file space (camera mapped, cached hierarchy), then only the chosen particles move
-    to the world (sph_volume.layers)."""
+    to the world (sph_volume.datasets)."""
     scene = scene or bpy.context.scene
     if depsgraph is None:   # evaluated first, as Blender's render is: a script's moves since
         # the last update (camera.location = ...) count without a view_layer.update() of its own
@@ -187,14 +187,14 @@ def render_dataset(scene: Optional[bpy.types.Scene] = None,
     if len(objs) == 1:   # the file's own space: nothing moved
         particles, camera, _ = views[0]
         scale = world_scale(posed[0])
-        layers = [Layer(particles, settings[0], hierarchies[0], objs[0].name)]
+        layers = [Dataset(particles, settings[0], hierarchies[0], objs[0].name)]
         stop = None if stop_depth is None else np.asarray(stop_depth, np.float64) / scale
     else:
         camera, scale, stop = world_camera, 1.0, stop_depth
         # similarity moves: file particles (view[0]) with their motion; shears: in world
-        layers = [Layer(view[0], s, h, o.name, file_to_world(p))
+        layers = [Dataset(view[0], s, h, o.name, file_to_world(p))
                   for o, p, view, s, h in zip(objs, posed, views, settings, hierarchies)]
-    result = render_layers(layers, camera, width, height, stop, column_density)
+    result = render_datasets(layers, camera, width, height, stop, column_density)
     note_last_frame(objs, result)
     to_world_units(result, scale)
     timings = {"read": t1 - t0, "hierarchy": t2 - t1, **result.timings}
@@ -272,7 +272,7 @@ def column_channels(result: RenderResult) -> dict[str, np.ndarray]:
     if result.column_density is None:
         return {}
     return {f"ColumnDensity.{layer.name}": values
-            for layer, values in zip(result.layers, result.column_density)}
+            for layer, values in zip(result.datasets, result.column_density)}
 
 
 def render_to_exr(filepath: Optional[str] = None, scene: Optional[bpy.types.Scene] = None,

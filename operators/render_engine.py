@@ -71,7 +71,7 @@ class SPHVolumeRenderEngine(bpy.types.RenderEngine):
                 return
             if self.test_break():
                 return
-            fill_passes(result.layers[0], rendered)
+            fill_passes(result.layers[0], rendered)   # (Blender's render layers)
             stages = ", ".join(f"{k} {v:.2f} s" for k, v in timings.items())
             self.update_stats("SPH Volume", f"frame {scene.frame_current}: {stages}")
             self.update_progress(1.0)
@@ -115,7 +115,7 @@ def fill_passes(layer, rendered):
     layer.passes["Combined"].rect.foreach_set(image_to_rect(image.rgba))
     one_channel = {"Depth": image.depth, "Transmittance": image.transmittance}
     columns = rendered.column_density if rendered.column_density is not None else ()
-    for name, values in zip((layer.name for layer in rendered.layers), columns):
+    for name, values in zip((d.name for d in rendered.datasets), columns):
         one_channel[column_density_pass(name)] = values
     for name, values in one_channel.items():
         target = layer.passes.get(name)

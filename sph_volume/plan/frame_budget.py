@@ -24,7 +24,7 @@ import numpy as np
 
 from ..view.camera import fit_near_far
 from ..kernels import get_kernel
-from ..layers import camera_in_layer
+from ..datasets import camera_in_dataset
 from ..lod.select import Selections
 from ..settings import RenderSettings
 
@@ -175,14 +175,14 @@ def _merged_detail(candidates, res_y, budget_pairs, depth_scale, total):
 
 
 def frame_detail(layers, camera, grid_res_y):
-    """(Detail, per-layer Selections) of a frame of ``layers`` (sph_volume.layers.Layer):
+    """(Detail, per-layer Selections) of a frame of ``layers`` (sph_volume.datasets.Dataset):
     its slice depth and LOD threshold from the first layer's pair_budget and depth_scale,
     with each dataset's LOD selections (made in its own space) kept for its render."""
     frame = layers[0].settings or RenderSettings()
     candidates, selections = [], []
     for layer in layers:
         settings = layer.settings or RenderSettings()
-        own = camera_in_layer(camera, layer.to_world)
+        own = camera_in_dataset(camera, layer.to_world)
         p = layer.particles
         chosen = Selections(p, own, grid_res_y, layer.hierarchy)
         support = get_kernel(settings.kernel).support

@@ -15,7 +15,7 @@ and vanishes smoothly at the supports' ends, where the steps begin (Euler-Maclau
 ``continuous_image`` halves the step until the estimated error is below a tolerance and
 reports the convergence.
 
-Several datasets (``continuous_layers``) share the rays and the steps (placed from all their
+Several datasets (``continuous_datasets``) share the rays and the steps (placed from all their
 supports), each with its own field, kernel and transfer function; within a step their
 media mix: tau = sum tau_d, colour += T (1 - e^-tau) sum(tau_d c_d) / tau. A stop depth per
 pixel ends the ray there (a step is cut at it, as the supports' ends cut them); the column
@@ -29,7 +29,7 @@ from dataclasses import dataclass, field as dc_field, replace
 import numpy as np
 
 from ..kernels import get_kernel
-from ..layers import check_layers, moved, moved_settings, stop_depths
+from ..datasets import check_datasets, moved, moved_settings, stop_depths
 from . import BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE, Image, particle_weights, shepard
 from .rays import pixel_bounds, pixel_rays, ray_pairs
 from .samples import cost, field_at_samples, place_samples
@@ -133,10 +133,10 @@ class Scene:
 
 
 def _scene(particles, field, camera, kernel, normalise, stop=None):
-    return _layers_scene([(particles, field, kernel, normalise)], camera, stop)
+    return _datasets_scene([(particles, field, kernel, normalise)], camera, stop)
 
 
-def _layers_scene(datasets, camera, stop=None):
+def _datasets_scene(datasets, camera, stop=None):
     """Scene of (particles, field, kernel, normalise) per dataset, all in camera's space."""
     kernels = [get_kernel(k) if isinstance(k, str) else k for _, _, k, _ in datasets]
     columns = 2 if any(n for *_, n in datasets) else 1   # the kernel-weight column is
@@ -287,18 +287,18 @@ def continuous_image(particles, field, camera, tf, width, height, window=None,
     return image, conv
 
 
-def continuous_layers(layers, camera, width, height, stop_depth=None, column_density=False,
+def continuous_datasets(layers, camera, width, height, stop_depth=None, column_density=False,
                       window=None, terminate_transmittance=None, tol=1e-5,
                       start_samples_per_h=2.0, max_levels=7, supersample=1):
-    """The continuous image of several datasets (sph_volume.layers.Layer, each with its
-    settings' transfer function set) mixed along the same rays; what render_layers draws.
+    """The continuous image of several datasets (sph_volume.datasets.Dataset, each with its
+    settings' transfer function set) mixed along the same rays; what render_datasets draws.
 
     ``stop_depth`` (height, width) top-down: view depth where each ray ends (inf or >= 1e9:
     none). ``column_density``: also each dataset's field x length along the ray (common
     space units), and the convergence then watches it too (relative to its peak).
     Termination defaults to the first layer's setting. Returns (Image, column densities
     (datasets, rows, columns) or None, Convergence)."""
-    check_layers(layers)
+    check_datasets(layers)
     datasets, tfs = [], []
     for layer in layers:
         settings = layer.settings
@@ -312,7 +312,7 @@ def continuous_layers(layers, camera, width, height, stop_depth=None, column_den
         tfs.append(tf)
     if terminate_transmittance is None:
         terminate_transmittance = layers[0].settings.terminate_transmittance
-    sc = _layers_scene(datasets, camera, stop_depths(stop_depth, width, height))
+    sc = _datasets_scene(datasets, camera, stop_depths(stop_depth, width, height))
     image, columns, conv = _converge(sc, tfs, width, height, window, terminate_transmittance,
                                      tol, start_samples_per_h, max_levels, supersample,
                                      column_density)

@@ -1,5 +1,5 @@
 """Several datasets in one frame, stop depths and column densities (gpu_shaders.render
-.render_layers) against the continuous reference (reference.continuous.continuous_layers:
+.render_datasets) against the continuous reference (reference.continuous.continuous_datasets:
 its own ray steps, no render grid) and against closed forms.
 
 Errors are RGB over the reference's RGB peak, as in test_gpu_true_error.py; bounds are the
@@ -13,13 +13,13 @@ from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the
 from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_grids_in_float32,
                                assert_same_hits, assert_same_in_float32, image_roundings)
 
-from sph_volume_render.gpu_shaders.render import Layer, render, render_layers
+from sph_volume_render.gpu_shaders.render import Dataset, render, render_datasets
 from sph_volume_render.sph_volume.view.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.errors import SPHVolumeError
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
-from sph_volume_render.sph_volume.reference.continuous import continuous_layers
+from sph_volume_render.sph_volume.reference.continuous import continuous_datasets
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
@@ -48,8 +48,8 @@ def scene():
     gas, dust = cloud(4, (0.0, 0.0, 0.0)), cloud(7, (0.25, 0.0, 0.1))
     fire = TransferFunction.preset("fire", float(np.quantile(gas.density, 0.05)),
                                    float(gas.density.max()), "log", 0.3)
-    layers = [Layer(gas, RenderSettings(transfer=fire, **EXACT), name="gas"),
-              Layer(dust, RenderSettings(field="temperature", **EXACT,
+    layers = [Dataset(gas, RenderSettings(transfer=fire, **EXACT), name="gas"),
+              Dataset(dust, RenderSettings(field="temperature", **EXACT,
                                          transfer=blue_table(dust.scalar("temperature").max())),
                     name="dust")]
     camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3,
@@ -65,8 +65,8 @@ def with_footprint(layers, footprint):
 @pytest.fixture(scope="module")
 def mixed(scene):
     layers, camera = scene
-    res = render_layers(layers, camera, W, H)
-    ref, columns, conv = continuous_layers(layers, res.camera, W, H, column_density=True,
+    res = render_datasets(layers, camera, W, H)
+    ref, columns, conv = continuous_datasets(layers, res.camera, W, H, column_density=True,
                                            tol=REF_TOL)
     assert conv.converged, conv.summary()
     return res, ref, columns
@@ -85,8 +85,8 @@ def test_two_interpenetrating_clouds_match_the_continuous_reference(mixed):
     res, ref, _ = mixed
     rms, worst = rgb_errors(res.image.rgba, ref)
     assert rms <= 2.5e-3 and worst <= 5e-2
-    assert [l.name for l in res.layers] == ["gas", "dust"]
-    assert res.stats["pairs"] == sum(l.plan.n_pairs for l in res.layers)
+    assert [l.name for l in res.datasets] == ["gas", "dust"]
+    assert res.stats["pairs"] == sum(l.plan.n_pairs for l in res.datasets)
 
 
 def test_the_mix_is_not_one_image_pasted_over_the_other(scene, mixed):
@@ -107,7 +107,7 @@ def test_column_densities_match_the_reference(scene, mixed):
     0.4-voxel gas particles misses 11% there.) One ray per pixel, as the reference's."""
     layers, camera = scene
     _, _, columns = mixed
-    res = render_layers(with_footprint(layers, "average"), camera, W, H, column_density=True)
+    res = render_datasets(with_footprint(layers, "average"), camera, W, H, column_density=True)
     assert res.column_density.shape == (2, H, W) and res.column_density.dtype == np.float64
     for gpu, cpu in zip(res.column_density, columns):
         assert np.abs(gpu - cpu).max() <= 2e-4 * cpu.max()
@@ -125,17 +125,17 @@ def test_a_stop_plane_inside_the_clouds(scene):
     depth = float(np.median(camera.to_view(layers[0].particles.positions)[:, 2]))
     stop = np.full((H, W), depth)
     stop[:, :W // 4] = np.inf
-    res = render_layers(layers, camera, W, H, stop_depth=stop)
-    ref, columns, conv = continuous_layers(layers, res.camera, W, H, stop_depth=stop,
+    res = render_datasets(layers, camera, W, H, stop_depth=stop)
+    ref, columns, conv = continuous_datasets(layers, res.camera, W, H, stop_depth=stop,
                                            column_density=True, tol=REF_TOL)
     assert conv.converged, conv.summary()
-    averaged = render_layers(with_footprint(layers, "average"), camera, W, H,
+    averaged = render_datasets(with_footprint(layers, "average"), camera, W, H,
                              stop_depth=stop, column_density=True)
     for gpu, cpu, bound in zip(averaged.column_density, columns, (1.2e-2, 1.2e-4)):
         assert np.sqrt(np.mean((gpu - cpu) ** 2)) <= bound * cpu.max()
     rms, worst = rgb_errors(res.image.rgba, ref)
     assert rms <= 5e-3 and worst <= 8e-2
-    unstopped = render_layers(layers, camera, W, H).image.rgba
+    unstopped = render_datasets(layers, camera, W, H).image.rgba
     assert rgb_errors(unstopped, ref)[0] > 0.05
     # the left quarter (no surface) composites the same slices without and with the
     # STOP_DEPTH shader variant: to float32 rounding (image_roundings, 8 per slice)
@@ -151,11 +151,11 @@ def test_no_surface_is_no_stop(scene):
     float32 rounding, res_z slices of SLICE_ROUNDINGS (image_roundings); the depths are
     slice centres, the same but where a ray's T passes within that bound of 1/2."""
     layers, camera = scene
-    plain_res = render_layers(layers, camera, W, H)
+    plain_res = render_datasets(layers, camera, W, H)
     plain = plain_res.image
     roundings = image_roundings(plain_res.grid)
     for far in (np.inf, 1e10):
-        stopped = render_layers(layers, camera, W, H, stop_depth=np.full((H, W), far)).image
+        stopped = render_datasets(layers, camera, W, H, stop_depth=np.full((H, W), far)).image
         assert_same_in_float32(stopped.rgba, plain.rgba, roundings, what=f"rgba, stop {far}")
         assert_same_in_float32(stopped.transmittance, plain.transmittance, roundings,
                                what=f"transmittance, stop {far}")
@@ -181,8 +181,8 @@ def test_datasets_share_the_slab_budget_and_slabs_change_nothing(scene):
     bounds, 1e-6 of the image and of the column density's peak, leave a hardware GPU room
     to round the passes apart."""
     layers, camera = scene
-    whole = render_layers(layers, camera, W, H, column_density=True)
-    sliced = render_layers(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
+    whole = render_datasets(layers, camera, W, H, column_density=True)
+    sliced = render_datasets(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
                            W, H, column_density=True)
     assert whole.stats["slabs"] == 1 and sliced.stats["slab_slices"] == 4
     assert sliced.stats["slabs"] == -(-sliced.grid.res_z // 4) > 5
@@ -202,9 +202,9 @@ def test_surfaces_in_front_of_the_clouds_cull_what_is_behind_them(scene):
     depth = float(np.quantile(camera.to_view(layers[0].particles.positions)[:, 2], 0.1))
     stop = np.full((H, W), depth)
     budget = slab_budget(6)
-    exact = render_layers(frame_settings(layers, memory_budget_mb=budget), camera, W, H,
+    exact = render_datasets(frame_settings(layers, memory_budget_mb=budget), camera, W, H,
                           stop_depth=stop)
-    culled = render_layers(frame_settings(layers, memory_budget_mb=budget,
+    culled = render_datasets(frame_settings(layers, memory_budget_mb=budget,
                                           occlusion_transmittance=1e-3), camera, W, H,
                            stop_depth=stop)
     assert culled.stats["particles_culled"] > 0
@@ -365,7 +365,7 @@ def test_a_stop_at_the_particle_centre_lets_through_half_the_optical_depth():
     settings = RenderSettings(transfer=tf, **EXACT)
     stop = np.full((N, N), 5.0)
     gpu = render(p, camera, N, N, settings, stop_depth=stop).image
-    ref, _, _ = continuous_layers([Layer(p, settings)], camera, N, N, stop_depth=stop,
+    ref, _, _ = continuous_datasets([Dataset(p, settings)], camera, N, N, stop_depth=stop,
                                   window=(N // 2, N // 2, N // 2 + 1, N // 2 + 1))
     c = N // 2
     assert abs(gpu.transmittance[c, c] - np.exp(-1.0)) <= 1.5e-4
@@ -386,9 +386,9 @@ def test_the_reference_mixes_two_uniform_media_in_closed_form():
     two, (k_A c_A + k_B c_B) / (k_A + k_B) x (1 - T), exactly (every step is uniform)."""
     p, camera, _ = one_particle(h=0.3, mass=1.0)
     (ca, a), (cb, b) = ((1.0, 0.2, 0.0), 0.3), ((0.0, 0.4, 1.0), 0.6)
-    layers = [Layer(p, RenderSettings(transfer=constant_table(ca, a), **EXACT)),
-              Layer(p, RenderSettings(transfer=constant_table(cb, b), **EXACT))]
-    img, _, conv = continuous_layers(layers, camera, 16, 16)
+    layers = [Dataset(p, RenderSettings(transfer=constant_table(ca, a), **EXACT)),
+              Dataset(p, RenderSettings(transfer=constant_table(cb, b), **EXACT))]
+    img, _, conv = continuous_datasets(layers, camera, 16, 16)
     from sph_volume_render.sph_volume.reference.rays import pixel_rays
     rays = pixel_rays(camera, 16, 16, (0, 0, 16, 16))
     e = rays.dirs / rays.length[:, None]
@@ -409,14 +409,14 @@ def test_the_reference_mixes_two_uniform_media_in_closed_form():
 def test_bad_layer_lists_and_stop_depths_are_refused(scene):
     layers, camera = scene
     with pytest.raises(SPHVolumeError, match="1 to 4 datasets"):
-        render_layers(layers * 3, camera, W, H)
+        render_datasets(layers * 3, camera, W, H)
     iso = RenderSettings(mode="iso", iso_values=[1.0])
     with pytest.raises(SPHVolumeError, match="one dataset at a time"):
-        render_layers([layers[0], Layer(layers[1].particles, iso, name="dust")], camera, W, H)
+        render_datasets([layers[0], Dataset(layers[1].particles, iso, name="dust")], camera, W, H)
     with pytest.raises(SPHVolumeError, match=r"shape \(18, 24\)"):
-        render_layers(layers, camera, W, H, stop_depth=np.ones((W, H)))
+        render_datasets(layers, camera, W, H, stop_depth=np.ones((W, H)))
     with pytest.raises(SPHVolumeError, match="NaN or negative"):
-        render_layers(layers, camera, W, H, stop_depth=np.full((H, W), np.nan))
+        render_datasets(layers, camera, W, H, stop_depth=np.full((H, W), np.nan))
 
 
 # -- Blender: every dataset object of the scene in one render --------------------------------
@@ -424,7 +424,7 @@ def test_bad_layer_lists_and_stop_depths_are_refused(scene):
 def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud_file):
     """Two imports of the cloud, the second moved, turned and scaled: both show in the
     scene's render; hiding one from render (or naming one) leaves only the other; the
-    moved one equals render_layers with its particles moved to the world by hand; with
+    moved one equals render_datasets with its particles moved to the world by hand; with
     LOD each picks its particles in its own frame."""
     from tests.blender_scene import CLOUD_PARTICLES, add_camera, empty_scene, set_resolution
     from sph_volume_render.operators.api import render_dataset, render_settings
@@ -447,7 +447,7 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     both, _ = render_dataset(scene, column_density=True)
     alpha = both.image.rgba[..., 3]
     assert alpha[:, :12].max() > 0.2 and alpha[:, 28:].max() > 0.2
-    assert [l.name for l in both.layers] == [left.name, right.name]
+    assert [l.name for l in both.datasets] == [left.name, right.name]
     assert both.column_density.shape == (2, 20, 40)
     assert both.column_density[0][:, 28:].max() < 1e-3 * both.column_density[0].max()
     assert both.column_density[1][:, :12].max() < 1e-3 * both.column_density[1].max()
@@ -465,7 +465,7 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     assert named.image.rgba[..., 3][:, :12].max() < 1e-3
     settings = render_settings(right, world)
     settings.transfer.unit_length *= 1.5       # the opacity length in world units
-    moved = render_layers([Layer(world, settings)], camera, 40, 20, stop_depth=stop,
+    moved = render_datasets([Dataset(world, settings)], camera, 40, 20, stop_depth=stop,
                           column_density=True)
     # measured 4e-7 (RGBA), 1.5e-7 of the depth, 1.4e-5 of the peak (columns: float32)
     assert np.abs(named.image.rgba - moved.image.rgba).max() < 1e-5
@@ -477,8 +477,9 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
     assert np.abs(named.column_density - 1.5 ** 3 * moved.column_density).max() <= \
         1e-4 * named.column_density.max()
     right.sph_volume.unit_length = 0.0
-    by_hand = render_layers([Layer(dataset_particles(o), render_settings(o, dataset_particles(o)))
-                             for o in (left, right)], camera, 40, 20)
+    by_hand = render_datasets([Dataset(dataset_particles(o),
+                                       render_settings(o, dataset_particles(o)))
+                               for o in (left, right)], camera, 40, 20)
     # by hand, the right cloud's density is divided by 1.5^3 (datasets.dataset_particles)
     # and its automatic table follows; the render keeps the file's values and table. The
     # routes differ by exact factors only: measured 0 on llvmpipe and lavapipe
@@ -487,7 +488,7 @@ def test_render_dataset_draws_every_dataset_enabled_for_render(registered, cloud
         obj.sph_volume.lod_threshold = 1.0
         obj.sph_volume.pair_budget_millions = 0.0   # no budget: merged at the threshold
     lod, _ = render_dataset(scene)
-    counts = [l.lod for l in lod.layers]
+    counts = [l.lod for l in lod.datasets]
     assert all(c["resampled"] < c["represented"] == CLOUD_PARTICLES for c in counts)
     # the right cloud is 1.5x larger on screen: fewer of its particles merge (1916 of
     # 2000 kept, the left 1456); the image moves by 0.042 at most (measured)

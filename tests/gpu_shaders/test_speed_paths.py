@@ -23,7 +23,7 @@ from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_in_float32
 
 from sph_volume_render.gpu_shaders import render as render_mod
 from sph_volume_render.gpu_shaders.culling.opacity import FIRST_LEVEL, TILE, OpacityTiles
-from sph_volume_render.gpu_shaders.render import Layer, render, render_layers
+from sph_volume_render.gpu_shaders.render import Dataset, render, render_datasets
 from sph_volume_render.sph_volume.view.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.kernels import get_kernel
@@ -135,14 +135,14 @@ def test_all_skips_with_stop_depth_column_density_and_two_datasets(two_clumps):
     cloud, tf = two_clumps
     other = Particles(cloud.positions[::3] + (0.2, 0, 0.1), cloud.smoothing_length[::3] * 2,
                       cloud.mass[::3], cloud.density[::3])
-    layers = [Layer(cloud, settings(tf), name="a"), Layer(other, settings(tf), name="b")]
+    layers = [Dataset(cloud, settings(tf), name="a"), Dataset(other, settings(tf), name="b")]
     stop = np.full((H, W), np.inf)
     stop[:, : W // 2] = 3.5     # a wall cutting the back clump on the left half
     for columns in (False, True):
         with paths():
-            off = render_layers(layers, camera(), W, H, stop, columns)
+            off = render_datasets(layers, camera(), W, H, stop, columns)
         with paths(**{k: True for k in SKIPS}):
-            on = render_layers(layers, camera(), W, H, stop, columns)
+            on = render_datasets(layers, camera(), W, H, stop, columns)
         # without column density the ranges (another shader variant) are on
         same(on, off, variants=not columns)
         # column density keeps every slice of every ray (the ranges are off for it)

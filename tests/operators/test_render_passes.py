@@ -11,14 +11,14 @@ import numpy as np
 from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
 from tests.operators.test_scene_composite import away_from_edges
 
-from sph_volume_render.gpu_shaders.render import Layer
+from sph_volume_render.gpu_shaders.render import Dataset
 from sph_volume_render.operators import scene_composite
 from sph_volume_render.operators.api import camera_from_scene, render_dataset, render_settings
 from sph_volume_render.operators.pass_output import add_pass_output, file_output_node
 from sph_volume_render.operators.render_engine import column_density_pass
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.io.npz import write_npz
-from sph_volume_render.sph_volume.reference.continuous import continuous_layers
+from sph_volume_render.sph_volume.reference.continuous import continuous_datasets
 from sph_volume_render.sph_volume.write.exr import read_exr
 
 W, H = 40, 30
@@ -80,7 +80,7 @@ def test_the_exr_operator_writes_a_column_density_per_dataset(registered, cloud_
     render_to_exr(str(tmp_path / "f.exr"), scene, png=False)
     exr = read_exr(tmp_path / "f.exr")
     direct, _ = render_dataset(scene, column_density=True)
-    names = [layer.name for layer in direct.layers]
+    names = [layer.name for layer in direct.datasets]
     assert sorted(names) == sorted([first.name, second.name])
     for name, expected in zip(names, direct.column_density):
         assert expected.max() > 0
@@ -138,8 +138,8 @@ def test_the_column_density_pass_is_the_line_integral_up_to_cycles_z(registered,
     z = layer(newest("z_"), "Z", "V")[..., 0]
     hit = z < 1e9
     stop = np.where(hit, z.astype(np.float64), np.inf)
-    ref_layer = Layer(particles, render_settings(obj, particles), name=obj.name)
-    _, columns, conv = continuous_layers([ref_layer], camera_from_scene(scene, W, H), W, H,
+    ref_layer = Dataset(particles, render_settings(obj, particles), name=obj.name)
+    _, columns, conv = continuous_datasets([ref_layer], camera_from_scene(scene, W, H), W, H,
                                          stop_depth=stop, column_density=True, tol=1e-4)
     assert conv.converged and conv.error_estimate < 2e-5, conv.summary()
     ref = columns[0]

@@ -27,13 +27,13 @@ from sph_volume_render.gpu_shaders.scene_depth import scene_depth
 from sph_volume_render.operators import scene_composite
 from sph_volume_render.operators.pass_output import file_output_node, volume_layers_node
 from sph_volume_render.operators.api import camera_from_scene, render_dataset, render_settings
-from sph_volume_render.gpu_shaders.render import Layer
+from sph_volume_render.gpu_shaders.render import Dataset
 from sph_volume_render.operators.scene_geometry import scene_triangles
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.write.exr import read_exr
 from sph_volume_render.sph_volume.io.npz import write_npz
 from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH
-from sph_volume_render.sph_volume.reference.continuous import continuous_layers
+from sph_volume_render.sph_volume.reference.continuous import continuous_datasets
 from sph_volume_render.sph_volume.reference.rays import pixel_rays
 from sph_volume_render.sph_volume.scene.occluders import composite_over
 
@@ -225,9 +225,9 @@ def test_the_volume_before_the_cube_is_the_continuous_integral_stopped_at_cycles
                   - blender_dirs / unit(blender_dirs, axis=-1, keepdims=True)).max() < 1e-7
 
     particles = ball_particles()
-    layer = Layer(particles, render_settings(cloud, particles), name=cloud.name)
+    layer = Dataset(particles, render_settings(cloud, particles), name=cloud.name)
     stop = np.where(hit, z.astype(np.float64), np.inf)
-    ref, _, conv = continuous_layers([layer], camera, W, H, stop_depth=stop, tol=1e-4)
+    ref, _, conv = continuous_datasets([layer], camera, W, H, stop_depth=stop, tol=1e-4)
     assert conv.converged and conv.error_estimate < 2e-5, conv.summary()
     err = np.abs(volume - ref.rgba).max(axis=-1)
     assert err[on_cube].max() < 3e-4, err[on_cube].max()

@@ -9,7 +9,7 @@ from sph_volume.demo import clustered_cloud
 from sph_volume.plan.frame_budget import (LOD_LADDER, MIN_DEPTH_SCALE, Candidate, choose_detail,
                                      estimate_pairs, frame_detail, needed_depth_scale)
 from sph_volume.kernels import get_kernel
-from sph_volume.layers import Layer
+from sph_volume.datasets import Dataset
 from sph_volume.view.perspective_grid import PerspectiveGrid
 from sph_volume.settings import RenderSettings
 from sph_volume.plan.splatting import plan_splats
@@ -56,7 +56,7 @@ def test_a_frame_under_the_budget_is_never_merged(cloud, camera):
     """Under the budget: the thinnest slices the small particles ask for, no LOD, even with
     lod_threshold allowing it."""
     settings = RenderSettings(lod_threshold=4.0, pair_budget=1e9)
-    detail, _ = frame_detail([Layer(cloud, settings)], camera, RES_Y)
+    detail, _ = frame_detail([Dataset(cloud, settings)], camera, RES_Y)
     radii = KERNEL.support * cloud.smoothing_length
     cam, vis = fit_near_far(camera, cloud.positions, radii)
     want = needed_depth_scale(cam, cam.to_view(cloud.positions[vis])[:, 2], radii[vis], RES_Y)
@@ -71,7 +71,7 @@ def test_the_budget_thickens_slices_before_it_merges(cloud, camera):
     slices 10% thinner would not fit."""
     cubic, thin = true_pairs(cloud, camera, 1.0), true_pairs(cloud, camera, MIN_DEPTH_SCALE)
     budget = 0.5 * (cubic + thin)
-    detail, _ = frame_detail([Layer(cloud, RenderSettings(pair_budget=budget))], camera, RES_Y)
+    detail, _ = frame_detail([Dataset(cloud, RenderSettings(pair_budget=budget))], camera, RES_Y)
     assert detail.lod_threshold == 0.0 and MIN_DEPTH_SCALE < detail.depth_scale < 1.0
     assert true_pairs(cloud, camera, detail.depth_scale) <= 1.01 * budget
     assert true_pairs(cloud, camera, 0.9 * detail.depth_scale) > budget
@@ -85,7 +85,7 @@ def test_over_budget_the_finest_lod_that_fits_is_taken(cloud, camera):
     fall only from 154k to 119k (measured), hence a budget of 0.9x cubic."""
     budget = 0.9 * true_pairs(cloud, camera, 1.0)
     detail, selections = frame_detail(
-        [Layer(cloud, RenderSettings(lod_threshold=16.0, pair_budget=budget))], camera, RES_Y)
+        [Dataset(cloud, RenderSettings(lod_threshold=16.0, pair_budget=budget))], camera, RES_Y)
     assert detail.depth_scale == 1.0 and detail.lod_threshold > 0 and not detail.over_budget
     at = {t: true_pairs(selections[0].at(t)[0], camera, 1.0) for t in LOD_LADDER}
     assert at[detail.lod_threshold] <= 1.01 * budget
@@ -96,26 +96,26 @@ def test_over_budget_the_finest_lod_that_fits_is_taken(cloud, camera):
 def test_lod_threshold_caps_the_merging_and_zero_never_merges(cloud, camera):
     """A budget no LOD can meet: merged at lod_threshold and flagged over budget; with
     lod_threshold 0 (exact mode) nothing merges whatever the budget."""
-    capped, _ = frame_detail([Layer(cloud, RenderSettings(lod_threshold=1.0, pair_budget=10))],
+    capped, _ = frame_detail([Dataset(cloud, RenderSettings(lod_threshold=1.0, pair_budget=10))],
                              camera, RES_Y)
     assert capped.lod_threshold == 1.0 and capped.over_budget and capped.depth_scale == 1.0
-    exact, _ = frame_detail([Layer(cloud, RenderSettings(lod_threshold=0.0, pair_budget=10))],
+    exact, _ = frame_detail([Dataset(cloud, RenderSettings(lod_threshold=0.0, pair_budget=10))],
                             camera, RES_Y)
     assert exact.lod_threshold == 0.0 and exact.over_budget
 
 
 def test_no_budget_is_the_fixed_rule(cloud, camera):
     """pair_budget 0: the thinnest needed slices and always lod_threshold (the old rule)."""
-    detail, _ = frame_detail([Layer(cloud, RenderSettings(lod_threshold=2.0, pair_budget=0))],
+    detail, _ = frame_detail([Dataset(cloud, RenderSettings(lod_threshold=2.0, pair_budget=0))],
                              camera, RES_Y)
-    fixed, _ = frame_detail([Layer(cloud, RenderSettings(pair_budget=1e12))], camera, RES_Y)
+    fixed, _ = frame_detail([Dataset(cloud, RenderSettings(pair_budget=1e12))], camera, RES_Y)
     assert detail.lod_threshold == 2.0 and detail.depth_scale == fixed.depth_scale < 1.0
 
 
 def test_a_fixed_depth_scale_is_kept(cloud, camera):
     """The user's depth_scale is never changed by the budget: LOD takes the cut."""
     cubic = true_pairs(cloud, camera, 1.0)
-    detail, _ = frame_detail([Layer(cloud, RenderSettings(depth_scale=0.5,
+    detail, _ = frame_detail([Dataset(cloud, RenderSettings(depth_scale=0.5,
                                                           pair_budget=cubic))], camera, RES_Y)
     assert detail.depth_scale == 0.5 and detail.lod_threshold > 0
 

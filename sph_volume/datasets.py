@@ -20,7 +20,7 @@ import numpy as np
 from .errors import SPHVolumeError
 
 #: Datasets one frame can mix (the ray caster keeps two column sums per render target).
-MAX_LAYERS = 4
+MAX_DATASETS = 4
 #: Name under which a moved dataset carries its rendered field.
 MOVED_FIELD = "__layer_field__"
 #: Stop depths at or beyond this mean "no surface" (Blender's Z pass holds 1e10 there).
@@ -28,7 +28,7 @@ NO_SURFACE = 1e9
 
 
 @dataclass
-class Layer:
+class Dataset:
     """One dataset of a frame: its particles, its settings (field, transfer function,
     mode, kernel, ...), an optional prebuilt LOD hierarchy of ``particles`` and a name."""
 
@@ -39,7 +39,7 @@ class Layer:
     to_world: Optional[tuple] = None        # (R, s, t) or None: already in the common space
 
 
-def camera_in_layer(camera, to_world):
+def camera_in_dataset(camera, to_world):
     """The common-space camera seen from a dataset's own space: x = R^T (x_c - t) / s.
     Its view coordinates are the common ones divided by s (same angles, depths / s)."""
     if to_world is None:
@@ -71,11 +71,11 @@ def moved_settings(settings, tf, to_world):
     return replace(settings, field=MOVED_FIELD, transfer=tf), tf
 
 
-def check_layers(layers):
-    """Raise SPHVolumeError unless a frame has 1 to MAX_LAYERS layers and, when it has
+def check_datasets(layers):
+    """Raise SPHVolumeError unless a frame has 1 to MAX_DATASETS layers and, when it has
     more than one, every layer is in "dvr" mode (iso and hybrid render one dataset)."""
-    if not 1 <= len(layers) <= MAX_LAYERS:
-        raise SPHVolumeError(f"a frame mixes 1 to {MAX_LAYERS} datasets, got {len(layers)}")
+    if not 1 <= len(layers) <= MAX_DATASETS:
+        raise SPHVolumeError(f"a frame mixes 1 to {MAX_DATASETS} datasets, got {len(layers)}")
     if len(layers) > 1 and any(getattr(l.settings, "mode", "dvr") != "dvr" for l in layers):
         names = [l.name or str(i) for i, l in enumerate(layers)
                  if getattr(l.settings, "mode", "dvr") != "dvr"]
