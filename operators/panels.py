@@ -4,6 +4,7 @@ import bpy
 from ..gpu_shaders.device.capabilities import cached_capabilities
 from ..sph_volume.errors import SPHVolumeError
 from .bake import estimate
+from .frame_cost import estimate_line, frame_estimate
 from .framing import camera_warning
 
 
@@ -89,6 +90,12 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "lod_threshold")
         if s.last_frame:   # what the budget chose for the last render of this dataset
             col.label(text=s.last_frame, icon="INFO")
+        col.label(text=_memo(context, "cost", estimate_line,
+                             frame_estimate(context.scene, context.object),
+                             s.pair_budget_millions, s.lod_threshold, s.grid_scale,
+                             s.depth_scale, s.max_slices, s.footprint, s.kernel),
+                  icon="TIME")
+        col.operator("sph_volume.measure_view", icon="TIME")
         col.prop(s, "grid_scale")
         col.prop(s, "depth_scale")
         col.prop(s, "max_slices")
