@@ -24,8 +24,11 @@ from .datasets import dataset_particles, open_series
 
 #: Velocity components a file may carry (readers name them so), baked as one vec3 grid.
 VELOCITY = ("vx", "vy", "vz")
-#: Voxels below this fraction of a grid's peak are inactive (sparse files; background 0).
+#: Voxels below this fraction of a grid's peak may be inactive (sparse files, background 0),
 DEFAULT_TOLERANCE = 1e-6
+#: ... as long as all of them together hold at most this fraction of the grid's sum (a
+#: faint, wide halo of many voxels would otherwise lose its mass: 0.3% of a cloud's).
+DROPPED_SUM = 1e-5
 #: Custom property of a Volume object: the dataset object it shows.
 SOURCE_KEY = "sph_volume_source"
 
@@ -118,6 +121,18 @@ def blender_cell_offset() -> float:
     return 0.5 if bpy.app.version < (5, 0, 0) else 0.0
 
 
+def sparse_cut(values: np.ndarray, cut: float, dropped: float = DROPPED_SUM) -> float:
+    """``cut``, lowered until the voxels under it hold at most ``dropped`` of the sum of
+    ``values`` (OpenVDB leaves |value| <= the tolerance inactive)."""
+    magnitude = np.abs(values).ravel()
+    below = np.sort(magnitude[magnitude <= cut])
+    if below.size == 0:
+        return cut
+    allowed = dropped * float(magnitude.sum(dtype=np.float64))
+    kept = np.searchsorted(np.cumsum(below, dtype=np.float64), allowed, side="right")
+    return float(below[kept - 1]) * (1 - 1e-7) if kept > 0 else 0.0
+
+
 def write_vdb(path: str, grids: dict[str, np.ndarray], box: VoxelBox,
               tolerance: float = DEFAULT_TOLERANCE) -> None:
     """One .vdb of float grids (and a vec3 ``velocity``), voxel (i, j, k) of each array at
@@ -129,7 +144,7 @@ def write_vdb(path: str, grids: dict[str, np.ndarray], box: VoxelBox,
         grid = vdb.Vec3SGrid() if values.ndim == 4 else vdb.FloatGrid()
         grid.name = name
         peak = float(np.abs(values).max()) if values.size else 0.0
-        cut = tolerance * peak
+        cut = sparse_cut(values, tolerance * peak) if values.ndim == 3 else tolerance * peak
         grid.copyFromArray(np.ascontiguousarray(values, np.float32), ijk=box.first,
                            tolerance=(cut, cut, cut) if values.ndim == 4 else cut)
         grid.transform = vdb.createLinearTransform(voxelSize=box.voxel)

@@ -179,3 +179,31 @@ def test_the_panel_button_bakes_and_the_estimate_names_the_voxels(registered, tm
     assert all(a <= s for a, s in zip((i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1), shape))
     assert "of 0.05" in line
     assert any(o.get(bake.SOURCE_KEY) == obj.name for o in scene.objects)
+
+
+def test_the_sparse_file_keeps_a_faint_halos_mass(registered, tmp_path):
+    """A bright core and a wide halo of faint particles: the voxels the file leaves
+    inactive hold at most 1e-5 of the mass (a plain cut at 1e-6 of the peak dropped
+    0.3% of a cloud's, bench_bake); measured against the grid before writing."""
+    from sph_volume_render.gpu_shaders.bake import voxel_averages
+    rng = np.random.default_rng(8)
+    core = rng.normal(0, 0.05, (200, 3))
+    halo = rng.normal(0, 1.5, (3000, 3))
+    positions = np.vstack([core, halo])
+    h = np.r_[np.full(200, 0.02), np.full(3000, 0.4)]
+    mass = np.r_[np.full(200, 1.0), np.full(3000, 0.02)]
+    rho = np.r_[np.full(200, 1e4), np.full(3000, 1e-2)]
+    empty_scene()
+    write_npz(tmp_path / "halo.npz", Particles(positions, h, mass, rho, {}))
+    scene, obj = imported(tmp_path / "halo.npz")
+    out = bake_openvdb(str(tmp_path / "halo.vdb"), obj, scene, voxel_size=0.05)
+    grid = openvdb_module().readAll(out["files"][0])[0][0]
+    (i0, j0, k0), (i1, j1, k1) = grid.evalActiveVoxelBoundingBox()
+    kept = np.zeros((i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1), np.float32)
+    grid.copyToArray(kept, ijk=(i0, j0, k0))
+    from sph_volume_render.operators.bake import bake_box
+    from sph_volume_render.operators.datasets import dataset_particles
+    particles = dataset_particles(obj)
+    dense = voxel_averages(particles, bake_box(particles, "cubic_spline", 0.05))
+    assert abs(kept.astype(np.float64).sum() / dense.astype(np.float64).sum() - 1) <= 1e-5
+    assert grid.activeVoxelCount() < dense.size     # still sparse
