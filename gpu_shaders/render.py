@@ -26,7 +26,7 @@ from .device.context import ensure_gpu_context
 from .culling.occlusion import occluded, opacity_mipmap
 from .slabs import SlabLayout, SlabPairs
 from .culling.opacity import FIRST_LEVEL, OpacityTiles
-from .raycast.raycaster import Look, SlabRayCaster
+from .raycast.raycaster import Shading, SlabRayCaster
 from .resample.resampler import (BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear,
                                  slab_texture)
 from .raycast.skipping import circles_of, ray_ranges, zero_adds_nothing
@@ -214,7 +214,7 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
                                     overlap=2 if iso[0] else int(preintegrate),
                                     max_depth=MAX_ARRAY_LAYERS // n)
     t1 = time.perf_counter()
-    looks = [Look(p.transfer, p.plan.field_scale,
+    shadings = [Shading(p.transfer, p.plan.field_scale,
                   p.plan.volume_scale if p.settings.normalise else None) for p in prepared]
     culling = frame.occlusion_transmittance > 0 and layout.n_slabs > 1 and not column_density
     # zeros add nothing (no colour, no iso crossing) unless a table is opaque at 0; column
@@ -225,7 +225,7 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
         if culling or (empty_clear and SPEED.column_ranges) else None
     ranges = ray_ranges(prepared, circles, grid, width, height, bool(iso[0])) \
         if empty_clear and SPEED.column_ranges else None
-    caster = SlabRayCaster(grid, looks, width, height, frame.terminate_transmittance,
+    caster = SlabRayCaster(grid, shadings, width, height, frame.terminate_transmittance,
                            frame.mode != "iso", iso, stop, column_density, ranges,
                            preintegrate)
     slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid, stop)

@@ -98,7 +98,7 @@ def resample_samplers(rule, mass_tiles):
     own = ("mass_tiles", "pixel_masses") if mass_tiles else \
         ("particle_view", "line_tables", "pixel_cdf")
     return ("pairs", "particle_weight", "mass_boxes", "slice_shares",
-            "slice_shares_45") + own
+            "slice_shares_4_5") + own
 
 
 @lru_cache(maxsize=None)
@@ -113,7 +113,7 @@ def mass_shares_shader(support, tex_width, table_shape):
         info.sampler(slot, "FLOAT_2D", name)
     _view_push_constants(info)
     info.fragment_out(0, "VEC4", "shares")
-    info.fragment_out(1, "VEC4", "shares_45")
+    info.fragment_out(1, "VEC4", "shares_4_5")
     info.vertex_source(source("common/fullscreen_vert.glsl"))
     info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl",
                                  "resample/mass_lines.glsl",
@@ -128,7 +128,7 @@ def _resample_targets(mass):
 
 
 @lru_cache(maxsize=None)
-def mass_flush_shader(layered):
+def mass_add_shader(layered):
     """Adds the pixel-mass blocks' scratch (BLOCK_SLICES 2D-array textures) into a slab's
     layers, one instance per layer (gl_Layer where ``layered``)."""
     iface = gpu.types.GPUStageInterfaceInfo("sph_mass_flush_iface")
@@ -139,7 +139,7 @@ def mass_flush_shader(layered):
     info.vertex_in(0, "VEC2", "corner")
     info.vertex_out(iface)
     for slot in range(BLOCK_SLICES):
-        info.sampler(slot, "FLOAT_2D_ARRAY", f"block_scratch{slot}")
+        info.sampler(slot, "FLOAT_2D_ARRAY", f"block_target{slot}")
     info.sampler(BLOCK_SLICES, "FLOAT_2D", "block_boxes")   # per block: its pixels' box
     info.push_constant("VEC2", "grid_res")
     info.push_constant("INT", "first_block")     # the boxes' first row's block
@@ -148,8 +148,8 @@ def mass_flush_shader(layered):
     if layered:
         info.push_constant("INT", "layer_offset")   # the dataset's first layer
     info.fragment_out(0, "VEC4", "frag_sum")
-    info.vertex_source(sources("common/texel_of.glsl", "resample/mass_flush_vert.glsl"))
-    info.fragment_source(source("resample/mass_flush_frag.glsl"))
+    info.vertex_source(sources("common/texel_of.glsl", "resample/mass_add_vert.glsl"))
+    info.fragment_source(source("resample/mass_add_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 

@@ -4,7 +4,7 @@ r >= 2h.
 Conventions of other codes (SWIFT's gamma_K, GADGET's HSML = full support, yt's
 "smoothing length" = full support) are converted to this one by the readers.
 
-The GLSL twins live in gpu_shaders/kernels.glsl; keep the two in step.
+The GLSL counterparts live in gpu_shaders/kernels.glsl; keep the two in step.
 """
 from __future__ import annotations
 
@@ -71,7 +71,8 @@ class Kernel:
         """G(u) = int_0^u w(sqrt(beta^2 + s^2)) ds: w along a line at impact parameter beta
         from its closest point, in closed form (float64; odd in u, constant outside the
         support). Each piece of w is a polynomial in q and q^2 = beta^2 + s^2, so every power
-        integrates exactly (_line_moments). The shaders' twin: glsl/resample/partial_column.glsl."""
+        integrates exactly (_line_moments). The shaders' counterpart:
+        glsl/resample/partial_column.glsl."""
         beta = np.abs(np.asarray(beta, np.float64))
         u = np.asarray(u, np.float64)
         b = beta * beta

@@ -1,5 +1,5 @@
 """CPU-side expectations for GPU tests: per-voxel error bounds of the resampled grid, and a
-float64 twin of the ray caster's iso-surface and hybrid path (raycast_frag.glsl).
+float64 counterpart of the ray caster's iso-surface and hybrid path (raycast_frag.glsl).
 
 Pure NumPy; nothing here imports bpy or gpu."""
 from __future__ import annotations
@@ -86,7 +86,7 @@ def view_gradient(values, grid, i, j, k, a):
     return np.array([gx, gy, along - gx * a[0] - gy * a[1]])
 
 
-def raycast_twin(values, grid, iso_values=(), iso_colours=(), tf=None, ambient=0.3):
+def raycast_expected(values, grid, iso_values=(), iso_colours=(), tf=None, ambient=0.3):
     """Image of a grid at grid resolution, front to back like raycast_frag.glsl: between
     consecutive slices each iso value crossed is composited (in the order the ray meets
     them, refined linearly, shaded AMBIENT + (1 - AMBIENT) |n . ray| with the normal from

@@ -74,7 +74,7 @@ def screen_circles(view, support_radius, grid, width, height):
     image-plane units. Spheres reaching the eye plane get an infinite radius (never culled).
     Orthographic: the sphere's shadow is a circle of radius R at every depth."""
     x, y, z = view[:, 0], view[:, 1], view[:, 2]
-    g = grid.spread(z)
+    g = grid.plane_scale(z)
     cx = grid.s_x(x, z) * (width / grid.res_x)
     cy = grid.s_y(y, z) * (height / grid.res_y)
     pixels_per_unit = max(0.5 * height / grid.tan_y, 0.5 * width / grid.tan_x)

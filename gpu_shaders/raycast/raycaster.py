@@ -33,7 +33,7 @@ FAR_AWAY = 1e30
 
 
 @dataclass
-class Look:
+class Shading:
     """How the ray caster sees one dataset's grid: its transfer function, the grid's field
     scale, and the Shepard weight scale (None: the plain SPH sum)."""
 
@@ -50,7 +50,7 @@ class Look:
 
 
 class SlabRayCaster:
-    """Composites slabs into the image. ``looks``: one Look per dataset sharing the slices
+    """Composites slabs into the image. ``shadings``: one Shading per dataset sharing the slices
     (texture layer d * layer_stride + k - layer_base); ``iso`` = (values, RGBA colours) of
     iso-surfaces in true field units (one dataset only), ``dvr`` whether the volume itself
     is drawn; ``stop_depth`` (height, width) top-down view depths where rays end (inf: no
@@ -60,22 +60,22 @@ class SlabRayCaster:
     ``preintegrate`` integrates each table over the half slices (the field linear between
     slice centres): the slab texture must then hold a ghost slice on each side."""
 
-    def __init__(self, grid, looks, width, height, terminate_transmittance=0.0, dvr=True,
+    def __init__(self, grid, shadings, width, height, terminate_transmittance=0.0, dvr=True,
                  iso=((), ()), stop_depth=None, column_density=False, ranges=None,
                  preintegrate=False):
         self.grid, self.width, self.height = grid, int(width), int(height)
-        self.looks, self.dvr, self.columns = list(looks), dvr, bool(column_density)
+        self.shadings, self.dvr, self.columns = list(shadings), dvr, bool(column_density)
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
         iso_values, iso_colours = iso
         self.shader = raycast_shader(same_res, BACKGROUND_DEPTH, DEPTH_TRANSMITTANCE,
                                      terminate_transmittance, dvr, len(iso_values),
-                                     n_layers=len(self.looks), stop_depth=stop_depth is not None,
+                                     n_layers=len(self.shadings), stop_depth=stop_depth is not None,
                                      column=self.columns,
                                      range_tile=ranges[0] if ranges is not None else 0,
                                      preintegrate=preintegrate)
         self.integrals = None
         if preintegrate and dvr:   # rows 2d, 2d + 1: extinction table, running integrals
-            self.integrals = lut_rows_texture([table for look in self.looks for table in
+            self.integrals = lut_rows_texture([table for look in self.shadings for table in
                                                (look.tf.extinction_table(),
                                                 look.tf.integral_table())])
         self.ranges_tex = None
@@ -87,7 +87,7 @@ class SlabRayCaster:
         self.iso_table = None
         if len(iso_values):   # texel 2n: (value in grid units, 0, 0, 0); 2n + 1: RGBA
             table = np.zeros((2 * len(iso_values), 4), np.float32)
-            table[0::2, 0] = np.asarray(iso_values, np.float64) / self.looks[0].field_scale
+            table[0::2, 0] = np.asarray(iso_values, np.float64) / self.shadings[0].field_scale
             table[1::2] = iso_colours
             self.iso_table = lut_texture(table)
         self.stop_tex = None
@@ -106,8 +106,8 @@ class SlabRayCaster:
                         for ts in (start, spare)]
         self.current = 0
         self.batch = unit_quad(self.shader)
-        self.lut = lut_rows_texture([look.tf.lut for look in self.looks])
-        self.params = data_texture([row for look in self.looks for row in look.params()],
+        self.lut = lut_rows_texture([look.tf.lut for look in self.shadings])
+        self.params = data_texture([row for look in self.shadings for row in look.params()],
                                    TEX_WIDTH)
         self.depth_tex = slice_depth_texture(grid, TEX_WIDTH)
 
@@ -148,7 +148,7 @@ class SlabRayCaster:
             shader.uniform_int("slice_begin", int(slice_begin))
             shader.uniform_int("slice_end", int(slice_end))
             shader.uniform_int("layer_base", int(layer_base))
-            if len(self.looks) > 1:
+            if len(self.shadings) > 1:
                 shader.uniform_int("layer_stride", int(layer_stride))
             self.batch.draw(shader)
         self.current = 1 - self.current
@@ -178,9 +178,9 @@ class SlabRayCaster:
         the ray, true units (the compensated float32 sum and its correction, scaled)."""
         if not self.columns:
             return None
-        out = np.empty((len(self.looks), self.height, self.width))
+        out = np.empty((len(self.shadings), self.height, self.width))
         targets = [self._read(2).astype(np.float64), self._read(3).astype(np.float64)]
-        for d, look in enumerate(self.looks):
+        for d, look in enumerate(self.shadings):
             pair = targets[d // 2][::-1, :, 2 * (d % 2):2 * (d % 2) + 2]
             out[d] = (pair[..., 0] - pair[..., 1]) * look.field_scale
         return out
@@ -188,6 +188,6 @@ class SlabRayCaster:
 
 def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0):
     """Image (top-down) of a whole-grid texture as seen through ``tf`` at width x height."""
-    caster = SlabRayCaster(grid, [Look(tf, field_scale)], width, height, terminate_transmittance)
+    caster = SlabRayCaster(grid, [Shading(tf, field_scale)], width, height, terminate_transmittance)
     caster.composite(grid_texture, 0, grid.res_z, 0)
     return caster.image()

@@ -11,7 +11,7 @@ from . import mass_blocks_plan as mass_blocks
 from .mass_blocks_plan import BLOCK_SLICES
 from ...sph_volume.plan.splatting import TEX_WIDTH
 
-from ..shaders import TABLE_SHAPE, bind_view, mass_flush_shader, mass_shares_shader
+from ..shaders import TABLE_SHAPE, bind_view, mass_add_shader, mass_shares_shader
 from ..device.textures import ROWS_PER_DRAW, data_texture, drawing, layer_framebuffer, unit_quad
 
 #: The scratch's voxels are the slab's: RG32F (resample.GRID_FORMAT).
@@ -20,7 +20,7 @@ SCRATCH_BYTES_PER_VOXEL = 8
 ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
 
 
-class MassScratch:
+class MassBlockTargets:
     """The scratch of one dataset's slab resampler (``slab_depth`` slices from its
     ``layer_offset`` in the slab texture), the shares pass before its draws and the pass
     that adds it into the slab. ``boxes``: the pixel-mass boxes' rows per plan particle
@@ -42,7 +42,7 @@ class MassScratch:
                          for _ in range(BLOCK_SLICES)]
         self.boxes = boxes
         self._framebuffers = {}   # scratch layer (None: all, layered) -> framebuffer
-        self.shader = mass_flush_shader(layered)
+        self.shader = mass_add_shader(layered)
         self.batch = unit_quad(self.shader)
         self.shares_shader = mass_shares_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
         self.shares_batch = unit_quad(self.shares_shader)
@@ -117,7 +117,7 @@ class MassScratch:
         for layer, count in passes:
             with drawing(slab_target(layer), self.res, shader, "ADDITIVE_PREMULT"):
                 for slot, texture in enumerate(self.textures):
-                    shader.uniform_sampler(f"block_scratch{slot}", texture)
+                    shader.uniform_sampler(f"block_target{slot}", texture)
                 shader.uniform_sampler("block_boxes", boxes)
                 shader.uniform_float("grid_res", tuple(float(r) for r in self.res))
                 shader.uniform_int("first_block", first // BLOCK_SLICES)

@@ -23,7 +23,7 @@ from . import pixel_tiles_plan as pixel_tiles
 from ...sph_volume.plan.splatting import TEX_WIDTH
 
 from ..device.capabilities import capabilities
-from .mass_blocks import MassScratch
+from .mass_blocks import MassBlockTargets
 from .pixel_tiles import PixelTiles
 from ..shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
 from ..device.textures import (data_texture, draw_instanced_rows, drawing, layer_framebuffer,
@@ -128,7 +128,7 @@ class SlabResampler:
         # a box wider than the widest point is drawn as sprite_parts^2 squares
         self.sprite_parts = 1 if self.pixel_tiles is None else \
             max(1, -(-self.pixel_tiles.widest // int(self.max_point)))
-        self._scratch = None   # the pixel-mass blocks' (mass_blocks.py), on first use
+        self._block_targets = None   # the pixel-mass blocks' (mass_blocks.py), on first use
         self._shaders = {}   # rule -> shader, made on first use
         self._quads = {}     # ray rule -> its instanced quad
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
@@ -147,7 +147,7 @@ class SlabResampler:
         ray rules first, then the pixel-mass rule's blocks (on either path: every voxel
         sums in the same order)."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
-        massive = drawn.pop(footprint.MASS, None)
+        pixel_mass_pairs = drawn.pop(footprint.MASS, None)
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -157,8 +157,8 @@ class SlabResampler:
                 lo, hi = bounds[layer], bounds[layer + 1]
                 self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
                                  {key: mask[lo:hi] for key, mask in drawn.items()})
-        if massive is not None and massive.any():
-            self._mass_scratch().draw(pairs[massive], layer_base, self._draw_mass,
+        if pixel_mass_pairs is not None and pixel_mass_pairs.any():
+            self._mass_block_targets().draw(pairs[pixel_mass_pairs], layer_base, self._draw_mass,
                                       self._slab_target)
         self.pairs_drawn += len(pairs)
         return self.texture
@@ -168,14 +168,14 @@ class SlabResampler:
         gl_Layer)."""
         return self.framebuffer if self.layered else self.layer_framebuffers()[layer]
 
-    def _mass_scratch(self):
+    def _mass_block_targets(self):
         """The pixel-mass blocks' scratch, made when a slab first has pixel-mass pairs."""
-        if self._scratch is None:
-            self._scratch = MassScratch(self.grid, self.depth, self.layered,
+        if self._block_targets is None:
+            self._block_targets = MassBlockTargets(self.grid, self.depth, self.layered,
                                         self.layer_offset, self.pixel_tiles.box_rows,
                                         self.kernel, self.view_tex, self.depth_tex,
                                         self._table("line_tables"))
-        return self._scratch
+        return self._block_targets
 
     def _shader(self, rule):
         """A rule's shader (compiled once per process), looked up when a slab first draws
@@ -266,7 +266,7 @@ class SlabResampler:
         shader = self._shader(footprint.MASS)
         with self._bound(framebuffer, shader, footprint.MASS):
             self.pixel_tiles.bind(shader)
-            for name, texture in zip(("pairs", "slice_shares", "slice_shares_45"),
+            for name, texture in zip(("pairs", "slice_shares", "slice_shares_4_5"),
                                      (rows, *shares)):
                 shader.uniform_sampler(name, texture)
             shader.uniform_int("first_instance", int(first))

@@ -11,7 +11,8 @@ Along the ray no table is needed: the average of w over a ray segment [sigma0, s
 impact parameter beta is either a 2- or 3-node Gauss-Legendre sum over the segment, or
 (long segments) (G(sigma1) - G(sigma0)) / (sigma1 - sigma0) from the partial
 column G(sigma, beta) = int_0^sigma w(sqrt(beta^2 + s^2)) ds in closed form
-(Kernel.partial_column; the shaders' twin is glsl/resample/partial_column.glsl). Across the pixel,
+(Kernel.partial_column; the shaders' counterpart is glsl/resample/partial_column.glsl).
+Across the pixel,
 dimensionless tables per kernel, in float64:
 
 - marginal tail T(u) = int_u^2 int int w dy dz dx: the kernel's mass beyond u along one

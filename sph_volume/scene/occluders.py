@@ -21,7 +21,7 @@ def clip_coordinates(camera, world_points):
     view = camera.to_view(np.asarray(world_points, dtype=np.float64).reshape(-1, 3))
     depth = view[:, 2]
     n, f = camera.clip if camera.clip is not None else (camera.near, camera.far)
-    g = camera.spread(depth)
+    g = camera.plane_scale(depth)
     clip = np.empty((len(view), 4), np.float64)
     clip[:, 0] = (view[:, 0] - camera.shift_x * g) / camera.tan_x
     clip[:, 1] = (view[:, 1] - camera.shift_y * g) / camera.tan_y

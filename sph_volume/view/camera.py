@@ -72,14 +72,14 @@ class Camera:
         """(shift_x, shift_y): the window's centre on the image plane, as an array."""
         return np.array([self.shift_x, self.shift_y], dtype=np.float64)
 
-    def spread(self, depth):
+    def plane_scale(self, depth):
         """g(z): view-space size at depth z of one image-plane unit (z, or 1 if ortho)."""
         depth = np.asarray(depth, dtype=np.float64)
         return np.ones_like(depth) if self.is_ortho else depth
 
     def voxel_width(self, depth, res_y):
         """Width of a pixel's column at depth z for an image res_y pixels high."""
-        return 2.0 * self.tan_y * self.spread(depth) / float(res_y)
+        return 2.0 * self.tan_y * self.plane_scale(depth) / float(res_y)
 
     def voxel_width_at(self, points, res_y):
         """voxel_width at each world point's depth (points behind the near plane: at it),
@@ -101,7 +101,7 @@ class Camera:
     def to_ndc(self, view):
         """View points (N, 3) to the window's (-1..1, -1..1) coordinates (x right, y up)."""
         view = np.asarray(view, dtype=np.float64)
-        plane = view[:, :2] / self.spread(view[:, 2])[:, None]
+        plane = view[:, :2] / self.plane_scale(view[:, 2])[:, None]
         return (plane - self.shift) / np.array([self.tan_x, self.tan_y])
 
     def with_clip(self, near, far):

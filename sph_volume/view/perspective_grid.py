@@ -16,7 +16,7 @@ instead, and where both are clip planes the slices fill [near, far] exactly (at 
 
 Orthographic cameras (camera.is_ortho; tan_x, tan_y, shift in world units) have parallel
 rays: x / z above becomes x, and the slices are spaced linearly, s_z = (z - n) / dz with
-dz = 2 tan_y / res_y x depth_scale, so voxels are cubic and all the same size. ``spread(z)``
+dz = 2 tan_y / res_y x depth_scale, so voxels are cubic and all the same size. ``plane_scale(z)``
 (z, or 1) is the factor that separates the two everywhere below.
 
 depth_scale = 0 (the default) is chosen per frame by ``frame_budget.choose_detail``: slices
@@ -93,7 +93,7 @@ class PerspectiveGrid:
         """z_{k+1} - z_k: the constant thickness of a slice (orthographic)."""
         return (self.far - self.near) / self.res_z
 
-    def spread(self, z):
+    def plane_scale(self, z):
         """View-space size at depth z of one image-plane unit: z, or 1 if orthographic."""
         z = np.asarray(z, dtype=np.float64)
         return np.ones_like(z) if self.ortho else z
@@ -106,12 +106,12 @@ class PerspectiveGrid:
     # -- the mapping and its inverse ------------------------------------------------------
     def s_x(self, x, z):
         """Grid column coordinate of view x at depth z."""
-        a = np.asarray(x) / self.spread(z)
+        a = np.asarray(x) / self.plane_scale(z)
         return ((a - self.shift_x) / self.tan_x + 1.0) * (0.5 * self.res_x)
 
     def s_y(self, y, z):
         """Grid row coordinate of view y at depth z."""
-        a = np.asarray(y) / self.spread(z)
+        a = np.asarray(y) / self.plane_scale(z)
         return ((a - self.shift_y) / self.tan_y + 1.0) * (0.5 * self.res_y)
 
     def s_z(self, z):
@@ -138,11 +138,11 @@ class PerspectiveGrid:
 
     def x(self, s_x, z):
         """View x at depth z of the rays of grid column s_x."""
-        return self.plane_x(s_x) * self.spread(z)
+        return self.plane_x(s_x) * self.plane_scale(z)
 
     def y(self, s_y, z):
         """View y at depth z of the rays of grid row s_y."""
-        return self.plane_y(s_y) * self.spread(z)
+        return self.plane_y(s_y) * self.plane_scale(z)
 
     def plane_box(self, view, radius, z_lo):
         """The image-plane box (x / spread, y / spread) of the rays that can meet spheres of
@@ -151,8 +151,8 @@ class PerspectiveGrid:
         (z_lo > 0; a tiny one gives huge slopes, for the caller to clip to the window)."""
         view = np.asarray(view, np.float64)
         radius = np.asarray(radius, np.float64)[:, None]
-        g_lo = self.spread(z_lo)[:, None]
-        g_hi = self.spread(view[:, 2] + radius[:, 0])[:, None]
+        g_lo = self.plane_scale(z_lo)[:, None]
+        g_hi = self.plane_scale(view[:, 2] + radius[:, 0])[:, None]
         c = view[:, :2]
         with np.errstate(over="ignore"):
             lo = np.minimum((c - radius) / g_lo, (c - radius) / g_hi)
@@ -161,8 +161,8 @@ class PerspectiveGrid:
 
     def plane_to_pixel(self, a):
         """Grid pixel coordinates (s_x, s_y) of image-plane points a (..., 2): s_x(x, z)
-        and s_y(y, z) at a = (x, y) / spread(z)."""
-        a = np.asarray(a, np.float64)   # (spread(1) = 1 for either lens)
+        and s_y(y, z) at a = (x, y) / plane_scale(z)."""
+        a = np.asarray(a, np.float64)   # (plane_scale(1) = 1 for either lens)
         return np.stack([self.s_x(a[..., 0], 1.0), self.s_y(a[..., 1], 1.0)], axis=-1)
 
     def to_grid(self, view):
@@ -189,7 +189,7 @@ class PerspectiveGrid:
     def voxel_width(self, z):
         """Voxel edge length across the view at depth z (the y edge; x is the same for
         square pixels)."""
-        return 2.0 * self.spread(z) * self.tan_y / self.res_y
+        return 2.0 * self.plane_scale(z) * self.tan_y / self.res_y
 
     def voxel_centres(self):
         """View-space centres of every voxel, shape (res_z, res_y, res_x, 3)."""

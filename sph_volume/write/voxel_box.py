@@ -92,7 +92,7 @@ def camera_view(camera, positions, support_radii, res_y: int,
         return None
     corners = []     # the window's corners (lens shift included) at the near and far depth
     for depth in (fitted.near, fitted.far):
-        g = float(camera.spread(np.float64(depth)))
+        g = float(camera.plane_scale(np.float64(depth)))
         for sx in (-1.0, 1.0):
             for sy in (-1.0, 1.0):
                 corners.append([(sx * camera.tan_x + camera.shift_x) * g,

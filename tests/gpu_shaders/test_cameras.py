@@ -125,7 +125,7 @@ def test_a_shifted_window_is_the_crop_of_a_wider_render(cloud, kind, footprint):
     shifted = Camera.look_at((0.3, -DIST, 0.8), (0, 0, 0), fov_y=FOV, aspect=W / H, near=1e-3,
                              far=1e3, shift_x=2 * base.tan_x, **lens(kind))
     # the cloud, shrunk and moved to the shifted window's centre: both cameras see all of it
-    centre = shifted.to_world([[shifted.shift_x * float(shifted.spread(DIST)), 0.0, DIST]])[0]
+    centre = shifted.to_world([[shifted.shift_x * float(shifted.plane_scale(DIST)), 0.0, DIST]])[0]
     small = type(p)((p.positions - p.positions.mean(0)) * 0.25 + centre,
                     p.smoothing_length * 0.25, p.mass, p.density, p.fields)
     assert np.all(np.abs(shifted.to_ndc(shifted.to_view(small.positions))) < 0.8)

@@ -29,7 +29,7 @@ def cloud():
     return clustered_cloud(n=1500, seed=8)
 
 
-def render_with_cpu_twin(cloud, tf, depth_scale, width, height):
+def render_with_cpu_expected(cloud, tf, depth_scale, width, height):
     """The GPU render (exact settings, any slice count) and the float64 ray cast of its grid."""
     camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3,
                             far=1e3)
@@ -44,7 +44,7 @@ def render_with_cpu_twin(cloud, tf, depth_scale, width, height):
 def test_image_matches_float64_compositing_at_any_slice_count(cloud, depth_scale):
     tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
                                  "log", unit_length=2.0)   # thin slices: small A per slice
-    res, cpu = render_with_cpu_twin(cloud, tf, depth_scale, 32, 24)
+    res, cpu = render_with_cpu_expected(cloud, tf, depth_scale, 32, 24)
     assert res.grid.res_z > (2000 if depth_scale < 1 else 100)
     assert 0.05 < cpu.rgba[..., 3].max() < 0.9     # partly transparent: every slice counts
     assert np.abs(res.image.rgba - cpu.rgba).max() < IMAGE_TOL
@@ -61,7 +61,7 @@ def test_a_faint_medium_over_thousands_of_slices_keeps_its_optical_depth(cloud, 
     lut[:, 0] = 1.0
     lut[:, 3] = 2e-6
     tf = TransferFunction(lut, 1.0, 10.0, "log", unit_length=1e-5)
-    res, cpu = render_with_cpu_twin(cloud, tf, depth_scale, 16, 12)
+    res, cpu = render_with_cpu_expected(cloud, tf, depth_scale, 16, 12)
     tau_cpu = -np.log(cpu.transmittance)
     assert 0.2 < tau_cpu.min() and tau_cpu.max() < 5.0
     tau_gpu = -np.log(res.image.transmittance.astype(np.float64))

@@ -258,8 +258,8 @@ def test_dropped_pairs_cover_no_pixel_centre(two_clumps):
     p = full.view[pid].astype(np.float64)
     zc = grid.slice_centres()[k]
     sx, sy = np.arange(grid.res_x) + 0.5, np.arange(grid.res_y) + 0.5
-    px = grid.plane_x(sx)[None, :] * grid.spread(zc)[:, None]       # (pairs, res_x)
-    py = grid.plane_y(sy)[None, :] * grid.spread(zc)[:, None]
+    px = grid.plane_x(sx)[None, :] * grid.plane_scale(zc)[:, None]       # (pairs, res_x)
+    py = grid.plane_y(sy)[None, :] * grid.plane_scale(zc)[:, None]
     dx2 = ((px - p[:, :1]) ** 2).min(axis=1)
     dy2 = ((py - p[:, 1:2]) ** 2).min(axis=1)
     q2 = (dx2 + dy2 + (zc - p[:, 2]) ** 2) / p[:, 3] ** 2

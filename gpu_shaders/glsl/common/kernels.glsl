@@ -1,4 +1,4 @@
-/* Dimensionless SPH kernels w(q), q = r / h, support 2h; twins of sph_volume/kernels.py.
+/* Dimensionless SPH kernels w(q), q = r / h, support 2h; counterparts of sph_volume/kernels.py.
  * The 1/h^3 factor is folded into each particle's weight on the CPU (in float64), so tiny or
  * huge h never overflows float32 here. KERNEL is a define: 0 = M4 cubic spline, 1 = Wendland C2. */
 float kernel_w(float q)

@@ -1,6 +1,6 @@
 /* The view's rays in the grid's pixel units (both resampling shaders and the pixel-mass
  * tiles' pass): push constants grid_res, tan_xy, shift_xy, perspective. */
-float spread(float z)
+float plane_scale(float z)
 {
   /* view-space size at depth z of one image-plane unit: z, or 1 when orthographic */
   return mix(1.0, z, perspective);

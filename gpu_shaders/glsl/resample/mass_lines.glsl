@@ -31,7 +31,7 @@ float depth_share_per_volume(vec3 centre, float inv_h, vec4 depths)
    * pixel-averaged column of the particle (in units of h, whose h^3 the weights hold) */
   float pz = share((depths.x - centre.z) * inv_h, (depths.z - centre.z) * inv_h);
   vec2 across = 2.0 * tan_xy / grid_res;
-  float z = spread(centre.z) * inv_h;
+  float z = plane_scale(centre.z) * inv_h;
   float thickness = depths.w * inv_h;   /* not back - front: float32 depths cancel */
   return pz / (across.x * across.y * z * z * thickness);
 }

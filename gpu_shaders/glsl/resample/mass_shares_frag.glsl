@@ -24,6 +24,6 @@ void main()
   /* (one call per slice, not a loop over an array: llvmpipe keeps such arrays in memory) */
   shares = vec4(slice_share(p, first, drawn, 0), slice_share(p, first, drawn, 1),
                 slice_share(p, first, drawn, 2), slice_share(p, first, drawn, 3));
-  shares_45 = vec4(slice_share(p, first, drawn, 4), slice_share(p, first, drawn, 5), 0.0,
+  shares_4_5 = vec4(slice_share(p, first, drawn, 4), slice_share(p, first, drawn, 5), 0.0,
                    0.0);
 }

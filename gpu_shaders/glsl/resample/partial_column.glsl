@@ -1,6 +1,6 @@
 /* The kernel's partial column in closed form: G(u) = int_0^u w(sqrt(b + s^2)) ds, the
  * integral of w along a line at impact parameter beta = sqrt(b) from its closest point to u
- * (units of h, 0 <= u inside the support); twin of Kernel.partial_column (kernels.py).
+ * (units of h, 0 <= u inside the support); counterpart of Kernel.partial_column (kernels.py).
  * w is a polynomial in q on each piece, and q^2 = b + s^2, so each power integrates exactly:
  *   J0 = u, J2 = b u + u^3 / 3, J4 = b^2 u + 2 b u^3 / 3 + u^5 / 5,
  *   J1 = (u q + b asinh(u / beta)) / 2, J3 = u q^3 / 4 + 3 b J1 / 4, J5 = u q^5 / 6 + 5 b J3 / 6.

@@ -61,7 +61,7 @@ float lateral_mass(vec2 pixel, vec3 centre, float inv_h)
    * x = lo.x g(z), ...) at their signed distances from the particle's centre */
   vec2 lo = ray_slope(pixel - 0.5);
   vec2 hi = ray_slope(pixel + 0.5);
-  float g = spread(centre.z);
+  float g = plane_scale(centre.z);
   vec2 to_lo = (lo * g - centre.xy) * inversesqrt(1.0 + perspective * lo * lo);
   vec2 to_hi = (hi * g - centre.xy) * inversesqrt(1.0 + perspective * hi * hi);
   vec2 a = perspective * centre.xy / g;         /* the particle's ray slope */
@@ -82,7 +82,7 @@ float centre_ray_mass(vec2 pixel, vec3 centre, float inv_h)
   vec2 a = ray_slope(pixel);
   vec2 slope = a * perspective;                 /* dx/dz along the ray */
   float inv_L = inversesqrt(1.0 + dot(slope, slope));
-  float g = spread(centre.z);
+  float g = plane_scale(centre.z);
   vec2 D = (centre.xy - a * g) * inv_h;         /* the particle's offset from the ray */
   float s_c = dot(slope, D) * inv_L;            /* closest approach along the ray */
   float b = sqrt(max(dot(D, D) - s_c * s_c, 0.0));

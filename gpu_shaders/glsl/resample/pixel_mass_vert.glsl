@@ -14,7 +14,7 @@ void main()
   vec4 row = texelFetch(pairs, texel_of(instance), 0);
   int pid = int(row.x);
   v_slice_shares = texelFetch(slice_shares, texel_of(instance), 0);
-  v_slice_shares_45 = texelFetch(slice_shares_45, texel_of(instance), 0).xy;
+  v_slice_shares_45 = texelFetch(slice_shares_4_5, texel_of(instance), 0).xy;
   vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
   v_weights = weights.xy;
   /* the particle's box (float64 on the CPU: the pixels whose area its support reaches,

@@ -74,7 +74,7 @@ void main()
   vec2 pixel = gl_FragCoord.xy;
 #if RULE == RULE_POINT
   vec2 a = ray_slope(pixel);   /* the pixel-centre ray */
-  float q = length(vec3(a * spread(v_depths.y), v_depths.y) - v_centre) * v_inv_h;
+  float q = length(vec3(a * plane_scale(v_depths.y), v_depths.y) - v_centre) * v_inv_h;
   if (q >= SUPPORT) {
     discard;
   }

@@ -25,7 +25,7 @@ void main()
   vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
   v_weights = weights.xy * (1.0 - weights.z);
 #if SEGMENT_RULE   /* segment_average's, in units of h */
-  v_ray_centre = vec3(p.xy, spread(p.z)) * inv_h;
+  v_ray_centre = vec3(p.xy, plane_scale(p.z)) * inv_h;
   vec2 faces = (depths.xz - p.z) * inv_h;   /* the slice's, depth from the centre */
 #if SEGMENT_RULE == RULE_COLUMN
   v_faces = faces;

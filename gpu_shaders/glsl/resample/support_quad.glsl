@@ -6,7 +6,7 @@ vec4 support_quad(vec2 centre, float radius, float z_lo, float z_hi, float margi
    * |a g(z) - centre| <= radius, the corners seen from both depths, ``margin`` pixels
    * wider (resample.QUAD_MARGIN: far above rounding, every pixel centre whose ray can
    * meet the support stays inside) */
-  float g_lo = spread(z_lo), g_hi = spread(z_hi);
+  float g_lo = plane_scale(z_lo), g_hi = plane_scale(z_hi);
   vec2 a_lo = min((centre - radius) / g_lo, (centre - radius) / g_hi);
   vec2 a_hi = max((centre + radius) / g_lo, (centre + radius) / g_hi);
   vec2 half_res = 0.5 * grid_res;

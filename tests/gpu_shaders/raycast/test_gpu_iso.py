@@ -1,21 +1,21 @@
 """Iso-surfaces on the GPU against the analytic field of one particle, and against the CPU
-twin of the ray caster (tests.cpu_expect.raycast_twin) run on the exact float64 grid.
+counterpart of the ray caster (tests.cpu_expect.raycast_expected) run on the exact float64 grid.
 
 One particle with m = rho = 1 has the field W(r, h); its iso-surface W = W(r_iso) is the
 sphere |x - c| = r_iso, with outward normal (x - c) / |x - c|. A surface is shaded
 AMBIENT + (1 - AMBIENT) |n . d| (d the ray): two-sided, so the image cannot tell a normal
 from its negative; it does tell a swapped or mirrored gradient component once the particle
-is off the view axis (the twin with gx and gy swapped differs by 0.17 in RGBA here).
+is off the view axis (the counterpart with gx and gy swapped differs by 0.17 in RGBA here).
 
-TWIN_TOL: the GPU works on float32 grid values (GRID_TOL of the peak, test_gpu_render.py),
+EXPECTED_TOL: the GPU works on float32 grid values (GRID_TOL of the peak, test_gpu_render.py),
 which move a crossing by GRID_TOL w(0) / |w'(q)| ~ 1e-4 h and a normal by as little; the
-measured difference from the twin on the exact grid is 1.1e-6 in RGBA (iso) and 2.7e-5
+measured difference from the counterpart on the exact grid is 1.1e-6 in RGBA (iso) and 2.7e-5
 voxel in depth; we allow 1e-5 and 2e-4 voxel.
 """
 import numpy as np
 import pytest
 
-from tests.cpu_expect import POINT_SAMPLING, raycast_twin
+from tests.cpu_expect import POINT_SAMPLING, raycast_expected
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 from tests.gpu_helpers import (EPS32, PAIR_ROUNDINGS, assert_same_depths,
                                assert_same_grids_in_float32, assert_same_hits,
@@ -32,7 +32,7 @@ from sph_volume_render.sph_volume.transfer import TransferFunction
 
 AMBIENT = 0.3
 W, H = 48, 48
-TWIN_TOL = 1e-5
+EXPECTED_TOL = 1e-5
 TWIN_DEPTH_TOL = 2e-4     # voxels
 KERNEL = get_kernel("cubic_spline")
 #: view-space centre (x, y, depth) of the off-axis particle: 11 and 5 voxels off the axis
@@ -83,15 +83,16 @@ def hit_points(res):
     return pts, sx, sy
 
 
-def assert_matches_twin(image, twin_rgba, twin_depth):
+def assert_matches_expected(image, expected_rgba, expected_depth):
     voxel = voxel_at_10()
-    assert np.abs(image.rgba - twin_rgba).max() < TWIN_TOL, np.abs(image.rgba - twin_rgba).max()
+    err = np.abs(image.rgba - expected_rgba).max()
+    assert err < EXPECTED_TOL, err
     # exact: T after the surfaces here is a product of (1 - alpha) (0; 0.7, 0.42, ...), never
     # near 1/2, and a crossing that decides a hit, found on one side only, moves alpha by
-    # >= 0.28 >> TWIN_TOL
-    assert np.array_equal(image.depth >= BACKGROUND_DEPTH, twin_depth >= BACKGROUND_DEPTH)
-    hit = twin_depth < BACKGROUND_DEPTH
-    assert np.abs(image.depth[hit] - twin_depth[hit]).max() < TWIN_DEPTH_TOL * voxel
+    # >= 0.28 >> EXPECTED_TOL
+    assert np.array_equal(image.depth >= BACKGROUND_DEPTH, expected_depth >= BACKGROUND_DEPTH)
+    hit = expected_depth < BACKGROUND_DEPTH
+    assert np.abs(image.depth[hit] - expected_depth[hit]).max() < TWIN_DEPTH_TOL * voxel
 
 
 def sphere_error_bound(q_iso, h, grid, r_iso, depth):
@@ -136,20 +137,22 @@ def test_iso_surface_of_one_particle_is_the_analytic_sphere(q_iso, h_voxels):
 
 def test_iso_normals_follow_the_analytic_gradient():
     """Off the view axis, where the ray and the normal differ in x and y: the GPU image is
-    the twin's (same discrete gradient, exact grid) to TWIN_TOL, so a swapped, mirrored or
-    dropped gradient component shows (0.09 to 0.19 in RGBA); and the twin's normals are
-    within 4 degrees of the analytic ones (measured 3.0, median 1.0: central differences
-    over +-1 voxel on a kernel 8 voxels wide, at the hit point's own error). The shading
-    then is within 0.7 x 2 sin(2 deg) = 0.049 of the analytic normal's (measured 0.035)."""
+    the counterpart's (same discrete gradient, exact grid) to EXPECTED_TOL, so a swapped,
+    mirrored or dropped gradient component shows (0.09 to 0.19 in RGBA); and the
+    counterpart's normals are within 4 degrees of the analytic ones (measured 3.0, median
+    1.0: central differences over +-1 voxel on a kernel 8 voxels wide, at the hit point's
+    own error). The shading then is within 0.7 x 2 sin(2 deg) = 0.049 of the analytic
+    normal's (measured 0.035)."""
     res, h, iso = one_particle_render(1.0, 8.0, centre=OFF_AXIS)
     exact = exact_grid(res)
-    twin_rgba, twin_depth, twin_normals = raycast_twin(exact, res.grid, iso, [(1, 1, 1, 1)])
-    assert_matches_twin(res.image, twin_rgba, twin_depth)
+    expected_rgba, expected_depth, expected_normals = raycast_expected(exact, res.grid, iso,
+                                                                       [(1, 1, 1, 1)])
+    assert_matches_expected(res.image, expected_rgba, expected_depth)
     pts, sx, sy = hit_points(res)
     hit = np.isfinite(pts[..., 0])
     assert hit.sum() > 150
     normal = (pts - OFF_AXIS) / np.linalg.norm(pts - OFF_AXIS, axis=-1, keepdims=True)
-    cos = np.clip(np.sum(twin_normals * normal, -1), -1, 1)
+    cos = np.clip(np.sum(expected_normals * normal, -1), -1, 1)
     assert np.degrees(np.arccos(cos[hit])).max() < 4.0
     ray = pts / np.linalg.norm(pts, axis=-1, keepdims=True)
     expected = AMBIENT + (1 - AMBIENT) * np.abs(np.sum(normal * ray, -1))
@@ -164,13 +167,13 @@ def test_translucent_nested_surfaces_composite_in_the_order_the_ray_meets_them()
     crosses up to six surfaces, rising then falling. The outer two lie closer together than
     one slice's change of the field (|w'| voxel / h = 0.11 > w(1) - w(1.05) = 0.036), so many
     rays cross both between the same two samples, and their order then matters (always
-    ascending would draw the back ones inside out). The GPU image against the twin on the
-    exact grid (TWIN_TOL)."""
+    ascending would draw the back ones inside out). The GPU image against the counterpart on the
+    exact grid (EXPECTED_TOL)."""
     colours = [(1.0, 0.2, 0.1, 0.5), (0.1, 1.0, 0.2, 0.4), (0.2, 0.3, 1.0, 0.3)]
     res, h, iso = one_particle_render([0.5, 1.0, 1.05], 7.0, centre=OFF_AXIS, colours=colours)
     exact = exact_grid(res)
-    twin_rgba, twin_depth, _ = raycast_twin(exact, res.grid, iso, colours)
-    assert_matches_twin(res.image, twin_rgba, twin_depth)
+    expected_rgba, expected_depth, _ = raycast_expected(exact, res.grid, iso, colours)
+    assert_matches_expected(res.image, expected_rgba, expected_depth)
     # the ray nearest the centre meets all six crossings: alpha = 1 - (0.5 0.6 0.7)^2
     g = res.grid
     i = int(g.s_x(OFF_AXIS[0], OFF_AXIS[2]))
@@ -222,9 +225,9 @@ def hybrid_tf(h):
 @pytest.mark.parametrize("case", ["opaque", "translucent"])
 def test_hybrid_composites_the_volume_and_surfaces_in_depth_order(case):
     """The expected pixel on the CPU: the volume's emission and absorption up to each
-    crossing, then T times the surface, then the volume behind it (twin on the exact grid).
+    crossing, then T times the surface, then the volume behind it (counterpart on the exact grid).
     The DVR's float32 compositing (IMAGE_TOL = 2e-5 of test_gpu_render.py) dominates
-    TWIN_TOL: we allow 2e-5 (measured 2.2e-6). The surfaces pasted over the whole volume
+    EXPECTED_TOL: we allow 2e-5 (measured 2.2e-6). The surfaces pasted over the whole volume
     miss by 0.10 (opaque) and 0.13 (translucent), drawn behind it by 0.57 and 0.26."""
     h = 6.0 * voxel_at_10()
     tf = hybrid_tf(h)
@@ -238,20 +241,22 @@ def test_hybrid_composites_the_volume_and_surfaces_in_depth_order(case):
     res = render(p, camera(), W, H, RenderSettings(mode="hybrid", iso_values=iso,
                                                    iso_colours=colours, **common))
     exact = exact_grid(res)
-    twin_rgba, twin_depth, _ = raycast_twin(exact, res.grid, iso, colours, tf=tf)
-    assert np.abs(res.image.rgba - twin_rgba).max() < 2e-5, np.abs(res.image.rgba - twin_rgba).max()
-    hit = twin_depth < BACKGROUND_DEPTH
+    expected_rgba, expected_depth, _ = raycast_expected(exact, res.grid, iso, colours, tf=tf)
+    err = np.abs(res.image.rgba - expected_rgba).max()
+    assert err < 2e-5, err
+    hit = expected_depth < BACKGROUND_DEPTH
     # the volume's absorption makes T continuous: a pixel may hit on one side only where
     # both T lie within the RGBA bound (2e-5) of 1/2
-    assert_same_hits(res.image.depth, twin_depth, res.image.transmittance,
-                     1.0 - twin_rgba[..., 3], 2e-5)
+    assert_same_hits(res.image.depth, expected_depth, res.image.transmittance,
+                     1.0 - expected_rgba[..., 3], 2e-5)
     assert hit.sum() > 50
     # the volume really glows in front of the surfaces, and the surfaces really show
-    dvr_only, _, _ = raycast_twin(exact, res.grid, tf=tf)
-    surfaces_only, _, _ = raycast_twin(exact, res.grid, iso, colours)
-    assert np.abs(twin_rgba - dvr_only).max() > 0.05
-    assert np.abs(twin_rgba - surfaces_only).max() > 0.05
+    dvr_only, _, _ = raycast_expected(exact, res.grid, tf=tf)
+    surfaces_only, _, _ = raycast_expected(exact, res.grid, iso, colours)
+    assert np.abs(expected_rgba - dvr_only).max() > 0.05
+    assert np.abs(expected_rgba - surfaces_only).max() > 0.05
     # pasting the surfaces over the whole volume (front) is wrong by more than the tolerance
     pasted = surfaces_only + (1 - surfaces_only[..., 3:]) * dvr_only
     behind = dvr_only + (1 - dvr_only[..., 3:]) * surfaces_only
-    assert np.abs(pasted - twin_rgba).max() > 0.05 and np.abs(behind - twin_rgba).max() > 0.05
+    assert np.abs(pasted - expected_rgba).max() > 0.05
+    assert np.abs(behind - expected_rgba).max() > 0.05

@@ -1,6 +1,6 @@
 """Pre-integrated transfer functions (TransferFunction.segment_means, the GPU's PREINTEGRATE,
-the CPU twin raycast_grid(preintegrate=True)): the table's integral against brute-force
-quadrature, the GPU against its float64 twin, and on a real SPlisHSPlasH frame the image
+the CPU counterpart raycast_grid(preintegrate=True)): the table's integral against brute-force
+quadrature, the GPU against its float64 counterpart, and on a real SPlisHSPlasH frame the image
 against the continuous reference (its own ray steps through the exact field), with and
 without pre-integration."""
 import numpy as np
@@ -62,7 +62,7 @@ def cloud():
 
 
 @pytest.mark.parametrize("slab_mb", [256.0, 0.05])
-def test_gpu_matches_its_float64_twin(cloud, slab_mb):
+def test_gpu_matches_its_float64_counterpart(cloud, slab_mb):
     """A linear table (the slopes are used: under log scaling slices stay flat), one slab
     and slabs of a few slices (the neighbours come from ghost slices): the GPU image
     against raycast_grid(preintegrate=True) on the GPU's own grid. Measured 3.1e-7 of
@@ -72,10 +72,10 @@ def test_gpu_matches_its_float64_twin(cloud, slab_mb):
                               **dict(EXACT, depth_scale=0.25))
     res = render(cloud, Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45),
                                        near=1e-3, far=1e3), 40, 30, settings, keep_grid=True)
-    twin = raycast_grid(res.grid, res.read_grid()[..., 0], res.transfer, 40, 30)
+    counterpart = raycast_grid(res.grid, res.read_grid()[..., 0], res.transfer, 40, 30)
     assert res.image.rgba[..., 3].max() > 0.5   # opaque enough for the slopes to matter
     assert (res.stats["slabs"] > 100) == (slab_mb < 1)
-    assert np.abs(res.image.rgba - twin.rgba).max() <= 3e-6
+    assert np.abs(res.image.rgba - counterpart.rgba).max() <= 3e-6
 
 
 @pytest.fixture(scope="module")

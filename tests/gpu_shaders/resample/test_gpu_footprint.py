@@ -138,14 +138,14 @@ VOXEL_BOUND = {footprint.GAUSS2: 3.9e-4, footprint.GAUSS3: 7.7e-4, footprint.COL
 
 
 def _voxel_errors(res, centre, h, kernel):
-    """Largest |GPU voxel - expected| over W(0), against the float64 twin of each slice's
+    """Largest |GPU voxel - expected| over W(0), against the float64 counterpart of each slice's
     rule (its Gauss nodes in depth, the exact average for the closed form, the centre
     plane for the midpoint) and per rule against the exact average over the slice."""
     grid, k = res.grid, get_kernel(kernel)
     values = res.read_grid()[..., 1] / VOLUME
     edges, a = grid.slice_edges(), pixel_rays(grid, 1)[:, :, 0]
     length = np.sqrt(1.0 + np.sum(a * a, axis=-1))
-    twin_error, exact_error = 0.0, {}
+    expected_error, exact_error = 0.0, {}
     for s in np.unique(res.plan.pairs[:, 1].astype(np.int64)):
         z0, z1 = edges[s], edges[s + 1]
         exact = ray_columns(k, centre, h, a, z0, z1) / (length * (z1 - z0))
@@ -153,15 +153,16 @@ def _voxel_errors(res, centre, h, kernel):
                                        res.plan.weights[0, 3])[0])
         if rule == footprint.POINT:
             point = ray_points(a, [grid.slice_centres()[s]])[..., 0, :]
-            twin = k(np.linalg.norm(point - centre, axis=-1), h)
+            counterpart = k(np.linalg.norm(point - centre, axis=-1), h)
         elif rule == footprint.COLUMN:
-            twin = exact
+            counterpart = exact
         else:
-            twin = gauss_average(k, centre, h, a, z0, z1, 2 if rule == footprint.GAUSS2 else 3)
-        twin_error = max(twin_error, np.abs(values[s] - twin).max())
+            counterpart = gauss_average(k, centre, h, a, z0, z1,
+                                        2 if rule == footprint.GAUSS2 else 3)
+        expected_error = max(expected_error, np.abs(values[s] - counterpart).max())
         exact_error[rule] = max(exact_error.get(rule, 0.0), np.abs(values[s] - exact).max())
     w0 = k(0.0, h)
-    return twin_error / w0, {rule: e / w0 for rule, e in exact_error.items()}
+    return expected_error / w0, {rule: e / w0 for rule, e in exact_error.items()}
 
 
 @pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
@@ -172,13 +173,13 @@ def test_voxels_hold_the_kernel_averaged_over_their_depth_interval(kernel, depth
                                                                    slope):
     """Every voxel, not only every column: the 2- and 3-node rules sample w on their nodes'
     depth planes, drawn over the rays that meet the support there. Against the float64
-    twin of each slice's rule, measured up to 9e-7 of W(0) (float32), bound 2e-6; quads
+    counterpart of each slice's rule, measured up to 9e-7 of W(0) (float32), bound 2e-6; quads
     over half the nodes' depth range lose up to 1.2e-5. Against the exact average, each
     rule within its documented bound (measured up to 9.6e-5: 3 nodes, Wendland, off axis)."""
     res, centre, h = one_particle(h_voxels, depth, kernel, seed=17, rule="average",
                                   slope=slope)
-    twin_error, exact_error = _voxel_errors(res, centre, h, kernel)
-    assert twin_error <= 2e-6
+    expected_error, exact_error = _voxel_errors(res, centre, h, kernel)
+    assert expected_error <= 2e-6
     assert {footprint.GAUSS2, footprint.GAUSS3} & set(exact_error)
     for rule, error in exact_error.items():
         assert error <= VOXEL_BOUND[rule], footprint.RULE_NAMES[rule]

@@ -167,7 +167,7 @@ def cluster(n=40, seed=3):
 
 
 def test_the_grid_caster_converges_to_it_as_slices_get_thin():
-    # two independent codes: the render model's CPU twin (point samples at slice centres of
+    # two independent codes: the render model's CPU counterpart (point samples at slice centres of
     # the perspective grid) must approach the continuous integral at second order in depth
     p, w = cluster(), 12
     cam, _ = fit_near_far(camera(fov=30.0), p.positions, 2 * p.smoothing_length)

@@ -6,22 +6,22 @@ void main()
   int target = v_layer % BLOCK_SLICES;
   vec2 sum;
   if (target == 0) {
-    sum = texelFetch(block_scratch0, texel, 0).xy;
+    sum = texelFetch(block_target0, texel, 0).xy;
   }
   else if (target == 1) {
-    sum = texelFetch(block_scratch1, texel, 0).xy;
+    sum = texelFetch(block_target1, texel, 0).xy;
   }
   else if (target == 2) {
-    sum = texelFetch(block_scratch2, texel, 0).xy;
+    sum = texelFetch(block_target2, texel, 0).xy;
   }
   else if (target == 3) {
-    sum = texelFetch(block_scratch3, texel, 0).xy;
+    sum = texelFetch(block_target3, texel, 0).xy;
   }
   else if (target == 4) {
-    sum = texelFetch(block_scratch4, texel, 0).xy;
+    sum = texelFetch(block_target4, texel, 0).xy;
   }
   else {
-    sum = texelFetch(block_scratch5, texel, 0).xy;
+    sum = texelFetch(block_target5, texel, 0).xy;
   }
   if (sum == vec2(0.0)) {
     discard;   /* (adding zero changes nothing) */
