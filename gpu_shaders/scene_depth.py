@@ -5,8 +5,6 @@ BACKGROUND_DEPTH; the colour channel holds the interpolated view depth (float32)
 buffer only decides which surface is nearest."""
 from __future__ import annotations
 
-from functools import lru_cache
-
 import gpu
 import numpy as np
 from gpu_extras.batch import batch_for_shader
@@ -14,23 +12,8 @@ from gpu_extras.batch import batch_for_shader
 from ..sph_volume.reference import BACKGROUND_DEPTH
 from ..sph_volume.scene.occluders import clip_coordinates, no_surface
 from .device.context import ensure_gpu_context
-from .shaders import source
+from .shaders import scene_depth_shader
 from .device.textures import read_pixels
-
-
-@lru_cache(maxsize=None)
-def scene_depth_shader():
-    """The shader that rasterises scene triangles into their view depth (made once)."""
-    iface = gpu.types.GPUStageInterfaceInfo("sph_scene_depth_iface")
-    iface.smooth("FLOAT", "v_depth")
-    info = gpu.types.GPUShaderCreateInfo()
-    info.vertex_in(0, "VEC4", "clip")
-    info.vertex_in(1, "FLOAT", "view_depth")
-    info.vertex_out(iface)
-    info.fragment_out(0, "VEC4", "frag_depth")
-    info.vertex_source(source("scene/scene_depth_vert.glsl"))
-    info.fragment_source(source("scene/scene_depth_frag.glsl"))
-    return gpu.shader.create_from_info(info)
 
 
 def scene_depth(camera, triangles, width, height):

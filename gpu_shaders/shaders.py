@@ -339,3 +339,38 @@ def composite_shader():
     info.vertex_source(source("raycast/composite_vert.glsl"))
     info.fragment_source(source("raycast/composite_frag.glsl"))
     return gpu.shader.create_from_info(info)
+
+
+@lru_cache(maxsize=None)
+def opacity_tile_shader(tile, stop=False):
+    """The occlusion map's reduction of the ray caster's transmittance to one texel per
+    ``tile`` x ``tile`` pixels (culling/opacity.py). ``stop``: pixels whose scene surface
+    lies in front of the next slab count as opaque (T = 0), read from the ray caster's
+    stop-depth texture against the push constant ``front``."""
+    info = gpu.types.GPUShaderCreateInfo()
+    info.define("TILE", str(int(tile)))
+    info.define("STOP", str(int(bool(stop))))
+    info.vertex_in(0, "VEC2", "corner")
+    info.sampler(0, "FLOAT_2D", "aux_image")
+    if stop:
+        info.sampler(1, "FLOAT_2D", "stop_depth")
+        info.push_constant("FLOAT", "front")
+    info.fragment_out(0, "VEC4", "frag_max")
+    info.vertex_source(source("common/fullscreen_vert.glsl"))
+    info.fragment_source(source("culling/opacity_tile_frag.glsl"))
+    return gpu.shader.create_from_info(info)
+
+
+@lru_cache(maxsize=None)
+def scene_depth_shader():
+    """The shader that rasterises scene triangles into their view depth (made once)."""
+    iface = gpu.types.GPUStageInterfaceInfo("sph_scene_depth_iface")
+    iface.smooth("FLOAT", "v_depth")
+    info = gpu.types.GPUShaderCreateInfo()
+    info.vertex_in(0, "VEC4", "clip")
+    info.vertex_in(1, "FLOAT", "view_depth")
+    info.vertex_out(iface)
+    info.fragment_out(0, "VEC4", "frag_depth")
+    info.vertex_source(source("scene/scene_depth_vert.glsl"))
+    info.fragment_source(source("scene/scene_depth_frag.glsl"))
+    return gpu.shader.create_from_info(info)

@@ -6,36 +6,15 @@ opaque iff its largest T is below the threshold; outside the image counts as opa
 both)."""
 from __future__ import annotations
 
-from functools import lru_cache
-
 import gpu
 
 from .occlusion import opacity_mipmap
-from ..shaders import source
+from ..shaders import opacity_tile_shader
 from ..device.textures import drawing, read_pixels, unit_quad
 
 #: Pixels per side of a texel of the level read back (its mip level is log2 of this).
 TILE = 4
 FIRST_LEVEL = TILE.bit_length() - 1
-
-
-@lru_cache(maxsize=None)
-def tile_shader(tile=TILE, stop=False):
-    """``stop``: pixels whose scene surface lies in front of the next slab count as opaque
-    (T = 0), read from the ray caster's stop-depth texture against the push constant
-    ``front``."""
-    info = gpu.types.GPUShaderCreateInfo()
-    info.define("TILE", str(int(tile)))
-    info.define("STOP", str(int(bool(stop))))
-    info.vertex_in(0, "VEC2", "corner")
-    info.sampler(0, "FLOAT_2D", "aux_image")
-    if stop:
-        info.sampler(1, "FLOAT_2D", "stop_depth")
-        info.push_constant("FLOAT", "front")
-    info.fragment_out(0, "VEC4", "frag_max")
-    info.vertex_source(source("common/fullscreen_vert.glsl"))
-    info.fragment_source(source("culling/opacity_tile_frag.glsl"))
-    return gpu.shader.create_from_info(info)
 
 
 class OpacityTiles:
@@ -45,7 +24,7 @@ class OpacityTiles:
         self.tile = tile
         self.size = (-(-int(width) // tile), -(-int(height) // tile))
         self.stop_texture = stop_texture
-        self.shader = tile_shader(tile, stop_texture is not None)
+        self.shader = opacity_tile_shader(tile, stop_texture is not None)
         self.batch = unit_quad(self.shader)
         self.texture = gpu.types.GPUTexture(self.size, format="RGBA32F")
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,))
