@@ -12,6 +12,13 @@ def empty_scene():
     return bpy.context.scene
 
 
+def imported(path):
+    """(scene, dataset object) after importing ``path`` into the current scene."""
+    scene = bpy.context.scene
+    assert bpy.ops.sph_volume.import_file(filepath=str(path)) == {"FINISHED"}
+    return scene, [o for o in scene.objects if o.sph_volume.is_dataset][-1]
+
+
 def add_camera(scene, location, target, lens=50.0, clip=(0.01, 1000.0)):
     from mathutils import Vector
 

@@ -9,7 +9,7 @@ the bake."""
 import numpy as np
 import pytest
 
-from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
+from tests.blender_scene import add_camera, bpy, empty_scene, imported, set_resolution
 
 from sph_volume_render.operators.bake import bake_openvdb, openvdb_module
 from sph_volume_render.operators.volume_material import CLEAR, baked_transfer
@@ -55,12 +55,6 @@ def lattice_ball(path):
     p = Particles(pos, np.full(n, H_LATTICE), np.full(n, LATTICE ** 3), np.ones(n), {})
     write_npz(path, p)
     return p
-
-
-def imported(path):
-    scene = bpy.context.scene
-    assert bpy.ops.sph_volume.import_file(filepath=str(path)) == {"FINISHED"}
-    return scene, [o for o in scene.objects if o.sph_volume.is_dataset][-1]
 
 
 def opaque_settings(obj):

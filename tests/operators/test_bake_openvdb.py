@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy
-from tests.blender_scene import empty_scene
+from tests.blender_scene import empty_scene, imported
 
 from sph_volume_render.operators import bake
 from sph_volume_render.operators.bake import bake_openvdb, openvdb_module
@@ -21,12 +21,6 @@ def one_particle_file(path, position, h=0.05):
                   np.array([h, h]), np.array([1.0, 1e-6]), np.array([10.0, 10.0]), {})
     write_npz(path, p)
     return path
-
-
-def imported(path):
-    scene = bpy.context.scene
-    assert bpy.ops.sph_volume.import_file(filepath=str(path)) == {"FINISHED"}
-    return scene, [o for o in scene.objects if o.sph_volume.is_dataset][-1]
 
 
 def peak_index(path):
