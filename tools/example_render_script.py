@@ -10,6 +10,8 @@ With the ``bpy`` module (the extension loaded from this checkout):
     python tools/example_render_script.py --data /data/snap_0000.h5 --series \\
         --out /tmp/frames/snap_####.exr --frames 1 24
 
+With ``--bake out.vdb`` it bakes the field to OpenVDB instead (``api.bake_openvdb``).
+
 The scene's camera is used; a scene without one gets a camera looking at the data. One
 EXR per frame (R, G, B, A premultiplied, Z depth, T transmittance), each written whole;
 frames already written are skipped, so re-running after an interruption resumes.
@@ -42,6 +44,10 @@ def script_args():
                     help="EXR pattern (#### = frame number) or folder")
     ap.add_argument("--still", action="store_true", help="one EXR of the current frame only")
     ap.add_argument("--overwrite", action="store_true", help="re-render existing frames")
+    ap.add_argument("--bake", metavar="VDB",
+                    help="bake to OpenVDB instead (one .vdb per step; existing ones kept)")
+    ap.add_argument("--voxel-size", type=float,
+                    help="the bake's voxel size (default: from the scene camera)")
     return ap.parse_args(argv)
 
 
@@ -108,6 +114,13 @@ def main():
     api, scene, obj = prepare(args)
     import bpy
     s = obj.sph_volume
+    if args.bake:
+        frames = None if not args.frames else range(args.frames[0], args.frames[1] + 1)
+        out = api.bake_openvdb(bpy.path.abspath(args.bake), obj, scene, args.voxel_size,
+                               frames=frames, skip_existing=not args.overwrite)
+        print(f"{len(out['written'])} written, {len(out['skipped'])} skipped: "
+              + ", ".join(out["files"]))
+        return
     if args.still:
         out = api.render_to_exr(bpy.path.abspath(args.out.replace("#", "0")), scene, obj)
         print(f"wrote {out['exr']}")

@@ -201,3 +201,25 @@ def test_the_sparse_file_keeps_a_faint_halos_mass(registered, tmp_path):
     dense = voxel_averages(particles, bake_box(particles, "cubic_spline", 0.05))
     assert abs(kept.astype(np.float64).sum() / dense.astype(np.float64).sum() - 1) <= 1e-5
     assert grid.activeVoxelCount() < dense.size     # still sparse
+
+
+def test_the_render_script_bakes_headless_and_resumes(tmp_path):
+    """tools/example_render_script.py --bake, as a farm task runs it (the bpy module in its
+    own process): one file per step; a second run writes none."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2]
+    for i in range(2):
+        p = Particles(np.random.default_rng(i).normal(0, 0.2, (100, 3)), np.full(100, 0.06),
+                      np.ones(100), np.full(100, 5.0), {})
+        write_npz(tmp_path / f"s_{i:03d}.npz", p)
+    cmd = [sys.executable, str(root / "tools" / "example_render_script.py"), "--data",
+           str(tmp_path / "s_000.npz"), "--series", "--bake", str(tmp_path / "b.vdb"),
+           "--voxel-size", "0.05"]
+    runs = [subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=root)
+            for _ in range(2)]
+    assert runs[0].returncode == 0, runs[0].stderr[-2000:]
+    assert "2 written, 0 skipped" in runs[0].stdout
+    assert "0 written, 2 skipped" in runs[1].stdout
+    assert sorted(f.name for f in tmp_path.glob("b_*.vdb")) == ["b_0001.vdb", "b_0002.vdb"]
