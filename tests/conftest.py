@@ -25,8 +25,10 @@ import pytest  # noqa: E402
 
 # A test module touches the GPU or Blender when it uses the bpy helpers, the registered
 # extension or the extension package; tools/test.sh runs those on every backend (-m gpu)
-# and the rest once.
+# and the rest once. The farm's tests (tests/farm/) run once too: they test processes,
+# queues and faults, and their frames are the render engine's, tested on every backend.
 _TOUCHES_GPU = re.compile(r"gpu_helpers|\bregistered\b|import bpy|sph_volume_render|blender_scene")
+_ONCE = ("farm",)
 
 
 def pytest_configure(config):
@@ -38,7 +40,8 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         path = Path(str(item.fspath))
         if path not in touches:
-            touches[path] = bool(_TOUCHES_GPU.search(path.read_text()))
+            once = path.relative_to(ROOT / "tests").parts[0] in _ONCE
+            touches[path] = not once and bool(_TOUCHES_GPU.search(path.read_text()))
         if touches[path]:
             item.add_marker(pytest.mark.gpu)
 
