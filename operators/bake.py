@@ -246,12 +246,17 @@ def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
             "shape": done[0]["shape"] if done else None, "volume": volume}
 
 
+def baked_volume(obj: bpy.types.Object, scene: bpy.types.Scene) -> Optional[bpy.types.Object]:
+    """The Volume object that shows ``obj``'s bake in ``scene``, or None before a bake."""
+    return next((o for o in scene.objects if o.get(SOURCE_KEY) == obj.name
+                 and o.type == "VOLUME"), None)
+
+
 def show_volume(obj: bpy.types.Object, scene: bpy.types.Scene, files: Sequence[str],
                 frames: Sequence[int]) -> bpy.types.Object:
     """The Volume object on the baked files (made once per dataset, updated after), mapped to
     the dataset's frames, with a material from its transfer function."""
-    vol_obj = next((o for o in scene.objects if o.get(SOURCE_KEY) == obj.name
-                    and o.type == "VOLUME"), None)
+    vol_obj = baked_volume(obj, scene)
     if vol_obj is None:
         data = bpy.data.volumes.new(f"{obj.name} volume")
         vol_obj = bpy.data.objects.new(f"{obj.name} volume", data)

@@ -4,7 +4,7 @@ import bpy
 from bpy.props import BoolProperty
 
 from ..sph_volume.errors import SPHVolumeError
-from .bake import SOURCE_KEY, bake_openvdb, iter_bake_openvdb, show_volume
+from .bake import SOURCE_KEY, bake_openvdb, baked_volume, iter_bake_openvdb, show_volume
 
 _ERRORS = (SPHVolumeError, OSError, ValueError, RuntimeError)
 
@@ -135,8 +135,7 @@ def iso_value(obj):
 def volume_surface(obj, scene):
     """A mesh object on the baked volume with a Volume to Mesh modifier at the iso value
     (made once, its threshold updated after)."""
-    volume = next((o for o in scene.objects if o.get(SOURCE_KEY) == obj.name
-                   and o.type == "VOLUME"), None)
+    volume = baked_volume(obj, scene)
     if volume is None:
         raise SPHVolumeError(f"'{obj.name}' has no baked volume: Bake to OpenVDB first")
     name = f"{obj.name} surface"
