@@ -38,15 +38,18 @@ def supports(obj: bpy.types.Object):
         particles.smoothing_length
 
 
-def needs_framing(scene: bpy.types.Scene, obj: bpy.types.Object) -> bool:
-    """The camera starts inside the data's supports, or sees none of them."""
+def camera_trouble(scene: bpy.types.Scene, obj: bpy.types.Object) -> Optional[str]:
+    """"inside" when the scene camera starts inside the data's supports, "blind" when it
+    sees none of them, else None."""
     from .api import camera_from_scene, scene_resolution
     positions, radii = supports(obj)
     width, height = scene_resolution(scene)
     camera = camera_from_scene(scene, width, height)
     if inside_supports(camera.position, positions, radii):
-        return True
-    return not in_frustum(camera, camera.to_view(positions), radii).any()
+        return "inside"
+    if not in_frustum(camera, camera.to_view(positions), radii).any():
+        return "blind"
+    return None
 
 
 def scene_camera(scene: bpy.types.Scene) -> bpy.types.Object:
@@ -78,7 +81,7 @@ def frame_camera(obj: bpy.types.Object, scene: Optional[bpy.types.Scene] = None,
             raise SPHVolumeError(f"camera '{cam_obj.name}' is animated, constrained or "
                                  "parented: it is left where it is")
         return False
-    if not force and not needs_framing(scene, obj):
+    if not force and camera_trouble(scene, obj) is None:
         return False
     positions, radii = supports(obj)
     width, height = scene_resolution(scene)
@@ -124,17 +127,11 @@ def camera_warning(scene: bpy.types.Scene, obj: bpy.types.Object) -> Optional[st
     if scene.camera is None:
         return "No scene camera: Frame Camera on Dataset makes one"
     try:
-        from .api import camera_from_scene, scene_resolution
-        positions, radii = supports(obj)
-        width, height = scene_resolution(scene)
-        camera = camera_from_scene(scene, width, height)
+        trouble = camera_trouble(scene, obj)
     except (SPHVolumeError, OSError, ValueError):
         return None
-    if inside_supports(camera.position, positions, radii):
-        return "The camera is inside the data: every ray starts in it"
-    if not in_frustum(camera, camera.to_view(positions), radii).any():
-        return "The camera sees none of the data"
-    return None
+    return {"inside": "The camera is inside the data: every ray starts in it",
+            "blind": "The camera sees none of the data"}.get(trouble)
 
 
 CLASSES = (SPHVOLUME_OT_frame_camera,)
