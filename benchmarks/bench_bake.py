@@ -54,6 +54,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
 import load_extension  # noqa: E402
+from _report import interpreter  # noqa: E402
 
 load_extension.load()
 import bpy  # noqa: E402
@@ -419,15 +420,6 @@ def run_step(spec, timeout):
 
 # --------------------------------------------------------------------------- output
 
-def interpreter():
-    exe = Path(sys.executable).absolute()
-    return str(exe.relative_to(ROOT)) if exe.is_relative_to(ROOT) else str(exe)
-
-
-def cell(v, spec):
-    return "-" if v is None else format(v, spec)
-
-
 def masses(r):
     if r.get("mass") is None:
         return "-"
@@ -495,7 +487,7 @@ def header(rows, notes, repeat):
               "its lattice is ours." if p2v else "")
     lines = [f"# bench_bake, {datetime.date.today().isoformat()}", "",
              f"- Device: {first.get('device', '?')}; bpy {first.get('bpy', '?')}",
-             f"- Command: `{env}{shlex.join([interpreter(), *sys.argv])}` (commit {commit})",
+             f"- Command: `{env}{shlex.join([interpreter(ROOT), *sys.argv])}` (commit {commit})",
              "- Each row runs in a process of its own (particles made there, untimed); "
              f"times: the fastest of {repeat} pass(es), peak RSS: the first pass.",
              "- Box: every particle's support (2h), voxel = its longest extent / N; "

@@ -38,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # importing bench_speed loads the extension as sph_volume_render
 from bench_speed import DAM, cloud_scene, dam_break_scene, swift_deposition  # noqa: E402
 import load_extension  # noqa: E402  (on sys.path through bench_speed)
+from _report import cell, interpreter  # noqa: E402
 from sph_volume_render.gpu_shaders.render import frame_grid, render  # noqa: E402
 from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_like  # noqa: E402
@@ -278,16 +279,6 @@ def device():
     return f"{backend}, {gpu.platform.renderer_get()}, {os.cpu_count()} CPU cores"
 
 
-def interpreter():
-    """The Python that ran this, relative to the checkout when inside it (its venv)."""
-    exe = Path(sys.executable).absolute()
-    return str(exe.relative_to(ROOT)) if exe.is_relative_to(ROOT) else str(exe)
-
-
-def cell(v, spec):
-    return "-" if v is None else format(v, spec)
-
-
 def table(frames):
     """One markdown table, a row group per frame (its first row names the frame)."""
     L = ["| frame | setting | seconds | x swiftsimio | particle-slice pairs | slices | "
@@ -314,7 +305,7 @@ def header(args, rows):
     shipped = {k: getattr(defaults, k) for k in (*EXACT_MODE, "footprint")}
     lines = [f"# bench_scale, {datetime.date.today().isoformat()}", "",
              f"- Device: {device()}",
-             f"- Command: `{shlex.join([interpreter(), *sys.argv])}` "
+             f"- Command: `{shlex.join([interpreter(ROOT), *sys.argv])}` "
              f"(commit {commit})",
              f"- Seconds: the faster of {args.repeat} frame(s) per setting, settings "
              "alternated round-robin, after one untimed defaults frame per frame.",

@@ -1,0 +1,14 @@
+"""What the benchmarks' printed tables share: the interpreter line and the cells."""
+import sys
+from pathlib import Path
+
+
+def interpreter(root):
+    """The Python that ran this, relative to the checkout ``root`` when inside it (a venv)."""
+    exe = Path(sys.executable).absolute()
+    return str(exe.relative_to(root)) if exe.is_relative_to(root) else str(exe)
+
+
+def cell(v, spec):
+    """A table cell: ``v`` formatted, or "-" when there is none."""
+    return "-" if v is None else format(v, spec)
