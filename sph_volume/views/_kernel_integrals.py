@@ -28,8 +28,9 @@ COLUMN_TABLE_NODES = 1 << 16
 #: 10^6 random q against the closed form, 2.2e-9 (cubic spline) and 6.7e-9 (Wendland C2);
 #: tests/sph_volume/views checks it.
 COLUMN_TABLE_ERROR = 1e-8
-#: Gauss-Legendre nodes per smooth piece of T(a, b): 16 give G within 1e-14 of 96 nodes
-#: (12: 2e-12; G ranges over [-1/4, 1/4]); tests/sph_volume/views checks 1e-13.
+#: Gauss-Legendre nodes per smooth piece of T(a, b): 16 give G within 1.1e-13 (cubic
+#: spline) and 1.0e-12 (Wendland C2) of 96 nodes on 2e4 random corners (G ranges over
+#: [-1/4, 1/4]); tests/sph_volume/views checks 3e-12.
 CORNER_NODES = 16
 
 _tables = {}

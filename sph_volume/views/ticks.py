@@ -3,7 +3,8 @@
 Linear ticks are the multiples of a step 1, 2 or 5 x 10^k: the smallest such step that
 leaves at most ``max_ticks`` of them in [lo, hi]. Logarithmic ticks are the powers of ten
 in [lo, hi]; over more decades than ``max_ticks`` only the powers whose exponent is a
-multiple of a nice step (1, 2, 3, 5 x 10^k decades); over less than two decades also
+multiple of a nice step (1, 2, 3, 5 x 10^k decades; where that leaves one, every n-th from
+the lowest); over less than two decades also
 2 x 10^k and 5 x 10^k where they fit; and where that leaves fewer than two ticks (a range
 inside one decade), the linear ticks. Each value is the double nearest to its decimal
 (k x step is formed in integers and divided by the power of ten once), so its label, the
@@ -86,6 +87,10 @@ def _log(lo, hi, max_ticks):
         for step in (s * scale for s in _DECADE_STEPS):
             exponents = [e for e in range(e_lo, e_hi + 1) if e % step == 0]
             if len(exponents) <= max_ticks:
+                if len(exponents) < 2 and e_hi > e_lo:
+                    # few ticks allowed over many decades: evenly from the lowest power
+                    step = -(-(e_hi - e_lo) // (max_ticks - 1))
+                    exponents = list(range(e_lo, e_hi + 1, step))
                 ticks = [_power(e) for e in exponents]
                 return ticks if len(ticks) >= 2 else _linear(lo, hi, max_ticks)
         scale *= 10
