@@ -40,6 +40,8 @@ def test_log_ticks_over_many_decades_are_powers_of_ten(lo, hi, max_ticks):
     exps = [round(math.log10(t)) for t in ticks]
     steps = {b - a for a, b in zip(exps[:-1], exps[1:])}
     assert len(steps) == 1     # evenly thinned decades
+    step = steps.pop()         # ... across the whole range
+    assert exps[0] - math.log10(lo) < step + 1 and math.log10(hi) - exps[-1] < step + 1
 
 
 def test_log_ticks_over_30_decades():
