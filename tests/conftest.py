@@ -21,6 +21,10 @@ load_extension.load()
 
 import re  # noqa: E402
 
+from tests import reference_cache  # noqa: E402
+
+reference_cache.install()   # the float64 references once per test command (tools/test.sh)
+
 import pytest  # noqa: E402
 
 # A test module touches the GPU or Blender when it uses the bpy helpers, the registered

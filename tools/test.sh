@@ -9,6 +9,10 @@ cd "$(dirname "$0")/.."
 bash tools/setup.sh || exit 1
 lvp_icd=${SPH_VOLUME_LVP_ICD:-$(ls /usr/share/vulkan/icd.d/lvp_icd*.json 2>/dev/null | head -1)}
 status=0
+# the float64 references, computed by the first run, read back by the other two
+# (tests/reference_cache.py)
+export SPH_VOLUME_REFERENCE_CACHE=$(mktemp -d "${TMPDIR:-/tmp}/sph_volume_refs.XXXXXX")
+trap 'rm -rf "$SPH_VOLUME_REFERENCE_CACHE"' EXIT
 echo "=== ruff (pyproject.toml) ==="
 .venv-py313/bin/ruff check . || status=1
 run() {   # run ENV BACKEND ICD [pytest args]
