@@ -6,8 +6,9 @@ functions of their arguments, so the second and third runs would compute the sam
 again. With SPH_VOLUME_REFERENCE_CACHE naming a folder (tools/test.sh makes one per run and
 removes it after), each call's result is stored there under a hash of its arguments'
 content and read back by a later call with the same arguments (the code is the same within
-one run). Unset (a plain pytest run), nothing is cached. A call with an argument the key does not know (not
-an array, number, string, container or dataclass of those) is computed as usual.
+one run). Unset (a plain pytest run), nothing is cached. A call with an argument the key
+does not know (not an array, number, string, container or dataclass of those) is computed
+as usual.
 """
 import dataclasses
 import functools
