@@ -111,7 +111,8 @@ def test_cross_section_is_the_sph_sum_at_pixel_centres(name):
     # Bound: every term is a handful of float64 operations on O(1) numbers (relative
     # error ~1e-15 each, also from rebuilding the pixel centre differently), summed over
     # <= 300 positive terms: ~1e-13 of the peak at worst; 1e-12 of the peak leaves
-    # margin, while half a pixel's shift or a swapped axis changes values by O(1).
+    # margin (measured 1.3e-15 cubic spline, 1.6e-15 Wendland C2), while half a pixel's
+    # shift or a swapped axis changes values by O(1).
     p = random_particles(300, seed=1)
     origin, u, v = tilted_plane(seed=2)
     volume = p.mass / p.density
@@ -155,8 +156,8 @@ def test_projection_is_the_column_integral_of_the_sph_sum(name):
     # Bound: the reference's quadrature is exact to ~1e-14 (polynomial pieces under a
     # square root, 24 nodes per piece); ours reads the column from a table within
     # COLUMN_TABLE_ERROR (1e-8) of F(0) per particle. A pixel sums ~100 such terms, each
-    # at most ~1/4 of the peak, so 1e-7 of the peak bounds it (measured: 1.6e-9 cubic
-    # spline, 2.7e-9 Wendland C2).
+    # at most ~1/4 of the peak, so 1e-7 of the peak bounds it (measured: 6.6e-10 cubic
+    # spline, 1.3e-9 Wendland C2).
     p = random_particles(300, seed=3)
     origin, u, v = tilted_plane(seed=4)
     got = projection(p, origin, u, v, SHAPE, kernel=name)
@@ -259,7 +260,8 @@ def test_exact_projection_keeps_the_mass_of_sub_pixel_particles(name):
 def test_exact_projection_is_the_pixel_average_of_the_column(name, h):
     # Reference: 160 x 160 midpoints per pixel; their error (spacing s = 1/160 pixel, the
     # column C^2 in b) is ~ s^2 / 24 |F''| ~ 1e-5 of the particle's peak at h = 0.3 px,
-    # less for larger h; bound 1e-4 of the peak (measured: 3e-6 at h = 0.3).
+    # less for larger h; bound 1e-4 of the peak (measured 2.1e-5 at h = 0.3, 4.9e-6 at
+    # 1.3, 1.2e-6 at 3: falling as the midpoints' spacing / h squared, so theirs).
     centre = np.array([4.37, 3.81, 0.2])
     shape = (8, 9) if h < 2 else (14, 14)
     if h >= 2:
