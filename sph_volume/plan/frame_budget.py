@@ -41,6 +41,11 @@ MIN_DEPTH_SCALE = 0.25
 SMALL_QUANTILE = 0.05
 #: LOD thresholds (voxels) tried, finest first, when cubic voxels are over the budget.
 LOD_LADDER = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+#: Particles an estimate looks at: more are thinned to every k-th (their sums scaled by
+#: k), so that a frame of millions is planned in a fraction of its drawing time. The
+#: estimate is a sum over particles: a 1/k sample's relative error falls as the square
+#: root of its size, far below what the budget's choice between settings can resolve.
+ESTIMATE_SAMPLE = 1 << 18
 
 
 @dataclass(frozen=True)
@@ -104,16 +109,19 @@ class Candidate:
 
     def in_view(self, threshold=0.0):
         """Fitted camera, view depths and support radii of the particles in view, merged
-        at ``threshold`` (up to lod_max) when LOD is allowed. The unmerged ones' are kept:
-        every estimate of the frame starts from them."""
+        at ``threshold`` (up to lod_max) when LOD is allowed, and the number of particles
+        each stands for (over ESTIMATE_SAMPLE particles, every k-th is looked at). The
+        unmerged ones' are kept: every estimate of the frame starts from them."""
         merge = threshold > 0 and self.merged is not None
         if not merge and self._unmerged is not None:
             return self._unmerged
         positions, radii = self.merged(min(threshold, self.lod_max)) if merge \
             else (self.positions, self.support_radii)
+        stride = max(1, -(-len(positions) // ESTIMATE_SAMPLE))
+        positions, radii = positions[::stride], radii[::stride]
         view = self.camera.to_view(positions)
         cam, visible = fit_near_far(self.camera, positions, radii, view=view)
-        found = cam, view[visible, 2], radii[visible]
+        found = cam, view[visible, 2], radii[visible], float(stride)
         if not merge:
             self._unmerged = found
         return found
@@ -122,9 +130,9 @@ class Candidate:
         """(slices spanned at cubic voxels, pairs independent of the slices) of the
         particles in view, merged at ``threshold`` when LOD is allowed: the frame's pairs
         at depth scale d are span / d + fixed."""
-        cam, depth, radii = self.in_view(threshold)
+        cam, depth, radii, each = self.in_view(threshold)
         span = slices_spanned(cam, None, radii, res_y, 1.0, depth=depth)
-        return float(span.sum()), float(len(span) if self.whole_slices else 0)
+        return each * float(span.sum()), each * float(len(span) if self.whole_slices else 0)
 
 
 def _frame_work(candidates, res_y, threshold=0.0):
@@ -139,7 +147,7 @@ def choose_detail(candidates, res_y, budget_pairs, depth_scale=0.0):
     auto = depth_scale <= 0
     if auto:
         views = [c.in_view() for c in candidates]
-        depth_scale = min((needed_depth_scale(cam, z, r, res_y) for cam, z, r in views
+        depth_scale = min((needed_depth_scale(cam, z, r, res_y) for cam, z, r, _ in views
                            if len(z)), default=1.0)
     if budget_pairs <= 0:
         lod = max((c.lod_max for c in candidates), default=0.0)

@@ -88,15 +88,13 @@ class Camera:
 
     def to_view(self, points):
         """World points (N, 3) to view coordinates (x, y, depth) with depth > 0 in front."""
-        v = (np.asarray(points, dtype=np.float64) - self.position) @ self.rotation
-        v[:, 2] *= -1.0
-        return v
+        d = np.asarray(points, dtype=np.float64) - self.position
+        return _times_3x3(d, self.rotation * np.array([1.0, 1.0, -1.0]))
 
     def to_world(self, view):
         """View coordinates (x, y, depth) to world points (N, 3): the inverse of to_view."""
-        v = np.array(view, dtype=np.float64, copy=True).reshape(-1, 3)
-        v[:, 2] *= -1.0
-        return v @ self.rotation.T + self.position
+        v = np.asarray(view, dtype=np.float64).reshape(-1, 3)
+        return _times_3x3(v, (self.rotation * np.array([1.0, 1.0, -1.0])).T) + self.position
 
     def to_ndc(self, view):
         """View points (N, 3) to the window's (-1..1, -1..1) coordinates (x right, y up)."""
@@ -152,6 +150,17 @@ def side_planes(camera):
     normals = np.array([n for n, _ in rows])
     norm = np.linalg.norm(normals, axis=1)
     return normals / norm[:, None], np.array([o for _, o in rows]) / norm
+
+
+def _times_3x3(points, matrix):
+    """points (N, 3) @ matrix (3, 3), a column at a time: numpy's matmul with an inner size
+    of 3 runs a generic loop several times slower on millions of points."""
+    out = np.empty((points.shape[0], 3))
+    for k in range(3):
+        np.multiply(points[:, 0], matrix[0, k], out=out[:, k])
+        out[:, k] += points[:, 1] * matrix[1, k]
+        out[:, k] += points[:, 2] * matrix[2, k]
+    return out
 
 
 def in_frustum(camera, view, radius):

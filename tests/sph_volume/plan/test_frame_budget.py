@@ -125,3 +125,30 @@ def test_nothing_in_view_costs_nothing(cloud):
     c = Candidate(away, cloud.positions, KERNEL.support * cloud.smoothing_length, True)
     detail = choose_detail([c], RES_Y, 1e6)
     assert detail.estimated_pairs == 0 and detail.lod_threshold == 0 and detail.depth_scale == 1.0
+
+
+def test_a_frame_of_millions_is_estimated_from_a_sample_within_its_noise(camera, monkeypatch):
+    """Over ESTIMATE_SAMPLE particles an estimate looks at every k-th and scales its sums
+    by k. On a 1M-particle cloud (k = 4) the sampled work against every particle's:
+    measured 2.6e-4 (span) and 5.8e-4 (count: the visible ones); a sample's relative
+    error is about its spread over sqrt(n), 2e-3 the bound. The small particles' depth
+    scale (at 1024 rows, where it is 0.50, not clamped) comes from the sample's 5%
+    quantile: measured 9.6e-4 off the whole's, bound 5e-3."""
+    import sph_volume.plan.frame_budget as budget
+    big = clustered_cloud(n=1_000_000, seed=5, iterations=0)
+    radii = KERNEL.support * big.smoothing_length
+
+    def work_and_scale():
+        c = Candidate(camera, big.positions, radii, True)
+        cam, z, r, each = c.in_view()
+        return c.work(RES_Y), needed_depth_scale(cam, z, r, 1024), each
+
+    (span, count), scale, each = work_and_scale()
+    assert each == 4.0
+    monkeypatch.setattr(budget, "ESTIMATE_SAMPLE", 1 << 22)
+    (span_all, count_all), scale_all, each_all = work_and_scale()
+    assert each_all == 1.0
+    assert abs(span - span_all) <= 2e-3 * span_all, (span, span_all)
+    assert abs(count - count_all) <= 2e-3 * count_all, (count, count_all)
+    assert 0.3 < scale_all < 1.0 and abs(scale - scale_all) <= 5e-3 * scale_all, \
+        (scale, scale_all)
