@@ -110,8 +110,14 @@ def test_no_particles_with_every_default_setting():
 
 
 def test_features_1e_3_wide_centred_1e7_from_the_origin(cloud):
-    # float32 world coordinates would round 1e7 to a step of 1: everything is recentred on
-    # the camera in float64 first, so the 1e-3-wide clumps keep their shape
+    """float32 world coordinates would round 1e7 to a step of 1: everything is recentred on
+    the camera in float64 first, so the 1e-3-wide clumps keep their shape. The same
+    shaders render both; what differs is the float64 rounding of the positions at 1e7
+    (its ulp, 1.9e-9, is about 4 float32 ulps of the camera-relative positions, ~5e-3).
+    Measured 5.2e-7 in RGBA (bpy 4.5 and 5.3 on llvmpipe and lavapipe alike; the grids
+    1.2e-5 of the peak apart); bound 5e-6. (Positions kept to a 46-bit mantissa before the
+    recentring, in steps of 2.4e-7 at 1e7, fail it at 2.2e-5, which the 1e-4 before let
+    pass.)"""
     offset = np.array([1e7, -1e7, 3e6])
     s = 1e-3
     p = Particles(cloud.positions * s + offset, cloud.smoothing_length * s, cloud.mass * s ** 3,
@@ -121,7 +127,8 @@ def test_features_1e_3_wide_centred_1e7_from_the_origin(cloud):
                            cloud.density), cam(eye=(0, -5 * s, 0), target=(0, 0, 0), near=1e-9,
                                                far=1.0))
     assert res.image.rgba[..., 3].max() > 0.01
-    assert np.abs(res.image.rgba - near.image.rgba).max() < 1e-4
+    err = np.abs(res.image.rgba - near.image.rgba).max()
+    assert err <= 5e-6, err
 
 
 def test_a_particle_a_thousand_voxels_wide():

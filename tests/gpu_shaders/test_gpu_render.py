@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
+from tests.gpu_helpers import EPS32
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.view.camera import Camera
@@ -59,13 +60,21 @@ def test_gpu_grid_equals_reference_at_voxel_centres(cloud, kernel):
 
 
 def test_far_from_origin_data_resamples_like_data_at_the_origin(cloud):
-    # 1e7 units away a float32 world position keeps ~1 unit; we recentre in float64 first
+    """1e7 units away a float32 world position keeps ~1 unit; we recentre in float64 first.
+    The same shaders resample both clouds, and the camera-relative positions differ only by
+    float64 rounding at 3e7 (a few 3.7e-9): their float32 roundings are the same but for the
+    few that lie that close to a rounding boundary and move by one ulp. Measured 6.5e-8 of
+    the peak (bpy 4.5 and 5.3 on llvmpipe; 5.9e-8 on lavapipe), about one float32 ulp of the
+    peak value: bound 8 x 2^-24 of the peak. (Positions kept to a 46-bit mantissa before the
+    recentring, in steps of 4.8e-7 at 3e7, fail it at 1.2e-6 of the peak; the 3e-5 of
+    GRID_TOL before let a 42-bit one, steps of 7.6e-6, through at 1.5e-5.)"""
     offset = np.array([1e7, -3e7, 2e7])
     exact = RenderSettings(lod_threshold=0.0)
     near = render(cloud, view_camera(), 32, 24, exact, keep_grid=True)
     far = render(shifted(cloud, offset), view_camera(offset), 32, 24, exact, keep_grid=True)
     a, b = near.read_grid()[..., 0], far.read_grid()[..., 0]
-    assert np.abs(a - b).max() < GRID_TOL * a.max()
+    err = np.abs(a - b).max() / a.max()
+    assert err <= 8 * EPS32, err
 
 
 @pytest.mark.parametrize("scaling", ["log", "linear"])
