@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
-from tests.gpu_helpers import EPS32
+from tests.gpu_helpers import EPS32, assert_same_in_float32
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.view.camera import Camera
@@ -39,6 +39,24 @@ def view_camera(offset=np.zeros(3), distance=4.0):
 
 def shifted(p, offset):
     return Particles(p.positions + offset, p.smoothing_length, p.mass, p.density, p.fields)
+
+
+def composited_slices(grid, values, tf):
+    """(H, W) top-down: the slices each pixel's ray composites, those whose sample the table
+    does not leave transparent (a transparent one adds exactly 0 and rounds nothing), for a
+    grid with one column per pixel."""
+    if tf.lut[0, 3] != 0.0:
+        return np.full((grid.res_y, grid.res_x), grid.res_z)
+    return (tf.normalise(values) > 0.0).sum(axis=0)[::-1]
+
+
+#: float32 roundings per composited slice, of the image's full scale (1), by which a GPU
+#: image may differ from a float64 ray cast of the same samples: one for the running
+#: colour's sum, which rounds relative to itself (<= 1), and one more for the slice's own
+#: increment (its opacity 1 - e^-dtau, the table look-up, T = exp(-tau)), whose roundings
+#: are relative to the increment or to T. (Measured, bpy 4.5 and 5.3 on llvmpipe and
+#: lavapipe alike: at most 0.31 per slice in the Shepard test, 0.11 in the same-planes one.)
+COMPOSITE_ROUNDINGS = 2
 
 
 #: Slice depths come from float64 on the CPU (no float32 exp on the GPU, which put voxel
@@ -216,30 +234,45 @@ def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
 def test_gpu_image_equals_the_exact_reference_image_on_a_window(cloud):
     """A diagnostic, not the true error: ray casting through the exact field at the render
     grid's own voxel centres (point sampling) shares the slices and cannot see their error
-    (that is sph_volume.reference.continuous). The GPU image differs only by its float32
-    field (GRID_TOL of the peak), which the transfer function turns into < 1e-4 in RGBA
-    here (log scaling: d t = d v / (v ln 10 (log range)))."""
+    (that is sph_volume.reference.continuous). The GPU image differs by its float32 field
+    and its float32 compositing. Measured 6.7e-7 (bpy 4.5 and 5.3 on llvmpipe; 6.6e-7 on
+    lavapipe): the compositing's (7.0e-7 from a float64 cast of the GPU's own grid; the
+    field's float32 error moves the image by 1.2e-7), over 71 to 108 composited slices a
+    ray. Bound: COMPOSITE_ROUNDINGS per composited slice, pixel by pixel (up to 1.3e-5;
+    the value mapping's offset 1e-5 off, of the table's range, fails it at 2.6e-5, which
+    the 1e-4 before let pass)."""
     from sph_volume_render.sph_volume.reference.same_planes import reference_image
     tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
                                  "log", unit_length=0.1)
     settings = RenderSettings(transfer=tf, lod_threshold=0.0, footprint="point",
                               terminate_transmittance=0.0)
-    res = render(cloud, view_camera(), 40, 30, settings)
+    res = render(cloud, view_camera(), 40, 30, settings, keep_grid=True)
     window = (12, 8, 20, 14)
     ref = reference_image(cloud, "density", res.camera, res.grid, tf, 40, 30, window)
     gpu = res.image.rgba[8:14, 12:20]
     assert ref.rgba[..., 3].max() > 0.2
-    assert np.abs(gpu - ref.rgba).max() < 1e-4
+    n = composited_slices(res.grid, res.read_grid()[..., 0], tf)[8:14, 12:20]
+    assert_same_in_float32(gpu, ref.rgba, COMPOSITE_ROUNDINGS * (n[..., None] + 1), scale=1.0,
+                           what="GPU image against the same-planes reference")
 
 
 def test_shepard_normalised_image_equals_cpu_raycast_of_the_normalised_grid(cloud):
+    """The ray caster's Shepard division (float32, per sample) against the CPU's cast of the
+    normalised grid (float64): the same samples, so the images differ by the GPU's float32
+    compositing and one division a sample. Measured 1.27e-6 (bpy 4.5 and 5.3, llvmpipe
+    and lavapipe alike) over up to 107 composited slices a ray; bound COMPOSITE_ROUNDINGS
+    per composited slice, pixel by pixel (up to 1.3e-5; the weight sum's scale off by
+    1e-4 fails it at 3.2e-5, which the 1e-4 before let pass)."""
     from sph_volume_render.sph_volume.reference import shepard
     tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.05), cloud.density.max(),
                                  "log", unit_length=0.1)
     settings = RenderSettings(transfer=tf, normalise=True, terminate_transmittance=0.0)
     res = render(cloud, view_camera(), 40, 30, settings, keep_grid=True)
-    cpu = raycast_grid(res.grid, shepard(res.read_grid()), tf, 40, 30)
-    assert np.abs(res.image.rgba - cpu.rgba).max() < IMAGE_TOL * 5
+    values = shepard(res.read_grid())
+    cpu = raycast_grid(res.grid, values, tf, 40, 30)
+    n = composited_slices(res.grid, values, tf)
+    assert_same_in_float32(res.image.rgba, cpu.rgba, COMPOSITE_ROUNDINGS * (n[..., None] + 1),
+                           scale=1.0, what="Shepard: GPU against the CPU cast")
     plain = render(cloud, view_camera(), 40, 30, RenderSettings(transfer=tf,
                                                                 terminate_transmittance=0.0))
     assert np.abs(res.image.rgba - plain.image.rgba).max() > 0.01   # it does change the image
