@@ -208,13 +208,23 @@ def test_early_ray_termination_costs_at_most_its_threshold(cloud):
     assert np.abs(exact.image.rgba - fast.image.rgba).max() <= stop + IMAGE_TOL
 
 
+#: |grid mass / particles' mass - 1| per h (voxels), about 5x the measured: 1.04e-4,
+#: 7.4e-5, 2.1e-5 (the three widened to one voxel, each at its own random offsets),
+#: 5.0e-6 and 1.5e-5 (bpy 4.5 and 5.3 on llvmpipe and lavapipe alike, to 2e-8)
+MASS_BOUNDS = {1e-4: 5e-4, 1e-2: 4e-4, 0.3: 1e-4, 1.0: 3e-5, 4.0: 8e-5}
+
+
 @pytest.mark.parametrize("h_voxels", [1e-4, 1e-2, 0.3, 1.0, 4.0])
 def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
     """Point sampling with the min footprint: sum over voxels of (grid density x voxel
     volume) = the particle's mass, for h from 1e-4 to 4 voxels. Sub-voxel particles are
-    widened to one voxel, whose lattice sum holds the mass to 0.2%; we allow 0.5% (the
-    grid's voxels are not exactly cubic and the particle is placed off the voxel centres).
-    (Voxel averaging keeps the mass without widening:
+    widened to one voxel. The error is the point samples' lattice sum (a quadrature of the
+    kernel on this grid, the same on every backend): for a particle one voxel wide, its
+    ripple with the particle's offset from the voxel centres; for wider ones, the midpoint
+    rule's over the log-spaced slices. The float32 grid adds at most 7e-7 (against the
+    float64 lattice sum). (MASS_BOUNDS: measured and bounds.) Widening to 0.9 voxel instead
+    of one fails it (9.1e-4 at h = 1e-2 voxels, 2.7e-4 at 0.3), which the 0.5% bound before
+    let pass. (Voxel averaging keeps the mass without widening:
     tests/gpu_shaders/resample/test_gpu_footprint.py.)"""
     cam = Camera.look_at((0.0, -10.0, 0.0), (0, 0, 0), fov_y=np.radians(30), near=1e-3, far=1e3)
     voxel = 2 * 10 * np.tan(np.radians(15)) / 32
@@ -228,7 +238,7 @@ def test_no_particle_mass_vanishes_from_the_grid(h_voxels):
     z = g.slice_centres()
     cell = (2 * z * g.tan_x / g.res_x) * (2 * z * g.tan_y / g.res_y) * np.diff(edges)
     mass = (res.read_grid()[..., 0] * cell[:, None, None]).sum()
-    assert abs(mass / 15.0 - 1) < 5e-3, mass / 15.0
+    assert abs(mass / 15.0 - 1) <= MASS_BOUNDS[h_voxels], mass / 15.0 - 1
 
 
 def test_gpu_image_equals_the_exact_reference_image_on_a_window(cloud):
