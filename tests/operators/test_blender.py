@@ -172,7 +172,12 @@ def test_series_with_a_missing_step_holds_the_last_existing_step(registered, tmp
 
 
 def test_a_moved_object_renders_like_moved_particles(registered, cloud_file):
-    """Rendering maps the camera into the file's frame; that must equal moving the data."""
+    """Rendering maps the camera into the file's frame; that must equal moving the data.
+    The same shaders; the two views differ by float64 rounding, and by the float32
+    matrix_world being a similarity only to float32 rounding (the file-space camera uses
+    its rotation part R = M / s, the world particles M itself). Measured 4.7e-7 in RGBA
+    (bpy 4.5 and 5.3 on llvmpipe; 4.5e-7 on lavapipe); bound 4e-6. (The mapped camera
+    1e-5 off along its x fails it at 2.1e-5, which the 1e-4 before let pass.)"""
     from sph_volume_render.operators.api import render_dataset
     from sph_volume_render.operators.datasets import dataset_particles
     scene = empty_scene()
@@ -190,7 +195,8 @@ def test_a_moved_object_renders_like_moved_particles(registered, cloud_file):
     world = dataset_particles(obj)
     direct = render(world, camera_from_scene(scene, 32, 24), 32, 24, render_settings(obj, world))
     assert mapped.image.rgba[..., 3].max() > 0.05
-    assert np.abs(mapped.image.rgba - direct.image.rgba).max() < 1e-4
+    err = np.abs(mapped.image.rgba - direct.image.rgba).max()
+    assert err <= 4e-6, err
 
 
 def test_hierarchy_is_cached_on_disk_per_file_content(registered, cloud_file, monkeypatch,

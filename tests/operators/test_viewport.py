@@ -14,10 +14,14 @@ from sph_volume_render.sph_volume.view.viewport import (Refinement, camera_from_
                                                    scaled_size, view_key, window_depth)
 
 W, H = 40, 30
-#: draw_volume with the camera's matrices vs the render engine. The matrices are float32
-#: (mathutils), so the derived camera differs from the lens-derived one by ~1e-7 relative;
-#: measured difference 2.3e-6 in RGBA (premultiplied, values up to ~0.9).
-VIEWPORT_TOLERANCE = 1e-4
+#: draw_volume with the camera's matrices vs the render engine: the same shaders (the
+#: viewport's composite pass samples the volume's texels at their centres), but the
+#: matrices are float32 (mathutils), so the derived camera differs from the lens-derived
+#: one by ~1e-7 relative. Measured in RGBA (premultiplied, values up to 0.73): 5.7e-7
+#: (bpy 4.5 and 5.3 on llvmpipe; 5.4e-7 on lavapipe), a moved object 7.5e-7 (all three);
+#: bound 5e-6. (The camera 1e-5 off along its x fails it at 3.2e-5, which the 1e-4 before
+#: let pass.)
+VIEWPORT_TOLERANCE = 5e-6
 
 
 # -- pure logic -------------------------------------------------------------------------
@@ -180,7 +184,7 @@ def test_viewport_drawing_with_the_camera_matrices_equals_the_render_engine(
     pixels, image = _draw_offscreen(
         lambda: draw_volume(particles, view, proj, W, H, settings, motion=motion))
     assert image.rgba.shape == (H, W, 4)
-    assert np.abs(pixels - engine).max() < VIEWPORT_TOLERANCE
+    assert np.abs(pixels - engine).max() <= VIEWPORT_TOLERANCE, np.abs(pixels - engine).max()
     # geometry in front of everything (depth buffer cleared to 0) hides the volume ...
     hidden, _ = _draw_offscreen(
         lambda: draw_volume(particles, view, proj, W, H, settings, motion=motion),
@@ -190,7 +194,7 @@ def test_viewport_drawing_with_the_camera_matrices_equals_the_render_engine(
     shown, _ = _draw_offscreen(
         lambda: draw_volume(particles, view, proj, W, H, settings, motion=motion,
                             depth_test=False), clear_depth=0.0)
-    assert np.abs(shown - engine).max() < VIEWPORT_TOLERANCE
+    assert np.abs(shown - engine).max() <= VIEWPORT_TOLERANCE, np.abs(shown - engine).max()
 
 
 def test_viewport_of_a_moved_object_equals_the_render_engine(blender, registered, cloud_file,
@@ -209,7 +213,7 @@ def test_viewport_of_a_moved_object_equals_the_render_engine(blender, registered
     pixels, _ = _draw_offscreen(
         lambda: draw_volume(particles, view, proj, W, H, settings, motion=motion))
     assert engine[..., 3].max() > 0.1
-    assert np.abs(pixels - engine).max() < VIEWPORT_TOLERANCE
+    assert np.abs(pixels - engine).max() <= VIEWPORT_TOLERANCE, np.abs(pixels - engine).max()
 
 
 def bilinear_upscale(image, width, height):
