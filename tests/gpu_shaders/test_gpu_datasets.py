@@ -176,19 +176,20 @@ def slab_budget(slices, datasets=2):
 
 def test_datasets_share_the_slab_budget_and_slabs_change_nothing(scene):
     """A budget of 12 slices for two datasets: 6 each per slab, 4 of them its own and a
-    ghost either side (pre-integration reads the neighbours); measured bit-identical to
-    the one-slab image on llvmpipe and lavapipe (the same sums in the same order); the
-    bounds, 1e-6 of the image and of the column density's peak, leave a hardware GPU room
-    to round the passes apart."""
+    ghost either side (pre-integration reads the neighbours, resampled from the same pairs
+    in the same order). The same shaders run on the same values (no define depends on the
+    slab; the rays' state, column densities included, passes between slabs through RGBA32F
+    textures, exactly): the same bits on any GPU that runs a shader deterministically, as
+    measured (bpy 4.5 and 5.3 on llvmpipe, lavapipe)."""
     layers, camera = scene
     whole = render_datasets(layers, camera, W, H, column_density=True)
     sliced = render_datasets(frame_settings(layers, memory_budget_mb=slab_budget(6)), camera,
                            W, H, column_density=True)
     assert whole.stats["slabs"] == 1 and sliced.stats["slab_slices"] == 4
     assert sliced.stats["slabs"] == -(-sliced.grid.res_z // 4) > 5
-    assert np.abs(sliced.image.rgba - whole.image.rgba).max() <= 1e-6
-    assert np.abs(sliced.column_density - whole.column_density).max() <= \
-        1e-6 * whole.column_density.max()
+    for name in ("rgba", "transmittance", "depth"):
+        assert np.array_equal(getattr(sliced.image, name), getattr(whole.image, name)), name
+    assert np.array_equal(sliced.column_density, whole.column_density)
 
 
 def test_surfaces_in_front_of_the_clouds_cull_what_is_behind_them(scene):

@@ -1,15 +1,17 @@
 """Depth slabs and occlusion culling on the GPU (headless bpy, llvmpipe).
 
-Slabs change only where the work happens: every voxel is still the float32 sum of the same
-particles' weights, so the grid is equal to float rounding (same pairs, same order within a
-slice: bit for bit on llvmpipe; a hardware GPU's compiler may round each path apart, so
-tests.gpu_helpers bounds it by counted float32 roundings) and the image to the compositing
-rounding (IMAGE_TOL, see test_gpu_render.py)."""
+Slabs change only where the work happens: the same shaders run (no define depends on the
+slab: its slices and layers are integer push constants), every voxel is the float32 sum of
+the same pairs in the same order (blending follows primitive order), and the rays' state
+passes from slab to slab through RGBA32F textures, which keep it exactly. So the grid and
+the image are the same bits on any GPU that runs a shader deterministically (measured equal
+on llvmpipe and lavapipe, bpy 4.5 and 5.3). Culling and the per-slice fallback do change
+the work: their bounds are the threshold and counted float32 roundings (tests.gpu_helpers)."""
 import numpy as np
 import pytest
 
 from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the GPU context)
-from tests.gpu_helpers import assert_same_depths, assert_same_grids_in_float32
+from tests.gpu_helpers import assert_same_grids_in_float32
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.view.camera import Camera
@@ -17,6 +19,7 @@ from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
+#: the compositing's float32 rounding (test_gpu_render.py), beside culling's threshold
 IMAGE_TOL = 2e-5
 
 
@@ -46,21 +49,19 @@ def test_many_slabs_render_what_one_slab_renders(cloud):
     many = render(cloud, camera(), 32, 24, settings(cloud, memory_budget_mb=7 * per_slice / 2**20),
                   keep_grid=True)
     assert one.stats["slabs"] == 1 and many.stats["slabs"] == -(-one.grid.res_z // 5)
-    # each voxel: at most its slice's pairs, PAIR_ROUNDINGS each, of the slice's peak
-    assert_same_grids_in_float32(one.grid_values, many.grid_values, one.plan.pairs)
-    assert np.abs(one.image.rgba - many.image.rgba).max() < IMAGE_TOL
-    assert np.abs(one.image.transmittance - many.image.transmittance).max() < IMAGE_TOL
-    # DVR depths are slice centres: the same, but where a ray's T passes within IMAGE_TOL
-    # of 1/2 at a slice edge (it may then cross a slice earlier or later)
-    assert_same_depths(one.image.depth, many.image.depth, one.image.transmittance,
-                       many.image.transmittance, IMAGE_TOL)
+    # the same shaders on the same values (module docstring): the same bits
+    assert np.array_equal(one.grid_values, many.grid_values)
+    for name in ("rgba", "transmittance", "depth"):
+        assert np.array_equal(getattr(one.image, name), getattr(many.image, name)), name
 
 
 def test_one_slice_per_slab_still_renders_the_same_image(cloud):
     one = render(cloud, camera(), 24, 18, settings(cloud))
     thin = render(cloud, camera(), 24, 18, settings(cloud, memory_budget_mb=1e-9))
     assert thin.stats["slab_slices"] == 1 and thin.stats["slabs"] == thin.grid.res_z
-    assert np.abs(one.image.rgba - thin.image.rgba).max() < IMAGE_TOL
+    # the same shaders on the same values, a slab a slice (module docstring): the same bits
+    for name in ("rgba", "transmittance", "depth"):
+        assert np.array_equal(getattr(one.image, name), getattr(thin.image, name)), name
 
 
 @pytest.fixture(scope="module")

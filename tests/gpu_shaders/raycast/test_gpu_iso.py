@@ -17,16 +17,13 @@ import pytest
 
 from tests.cpu_expect import POINT_SAMPLING, raycast_expected
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
-from tests.gpu_helpers import (EPS32, PAIR_ROUNDINGS, assert_same_depths,
-                               assert_same_grids_in_float32, assert_same_hits,
-                               pairs_per_slice)
+from tests.gpu_helpers import assert_same_hits
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.view.camera import Camera
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
-from sph_volume_render.sph_volume.reference import (BACKGROUND_DEPTH, reference_grid,
-                                                    sample_columns)
+from sph_volume_render.sph_volume.reference import BACKGROUND_DEPTH, reference_grid
 from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
 
@@ -181,40 +178,20 @@ def test_translucent_nested_surfaces_composite_in_the_order_the_ray_meets_them()
     assert abs(res.image.rgba[::-1][j, i, 3] - (1 - (0.5 * 0.6 * 0.7) ** 2)) < 1e-5
 
 
-def crossing_sensitivity(res, grid_bound):
-    """Per pixel, how far values ``grid_bound`` apart (each sample of the pixel's column)
-    can move its iso crossing: the crossing is interpolated between the samples p, v of
-    slice centres z0 < z1 at frac = (iso - p) / (v - p), which moves by at most
-    grid_bound / |v - p|, and the depth by (z1 - z0) times that (NaN-free; inf at a
-    sample pair that does not change)."""
-    g = res.grid
-    cols, _, _ = sample_columns(g, res.grid_values[..., 0].astype(np.float64), W, H)
-    z = g.slice_centres()
-    depth = res.image.depth[::-1]                       # bottom-up like the grid
-    k = np.clip(np.searchsorted(z, depth, side="right"), 1, g.res_z - 1)
-    rows, columns = np.indices(depth.shape)
-    dv = np.abs(cols[k, rows, columns] - cols[k - 1, rows, columns])
-    with np.errstate(divide="ignore"):
-        return ((z[k] - z[k - 1]) * grid_bound / dv)[::-1]
-
-
 def test_slabbed_iso_equals_single_slab_iso():
-    """One slab or several: the same pairs and shaders, bit for bit on llvmpipe; elsewhere
-    to float32 rounding: the grid to PAIR_ROUNDINGS per pair (one pair a voxel here), the
-    depth to that grid bound's move of each crossing (crossing_sensitivity) and a few
-    roundings of its interpolation."""
+    """One slab or several: the same shaders (no define depends on the slab: the slab's
+    slices and layers are integer push constants), the same pairs of each slice drawn in
+    the same order (blending follows primitive order), the rays' state handed from slab to
+    slab through RGBA32F textures (exact): the same float32 operations on the same values,
+    so the same bits on any GPU that runs a shader deterministically. Measured equal grid,
+    RGBA, transmittance and depth (bpy 4.5 and 5.3 on llvmpipe, lavapipe)."""
     one, _, _ = one_particle_render(1.0, 6.0, keep_grid=True)
     many, _, _ = one_particle_render(1.0, 6.0, memory_budget_mb=5 * W * H * 8 / 2**20,
                                      keep_grid=True)
     assert many.stats["slabs"] > 3
-    assert_same_grids_in_float32(one.grid_values, many.grid_values, one.plan.pairs)
-    assert np.abs(one.image.rgba - many.image.rgba).max() < 2e-5
-    # (opaque surfaces: a ray hits in both or RGBA moves by 1; T is 0 or 1, far from 1/2)
-    n = pairs_per_slice(one.plan.pairs, one.grid.res_z).max()
-    grid_bound = PAIR_ROUNDINGS * n * EPS32 * np.abs(one.grid_values[..., 0]).max()
-    assert_same_depths(one.image.depth, many.image.depth, one.image.transmittance,
-                       many.image.transmittance, 2e-5,
-                       sensitivity=crossing_sensitivity(one, grid_bound), moved_share=0.0)
+    assert np.array_equal(one.grid_values, many.grid_values)
+    for name in ("rgba", "transmittance", "depth"):
+        assert np.array_equal(getattr(one.image, name), getattr(many.image, name)), name
 
 
 def hybrid_tf(h):
