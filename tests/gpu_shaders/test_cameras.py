@@ -97,10 +97,12 @@ def test_voxel_averaging_is_exact_for_every_camera_under_a_linear_transfer_funct
 @pytest.mark.parametrize("kind", ["persp", "ortho_shifted"])
 def test_the_default_settings_hold_for_every_camera(cloud, kind):
     """LOD, occlusion culling and ray termination on (their bins, circles and frustum are
-    the orthographic ones), through 8 (ortho) and 27 (persp) slabs so that culling runs
-    (this translucent cloud gives it nothing to cull; the orthographic screen circles are
-    tested in tests/sph_volume/view/test_camera_grid.py). Measured 1.5e-3 RMS / 4.8e-2 max
-    (persp: 2.0e-3 / 5.9e-2): bounds twice the perspective baseline."""
+    the orthographic ones), through 35 (ortho) and 79 (persp) slabs so that culling runs
+    (this translucent cloud gives it nothing to cull, and the frame fits its pair budget,
+    so LOD merges nothing; the orthographic screen circles are tested in
+    tests/sph_volume/view/test_camera_grid.py). Measured 1.8e-3 RMS / 5.4e-2 max (persp:
+    9.7e-4 / 3.0e-2; bpy 4.5 and 5.3 on llvmpipe and lavapipe alike): bounds about twice
+    the orthographic one's."""
     p, tf = cloud
     settings = RenderSettings(transfer=tf, memory_budget_mb=0.2)   # slabs, so culling runs
     rms, worst, res, _ = errors(p, camera(kind), settings)

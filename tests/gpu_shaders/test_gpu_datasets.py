@@ -4,7 +4,7 @@ its own ray steps, no render grid) and against closed forms.
 
 Errors are RGB over the reference's RGB peak, as in test_gpu_true_error.py; bounds are the
 errors measured at 24x18 (llvmpipe and lavapipe) times about 2, the measured values are in
-each test. The reference is converged to 5e-5 (an order below the GPU's RMS error).
+each test. The reference is converged to 5e-5 (a fifth of the GPU's RMS error or less).
 """
 import numpy as np
 import pytest
@@ -80,18 +80,19 @@ def rgb_errors(rgba, ref):
 
 
 def test_two_interpenetrating_clouds_match_the_continuous_reference(mixed):
-    """Measured 1.1e-3 RMS, 2.4e-2 max (the worst pixels at the smallest particles, point
-    sampling in depth: what test_gpu_true_error.py sees for one dataset)."""
+    """Measured 2.4e-4 RMS, 3.9e-3 max (bpy 4.5 and 5.3 on llvmpipe and lavapipe alike;
+    voxel averages, the default footprint: point samples, which is what the reference's
+    pixel-centre rays see, give 6.0e-5 / 1.5e-3)."""
     res, ref, _ = mixed
     rms, worst = rgb_errors(res.image.rgba, ref)
-    assert rms <= 2.5e-3 and worst <= 5e-2
+    assert rms <= 5e-4 and worst <= 8e-3, (rms, worst)
     assert [l.name for l in res.datasets] == ["gas", "dust"]
     assert res.stats["pairs"] == sum(l.plan.n_pairs for l in res.datasets)
 
 
 def test_the_mix_is_not_one_image_pasted_over_the_other(scene, mixed):
     """Either single-dataset image composited over the other ("over", premultiplied) is
-    measured 2.8e-2 and 3.9e-2 RMS from the reference, 26x and 36x the mixed render's."""
+    measured 2.8e-2 and 3.9e-2 RMS from the reference, 119x and 163x the mixed render's."""
     layers, camera = scene
     res, ref, _ = mixed
     rms = rgb_errors(res.image.rgba, ref)[0]
@@ -103,7 +104,7 @@ def test_the_mix_is_not_one_image_pasted_over_the_other(scene, mixed):
 
 def test_column_densities_match_the_reference(scene, mixed):
     """Voxel-averaged footprints integrate each kernel's depth profile exactly: measured
-    2.9e-5 (gas) and 1.9e-5 (dust) of each peak, the worst pixel. (Point sampling of the
+    2.5e-5 (gas) and 2.0e-5 (dust) of each peak, the worst pixel. (Point sampling of the
     0.4-voxel gas particles misses 11% there.) One ray per pixel, as the reference's."""
     layers, camera = scene
     _, _, columns = mixed
@@ -116,11 +117,12 @@ def test_column_densities_match_the_reference(scene, mixed):
 
 def test_a_stop_plane_inside_the_clouds(scene):
     """Rays stop at the depth of the gas cloud's median particle (its left quarter sees no
-    surface). Measured 2.5e-3 RMS, 3.9e-2 max from the reference with the same stop; the
-    render without a stop is 0.28 RMS away from it. Column densities (voxel-averaged) to
-    the stop: 5.7e-3 (gas) and 5.1e-5 (dust) RMS of each peak; the slice holding the stop
-    keeps its average over the part in front of it, so a sub-voxel particle just behind
-    the stop in that slice leaks in (11% at the worst gas pixel)."""
+    surface). Measured 2.7e-4 RMS, 4.0e-3 max from the reference with the same stop (bpy
+    4.5 and 5.3 on llvmpipe and lavapipe alike); the render without a stop is 0.28 RMS
+    away from it. Column densities (voxel-averaged) to the stop: 3.8e-4 (gas) and 7.8e-6
+    (dust) RMS of each peak; the slice holding the stop keeps its average over the whole
+    slice for the part in front of the stop (the worst gas pixel: 0.83% under the
+    reference). Bounds about twice these."""
     layers, camera = scene
     depth = float(np.median(camera.to_view(layers[0].particles.positions)[:, 2]))
     stop = np.full((H, W), depth)
@@ -131,10 +133,10 @@ def test_a_stop_plane_inside_the_clouds(scene):
     assert conv.converged, conv.summary()
     averaged = render_datasets(with_footprint(layers, "average"), camera, W, H,
                              stop_depth=stop, column_density=True)
-    for gpu, cpu, bound in zip(averaged.column_density, columns, (1.2e-2, 1.2e-4)):
+    for gpu, cpu, bound in zip(averaged.column_density, columns, (8e-4, 1.6e-5)):
         assert np.sqrt(np.mean((gpu - cpu) ** 2)) <= bound * cpu.max()
     rms, worst = rgb_errors(res.image.rgba, ref)
-    assert rms <= 5e-3 and worst <= 8e-2
+    assert rms <= 6e-4 and worst <= 8e-3, (rms, worst)
     unstopped = render_datasets(layers, camera, W, H).image.rgba
     assert rgb_errors(unstopped, ref)[0] > 0.05
     # the left quarter (no surface) composites the same slices without and with the
