@@ -45,7 +45,7 @@ from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context  # n
 from sph_volume_render.gpu_shaders.device.textures import read_pixels  # noqa: E402
 import gpu  # noqa: E402  (after bpy)
 from sph_volume_render.sph_volume.plan import footprint  # noqa: E402
-from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402
                                                   RenderSettings)

@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume.particles import Particles  # noqa: E402
 
 

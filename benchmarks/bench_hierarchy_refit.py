@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sph_volume import io as sph_io  # noqa: E402
-from sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume.lod.refit import drift, refit  # noqa: E402
 from sph_volume.lod.select import select  # noqa: E402

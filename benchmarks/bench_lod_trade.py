@@ -75,11 +75,11 @@ sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
 
 from bench_hierarchy import clustered_cloud, parse_size  # noqa: E402
-from sph_volume.view.camera import Camera, fit_near_far  # noqa: E402
+from sph_volume.frustum.camera import Camera, fit_near_far  # noqa: E402
 from sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume.lod.select import select  # noqa: E402
 from sph_volume.particles import Particles  # noqa: E402
-from sph_volume.view.perspective_grid import PerspectiveGrid  # noqa: E402
+from sph_volume.frustum.perspective_grid import PerspectiveGrid  # noqa: E402
 from sph_volume.kernels import get_kernel  # noqa: E402
 from sph_volume.neighbours import sph_sum  # noqa: E402
 

@@ -89,7 +89,7 @@ def drop_from_page_cache(folder):
 
 
 def camera():
-    from sph_volume.view.camera import Camera
+    from sph_volume.frustum.camera import Camera
     return Camera.look_at((1.2, -2.6, 1.0), (0.0, 0.0, 0.0), (0, 0, 1), np.radians(45), 4 / 3,
                           0.05, 20.0)
 

@@ -27,7 +27,7 @@ import load_extension  # noqa: E402
 
 load_extension.load()
 from sph_volume_render.gpu_shaders.render import render  # noqa: E402
-from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.settings import RenderSettings, data_extent  # noqa: E402

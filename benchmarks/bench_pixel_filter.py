@@ -26,7 +26,7 @@ load_extension.load()
 import numpy as np  # noqa: E402
 
 from sph_volume_render.gpu_shaders.render import render  # noqa: E402
-from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_like  # noqa: E402
 from sph_volume_render.sph_volume.settings import (EXACT_MODE, FOOTPRINTS,  # noqa: E402

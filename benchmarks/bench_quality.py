@@ -53,7 +53,7 @@ import load_extension  # noqa: E402
 load_extension.load()
 from sph_volume_render.gpu_shaders.render import render  # noqa: E402
 from sph_volume_render.sph_volume import io as sph_io  # noqa: E402
-from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference import reference_grid, shepard  # noqa: E402

@@ -18,7 +18,7 @@ import load_extension  # noqa: E402
 
 load_extension.load()
 from sph_volume_render.gpu_shaders.render import render  # noqa: E402
-from sph_volume_render.sph_volume.view.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.reference import raycast_grid, reference_grid  # noqa: E402
 from sph_volume_render.sph_volume.settings import RenderSettings  # noqa: E402

@@ -14,8 +14,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..sph_volume.settings import EXACT_MODE, RenderSettings
-from ..sph_volume.view.camera import Camera
-from ..sph_volume.view.perspective_grid import PerspectiveGrid
+from ..sph_volume.frustum.camera import Camera
+from ..sph_volume.frustum.perspective_grid import PerspectiveGrid
 from .render import render
 
 

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..sph_volume.view.camera import fit_near_far
+from ..sph_volume.frustum.camera import fit_near_far
 from ..sph_volume.kernels import get_kernel
 from ..sph_volume.datasets import (Dataset, camera_in_dataset, check_datasets, moved,
                                    moved_settings, stop_depths)
 from ..sph_volume.plan.frame_budget import frame_detail
-from ..sph_volume.view.perspective_grid import PerspectiveGrid
+from ..sph_volume.frustum.perspective_grid import PerspectiveGrid
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.plan.splatting import plan_splats, with_min_footprint
 

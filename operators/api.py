@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 from ..gpu_shaders.render import Dataset, render_datasets
-from ..sph_volume.view.camera import Camera, blender_lens
+from ..sph_volume.frustum.camera import Camera, blender_lens
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.write.exr import write_exr
 from ..sph_volume.datasets import camera_in_dataset

@@ -1,6 +1,6 @@
 """Frame the scene camera on a dataset (issue 33): the *Frame Camera on Dataset* button,
 the import's *Frame Camera* option and ``api.frame_camera``. The maths is
-sph_volume/view/framing.py; this module reads and writes the Blender camera."""
+sph_volume/frustum/framing.py; this module reads and writes the Blender camera."""
 from __future__ import annotations
 
 from typing import Optional
@@ -9,8 +9,8 @@ import bpy
 
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.kernels import get_kernel
-from ..sph_volume.view.camera import in_frustum
-from ..sph_volume.view.framing import frame_supports, inside_supports
+from ..sph_volume.frustum.camera import in_frustum
+from ..sph_volume.frustum.framing import frame_supports, inside_supports
 from .datasets import dataset_particles
 
 #: Where a camera is made when the scene has none: Blender's default camera's pose.

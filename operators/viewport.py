@@ -6,7 +6,7 @@ projection matrices, composited (premultiplied) over the scene and depth-tested 
 - ``VolumeCache`` redoes only what a change requires: new particles (a new frame's step)
   or a new camera / image size / resampling setting -> resample and ray cast; a new
   transfer function only -> ray cast the kept grid again; nothing new -> the last image.
-- The draw handler picks the resolution with sph_volume.view.viewport.Refinement (coarse while
+- The draw handler picks the resolution with sph_volume.frustum.viewport.Refinement (coarse while
   the view moves) and schedules the redraw that refines it once the view settles.
 
 Blender never calls draw handlers in background mode: tests call draw_volume directly.
@@ -22,7 +22,7 @@ from ..gpu_shaders.render import render
 from ..gpu_shaders.shaders import composite_shader
 from ..gpu_shaders.device.textures import array_texture, unit_quad
 from ..sph_volume.errors import SPHVolumeError
-from ..sph_volume.view.viewport import Refinement, camera_from_matrices, scaled_size, view_key
+from ..sph_volume.frustum.viewport import Refinement, camera_from_matrices, scaled_size, view_key
 from .api import camera_in_file_space, dataset_hierarchy, render_settings
 from .datasets import (dataset_particles, file_particles, object_motion, particles_source,
                        similarity_parts)
@@ -190,7 +190,7 @@ def draw_volume(particles, view_matrix, projection_matrix, width, height, settin
     """Render ``particles`` as seen through Blender view/projection matrices (perspective)
     and composite the volume over the bound framebuffer, whose viewport is width x height.
 
-    ``factor`` scales the preview's resolution (sph_volume.view.viewport.Refinement picks it);
+    ``factor`` scales the preview's resolution (sph_volume.frustum.viewport.Refinement picks it);
     ``motion``: the object's file-to-world similarity (object_motion) when ``particles``
     are in file coordinates (the camera is then mapped into the file's frame);
     ``keep_grid``: see VolumeCache.get. Returns the

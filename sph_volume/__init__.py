@@ -6,8 +6,8 @@ ray casting (gpu_shaders/) -> EXR. reference.py is the exact CPU yardstick for a
 from .errors import ParticleDataError, ReaderError, SPHVolumeError
 from .particles import Particles
 from .kernels import get_kernel, KERNELS
-from .view.camera import Camera, fit_near_far
-from .view.perspective_grid import PerspectiveGrid
+from .frustum.camera import Camera, fit_near_far
+from .frustum.perspective_grid import PerspectiveGrid
 from .transfer import TransferFunction
 
 __all__ = ["ParticleDataError", "ReaderError", "SPHVolumeError", "Particles", "get_kernel",

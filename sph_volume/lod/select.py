@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..view.camera import side_planes
+from ..frustum.camera import side_planes
 from .hierarchy import _range_index
 
 

@@ -22,7 +22,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..view.camera import fit_near_far
+from ..frustum.camera import fit_near_far
 from ..kernels import get_kernel
 from ..datasets import camera_in_dataset
 from ..lod.select import Selections

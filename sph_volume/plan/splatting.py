@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..view.camera import in_frustum
+from ..frustum.camera import in_frustum
 from .footprint import centre_ray_shares, mass_shares, ray_length_factors
 
 #: Width of the float textures that carry particle and pair data to the shaders.

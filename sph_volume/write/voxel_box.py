@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SPHVolumeError
-from ..view.camera import fit_near_far
+from ..frustum.camera import fit_near_far
 
 #: Voxels a bake may hold without the user asking for it (float32 each: 512 MiB).
 MAX_VOXELS = 512 ** 3

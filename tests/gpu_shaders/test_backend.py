@@ -66,7 +66,7 @@ import numpy as np
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context
 from sph_volume_render.gpu_shaders.device.capabilities import capabilities
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.settings import RenderSettings
 ensure_gpu_context()

@@ -15,7 +15,7 @@ from tests.gpu_helpers import linear_extinction_table, reference_errors
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.operators.api import camera_from_scene
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.errors import SPHVolumeError
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
@@ -100,7 +100,7 @@ def test_the_default_settings_hold_for_every_camera(cloud, kind):
     the orthographic ones), through 35 (ortho) and 79 (persp) slabs so that culling runs
     (this translucent cloud gives it nothing to cull, and the frame fits its pair budget,
     so LOD merges nothing; the orthographic screen circles are tested in
-    tests/sph_volume/view/test_camera_grid.py). Measured 1.8e-3 RMS / 5.4e-2 max (persp:
+    tests/sph_volume/frustum/test_camera_grid.py). Measured 1.8e-3 RMS / 5.4e-2 max (persp:
     9.7e-4 / 3.0e-2; bpy 4.5 and 5.3 on llvmpipe and lavapipe alike): bounds about twice
     the orthographic one's."""
     p, tf = cloud

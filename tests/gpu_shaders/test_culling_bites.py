@@ -29,7 +29,7 @@ from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 
 W, H = 64, 48
 #: 2 slices per slab (the rest of the budget is the pre-integration ghosts)

@@ -24,7 +24,7 @@ from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.reference.continuous import continuous_datasets
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 
 W, H = 32, 24
 REF_TOL = 5e-5

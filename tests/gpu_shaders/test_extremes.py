@@ -9,7 +9,7 @@ from tests.cpu_expect import POINT_SAMPLING, voxel_error_bound
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 
 from sph_volume_render.gpu_shaders.render import render
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.reference import raycast_grid, reference_grid

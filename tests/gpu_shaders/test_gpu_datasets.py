@@ -14,7 +14,7 @@ from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_grids_in_f
                                assert_same_hits, assert_same_in_float32, image_roundings)
 
 from sph_volume_render.gpu_shaders.render import Dataset, render, render_datasets
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.errors import SPHVolumeError
 from sph_volume_render.sph_volume.kernels import get_kernel
@@ -225,7 +225,7 @@ import numpy as np
 from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context
 from sph_volume_render.gpu_shaders.render import frame_grid
 from sph_volume_render.gpu_shaders.resample.resampler import SlabResampler, clear, slab_texture
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.settings import RenderSettings

@@ -15,7 +15,7 @@ from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 from tests.gpu_helpers import EPS32, assert_same_in_float32
 
 from sph_volume_render.gpu_shaders.render import render
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles

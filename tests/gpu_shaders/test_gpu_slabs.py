@@ -14,7 +14,7 @@ from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the
 from tests.gpu_helpers import assert_same_grids_in_float32
 
 from sph_volume_render.gpu_shaders.render import render
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.settings import RenderSettings
 from sph_volume_render.sph_volume.transfer import TransferFunction
@@ -111,7 +111,7 @@ from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context
 from sph_volume_render.gpu_shaders.render import frame_grid
 from sph_volume_render.gpu_shaders.resample.resampler import SlabResampler
 from sph_volume_render.gpu_shaders.device.textures import layer_framebuffer, read_pixels
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.settings import RenderSettings

@@ -12,8 +12,8 @@ from tests.gpu_helpers import (bpy, linear_extinction_table,  # noqa: F401  (bpy
                                reference_errors)
 from tests.shared_data import shared_data
 
-from sph_volume_render.sph_volume.view.camera import Camera
-from sph_volume_render.sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume_render.sph_volume.frustum.camera import Camera
+from sph_volume_render.sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings, data_extent
 from sph_volume_render.sph_volume.transfer import TransferFunction
 

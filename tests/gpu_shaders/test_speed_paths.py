@@ -24,7 +24,7 @@ from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_in_float32
 from sph_volume_render.gpu_shaders import render as render_mod
 from sph_volume_render.gpu_shaders.culling.opacity import FIRST_LEVEL, TILE, OpacityTiles
 from sph_volume_render.gpu_shaders.render import Dataset, render, render_datasets
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.gpu_shaders.culling.occlusion import opacity_mipmap

@@ -9,8 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sph_volume_render.sph_volume.view.camera import Camera
-from sph_volume_render.sph_volume.view.viewport import (Refinement, camera_from_matrices,
+from sph_volume_render.sph_volume.frustum.camera import Camera
+from sph_volume_render.sph_volume.frustum.viewport import (Refinement, camera_from_matrices,
                                                    scaled_size, view_key, window_depth)
 
 W, H = 40, 30

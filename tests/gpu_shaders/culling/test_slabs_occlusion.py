@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume.frustum.perspective_grid import PerspectiveGrid
 from gpu_shaders.culling.occlusion import occluded, opacity_mipmap, screen_circles
 from gpu_shaders.slabs import SlabLayout, SlabPairs
 

@@ -10,7 +10,7 @@ from tests.gpu_helpers import bpy, reference_errors  # noqa: F401  (sets up the 
 from tests.shared_data import shared_data
 
 from sph_volume_render.gpu_shaders.render import render
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.reference import FrontToBack, raycast_grid
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings, data_extent

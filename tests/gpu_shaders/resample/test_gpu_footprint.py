@@ -22,10 +22,10 @@ from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.plan import footprint
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
-from sph_volume_render.sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume_render.sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings
 from tests.footprint_expect import (depth_shares, gauss_average, grid_columns, grid_integral,
                                     image_mass, pixel_rays, ray_columns, ray_points)

@@ -17,9 +17,9 @@ from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 from sph_volume_render.gpu_shaders.resample import resampler as resample
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.gpu_shaders.resample import pixel_tiles_plan as pixel_tiles
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.particles import Particles
-from sph_volume_render.sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume_render.sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import RenderSettings
 
 W, H = 40, 30

@@ -20,7 +20,7 @@ from sph_volume_render.gpu_shaders.resample import resampler
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
 from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings
-from sph_volume_render.sph_volume.view.camera import Camera
+from sph_volume_render.sph_volume.frustum.camera import Camera
 from tests.footprint_expect import grid_columns, image_mass
 
 W, H = 24, 18

@@ -4,13 +4,13 @@ import os
 import numpy as np
 import pytest
 
-from sph_volume.view.camera import Camera, fit_near_far, in_frustum
+from sph_volume.frustum.camera import Camera, fit_near_far, in_frustum
 from sph_volume.lod.hierarchy import (HierarchySettings, build, common_levels, morton_keys,
                                   MORTON_BITS)
 from sph_volume.lod.cache import HierarchyCache, load, save
 from sph_volume.lod.select import select
 from sph_volume.particles import Particles
-from sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume.reference import reference_grid
 
 RTOL = 1e-12

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sph_volume.view.camera import Camera
+from sph_volume.frustum.camera import Camera
 from sph_volume.lod.hierarchy import HierarchySettings, build
 from sph_volume.lod.out_of_core import Forest, build_forest, plan_buckets
 from sph_volume.lod.select import select

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from sph_volume.view.camera import Camera
+from sph_volume.frustum.camera import Camera
 from sph_volume.lod.hierarchy import HierarchySettings, build
 from sph_volume.lod.refit import drift, refit
 from sph_volume.lod.select import select

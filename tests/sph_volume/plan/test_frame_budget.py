@@ -4,13 +4,13 @@ the real plans (pure CPU: the grid, the LOD selection and the plan, no GPU)."""
 import numpy as np
 import pytest
 
-from sph_volume.view.camera import Camera, fit_near_far
+from sph_volume.frustum.camera import Camera, fit_near_far
 from sph_volume.demo import clustered_cloud
 from sph_volume.plan.frame_budget import (LOD_LADDER, MIN_DEPTH_SCALE, Candidate, choose_detail,
                                      estimate_pairs, frame_detail, needed_depth_scale)
 from sph_volume.kernels import get_kernel
 from sph_volume.datasets import Dataset
-from sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume.settings import RenderSettings
 from sph_volume.plan.splatting import plan_splats
 

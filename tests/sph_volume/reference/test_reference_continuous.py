@@ -10,10 +10,10 @@ import pytest
 
 from tests.cpu_expect import brute_force_ray_pairs
 
-from sph_volume.view.camera import Camera, fit_near_far
+from sph_volume.frustum.camera import Camera, fit_near_far
 from sph_volume.kernels import get_kernel
 from sph_volume.particles import Particles
-from sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume.reference import FrontToBack, raycast_grid, reference_grid
 from sph_volume.reference import continuous as cont
 from sph_volume.reference.continuous import continuous_image, render_level

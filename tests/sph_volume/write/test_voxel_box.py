@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sph_volume.errors import SPHVolumeError
-from sph_volume.view.camera import Camera
+from sph_volume.frustum.camera import Camera
 from sph_volume.write.voxel_box import MAX_VOXELS, camera_view, default_voxel_size, voxel_box
 
 

@@ -1,11 +1,11 @@
-"""Framing a camera on particles (sph_volume/view/framing.py): every support inside the
+"""Framing a camera on particles (sph_volume/frustum/framing.py): every support inside the
 frame, the data filling it, the clip range around the supports; judged with our own Camera
 projection of sphere silhouettes (the Blender test judges with world_to_camera_view)."""
 import numpy as np
 import pytest
 
-from sph_volume.view.camera import Camera, in_frustum
-from sph_volume.view.framing import FRAME_MARGIN, frame_supports, inside_supports
+from sph_volume.frustum.camera import Camera, in_frustum
+from sph_volume.frustum.framing import FRAME_MARGIN, frame_supports, inside_supports
 
 
 def cloud(seed=3, n=4000):

@@ -3,8 +3,8 @@ import pytest
 
 from tests.cpu_expect import brute_force_ray_pairs
 
-from sph_volume.view.camera import Camera, fit_near_far
-from sph_volume.view.perspective_grid import PerspectiveGrid
+from sph_volume.frustum.camera import Camera, fit_near_far
+from sph_volume.frustum.perspective_grid import PerspectiveGrid
 
 
 def make_grid(near=0.5, far=50.0, res=(96, 64), fov=50.0, **kw):
@@ -96,7 +96,7 @@ def test_fit_floors_near_when_the_eye_is_inside_the_data():
 
 
 # -- every camera: orthographic, lens shift, clip range ----------------------------------
-from sph_volume.view.camera import blender_lens, in_frustum  # noqa: E402
+from sph_volume.frustum.camera import blender_lens, in_frustum  # noqa: E402
 from sph_volume.errors import SPHVolumeError  # noqa: E402
 
 
