@@ -3,7 +3,7 @@
 * ``column_table(kernel)``: the column F(q) = int w(sqrt(q^2 + s^2)) ds over the whole line
   at impact parameter q, tabulated from the kernel's closed-form partial column on a
   uniform grid in q^2 and read back by linear interpolation (``column``). The measured
-  error of that reading is ``COLUMN_TABLE_ERROR`` of F(0) (tests/sph_volume/frustums guard it).
+  error of that reading is ``COLUMN_TABLE_ERROR`` of F(0) (tests/sph_volume/views guard it).
 * ``cylinder_mass(kernel, R)``: the share of the kernel's mass within distance R of a line
   through its centre, in closed form: 1 - 4 pi int_R^2 q w(q) sqrt(q^2 - R^2) dq, each
   polynomial piece of w integrated exactly with the line moments of kernels.py.
@@ -26,11 +26,11 @@ from ..kernels import _line_moments
 COLUMN_TABLE_NODES = 1 << 16
 #: Bound on the error of the table's linear reading, as a fraction of F(0): measured on
 #: 10^6 random q against the closed form, 2.2e-9 (cubic spline) and 6.7e-9 (Wendland C2);
-#: tests/sph_volume/frustums checks it.
+#: tests/sph_volume/views checks it.
 COLUMN_TABLE_ERROR = 1e-8
 #: Gauss-Legendre nodes per smooth piece of T(a, b): 16 give G within 1.1e-13 (cubic
 #: spline) and 1.0e-12 (Wendland C2) of 96 nodes on 2e4 random corners (G ranges over
-#: [-1/4, 1/4]); tests/sph_volume/frustums checks 3e-12.
+#: [-1/4, 1/4]); tests/sph_volume/views checks 3e-12.
 CORNER_NODES = 16
 
 _tables = {}
