@@ -1,4 +1,5 @@
-"""What the benchmarks' printed tables share: the interpreter line and the cells."""
+"""What the benchmarks' printed tables share: the device and interpreter lines, the cells."""
+import os
 import sys
 from pathlib import Path
 
@@ -12,3 +13,13 @@ def interpreter(root):
 def cell(v, spec):
     """A table cell: ``v`` formatted, or "-" when there is none."""
     return "-" if v is None else format(v, spec)
+
+
+def device():
+    """The GPU backend and renderer strings, and the CPU count (needs bpy's gpu module)."""
+    import gpu
+    try:
+        backend = gpu.platform.backend_type_get()
+    except AttributeError:
+        backend = "?"
+    return f"{backend}, {gpu.platform.renderer_get()}, {os.cpu_count()} CPU cores"

@@ -54,7 +54,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
 import load_extension  # noqa: E402
-from _report import interpreter  # noqa: E402
+from _report import device, interpreter  # noqa: E402
 
 load_extension.load()
 import bpy  # noqa: E402
@@ -350,15 +350,6 @@ def points_to_volume(pv, p, box, offset, directory, ours, repeat=1):
 
 
 # --------------------------------------------------------------------------- one step
-
-def device():
-    import gpu
-    try:
-        backend = gpu.platform.backend_type_get()
-    except AttributeError:
-        backend = "?"
-    return f"{backend}, {gpu.platform.renderer_get()}, {os.cpu_count()} CPU cores"
-
 
 def worker(spec):
     """One row, in a process of its own (so no step's memory is another's, and the peak RSS

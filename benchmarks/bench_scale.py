@@ -24,7 +24,6 @@ benchmarks/results/bench_scale_<YYYY-MM-DD>.md.
 """
 import argparse
 import datetime
-import os
 import shlex
 import subprocess
 import sys
@@ -38,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # importing bench_speed loads the extension as sph_volume_render
 from bench_speed import DAM, cloud_scene, dam_break_scene, swift_deposition  # noqa: E402
 import load_extension  # noqa: E402  (on sys.path through bench_speed)
-from _report import cell, interpreter  # noqa: E402
+from _report import cell, device, interpreter  # noqa: E402
 from sph_volume_render.gpu_shaders.render import frame_grid, render  # noqa: E402
 from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_like  # noqa: E402
@@ -268,16 +267,6 @@ def run_frame(frame, args, rows, cache):
 
 
 # --------------------------------------------------------------------------- output
-
-def device():
-    """The GPU backend and renderer strings, and the CPU count."""
-    import gpu
-    try:
-        backend = gpu.platform.backend_type_get()
-    except AttributeError:
-        backend = "?"
-    return f"{backend}, {gpu.platform.renderer_get()}, {os.cpu_count()} CPU cores"
-
 
 def table(frames):
     """One markdown table, a row group per frame (its first row names the frame)."""
