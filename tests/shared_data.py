@@ -18,13 +18,18 @@ def in_ci():
     return os.environ.get("CI", "").strip().lower() == "true"
 
 
+def missing(message):
+    """Skip the test with ``message``, or fail it under CI=true: CI must run everything
+    its requirements install and everything ../shared holds."""
+    if in_ci():
+        pytest.fail(message + "; CI=true, so this is a failure, not a skip")
+    pytest.skip(message)
+
+
 def shared_data(relative=""):
     """Path to ``SHARED_DATA / relative``; skip (or fail under CI=true) if it is missing."""
     path = SHARED_DATA / relative
     if not path.exists():
-        msg = (f"real test data not found: {path} (expected ../shared/data beside the "
-               "repository, see its README.md)")
-        if in_ci():
-            pytest.fail(msg + "; CI=true, so this is a failure, not a skip")
-        pytest.skip(msg)
+        missing(f"real test data not found: {path} (expected ../shared/data beside the "
+                "repository, see its README.md)")
     return path

@@ -25,7 +25,7 @@ import pytest
 
 from sph_volume.io import read
 from sph_volume.views import cross_section, projection
-from tests.shared_data import in_ci, shared_data
+from tests.shared_data import missing, shared_data
 
 XLIM, YLIM = (-0.4, 0.3), (-0.16, 0.16)
 Z_SLICE = 0.013
@@ -36,11 +36,8 @@ def sarracen_module():
     try:
         import sarracen
     except ImportError as err:
-        message = (f"sarracen is not installed ({err}); it is pinned in "
-                   "tools/requirements-py311.txt and tools/requirements-py313.txt")
-        if in_ci():
-            pytest.fail(message + "; CI=true, so this is a failure, not a skip")
-        pytest.skip(message)
+        missing(f"sarracen is not installed ({err}); it is pinned in "
+                "tools/requirements-py311.txt and tools/requirements-py313.txt")
     return sarracen
 
 
