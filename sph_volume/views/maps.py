@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParticleDataError
 from ..kernels import get_kernel
 from ._footprints import scatter
 from ._kernel_integrals import column, corner_lattice
@@ -76,37 +77,22 @@ def _plane(origin, axis_u, axis_v, shape):
     return (rows, cols), o, uh, vh, n, lu / cols, lv / rows
 
 
-def _check_finite(name, array, rule=None):
-    bad = ~np.isfinite(array)
-    if array.ndim > 1:
-        bad = bad.any(axis=1)
-    if rule == "> 0":
-        bad |= ~(array > 0)
-    elif rule == ">= 0":
-        bad |= ~(array >= 0)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        what = "finite" if rule is None else f"finite and {rule}"
-        raise ValueError(f"particles: '{name}' must be {what}; index {i} holds {array[i]}")
-
-
 def _particle_data(particles, field):
     """Positions, h, m, rho and the field's values (None for density), all checked."""
     names = particles.field_names()
     if not isinstance(field, str) or field not in names:
         raise ValueError(f"field {field!r} is not one of these particles' fields; "
                          f"available: {', '.join(names)}")
-    pos, h = particles.positions, particles.smoothing_length
-    m, rho = particles.mass, particles.density
-    _check_finite("positions", pos)
-    _check_finite("smoothing_length", h, "> 0")
-    _check_finite("mass", m, ">= 0")
-    _check_finite("density", rho, "> 0")
+    try:   # again: the arrays may have been changed since the particles were made
+        particles.validate()
+    except ParticleDataError as err:
+        raise ValueError(f"particles: '{err.field}' is not valid; index {err.index} holds "
+                         f"{err.value} ({err})") from None
     values = None
     if field != "density":
         values = np.asarray(particles.scalar(field), dtype=np.float64)
-        _check_finite(field, values)
-    return pos, h, m, rho, values
+    return (particles.positions, particles.smoothing_length, particles.mass,
+            particles.density, values)
 
 
 def _kernel(name):
