@@ -44,10 +44,11 @@ def data(tmp_path_factory):
 def reference(data, tmp_path_factory):
     """{frame: EXR bytes} from the render script in one process (the route without Dask)."""
     out = tmp_path_factory.mktemp("one_process")
-    cmd = [sys.executable, str(ROOT / "tools" / "example_render_script.py"),
-           *script_args(data, out / "f_####.exr")]
+    # faulthandler: a crash of the script prints its stack (once seen: -11, no output)
+    cmd = [sys.executable, "-X", "faulthandler",
+           str(ROOT / "tools" / "example_render_script.py"), *script_args(data, out / "f_####.exr")]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.returncode == 0, (done.returncode, done.stdout[-1000:], done.stderr[-2000:])
     return {f: (out / f"f_{f:04d}.exr").read_bytes() for f in FRAMES}
 
 
