@@ -47,7 +47,9 @@ def reference(data, tmp_path_factory):
     # faulthandler: a crash of the script prints its stack (once seen: -11, no output)
     cmd = [sys.executable, "-X", "faulthandler",
            str(ROOT / "tools" / "example_render_script.py"), *script_args(data, out / "f_####.exr")]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    # its own Blender user folder, as a farm node has: not the one this process's bpy holds
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(out / "user"))
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, (done.returncode, done.stdout[-1000:], done.stderr[-2000:])
     return {f: (out / f"f_{f:04d}.exr").read_bytes() for f in FRAMES}
 

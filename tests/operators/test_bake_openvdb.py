@@ -217,8 +217,10 @@ def test_the_render_script_bakes_headless_and_resumes(tmp_path):
     cmd = [sys.executable, str(root / "tools" / "example_render_script.py"), "--data",
            str(tmp_path / "s_000.npz"), "--series", "--bake", str(tmp_path / "b.vdb"),
            "--voxel-size", "0.05"]
-    runs = [subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=root)
-            for _ in range(2)]
+    # its own Blender user folder, as a farm node has: not the one this process's bpy holds
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
+    runs = [subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=root,
+                           env=env) for _ in range(2)]
     assert runs[0].returncode == 0, runs[0].stderr[-2000:]
     assert "2 written, 0 skipped" in runs[0].stdout
     assert "0 written, 2 skipped" in runs[1].stdout
