@@ -37,17 +37,21 @@ DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
 
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
-                    table_shape=(1, 1), mass_tiles=False, emulate_point_clipping=False):
+                    table_shape=(1, 1), mass_tiles=False, emulate_point_clipping=False,
+                    mass_per_pair=False):
     """The splatting shader of one footprint rule (sph_volume/plan/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
     nodes, pixel-CDF nodes) of the footprint tables. ``mass_tiles`` (pixel-mass rule):
     fetch the pixel masses from the frame's atlas (pixel_tiles.py).
     ``emulate_point_clipping`` (pixel-mass rule, for tests): drop a point sprite whose
-    centre is off the image, as a hardware GPU may."""
-    if mass_tiles and rule != footprint.MASS:
-        raise ValueError("only the pixel-mass rule reads the atlas")
+    centre is off the image, as a hardware GPU may. ``mass_per_pair`` (pixel-mass rule,
+    the hardware profile: gpu_shaders/device/profile.py): an instanced quad per (particle,
+    slice) pair straight into the slab, not a point sprite per block of slices."""
+    if (mass_tiles or mass_per_pair) and rule != footprint.MASS:
+        raise ValueError("only the pixel-mass rule reads the atlas or draws per pair")
     mass = rule == footprint.MASS
+    blocks = mass and not mass_per_pair   # (the software profile's point-sprite blocks)
     # the rule segment_average integrates along the ray by (0: none in this shader)
     segment = rule if rule in footprint.SEGMENT_RULES else 0
     # the particle and slice as they are (the point rule's fragments and pixel masses
@@ -57,27 +61,27 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     _defines(info, _table_defines(support, table_shape)
              + (("KERNEL", kernel_id), ("TEX_WIDTH", tex_width),
                 ("LAYERED", int(bool(layered))), ("RULE", int(rule)), *RULE_DEFINES,
-                ("MASS_TILES", int(mass_tiles)),
+                ("MASS_TILES", int(mass_tiles)), ("MASS_PER_PAIR", int(bool(mass_per_pair))),
                 ("EMULATE_POINT_CLIPPING", int(bool(emulate_point_clipping))),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw))))
-    _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw),
-                    *resample_samplers(rule, mass_tiles))
+    _instanced_quad(info, _resample_interface(rule, mass_tiles, segment, raw, mass_per_pair),
+                    *resample_samplers(rule, mass_tiles, mass_per_pair))
     _view_push_constants(info)
     if not mass:   # (the pixel-mass boxes come from the CPU)
         info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
-    if layered and not mass:   # (a pixel-mass instance names its scratch layer)
+    if layered and not blocks:   # (a block instance names its scratch layer)
         info.push_constant("INT", "layer_base")
-    if mass:   # the draw's first row (per scratch layer, without gl_Layer)
+    if blocks:   # the draw's first row (per scratch layer, without gl_Layer)
         info.push_constant("INT", "first_instance")
         info.push_constant("INT", "sprite_part")     # this draw's square of the box ...
         info.push_constant("INT", "sprite_parts")    # ... of sprite_parts^2 ...
         info.push_constant("FLOAT", "max_point")     # ... max_point pixels wide
-    for slot, name in enumerate(_resample_targets(mass)):
+    for slot, name in enumerate(_resample_targets(blocks)):
         info.fragment_out(slot, "VEC4", name)
-    info.vertex_source(sources("common/texel_of.glsl", "common/view_rays.glsl",
-                               *(("resample/pixel_mass_vert.glsl",) if mass
-                                 else ("resample/support_quad.glsl",
-                                       "resample/resample_vert.glsl"))))
+    vertex = ("resample/pixel_mass_vert.glsl",) if blocks else \
+        ("resample/mass_lines.glsl", "resample/pixel_mass_quad_vert.glsl") if mass else \
+        ("resample/support_quad.glsl", "resample/resample_vert.glsl")
+    info.vertex_source(sources("common/texel_of.glsl", "common/view_rays.glsl", *vertex))
     lateral = () if mass_tiles or not mass else (
         edge_nodes_glsl(), "resample/mass_lines.glsl", "resample/pixel_mass.glsl")
     info.fragment_source(sources("common/kernels.glsl", "common/view_rays.glsl",
@@ -87,18 +91,22 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     return gpu.shader.create_from_info(info)
 
 
-def resample_samplers(rule, mass_tiles):
+def resample_samplers(rule, mass_tiles, mass_per_pair=False):
     """The textures a resampling variant reads, in sampler slots 0, 1, ... ("pairs"
     first: the instances' rows). A pixel-mass instance is a particle in a block of
-    slices with its slices' shares in depth (mass_shares_shader), and either the atlas
-    (``mass_tiles``) or what the fragments compute its pixel masses from. (A sampler a
-    shader does not read is optimised away, and binding it then fails: only these.)"""
+    slices with its slices' shares in depth (mass_shares_shader), or with
+    ``mass_per_pair`` a (particle, slice) pair that computes its share itself; and either
+    the atlas (``mass_tiles``) or what the fragments compute its pixel masses from. (A
+    sampler a shader does not read is optimised away, and binding it then fails: only
+    these.)"""
     if rule != footprint.MASS:
         return DATA_TEXTURES
     own = ("mass_tiles", "pixel_masses") if mass_tiles else \
         ("particle_view", "line_tables", "pixel_cdf")
-    return ("pairs", "particle_weight", "mass_boxes", "slice_shares",
-            "slice_shares_4_5") + own
+    shares = ("particle_view", "slice_depths", "line_tables") if mass_per_pair else \
+        ("slice_shares", "slice_shares_4_5")
+    names = ("pairs", "particle_weight", "mass_boxes") + shares + own
+    return tuple(dict.fromkeys(names))   # (each once, in order)
 
 
 @lru_cache(maxsize=None)
@@ -121,10 +129,11 @@ def mass_shares_shader(support, tex_width, table_shape):
     return gpu.shader.create_from_info(info)
 
 
-def _resample_targets(mass):
-    """The fragment outputs: the pixel-mass rule writes a block of slices, one target per
-    slice (gpu_shaders/resample/mass_blocks_plan.py); the ray rules one slice."""
-    return tuple(f"block_sum{i}" for i in range(BLOCK_SLICES)) if mass else ("frag_sum",)
+def _resample_targets(blocks):
+    """The fragment outputs: the pixel-mass rule's blocks write a block of slices, one
+    target per slice (gpu_shaders/resample/mass_blocks_plan.py); the other variants one
+    slice."""
+    return tuple(f"block_sum{i}" for i in range(BLOCK_SLICES)) if blocks else ("frag_sum",)
 
 
 @lru_cache(maxsize=None)
@@ -153,13 +162,17 @@ def mass_add_shader(layered):
     return gpu.shader.create_from_info(info)
 
 
-def _resample_interface(rule, mass_tiles, segment, raw):
+def _resample_interface(rule, mass_tiles, segment, raw, mass_per_pair=False):
     """The flat values a resampling variant's vertex stage hands its fragments (named by
     its members: two layouts under one name can clash in the backend)."""
-    members = f"{int(rule == footprint.MASS)}{int(bool(mass_tiles))}{segment}{int(raw)}"
+    members = (f"{int(rule == footprint.MASS)}{int(bool(mass_tiles))}{segment}{int(raw)}"
+               f"{int(bool(mass_per_pair))}")
     iface = gpu.types.GPUStageInterfaceInfo(f"sph_resample_iface_{members}")
     iface.flat("VEC2", "v_weights")
-    if rule == footprint.MASS:   # each slice of the block's share in depth
+    if rule == footprint.MASS and mass_per_pair:   # the pair's slice's share in depth
+        iface.flat("FLOAT", "v_slice_share")
+        iface.flat("VEC4", "v_box")
+    elif rule == footprint.MASS:   # each slice of the block's share in depth
         iface.flat("VEC4", "v_slice_shares")
         iface.flat("VEC2", "v_slice_shares_45")
         iface.flat("VEC4", "v_box")

@@ -2,6 +2,7 @@
 import bpy
 
 from ..gpu_shaders.device.capabilities import cached_capabilities
+from ..gpu_shaders.device.profile import profile_for
 from ..sph_volume.errors import SPHVolumeError
 from .bake import estimate
 from .frame_cost import estimate_line, frame_estimate
@@ -151,6 +152,8 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         caps = cached_capabilities()   # probed by the first render; drawing must not probe
         col.label(text=caps.describe() if caps else "GPU path: known after the first render",
                   icon="INFO")
+        if caps:
+            col.label(text=profile_for(caps.software).describe())
 
 
 CLASSES = (SPHVOLUME_PT_dataset,)

@@ -23,6 +23,7 @@ from . import pixel_tiles_plan as pixel_tiles
 from ...sph_volume.plan.splatting import TEX_WIDTH
 
 from ..device.capabilities import capabilities
+from ..device.profile import device_profile
 from .mass_blocks import MassBlockTargets
 from .pixel_tiles import PixelTiles
 from ..shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
@@ -106,6 +107,8 @@ class SlabResampler:
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
+        # pixel masses as six-slice point-sprite blocks (software) or a quad per pair
+        self.mass_blocks = device_profile().pixel_mass_blocks
         self.layered = caps.layered if layered is None else layered
         self.texture = texture if texture is not None else slab_texture(grid.res_x, grid.res_y,
                                                                          depth)
@@ -144,10 +147,10 @@ class SlabResampler:
 
     def draw(self, pairs, layer_base):
         """``resample`` without the clear (the texture shared by several datasets). The
-        ray rules first, then the pixel-mass rule's blocks (on either path: every voxel
-        sums in the same order)."""
+        ray rules first, then the pixel-mass rule (its pairs, or its blocks on the
+        software profile): on either path every voxel sums in the same order."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
-        pixel_mass_pairs = drawn.pop(footprint.MASS, None)
+        pixel_mass_pairs = drawn.pop(footprint.MASS, None) if self.mass_blocks else None
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -181,15 +184,16 @@ class SlabResampler:
         """A rule's shader (compiled once per process), looked up when a slab first draws
         with it."""
         if rule not in self._shaders:
+            blocks = rule == footprint.MASS and self.mass_blocks
             self._shaders[rule] = resample_shader(
                 self.kernel.glsl_id, self.kernel.support, TEX_WIDTH, self.layered, rule,
-                TABLE_SHAPE, self._tiled(rule),
-                rule == footprint.MASS and POINT_RULES.clip_by_centre)
+                TABLE_SHAPE, self._tiled(rule), blocks and POINT_RULES.clip_by_centre,
+                mass_per_pair=rule == footprint.MASS and not self.mass_blocks)
         return self._shaders[rule]
 
     def _quad(self, rule):
-        """A ray rule's instanced quad (the pixel-mass rule draws point lists instead:
-        textures.point_list)."""
+        """A rule's instanced quad (the software profile's pixel-mass blocks draw point
+        lists instead: textures.point_list)."""
         if rule not in self._quads:
             self._quads[rule] = unit_quad(self._shader(rule))
         return self._quads[rule]
@@ -248,12 +252,16 @@ class SlabResampler:
             self._draw(framebuffer, pairs[mask], rule, layer_base)
 
     def _draw(self, framebuffer, pairs, rule, layer_base=0):
-        """A ray rule's pairs, one instance each."""
+        """A rule's pairs, one instance each (the pixel-mass rule's on the hardware
+        profile: its quads are its particles' boxes)."""
         if len(pairs) == 0:
             return
         shader, batch = self._shader(rule), self._quad(rule)
         with self._bound(framebuffer, shader, rule):
-            shader.uniform_float("quad_margin", self.margins[rule])
+            if rule == footprint.MASS:
+                self.pixel_tiles.bind(shader)
+            else:
+                shader.uniform_float("quad_margin", self.margins[rule])
             if self.layered:   # (per slice, the attachment picks the layer)
                 shader.uniform_int("layer_base", int(layer_base))
             self._pair_textures = draw_instanced_rows(batch, shader, "pairs", pairs,
@@ -283,16 +291,19 @@ class SlabResampler:
         """``framebuffer`` bound for additive splats with ``shader``, the frame's
         particle, slice and table textures and the view handed to it."""
         tiled = self._tiled(rule)
+        per_pair = rule == footprint.MASS and not self.mass_blocks
         frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
                           "slice_depths": self.depth_tex}
         with drawing(framebuffer, (self.grid.res_x, self.grid.res_y), shader,
                      "ADDITIVE_PREMULT"):
-            for name in resample_samplers(rule, tiled):
+            for name in resample_samplers(rule, tiled, per_pair):
                 if name in frame_textures:
                     shader.uniform_sampler(name, frame_textures[name])
                 elif name in TABLES:
                     shader.uniform_sampler(name, self._table(name))
-            # (from the atlas no ray is traced: the lens shift is in the boxes)
-            bind_view(shader, self.grid, skip=("shift_xy", "tan_xy", "perspective")
-                      if tiled else ())
+            # (from the atlas no ray is traced: the lens shift is in the boxes; a pair's
+            # share in depth needs the pixels' size)
+            skip = ("shift_xy",) if tiled and per_pair else \
+                ("shift_xy", "tan_xy", "perspective") if tiled else ()
+            bind_view(shader, self.grid, skip=skip)
             yield

@@ -13,6 +13,7 @@ from tests.gpu_helpers import bpy, run_in_fresh_process  # noqa: F401  (bpy: the
 from tests.gpu_helpers import (EPS32, assert_same_depths, assert_same_grids_in_float32,
                                assert_same_hits, assert_same_in_float32, image_roundings)
 
+from sph_volume_render.gpu_shaders.device.profile import ENVIRONMENT
 from sph_volume_render.gpu_shaders.render import Dataset, render, render_datasets
 from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
@@ -235,7 +236,8 @@ ensure_gpu_context()
 from sph_volume_render.sph_volume.particles import Particles
 second = clustered_cloud(n=800, seed=6)
 # the second's particles under a pixel: its pairs are mostly pixel masses, drawn in
-# blocks of slices through its scratch and added into its own layers (mass_blocks.py)
+# blocks of slices through its scratch and added into its own layers (mass_blocks.py), or
+# on the hardware profile a quad per pair into its own layers
 clouds = [clustered_cloud(n=800, seed=5),
           Particles(second.positions, second.smoothing_length / 6, second.mass,
                     second.density)]
@@ -267,23 +269,31 @@ massive = np.mean(plans[1].mass_share[plans[1].pairs[:, 0].astype(int)] > 0)
 np.savez(os.path.join(os.path.dirname(os.path.abspath(__file__)), "shared.npz"),
          layered=grids[0], per_slice=grids[1], single=single, pairs0=plans[0].pairs,
          pairs1=plans[1].pairs)
-print("GRIDS", massive, flush=True)
+from sph_volume_render.gpu_shaders.device.profile import device_profile
+print("GRIDS", massive, device_profile().name, flush=True)
 os._exit(0)
 """
 
 
-def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_path):
+@pytest.mark.parametrize("device_profile", ["software", "hardware"])
+def test_datasets_in_a_shared_slab_land_in_their_own_layers_on_both_paths(tmp_path,
+                                                                          monkeypatch,
+                                                                          device_profile):
     """Two datasets splatted into one 2D-array slab, dataset d from layer d x depth on,
     through gl_Layer and through per-slice attachments: the same layers, and the second
     dataset's layers equal its own texture's (bit for bit on llvmpipe; elsewhere to float32
     rounding, PAIR_ROUNDINGS per pair of a voxel's slice, of that slice's peak: the paths
     draw the same pairs in the same order, but another vertex path or scratch layout may
     round apart). (A fresh process, as in test_gpu_slabs.py: the per-slice path forced on
-    OpenGL spoils later engine renders.)"""
+    OpenGL spoils later engine renders.) On both device profiles: the second dataset's
+    pixel masses drawn as six-slice blocks through a scratch, or a quad per pair straight
+    into the shared slab (gpu_shaders/device/profile.py)."""
+    monkeypatch.setenv(ENVIRONMENT, device_profile)
     stdout, stderr = run_in_fresh_process(tmp_path, SHARED_FALLBACK_SCRIPT, "shared.py")
     lines = [line.split() for line in stdout.splitlines() if line.startswith("GRIDS")]
     assert len(lines) == 1, stdout[-2000:] + stderr[-2000:]
     assert float(lines[0][1]) > 0.5      # the second dataset's pairs: mostly pixel masses
+    assert lines[0][2] == device_profile
     saved = np.load(tmp_path / "shared.npz")
     layered, per_slice = saved["layered"], saved["per_slice"]
     assert layered[0].max() > 0 and layered[1].max() > 0

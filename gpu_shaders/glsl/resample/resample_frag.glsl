@@ -12,7 +12,8 @@
  *             integrated over the pixel, from the 2D cumulative table P; in the blend
  *             band, blended with the pixel-centre ray's whole column: pixel_mass.glsl)
  *             times each slice's share of its mass along depth (a block of slices
- *             per instance: pixel_mass_vert.glsl, gpu_shaders/resample/mass_blocks_plan.py), scaled
+ *             per instance: pixel_mass_vert.glsl, gpu_shaders/resample/mass_blocks_plan.py;
+ *             with MASS_PER_PAIR one slice per instance: pixel_mass_quad_vert.glsl), scaled
  *             so that each pixel's column is that mass over the pixel's
  *             cross-section: the image keeps the mass exactly and shows each pixel's
  *             average column. With MASS_TILES the pixel masses were
@@ -94,7 +95,9 @@ void main()
   if (w <= 0.0) {
     discard;
   }
-#if RULE == RULE_MASS   /* into each slice of the block its share in depth */
+#if RULE == RULE_MASS && MASS_PER_PAIR   /* into the pair's slice, its share in depth */
+  frag_sum = vec4(v_weights * w * v_slice_share, 0.0, 0.0);
+#elif RULE == RULE_MASS   /* into each slice of the block its share in depth */
   vec2 value = v_weights * w;
   block_sum0 = vec4(value * v_slice_shares.x, 0.0, 0.0);
   block_sum1 = vec4(value * v_slice_shares.y, 0.0, 0.0);

@@ -4,7 +4,8 @@ A hardware GPU may drop a point sprite whose centre leaves the clip volume, and 
 point wider than its limit; llvmpipe does neither, so these tests make the renderer
 respect both rules as a hardware GPU would (resampler.POINT_RULES: points clipped by their
 centre, a small point-size limit) and check the mass in the image against the kernel's
-own integral:
+own integral, on the software profile's sprites and the hardware profile's quads
+(gpu_shaders/device/profile.py):
 - a particle centred just off the image's edge keeps the part of its mass inside;
 - a particle whose box is wider than the largest point keeps all of it.
 The reference is the kernel's mass beyond a plane (the image's side plane), integrated
@@ -15,6 +16,7 @@ import pytest
 
 from tests.gpu_helpers import bpy  # noqa: F401  (sets up the GPU context)
 
+from sph_volume_render.gpu_shaders.device import profile
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.gpu_shaders.resample import resampler
 from sph_volume_render.sph_volume.kernels import get_kernel
@@ -29,14 +31,17 @@ DEPTH = 5.0
 VOLUME = 0.5          # m / rho of the test particle
 
 
-@pytest.fixture(params=["hardware rules", "this device's"])
+@pytest.fixture(params=["hardware rules", "this device's", "hardware profile"])
 def hardware_points(request, monkeypatch):
-    """Points clipped by their centre, as a hardware GPU may ("this device's": as drawn
-    here, also run); ``limit`` sets the widest point."""
+    """The software profile's point sprites clipped by their centre, as a hardware GPU may
+    ("this device's": as drawn here, also run), or the hardware profile's quads (no
+    sprites: the guard of the border on that profile); ``limit`` sets the widest point."""
     def rules(limit=None):
         monkeypatch.setattr(resampler, "POINT_RULES", resampler.PointRules(
             max_point_size=limit, clip_by_centre=request.param == "hardware rules"))
-    return rules
+    with profile.use_profile("hardware" if request.param == "hardware profile"
+                             else "software"):
+        yield rules
 
 
 def render_at(pixel_x, h_pixels, kernel="cubic_spline"):
