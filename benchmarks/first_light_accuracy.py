@@ -21,7 +21,7 @@ from sph_volume_render.gpu_shaders.render import render  # noqa: E402
 from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume_render.sph_volume.reference import raycast_grid, reference_grid  # noqa: E402
-from sph_volume_render.sph_volume.settings import RenderSettings  # noqa: E402
+from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings  # noqa: E402
 from sph_volume_render.sph_volume.transfer import TransferFunction  # noqa: E402
 
 
@@ -46,9 +46,12 @@ def main():
                           cloud.density)
             cam = Camera.look_at(offset + (1.8, -3.4, 1.3), offset, fov_y=np.radians(40),
                                  near=0.1, far=100)
-            # LOD and the minimum footprint off: this measures the GPU against the exact sum
-            settings = RenderSettings(kernel=kernel, transfer=tf, terminate_transmittance=0.0,
-                                      lod_threshold=0.0, min_footprint_voxels=0.0)
+            # exact mode (no LOD, culling or termination) and point sampling: the GPU
+            # against the exact sum at the same voxel centres (the default footprint
+            # averages over each slice's depth, which a point sum is not); cubic voxels
+            # (depth_scale 1), not the automatic depth scale's thin slices
+            settings = RenderSettings(**dict(EXACT_MODE, kernel=kernel, transfer=tf,
+                                             footprint="point", depth_scale=1.0))
             res = render(p, cam, w, h, settings, keep_grid=True)
             grid = res.read_grid()[..., 0]
             t = time.perf_counter()

@@ -17,7 +17,8 @@ report=$out/report.md
 bash tools/setup.sh > "$out/setup.log" 2>&1 || { echo "setup failed: $out/setup.log"; exit 1; }
 GPU_TESTS="tests/gpu_shaders/test_backend.py tests/gpu_shaders/test_gpu_render.py tests/gpu_shaders/resample/test_gpu_footprint.py \
   tests/gpu_shaders/test_gpu_compositing.py tests/gpu_shaders/test_gpu_slabs.py tests/gpu_shaders/raycast/test_gpu_iso.py tests/gpu_shaders/test_extremes.py \
-  tests/gpu_shaders/test_speed_paths.py tests/gpu_shaders/test_gpu_datasets.py"
+  tests/gpu_shaders/test_speed_paths.py tests/gpu_shaders/test_gpu_datasets.py \
+  tests/gpu_shaders/resample/test_device_profile.py tests/gpu_shaders/resample/test_point_sprites.py"
 
 {
   echo "# GPU check, $(date -u +%Y-%m-%dT%H:%MZ)"
@@ -46,10 +47,12 @@ bench() {   # bench TITLE LIMIT_S COMMAND...
   timeout "$limit" "$@" 2>&1 | grep -E '^\|' >> "$report"
   echo >> "$report"
 }
-bench "paper table (--full), Vulkan" 60 .venv-py313/bin/python benchmarks/bench_paper_table.py --full --repeat 1 --no-write
+bench "paper table (--full), Vulkan" 45 .venv-py313/bin/python benchmarks/bench_paper_table.py --full --repeat 1 --no-write
 bench "footprint cost, Vulkan" 30 .venv-py313/bin/python benchmarks/bench_footprint.py --repeat 2
 # issue 14's targets (1M clustered at 256^2 against swiftsimio, the dam-break frame): plain text
 { echo "## speed (bench_speed.py), Vulkan"; echo; timeout 60 .venv-py313/bin/python \
     benchmarks/bench_speed.py 2>&1 | tail -60 | sed 's/^/    /'; echo; } >> "$report"
-bench "accuracy against the continuous reference" 60 .venv-py313/bin/python benchmarks/bench_quality.py
+# the hardware profile (this GPU's default) against the software profile's pixel-mass blocks
+bench "device profiles, Vulkan" 30 .venv-py313/bin/python benchmarks/bench_device_profile.py --quick --repeat 2
+bench "accuracy against the continuous reference" 45 .venv-py313/bin/python benchmarks/bench_quality.py
 echo "report: $report"
