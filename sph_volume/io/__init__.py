@@ -43,7 +43,7 @@ class Format:
 
     name: str
     extensions: Tuple[str, ...]
-    reader: Callable
+    reader: Callable[..., Particles]   # read_<format>(path, **options)
     description: str
     label: str = ""
     options: Tuple[str, ...] = field(default_factory=tuple)  # keyword options of reader

@@ -7,9 +7,11 @@ that names the file and the field *as the file calls it* (``h``, ``particles/xyz
 """
 from __future__ import annotations
 
+import functools
 import os
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any, Callable, Iterable, TypeVar, Union, cast
 
 import numpy as np
 
@@ -20,6 +22,12 @@ HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 ZIP_MAGIC = b"PK\x03\x04"
 NPY_MAGIC = b"\x93NUMPY"
 GZIP_MAGIC = b"\x1f\x8b"
+
+#: What the readers and writers take as a file name: a str or an os.PathLike of str
+#: (``pathlib.Path``); bytes paths are not supported.
+StrPath = Union[str, os.PathLike[str]]
+
+_Reader = TypeVar("_Reader", bound=Callable[..., Any])
 
 
 def check_file(path):
@@ -49,7 +57,7 @@ def read_head(path, n=64):
         raise ReaderError(path, f"cannot open: {exc}", field="file") from None
 
 
-def matches_extension(name, extensions):
+def matches_extension(name: StrPath, extensions: Iterable[str]) -> bool:
     """True if the file name ends with one of ``extensions`` (case-insensitive name
     suffixes that may hold glob classes such as ``_[0-9][0-9][0-9][0-9][0-9]``)."""
     import fnmatch
@@ -260,14 +268,16 @@ def file_size(path):
         return 0
 
 
-def reader_entry(func):
+def reader_entry(func: _Reader) -> _Reader:
     """Decorator for every public reader: NumPy floating-point warnings off (values are
-    checked explicitly), and any exception a library lets slip becomes ReaderError."""
-    import functools
+    checked explicitly), and any exception a library lets slip becomes ReaderError.
+
+    ``functools.wraps`` keeps the reader's name, docstring, annotations and (through
+    ``__wrapped__``) its signature, which :func:`sph_volume.io.read` binds options to."""
 
     @functools.wraps(func)
     def wrapper(path, *args, **kwargs):
         with np.errstate(all="ignore"), wrap_errors(path, field="file", what="read"):
             return func(path, *args, **kwargs)
 
-    return wrapper
+    return cast(_Reader, wrapper)   # the same signature: functools.wraps

@@ -20,12 +20,16 @@ k-nearest-neighbour estimation.
 from __future__ import annotations
 
 import zlib
+from typing import TYPE_CHECKING, Collection, Optional
 
 import numpy as np
 
 from ..errors import ReaderError
-from ._common import reader_entry, GZIP_MAGIC, check_file, add_array_fields, wrap_errors
+from ._common import reader_entry, GZIP_MAGIC, StrPath, check_file, add_array_fields, wrap_errors
 from .fluid import DEFAULT_KNN, DEFAULT_REST_DENSITY, complete_fluid
+
+if TYPE_CHECKING:
+    from ..particles import Particles
 
 _TRAILER = b"\x00\xff"   # partio's end of a geometry
 _MAX_BYTES = 1 << 34  # refuse a decompressed size beyond 16 GiB (corrupt sizes)
@@ -170,8 +174,9 @@ def _float64_fields(raw, fields):
 
 
 @reader_entry
-def read_bgeo(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-              knn_hfact=1.0, fields=None):
+def read_bgeo(path: StrPath, particle_radius: Optional[float] = None,
+              rest_density: float = DEFAULT_REST_DENSITY, knn: Optional[int] = DEFAULT_KNN,
+              knn_hfact: float = 1.0, fields: Optional[Collection[str]] = None) -> Particles:
     """Read a partio/SPlisHSPlasH ``.bgeo`` (see :mod:`sph_volume.io.fluid` for h and m)."""
     path = check_file(path)
     pos, raw, info = parse_bgeo(path, _payload(path))

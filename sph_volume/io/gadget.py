@@ -35,13 +35,20 @@ Conversions (gas, type 0, is read):
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Collection, Iterable, Optional, Sequence, Tuple, Union
+
 import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (check_file, file_size, make_particles, reader_entry, require_finite,
-                      require_positive, vector_to_fields, wrap_errors)
+from ._common import (StrPath, check_file, file_size, make_particles, reader_entry,
+                      require_finite, require_positive, vector_to_fields, wrap_errors)
 from .hcheck import choose_convention
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..particles import Particles
 
 HEADER_SIZE = 256
 _GAS_LABEL_NAMES = {"U": "u", "RHO": "density", "HSML": "hsml", "NE": "ne", "NH": "nh",
@@ -170,7 +177,9 @@ def _h_and_density(path, pos, mass, hsml, rho, hfact, hsml_convention, attrs):
 
 
 @reader_entry
-def read_gadget(path, hsml_convention=None, hfact=1.2, fields=None, types=0):
+def read_gadget(path: StrPath, hsml_convention: Optional[str] = None, hfact: float = 1.2,
+                fields: Optional[Collection[str]] = None,
+                types: Union[int, str, Sequence[int]] = 0) -> Particles:
     """Read the gas particles of a GADGET format 1/2 binary snapshot (one file).
 
     ``hsml_convention``: None (default) lets the stored densities decide (see
@@ -342,9 +351,13 @@ def read_gadget(path, hsml_convention=None, hfact=1.2, fields=None, types=0):
 read = read_gadget
 
 
-def write_gadget(path, positions, velocities, ids, masses=None, mass_table=None, u=None,
-                 rho=None, hsml=None, fmt=2, endian="<", double=False, npart=None,
-                 time=0.0, redshift=0.0, boxsize=0.0, extra_blocks=()):
+def write_gadget(path: StrPath, positions: ArrayLike, velocities: ArrayLike, ids: ArrayLike,
+                 masses: Optional[ArrayLike] = None, mass_table: Optional[ArrayLike] = None,
+                 u: Optional[ArrayLike] = None, rho: Optional[ArrayLike] = None,
+                 hsml: Optional[ArrayLike] = None, fmt: int = 2, endian: str = "<",
+                 double: bool = False, npart: Optional[ArrayLike] = None,
+                 time: float = 0.0, redshift: float = 0.0, boxsize: float = 0.0,
+                 extra_blocks: Iterable[Tuple[str, Optional[ArrayLike]]] = ()) -> str:
     """Write a GADGET format 1/2 snapshot (gas only unless ``npart`` says otherwise).
 
     A small writer for tests and for users converting data; blocks POS VEL ID [MASS] U RHO

@@ -45,12 +45,18 @@ Datasets that declare no exponents are left as stored and listed in
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Collection, Optional, Union
+
 import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles,
-                      read_head, require_finite, require_positive, vector_to_fields, wrap_errors)
+from ._common import (reader_entry, StrPath, check_file, check_hdf5_claim, is_hdf5,
+                      make_particles, read_head, require_finite, require_positive,
+                      vector_to_fields, wrap_errors)
+
+if TYPE_CHECKING:
+    from ..particles import Particles
 
 SWIFT_GAMMA = {"cubic": 1.825742, "quartic": 2.018932, "quintic": 2.195775,
                "wendland c2": 1.936492, "wendland c4": 2.207940, "wendland c6": 2.449490}
@@ -127,7 +133,10 @@ def _swift_gamma(f):
 
 
 @reader_entry
-def read_gadget_hdf5(path, types=0, code=None, hfact=1.2, fields=None, physical=False):
+def read_gadget_hdf5(path: StrPath, types: Union[int, np.integer, str] = 0,
+                     code: Optional[str] = None, hfact: float = 1.2,
+                     fields: Optional[Collection[str]] = None,
+                     physical: bool = False) -> Particles:
     """Read one particle type (default gas, PartType0) of a GADGET-style HDF5 snapshot."""
     path = check_file(path)
     head = read_head(path, 8)

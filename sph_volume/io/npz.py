@@ -28,13 +28,17 @@ mass, density and every field bit for bit (attributes too, where JSON can hold t
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING, Collection, Optional
 
 import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (reader_entry, ZIP_MAGIC, check_file, check_npy_claim, make_particles,
-                      read_head, require_finite, wrap_errors)
+from ._common import (reader_entry, ZIP_MAGIC, StrPath, check_file, check_npy_claim,
+                      make_particles, read_head, require_finite, wrap_errors)
+
+if TYPE_CHECKING:
+    from ..particles import Particles
 
 RESERVED = ("positions", "smoothing_length", "mass", "density", "hfact", "h_convention",
             "attributes_json")
@@ -68,7 +72,8 @@ def _check_member(path, archive, key):
 
 
 @reader_entry
-def read_npz(path, hfact=None, h_convention=None, fields=None):
+def read_npz(path: StrPath, hfact: Optional[float] = None, h_convention: Optional[str] = None,
+             fields: Optional[Collection[str]] = None) -> Particles:
     """Read an ``.npz`` in the layout above.
 
     ``hfact`` / ``h_convention`` override the file's values (or the defaults);
@@ -197,7 +202,7 @@ def read_npz(path, hfact=None, h_convention=None, fields=None):
                           names={"density": dens_name, **names})
 
 
-def write_npz(path, particles, compressed=True):
+def write_npz(path: StrPath, particles: Particles, compressed: bool = True) -> str:
     """Write Particles in the layout above so that read_npz gives them back exactly.
 
     Positions, h (support-2h), mass (one scalar when all equal), density and every field

@@ -44,12 +44,22 @@ array, ``x``/``y``/``z``/``h`` when missing, ``massoftype``, ``hfact``.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Collection, Iterable, Mapping, Optional, TypeVar
+
 import numpy as np
 
 from ..errors import ReaderError
-from ._common import check_file, file_size, reader_entry, wrap_errors
-from .phantom_hdf5 import build_phantom_particles, checked_hfact, header_attributes
+from ._common import StrPath, check_file, file_size, reader_entry, wrap_errors
+from .phantom_hdf5 import (PhantomTypes, build_phantom_particles, checked_hfact,
+                           header_attributes)
 from .phantom_sinks import build_sink_particles, wants_sinks
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..particles import Particles
+
+_Path = TypeVar("_Path", bound=StrPath)   # write_phantom_binary returns the path it was given
 
 INT1, INT2, INT3 = 60769, 60878, 690706   # Phantom's magic numbers (int1, int2, int1o)
 INT1_OLD, INT2_OLD = 690706, 780806       # accepted by Phantom in place of int1 / int2
@@ -200,7 +210,9 @@ def _header_value(header, tag):
 
 
 @reader_entry
-def read_phantom_binary(path, types=1, fields=None, drop_dead=True):
+def read_phantom_binary(path: StrPath, types: PhantomTypes = 1,
+                        fields: Optional[Collection[str]] = None,
+                        drop_dead: bool = True) -> Particles:
     """Read a Phantom native binary dump into Particles.
 
     ``types``: Phantom particle types (1 = gas, the default; a name such as ``"dust"``, a
@@ -371,11 +383,17 @@ def _build(path, fh, header, arrays, dtypes, types, fields, drop_dead, extra):
 
 # -- writer -----------------------------------------------------------------------------------
 
-def write_phantom_binary(path, xyz, h, *, massoftype, hfact=1.2, itype=None, vxyz=None,
-                         u=None, fields=None, bxyz=None, sinks=None, time=0.0, gamma=5 / 3,
-                         units=(1.0, 1.0, 1.0, 1.0), double=True, endian="<", nblocks=1,
-                         maxtypes=8, fileid="FT:Phantom:2024.0.0:sph_volume writer",
-                         iorig=True, int1_fields=None, sink_vxyz=None):
+def write_phantom_binary(path: _Path, xyz: ArrayLike, h: ArrayLike, *, massoftype: ArrayLike,
+                         hfact: float = 1.2, itype: Optional[ArrayLike] = None,
+                         vxyz: Optional[ArrayLike] = None, u: Optional[ArrayLike] = None,
+                         fields: Optional[Mapping[str, ArrayLike]] = None,
+                         bxyz: Optional[ArrayLike] = None, sinks: Optional[ArrayLike] = None,
+                         time: float = 0.0, gamma: float = 5 / 3,
+                         units: Iterable[float] = (1.0, 1.0, 1.0, 1.0), double: bool = True,
+                         endian: str = "<", nblocks: int = 1, maxtypes: int = 8,
+                         fileid: str = "FT:Phantom:2024.0.0:sph_volume writer",
+                         iorig: bool = True, int1_fields: Optional[Mapping[str, ArrayLike]] = None,
+                         sink_vxyz: Optional[ArrayLike] = None) -> _Path:
     """Write a full dump in Phantom's tagged native layout (as write_fulldump does).
 
     ``massoftype`` (maxtypes,) or a number (gas mass); ``itype`` (N,) 1-based types (written

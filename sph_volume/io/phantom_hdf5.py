@@ -44,13 +44,22 @@ softening length or accretion radius: :mod:`sph_volume.io.phantom_sinks`).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Collection, Optional, Sequence, Union
+
 import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
 from .phantom_sinks import build_sink_particles, wants_sinks
-from ._common import (reader_entry, check_file, check_hdf5_claim, is_hdf5, make_particles,
-                      read_head, require_finite, vector_to_fields, wrap_errors)
+from ._common import (reader_entry, StrPath, check_file, check_hdf5_claim, is_hdf5,
+                      make_particles, read_head, require_finite, vector_to_fields, wrap_errors)
+
+if TYPE_CHECKING:
+    from ..particles import Particles
+
+#: What the Phantom readers' ``types=`` takes: a type number or name (``"sinks"``,
+#: ``"all"`` too), or a sequence of numbers and names.
+PhantomTypes = Union[int, np.integer, str, Sequence[Union[int, np.integer, str]]]
 
 #: Phantom's particle type numbers (part.F90); dust numbers come from the header.
 PHANTOM_TYPES = {"gas": 1, "boundary": 3, "star": 4, "darkmatter": 5, "bulge": 6,
@@ -87,7 +96,9 @@ def _resolve_types(path, types, names, present):
 
 
 @reader_entry
-def read_phantom_hdf5(path, types=1, fields=None, drop_dead=True):
+def read_phantom_hdf5(path: StrPath, types: PhantomTypes = 1,
+                      fields: Optional[Collection[str]] = None,
+                      drop_dead: bool = True) -> Particles:
     """Read a Phantom HDF5 dump into Particles.
 
     Parameters

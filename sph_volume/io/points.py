@@ -22,14 +22,19 @@ from __future__ import annotations
 
 import mmap
 import os
+from typing import TYPE_CHECKING, Collection, Optional
 
 import re
 
 import numpy as np
 
 from ..errors import ReaderError
-from ._common import reader_entry, NPY_MAGIC, check_file, read_head, add_array_fields, wrap_errors
+from ._common import (reader_entry, NPY_MAGIC, StrPath, check_file, read_head, add_array_fields,
+                      wrap_errors)
 from .fluid import DEFAULT_KNN, DEFAULT_REST_DENSITY, complete_fluid
+
+if TYPE_CHECKING:
+    from ..particles import Particles
 
 _DENSITY = {"density", "rho", "rhop", "densities"}
 _MASS = {"mass", "m", "masses"}
@@ -120,16 +125,20 @@ def _read_meshio(path, file_format, expect, particle_radius, rest_density, knn, 
 
 
 @reader_entry
-def read_vtk(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention=None, fields=None):
+def read_vtk(path: StrPath, particle_radius: Optional[float] = None,
+             rest_density: float = DEFAULT_REST_DENSITY, knn: Optional[int] = DEFAULT_KNN,
+             knn_hfact: float = 1.0, h_convention: Optional[str] = None,
+             fields: Optional[Collection[str]] = None) -> Particles:
     """Legacy VTK (ASCII or binary) point data, e.g. SPlisHSPlasH or DualSPHysics output."""
     return _read_meshio(path, "vtk", "vtk", particle_radius, rest_density, knn, knn_hfact,
                         h_convention, fields)
 
 
 @reader_entry
-def read_vtu(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention=None, fields=None):
+def read_vtu(path: StrPath, particle_radius: Optional[float] = None,
+             rest_density: float = DEFAULT_REST_DENSITY, knn: Optional[int] = DEFAULT_KNN,
+             knn_hfact: float = 1.0, h_convention: Optional[str] = None,
+             fields: Optional[Collection[str]] = None) -> Particles:
     """VTK XML unstructured grid (``.vtu``) point data."""
     return _read_meshio(path, "vtu", "vtu", particle_radius, rest_density, knn, knn_hfact,
                         h_convention, fields)
@@ -174,8 +183,11 @@ def _columns_to_particles(path, cols, source_names):
 
 
 @reader_entry
-def read_csv(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention=None, fields=None, delimiter=None):
+def read_csv(path: StrPath, particle_radius: Optional[float] = None,
+             rest_density: float = DEFAULT_REST_DENSITY, knn: Optional[int] = DEFAULT_KNN,
+             knn_hfact: float = 1.0, h_convention: Optional[str] = None,
+             fields: Optional[Collection[str]] = None,
+             delimiter: Optional[str] = None) -> Particles:
     """CSV with a header row of column names (DualSPHysics ';' CSV, ParaView exports, ...)."""
     path = check_file(path)
     with wrap_errors(path, field="file", what="read as text"):
@@ -210,8 +222,10 @@ def read_csv(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=
 
 
 @reader_entry
-def read_npy(path, particle_radius=None, rest_density=DEFAULT_REST_DENSITY, knn=DEFAULT_KNN,
-             knn_hfact=1.0, h_convention=None, fields=None):
+def read_npy(path: StrPath, particle_radius: Optional[float] = None,
+             rest_density: float = DEFAULT_REST_DENSITY, knn: Optional[int] = DEFAULT_KNN,
+             knn_hfact: float = 1.0, h_convention: Optional[str] = None,
+             fields: Optional[Collection[str]] = None) -> Particles:
     """A ``.npy``: structured (named columns) or plain (N, 3..6): x y z [h [m [rho]]]."""
     path = check_file(path)
     head = read_head(path, 6)

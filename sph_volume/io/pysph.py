@@ -39,14 +39,18 @@ import io
 import pickle
 import zipfile
 from collections import OrderedDict
+from typing import TYPE_CHECKING, Collection, Iterable, Optional, Union
 
 import numpy as np
 
 from ..errors import ReaderError
 from ..particles import density_from_h
-from ._common import (HDF5_MAGIC, ZIP_MAGIC, check_file, check_hdf5_claim, check_npy_claim,
-                      make_particles, read_head, reader_entry, require_finite,
+from ._common import (HDF5_MAGIC, ZIP_MAGIC, StrPath, check_file, check_hdf5_claim,
+                      check_npy_claim, make_particles, read_head, reader_entry, require_finite,
                       wrap_errors)
+
+if TYPE_CHECKING:
+    from ..particles import Particles
 
 _NOT_BY_DEFAULT = ("gid", "pid", "tag")
 _VELOCITY = {"u": "vx", "v": "vy", "w": "vz"}
@@ -269,7 +273,9 @@ def _columns(path, name, props):
 
 
 @reader_entry
-def read_pysph(path, arrays=None, fields=None, radius_scale=2.0, hfact=1.2):
+def read_pysph(path: StrPath, arrays: Optional[Union[str, Iterable[str]]] = None,
+               fields: Optional[Collection[str]] = None, radius_scale: float = 2.0,
+               hfact: float = 1.2) -> Particles:
     """Read a PySPH output file (``.hdf5`` or ``.npz``) into Particles.
 
     ``arrays``: particle array name(s) or "all" (None: "fluid" or the only one);
