@@ -1,6 +1,10 @@
-"""Slices and projections of SPH particles onto a plane, and ticks for their colour bars
-(pure Python/NumPy; docs/views.md)."""
+"""Slices, projections and 1D cuts of SPH particles, their colour bars and units (pure
+Python/NumPy; docs/views.md)."""
+from .colour_bar import bar_pixels, colour_bar_layout, row_values
+from .cut import line_cut
 from .maps import cross_section, projection
 from .ticks import nice_ticks, tick_label
+from .units import field_units, time_label
 
-__all__ = ["cross_section", "projection", "nice_ticks", "tick_label"]
+__all__ = ["cross_section", "projection", "line_cut", "nice_ticks", "tick_label",
+           "colour_bar_layout", "bar_pixels", "row_values", "field_units", "time_label"]
