@@ -374,3 +374,25 @@ def scene_depth_shader():
     info.vertex_source(source("scene/scene_depth_vert.glsl"))
     info.fragment_source(source("scene/scene_depth_frag.glsl"))
     return gpu.shader.create_from_info(info)
+
+
+@lru_cache(maxsize=None)
+def overlay_shader(textured):
+    """Draws a pixel rectangle of an overlay (the colour bar): a texture's texels one to one
+    (``textured``), or a solid colour."""
+    iface = gpu.types.GPUStageInterfaceInfo(f"sph_volume_overlay_iface_{int(textured)}")
+    iface.smooth("VEC2", "texel")
+    info = gpu.types.GPUShaderCreateInfo()
+    _defines(info, (("TEXTURED", int(bool(textured))),))
+    info.vertex_in(0, "VEC2", "corner")
+    info.vertex_out(iface)
+    info.push_constant("VEC4", "rect")
+    info.push_constant("VEC2", "target_size")
+    if textured:
+        info.sampler(0, "FLOAT_2D", "image")
+    else:
+        info.push_constant("VEC4", "colour")
+    info.fragment_out(0, "VEC4", "frag_colour")
+    info.vertex_source(source("overlay/overlay_vert.glsl"))
+    info.fragment_source(source("overlay/overlay_frag.glsl"))
+    return gpu.shader.create_from_info(info)

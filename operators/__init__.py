@@ -6,11 +6,11 @@ Each module lists its classes in CLASSES; a module with more to hook up (handler
 handlers, panels of other engines) also has register() / unregister()."""
 import bpy
 
-from . import (bake_ops, frame_cost, framing, handlers, import_ops, panels, properties,
-               render_engine, render_ops, viewport)
+from . import (bake_ops, frame_cost, framing, handlers, import_ops, overlay, panels,
+               properties, render_engine, render_ops, slice_plane, viewport)
 
 _MODULES = (properties, import_ops, render_ops, bake_ops, framing, frame_cost, render_engine,
-            handlers, viewport, panels)
+            handlers, viewport, overlay, slice_plane, panels)
 
 
 def register():

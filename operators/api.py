@@ -285,11 +285,13 @@ def render_to_exr(filepath: Optional[str] = None, scene: Optional[bpy.types.Scen
     result, timings = render_dataset(scene, obj,
                                      column_density=scene.sph_volume.column_density_pass)
     t0 = time.perf_counter()
-    write_exr(path, result.image, extra_channels=column_channels(result))
+    bars = overlay.render_layers(result, *scene_resolution(scene))
+    write_exr(path, result.image, extra_channels={**column_channels(result), **bars["exr"]})
     out = {"exr": path}
     if scene.sph_volume.write_preview if png is None else png:
         out["png"] = os.path.splitext(path)[0] + ".png"
-        write_png(out["png"], to_srgb8(result.image.rgba, background=(0.0, 0.0, 0.0)))
+        rgba = overlay.preview_rgba(result.image.rgba, bars["png"])
+        write_png(out["png"], to_srgb8(rgba, background=(0.0, 0.0, 0.0)))
     timings["write"] = time.perf_counter() - t0
     out.update(timings)
     return out
@@ -344,7 +346,9 @@ def iter_render_animation(directory_or_pattern: Union[str, os.PathLike],
             result, timings = render_dataset(
                 scene, obj, frame, column_density=scene.sph_volume.column_density_pass)
             t0 = time.perf_counter()
-            write_exr(path, result.image, extra_channels=column_channels(result))
+            bars = overlay.render_layers(result, *scene_resolution(scene), frame=frame)
+            write_exr(path, result.image,
+                      extra_channels={**column_channels(result), **bars["exr"]})
             timings["write"] = time.perf_counter() - t0
             yield {"frame": frame, "exr": path, "skipped": False, **timings}
     finally:
@@ -386,5 +390,8 @@ def render_animation(directory_or_pattern: Union[str, os.PathLike],
     return out
 
 
+from . import overlay  # noqa: E402  (colour bars; it reads render_settings above)
 from .bake import bake_openvdb  # noqa: E402,F401  (the scripting API's bake)
 from .framing import frame_camera  # noqa: E402,F401  (the scripting API's framing)
+from .slice_plane import (add_slice_plane, cut_to_csv,  # noqa: E402,F401  (slices, cuts)
+                          render_slice_to_exr)

@@ -117,6 +117,12 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
             col.prop(s, "iso_values")
             col.prop(s, "iso_colour")
         col.separator()
+        col.prop(s, "colour_bar")
+        row = col.row(align=True)
+        row.prop(s, "colour_bar_exr")
+        row.prop(s, "colour_bar_png")
+        col.operator("sph_volume.add_slice_plane", icon="MESH_PLANE")
+        col.separator()
         scene = context.scene.sph_volume
         col.prop(scene, "output_path")
         col.prop(scene, "write_preview")

@@ -129,6 +129,16 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
     iso_colour: FloatVectorProperty(name="Iso Colour", size=4, subtype="COLOR", min=0.0,
                                     max=1.0, default=(0.8, 0.8, 0.85, 1.0),
                                     description="Colour and opacity of the surfaces")
+    colour_bar: BoolProperty(name="Colour Bar", default=False,
+                             description="Draw this dataset's transfer function as a colour "
+                                         "bar, with the field's units and the snapshot's "
+                                         "time, over the 3D viewport")
+    colour_bar_exr: BoolProperty(name="In the EXR", default=False,
+                                 description="Write the colour bar as its own RGBA layer "
+                                             "(ColourBar.<dataset>.R, G, B, A) in the "
+                                             "rendered EXR")
+    colour_bar_png: BoolProperty(name="In the PNG Preview", default=False,
+                                 description="Draw the colour bar over the PNG preview")
 
 
 class SPHVolumeScene(bpy.types.PropertyGroup):

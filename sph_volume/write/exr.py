@@ -29,14 +29,25 @@ def write_exr(path, image, compression="ZIP", extra_header=None, extra_channels=
     extra_channels : dict, optional
         {channel name: (H, W) array} written beside the others (e.g. column densities).
     """
-    import OpenEXR  # bundled wheel; imported here so sph_volume loads without it
-
     rgba = np.asarray(image.rgba, dtype=np.float32)
     channels = {c: np.ascontiguousarray(rgba[..., i]) for i, c in enumerate("RGBA")}
     channels["Z"] = np.ascontiguousarray(image.depth, dtype=np.float32)
     channels["T"] = np.ascontiguousarray(image.transmittance, dtype=np.float32)
-    for name, values in (extra_channels or {}).items():
-        channels[name] = np.ascontiguousarray(values, dtype=np.float32)
+    channels.update(extra_channels or {})
+    write_channels(path, channels, compression, extra_header)
+
+
+def write_channels(path, channels, compression="ZIP", extra_header=None):
+    """Write {channel name: (H, W) array} to the EXR file ``path`` as float32 (rows
+    top-down), under a temporary name and then renamed (see write_exr)."""
+    import OpenEXR  # bundled wheel; imported here so sph_volume loads without it
+
+    channels = {name: np.ascontiguousarray(values, dtype=np.float32)
+                for name, values in channels.items()}
+    shapes = {v.shape for v in channels.values()}
+    if len(shapes) != 1 or len(next(iter(shapes))) != 2:
+        raise ValueError(f"channels must all be (H, W) arrays of one shape, got "
+                         f"{sorted(map(str, shapes))}")
     comp = {"ZIP": OpenEXR.ZIP_COMPRESSION, "NONE": OpenEXR.NO_COMPRESSION}[compression]
     header = {"compression": comp, "type": OpenEXR.scanlineimage}
     header.update(extra_header or {})
