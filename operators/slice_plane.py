@@ -225,27 +225,29 @@ def _deferred():
 
 def render_slice_to_exr(plane, filepath, shape=None, frame=None):
     """Write the plane's map to ``filepath``: a float32 channel named after the field (rows
-    top-down; values in the file's units) and, where the map is tall enough, the colour
-    bar's RGBA layer ColourBar.R, G, B, A. Returns {"exr": path, "field": name,
-    "colour_bar": bool}."""
+    top-down; values in the file's units) and, where the map has room for it (at least
+    overlay.MIN_HEIGHT rows, wider than the bar), the colour bar's RGBA layer ColourBar.R,
+    G, B, A. Returns {"exr": path, "field": name, "colour_bar": bool}."""
     from . import overlay
     values, field, particles = slice_map(plane, shape, frame)
     rows, cols = values.shape
     channels = {field: np.ascontiguousarray(values[::-1], dtype=np.float32)}
     kind = "column" if plane.sph_volume_slice.mode == "projection" else "value"
+    tf = map_transfer(plane, values, field, particles)
     try:
-        bar = overlay.colour_bar(linked_dataset(plane), map_transfer(plane, values, field,
-                                                                     particles),
-                                 overlay.overlay_height(rows), field, kind, frame)
+        bar = overlay.colour_bar(linked_dataset(plane), tf, overlay.overlay_height(rows),
+                                 field, kind, frame)
+    except ValueError:   # a map too short for a bar: the values alone
+        bar = None
+    fits = bar is not None and bar[0].width + 8 <= cols   # (not cut off at the left)
+    if fits:
         layer = overlay.colour_bar_image([bar], cols, rows)
         channels.update({f"ColourBar.{c}": np.ascontiguousarray(layer[..., i])
                          for i, c in enumerate("RGBA")})
-    except ValueError:   # a map too small for a bar: the values alone
-        layer = None
     path = bpy.path.abspath(os.fspath(filepath))
     os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
     write_channels(path, channels)
-    return {"exr": path, "field": field, "colour_bar": layer is not None}
+    return {"exr": path, "field": field, "colour_bar": fits}
 
 
 def cut_to_csv(obj, start, end, samples, filepath, fields=("density",), frame=None):

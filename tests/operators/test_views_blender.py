@@ -157,9 +157,10 @@ def to_file(obj):
     return lambda p, w=1.0: (inverse @ np.append(np.asarray(p, np.float64), w))[:3]
 
 
-@pytest.mark.parametrize("mode", ["cross_section", "projection"])
+@pytest.mark.parametrize("mode, shape", [("cross_section", (36, 48)),
+                                         ("projection", (100, 256))])
 def test_slice_plane_exr_is_the_map_of_the_plane_in_file_space(registered, cloud_file,
-                                                                tmp_path, mode):
+                                                                tmp_path, mode, shape):
     scene, obj = moved_dataset(cloud_file)
     with bpy.context.temp_override(active_object=obj, object=obj):
         assert bpy.ops.sph_volume.add_slice_plane(mode=mode) == {"FINISHED"}
@@ -167,21 +168,42 @@ def test_slice_plane_exr_is_the_map_of_the_plane_in_file_space(registered, cloud
     plane.rotation_euler = (0.5, 0.2, -0.7)
     plane.scale = (plane.scale[0] * 0.8, plane.scale[1] * 0.6, 1.0)
     bpy.context.view_layer.update()
-    out = api.render_slice_to_exr(plane, tmp_path / "slice.exr", shape=(36, 48))
-    assert out["field"] == "density" and out["colour_bar"] is False   # 36 rows: too short
-    got = read_exr(out["exr"])["density"][::-1]
+    out = api.render_slice_to_exr(plane, tmp_path / "slice.exr", shape=shape)
+    assert out["field"] == "density"
+    assert out["colour_bar"] is (shape[0] >= overlay.MIN_HEIGHT)   # 36 rows: no room
+    exr = read_exr(out["exr"])
+    got = exr["density"][::-1]
     m = np.array(plane.matrix_world, dtype=np.float64)
     f = to_file(obj)
     u, v = f(2 * m[:3, 0], 0.0), f(2 * m[:3, 1], 0.0)
     v = v - (v @ u) / (u @ u) * u   # float32 matrices: orthogonal to ~1e-7 only
     origin = f(m[:3, :3] @ (-1.0, -1.0, 0.0) + m[:3, 3])
-    args = (file_particles(obj), origin, u, v, (36, 48), "density")
+    args = (file_particles(obj), origin, u, v, shape, "density")
     ref = cross_section(*args) if mode == "cross_section" else projection(*args)
     assert ref.max() > 0 and (ref > 0).mean() > 0.2   # the plane cuts the data
     # float32 rounding of the same float64 map: the two inverses of the object's motion
     # differ by ~1e-16, which may move a value across a float32 rounding boundary; bound
     # 1 ulp. Measured: every pixel equal to float32(ref), both modes, bpy 4.5 and 5.3
     assert np.all(np.abs(got - ref) <= 2.0 ** -23 * np.abs(ref) + 1e-300)
+    if out["colour_bar"]:   # the projection's own colours (fitted to the columns) and units
+        tf = slice_plane.map_transfer(plane, ref, "density", file_particles(obj))
+        layout, pixels = overlay.colour_bar(obj, tf, overlay.overlay_height(shape[0]),
+                                            "density", "column")
+        assert layout.title == "column density (code units)"
+        layer = np.stack([exr[f"ColourBar.{c}"] for c in "RGBA"], -1)[::-1]
+        left = shape[1] - 4 - layout.width
+        x0, y0, x1, y1 = layout.bar
+        assert left + x0 >= 0
+        assert np.array_equal(layer[y0:y1, left + x0:left + x1], pixels)
+
+
+def test_phantom_colour_bar_shows_cgs_units_and_time(registered):
+    from tests.shared_data import shared_data
+    empty_scene()
+    scene, obj = imported(shared_data("phantom/adiabatic_00000.h5"))
+    tf = api.render_settings(obj, file_particles(obj)).transfer
+    layout, _ = overlay.colour_bar(obj, tf, 200)
+    assert layout.title == "density [g cm^-3]" and layout.time == "t = 0 s"
 
 
 def test_slice_texture_follows_the_plane_and_the_frame_and_is_cached(registered, cloud_file,
