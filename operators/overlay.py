@@ -83,25 +83,32 @@ def _viewport_bar(obj, scene, height):
     return entry[1]
 
 
-def draw_callback():
-    """POST_PIXEL: every visible dataset with Colour Bar on, side by side from the right."""
-    context = bpy.context
-    scene, region = context.scene, context.region
-    if scene is None or region is None:
-        return
-    right = region.width - 4
+def draw_viewport_bars(scene, width, height):
+    """Every visible dataset of ``scene`` with Colour Bar on, drawn into the bound
+    framebuffer (width x height, pixel matrices), side by side from the right edge and
+    centred in height; returns the offsets they were drawn at."""
+    right, drawn = width - 4, []
     for obj in scene.objects:
         s = obj.sph_volume
         if not (s.is_dataset and s.colour_bar and obj.visible_get()):
             continue
         try:
-            layout, pixels = _viewport_bar(obj, scene, overlay_height(region.height))
+            layout, pixels = _viewport_bar(obj, scene, overlay_height(height))
         except (SPHVolumeError, OSError, ValueError):
             continue    # the panel shows what is wrong; an overlay never raises into the UI
         right -= layout.width
-        draw_colour_bar(layout, pixels, (right, (region.height - layout.height) // 2),
-                        (region.width, region.height))
+        offset = (right, (height - layout.height) // 2)
+        draw_colour_bar(layout, pixels, offset, (width, height))
+        drawn.append((obj.name, offset))
         right -= 4
+    return drawn
+
+
+def draw_callback():
+    """POST_PIXEL: the colour bars over this viewport region."""
+    context = bpy.context
+    if context.scene is not None and context.region is not None:
+        draw_viewport_bars(context.scene, context.region.width, context.region.height)
 
 
 def register():

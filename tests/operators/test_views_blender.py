@@ -91,6 +91,39 @@ def test_colour_bar_drawn_at_an_offset_as_the_viewport_handler_does():
     assert image[:oy, :, 3].max() == 0 and image[:, :ox, 3].max() == 0   # nothing outside
 
 
+def test_viewport_bars_of_the_datasets_that_ask(registered, cloud_file):
+    """What the POST_PIXEL handler draws (Blender never calls it in background mode): the
+    bars of the datasets with Colour Bar on, from the right edge, at their pixels."""
+    from mathutils import Matrix
+    import gpu
+    scene = empty_scene()
+    scene, first = imported(cloud_file)
+    scene, second = imported(cloud_file)
+    second.sph_volume.colour_bar = True
+    second.sph_volume.colormap = "ocean"
+    w, h = 400, 240
+    offscreen = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
+    try:
+        with offscreen.bind():
+            fb = gpu.state.active_framebuffer_get()
+            fb.clear(color=(0.0, 0.0, 0.0, 0.0))
+            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+                gpu.matrix.load_matrix(Matrix.Identity(4))
+                gpu.matrix.load_projection_matrix(pixel_projection(w, h))
+                drawn = overlay.draw_viewport_bars(scene, w, h)
+            image = read_pixels(fb, w, h)
+    finally:
+        offscreen.free()
+    (name, (ox, oy)), = drawn                           # the first has no bar
+    assert name == second.name
+    tf = api.render_settings(second, file_particles(second)).transfer
+    layout, pixels = overlay.colour_bar(second, tf, overlay.overlay_height(h))
+    assert ox + layout.width == w - 4 and oy == (h - layout.height) // 2
+    x0, y0, x1, y1 = layout.bar
+    assert np.array_equal(image[oy + y0:oy + y1, ox + x0:ox + x1], pixels)
+    assert image[:, :ox, 3].max() == 0
+
+
 def decode_png(path):
     """RGBA8 rows top-down of a PNG as sph_volume.write.png writes it (filter 0 rows)."""
     data = open(path, "rb").read()
