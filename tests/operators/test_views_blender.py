@@ -230,6 +230,27 @@ def test_slice_plane_exr_is_the_map_of_the_plane_in_file_space(registered, cloud
         assert np.array_equal(layer[y0:y1, left + x0:left + x1], pixels)
 
 
+def test_slice_of_a_sheared_dataset_is_made_in_world_space(registered, cloud_file, tmp_path):
+    """A non-uniform scale is no similarity: the particles move to the world (as the
+    renders do) and the plane stays there."""
+    from sph_volume_render.operators.datasets import dataset_particles
+    scene = empty_scene()
+    scene, obj = imported(cloud_file)
+    obj.scale = (obj.scale[0] * 2.0, obj.scale[1], obj.scale[2])
+    bpy.context.view_layer.update()
+    plane = slice_plane.add_slice_plane(bpy.context, obj)
+    plane.rotation_euler = (0.3, -0.4, 0.0)
+    bpy.context.view_layer.update()
+    got = read_exr(api.render_slice_to_exr(plane, tmp_path / "s.exr", (30, 40))["exr"])
+    m = np.array(plane.matrix_world, dtype=np.float64)
+    u, v = 2 * m[:3, 0], 2 * m[:3, 1]
+    v = v - (v @ u) / (u @ u) * u
+    ref = cross_section(dataset_particles(obj), m[:3, :3] @ (-1.0, -1.0, 0.0) + m[:3, 3],
+                        u, v, (30, 40))
+    assert ref.max() > 0
+    assert np.all(np.abs(got["density"][::-1] - ref) <= 2.0 ** -23 * np.abs(ref) + 1e-300)
+
+
 def test_phantom_colour_bar_shows_cgs_units_and_time(registered):
     from tests.shared_data import shared_data
     empty_scene()
