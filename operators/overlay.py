@@ -10,6 +10,7 @@ from ..gpu_shaders.overlay.colour_bar import draw_colour_bar, render_colour_bar,
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.views.colour_bar import bar_pixels, colour_bar_layout, over, place_right
 from ..sph_volume.views.units import field_units, time_label
+from . import slice_plane
 from .api import render_settings
 from .datasets import file_particles
 
@@ -83,23 +84,50 @@ def _viewport_bar(obj, scene, height):
     return entry[1]
 
 
-def draw_viewport_bars(scene, width, height):
-    """Every visible dataset of ``scene`` with Colour Bar on, drawn into the bound
-    framebuffer (width x height, pixel matrices), side by side from the right edge and
-    centred in height; returns the offsets they were drawn at."""
-    right, drawn = width - 4, []
+def _plane_bar(plane, scene, height):
+    """The bar of the map a slice plane shows (None before its first map)."""
+    entry = slice_plane.shown.get(plane.name)
+    if entry is None:
+        return None
+    key = ("plane", entry[0], height)
+    cached = _bars.get(plane.name)
+    if cached is None or cached[0] != key:
+        _, tf, field, kind = entry
+        cached = _bars[plane.name] = (key, colour_bar(
+            slice_plane.linked_dataset(plane), tf, height, field, kind, scene.frame_current))
+    return cached[1]
+
+
+def _wanted(scene, height):
+    """(name, make the bar) of what asks for a bar: datasets, then slice planes."""
     for obj in scene.objects:
-        s = obj.sph_volume
-        if not (s.is_dataset and s.colour_bar and obj.visible_get()):
+        if not obj.visible_get():
             continue
+        if obj.sph_volume.is_dataset and obj.sph_volume.colour_bar:
+            yield obj.name, lambda obj=obj: _viewport_bar(obj, scene, height)
+        slice_settings = getattr(obj, "sph_volume_slice", None)
+        if slice_settings is not None and slice_settings.dataset is not None \
+                and slice_settings.colour_bar:
+            yield obj.name, lambda obj=obj: _plane_bar(obj, scene, height)
+
+
+def draw_viewport_bars(scene, width, height):
+    """Every visible dataset and slice plane of ``scene`` with Colour Bar on, drawn into
+    the bound framebuffer (width x height, pixel matrices), side by side from the right
+    edge and centred in height; returns [(name, offset)] of what was drawn."""
+    right, drawn = width - 4, []
+    for name, make in _wanted(scene, overlay_height(height)):
         try:
-            layout, pixels = _viewport_bar(obj, scene, overlay_height(height))
+            bar = make()
         except (SPHVolumeError, OSError, ValueError):
             continue    # the panel shows what is wrong; an overlay never raises into the UI
+        if bar is None:
+            continue
+        layout, pixels = bar
         right -= layout.width
         offset = (right, (height - layout.height) // 2)
         draw_colour_bar(layout, pixels, offset, (width, height))
-        drawn.append((obj.name, offset))
+        drawn.append((name, offset))
         right -= 4
     return drawn
 

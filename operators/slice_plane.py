@@ -12,7 +12,8 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (BoolProperty, EnumProperty, IntProperty, PointerProperty,
+                       StringProperty)
 
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.settings import auto_transfer
@@ -44,6 +45,9 @@ class SPHVolumeSlice(bpy.types.PropertyGroup):
     resolution: IntProperty(name="Resolution", default=128, min=2, max=4096,
                             description="Map columns along the plane's local x; rows follow "
                                         "from the plane's aspect")
+    colour_bar: BoolProperty(name="Colour Bar", default=False,
+                             description="Draw the map's colour bar, with its units and the "
+                                         "snapshot's time, over the 3D viewport")
 
 
 def _fail(name, message):
@@ -110,6 +114,11 @@ def slice_map(plane, shape=None, frame=None):
     return values, field, particles
 
 
+def map_kind(plane):
+    """What the map's values are, for their units: "column" (a projection) or "value"."""
+    return "column" if plane.sph_volume_slice.mode == "projection" else "value"
+
+
 def map_transfer(plane, values, field, particles):
     """The transfer function that colours the map: the dataset's where the map shows its
     field's values, else one fitted to the map (a projection's columns)."""
@@ -127,6 +136,7 @@ def map_transfer(plane, values, field, particles):
 # -- the texture ---------------------------------------------------------------------------
 
 _cache = {}   # plane name -> key of the map its image shows
+shown = {}    # plane name -> (key, transfer function, field, kind) of that map
 _last = {"time": 0.0}
 computed = {"count": 0}   # maps made (tests check the cache with it)
 
@@ -167,6 +177,7 @@ def update_slice(plane, frame=None, force=False):
     image.update()
     _material(plane, image)
     _cache[plane.name] = key
+    shown[plane.name] = (key, tf, field, map_kind(plane))
     computed["count"] += 1
     return True
 
@@ -232,7 +243,7 @@ def render_slice_to_exr(plane, filepath, shape=None, frame=None):
     values, field, particles = slice_map(plane, shape, frame)
     rows, cols = values.shape
     channels = {field: np.ascontiguousarray(values[::-1], dtype=np.float32)}
-    kind = "column" if plane.sph_volume_slice.mode == "projection" else "value"
+    kind = map_kind(plane)
     tf = map_transfer(plane, values, field, particles)
     try:
         bar = overlay.colour_bar(linked_dataset(plane), tf, overlay.overlay_height(rows),
@@ -342,7 +353,7 @@ class SPHVOLUME_PT_slice(bpy.types.Panel):
 
     def draw(self, context):
         s = context.object.sph_volume_slice
-        for name in ("dataset", "mode", "field", "resolution"):
+        for name in ("dataset", "mode", "field", "resolution", "colour_bar"):
             self.layout.prop(s, name)
 
 
@@ -365,6 +376,7 @@ def unregister():
         bpy.app.timers.unregister(_deferred)
     del bpy.types.Object.sph_volume_slice
     _cache.clear()
+    shown.clear()
 
 
 CLASSES = (SPHVolumeSlice, SPHVOLUME_OT_add_slice_plane, SPHVOLUME_PT_slice)

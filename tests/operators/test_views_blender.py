@@ -93,7 +93,8 @@ def test_colour_bar_drawn_at_an_offset_as_the_viewport_handler_does():
 
 def test_viewport_bars_of_the_datasets_that_ask(registered, cloud_file):
     """What the POST_PIXEL handler draws (Blender never calls it in background mode): the
-    bars of the datasets with Colour Bar on, from the right edge, at their pixels."""
+    bars of the datasets and slice planes with Colour Bar on, from the right edge, at their
+    pixels."""
     from mathutils import Matrix
     import gpu
     scene = empty_scene()
@@ -101,7 +102,11 @@ def test_viewport_bars_of_the_datasets_that_ask(registered, cloud_file):
     scene, second = imported(cloud_file)
     second.sph_volume.colour_bar = True
     second.sph_volume.colormap = "ocean"
-    w, h = 400, 240
+    plane = slice_plane.add_slice_plane(bpy.context, first, mode="projection")
+    plane.sph_volume_slice.resolution = 16
+    plane.sph_volume_slice.colour_bar = True
+    slice_plane.update_slice(plane, force=True)
+    w, h = 500, 240
     offscreen = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
     try:
         with offscreen.bind():
@@ -114,14 +119,24 @@ def test_viewport_bars_of_the_datasets_that_ask(registered, cloud_file):
             image = read_pixels(fb, w, h)
     finally:
         offscreen.free()
-    (name, (ox, oy)), = drawn                           # the first has no bar
-    assert name == second.name
+    assert [name for name, _ in drawn] == [second.name, plane.name]   # not the first
     tf = api.render_settings(second, file_particles(second)).transfer
     layout, pixels = overlay.colour_bar(second, tf, overlay.overlay_height(h))
+    (ox, oy) = drawn[0][1]
     assert ox + layout.width == w - 4 and oy == (h - layout.height) // 2
     x0, y0, x1, y1 = layout.bar
     assert np.array_equal(image[oy + y0:oy + y1, ox + x0:ox + x1], pixels)
-    assert image[:, :ox, 3].max() == 0
+    # the plane's: the colours of its projection, fitted to the columns, in their units
+    values, _, particles = slice_plane.slice_map(plane)
+    tf = slice_plane.map_transfer(plane, values, "density", particles)
+    plane_layout, plane_pixels = overlay.colour_bar(first, tf, overlay.overlay_height(h),
+                                                    "density", "column")
+    assert plane_layout.title == "column density (code units)"
+    (px, py) = drawn[1][1]
+    assert px + plane_layout.width == ox - 4
+    x0, y0, x1, y1 = plane_layout.bar
+    assert np.array_equal(image[py + y0:py + y1, px + x0:px + x1], plane_pixels)
+    assert image[:, :px, 3].max() == 0
 
 
 def decode_png(path):
