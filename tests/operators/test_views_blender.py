@@ -316,6 +316,25 @@ def test_slice_texture_follows_the_plane_and_the_frame_and_is_cached(registered,
     np.testing.assert_array_equal(first.reshape(24, 24, 4)[..., :3], colours)  # rows bottom-up
 
 
+def test_slice_updates_during_a_drag_are_throttled_to_a_timer(registered, cloud_file,
+                                                               monkeypatch):
+    monkeypatch.setattr(slice_plane, "MIN_INTERVAL", 3600.0)   # every update "too soon"
+    scene, obj = moved_dataset(cloud_file)
+    plane = slice_plane.add_slice_plane(bpy.context, obj)
+    plane.sph_volume_slice.resolution = 8
+    slice_plane._last["time"] = -1e9
+    count = slice_plane.computed["count"]
+    slice_plane.update_all(scene)                 # the first: at once
+    assert slice_plane.computed["count"] == count + 1
+    plane.location.x += 0.1
+    bpy.context.view_layer.update()               # too soon: left to the timer
+    assert slice_plane.computed["count"] == count + 1
+    assert bpy.app.timers.is_registered(slice_plane._deferred)
+    slice_plane._deferred()                       # (timers never run in background mode)
+    assert slice_plane.computed["count"] == count + 2
+    bpy.app.timers.unregister(slice_plane._deferred)
+
+
 def test_cut_to_csv_is_the_sph_sum_at_the_samples(registered, cloud_file, tmp_path):
     scene, obj = moved_dataset(cloud_file)
     centre = np.array(obj.matrix_world, dtype=np.float64)[:3, 3]
