@@ -353,5 +353,13 @@ def test_cut_to_csv_is_the_sph_sum_at_the_samples(registered, cloud_file, tmp_pa
     assert ref.max() > 0 and (ref > 0).sum() > 10
     # float64 sums in two orders and two world->file inverses: measured 6.6e-16
     assert np.abs(table[:, 4] - ref).max() <= 1e-12 * ref.max()
-    with pytest.raises(Exception, match="start"):
+    from sph_volume_render.sph_volume.errors import SPHVolumeError
+    with pytest.raises(SPHVolumeError, match="start"):
         api.cut_to_csv(obj, (0, 0), end, 5, tmp_path / "x.csv")
+    with pytest.raises(ValueError, match="samples"):
+        api.cut_to_csv(obj, start, end, 1, tmp_path / "x.csv")
+    camera = add_camera(scene, (0.0, -5.0, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(SPHVolumeError, match="obj"):
+        api.cut_to_csv(camera, start, end, 5, tmp_path / "x.csv")
+    with pytest.raises(SPHVolumeError, match="plane"):   # not linked to a dataset
+        api.render_slice_to_exr(camera, tmp_path / "x.exr")
