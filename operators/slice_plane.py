@@ -30,6 +30,8 @@ MODES = (("cross_section", "Cross-Section", "The SPH field on the plane"),
 #: Least seconds between two recomputations while the plane moves (a drag sends many
 #: depsgraph updates); the last one is made by a timer once the plane rests.
 MIN_INTERVAL = 0.2
+#: A fitted log colour range spans at most this many decades below its top.
+MAP_DECADES = 4
 
 
 def _is_dataset(self, obj):
@@ -130,7 +132,13 @@ def map_transfer(plane, values, field, particles):
         except SPHVolumeError:   # (iso modes without iso values): fitted below
             pass
     sample = values if plane.sph_volume_slice.mode == "projection" else particles.scalar(field)
-    return auto_transfer(sample, preset=s.colormap, scaling=s.scaling)
+    tf = auto_transfer(sample, preset=s.colormap, scaling=s.scaling)
+    if tf.scaling == "log" and tf.vmin < tf.vmax * 10.0 ** -MAP_DECADES:
+        # a map's edge pixels hold the kernels' last tails (1e-12 of the peak): colours
+        # spread over those decades leave the data itself one colour
+        tf = auto_transfer(np.clip(sample, tf.vmax * 10.0 ** -MAP_DECADES, None),
+                           preset=s.colormap, scaling="log")
+    return tf
 
 
 # -- the texture ---------------------------------------------------------------------------

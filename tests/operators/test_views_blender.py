@@ -235,6 +235,9 @@ def test_slice_plane_exr_is_the_map_of_the_plane_in_file_space(registered, cloud
     assert np.all(np.abs(got - ref) <= 2.0 ** -23 * np.abs(ref) + 1e-300)
     if out["colour_bar"]:   # the projection's own colours (fitted to the columns) and units
         tf = slice_plane.map_transfer(plane, ref, "density", file_particles(obj))
+        # fitted to the columns, but not down to the kernels' last tails at the edges
+        assert tf.vmax / tf.vmin <= 10.0 ** slice_plane.MAP_DECADES * (1 + 1e-12)
+        assert tf.vmax <= ref.max()
         layout, pixels = overlay.colour_bar(obj, tf, overlay.overlay_height(shape[0]),
                                             "density", "column")
         assert layout.title == "column density (code units)"
