@@ -164,17 +164,20 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
                       voxel_size: Optional[float] = None,
                       fields: Sequence[str] = ("density",),
                       frames: Optional[Sequence[int]] = None,
-                      skip_existing: bool = True) -> Iterator[dict]:
+                      skip_existing: bool = True,
+                      sequence: Optional[bool] = None) -> Iterator[dict]:
     """Bake one frame at a time; yields {'frame', 'file', 'skipped', 'voxel_size', 'shape',
-    'active'} after each (stop between two: every yielded file is whole)."""
+    'active'} after each (stop between two: every yielded file is whole). ``sequence``:
+    name the files as a sequence's (file_for_frame); None: when there is more than one."""
     todo = bake_frames(obj, scene, frames)
+    many = len(todo) > 1 if sequence is None else bool(sequence)
     original = scene.frame_current
     try:
         from_camera = voxel_size is None   # the view decides the box and the voxels
         if from_camera:   # one voxel size for the whole sequence (the first step's)
             voxel_size = sequence_voxel_size(obj, scene, todo[0])
         for frame in todo:
-            path = file_for_frame(filepath, frame, len(todo) > 1)
+            path = file_for_frame(filepath, frame, many)
             if skip_existing and os.path.exists(path):
                 yield {"frame": frame, "file": path, "skipped": True}
                 continue
@@ -212,7 +215,8 @@ def file_voxel_size(path: str) -> float:
 def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
                  scene: Optional[bpy.types.Scene] = None, voxel_size: Optional[float] = None,
                  fields: Sequence[str] = ("density",), frames: Optional[Sequence[int]] = None,
-                 skip_existing: bool = True, volume_object: bool = True) -> dict:
+                 skip_existing: bool = True, volume_object: bool = True,
+                 sequence: Optional[bool] = None) -> dict:
     """Bake ``obj``'s SPH field to OpenVDB and show it in the scene.
 
     Parameters
@@ -226,6 +230,9 @@ def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
     frames : scene frames (default: every step of a series, else the current frame).
     skip_existing : keep files already written (resumes an interrupted bake).
     volume_object : make or update the Volume object and its material.
+    sequence : name the files ``<stem>_<frame>.vdb`` (True) or ``filepath`` itself (False);
+        None: a sequence when there is more than one frame. A farm task baking one step of
+        a series says True, so its file is the one the whole series' bake writes.
 
     Returns
     -------
@@ -236,7 +243,7 @@ def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
     scene = scene or bpy.context.scene
     obj = find_dataset(scene, obj)
     info = list(iter_bake_openvdb(filepath, obj, scene, voxel_size, fields, frames,
-                                  skip_existing))
+                                  skip_existing, sequence))
     done = [i for i in info if not i["skipped"]]
     volume = show_volume(obj, scene, [i["file"] for i in info], [i["frame"] for i in info]) \
         if volume_object else None

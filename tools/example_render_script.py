@@ -109,15 +109,29 @@ def prepare(args, temp_prefix="sph_script_"):
     return api, scene, obj
 
 
+def bake_frames(args):
+    """The frames --bake is given: --frames, or None (the bake's own choice: every step of
+    a series, else the current frame). farm/frame_server.py asks this too."""
+    return None if not args.frames else range(args.frames[0], args.frames[1] + 1)
+
+
+def check_farm_bake(args):
+    """A bake spread over farm tasks needs --voxel-size: each task would otherwise take the
+    camera's voxel size at its own first step, and the series' files would be different
+    grids (one process takes the first step's for all, so it needs none)."""
+    if args.bake and not args.voxel_size:
+        raise ValueError(f"--bake {args.bake} on a farm needs --voxel-size: a voxel size from "
+                         "the camera at each task's step would make each file another grid")
+
+
 def main():
     args = script_args()
     api, scene, obj = prepare(args)
     import bpy
     s = obj.sph_volume
     if args.bake:
-        frames = None if not args.frames else range(args.frames[0], args.frames[1] + 1)
         out = api.bake_openvdb(bpy.path.abspath(args.bake), obj, scene, args.voxel_size,
-                               frames=frames, skip_existing=not args.overwrite)
+                               frames=bake_frames(args), skip_existing=not args.overwrite)
         print(f"{len(out['written'])} written, {len(out['skipped'])} skipped: "
               + ", ".join(out["files"]))
         return
