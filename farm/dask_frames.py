@@ -18,6 +18,10 @@ once per worker. Frames are whole EXR files (temporary name, then rename), so:
 * ``render_frames`` submits only the frames whose file is missing, so a re-run after an
   interruption renders exactly what is missing (``overwrite=True`` renders everything).
 
+With the render script's ``--bake out.vdb --voxel-size V`` a task bakes one time step's
+.vdb instead, the file the script's own --bake writes for that step; the same rules hold
+(whole files, existing steps skipped). A bake without --voxel-size is refused.
+
 Dask is the scheduler; this module only says what one task is. On SLURM or PBS, make the
 Client from dask-jobqueue (docs/farm.md). Workers need one thread each (Blender renders one
 frame at a time) and this repository on their PYTHONPATH.
@@ -74,19 +78,30 @@ class FrameJob:
         saved = sys.argv
         sys.argv = ["render", "--", *self.script_args]
         try:
-            return example_render_script.script_args()
+            args = example_render_script.script_args()
         finally:
             sys.argv = saved
+        example_render_script.check_farm_bake(args)    # before any worker starts a Blender
+        return args
+
+    def _absolute(self, path):
+        """``path`` as bpy.path.abspath reads it: '//' is the blend file's folder."""
+        if path.startswith("//"):
+            base = os.path.dirname(os.path.abspath(self.blendfile)) if self.blendfile else ""
+            path = os.path.join(base, path[2:])
+        return os.path.abspath(path)
 
     def frame_file(self, frame):
-        """The EXR of ``frame``, as operators.api.frame_path names it (without bpy: a
-        pattern's last run of '#' becomes the zero-padded frame, a folder gets
-        frame_####.exr, '//' is the blend file's folder)."""
-        out = self.parsed().out
-        if out.startswith("//"):
-            base = os.path.dirname(os.path.abspath(self.blendfile)) if self.blendfile else ""
-            out = os.path.join(base, out[2:])
-        head, name = os.path.split(os.path.abspath(out))
+        """The file of ``frame``: with --bake, the step's .vdb as operators.bake.file_for_frame
+        names it (a sequence's <stem>_<frame>.vdb when the bake has several frames); else
+        the EXR as operators.api.frame_path names it (a pattern's last run of '#' becomes the
+        zero-padded frame, a folder gets frame_####.exr). Both without bpy."""
+        if self.parsed().bake:
+            root, ext = os.path.splitext(self._absolute(self.parsed().bake))
+            if len(self.frames()) == 1:
+                return root + (ext or ".vdb")
+            return f"{root.rstrip('_')}_{frame:04d}{ext or '.vdb'}"
+        head, name = os.path.split(self._absolute(self.parsed().out))
         if "#" not in name:
             head, name = os.path.join(head, name), "frame_####.exr"
         end = name.rindex("#") + 1
@@ -94,8 +109,13 @@ class FrameJob:
         return os.path.join(head, f"{name[:start]}{frame:0{end - start}d}{name[end:]}")
 
     def frames(self):
-        """The frame range the script itself would render, where the arguments say it:
-        --frames, or the steps of a --series (read from the file names, not the data)."""
+        """The frames the script itself would render, where the arguments say it: --frames,
+        or the frames of a --series (read from the file names, not the data); with --bake,
+        the frames it bakes: --frames, or each step's first frame."""
+        return self._frames
+
+    @cached_property
+    def _frames(self):     # (frame_file asks for every frame: the folder is listed once)
         args = self.parsed()
         if args.frames:
             return range(args.frames[0], args.frames[1] + 1)
@@ -103,6 +123,8 @@ class FrameJob:
             from sph_volume.io.series import Series, numbered_pattern
             data = args.data if os.path.isdir(args.data) else numbered_pattern(args.data)
             s = Series(data, start_frame=args.start_frame, frames_per_step=args.frames_per_step)
+            if args.bake:      # as operators.bake.bake_frames picks them
+                return sorted({int(round(s.frame_for_step(i))) for i in range(len(s))})
             return range(s.start_frame, int(round(s.end_frame)) + 1)
         raise ValueError("say which frames: pass frames=..., or --frames or --series")
 

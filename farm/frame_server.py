@@ -6,7 +6,10 @@
 It sets the scene up once, the way tools/example_render_script.py does (import, field,
 range, resolution, camera), then reads frame numbers from stdin, one per line, and renders
 each with the scripting API's ``render_animation`` (one whole EXR per frame, written under a
-temporary name and renamed; an existing frame is skipped unless --overwrite). It answers on
+temporary name and renamed; an existing frame is skipped unless --overwrite). With
+``--bake out.vdb --voxel-size V`` it bakes each requested step's .vdb instead, the file the
+script's own --bake writes for that step (``bake_openvdb``, also whole files, also skipped
+when there). It answers on
 stdout with one JSON line per request; everything else Blender or the extension prints goes
 to stderr, so those lines stay parseable. It exits at the end of stdin, and also when the
 process that started it is gone (a killed Dask worker must not leave a Blender behind,
@@ -44,9 +47,45 @@ def prepare(args):
     return script.prepare(args, temp_prefix="sph_farm_")
 
 
+def renderer(api, args, scene, obj):
+    """One frame's EXR, as the render script's animation writes it."""
+    def render(frame):
+        out = api.render_animation(args.out, scene, obj, frame, frame,
+                                   skip_existing=not args.overwrite)
+        info = out["frames"][0]
+        return {"file": info["exr"], "exr": info["exr"], "skipped": info["skipped"]}
+    return render
+
+
+def baker(api, args, scene, obj):
+    """One step's .vdb, the very file the render script's --bake writes for it: the same
+    frames (so the same names: a sequence's <stem>_<frame>.vdb when there are several),
+    the fixed --voxel-size, and links for the frames the step holds (its show_volume
+    makes them). Each file is written under a temporary name and renamed (write_vdb)."""
+    import bpy
+    bake = sys.modules[api.bake_openvdb.__module__]
+    steps = bake.bake_frames(obj, scene, script.bake_frames(args))
+    path = bpy.path.abspath(args.bake)
+    many = len(steps) > 1
+    following = dict(zip(steps, steps[1:]))
+
+    def bake_step(frame):
+        out = api.bake_openvdb(path, obj, scene, args.voxel_size, frames=[frame],
+                               skip_existing=not args.overwrite, volume_object=False,
+                               sequence=many)
+        if frame in following:
+            nxt = following[frame]
+            bake.link_held_frames(out["files"] + [bake.file_for_frame(path, nxt, many)],
+                                  [frame, nxt])
+        return {"file": out["files"][0], "skipped": bool(out["skipped"])}
+    return bake_step
+
+
 def serve(answer):
     args = script.script_args()
+    script.check_farm_bake(args)    # a fixed voxel size, or each step's file another grid
     api, scene, obj = prepare(args)
+    step = (baker if args.bake else renderer)(api, args, scene, obj)
     answer({"status": READY, "pid": os.getpid()})
     for line in sys.stdin:
         if not line.strip():
@@ -54,16 +93,13 @@ def serve(answer):
         frame = int(line)
         t0 = time.perf_counter()
         try:
-            out = api.render_animation(args.out, scene, obj, frame, frame,
-                                       skip_existing=not args.overwrite)
+            reply = step(frame)
         except Exception as exc:   # report it and stay up: the next frame may be fine
             answer({"status": "error", "frame": frame, "error": f"{type(exc).__name__}: {exc}",
                     "traceback": traceback.format_exc()})
             continue
-        info = out["frames"][0]
-        answer({"status": "done", "frame": frame, "exr": info["exr"],
-                "skipped": info["skipped"], "seconds": time.perf_counter() - t0,
-                "pid": os.getpid()})
+        answer({"status": "done", "frame": frame, **reply,
+                "seconds": time.perf_counter() - t0, "pid": os.getpid()})
 
 
 def main():

@@ -12,9 +12,13 @@ tools/example_render_script.py.
     # workers started by hand: dask worker tcp://host:8786 --nthreads 1
     python farm/render_on_dask.py --scheduler tcp://host:8786 -- ...
 
-Re-run the same command after an interruption: only missing frames are rendered. This
-repository and the Python that runs this (a venv with bpy, dask and distributed) must be at
-the same paths on the compute nodes (shared storage).
+    # bake each step to OpenVDB instead (the render script's --bake; a fixed voxel size)
+    python farm/render_on_dask.py --local 2 -- \\
+        --data /data/snap_0000.h5 --series --bake /data/vdb/fluid.vdb --voxel-size 0.01
+
+Re-run the same command after an interruption: only missing frames (or steps' .vdb files)
+are made. This repository and the Python that runs this (a venv with bpy, dask and
+distributed) must be at the same paths on the compute nodes (shared storage).
 """
 import argparse
 import sys
@@ -80,11 +84,16 @@ def client_for(opt):
 def main(argv=None):
     opt = cli_args(sys.argv[1:] if argv is None else argv)
     job = FrameJob(opt.script_args, blender=opt.blender, blendfile=opt.blendfile)
+    try:            # bad arguments: say so before any cluster or Blender starts
+        job.frames()
+    except ValueError as exc:
+        sys.exit(f"render_on_dask.py: {exc}")
     with client_for(opt) as client:
         report = render_frames(client, job, overwrite=opt.overwrite,
-                               on_frame=lambda r: print(f"frame {r['frame']}: {r['exr']} "
+                               on_frame=lambda r: print(f"frame {r['frame']}: {r['file']} "
                                                         f"({r['seconds']:.2f} s)", flush=True))
-    print(f"{len(report['rendered'])} rendered, {len(report['existing'])} already there, "
+    done = "baked" if job.parsed().bake else "rendered"
+    print(f"{len(report['rendered'])} {done}, {len(report['existing'])} already there, "
           f"{len(report['found'])} found written, {report['seconds']:.1f} s")
 
 
