@@ -91,14 +91,11 @@ def assert_only_whole_frames(folder, reference, allowed_leftovers=()):
     assert names - finals == set(allowed_leftovers)
 
 
-@pytest.mark.parametrize("overwrite", [False, True], ids=["resume", "overwrite"])
-def test_a_killed_worker_loses_none_of_its_frames_and_none_is_rendered_again(
-        client, data, reference, tmp_path, overwrite):
-    """Kill a worker once it has finished frames and holds more: the frames it (and the
-    other) finished stay the very files they were (same inode, same mtime: not written
-    again, not even with overwrite=True, where only the scheduler forgetting finished
-    frames keeps them from being recomputed), and every frame is there at the end."""
-    job = FrameJob(script_args(data, tmp_path / "f_####.exr"))
+def worker_killer(client, finished=2):
+    """(on_frame, killed): an on_frame callback for render_frames that SIGKILLs the first
+    worker to have finished ``finished`` frames while it holds more, once the scheduler has
+    let the finished frames' keys go; ``killed`` then says its pid, the frames it had
+    finished and held, and the (inode, mtime) of every file finished before the kill."""
     pids = client.run(os.getpid)                       # worker address -> process id
     address = {pid: w for w, pid in pids.items()}
     arrived, killed = [], {}
@@ -111,7 +108,7 @@ def test_a_killed_worker_loses_none_of_its_frames_and_none_is_rendered_again(
         w = address.get(result["worker_pid"])
         mine = [r["frame"] for r in arrived if r["worker_pid"] == result["worker_pid"]]
         held = client.processing().get(w, []) if w else []
-        if killed or len(mine) < 2 or not held:
+        if killed or len(mine) < finished or not held:
             return
         # the finished frames' keys (render_frames lets each go once it has its result):
         # give that message time to reach the scheduler before the kill
@@ -123,11 +120,31 @@ def test_a_killed_worker_loses_none_of_its_frames_and_none_is_rendered_again(
             time.sleep(0.01)
         killed.update(pid=result["worker_pid"], finished=mine,
                       held={int(k.rsplit("-", 1)[1]) for k in held},
-                      stamps=stamps({r["frame"]: Path(r["exr"]) for r in arrived}))
+                      stamps=stamps({r["frame"]: Path(r["file"]) for r in arrived}))
         os.kill(result["worker_pid"], signal.SIGKILL)
 
-    report = render_frames(client, job, overwrite=overwrite,
-                           on_frame=kill_a_worker_with_finished_frames)
+    return kill_a_worker_with_finished_frames, killed
+
+
+def settle(client, seconds=10):
+    """Wait until no worker is processing anything (what the scheduler recomputes for a
+    dead worker runs before a test looks at the files)."""
+    deadline = time.monotonic() + seconds
+    while any(client.processing().values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("overwrite", [False, True], ids=["resume", "overwrite"])
+def test_a_killed_worker_loses_none_of_its_frames_and_none_is_rendered_again(
+        client, data, reference, tmp_path, overwrite):
+    """Kill a worker once it has finished frames and holds more: the frames it (and the
+    other) finished stay the very files they were (same inode, same mtime: not written
+    again, not even with overwrite=True, where only the scheduler forgetting finished
+    frames keeps them from being recomputed), and every frame is there at the end."""
+    job = FrameJob(script_args(data, tmp_path / "f_####.exr"))
+    on_frame, killed = worker_killer(client)
+
+    report = render_frames(client, job, overwrite=overwrite, on_frame=on_frame)
 
     assert killed, "no worker finished two frames while holding another"
     assert len(killed["finished"]) >= 2 and killed["held"]
@@ -135,10 +152,7 @@ def test_a_killed_worker_loses_none_of_its_frames_and_none_is_rendered_again(
     assert sorted(report["rendered"] + report["found"]) == FRAMES
     assert report["existing"] == []
     assert_only_whole_frames(tmp_path, reference)
-    # let anything the scheduler recomputes for the dead worker run before looking
-    deadline = time.monotonic() + 10
-    while any(client.processing().values()) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    settle(client)     # let anything recomputed for the dead worker run before looking
     # frames finished before the kill are the same files, never written again
     now = stamps(files(tmp_path))
     assert {f: now[f] for f in killed["stamps"]} == killed["stamps"]
