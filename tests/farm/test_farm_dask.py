@@ -5,6 +5,7 @@ bytes tools/example_render_script.py writes in one process. A worker is killed a
 finished frames, holding more: no finished frame is lost or rewritten, and its frames are
 done elsewhere. A worker and its Blender killed half-way through writing a frame leave no
 partial frame file. A re-run after deleting frames renders exactly those frames."""
+import contextlib
 import os
 import signal
 import subprocess
@@ -206,6 +207,32 @@ if MARK:
 """
 
 
+@contextlib.contextmanager
+def workers_env(client, env):
+    """Environment variables set in every worker for the block: the frame servers they
+    start meanwhile inherit them. Restored after in the workers still alive (a killed
+    worker's replacement never had them)."""
+    # nested, so it is sent by value: as a module-level function (sent by name) the
+    # broadcast failed with CommClosedError on both workers here (cause not pinned down)
+    def _set_env(values):
+        saved = {k: os.environ.get(k) for k in values}
+        for k, v in values.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        return saved
+
+    saved = client.run(_set_env, env)
+    try:
+        yield
+    finally:      # (a worker killed just before may still be listed: nothing to restore)
+        alive = client.scheduler_info()["workers"]
+        for w, values in saved.items():
+            if w in alive:
+                client.run(_set_env, values, workers=[w], on_error="ignore")
+
+
 def test_a_worker_killed_mid_write_leaves_no_partial_frame(client, data, reference,
                                                            tmp_path):
     out, hook = tmp_path / "frames", tmp_path / "hook"
@@ -215,23 +242,8 @@ def test_a_worker_killed_mid_write_leaves_no_partial_frame(client, data, referen
     env = {"PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
            "SPH_TEST_DIE_WRITING": str(mark), "SPH_TEST_DIE_IN": "f_0004"}
 
-    def set_env(values):       # the workers' frame servers started from now inherit it
-        saved = {k: os.environ.get(k) for k in values}
-        for k, v in values.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        return saved
-
-    saved = client.run(set_env, env)
-    try:
+    with workers_env(client, env):
         report = render_frames(client, FrameJob(script_args(data, out / "f_####.exr")))
-    finally:          # (the killed worker's replacement never had it)
-        alive = client.scheduler_info()["workers"]
-        for w, values in saved.items():
-            if w in alive:
-                client.run(set_env, values, workers=[w])
 
     # the fault happened: a worker and its Blender died with frame 4's file half written
     assert mark.exists(), "no frame server died writing frame 4"

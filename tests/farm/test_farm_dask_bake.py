@@ -4,8 +4,9 @@
 The files must hold, voxel for voxel, what tools/example_render_script.py --bake writes in
 one process (same names, same held-frame links, same grids). A worker killed after it
 finished steps loses none of them (same inode and mtime), and a re-run bakes exactly the
-missing steps. A bake without --voxel-size is refused in one line, before any cluster or
-Blender starts."""
+missing steps. A worker and its Blender killed half-way through writing a step's file leave
+no partial .vdb under a step's name. A bake without --voxel-size is refused in one line,
+before any cluster or Blender starts."""
 import os
 import subprocess
 import sys
@@ -21,7 +22,7 @@ distributed = pytest.importorskip("dask.distributed",
 from farm.dask_frames import FrameJob, FrameServer, render_frame, render_frames  # noqa: E402
 from sph_volume.demo import clustered_cloud  # noqa: E402
 from sph_volume.io.npz import write_npz  # noqa: E402
-from tests.farm.test_farm_dask import settle, stamps, worker_killer  # noqa: E402
+from tests.farm.test_farm_dask import settle, stamps, worker_killer, workers_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 STEPS, FRAMES_PER_STEP = 8, 2
@@ -85,11 +86,11 @@ def voxels(path):
     return out
 
 
-def assert_same_bake(folder, reference):
+def assert_same_bake(folder, reference, leftovers=()):
     """The same file names (steps and the links of their held frames), each link the file
     of its step, every grid the same voxel for voxel (the bytes differ: OpenVDB writes a
-    fresh UUID into every file)."""
-    assert sorted(os.listdir(folder)) == sorted(os.listdir(reference))
+    fresh UUID into every file); ``leftovers``: other names the folder may hold."""
+    assert sorted(set(os.listdir(folder)) - set(leftovers)) == sorted(os.listdir(reference))
     for name in os.listdir(reference):
         frame = int(name[len("fluid_"):-len(".vdb")])
         step = max(f for f in STEP_FRAMES if f <= frame)
@@ -177,3 +178,82 @@ def test_step_files_are_named_as_the_bake_names_them(name, frames):
     job = FrameJob(["--bake", name, "--voxel-size", "1", "--frames", *map(str, frames)])
     for frame in job.frames():
         assert job.frame_file(frame) == file_for_frame(name, frame, frames[0] != frames[1])
+
+
+# Loaded by the frame servers of the test below (PYTHONPATH): the first time a frame server
+# writes a .vdb for step DIE_IN, it writes half of it, then kills its Dask worker and
+# itself: a node lost in the middle of a write. (openvdb is imported late, after
+# bpy.utils.expose_bundled_modules: an import hook wraps its write as it loads.)
+DIE_IN_WRITE = """
+import importlib.abc
+import importlib.util
+import os
+import signal
+import sys
+
+MARK = os.environ.get("SPH_TEST_DIE_WRITING")
+
+
+def half_then_die(real):
+    def write(path, *args, **kwargs):
+        real(path, *args, **kwargs)
+        if not os.path.basename(str(path)).startswith(os.environ["SPH_TEST_DIE_IN"]):
+            return
+        try:
+            fd = os.open(MARK, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:        # once: the step's second try is let through
+            return
+        os.truncate(path, os.path.getsize(path) // 2)
+        os.write(fd, os.path.abspath(str(path)).encode())
+        os.close(fd)
+        os.kill(os.getppid(), signal.SIGKILL)      # the Dask worker
+        os.kill(os.getpid(), signal.SIGKILL)       # and this Blender
+    return write
+
+
+class WrapOpenVDB(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name != "openvdb":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is None:
+            return None
+        exec_module = spec.loader.exec_module
+
+        def exec_and_wrap(module):
+            exec_module(module)
+            module.write = half_then_die(module.write)
+        spec.loader.exec_module = exec_and_wrap
+        return spec
+
+
+if MARK:
+    sys.meta_path.insert(0, WrapOpenVDB())
+"""
+
+
+def test_a_worker_killed_mid_write_leaves_no_partial_step(client, data, reference,
+                                                          tmp_path):
+    """A worker and its Blender die with step 7's .vdb half written: the half file is a
+    temporary of another name, the step's own file is baked again whole (not found)."""
+    out, hook = tmp_path / "vdb", tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(DIE_IN_WRITE)
+    mark = tmp_path / "died_writing"
+    env = {"PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
+           "SPH_TEST_DIE_WRITING": str(mark), "SPH_TEST_DIE_IN": "fluid_0007"}
+
+    with workers_env(client, env):
+        report = render_frames(client, FrameJob(bake_args(data, out / "fluid.vdb")))
+
+    assert mark.exists(), "no frame server died writing step 7"
+    half = Path(mark.read_text())
+    assert half.parent == out and half.exists()
+    from sph_volume_render.operators.bake import openvdb_module
+    with pytest.raises(RuntimeError):    # cut off: OpenVDB cannot read it (stream failure)
+        openvdb_module().readAll(str(half))
+    assert sorted(report["rendered"] + report["found"]) == STEP_FRAMES
+    assert 7 in report["rendered"]       # baked again whole, not found half-written
+    assert not half.name.endswith(".vdb")
+    assert_same_bake(out, reference, leftovers={half.name})
