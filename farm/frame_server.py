@@ -9,11 +9,10 @@ each with the scripting API's ``render_animation`` (one whole EXR per frame, wri
 temporary name and renamed; an existing frame is skipped unless --overwrite). With
 ``--bake out.vdb --voxel-size V`` it bakes each requested step's .vdb instead, the file the
 script's own --bake writes for that step (``bake_openvdb``, also whole files, also skipped
-when there). It answers on
-stdout with one JSON line per request; everything else Blender or the extension prints goes
-to stderr, so those lines stay parseable. It exits at the end of stdin, and also when the
-process that started it is gone (a killed Dask worker must not leave a Blender behind,
-holding a GPU, rendering frames nobody asked for any more).
+when there). It answers on stdout with one JSON line per request; everything else Blender
+or the extension prints goes to stderr, so those lines stay parseable. It exits at the end
+of stdin, and also when the process that started it is gone (a killed Dask worker must not
+leave a Blender behind, holding a GPU, rendering frames nobody asked for any more).
 
 Keeping one Blender per worker for many frames pays Blender's start, the GPU context, the
 import and the hierarchy build once, not per frame.
