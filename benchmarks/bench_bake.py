@@ -47,6 +47,7 @@ import sys
 import tempfile
 import threading
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -154,9 +155,22 @@ def active_voxels(path):
     return total
 
 
+def traced_peak(p, box, path):
+    """Peak bytes that Python and NumPy allocate in one more, untimed bake (tracemalloc: the
+    NumPy side only; llvmpipe's and OpenVDB's C++ memory are outside it, and tracing slows
+    the allocations, so this pass is neither timed nor counted in the RSS)."""
+    tracemalloc.start()
+    try:
+        write_vdb(str(path), {"density": voxel_averages(p, box, "density", KERNEL)}, box)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
 def sph_bake(p, box, path, repeat=1):
     """(row dict, values) of our bake into ``path``: the fastest of ``repeat`` bakes, the
-    peak RSS of the first (a later one reuses memory the first freed)."""
+    peak RSS of the first (a later one reuses memory the first freed), and the NumPy side's
+    peak of one more (traced_peak)."""
     best, mem = None, None
     for _ in range(repeat):
         values = None
@@ -170,11 +184,13 @@ def sph_bake(p, box, path, repeat=1):
         if best is None or t2 - t0 < best[2] - best[0]:
             best = (t0, t1, t2)
     t0, t1, t2 = best
+    numpy_peak = traced_peak(p, box, path)
     mass = float(values.sum(dtype=np.float64)) * box.voxel ** 3 / float(p.mass.sum())
     kept = float(read_grid(path)[2].sum(dtype=np.float64)) * box.voxel ** 3 / \
         float(p.mass.sum())       # what the file holds (inactive voxels are 0)
     row = dict(method="SPH bake", resample=t1 - t0, write=t2 - t1, total=t2 - t0,
-               rss=mem.peak, process_rss=mem.process, file=os.path.getsize(path),
+               rss=mem.peak, process_rss=mem.process, numpy_peak=numpy_peak,
+               file=os.path.getsize(path),
                active=active_voxels(path), mass=mass, file_mass=kept,
                peak_value=float(values.max()))
     return row, values
@@ -417,24 +433,29 @@ def masses(r):
     return f"{r['mass']:.4f} / {r['file_mass']:.4f}"
 
 
+def numpy_mib(r):
+    return "-" if r.get("numpy_peak") is None else f"{r['numpy_peak'] / MIB:.0f}"
+
+
 def table(rows):
     L = ["| dataset | voxels | method | time s (resample / write / total) | peak RSS MiB "
-         "(step / process) | file MiB | active voxels | mass ratio | error vs SPH bake "
-         "(RMS / max, of peak) |",
-         "|---|---|---|---|---|---|---|---|---|"]
+         "(step / process) | NumPy peak MiB (tracemalloc) | file MiB | active voxels | "
+         "mass ratio | error vs SPH bake (RMS / max, of peak) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
     last = None
     for r in rows:
         name = r["dataset"] if r["dataset"] != last else ""
         last = r["dataset"]
         if "failed" in r:
             L.append(f"| {name} | {r.get('voxels', r['res'])} | {r['method']} | "
-                     f"{r['failed']} | | | | | |")
+                     f"{r['failed']} | | | | | | |")
             continue
         err = (f"{r['rms']:.2e} / {r['max']:.2e}" if r.get("rms") is not None else
                "(reference)")
         L.append(f"| {name} | {r['voxels']} | {r['method']} | {r['resample']:.2f} / "
                  f"{r['write']:.2f} / {r['total']:.2f} | {r['rss'] / MIB:.0f} / "
-                 f"{r['process_rss'] / MIB:.0f} | {r['file'] / MIB:.1f} | {r['active']:,} | "
+                 f"{r['process_rss'] / MIB:.0f} | {numpy_mib(r)} | {r['file'] / MIB:.1f} | "
+                 f"{r['active']:,} | "
                  f"{masses(r)} | {err} |")
     return "\n".join(L)
 
@@ -493,7 +514,11 @@ def header(rows, notes, repeat):
              "- Peak RSS: step = the step's high-water mark above the RSS it started at ("
              + ("VmHWM reset through /proc/self/clear_refs" if exact else "ru_maxrss delta: "
                 "a lower bound") + "); process = the process's peak (bpy, particles, "
-             "the mesh and the step).",
+             "the mesh and the step). Both from the kernel's resident-set high-water mark "
+             "(what getrusage's ru_maxrss reports), so llvmpipe's GPU memory counts.",
+             "- NumPy peak: tracemalloc's peak over one more, untimed SPH bake (Python and "
+             "NumPy allocations only: not llvmpipe, OpenVDB or Blender's C/C++ memory; "
+             "none for Points to Volume, which allocates none of it in Python).",
              "- Mass ratio: sum of voxels x voxel^3 / total particle mass, of the baked grid "
              "and of the file read back (its inactive voxels, below the tolerance, are 0). "
              "Points to Volume has one constant density: see its union volume in the notes.",
