@@ -39,6 +39,12 @@ VECTOR_SUFFIXES = (("x", "y", "z"), ("_x", "_y", "_z"))
 #: A seed may lie this fraction of d_sep from a line (its own side seeds lie at d_sep).
 SEED_MARGIN = 1.0 - 1e-9
 
+#: A streamline step is halved where the field's direction turns by more than MAX_TURN
+#: radians within it; after MAX_SPLITS halvings the line stops there.
+MAX_TURN = 0.05
+COS_MAX_TURN = math.cos(MAX_TURN)
+MAX_SPLITS = 4
+
 #: Values a rasterised block evaluates at once.
 DRAW_BLOCK_VALUES = 1 << 21
 
@@ -315,42 +321,63 @@ class _Occupancy:
 
 
 def _rk4(field, x, y, h):
+    """One RK4 step of the unit field: (x, y, the least cosine between the first stage's
+    direction and the others), or None where the field vanishes or a stage turns back."""
     k1 = field.direction(x, y)
     if k1 is None:
         return None
-    k2 = field.direction(x + 0.5 * h * k1[0], y + 0.5 * h * k1[1])
-    if k2 is None:
-        return None
-    k3 = field.direction(x + 0.5 * h * k2[0], y + 0.5 * h * k2[1])
-    if k3 is None:
-        return None
-    k4 = field.direction(x + h * k3[0], y + h * k3[1])
-    if k4 is None:
-        return None
+    stages, least = [k1], 1.0
+    for f in (0.5, 0.5, 1.0):
+        k = field.direction(x + f * h * stages[-1][0], y + f * h * stages[-1][1])
+        if k is None:
+            return None
+        cos = k[0] * k1[0] + k[1] * k1[1]
+        if cos <= 0.0:
+            return None
+        stages.append(k)
+        least = min(least, cos)
+    k1, k2, k3, k4 = stages
     return (x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-            y + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+            y + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), least)
 
 
-def _trace(field, occupied, seed, sign, step, d_test, line, max_steps):
+def _steps(field, x, y, h, depth=0):
+    """The points of one step of h, halved where the field turns by more than MAX_TURN
+    within it: (points, whether the whole step was made). Where it still turns so after
+    MAX_SPLITS halvings, a zero of the field is near, and the line stops."""
+    end = _rk4(field, x, y, h)
+    if end is not None and end[2] >= COS_MAX_TURN:
+        return [end[:2]], True
+    if depth == MAX_SPLITS:
+        return [], False
+    first, ok = _steps(field, x, y, 0.5 * h, depth + 1)
+    if not ok:
+        return first, False
+    second, ok = _steps(field, first[-1][0], first[-1][1], 0.5 * h, depth + 1)
+    return first + second, ok
+
+
+def _trace(field, occupied, seed, sign, step, d_test, line, max_length):
     """Points from ``seed`` (excluded) along sign x the field, until the image's edge, a
     point closer than d_test to another line (or to this one, further than 3 d_test back
-    along it), a vanishing field, a turn of more than 90 degrees in one step, or
-    ``max_steps``."""
+    along it), a zero of the field (``_steps``), a turn back, or ``max_length`` of arc."""
     x, y = seed
-    points, h, gap = [], sign * step, 3.0 * d_test
-    last = None
-    for n in range(1, max_steps + 1):
-        nxt = _rk4(field, x, y, h)
-        if nxt is None or not (0.0 <= nxt[0] <= field.cols and 0.0 <= nxt[1] <= field.rows):
+    points, arc, gap, last = [], 0.0, 3.0 * d_test, None
+    while arc < max_length:
+        new, ok = _steps(field, x, y, sign * step)
+        for nx, ny in new:
+            d = (nx - x, ny - y)
+            if not (0.0 <= nx <= field.cols and 0.0 <= ny <= field.rows) or (
+                    last is not None and d[0] * last[0] + d[1] * last[1] < 0.0):
+                return points
+            length = math.hypot(*d)
+            if not occupied.clear_of(nx, ny, d_test, line, sign * (arc + length), gap):
+                return points
+            x, y, last, arc = nx, ny, d, arc + length
+            points.append((x, y))
+            occupied.add(x, y, line, sign * arc)
+        if not ok:
             break
-        d = (nxt[0] - x, nxt[1] - y)
-        if last is not None and d[0] * last[0] + d[1] * last[1] < 0.0:
-            break
-        if not occupied.clear_of(nxt[0], nxt[1], d_test, line, sign * n * step, gap):
-            break
-        x, y, last = nxt[0], nxt[1], d
-        points.append((x, y))
-        occupied.add(x, y, line, sign * n * step)
     return points
 
 
@@ -359,13 +386,15 @@ def streamlines_from_map(uv, separation_px=8.0, test_ratio=0.5, step_px=None, as
     """Evenly spaced streamlines of a vector map (Jobard & Lefer 1997).
 
     The field is the bilinear interpolant of ``uv`` between pixel centres, followed with
-    unit speed by fourth-order Runge-Kutta steps of ``step_px``. Each line grows both ways
+    unit speed by fourth-order Runge-Kutta steps of ``step_px`` (halved where the direction
+    turns by more than MAX_TURN within a step). Each line grows both ways
     from a seed that is at least ``separation_px`` (d_sep) from every line, and stops where
     it comes within d_test = ``test_ratio`` d_sep of another line (or of itself, more than
-    3 d_test back), leaves the image, meets a zero of the field or turns back. New seeds
-    lie d_sep to either side of each finished line's points (every d_sep / 4 along it);
-    when none is left, the next point of a grid of spacing d_sep (nearest the image's
-    centre first) that is still free seeds a line.
+    3 d_test back), leaves the image, or meets a zero of the field (a turn of more than
+    MAX_TURN within step / 2^MAX_SPLITS, or back). New seeds lie d_sep to either side of
+    each finished line's points (every d_sep / 4 along it); when none is left, the next
+    point of a grid of spacing d_sep (nearest the image's centre first) that is still free
+    seeds a line.
 
     Parameters
     ----------
@@ -418,7 +447,7 @@ def streamlines_from_map(uv, separation_px=8.0, test_ratio=0.5, step_px=None, as
             if not occupied.clear_of(s[0], s[1], SEED_MARGIN * d_sep) or \
                     field.direction(*s) is None:
                 continue
-            line = _grow(field, occupied, s, step, d_test, len(lines), int(reach / step))
+            line = _grow(field, occupied, s, step, d_test, len(lines), reach)
             if line is None:
                 continue
             lines.append(line)
@@ -426,10 +455,10 @@ def streamlines_from_map(uv, separation_px=8.0, test_ratio=0.5, step_px=None, as
     return lines
 
 
-def _grow(field, occupied, seed, step, d_test, index, max_steps):
+def _grow(field, occupied, seed, step, d_test, index, max_length):
     occupied.add(seed[0], seed[1], index, 0.0)
-    back = _trace(field, occupied, seed, -1.0, step, d_test, index, max_steps)
-    ahead = _trace(field, occupied, seed, 1.0, step, d_test, index, max_steps)
+    back = _trace(field, occupied, seed, -1.0, step, d_test, index, max_length)
+    ahead = _trace(field, occupied, seed, 1.0, step, d_test, index, max_length)
     if not back and not ahead:
         return None
     return np.array(back[::-1] + [tuple(seed)] + ahead)
