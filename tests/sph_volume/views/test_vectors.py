@@ -438,3 +438,62 @@ def test_phantom_velocities_are_zero_so_are_its_arrows():
     a = arrows(p, *plane, spacing_px=8)
     assert a.scale == 0.0 and not np.any(a.length_px) and a.polylines() == []
     assert streamlines(p, *plane) == []
+
+
+# -- against sarracen, on the Phantom file's particles --------------------------------------
+
+def phantom_with_a_vector():
+    """The file's particles with a vector w made of its own fields and positions (its
+    velocities are all 0): w = (u sin(2 pi x / 0.35), alpha + cos(2 pi y / 0.16), u); and
+    sarracen's data frame of the same arrays."""
+    from tests.sph_volume.views.test_against_sarracen import sarracen_module
+    sarracen = sarracen_module()
+    import pandas as pd
+    from sarracen.kernels import CubicSplineKernel
+    from sph_volume.io import read
+    p = read(shared_data("phantom/adiabatic_00000.h5"))
+    x, y, z = p.positions.T
+    u, alpha = p.scalar("u"), p.scalar("alpha")
+    w = {"wx": u * np.sin(2 * np.pi * x / 0.35), "wy": alpha + np.cos(2 * np.pi * y / 0.16),
+         "wz": u}
+    q = Particles(p.positions, p.smoothing_length, p.mass, p.density, w)
+    sdf = sarracen.SarracenDataFrame(
+        pd.DataFrame({"x": x, "y": y, "z": z, "h": p.smoothing_length, "m": p.mass,
+                      "rho": p.density, **w}), params={"hfact": float(p.attributes["hfact"])})
+    sdf.kernel = CubicSplineKernel()
+    sdf.backend = "cpu"
+    return q, sdf
+
+
+#: max |ours - sarracen| / max |sarracen| (sarracen 1.4.1 / numpy 2 and 1.3.1 / numpy 1.26):
+#: slices are the same float64 sum (measured 6.8e-16); projections differ by sarracen's
+#: column kernel, a 1000-point trapezoid table (measured 3.7e-7)
+SARRACEN_SLICE = 1e-14
+SARRACEN_PROJECTION = 3e-6
+
+
+@pytest.mark.parametrize("mode", ["slice", "projection"])
+def test_arrows_agree_with_sarracen(mode):
+    from sarracen.interpolate import interpolate_3d_cross_vec, interpolate_3d_vec
+    q, sdf = phantom_with_a_vector()
+    xlim, ylim, z = (-0.4, 0.3), (-0.16, 0.16), 0.013
+    shape = (64, 140)
+    du, dv = 0.7 / 140, 0.32 / 64
+    a = arrows(q, [xlim[0], ylim[0], z], [0.7, 0, 0], [0, 0.32, 0], shape, field="w",
+               mode=mode, spacing_px=6)
+    ny, nx = a.grid
+    # sarracen's grid whose pixel centres are the arrows' bases
+    x0, y0 = a.base_px[0] - 3.0
+    theirs = dict(x_pixels=nx, y_pixels=ny, xlim=(xlim[0] + x0 * du, xlim[0] + (x0 + 6 * nx) * du),
+                  ylim=(ylim[0] + y0 * dv, ylim[0] + (y0 + 6 * ny) * dv))
+    if mode == "slice":
+        gx, gy = interpolate_3d_cross_vec(sdf, "wx", "wy", "wz", z_slice=z, normalize=True,
+                                          **theirs)
+        bound = SARRACEN_SLICE
+    else:
+        gx, gy = interpolate_3d_vec(sdf, "wx", "wy", "wz", normalize=True, dens_weight=True,
+                                    **theirs)
+        bound = SARRACEN_PROJECTION
+    ref = np.stack([gx.ravel(), gy.ravel()], 1)
+    assert np.count_nonzero(np.hypot(*ref.T)) > 0.9 * len(ref)
+    assert np.abs(a.vector - ref).max() <= bound * np.abs(ref).max()

@@ -1,0 +1,86 @@
+"""Arrows and streamlines drawn with Blender's gpu module (gpu_shaders/overlay/vectors.py),
+into an offscreen read back: 2D region pixels as a POST_PIXEL handler draws them, and world
+points on the plane as a POST_VIEW handler does, with matrices that map the plane onto the
+offscreen so both land on the same pixels."""
+import numpy as np
+import pytest
+
+from tests.gpu_helpers import bpy  # noqa: F401  (the GPU context)
+
+import gpu
+from mathutils import Matrix
+
+from sph_volume_render.gpu_shaders.device.textures import read_pixels
+from sph_volume_render.gpu_shaders.overlay.vectors import draw_lines, line_batch, line_vertices
+from sph_volume_render.sph_volume.views.vectors import pixel_to_world
+
+ROWS, COLS = 48, 64
+SEGMENT = np.array([[6.3, 10.7], [55.2, 37.1]])
+PLANE = ([0.5, -1.0, 2.0], [2.0, 0.0, 0.0], [0.0, 1.5, 0.0])
+
+
+def ortho(x0, x1, y0, y1):
+    """The projection taking [x0, x1] x [y0, y1] onto the whole offscreen (z kept)."""
+    m = np.identity(4)
+    m[0, 0], m[0, 3] = 2 / (x1 - x0), -(x1 + x0) / (x1 - x0)
+    m[1, 1], m[1, 3] = 2 / (y1 - y0), -(y1 + y0) / (y1 - y0)
+    m[2, 2], m[2, 3] = -0.1, 0.0
+    return Matrix(m.tolist())
+
+
+def draw(polylines, view, projection, width):
+    offscreen = gpu.types.GPUOffScreen(COLS, ROWS, format="RGBA32F")
+    try:
+        with offscreen.bind():
+            fb = gpu.state.active_framebuffer_get()
+            fb.clear(color=(0.0, 0.0, 0.0, 0.0))
+            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+                gpu.matrix.load_matrix(view)
+                gpu.matrix.load_projection_matrix(projection)
+                draw_lines(line_batch(polylines), (1.0, 0.5, 0.25, 1.0), width)
+            return read_pixels(fb, COLS, ROWS)     # bottom-up: row j is pixel y in [j, j + 1]
+    finally:
+        offscreen.free()
+
+
+def distance_to_segment(a, b):
+    y, x = np.mgrid[0:ROWS, 0:COLS] + 0.5
+    d = b - a
+    t = np.clip(((x - a[0]) * d[0] + (y - a[1]) * d[1]) / (d @ d), 0, 1)
+    return np.hypot(x - a[0] - t * d[0], y - a[1] - t * d[1])
+
+
+def check_ink(img, width):
+    d = distance_to_segment(*SEGMENT)
+    alpha = img[..., 3]
+    on = d <= 0.25
+    assert on.sum() > 20
+    assert alpha[on].min() >= 0.5                # the line's own pixels are inked
+    assert alpha[d >= 0.5 * width + 1.5].max() == 0.0   # and none beyond its edge's ramp
+    assert np.allclose(img[on][:, :3] / alpha[on, None], [1.0, 0.5, 0.25], atol=2e-2)
+
+
+@pytest.mark.parametrize("width", [1.0, 3.0])
+def test_region_pixels_as_post_pixel(width):
+    img = draw([SEGMENT], Matrix.Identity(4), ortho(0, COLS, 0, ROWS), width)
+    check_ink(img, width)
+
+
+def test_world_points_on_the_plane_as_post_view():
+    origin, u, v = (np.array(a) for a in PLANE)
+    world = pixel_to_world(SEGMENT, origin, u, v, (ROWS, COLS))
+    # a view that moves the plane's corner to 0, then the plane's extent onto the offscreen
+    view = Matrix.Translation((-origin).tolist())
+    img = draw([world], view, ortho(0, 2.0, 0, 1.5), 2.0)
+    check_ink(img, 2.0)
+    flat = draw([SEGMENT], Matrix.Identity(4), ortho(0, COLS, 0, ROWS), 2.0)
+    assert np.abs(img[..., 3] - flat[..., 3]).max() <= 0.02   # the same pixels, to rounding
+
+
+def test_vertices_and_empty_batches():
+    v = line_vertices([np.zeros((3, 2)), np.ones((1, 2)), np.arange(4.0).reshape(2, 2)])
+    assert v.shape == (6, 2) and v.dtype == np.float32       # 2 + 0 + 1 segments
+    assert line_batch([])[1] is None
+    draw_lines([], (1, 1, 1))                                 # draws nothing, no error
+    with pytest.raises(ValueError, match="2D .* or all 3D"):
+        line_vertices([np.zeros((2, 2)), np.zeros((2, 3))])
