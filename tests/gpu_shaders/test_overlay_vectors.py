@@ -44,18 +44,21 @@ def draw(polylines, view, projection, width):
 
 
 def distance_to_segment(a, b):
+    """Each pixel centre's distance to the segment, and where along it its foot lies (0 to 1
+    from a to b, clipped)."""
     y, x = np.mgrid[0:ROWS, 0:COLS] + 0.5
     d = b - a
     t = np.clip(((x - a[0]) * d[0] + (y - a[1]) * d[1]) / (d @ d), 0, 1)
-    return np.hypot(x - a[0] - t * d[0], y - a[1] - t * d[1])
+    return np.hypot(x - a[0] - t * d[0], y - a[1] - t * d[1]), t
 
 
 def check_ink(img, width):
-    d = distance_to_segment(*SEGMENT)
+    d, t = distance_to_segment(*SEGMENT)
     alpha = img[..., 3]
-    on = d <= 0.25
+    ends = 1.5 / np.linalg.norm(SEGMENT[1] - SEGMENT[0])   # the GPU's line ends are square
+    on = (d <= max(0.25, 0.5 * width - 0.5)) & (t > ends) & (t < 1 - ends)
     assert on.sum() > 20
-    assert alpha[on].min() >= 0.5                # the line's own pixels are inked
+    assert alpha[on].min() >= 0.5                # the line's own pixels, its width, are inked
     assert alpha[d >= 0.5 * width + 1.5].max() == 0.0   # and none beyond its edge's ramp
     assert np.allclose(img[on][:, :3] / alpha[on, None], [1.0, 0.5, 0.25], atol=2e-2)
 

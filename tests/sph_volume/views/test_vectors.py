@@ -295,6 +295,22 @@ def test_streamlines_follow_the_map_and_keep_their_distance():
     assert nearest.max() <= d_sep
 
 
+def test_streamlines_reach_regions_their_side_seeds_cannot():
+    # a band 20 px wide where the field is 0 (no line crosses it, and side seeds d_sep from
+    # a line do not jump it): the grid's seeds start lines beyond it
+    uv = wavy(60, 100)
+    uv[:, :, 40:60] = 0.0
+    d_sep = 6.0
+    lines = streamlines_from_map(uv, d_sep)
+    points = np.concatenate(lines)
+    assert not np.any((points[:, 0] > 40.5) & (points[:, 0] < 59.5))
+    gx, gy = np.meshgrid(np.arange(0.5 * d_sep, 100, d_sep), np.arange(0.5 * d_sep, 60, d_sep))
+    grid = np.stack([gx.ravel(), gy.ravel()], 1)
+    grid = grid[(grid[:, 0] < 39.5) | (grid[:, 0] > 60.5)]     # where the field is not 0
+    nearest = np.sqrt(((grid[:, None, :] - points[None, :, :]) ** 2).sum(-1)).min(1)
+    assert nearest.max() <= d_sep
+
+
 def cross_line_distance(points, owner, lines=None):
     """The least distance from a vertex to a vertex (or, given ``lines``, to a segment) of
     another line: the polylines' least distance, since it is reached at a vertex of one."""
