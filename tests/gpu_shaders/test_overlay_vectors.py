@@ -59,8 +59,14 @@ def check_ink(img, width):
     on = (d <= max(0.25, 0.5 * width - 0.5)) & (t > ends) & (t < 1 - ends)
     assert on.sum() > 20
     assert alpha[on].min() >= 0.5                # the line's own pixels, its width, are inked
-    assert alpha[d >= 0.5 * width + 1.5].max() == 0.0   # and none beyond its edge's ramp
-    assert np.allclose(img[on][:, :3] / alpha[on, None], [1.0, 0.5, 0.25], atol=2e-2)
+    # and none past its edge's one-pixel ramp (measured: ink reaches w/2 + 0.5 - 0.007)
+    assert alpha[d >= 0.5 * width + 0.75].max() == 0.0
+    # its ink: width x length, to the ramp's rounding at the square ends (measured 0.8%
+    # and 0.3%)
+    assert alpha.sum() == pytest.approx(width * np.linalg.norm(SEGMENT[1] - SEGMENT[0]),
+                                        rel=0.05)
+    # blended over transparent: colour x alpha, read back in float32 (measured exact)
+    assert np.allclose(img[on][:, :3] / alpha[on, None], [1.0, 0.5, 0.25], atol=1e-5)
 
 
 @pytest.mark.parametrize("width", [1.0, 3.0])
@@ -77,7 +83,8 @@ def test_world_points_on_the_plane_as_post_view():
     img = draw([world], view, ortho(0, 2.0, 0, 1.5), 2.0)
     check_ink(img, 2.0)
     flat = draw([SEGMENT], Matrix.Identity(4), ortho(0, COLS, 0, ROWS), 2.0)
-    assert np.abs(img[..., 3] - flat[..., 3]).max() <= 0.02   # the same pixels, to rounding
+    # the same pixels, to float32 rounding of the two transforms (measured 6.7e-6)
+    assert np.abs(img[..., 3] - flat[..., 3]).max() <= 1e-4
 
 
 def test_vertices_and_empty_batches():
