@@ -203,13 +203,14 @@ class Arrows:
                 + [np.stack([a, t, b]) for a, t, b in zip(left, tip, right)])
 
 
-def _positive(name, value):
+def _positive(name, value, zero=False):
     try:
         x = float(value)
     except (TypeError, ValueError):
         x = float("nan")
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    if not (math.isfinite(x) and (x > 0 or (zero and x == 0))):
+        raise ValueError(f"{name} must be a {'non-negative' if zero else 'positive'} finite "
+                         f"number, got {value!r}")
     return x
 
 
@@ -245,6 +246,9 @@ def arrows(particles, origin, axis_u, axis_v, shape, field="velocity", mode="sli
     if nx < 1 or ny < 1:
         raise ValueError(f"spacing_px must be at most the image's side ({min(rows, cols)} px), "
                          f"got {spacing_px!r}")
+    longest = s if length_px is None else _positive("length_px", length_px)
+    if scale is not None:
+        scale = _positive("scale", scale, zero=True)
     x0, y0 = 0.5 * (cols - nx * s), 0.5 * (rows - ny * s)
     corner = o + x0 * du * uh + y0 * dv * vh
     w = vector_map(particles, corner, nx * s * du * uh, ny * s * dv * vh, (ny, nx), field,
@@ -254,12 +258,8 @@ def arrows(particles, origin, axis_u, axis_v, shape, field="velocity", mode="sli
     base = np.stack([xs.ravel(), ys.ravel()], axis=1)
     speed = np.hypot(wu, wv)
     if scale is None:
-        longest = s if length_px is None else _positive("length_px", length_px)
         top = float(speed.max())
         scale = longest / top if top > 0 else 0.0
-    elif not (math.isfinite(float(scale)) and float(scale) >= 0):
-        raise ValueError(f"scale must be a finite number >= 0, got {scale!r}")
-    scale = float(scale)
     tip = base + scale * np.stack([wu, wv * (du / dv)], axis=1)
     return Arrows(base, base * np.array([du, dv]), np.stack([wu, wv], axis=1), tip,
                   scale * speed, scale, (ny, nx))
@@ -423,12 +423,7 @@ def streamlines_from_map(uv, separation_px=8.0, test_ratio=0.5, step_px=None, as
         raise ValueError(f"uv must have shape (2, rows, cols), got {uv.shape}")
     if not np.all(np.isfinite(uv)):
         raise ValueError("uv must be finite")
-    d_sep = _positive("separation_px", separation_px)
-    ratio = _positive("test_ratio", test_ratio)
-    if ratio > 1.0:
-        raise ValueError(f"test_ratio must be in (0, 1], got {test_ratio!r}")
-    d_test = ratio * d_sep
-    step = min(0.5, d_test / 4) if step_px is None else _positive("step_px", step_px)
+    d_sep, d_test, step = _spacing(separation_px, test_ratio, step_px)
     rows, cols = uv.shape[1:]
     reach = 4.0 * (rows + cols) if max_length_px is None else _positive("max_length_px",
                                                                         max_length_px)
@@ -453,6 +448,17 @@ def streamlines_from_map(uv, separation_px=8.0, test_ratio=0.5, step_px=None, as
             lines.append(line)
             queue.extend(_side_seeds(field, line, d_sep, step))
     return lines
+
+
+def _spacing(separation_px, test_ratio, step_px):
+    """d_sep, d_test and the step, checked."""
+    d_sep = _positive("separation_px", separation_px)
+    ratio = _positive("test_ratio", test_ratio)
+    if ratio > 1.0:
+        raise ValueError(f"test_ratio must be in (0, 1], got {test_ratio!r}")
+    d_test = ratio * d_sep
+    return d_sep, d_test, min(0.5, d_test / 4) if step_px is None else _positive("step_px",
+                                                                                  step_px)
 
 
 def _grow(field, occupied, seed, step, d_test, index, max_length):
@@ -492,6 +498,7 @@ def streamlines(particles, origin, axis_u, axis_v, shape, field="velocity", mode
     """Evenly spaced streamlines of the in-plane vector: :func:`streamlines_from_map` of
     :func:`vector_map` (the same arguments), in pixel coordinates."""
     (_, _), _, _, _, _, du, dv = _plane(origin, axis_u, axis_v, shape)
+    _spacing(separation_px, test_ratio, step_px)   # before the map: its arguments' errors
     uv = vector_map(particles, origin, axis_u, axis_v, shape, field, mode, normalise,
                     kernel=kernel)
     return streamlines_from_map(uv, separation_px, test_ratio, step_px, aspect=du / dv)

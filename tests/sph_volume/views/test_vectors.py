@@ -161,11 +161,13 @@ def test_vector_map_unnormalised_slice_is_the_plain_sum():
 
 # -- an analytic case: a linear field on a lattice ----------------------------------------
 
-def lattice(n=24, hfact=1.2):
-    """A cubic lattice filling [-1/2, 1/2]^3, rho = 1, v = (0.2 - y, x, 0.3) (a rotation and
-    a drift), h = hfact dx."""
+def lattice(n=24, hfact=1.2, layers=None):
+    """A cubic lattice filling [-1/2, 1/2]^2 x [-L/2, L/2] (L = layers / n, default 1),
+    rho = 1, v = (0.2 - y, x, 0.3) (a rotation and a drift), h = hfact dx."""
     g = (np.arange(n) + 0.5) / n - 0.5
-    pos = np.stack([a.ravel() for a in np.meshgrid(g, g, g, indexing="ij")], 1)
+    layers = n if layers is None else layers
+    gz = (np.arange(layers) + 0.5 - 0.5 * layers) / n
+    pos = np.stack([a.ravel() for a in np.meshgrid(g, g, gz, indexing="ij")], 1)
     dx = 1.0 / n
     ones = np.ones(len(pos))
     return Particles(pos, hfact * dx * ones, dx ** 3 * ones, ones,
@@ -193,15 +195,15 @@ def test_linear_field_on_a_lattice(mode, z):
     assert err > 1e-5 * dx                            # not exact: the lattice shows
 
 
-def test_projection_of_an_axis_aligned_plane_is_its_slice_mean():
-    # normalise=False in projection is the column of w: for the lattice, whose w does not
-    # depend on z, it is w times the column density (1 here), to the lattice's ripple
-    p, dx = lattice()
+def test_unnormalised_projection_is_the_column_of_w():
+    # normalise=False in projection is the column of w: for a lattice 12 layers (0.5) deep,
+    # whose w does not depend on z, 0.5 w, to the lattice's ripple
+    p, dx = lattice(layers=12)
     w = vector_map(p, [-0.5, -0.5, 0.0], [1, 0, 0], [0, 1, 0], (48, 48), mode="projection",
                    normalise=False)
     y, x = (np.mgrid[0:48, 0:48] + 0.5) / 48 - 0.5
     inner = (np.abs(x) < 0.3) & (np.abs(y) < 0.3)
-    assert np.abs(w[1] - x)[inner].max() <= 5e-4        # measured 5.9e-5
+    assert np.abs(w[1] - 0.5 * x)[inner].max() <= 3e-4        # measured 3.0e-5
 
 
 # -- streamlines --------------------------------------------------------------------------
@@ -427,6 +429,7 @@ def test_missing_vector_is_named():
     (lambda p, pl: arrows(p, *pl, spacing_px=0), "spacing_px"),
     (lambda p, pl: arrows(p, *pl, spacing_px=9), "spacing_px"),
     (lambda p, pl: arrows(p, *pl, spacing_px=2, scale=-1.0), "scale"),
+    (lambda p, pl: arrows(p, *pl, spacing_px=2, scale="big"), "scale"),
     (lambda p, pl: arrows(p, *pl, spacing_px=2, length_px=float("nan")), "length_px"),
     (lambda p, pl: streamlines(p, *pl, separation_px=-1), "separation_px"),
     (lambda p, pl: streamlines(p, *pl, test_ratio=1.5), "test_ratio"),
