@@ -263,7 +263,7 @@ def test_streamlines_follow_a_rotation():
         assert angles.max(initial=0.0) <= TANGENT_RK4 * (0.5 / r.min()) ** 4
         # circles about the centre: the radius stays put along each line
         if inside.any():
-            assert np.ptp(r[inside]) <= 1e-6 * r.max()
+            assert np.ptp(r[inside]) <= 2e-7 * r.max()       # measured 1.6e-8
 
 
 def test_streamlines_follow_the_map_and_keep_their_distance():
