@@ -2,6 +2,7 @@
   docs/dam_break_tank.png   SPlisHSPlasH dam-break frame (iso-surface + volume, SPH Volume
                             engine) composited over a Cycles render of a tank
   docs/phantom_log_density.png  Phantom snapshot, log density (SPH Volume engine)
+  docs/dam_break_baked.png  the dam-break frame baked to OpenVDB, lit by a sun in Cycles
 Run: bash tools/pictures.sh  (needs ../shared/data, written by those codes' own tools)."""
 import argparse
 import os
@@ -119,6 +120,32 @@ def phantom(out, width, height):
     return render_png(scene, out / "phantom_log_density.png")
 
 
+def dam_break_baked(out, width, height, samples):
+    """The dam-break frame baked to OpenVDB and lit by Cycles: a sun, the fluid's shadow in
+    the tank (issue 31's picture)."""
+    import bpy
+    from sph_volume_render.operators import api
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    path = DATA / "splishsplash" / "dam_break_frame_9_6859_particles.bgeo"
+    fluid = api.import_dataset(str(path), up_axis="Y")     # SPlisHSPlasH is Y-up
+    s = fluid.sph_volume
+    s.field, s.colormap, s.scaling = "density", "ocean", "linear"
+    s.auto_range, s.range_min, s.range_max = False, 300.0, 1050.0
+    s.unit_length, s.max_opacity = 0.01, 0.95
+    add_tank()
+    add_light(scene)
+    # a low sun from the left: the fluid's shadow falls across the tank's floor
+    scene.objects["Sun"].rotation_euler = (0.0, -1.05, 0.35)
+    add_camera(scene, (0.6, -3.6, 2.1), (-0.9, 0.0, 0.2))
+    with tempfile.TemporaryDirectory() as tmp:
+        api.bake_openvdb(str(Path(tmp) / "dam_break.vdb"), fluid, scene, voxel_size=0.015)
+        scene.render.engine = "CYCLES"
+        scene.cycles.samples, scene.cycles.device = samples, "CPU"
+        finish(scene, width, height, out / "dam_break_baked.png")
+        return render_png(scene, out / "dam_break_baked.png")
+
+
 def finish(scene, width, height, path):
     scene.render.resolution_x, scene.render.resolution_y = width, height
     scene.render.resolution_percentage = 100
@@ -141,6 +168,8 @@ def main():
     ap.add_argument("--height", type=int, default=360)
     ap.add_argument("--samples", type=int, default=32, help="Cycles samples of the tank")
     ap.add_argument("--out", default=str(ROOT / "docs"))
+    ap.add_argument("--only", nargs="+", choices=("tank", "phantom", "baked"),
+                    help="make only these pictures")
     args = ap.parse_args()
     if not DATA.is_dir():
         sys.exit(f"the real data files are not at {DATA}")
@@ -148,8 +177,11 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     ext = load_extension.load()
     ext.register()
-    for path, seconds in (dam_break(out, args.width, args.height, args.samples),
-                          phantom(out, args.width, args.height)):
+    pictures = {"tank": lambda: dam_break(out, args.width, args.height, args.samples),
+                "phantom": lambda: phantom(out, args.width, args.height),
+                "baked": lambda: dam_break_baked(out, args.width, args.height, args.samples)}
+    for name in args.only or pictures:
+        path, seconds = pictures[name]()
         print(f"{path} ({seconds:.1f} s)")
     ext.unregister()
 
