@@ -79,8 +79,10 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     for slot, name in enumerate(_resample_targets(blocks)):
         info.fragment_out(slot, "VEC4", name)
     vertex = ("resample/pixel_mass_vert.glsl",) if blocks else \
-        ("resample/mass_lines.glsl", "resample/pixel_mass_quad_vert.glsl") if mass else \
-        ("resample/support_quad.glsl", "resample/resample_vert.glsl")
+        ("resample/pair_of_instance.glsl", "resample/mass_lines.glsl",
+         "resample/pixel_mass_quad_vert.glsl") if mass else \
+        ("resample/pair_of_instance.glsl", "resample/support_quad.glsl",
+         "resample/resample_vert.glsl")
     info.vertex_source(sources("common/texel_of.glsl", "common/view_rays.glsl", *vertex))
     lateral = () if mass_tiles or not mass else (
         edge_nodes_glsl(), "resample/mass_lines.glsl", "resample/pixel_mass.glsl")

@@ -7,12 +7,9 @@
  * (mass_lines.glsl). The software profile's point-sprite blocks: pixel_mass_vert.glsl. */
 void main()
 {
-  vec2 pair = texelFetch(pairs, texel_of(gl_InstanceID), 0).xy;
-  int pid = int(pair.x);
-  int k = int(pair.y);
-  vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
-  /* front, centre, back depth and thickness (float64 on the CPU); row 0 is a ghost */
-  vec4 depths = texelFetch(slice_depths, texel_of(k + 1), 0);
+  int pid, k;
+  vec4 p, depths;   /* the particle's x, y, depth, h; the slice's depths (front ... thickness) */
+  pair_of_instance(pid, k, p, depths);
   v_slice_share = depth_share_per_volume(p.xyz, 1.0 / p.w, depths);
   vec4 weights = texelFetch(particle_weight, texel_of(pid), 0);
   v_weights = weights.xy;

@@ -8,12 +8,9 @@
  * (front, centre, back) were computed in float64 on the CPU. */
 void main()
 {
-  vec2 pair = texelFetch(pairs, texel_of(gl_InstanceID), 0).xy;
-  int pid = int(pair.x);
-  int k = int(pair.y);
-  vec4 p = texelFetch(particle_view, texel_of(pid), 0);     /* x, y, depth, h */
-  /* front, centre, back depth and thickness (float64 on the CPU); row 0 is a ghost */
-  vec4 depths = texelFetch(slice_depths, texel_of(k + 1), 0);
+  int pid, k;
+  vec4 p, depths;   /* the particle's x, y, depth, h; the slice's depths (front ... thickness) */
+  pair_of_instance(pid, k, p, depths);
   float inv_h = 1.0 / p.w;
 #if RAW_PAIR
   v_centre = p.xyz;
