@@ -5,7 +5,8 @@ time step mapped to it.
 Blender hands the engine a GPU context (bl_use_gpu_context), so the gpu module works here
 also in background mode. Passes (rows bottom-up as Blender stores them): Combined (RGBA,
 premultiplied), Depth when the view layer has one, Transmittance, and with the scene's
-Column Density Pass one "Column Density <dataset>" each. From Blender 5.0 a still's
+Column Density Pass one "Column Density <dataset>" each, and a "Colour Bar <dataset>" (RGBA)
+for each dataset whose colour bar goes "In the EXR". From Blender 5.0 a still's
 multilayer EXR holds only the composited image; pass_output.add_pass_output writes every
 pass through the compositor on 4.5 and 5.x alike.
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..gpu_shaders.scene_depth import scene_depth
 from ..sph_volume.errors import SPHVolumeError
+from . import overlay
 from .api import camera_from_scene, render_dataset, render_objects, scene_resolution
 from .scene_composite import composite_source, is_companion
 from .scene_geometry import scene_triangles
@@ -50,6 +52,8 @@ class SPHVolumeRenderEngine(bpy.types.RenderEngine):
             self.register_pass(scene, renderlayer, "Depth", 1, "Z", "VALUE")
         for name in extra_passes(scene):
             self.register_pass(scene, renderlayer, name, 1, "X", "VALUE")
+        for name in colour_bar_passes(scene):
+            self.register_pass(scene, renderlayer, name, 4, "RGBA", "COLOR")
 
     def render(self, depsgraph):
         scene = depsgraph.scene
@@ -59,6 +63,8 @@ class SPHVolumeRenderEngine(bpy.types.RenderEngine):
             self.add_pass("Depth", 1, "Z", layer=layer_name)
         for name in extra_passes(scene):
             self.add_pass(name, 1, "X", layer=layer_name)
+        for name in colour_bar_passes(scene):
+            self.add_pass(name, 4, "RGBA", layer=layer_name)
         result = self.begin_result(0, 0, width, height)
         try:
             if self.test_break():
@@ -72,6 +78,7 @@ class SPHVolumeRenderEngine(bpy.types.RenderEngine):
             if self.test_break():
                 return
             fill_passes(result.layers[0], rendered)   # (Blender's render layers)
+            fill_colour_bars(result.layers[0], rendered, width, height, scene.frame_current)
             stages = ", ".join(f"{k} {v:.2f} s" for k, v in timings.items())
             self.update_stats("SPH Volume", f"frame {scene.frame_current}: {stages}")
             self.update_progress(1.0)
@@ -90,6 +97,30 @@ def extra_passes(scene):
         except SPHVolumeError:     # no dataset yet: the render itself will say so
             pass
     return names
+
+
+def colour_bar_pass(name):
+    """Render pass name of a dataset's colour bar (RGBA, the bar over transparent black)."""
+    return f"Colour Bar {name}"
+
+
+def colour_bar_passes(scene):
+    """The RGBA colour-bar passes: one per dataset the render draws with "In the EXR" on."""
+    try:
+        objs = render_objects(composite_source(scene))
+    except SPHVolumeError:     # no dataset yet: the render itself will say so
+        return []
+    return [colour_bar_pass(o.name) for o in objs if o.sph_volume.colour_bar_exr]
+
+
+def fill_colour_bars(layer, rendered, width, height, frame):
+    """Each colour-bar pass from overlay.render_layers, the layers render_to_exr writes."""
+    channels = overlay.render_layers(rendered, width, height, frame=frame)["exr"]
+    for dataset in rendered.datasets:
+        target = layer.passes.get(colour_bar_pass(dataset.name))
+        if target is not None and f"ColourBar.{dataset.name}.R" in channels:
+            rgba = np.stack([channels[f"ColourBar.{dataset.name}.{c}"] for c in "RGBA"], -1)
+            target.rect.foreach_set(image_to_rect(rgba))
 
 
 def render_for_engine(scene, depsgraph, width, height):

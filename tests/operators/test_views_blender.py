@@ -159,6 +159,41 @@ def srgb_to_linear(s):
     return np.where(s <= 0.04045, s / 12.92, ((s + 0.055) / 1.055) ** 2.4)
 
 
+def check_bar_layer(obj, layer, width, height):
+    """``layer`` (bottom-up RGBA) holds ``obj``'s colour bar at the right edge, its bar the
+    transfer function's own colours; returns (transfer, layout, left, bottom)."""
+    tf = api.render_settings(obj, file_particles(obj)).transfer
+    layout, pixels = overlay.colour_bar(obj, tf, overlay.overlay_height(height))
+    assert layout.title == "density (code units)"
+    left = width - 4 - layout.width
+    bottom = height - (height - layout.height) // 2 - layout.height
+    x0, y0, x1, y1 = layout.bar
+    bar = layer[bottom + y0:bottom + y1, left + x0:left + x1]
+    assert np.array_equal(bar, pixels)   # float32 EXR: the offscreen's values, unchanged
+    check_ticks_read_back(tf, layout, bar[:, 0, :3], FLOAT32_HALF_ULP)   # 9.8e-9 / 3.4e-8
+    assert layer[..., 3].sum() > 0 and np.all(layer[:, :left, 3] == 0)
+    return tf, layout, left, bottom
+
+
+def test_f12_has_a_colour_bar_pass(registered, cloud_file, tmp_path):
+    """The engine's F12 render carries the bar as its own RGBA pass, written through the
+    compositor's File Output (operators/pass_output.py) on 4.5 and 5.x alike."""
+    from tests.operators.test_render_passes import layer as exr_layer
+    from sph_volume_render.operators.pass_output import add_pass_output
+    from sph_volume_render.operators.render_engine import colour_bar_pass
+    scene = empty_scene()
+    scene, obj = imported(cloud_file)
+    set_resolution(scene, 160, 120)
+    add_camera(scene, (0.5, -5.0, 1.5), (0.0, 0.2, 0.0))
+    scene.render.engine = "SPH_VOLUME"
+    obj.sph_volume.colour_bar_exr = True
+    add_pass_output(scene, tmp_path, "passes_")
+    scene.render.filepath = str(tmp_path / "still.png")
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    exr = read_exr(sorted(tmp_path.glob("passes_*.exr"))[-1])
+    check_bar_layer(obj, exr_layer(exr, colour_bar_pass(obj.name), "RGBA")[::-1], 160, 120)
+
+
 def test_render_writes_the_colour_bar_layer_and_the_preview(registered, cloud_file, tmp_path):
     scene = empty_scene()
     scene, obj = imported(cloud_file)
@@ -168,15 +203,8 @@ def test_render_writes_the_colour_bar_layer_and_the_preview(registered, cloud_fi
     out = api.render_to_exr(str(tmp_path / "f.exr"), scene, obj, png=True)
     exr = read_exr(out["exr"])
     layer = np.stack([exr[f"ColourBar.{obj.name}.{c}"] for c in "RGBA"], -1)[::-1]
-    tf = api.render_settings(obj, file_particles(obj)).transfer
-    layout, pixels = overlay.colour_bar(obj, tf, overlay.overlay_height(120))
-    assert layout.title == "density (code units)"
-    left, bottom = 160 - 4 - layout.width, 120 - (120 - layout.height) // 2 - layout.height
+    tf, layout, left, bottom = check_bar_layer(obj, layer, 160, 120)
     x0, y0, x1, y1 = layout.bar
-    bar = layer[bottom + y0:bottom + y1, left + x0:left + x1]
-    assert np.array_equal(bar, pixels)   # float32 EXR: the offscreen's values, unchanged
-    check_ticks_read_back(tf, layout, bar[:, 0, :3], FLOAT32_HALF_ULP)   # 9.8e-9 / 3.4e-8
-    assert layer[..., 3].sum() > 0 and np.all(layer[:, :left, 3] == 0)
     png = decode_png(out["png"])[::-1]   # bottom-up, as the layout
     bar8 = png[bottom + y0:bottom + y1, left + x0, :3] / 255.0
     assert np.all(png[bottom + y0:bottom + y1, left + x0, 3] == 255)
