@@ -12,13 +12,15 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import (BoolProperty, EnumProperty, IntProperty, PointerProperty,
-                       StringProperty)
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty,
+                       IntProperty, PointerProperty, StringProperty)
 
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.settings import auto_transfer
 from ..sph_volume.views import cross_section, line_cut, projection
+from ..sph_volume.views.colour_bar import over
 from ..sph_volume.write.exr import write_channels
+from ..sph_volume.write.png import to_srgb8, write_png
 from .api import render_settings
 from .datasets import dataset_particles, file_particles, object_motion, similarity_parts
 
@@ -27,6 +29,10 @@ MODES = (("cross_section", "Cross-Section", "The SPH field on the plane"),
                                       "through all the data (column density for density)"),
          ("weighted", "Weighted Projection", "The density-weighted mean of the field along "
                                              "the plane's normal (as SPLASH draws one)"))
+VECTORS = (("none", "Off", "No vectors"),
+           ("arrows", "Arrows", "Arrows of the in-plane vector on a regular grid"),
+           ("streamlines", "Streamlines", "Evenly spaced streamlines of the in-plane vector "
+                                          "(Jobard & Lefer, as SPLASH draws them)"))
 #: Least seconds between two recomputations while the plane moves (a drag sends many
 #: depsgraph updates); the last one is made by a timer once the plane rests.
 MIN_INTERVAL = 0.2
@@ -50,6 +56,20 @@ class SPHVolumeSlice(bpy.types.PropertyGroup):
     colour_bar: BoolProperty(name="Colour Bar", default=False,
                              description="Draw the map's colour bar, with its units and the "
                                          "snapshot's time, over the 3D viewport")
+    vectors: EnumProperty(name="Vectors", items=VECTORS, default="none",
+                          description="Draw a vector field of the dataset on the plane, in "
+                                      "the viewport and in the render (its own EXR layer)")
+    vector_field: StringProperty(name="Vector", default="velocity",
+                                 description="The vector field: velocity, B or any <name> "
+                                             "the file has as <name>_x/_y/_z")
+    vector_spacing: FloatProperty(name="Spacing", default=16.0, min=2.0, max=512.0,
+                                  description="Pixels of the plane's map between arrows, "
+                                              "or between streamlines")
+    vector_colour: FloatVectorProperty(name="Colour", subtype="COLOR", size=4, min=0.0,
+                                       max=1.0, default=(1.0, 1.0, 1.0, 1.0))
+    vector_width: FloatProperty(name="Width", default=1.5, min=0.5, max=10.0,
+                                description="Line width in pixels (of the viewport, and of "
+                                            "the map in the render)")
 
 
 def _fail(name, message):
@@ -97,18 +117,25 @@ def orthogonal(u, v):
     return v - (v @ u) / (u @ u) * u
 
 
-def slice_map(plane, shape=None, frame=None):
-    """(values (rows, cols) float64, field, particles) of the plane's map at ``frame``."""
+def plane_in_file_space(plane, shape=None, frame=None):
+    """(particles, origin, axis_u, axis_v, shape) of the plane's map at ``frame``, in the
+    space the maps are made in (``_file_space``)."""
     ds = linked_dataset(plane)
-    s = plane.sph_volume_slice
     frame = bpy.context.scene.frame_current if frame is None else frame
     particles, to_file = _file_space(ds, frame)
     m = np.array(plane.matrix_world, dtype=np.float64)
     origin = to_file(m[:3, :3] @ (-1.0, -1.0, 0.0) + m[:3, 3])
     u, v = (to_file(2.0 * m[:3, k], vector=True) for k in (0, 1))
-    v = orthogonal(u, v)
+    return particles, origin, u, orthogonal(u, v), map_shape(plane, shape)
+
+
+def slice_map(plane, shape=None, frame=None):
+    """(values (rows, cols) float64, field, particles) of the plane's map at ``frame``."""
+    ds = linked_dataset(plane)
+    s = plane.sph_volume_slice
+    particles, origin, u, v, shape = plane_in_file_space(plane, shape, frame)
     field = s.field or ds.sph_volume.field
-    args = (particles, origin, u, v, map_shape(plane, shape), field)
+    args = (particles, origin, u, v, shape, field)
     if s.mode == "cross_section":
         values = cross_section(*args, kernel=ds.sph_volume.kernel)
     else:
@@ -149,10 +176,18 @@ _last = {"time": 0.0}
 computed = {"count": 0}   # maps made (tests check the cache with it)
 
 
-def _key(plane, frame):
+#: Settings of the plane's vectors (slice_vectors.py): they do not change its map.
+VECTOR_SETTINGS = ("vectors", "vector_field", "vector_spacing", "vector_colour", "vector_width")
+
+
+def map_key(plane, frame):
+    """What the plane's map depends on: its matrix, the frame, its and its dataset's
+    settings (the vectors' aside)."""
     from .viewport import _property_values
     ds = plane.sph_volume_slice.dataset
-    return (tuple(map(tuple, plane.matrix_world)), frame, _property_values(plane.sph_volume_slice),
+    own = tuple(p for p in _property_values(plane.sph_volume_slice)
+                if p[0] not in VECTOR_SETTINGS)
+    return (tuple(map(tuple, plane.matrix_world)), frame, own,
             None if ds is None else (ds.name, tuple(map(tuple, ds.matrix_world)),
                                      _property_values(ds.sph_volume)))
 
@@ -173,7 +208,7 @@ def update_slice(plane, frame=None, force=False):
     """Remake the plane's texture when its matrix, frame or settings changed since the last
     one (or ``force``); returns whether it did."""
     frame = bpy.context.scene.frame_current if frame is None else frame
-    key = _key(plane, frame)
+    key = map_key(plane, frame)
     if not force and _cache.get(plane.name) == key:
         return False
     values, field, particles = slice_map(plane, frame=frame)
@@ -227,11 +262,13 @@ def update_all(scene, throttle=True):
             bpy.app.timers.register(_deferred, first_interval=MIN_INTERVAL)
         return
     _last["time"] = now
+    from . import slice_vectors
     for plane in slice_planes(scene):
         try:
             update_slice(plane, scene.frame_current)
         except (SPHVolumeError, OSError, ValueError):
             continue   # a plane off the data or a missing step: the panel says why
+        slice_vectors.refresh(plane, scene.frame_current)
 
 
 def _deferred():
@@ -242,31 +279,62 @@ def _deferred():
 
 # -- scripting -----------------------------------------------------------------------------
 
-def render_slice_to_exr(plane, filepath, shape=None, frame=None):
+def render_slice_to_exr(plane, filepath, shape=None, frame=None, png=False):
     """Write the plane's map to ``filepath``: a float32 channel named after the field (rows
-    top-down; values in the file's units) and, where the map has room for it (at least
+    top-down; values in the file's units); where the map has room for it (at least
     overlay.MIN_HEIGHT rows, wider than the bar), the colour bar's RGBA layer ColourBar.R,
-    G, B, A. Returns {"exr": path, "field": name, "colour_bar": bool}."""
-    from . import overlay
+    G, B, A; with the plane's vectors on, their RGBA layer Vectors.R, G, B, A (premultiplied,
+    transparent between the lines). ``png``: also the map in its colours with the vectors
+    and the bar over it, as 8-bit sRGB beside the EXR (``.png``). Returns {"exr": path,
+    "field": name, "colour_bar": bool, "vectors": lines drawn, "png": path or None}."""
+    from . import slice_vectors
     values, field, particles = slice_map(plane, shape, frame)
     rows, cols = values.shape
     channels = {field: np.ascontiguousarray(values[::-1], dtype=np.float32)}
-    kind = map_kind(plane)
     tf = map_transfer(plane, values, field, particles)
-    try:
-        bar = overlay.colour_bar(linked_dataset(plane), tf, overlay.overlay_height(rows),
-                                 field, kind, frame)
-    except ValueError:   # a map too short for a bar: the values alone
-        bar = None
-    fits = bar is not None and bar[0].width + 8 <= cols   # (not cut off at the left)
-    if fits:
-        layer = overlay.colour_bar_image([bar], cols, rows)
-        channels.update({f"ColourBar.{c}": np.ascontiguousarray(layer[..., i])
-                         for i, c in enumerate("RGBA")})
+    bar = _bar_layer(plane, tf, field, frame, rows, cols)
+    vectors = slice_vectors.vector_layer(plane, values.shape, frame)
+    for name, layer in (("ColourBar", bar), ("Vectors", vectors)):
+        if layer is not None:
+            channels.update({f"{name}.{c}": np.ascontiguousarray(layer[..., i])
+                             for i, c in enumerate("RGBA")})
     path = bpy.path.abspath(os.fspath(filepath))
     os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
     write_channels(path, channels)
-    return {"exr": path, "field": field, "colour_bar": fits}
+    png_path = None
+    if png:
+        png_path = os.path.splitext(path)[0] + ".png"
+        write_png(png_path, to_srgb8(map_preview(values, tf, (vectors, bar))))
+    lines = 0 if vectors is None else len(slice_vectors.plane_vectors(plane, values.shape,
+                                                                      frame)[0])
+    return {"exr": path, "field": field, "colour_bar": bar is not None, "vectors": lines,
+            "png": png_path}
+
+
+def _bar_layer(plane, tf, field, frame, rows, cols):
+    """The map's colour-bar layer ((rows, cols, 4), rows top-down), or None where it has no
+    room for one."""
+    from . import overlay
+    try:
+        bar = overlay.colour_bar(linked_dataset(plane), tf, overlay.overlay_height(rows),
+                                 field, map_kind(plane), frame)
+    except ValueError:   # a map too short for a bar: the values alone
+        return None
+    if bar[0].width + 8 > cols:   # (it would be cut off at the left)
+        return None
+    return overlay.colour_bar_image([bar], cols, rows)
+
+
+def map_preview(values, tf, layers=()):
+    """The map in ``tf``'s colours, opaque, with the premultiplied ``layers`` (rows top-down,
+    None: none) over it in turn: (rows, cols, 4) premultiplied, rows top-down."""
+    rgba = np.ones(values.shape + (4,), np.float32)
+    rgba[..., :3] = tf.lookup(tf.normalise(values))[..., :3]
+    rgba = rgba[::-1]
+    for layer in layers:
+        if layer is not None:
+            rgba = over(layer, rgba)
+    return rgba
 
 
 def cut_to_csv(obj, start, end, samples, filepath, fields=("density",), frame=None):
@@ -360,9 +428,24 @@ class SPHVOLUME_PT_slice(bpy.types.Panel):
         return obj is not None and obj.sph_volume_slice.dataset is not None
 
     def draw(self, context):
+        from .slice_vectors import vector_status
         s = context.object.sph_volume_slice
         for name in ("dataset", "mode", "field", "resolution", "colour_bar"):
             self.layout.prop(s, name)
+        try:
+            names, message = vector_status(context.object)
+        except (SPHVolumeError, OSError, ValueError) as exc:
+            names, message = [], str(exc)
+        col = self.layout.column()
+        row = col.row()
+        row.prop(s, "vectors")
+        row.enabled = bool(names)   # a file without vectors: nothing to choose
+        sub = col.column()
+        sub.enabled = bool(names) and s.vectors != "none"
+        for name in ("vector_field", "vector_spacing", "vector_colour", "vector_width"):
+            sub.prop(s, name)
+        if message:
+            col.label(text=message, icon="INFO" if not names else "ERROR")
 
 
 HANDLERS = ((bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
