@@ -3,6 +3,9 @@
                             engine) composited over a Cycles render of a tank
   docs/phantom_log_density.png  Phantom snapshot, log density (SPH Volume engine)
   docs/dam_break_baked.png  the dam-break frame baked to OpenVDB, lit by a sun in Cycles
+  docs/phantom_views.png    the Phantom snapshot as SPLASH draws it: a cross-section and a
+                            column-density projection, each with its colour bar, units and
+                            time; and a slice of the dam-break frame with its streamlines
 Run: bash tools/pictures.sh  (needs ../shared/data, written by those codes' own tools)."""
 import argparse
 import os
@@ -146,6 +149,78 @@ def dam_break_baked(out, width, height, samples):
         return render_png(scene, out / "dam_break_baked.png")
 
 
+#: The views figure: panels this many pixels tall, their maps this many wide.
+VIEW_ROWS, VIEW_COLS = 300, 170
+BAR_BACKGROUND = (0.02, 0.02, 0.025)
+
+
+def slice_panel(ds, mode, location, rotation, half_sides, vectors=None,
+                colour=(1.0, 0.55, 0.1, 1.0)):
+    """A slice plane of ``ds`` (world ``location``, ``rotation``, local half sides) as the
+    user makes one: its map in the dataset's colours, its vectors over it, its colour bar
+    (field, units, time) beside it. (rows, cols, 4) premultiplied linear, rows top-down."""
+    import bpy
+    import numpy as np
+    from sph_volume_render.gpu_shaders.overlay.colour_bar import render_colour_bar
+    from sph_volume_render.operators import overlay, slice_plane, slice_vectors
+    from sph_volume_render.sph_volume.views.colour_bar import over
+    plane = slice_plane.add_slice_plane(bpy.context, ds, mode)
+    plane.location, plane.rotation_euler = location, rotation
+    plane.scale = (*half_sides, 1.0)
+    if vectors:
+        s = plane.sph_volume_slice
+        s.vectors, s.vector_spacing, s.vector_width = vectors, 14.0, 1.2
+        s.vector_colour = colour
+    bpy.context.view_layer.update()
+    shape = (VIEW_ROWS, VIEW_COLS)
+    values, field, particles = slice_plane.slice_map(plane, shape)
+    tf = slice_plane.map_transfer(plane, values, field, particles)
+    image = slice_plane.map_preview(values, tf, (slice_vectors.vector_layer(plane, shape),))
+    layout, pixels = overlay.colour_bar(ds, tf, VIEW_ROWS - 16, field,
+                                        slice_plane.map_kind(plane))
+    bar = render_colour_bar(layout, pixels)[::-1]   # rows top-down
+    column = np.zeros((VIEW_ROWS, layout.width + 8, 4), np.float32)
+    top = (VIEW_ROWS - layout.height) // 2
+    column[top:top + layout.height, 4:4 + layout.width] = bar
+    background = np.ones_like(column)
+    background[..., :3] = BAR_BACKGROUND
+    return np.concatenate([image, over(column, background)], axis=1)
+
+
+def views(out):
+    """The README's views figure: the Phantom shock tube (its tube along the maps' rows, the
+    dense gas above) cut through z = 0 and projected along z, and a horizontal slice of the
+    dam-break frame with its streamlines (the Phantom file's velocities are all 0: t = 0)."""
+    import bpy
+    import numpy as np
+    from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context
+    from sph_volume_render.operators import api
+    from sph_volume_render.sph_volume.write.png import to_srgb8, write_png
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    ensure_gpu_context()   # the colour bars are drawn with gpu + blf into an offscreen
+    t0 = time.perf_counter()
+    gas = api.import_dataset(str(DATA / "phantom" / "adiabatic_00000.h5"))
+    s = gas.sph_volume
+    s.field, s.scaling, s.colormap = "density", "log", "fire"
+    s.auto_range, s.range_min, s.range_max = False, 0.05, 2.5   # shock: 0.125 | 1
+    half = (0.16, 0.16 * VIEW_ROWS / VIEW_COLS)   # y across, x along the rows (turned 90)
+    panels = [slice_panel(gas, mode, (0.0, 0.0, 0.0), (0.0, 0.0, np.pi / 2), half)
+              for mode in ("cross_section", "projection")]
+    path = DATA / "splishsplash" / "dam_break_frame_9_6859_particles.bgeo"
+    fluid = api.import_dataset(str(path), up_axis="Y")     # SPlisHSPlasH is Y-up
+    f = fluid.sph_volume
+    f.field, f.colormap, f.scaling = "speed", "ocean", "linear"   # SPLASH: speed, and vectors
+    f.auto_range, f.range_min, f.range_max = False, 0.0, 5.0
+    m = np.array(fluid.matrix_world)
+    centre = m[:3, 3]
+    panels.append(slice_panel(fluid, "cross_section", (centre[0], centre[1], 0.12),
+                              (0.0, 0.0, np.pi / 2), (0.45, 0.45 * VIEW_ROWS / VIEW_COLS),
+                              vectors="streamlines"))
+    image = np.concatenate(panels, axis=1)
+    write_png(out / "phantom_views.png", to_srgb8(image))
+    return out / "phantom_views.png", time.perf_counter() - t0
+
+
 def finish(scene, width, height, path):
     scene.render.resolution_x, scene.render.resolution_y = width, height
     scene.render.resolution_percentage = 100
@@ -168,7 +243,7 @@ def main():
     ap.add_argument("--height", type=int, default=360)
     ap.add_argument("--samples", type=int, default=32, help="Cycles samples of the tank")
     ap.add_argument("--out", default=str(ROOT / "docs"))
-    ap.add_argument("--only", nargs="+", choices=("tank", "phantom", "baked"),
+    ap.add_argument("--only", nargs="+", choices=("tank", "phantom", "baked", "views"),
                     help="make only these pictures")
     args = ap.parse_args()
     if not DATA.is_dir():
@@ -179,7 +254,8 @@ def main():
     ext.register()
     pictures = {"tank": lambda: dam_break(out, args.width, args.height, args.samples),
                 "phantom": lambda: phantom(out, args.width, args.height),
-                "baked": lambda: dam_break_baked(out, args.width, args.height, args.samples)}
+                "baked": lambda: dam_break_baked(out, args.width, args.height, args.samples),
+                "views": lambda: views(out)}
     for name in args.only or pictures:
         path, seconds = pictures[name]()
         print(f"{path} ({seconds:.1f} s)")
