@@ -213,10 +213,9 @@ def update_slice(plane, frame=None, force=False):
         return False
     values, field, particles = slice_map(plane, frame=frame)
     tf = map_transfer(plane, values, field, particles)
-    rgba = np.ones(values.shape + (4,), np.float32)
-    rgba[..., :3] = tf.lookup(tf.normalise(values))[..., :3]
+    rgba = map_preview(values, tf)[::-1]   # rows bottom-up: map row j at v = j
     image = plane_image(plane, *values.shape)
-    image.pixels.foreach_set(rgba.ravel())   # rows bottom-up: map row j at v = j
+    image.pixels.foreach_set(np.ascontiguousarray(rgba).ravel())
     image.update()
     _material(plane, image)
     _cache[plane.name] = key

@@ -154,19 +154,17 @@ _batches = deque(maxlen=16)   # kept past their draw: one freed while Vulkan sti
 _batch_of = {}                # plane name -> (key, batch)
 
 
-def draw_callback():
-    """POST_VIEW: every slice plane's vectors on it, depth-tested against the scene."""
-    from ..gpu_shaders.overlay.vectors import draw_lines, line_batch
+def draw_viewport_vectors(scene, eye):
+    """Every visible slice plane's vectors drawn on it into the bound framebuffer, with the
+    current (view) matrices, depth-tested against what is there; ``eye`` the viewer's world
+    point. Returns the names of the planes drawn."""
     import gpu
-    context = bpy.context
-    rv3d = context.region_data
-    if context.scene is None or rv3d is None:
-        return
-    eye = np.array(rv3d.view_matrix.inverted().translation)
+    from ..gpu_shaders.overlay.vectors import draw_lines, line_batch
     previous = gpu.state.depth_test_get()
     gpu.state.depth_test_set("LESS_EQUAL")
+    drawn = []
     try:
-        for name, lines, colour, width in viewport_lines(context.scene, eye):
+        for name, lines, colour, width in viewport_lines(scene, eye):
             # the points move with the plane's matrix (in the vectors' key) and with the
             # viewer's side of it (the lift of any point)
             key = (_cache[name][0], lines[0][0].tobytes() if lines else b"")
@@ -175,8 +173,18 @@ def draw_callback():
                 entry = _batch_of[name] = (key, line_batch(lines))
                 _batches.append(entry[1])
             draw_lines(entry[1], colour, width)
+            drawn.append(name)
     finally:
         gpu.state.depth_test_set(previous)
+    return drawn
+
+
+def draw_callback():
+    """POST_VIEW: the slice planes' vectors in this viewport region."""
+    context = bpy.context
+    rv3d = context.region_data
+    if context.scene is not None and rv3d is not None:
+        draw_viewport_vectors(context.scene, np.array(rv3d.view_matrix.inverted().translation))
 
 
 def register():

@@ -96,6 +96,8 @@ def test_exr_vector_layer_inks_the_arrows_of_the_plane_in_file_space(registered,
     assert far.mean() > 0.5 and alpha[far].max() == 0.0
     ink = alpha > 0   # premultiplied: the colour times its coverage
     np.testing.assert_allclose(rgb[ink], np.outer(alpha[ink], COLOUR[:3]), rtol=1e-6)
+    layout = draw_panel(plane)                     # the panel's vectors block, enabled
+    assert layout.rows[0].enabled and layout.rows[1].enabled and layout.labels == []
     png = decode_png(out["png"])[::-1]         # no colour bar on 40 rows: vectors over the map
     full = alpha == 1.0
     assert full.sum() > 50
@@ -182,3 +184,94 @@ def test_a_file_without_vectors_says_so(registered, cloud_file, tmp_path, monkey
     with pytest.raises(SPHVolumeError, match="vector_field: 'velocity' is not a vector .* "
                                              "vectors available: none"):
         api.render_slice_to_exr(plane, tmp_path / "x.exr", (16, 16))
+    layout = draw_panel(plane)                     # the block disabled, and why
+    assert layout.rows[0].props == ["vectors"] and layout.rows[0].enabled is False
+    assert layout.rows[1].enabled is False
+    assert layout.labels == [(slice_vectors.vector_status(plane)[1], "INFO")]
+
+
+class Layout:
+    """Records what a panel's draw() asks of its layout."""
+
+    def __init__(self):
+        self.props, self.rows, self.labels, self.enabled = [], [], [], True
+
+    def prop(self, data, name):
+        self.props.append(name)
+
+    def row(self):
+        self.rows.append(Layout())
+        return self.rows[-1]
+
+    column = row
+
+    def label(self, text, icon="NONE"):
+        self.labels.append((text, icon))
+
+
+def draw_panel(plane):
+    """The plane's SPH Slice panel drawn into a Layout: its vectors block is rows[0] (the
+    Vectors row) and rows[1] (the rest), under column()."""
+    from types import SimpleNamespace
+    top = Layout()
+    slice_plane.SPHVOLUME_PT_slice.draw(SimpleNamespace(layout=top),
+                                        SimpleNamespace(object=plane))
+    return top.rows[0]
+
+
+def draw_viewport(scene, plane, shape, depth):
+    """What the POST_VIEW handler draws, into an offscreen of the map's size, with the view
+    matrix the plane's inverse and a projection of its square [-1, 1]^2 onto the offscreen
+    (map pixel (x, y) is offscreen pixel (x, y)); depth cleared to ``depth``."""
+    import gpu
+    from mathutils import Matrix
+    from sph_volume_render.gpu_shaders.device.textures import read_pixels
+    rows, cols = shape
+    m = np.array(plane.matrix_world, dtype=np.float64)
+    projection = np.diag([1.0, 1.0, -0.1, 1.0])   # local z (the lift) into the depth range
+    eye = m[:3, 3] + 3.0 * m[:3, 2]
+    offscreen = gpu.types.GPUOffScreen(cols, rows, format="RGBA32F")
+    try:
+        with offscreen.bind():
+            fb = gpu.state.active_framebuffer_get()
+            fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=depth)
+            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+                gpu.matrix.load_matrix(Matrix(np.linalg.inv(m).tolist()))
+                gpu.matrix.load_projection_matrix(Matrix(projection.tolist()))
+                drawn = slice_vectors.draw_viewport_vectors(scene, eye)
+            return drawn, read_pixels(fb, cols, rows)   # rows bottom-up, as the map's
+    finally:
+        offscreen.free()
+
+
+def check_drawn_lines(scene, plane):
+    """The handler's offscreen holds the plane's arrows: the pixels on the middle half of
+    each shaft 4 px or longer inked (the GPU's line ends and sub-pixel segments are its
+    own), and nothing past a line's edge's ramp, as gpu_shaders' own test bounds them."""
+    lines, shape = slice_vectors.plane_vectors(plane)
+    drawn, image = draw_viewport(scene, plane, shape, depth=1.0)
+    assert drawn == [plane.name]
+    alpha = image[..., 3]
+    shafts = [line for line in lines if len(line) == 2 and np.linalg.norm(line[1] - line[0]) >= 4]
+    on = np.zeros(shape, bool)
+    y, x = np.mgrid[0:shape[0], 0:shape[1]] + 0.5
+    for a, b in shafts:
+        t = ((x - a[0]) * (b - a)[0] + (y - a[1]) * (b - a)[1]) / ((b - a) @ (b - a))
+        on |= (distance_to_segments(shape, [(a, b)]) <= 0.25) & (t > 0.25) & (t < 0.75)
+    assert len(shafts) >= 10 and alpha[on].min() >= 0.5   # measured 1.0 on 75 pixels
+    segments = [(line[k], line[k + 1]) for line in lines for k in range(len(line) - 1)]
+    assert alpha[distance_to_segments(shape, segments) >= WIDTH / 2 + 0.75].max() == 0.0
+    return shape
+
+
+def test_viewport_handler_draws_the_arrows_on_the_plane_depth_tested(registered, flow_file):
+    scene, obj, plane = vector_plane(flow_file)
+    plane.sph_volume_slice.resolution = 64
+    bpy.context.view_layer.update()
+    shape = check_drawn_lines(scene, plane)
+    assert shape == (48, 64)
+    plane.sph_volume_slice.vector_spacing = 7.0    # new arrows: the batch is made again
+    check_drawn_lines(scene, plane)
+    # depth-tested: a scene in front of the plane everywhere hides every line
+    _, hidden = draw_viewport(scene, plane, shape, depth=0.0)
+    assert hidden[..., 3].max() == 0.0
