@@ -438,7 +438,8 @@ class SPHVOLUME_PT_slice(bpy.types.Panel):
         col = self.layout.column()
         row = col.row()
         row.prop(s, "vectors")
-        row.enabled = bool(names)   # a file without vectors: nothing to choose
+        # a file without vectors: nothing to choose (but what is on can be turned off)
+        row.enabled = bool(names) or s.vectors != "none"
         sub = col.column()
         sub.enabled = bool(names) and s.vectors != "none"
         for name in ("vector_field", "vector_spacing", "vector_colour", "vector_width"):

@@ -173,6 +173,10 @@ def test_a_file_without_vectors_says_so(registered, cloud_file, tmp_path, monkey
     scene, obj = imported(cloud_file)              # density and temperature only
     plane = slice_plane.add_slice_plane(bpy.context, obj)
     plane.sph_volume_slice.resolution = 16
+    layout = draw_panel(plane)                     # nothing to choose, and why
+    assert layout.rows[0].props == ["vectors"] and layout.rows[0].enabled is False
+    assert layout.rows[1].enabled is False
+    assert layout.labels == [(slice_vectors.vector_status(plane)[1], "INFO")]
     plane.sph_volume_slice.vectors = "arrows"
     maps = slice_plane.computed["count"]
     slice_plane.on_depsgraph_update(scene)         # the map is made, the vectors are not
@@ -184,10 +188,8 @@ def test_a_file_without_vectors_says_so(registered, cloud_file, tmp_path, monkey
     with pytest.raises(SPHVolumeError, match="vector_field: 'velocity' is not a vector .* "
                                              "vectors available: none"):
         api.render_slice_to_exr(plane, tmp_path / "x.exr", (16, 16))
-    layout = draw_panel(plane)                     # the block disabled, and why
-    assert layout.rows[0].props == ["vectors"] and layout.rows[0].enabled is False
-    assert layout.rows[1].enabled is False
-    assert layout.labels == [(slice_vectors.vector_status(plane)[1], "INFO")]
+    layout = draw_panel(plane)                     # on (set before): it can be turned off
+    assert layout.rows[0].enabled is True and layout.rows[1].enabled is False
 
 
 class Layout:
