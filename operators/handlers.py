@@ -46,16 +46,26 @@ HANDLERS = ((bpy.app.handlers.frame_change_post, on_frame_change),
             (bpy.app.handlers.render_init, on_render_init))
 
 
-def register():
-    for handlers, func in HANDLERS:
+def add_handlers(pairs):
+    """Append each (handler list, function) of ``pairs`` once (a reload must not add twice)."""
+    for handlers, func in pairs:
         if func not in handlers:
             handlers.append(func)
 
 
-def unregister():
-    for handlers, func in HANDLERS:
+def remove_handlers(pairs):
+    """Take every copy of each (handler list, function) of ``pairs`` out."""
+    for handlers, func in pairs:
         while func in handlers:
             handlers.remove(func)
+
+
+def register():
+    add_handlers(HANDLERS)
+
+
+def unregister():
+    remove_handlers(HANDLERS)
 
 
 CLASSES = ()

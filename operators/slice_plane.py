@@ -23,6 +23,7 @@ from ..sph_volume.write.exr import write_channels
 from ..sph_volume.write.png import to_srgb8, write_png
 from .api import render_settings
 from .datasets import dataset_particles, file_particles, object_motion, similarity_parts
+from .handlers import add_handlers, remove_handlers
 
 MODES = (("cross_section", "Cross-Section", "The SPH field on the plane"),
          ("projection", "Projection", "The field integrated along the plane's normal, "
@@ -454,15 +455,11 @@ HANDLERS = ((bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
 
 def register():
     bpy.types.Object.sph_volume_slice = PointerProperty(type=SPHVolumeSlice)
-    for handlers, func in HANDLERS:
-        if func not in handlers:
-            handlers.append(func)
+    add_handlers(HANDLERS)
 
 
 def unregister():
-    for handlers, func in HANDLERS:
-        while func in handlers:
-            handlers.remove(func)
+    remove_handlers(HANDLERS)
     if bpy.app.timers.is_registered(_deferred):
         bpy.app.timers.unregister(_deferred)
     del bpy.types.Object.sph_volume_slice
