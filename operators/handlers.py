@@ -60,6 +60,26 @@ def remove_handlers(pairs):
             handlers.remove(func)
 
 
+class DrawHandler:
+    """A 3D-viewport draw callback at ``stage`` ("POST_VIEW", "POST_PIXEL"), added at most
+    once and removed again (``handle``: Blender's, None while not added)."""
+
+    def __init__(self, callback, stage):
+        self.callback, self.stage, self.handle = callback, stage, None
+
+    def add(self):
+        """Add the callback to every 3D viewport's window region (once)."""
+        if self.handle is None:
+            self.handle = bpy.types.SpaceView3D.draw_handler_add(self.callback, (), "WINDOW",
+                                                                 self.stage)
+
+    def remove(self):
+        """Take it out again (nothing if it was not added)."""
+        if self.handle is not None:
+            bpy.types.SpaceView3D.draw_handler_remove(self.handle, "WINDOW")
+            self.handle = None
+
+
 def register():
     add_handlers(HANDLERS)
 

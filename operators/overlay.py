@@ -13,6 +13,7 @@ from ..sph_volume.views.units import field_units, time_label
 from . import slice_plane
 from .api import render_settings
 from .datasets import file_particles
+from .handlers import DrawHandler
 
 FONT_SIZE = 12
 #: The bar's overlay is this fraction of the image's height (at least MIN_HEIGHT pixels).
@@ -67,7 +68,6 @@ def preview_rgba(rgba, layer):
 
 # -- the viewport --------------------------------------------------------------------------
 
-_handle = None
 _bars = {}   # object name -> (key, (layout, pixels))
 
 
@@ -139,18 +139,16 @@ def draw_callback():
         draw_viewport_bars(context.scene, context.region.width, context.region.height)
 
 
+#: the draw callback in every 3D viewport, while the add-on is registered
+drawing = DrawHandler(draw_callback, "POST_PIXEL")
+
+
 def register():
-    global _handle
-    if _handle is None:
-        _handle = bpy.types.SpaceView3D.draw_handler_add(draw_callback, (), "WINDOW",
-                                                         "POST_PIXEL")
+    drawing.add()
 
 
 def unregister():
-    global _handle
-    if _handle is not None:
-        bpy.types.SpaceView3D.draw_handler_remove(_handle, "WINDOW")
-        _handle = None
+    drawing.remove()
     _bars.clear()
 
 

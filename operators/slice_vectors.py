@@ -17,6 +17,7 @@ from ..sph_volume.views.vectors import (arrows, draw_segments, pixel_to_world, s
                                         vector_fields)
 from . import slice_plane
 from .datasets import file_particles
+from .handlers import DrawHandler
 
 #: Viewport lines float this fraction of the plane's half side off it, on the viewer's
 #: side: lines exactly on the plane's triangles would z-fight with its texture.
@@ -148,7 +149,6 @@ def vector_layer(plane, shape=None, frame=None):
 
 # -- the viewport handler ------------------------------------------------------------------
 
-_handle = None
 _batches = deque(maxlen=16)   # kept past their draw: one freed while Vulkan still has it
                               # queued crashes Blender (as the colour bar's textures)
 _batch_of = {}                # plane name -> (key, batch)
@@ -187,18 +187,16 @@ def draw_callback():
         draw_viewport_vectors(context.scene, np.array(rv3d.view_matrix.inverted().translation))
 
 
+#: the draw callback in every 3D viewport, while the add-on is registered
+drawing = DrawHandler(draw_callback, "POST_VIEW")
+
+
 def register():
-    global _handle
-    if _handle is None:
-        _handle = bpy.types.SpaceView3D.draw_handler_add(draw_callback, (), "WINDOW",
-                                                         "POST_VIEW")
+    drawing.add()
 
 
 def unregister():
-    global _handle
-    if _handle is not None:
-        bpy.types.SpaceView3D.draw_handler_remove(_handle, "WINDOW")
-        _handle = None
+    drawing.remove()
     _cache.clear()
     errors.clear()
     _batch_of.clear()

@@ -24,6 +24,7 @@ from ..gpu_shaders.device.textures import array_texture, unit_quad
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.frustum.viewport import Refinement, camera_from_matrices, scaled_size, view_key
 from .api import camera_in_file_space, dataset_hierarchy, render_settings
+from .handlers import DrawHandler
 from .datasets import (dataset_particles, file_particles, object_motion, particles_source,
                        similarity_parts)
 
@@ -214,7 +215,6 @@ def draw_volume(particles, view_matrix, projection_matrix, width, height, settin
 
 # -- the draw handler ------------------------------------------------------------------
 
-_handle = None
 _caches = {}       # (region pointer, object name) -> VolumeCache
 _refinement = {}   # region pointer -> Refinement
 _world = {}        # object name -> (file Particles, motion bytes, world Particles)
@@ -283,18 +283,16 @@ def clear_caches():
     _world.clear()
 
 
+#: the draw callback in every 3D viewport, while the add-on is registered
+drawing = DrawHandler(draw_callback, "POST_VIEW")
+
+
 def register():
-    global _handle
-    if _handle is None:
-        _handle = bpy.types.SpaceView3D.draw_handler_add(draw_callback, (), "WINDOW",
-                                                         "POST_VIEW")
+    drawing.add()
 
 
 def unregister():
-    global _handle
-    if _handle is not None:
-        bpy.types.SpaceView3D.draw_handler_remove(_handle, "WINDOW")
-        _handle = None
+    drawing.remove()
     if bpy.app.timers.is_registered(_tag_viewports):
         bpy.app.timers.unregister(_tag_viewports)
     clear_caches()

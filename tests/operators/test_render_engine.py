@@ -238,12 +238,12 @@ def test_register_unregister_leaves_nothing_behind():
     lens = bpy.types.DATA_PT_lens
     for _ in range(2):
         ext.register()
-        assert _engine_available() and viewport._handle is not None
+        assert _engine_available() and viewport.drawing.handle is not None
         assert handlers.on_frame_change in bpy.app.handlers.frame_change_post
         assert "SPH_VOLUME" in lens.COMPAT_ENGINES
         assert hasattr(bpy.types, "SPH_VOLUME_OT_render_animation")
         ext.unregister()
-        assert not _engine_available() and viewport._handle is None
+        assert not _engine_available() and viewport.drawing.handle is None
         assert list(bpy.app.handlers.frame_change_post) == before_frame
         assert "SPH_VOLUME" not in lens.COMPAT_ENGINES
         assert not hasattr(bpy.types, "SPH_VOLUME_OT_render_animation")
