@@ -24,16 +24,20 @@ VIEW_MARGIN = 0.25
 
 @dataclass(frozen=True)
 class VoxelBox:
-    """``shape`` = (nx, ny, nz) voxels of side ``voxel`` from index ``first`` (i, j, k)."""
+    """``shape`` = (nx, ny, nz) voxels of side ``voxel`` from index ``first`` (i, j, k);
+    index (i, j, k) centred at (i, j, k) x voxel + ``shift`` (the same on each axis: the
+    coarser cascades' lattices are shifted so that their voxels nest in the finest's,
+    sph_volume/write/cascades.py)."""
 
     first: tuple[int, int, int]
     shape: tuple[int, int, int]
     voxel: float
+    shift: float = 0.0
 
     @property
     def lo(self) -> np.ndarray:
         """World corner of the first voxel (its lower faces)."""
-        return (np.asarray(self.first, np.float64) - 0.5) * self.voxel
+        return (np.asarray(self.first, np.float64) - 0.5) * self.voxel + self.shift
 
     @property
     def hi(self) -> np.ndarray:
@@ -47,16 +51,18 @@ class VoxelBox:
 
     def centres(self, axis: int) -> np.ndarray:
         """World coordinates of the voxel centres along ``axis`` (0, 1, 2)."""
-        return (self.first[axis] + np.arange(self.shape[axis])) * self.voxel
+        return (self.first[axis] + np.arange(self.shape[axis])) * self.voxel + self.shift
 
 
-def voxel_box(lo, hi, voxel: float, max_voxels: int = MAX_VOXELS) -> VoxelBox:
-    """The smallest box of whole voxels (on the world lattice of ``voxel``) that holds the
-    world box [lo, hi]; a clear error when it would hold more than ``max_voxels``."""
+def voxel_box(lo, hi, voxel: float, max_voxels: int = MAX_VOXELS,
+              shift: float = 0.0) -> VoxelBox:
+    """The smallest box of whole voxels (on the world lattice of ``voxel``, moved by
+    ``shift``) that holds the world box [lo, hi]; a clear error when it would hold more
+    than ``max_voxels``."""
     voxel = float(voxel)
     if not (np.isfinite(voxel) and voxel > 0.0):
         raise SPHVolumeError(f"voxel size must be a positive number, got {voxel}")
-    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    lo, hi = np.asarray(lo, np.float64) - shift, np.asarray(hi, np.float64) - shift
     first = np.floor(lo / voxel + 0.5).astype(np.int64)
     stop = np.ceil(hi / voxel + 0.5).astype(np.int64)
     shape = np.maximum(stop - first, 1)
@@ -66,7 +72,8 @@ def voxel_box(lo, hi, voxel: float, max_voxels: int = MAX_VOXELS) -> VoxelBox:
             f"a bake at voxel size {voxel:g} would hold {count:,} voxels "
             f"({' x '.join(str(int(n)) for n in shape)}), over the limit of {max_voxels:,}: "
             "choose a larger voxel size")
-    return VoxelBox(tuple(int(v) for v in first), tuple(int(v) for v in shape), voxel)
+    return VoxelBox(tuple(int(v) for v in first), tuple(int(v) for v in shape), voxel,
+                    float(shift))
 
 
 def default_voxel_size(lo, hi, nearest_pixel: float | None = None,
