@@ -18,6 +18,8 @@ import numpy as np
 from ..gpu_shaders.bake import voxel_averages
 from ..sph_volume.errors import SPHVolumeError
 from ..sph_volume.kernels import get_kernel
+from ..sph_volume.write.cascades import (Cascade, DepthRule, cascade_boxes, cascade_count,
+                                          fit_voxel, grid_name, plan_cascades)
 from ..sph_volume.write.voxel_box import (VoxelBox, camera_view, default_voxel_size,
                                            voxel_box)
 from .datasets import dataset_particles, open_series
@@ -75,19 +77,20 @@ def file_for_frame(filepath: str, frame: int, many: bool) -> str:
 
 def bake_box(particles, kernel: str, voxel_size: Optional[float],
              view: Optional[tuple] = None) -> VoxelBox:
-    """The world box of whole voxels a bake fills: every particle's support, or with the
-    scene camera's ``view`` (voxel_box.camera_view) the part of the data it sees plus a
+    """The world box of whole voxels a one-grid bake fills: every particle's support, or
+    with the scene camera's ``view`` (scene_view) the part of the data it sees plus a
     margin; voxels of ``voxel_size``, else about a pixel at the nearest visible support."""
     support = get_kernel(kernel).support
     lo, hi = particles.bounds(support)
     pixel = None
     if view is not None:
-        lo, hi, pixel = view
+        lo, hi, pixel = view[:3]
     return voxel_box(lo, hi, voxel_size or default_voxel_size(lo, hi, pixel))
 
 
 def scene_view(scene: bpy.types.Scene, particles, kernel: str) -> Optional[tuple]:
-    """voxel_box.camera_view for the scene camera at the scene's resolution, or None
+    """(lo, hi, pixel) of voxel_box.camera_view for the scene camera at the scene's
+    resolution and its cascades' DepthRule (None for an orthographic camera), or None
     without a camera or with nothing in its view."""
     from .api import camera_from_scene, scene_resolution
     if scene.camera is None:
@@ -95,13 +98,33 @@ def scene_view(scene: bpy.types.Scene, particles, kernel: str) -> Optional[tuple
     width, height = scene_resolution(scene)
     camera = camera_from_scene(scene, width, height)
     radii = get_kernel(kernel).support * particles.smoothing_length
-    return camera_view(camera, particles.positions, radii, height)
+    view = camera_view(camera, particles.positions, radii, height)
+    return None if view is None else (*view, DepthRule.of_camera(camera, view[2], height))
+
+
+def cascade_voxel(view: tuple, voxel_size: Optional[float]) -> float:
+    """The finest cascade's voxel: ``voxel_size``, else a pixel at the nearest visible
+    support, made coarser until all cascades fit cascades.CASCADE_VOXELS."""
+    lo, hi, pixel, rule = view
+    return voxel_size or fit_voxel(lo, hi, pixel, rule)
+
+
+def bake_cascades(particles, kernel: str, voxel_size: Optional[float],
+                  view: Optional[tuple], cascades: bool) -> list[Cascade]:
+    """The grids a bake fills: with ``cascades`` and a camera ``view``, the camera's
+    cascades from finest voxels ``voxel_size`` (cascade_voxel's without one), else one
+    grid over bake_box."""
+    if not cascades or view is None:
+        box = bake_box(particles, kernel, voxel_size, view)
+        return [Cascade(0, box, None)]
+    return plan_cascades(view[0], view[1], cascade_voxel(view, voxel_size), view[3])
 
 
 def field_grids(particles, box: VoxelBox, fields: Sequence[str], kernel: str,
-                normalise: bool) -> dict[str, np.ndarray]:
+                normalise: bool, owned: Optional[np.ndarray] = None) -> dict[str, np.ndarray]:
     """Each asked scalar field averaged over the voxels, and ``velocity`` (nx, ny, nz, 3),
-    the kernel-weighted mean velocity, where the particles carry vx, vy, vz."""
+    the kernel-weighted mean velocity, where the particles carry vx, vy, vz; 0 outside
+    ``owned`` (a cascade's own voxels: the others belong to another cascade)."""
     grids = {}
     for name in fields:
         particles.scalar(name)    # a clear error naming the field when the file lacks it
@@ -110,7 +133,23 @@ def field_grids(particles, box: VoxelBox, fields: Sequence[str], kernel: str,
     if all(c in particles.fields for c in VELOCITY):
         grids["velocity"] = np.stack([voxel_averages(particles, box, c, kernel,
                                                      normalise=True) for c in VELOCITY], -1)
+    if owned is not None:
+        for values in grids.values():
+            values[~owned] = 0.0
     return grids
+
+
+def cascade_grids(particles, plan: Sequence[Cascade], fields: Sequence[str], kernel: str,
+                  normalise: bool) -> tuple[dict, dict]:
+    """({grid name: values}, {grid name: box}) of every cascade (cascades.grid_name),
+    the finest first."""
+    grids, boxes = {}, {}
+    for c in plan:
+        for name, values in field_grids(particles, c.box, fields, kernel, normalise,
+                                        c.owned).items():
+            grids[grid_name(name, c.index)] = values
+            boxes[grid_name(name, c.index)] = c.box
+    return grids, boxes
 
 
 def blender_cell_offset() -> float:
@@ -119,6 +158,15 @@ def blender_cell_offset() -> float:
     4.5 (measured; 5.0-5.2 taken as 5.3). Measured by the bake in Cycles against our column
     density, tests/operators/test_bake_cycles.py."""
     return 0.5 if bpy.app.version < (5, 0, 0) else 0.0
+
+
+def grid_translation(box: VoxelBox, voxel0: float) -> float:
+    """The world translation (each axis) of ``box``'s grid in the file: its lattice's
+    shift, less what this Blender's cell offset puts beyond the finest grid's, which the
+    Volume object makes up (show_volume): one object cannot make up a half voxel of each
+    cascade's size, so Blender 4.5's files carry the difference (0 for the finest grid:
+    a one-grid file stays standard)."""
+    return box.shift - blender_cell_offset() * (box.voxel - voxel0)
 
 
 def sparse_cut(values: np.ndarray, cut: float, dropped: float = DROPPED_SUM) -> float:
@@ -134,20 +182,27 @@ def sparse_cut(values: np.ndarray, cut: float, dropped: float = DROPPED_SUM) -> 
 
 
 def write_vdb(path: str, grids: dict[str, np.ndarray], box: VoxelBox,
-              tolerance: float = DEFAULT_TOLERANCE) -> None:
+              tolerance: float = DEFAULT_TOLERANCE, boxes: Optional[dict] = None) -> None:
     """One .vdb of float grids (and a vec3 ``velocity``), voxel (i, j, k) of each array at
-    index box.first + (i, j, k), centred at world index x voxel (OpenVDB's convention). Written to a
-    temporary name in the same folder, then renamed: never a partial file at ``path``."""
+    index box.first + (i, j, k), centred at world index x voxel + grid_translation
+    (OpenVDB's convention); ``boxes``: a grid's own box instead of ``box`` (cascades).
+    Written to a temporary name in the same folder, then renamed: never a partial file
+    at ``path``."""
     vdb = openvdb_module()
+    boxes = boxes or {}
+    voxel0 = min([box.voxel] + [b.voxel for b in boxes.values()])
     out = []
     for name, values in grids.items():
+        grid_box = boxes.get(name, box)
         grid = vdb.Vec3SGrid() if values.ndim == 4 else vdb.FloatGrid()
         grid.name = name
         peak = float(np.abs(values).max()) if values.size else 0.0
         cut = sparse_cut(values, tolerance * peak) if values.ndim == 3 else tolerance * peak
-        grid.copyFromArray(np.ascontiguousarray(values, np.float32), ijk=box.first,
+        grid.copyFromArray(np.ascontiguousarray(values, np.float32), ijk=grid_box.first,
                            tolerance=(cut, cut, cut) if values.ndim == 4 else cut)
-        grid.transform = vdb.createLinearTransform(voxelSize=box.voxel)
+        matrix = np.diag([grid_box.voxel] * 3 + [1.0])
+        matrix[3, :3] = grid_translation(grid_box, voxel0)   # (OpenVDB: row vectors)
+        grid.transform = vdb.createLinearTransform(matrix.tolist())
         grid.gridClass = vdb.GridClass.FOG_VOLUME if values.ndim == 3 else grid.gridClass
         out.append(grid)
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
@@ -165,17 +220,21 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
                       fields: Sequence[str] = ("density",),
                       frames: Optional[Sequence[int]] = None,
                       skip_existing: bool = True,
-                      sequence: Optional[bool] = None) -> Iterator[dict]:
+                      sequence: Optional[bool] = None,
+                      cascades: Optional[bool] = None) -> Iterator[dict]:
     """Bake one frame at a time; yields {'frame', 'file', 'skipped', 'voxel_size', 'shape',
-    'active'} after each (stop between two: every yielded file is whole). ``sequence``:
-    name the files as a sequence's (file_for_frame); None: when there is more than one."""
+    'grids', 'cascades'} after each (stop between two: every yielded file is whole).
+    ``sequence``: name the files as a sequence's (file_for_frame); None: when there is
+    more than one. ``cascades``: the camera's cascades (bake_cascades); None: without a
+    voxel size."""
     todo = bake_frames(obj, scene, frames)
     many = len(todo) > 1 if sequence is None else bool(sequence)
+    cascades = voxel_size is None if cascades is None else bool(cascades)
     original = scene.frame_current
     try:
-        from_camera = voxel_size is None   # the view decides the box and the voxels
-        if from_camera:   # one voxel size for the whole sequence (the first step's)
-            voxel_size = sequence_voxel_size(obj, scene, todo[0])
+        from_camera = voxel_size is None or cascades   # the view decides the box
+        if voxel_size is None:   # one voxel size for the whole sequence (the first step's)
+            voxel_size = sequence_voxel_size(obj, scene, todo[0], cascades)
         for frame in todo:
             path = file_for_frame(filepath, frame, many)
             if skip_existing and os.path.exists(path):
@@ -185,47 +244,65 @@ def iter_bake_openvdb(filepath: str, obj: bpy.types.Object, scene: bpy.types.Sce
                 scene.frame_set(frame)
             particles = dataset_particles(obj, frame)
             s = obj.sph_volume
-            box = bake_box(particles, s.kernel, voxel_size,
-                           scene_view(scene, particles, s.kernel) if from_camera else None)
-            grids = field_grids(particles, box, fields, s.kernel, s.normalise)
-            write_vdb(path, grids, box)
-            yield {"frame": frame, "file": path, "skipped": False, "voxel_size": box.voxel,
-                   "shape": box.shape, "grids": sorted(grids)}
+            view = scene_view(scene, particles, s.kernel) if from_camera else None
+            plan = bake_cascades(particles, s.kernel, voxel_size, view, cascades)
+            grids, boxes = cascade_grids(particles, plan, fields, s.kernel, s.normalise)
+            write_vdb(path, grids, plan[0].box, boxes=boxes)
+            yield {"frame": frame, "file": path, "skipped": False,
+                   "voxel_size": plan[0].box.voxel, "shape": plan[0].box.shape,
+                   "grids": sorted(grids), "cascades": cascade_info(plan, fields)}
     finally:
         if scene.frame_current != original:
             scene.frame_set(original)
 
 
-def sequence_voxel_size(obj: bpy.types.Object, scene: bpy.types.Scene, frame: int) -> float:
-    """The automatic voxel size at ``frame`` (the whole sequence is baked with it, so every
-    file's voxels line up and one Volume object places them all)."""
+def cascade_info(plan: Sequence[Cascade], fields: Sequence[str]) -> list[dict]:
+    """What a caller learns of each cascade: its first field's grid, voxel size, shape
+    and owned voxels."""
+    return [{"grid": grid_name(fields[0], c.index), "voxel_size": c.box.voxel,
+             "shape": c.box.shape,
+             "owned": c.box.voxels if c.owned is None else int(c.owned.sum())} for c in plan]
+
+
+def sequence_voxel_size(obj: bpy.types.Object, scene: bpy.types.Scene, frame: int,
+                        cascades: bool = False) -> float:
+    """The automatic (finest) voxel size at ``frame`` (the whole sequence is baked with
+    it, so every file's voxels line up and one Volume object places them all)."""
     if scene.frame_current != frame:
         scene.frame_set(frame)
     particles = dataset_particles(obj, frame)
-    return bake_box(particles, obj.sph_volume.kernel, None,
-                    scene_view(scene, particles, obj.sph_volume.kernel)).voxel
+    kernel = obj.sph_volume.kernel
+    view = scene_view(scene, particles, kernel)
+    return bake_cascades(particles, kernel, None, view, cascades)[0].box.voxel \
+        if not cascades or view is None else cascade_voxel(view, None)
 
 
 def file_voxel_size(path: str) -> float:
-    """The voxel size of a baked file's first grid (its metadata only)."""
+    """The voxel size of a baked file's finest grid (its metadata only)."""
     grids = openvdb_module().readAllGridMetadata(path)
-    return float(grids[0].transform.voxelSize()[0])
+    return min(float(g.transform.voxelSize()[0]) for g in grids)
+
+
+def file_grid_names(path: str) -> list[str]:
+    """The grid names of a baked file (its metadata only)."""
+    return [g.name for g in openvdb_module().readAllGridMetadata(path)]
 
 
 def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
                  scene: Optional[bpy.types.Scene] = None, voxel_size: Optional[float] = None,
                  fields: Sequence[str] = ("density",), frames: Optional[Sequence[int]] = None,
                  skip_existing: bool = True, volume_object: bool = True,
-                 sequence: Optional[bool] = None) -> dict:
+                 sequence: Optional[bool] = None, cascades: Optional[bool] = None) -> dict:
     """Bake ``obj``'s SPH field to OpenVDB and show it in the scene.
 
     Parameters
     ----------
     filepath : the .vdb path (a sequence gets ``<stem>_<frame>.vdb`` beside it).
     obj : the dataset object (default: the active one, or the scene's only dataset).
-    voxel_size : world units; None: the part of the data the scene camera sees (plus a
-        margin for shadows) at about a pixel of its nearest visible particle, coarse enough
-        for at most 256^3 voxels (the whole data, without a camera).
+    voxel_size : world units (the finest cascade's with ``cascades``); None: the part of
+        the data the scene camera sees (plus a margin for shadows) at about a pixel of its
+        nearest visible particle, coarse enough for at most 256^3 voxels in all (the whole
+        data in one grid, without a camera).
     fields : scalar fields, one float grid each (a vec3 ``velocity`` comes with vx, vy, vz).
     frames : scene frames (default: every step of a series, else the current frame).
     skip_existing : keep files already written (resumes an interrupted bake).
@@ -233,24 +310,30 @@ def bake_openvdb(filepath: str, obj: Optional[bpy.types.Object] = None,
     sequence : name the files ``<stem>_<frame>.vdb`` (True) or ``filepath`` itself (False);
         None: a sequence when there is more than one frame. A farm task baking one step of
         a series says True, so its file is the one the whole series' bake writes.
+    cascades : voxels coarser with distance from a perspective camera, v_0 2^k, each
+        cascade's grids (density, density_1, ...) active only in its own voxels
+        (sph_volume/write/cascades.py); None: on without a voxel size. One grid without
+        a camera or with an orthographic one.
 
     Returns
     -------
-    dict with ``files``, ``written``, ``skipped``, ``voxel_size``, ``shape`` and
-    ``volume`` (the Volume object, or None).
+    dict with ``files``, ``written``, ``skipped``, ``voxel_size`` and ``shape`` (the
+    finest grid's), ``cascades`` ([{grid, voxel_size, shape, owned}] of the first file
+    written) and ``volume`` (the Volume object, or None).
     """
     from .api import find_dataset
     scene = scene or bpy.context.scene
     obj = find_dataset(scene, obj)
     info = list(iter_bake_openvdb(filepath, obj, scene, voxel_size, fields, frames,
-                                  skip_existing, sequence))
+                                  skip_existing, sequence, cascades))
     done = [i for i in info if not i["skipped"]]
     volume = show_volume(obj, scene, [i["file"] for i in info], [i["frame"] for i in info]) \
         if volume_object else None
     return {"files": [i["file"] for i in info], "written": [i["file"] for i in done],
             "skipped": [i["file"] for i in info if i["skipped"]],
             "voxel_size": done[0]["voxel_size"] if done else None,
-            "shape": done[0]["shape"] if done else None, "volume": volume}
+            "shape": done[0]["shape"] if done else None,
+            "cascades": done[0]["cascades"] if done else None, "volume": volume}
 
 
 def baked_volume(obj: bpy.types.Object, scene: bpy.types.Scene) -> Optional[bpy.types.Object]:
@@ -283,7 +366,8 @@ def show_volume(obj: bpy.types.Object, scene: bpy.types.Scene, files: Sequence[s
         link_held_frames(files, frames)
     volume.grids.load()
     from .volume_material import volume_material
-    material = volume_material(obj, scene, vol_obj.name)
+    count = max(cascade_count(obj.sph_volume.field, file_grid_names(f)) for f in set(files))
+    material = volume_material(obj, scene, vol_obj.name, count)
     if volume.materials:
         volume.materials[0] = material
     else:
@@ -309,9 +393,17 @@ def link_held_frames(files: Sequence[str], frames: Sequence[int]) -> None:
 
 
 def estimate(obj: bpy.types.Object, scene: bpy.types.Scene,
-             voxel_size: Optional[float] = None) -> tuple[VoxelBox, float]:
-    """(box, MiB of one dense float grid) a bake of the current frame would make."""
+             voxel_size: Optional[float] = None,
+             cascades: Optional[bool] = None) -> tuple[list[VoxelBox], float]:
+    """(boxes, MiB of their dense float grids) a bake of the current frame would make:
+    one per cascade (cascades.cascade_boxes: no voxel looked at)."""
     particles = dataset_particles(obj)
-    box = bake_box(particles, obj.sph_volume.kernel, voxel_size,
-                   None if voxel_size else scene_view(scene, particles, obj.sph_volume.kernel))
-    return box, box.voxels * 4 / 2 ** 20
+    kernel = obj.sph_volume.kernel
+    cascades = voxel_size is None if cascades is None else cascades
+    view = scene_view(scene, particles, kernel) if voxel_size is None or cascades else None
+    if cascades and view is not None:
+        boxes = [b for _, b in cascade_boxes(view[0], view[1],
+                                             cascade_voxel(view, voxel_size), view[3])]
+    else:
+        boxes = [bake_box(particles, kernel, voxel_size, view)]
+    return boxes, sum(b.voxels for b in boxes) * 4 / 2 ** 20

@@ -37,7 +37,8 @@ class SPHVOLUME_OT_bake_openvdb(bpy.types.Operator):
         s = context.scene.sph_volume
         return dict(filepath=s.vdb_output, obj=_dataset(context), scene=context.scene,
                     voxel_size=s.vdb_voxel_size or None, fields=_fields(context.scene),
-                    skip_existing=self.skip_existing)
+                    skip_existing=self.skip_existing,
+                    cascades=s.vdb_cascades and not s.vdb_voxel_size)
 
     def execute(self, context):
         try:

@@ -28,15 +28,24 @@ def _memo(context, what, make, *extra):
 
 
 def bake_estimate(context):
-    """"Bake: nx x ny x nz voxels of 0.02, 120 MiB" for the current frame (or why not)."""
-    return _memo(context, "bake", _estimate_line, context.scene.sph_volume.vdb_voxel_size)
+    """"Bake: nx x ny x nz voxels of 0.02, 120 MiB" for the current frame (or why not);
+    with camera cascades "Bake: 4 cascades, 12.3M voxels of 0.01 to 0.08, 47 MiB"."""
+    s = context.scene.sph_volume
+    return _memo(context, "bake", _estimate_line, (s.vdb_voxel_size, s.vdb_cascades))
 
 
 def _estimate_line(obj, scene):
+    s = scene.sph_volume
     try:
-        box, mib = estimate(obj, scene, scene.sph_volume.vdb_voxel_size or None)
+        boxes, mib = estimate(obj, scene, s.vdb_voxel_size or None,
+                              s.vdb_cascades and not s.vdb_voxel_size)
     except (SPHVolumeError, OSError, ValueError) as exc:
         return f"Bake: {exc}"
+    if len(boxes) > 1:
+        voxels = sum(b.voxels for b in boxes)
+        return (f"Bake: {len(boxes)} cascades, {voxels / 1e6:,.1f}M voxels of "
+                f"{boxes[0].voxel:.3g} to {boxes[-1].voxel:.3g}, {mib:,.0f} MiB dense grids")
+    box = boxes[0]
     shape = " x ".join(str(n) for n in box.shape)
     return f"Bake: {shape} voxels of {box.voxel:.3g}, {mib:,.0f} MiB a dense grid"
 
@@ -137,6 +146,9 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.separator()
         col.prop(scene, "vdb_output")
         col.prop(scene, "vdb_voxel_size")
+        sub = col.row()
+        sub.enabled = not scene.vdb_voxel_size
+        sub.prop(scene, "vdb_cascades")
         col.prop(scene, "vdb_fields")
         col.label(text=bake_estimate(context), icon="INFO")
         col.operator("sph_volume.bake_openvdb", icon="VOLUME_DATA")

@@ -187,6 +187,12 @@ class SPHVolumeScene(bpy.types.PropertyGroup):
         description="Voxel side of the bake in world units. 0 = about a pixel at the "
                     "nearest particle the scene camera sees, never more than 256^3 voxels. "
                     "Halving it gives 8x the voxels, memory and bake time")
+    vdb_cascades: BoolProperty(
+        name="Camera Cascades", default=True,
+        description="With no voxel size: voxels coarser with distance from the camera "
+                    "(twice the size each time the depth doubles, up to 6 grids, each "
+                    "active only in its own part of space), about a pixel everywhere; off "
+                    "= one grid of the nearest pixel's size")
     vdb_fields: StringProperty(
         name="Fields", default="density",
         description="Scalar fields to bake, comma-separated, one grid each (velocity comes "

@@ -10,6 +10,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from ..sph_volume.write.cascades import grid_name
 from .datasets import dataset_particles
 
 #: Stops of the Color Ramp taken from the transfer function's table (Blender allows 32).
@@ -67,10 +68,28 @@ def _ramp(tree, tf, location):
     return node
 
 
+def field_sum(tree, field: str, cascades: int, location):
+    """The socket of ``field`` summed over the cascades' grids (field, field_1, ...: each
+    is 0 outside its own voxels, so the sum is the one field at every point)."""
+    value = None
+    for k in range(cascades):
+        attribute = tree.nodes.new("ShaderNodeAttribute")
+        attribute.attribute_name = grid_name(field, k)
+        attribute.location = (location[0] - 200, location[1] - 180 * k)
+        if value is None:
+            value = attribute.outputs["Fac"]
+            continue
+        add = _math(tree, "ADD", (location[0], location[1] - 180 * k))
+        tree.links.new(value, add.inputs[0])
+        tree.links.new(attribute.outputs["Fac"], add.inputs[1])
+        value = add.outputs[0]
+    return value
+
+
 def volume_material(obj: bpy.types.Object, scene: bpy.types.Scene,
-                    name: str) -> bpy.types.Material:
+                    name: str, cascades: int = 1) -> bpy.types.Material:
     """A material (made or rebuilt) named after the Volume object, from ``obj``'s transfer
-    function and field."""
+    function and field (summed over ``cascades`` grids)."""
     tf = baked_transfer(obj)
     material = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     if bpy.app.version < (5, 0, 0):   # (always node-based from Blender 5)
@@ -78,10 +97,7 @@ def volume_material(obj: bpy.types.Object, scene: bpy.types.Scene,
     tree = material.node_tree
     tree.nodes.clear()
     links = tree.links
-    attribute = tree.nodes.new("ShaderNodeAttribute")
-    attribute.attribute_name = obj.sph_volume.field
-    attribute.location = (-1000, 0)
-    value = attribute.outputs["Fac"]
+    value = field_sum(tree, obj.sph_volume.field, cascades, (-1000, 0))
     lo, hi = tf.vmin, tf.vmax
     if tf.scaling == "log":
         positive = _math(tree, "MAXIMUM", (-820, 0), second=1e-30)

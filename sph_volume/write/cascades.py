@@ -35,6 +35,19 @@ MAX_CASCADES = 6
 CASCADE_VOXELS = 256 ** 3
 
 
+def grid_name(field: str, index: int) -> str:
+    """The file's grid of ``field`` in cascade ``index``: the field's own name for the
+    finest (what a one-grid bake, Volume to Mesh and other tools read), then field_1,
+    field_2, ... (a material adds them: operators/volume_material.py)."""
+    return field if index == 0 else f"{field}_{index}"
+
+
+def cascade_count(field: str, names) -> int:
+    """How many cascades of ``field`` the grid ``names`` hold (1 + the highest index)."""
+    names = set(names)
+    return 1 + max([k for k in range(1, 64) if grid_name(field, k) in names], default=0)
+
+
 @dataclass(frozen=True)
 class DepthRule:
     """Depth from the eye along the view axis, and the nearest visible support's depth."""
