@@ -22,6 +22,12 @@ Rows per (dataset, N):
   from index i to i + 1), half a voxel from OpenVDB's and our convention, so its points are
   translated by that measured offset first and both grids share one lattice.
 
+- ``SPH bake, camera cascades`` (once per dataset, after its N rows): no voxel size, the
+  camera cascades (operators.bake.bake_cascades: sph_volume/write/cascades.py) of a
+  1920 x 1080 camera one longest extent from the data's centre (cascade_view), within
+  their budget of 256^3 voxels in all; 'voxels' gives the cascades' boxes (dense, as
+  baked) and the voxels they own.
+
 Every row runs in a process of its own (this script with --worker; it makes the particles
 again, untimed), so no row reuses memory another freed. Peak RSS: the process's high-water
 mark (VmHWM, reset through /proc/self/clear_refs as the step starts; ru_maxrss where that is
@@ -62,8 +68,12 @@ import bpy  # noqa: E402
 
 from sph_volume_render.gpu_shaders.bake import voxel_averages  # noqa: E402
 from sph_volume_render.gpu_shaders.device.context import ensure_gpu_context  # noqa: E402
+from sph_volume_render.operators import bake  # noqa: E402
 from sph_volume_render.operators.bake import bake_box, openvdb_module, write_vdb  # noqa: E402
 from sph_volume_render.sph_volume.demo import clustered_cloud  # noqa: E402
+from sph_volume_render.sph_volume.frustum.camera import Camera  # noqa: E402
+from sph_volume_render.sph_volume.write.cascades import DepthRule  # noqa: E402
+from sph_volume_render.sph_volume.write.voxel_box import camera_view  # noqa: E402
 from sph_volume_render.sph_volume.particles import Particles  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -196,6 +206,59 @@ def sph_bake(p, box, path, repeat=1):
     return row, values
 
 
+# --------------------------------------------------------------------------- cascades
+
+#: The cascades row's camera: 1920 x 1080, 50 degrees high, looking at the data's centre
+#: from one longest extent away along this direction (outside the box; its depths span
+#: ~14x: four cascades).
+CASCADE_RES = (1920, 1080)
+CASCADE_FROM = np.array([-1.0, -0.6, 0.4]) / np.linalg.norm([-1.0, -0.6, 0.4])
+
+
+def cascade_view(p):
+    """bake.scene_view's (lo, hi, pixel, DepthRule) for the cascades row's camera."""
+    lo, hi = p.bounds(2.0)
+    extent = float((hi - lo).max())
+    centre = 0.5 * (lo + hi)
+    camera = Camera.look_at(centre + extent * CASCADE_FROM, centre, fov_y=np.radians(50.0),
+                            aspect=CASCADE_RES[0] / CASCADE_RES[1], near=1e-3 * extent,
+                            far=1e3 * extent)
+    view = camera_view(camera, p.positions, 2.0 * p.smoothing_length, CASCADE_RES[1])
+    return (*view, DepthRule.of_camera(camera, view[2], CASCADE_RES[1]))
+
+
+def cascade_bake(p, path, repeat=1):
+    """The row of a bake with the camera's cascades (no voxel size: operators.bake's
+    bake_cascades, cascade_grids, write_vdb): the fastest of ``repeat``, the first's
+    peak RSS; 'voxels' names the cascades, 'dense' their boxes' voxels."""
+    best, mem, view = None, None, cascade_view(p)
+    for _ in range(repeat):
+        grids = None
+        with PeakRSS() as step:
+            t0 = time.perf_counter()
+            plan = bake.bake_cascades(p, KERNEL, None, view, True)
+            grids, boxes = bake.cascade_grids(p, plan, ("density",), KERNEL, False)
+            t1 = time.perf_counter()
+            write_vdb(str(path), grids, plan[0].box, boxes=boxes)
+            t2 = time.perf_counter()
+        mem = mem or step
+        if best is None or t2 - t0 < best[2] - best[0]:
+            best = (t0, t1, t2)
+    t0, t1, t2 = best
+    total = float(p.mass.sum())
+    mass = sum(float(grids[n].sum(dtype=np.float64)) * boxes[n].voxel ** 3
+               for n in grids) / total
+    kept = sum(float(read_grid(path, n)[2].sum(dtype=np.float64)) * boxes[n].voxel ** 3
+               for n in grids) / total
+    sizes = ", ".join(f"{c.box.voxel:.3g}" for c in plan)
+    return dict(method=f"SPH bake, {len(plan)} camera cascades ({sizes})",
+                voxels=f"{sum(c.box.voxels for c in plan) / 1e6:.1f}M dense, "
+                       f"{sum(int(c.owned.sum()) for c in plan) / 1e6:.1f}M owned",
+                resample=t1 - t0, write=t2 - t1, total=t2 - t0, rss=mem.peak,
+                process_rss=mem.process, numpy_peak=None, file=os.path.getsize(path),
+                active=active_voxels(path), mass=mass, file_mass=kept)
+
+
 # --------------------------------------------------------------------------- Points to Volume
 
 class PointsToVolume:
@@ -292,10 +355,14 @@ class PointsToVolume:
         bpy.data.node_groups.remove(self.group)
 
 
-def read_grid(path):
-    """(grid, lo index, values over its active bounding box) of a file's first grid."""
+def read_grid(path, name=None):
+    """(grid, lo index, values over its active bounding box) of a file's grid ``name``
+    (default: its first)."""
     vdb = openvdb_module()
-    grid = vdb.readAll(str(path))[0][0]
+    grids = vdb.readAll(str(path))[0]
+    grid = grids[0] if name is None else next(g for g in grids if g.name == name)
+    if grid.activeVoxelCount() == 0:
+        return grid, np.zeros(3, int), np.zeros((0, 0, 0), np.float32)
     lo, hi = grid.evalActiveVoxelBoundingBox()
     shape = tuple(int(b - a + 1) for a, b in zip(lo, hi))
     values = np.zeros(shape, np.float32)
@@ -380,7 +447,12 @@ def worker(spec):
     stem = tmp / f"{spec['dataset']}_{spec['res']}"
     info = dict(dataset=name, voxels="x".join(str(s) for s in box.shape), made=made,
                 device=device(), bpy=bpy.app.version_string)
-    if spec["method"] == "sph":
+    if spec["method"] == "cascades":
+        few = p.subset(slice(0, 1000))
+        voxel_averages(few, bake_box(few, KERNEL, box.voxel * 4, None), "density", KERNEL)
+        row = cascade_bake(p, tmp / f"{spec['dataset']}_cascades.vdb", spec["repeat"])
+        info.pop("voxels")
+    elif spec["method"] == "sph":
         few = p.subset(slice(0, 1000))
         voxel_averages(few, bake_box(few, KERNEL, box.voxel * 4, None), "density", KERNEL)
         row, values = sph_bake(p, box, stem.with_suffix(".vdb"), spec["repeat"])
@@ -451,7 +523,7 @@ def table(rows):
                      f"{r['failed']} | | | | | | |")
             continue
         err = (f"{r['rms']:.2e} / {r['max']:.2e}" if r.get("rms") is not None else
-               "(reference)")
+               "(reference)" if r["method"] == "SPH bake" else "-")
         L.append(f"| {name} | {r['voxels']} | {r['method']} | {r['resample']:.2f} / "
                  f"{r['write']:.2f} / {r['total']:.2f} | {r['rss'] / MIB:.0f} / "
                  f"{r['process_rss'] / MIB:.0f} | {numpy_mib(r)} | {r['file'] / MIB:.1f} | "
@@ -540,6 +612,8 @@ def main():
     ap.add_argument("--datasets", nargs="+", choices=sorted(DATASETS),
                     default=["cloud", "block"])
     ap.add_argument("--no-blender", action="store_true", help="skip Points to Volume")
+    ap.add_argument("--no-cascades", action="store_true",
+                    help="skip the camera cascades' row")
     ap.add_argument("--repeat", type=int, default=2,
                     help="timed passes per row (the fastest is reported)")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per row")
@@ -562,13 +636,15 @@ def main():
     rows = []
     try:
         for key in args.datasets:
-            for res in args.res:
-                methods = ["sph"] + ([] if args.no_blender else ["p2v"])
+            for res in args.res + ([] if args.no_cascades else ["cascades"]):
+                methods = ["cascades"] if res == "cascades" else \
+                    ["sph"] + ([] if args.no_blender else ["p2v"])
                 for method in methods:
-                    label = "SPH bake" if method == "sph" else "Points to Volume"
+                    label = {"sph": "SPH bake", "p2v": "Points to Volume",
+                             "cascades": "SPH bake, camera cascades"}[method]
                     print(f"== {key}, {n:,} particles, N = {res}: {label}", flush=True)
-                    spec = dict(dataset=key, n=n, res=res, method=method, tmp=str(tmp),
-                                repeat=args.repeat)
+                    spec = dict(dataset=key, n=n, res=max(args.res) if res == "cascades"
+                                else res, method=method, tmp=str(tmp), repeat=args.repeat)
                     r = run_step(spec, args.timeout)
                     if "failed" in r:
                         r.update(dataset=key, method=label)

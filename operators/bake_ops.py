@@ -4,6 +4,7 @@ import bpy
 from bpy.props import BoolProperty
 
 from ..sph_volume.errors import SPHVolumeError
+from ..sph_volume.write.cascades import grid_name
 from .bake import SOURCE_KEY, bake_openvdb, baked_volume, iter_bake_openvdb, show_volume
 
 _ERRORS = (SPHVolumeError, OSError, ValueError, RuntimeError)
@@ -114,6 +115,11 @@ class SPHVOLUME_OT_volume_to_mesh(bpy.types.Operator):
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         self.report({"INFO"}, f"'{mesh.name}': the surface at {iso_value(obj):g}")
+        volume = baked_volume(obj, context.scene).data
+        if grid_name(obj.sph_volume.field, 1) in {g.name for g in volume.grids}:
+            self.report({"WARNING"}, "Volume to Mesh reads one grid: the surface covers the "
+                                     "finest camera cascade only (bake with a voxel size, "
+                                     "or Camera Cascades off, for all of it)")
         return {"FINISHED"}
 
 

@@ -184,9 +184,10 @@ class SPHVolumeScene(bpy.types.PropertyGroup):
                     "already there are kept, so a re-run resumes")
     vdb_voxel_size: FloatProperty(
         name="Voxel Size", default=0.0, min=0.0, precision=4, unit="LENGTH",
-        description="Voxel side of the bake in world units. 0 = about a pixel at the "
-                    "nearest particle the scene camera sees, never more than 256^3 voxels. "
-                    "Halving it gives 8x the voxels, memory and bake time")
+        description="Voxel side of the bake in world units. 0 = from the scene camera: "
+                    "camera cascades of about a pixel at each depth (or, with them off, one "
+                    "grid of a pixel at the nearest particle it sees), never more than "
+                    "256^3 voxels. Halving it gives 8x the voxels, memory and bake time")
     vdb_cascades: BoolProperty(
         name="Camera Cascades", default=True,
         description="With no voxel size: voxels coarser with distance from the camera "

@@ -88,7 +88,8 @@ class DepthRule:
 
 @dataclass(frozen=True)
 class Cascade:
-    """Cascade ``index``: its voxels (``box``) and the ones it owns (bool, box.shape)."""
+    """Cascade ``index``: its voxels (``box``) and the ones it owns (bool, box.shape;
+    None: all, a one-grid bake)."""
 
     index: int
     box: VoxelBox
@@ -195,7 +196,10 @@ def within(outer: VoxelBox, bounds, voxel0: float, index: int) -> VoxelBox:
 def fit_voxel(lo, hi, voxel0: float, rule: Optional[DepthRule],
               budget: int = CASCADE_VOXELS, max_cascades: int = MAX_CASCADES) -> float:
     """``voxel0``, made coarser by 2^(1/3) steps (about half the voxels each) until all
-    cascades' boxes together hold at most ``budget`` voxels."""
+    cascades' boxes together hold at most ``budget`` voxels (from the whole box's share
+    of the budget where ``voxel0`` is no size)."""
+    if not (np.isfinite(voxel0) and voxel0 > 0.0):
+        voxel0 = float(np.prod(np.asarray(hi, float) - np.asarray(lo, float)) / budget) ** (1 / 3)
     while sum(b.voxels for _, b in cascade_boxes(lo, hi, voxel0, rule, max_cascades)) > budget:
         voxel0 *= 2.0 ** (1.0 / 3.0)
     return voxel0

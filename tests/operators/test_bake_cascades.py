@@ -89,6 +89,11 @@ def test_blender_loads_every_cascade_with_its_transform_and_the_mass_is_kept(
     from sph_volume_render.operators.datasets import dataset_particles
     total = dataset_particles(obj).mass.sum()
     assert abs(mass / total - 1) <= 1e-3
+    # the panel's estimate counts every cascade's box (and the MiB of their floats)
+    boxes, mib = bake.estimate(obj, scene)
+    baked = [int(np.prod(c["shape"])) for c in info]
+    assert [b.voxels for b in boxes][:count] == baked and len(boxes) >= count
+    assert mib == sum(b.voxels for b in boxes) * 4 / 2 ** 20
 
 
 def few_particles():
@@ -147,29 +152,21 @@ def test_cycles_sees_the_cascades_as_our_column_density(registered, tmp_path):
     summing density, density_1, ... Measured |T_cycles - exp(-sigma column)| over pixels
     with transmittance 0.1-1: 8.6e-3 max, 1.3e-3 RMS in Blender 4.5, 9.7e-3 / 1.3e-3 in
     5.3 (the one-grid test's 9.1e-3 / 1.6e-3), so the one-grid test's bounds, 3e-2 /
-    5e-3. The default, a pixel
-    at each depth, gives 3.7e-2 / 4.6e-3 (the voxels' own resolution: second order,
-    halving them quarters it); one grid of the default's finest voxels everywhere
-    4.6e-3 / 9.1e-4, with 4x the voxels (5.3). Mutations: the material reads density
-    alone (0.86 max); Blender 4.5's offset made up by the Volume object alone (5.6e-2)."""
+    5e-3. The default, a pixel at each depth, gives 3.7e-2 / 4.6e-3 (the voxels' own
+    resolution: second order, halving them quarters it); one grid of the default's
+    finest voxels over the whole box 4.6e-3 / 9.1e-4 (0.92M voxels against the
+    cascades' 0.65M in their boxes, 0.31M owned; 5.3). Mutations: the material reads
+    density alone (0.86 max); Blender 4.5's offset made up by the Volume object alone
+    (5.6e-2)."""
     scene, obj = close_ball(tmp_path)
     direct, _ = render_dataset(scene, obj, column_density=True)
     expected = np.exp(-SIGMA * np.asarray(direct.column_density[0], np.float64))
     assert expected.min() < 0.4
     from sph_volume_render.operators.datasets import dataset_particles
     pixel = bake.scene_view(scene, dataset_particles(obj), "cubic_spline")[2]
-    out = bake_openvdb(str(tmp_path / "blob.vdb"), obj, scene, voxel_size=0.5 * pixel,
-                       cascades=True)
-    count = len(out["cascades"])
-    assert count >= 3
-    material = absorption_material("absorb")
-    from sph_volume_render.operators.volume_material import field_sum
-    tree = material.node_tree
-    scale = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeMath")
-    tree.links.new(field_sum(tree, "density", count, (-600, 0)), scale.inputs[0])
-    out["volume"].data.materials[0] = material
     obj.hide_render = True
-    got = cycles_transmittance(scene, tmp_path / "cycles.exr")
-    err = np.abs(got - expected)[expected > 0.1]
+    err, out = cycles_error(scene, obj, tmp_path, expected, "blob", voxel_size=0.5 * pixel,
+                            cascades=True)
+    assert len(out["cascades"]) >= 3
     assert err.max() <= 3e-2 and np.sqrt(np.mean(err ** 2)) <= 5e-3, \
         (err.max(), np.sqrt(np.mean(err ** 2)))
