@@ -139,13 +139,24 @@ def field_grids(particles, box: VoxelBox, fields: Sequence[str], kernel: str,
     return grids
 
 
+def reaching(particles, box: VoxelBox, kernel: str):
+    """The particles whose support reaches into ``box``: the others add nothing to its
+    voxels, and the bake's exact mode culls none (a cascade's box is a slab of the view:
+    most of the particles lie outside it). All of them where none reaches."""
+    r = get_kernel(kernel).support * particles.smoothing_length[:, None]
+    p = particles.positions
+    inside = np.all((p + r > box.lo) & (p - r < box.hi), axis=1)
+    return particles.subset(inside) if inside.any() else particles
+
+
 def cascade_grids(particles, plan: Sequence[Cascade], fields: Sequence[str], kernel: str,
                   normalise: bool) -> tuple[dict, dict]:
     """({grid name: values}, {grid name: box}) of every cascade (cascades.grid_name),
     the finest first."""
     grids, boxes = {}, {}
     for c in plan:
-        for name, values in field_grids(particles, c.box, fields, kernel, normalise,
+        near = particles if len(plan) == 1 else reaching(particles, c.box, kernel)
+        for name, values in field_grids(near, c.box, fields, kernel, normalise,
                                         c.owned).items():
             grids[grid_name(name, c.index)] = values
             boxes[grid_name(name, c.index)] = c.box
