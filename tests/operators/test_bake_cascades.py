@@ -94,6 +94,10 @@ def test_blender_loads_every_cascade_with_its_transform_and_the_mass_is_kept(
     baked = [int(np.prod(c["shape"])) for c in info]
     assert [b.voxels for b in boxes][:count] == baked and len(boxes) >= count
     assert mib == sum(b.voxels for b in boxes) * 4 / 2 ** 20
+    from types import SimpleNamespace
+    from sph_volume_render.operators.panels import bake_estimate
+    line = bake_estimate(SimpleNamespace(scene=scene, object=obj))
+    assert line.startswith(f"Bake: {len(boxes)} cascades, ") and f"{mib:,.0f} MiB" in line
 
 
 def few_particles():
