@@ -4,6 +4,7 @@ import bpy
 from bpy.props import BoolProperty
 
 from ..sph_volume.errors import SPHVolumeError
+from ..sph_volume.write.cascades import grid_name
 from .bake import SOURCE_KEY, bake_openvdb, baked_volume, iter_bake_openvdb, show_volume
 
 _ERRORS = (SPHVolumeError, OSError, ValueError, RuntimeError)
@@ -37,7 +38,8 @@ class SPHVOLUME_OT_bake_openvdb(bpy.types.Operator):
         s = context.scene.sph_volume
         return dict(filepath=s.vdb_output, obj=_dataset(context), scene=context.scene,
                     voxel_size=s.vdb_voxel_size or None, fields=_fields(context.scene),
-                    skip_existing=self.skip_existing)
+                    skip_existing=self.skip_existing,
+                    cascades=s.vdb_cascades and not s.vdb_voxel_size)
 
     def execute(self, context):
         try:
@@ -113,6 +115,11 @@ class SPHVOLUME_OT_volume_to_mesh(bpy.types.Operator):
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         self.report({"INFO"}, f"'{mesh.name}': the surface at {iso_value(obj):g}")
+        volume = baked_volume(obj, context.scene).data
+        if grid_name(obj.sph_volume.field, 1) in {g.name for g in volume.grids}:
+            self.report({"WARNING"}, "Volume to Mesh reads one grid: the surface covers the "
+                                     "finest camera cascade only (bake with a voxel size, "
+                                     "or Camera Cascades off, for all of it)")
         return {"FINISHED"}
 
 
