@@ -11,11 +11,26 @@ from sph_volume_render.operators.frame_cost import (estimate_line, frame_estimat
                                                    measure_view)
 
 
+def estimate_over_frame(scene, obj):
+    """(the estimate after Measure This View / the best of two renders, the last render)."""
+    measure_view(scene, obj)
+    estimate = frame_estimate(scene, obj)
+    best = np.inf
+    for _ in range(2):
+        t0 = time.perf_counter()
+        result, _ = render_dataset(scene, obj)
+        best = min(best, time.perf_counter() - t0)
+    return estimate / best, result
+
+
 def test_the_estimate_is_within_2x_of_the_frame_on_three_views(registered, cloud_file):
     """Three views of the shared cloud (far and small, near, nearer and larger): after
     Measure This View, the estimate is within 2x of the best of two renders of the frame
-    (measured on llvmpipe: ratios 0.59, 1.29, 1.14); the panel's line names the pairs and
-    the time, and a moved camera needs measuring again."""
+    (measured on llvmpipe: ratios 0.59-0.93, 1.29-1.35, 1.08-1.14); the panel's line names
+    the pairs and the time, and a moved camera needs measuring again. A view out of bounds
+    is measured and rendered once more: the small far frame takes a few tenths of a second,
+    and a busy machine once put one such measurement at 0.49 (a wrong estimate stays out
+    on the second try too)."""
     scene = empty_scene()
     assert bpy.ops.sph_volume.import_file(filepath=str(cloud_file)) == {"FINISHED"}
     obj = [o for o in scene.objects if o.sph_volume.is_dataset][0]
@@ -26,14 +41,11 @@ def test_the_estimate_is_within_2x_of_the_frame_on_three_views(registered, cloud
         set_resolution(scene, *size)
         add_camera(scene, eye, (0.0, 0.0, 0.0))
         assert frame_estimate(scene, obj) is None
-        measure_view(scene, obj)
-        estimate = frame_estimate(scene, obj)
-        best = np.inf
         for _ in range(2):
-            t0 = time.perf_counter()
-            result, _ = render_dataset(scene, obj)
-            best = min(best, time.perf_counter() - t0)
-        ratios.append(estimate / best)
+            ratio, result = estimate_over_frame(scene, obj)
+            if 0.5 <= ratio <= 2.0:
+                break
+        ratios.append(ratio)
         pairs, slices = frame_plan(scene, obj)
         assert slices == result.grid.res_z
         line = estimate_line(obj, scene)
