@@ -33,25 +33,49 @@ def script_args(data, out):
             str(FRAMES_PER_STEP), "--resolution", "96", "72", "--out", str(out)]
 
 
-@pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("series")
-    for i in range(STEPS):
+def write_series(folder, steps):
+    """``steps`` snapshots snap_0000.npz ... of growing clustered clouds in ``folder``."""
+    for i in range(steps):
         write_npz(folder / f"snap_{i:04d}.npz", clustered_cloud(n=1500 + 500 * i, seed=70 + i))
     return folder
+
+
+def run_script_in_one_process(args, out):
+    """tools/example_render_script.py with ``args`` in a process of its own (the route
+    without Dask); its completed process, checked for success."""
+    # faulthandler: a crash of the script prints its stack (once seen: -11, no output)
+    cmd = [sys.executable, "-X", "faulthandler",
+           str(ROOT / "tools" / "example_render_script.py"), *args]
+    # its own Blender user folder, as a farm node has: not the one this process's bpy holds
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(out / "user"))
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert done.returncode == 0, (done.returncode, done.stdout[-1000:], done.stderr[-2000:])
+    return done
+
+
+def die_in_write_env(tmp_path, hook_source, stem):
+    """(environment, mark) for frame servers that load ``hook_source`` as sitecustomize and
+    die half-way through writing the first file named ``stem``...; ``mark`` then holds its
+    path."""
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(hook_source)
+    mark = tmp_path / "died_writing"
+    env = {"PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
+           "SPH_TEST_DIE_WRITING": str(mark), "SPH_TEST_DIE_IN": stem}
+    return env, mark
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return write_series(tmp_path_factory.mktemp("series"), STEPS)
 
 
 @pytest.fixture(scope="module")
 def reference(data, tmp_path_factory):
     """{frame: EXR bytes} from the render script in one process (the route without Dask)."""
     out = tmp_path_factory.mktemp("one_process")
-    # faulthandler: a crash of the script prints its stack (once seen: -11, no output)
-    cmd = [sys.executable, "-X", "faulthandler",
-           str(ROOT / "tools" / "example_render_script.py"), *script_args(data, out / "f_####.exr")]
-    # its own Blender user folder, as a farm node has: not the one this process's bpy holds
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(out / "user"))
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
-    assert done.returncode == 0, (done.returncode, done.stdout[-1000:], done.stderr[-2000:])
+    run_script_in_one_process(script_args(data, out / "f_####.exr"), out)
     return {f: (out / f"f_{f:04d}.exr").read_bytes() for f in FRAMES}
 
 
@@ -235,12 +259,8 @@ def workers_env(client, env):
 
 def test_a_worker_killed_mid_write_leaves_no_partial_frame(client, data, reference,
                                                            tmp_path):
-    out, hook = tmp_path / "frames", tmp_path / "hook"
-    hook.mkdir()
-    (hook / "sitecustomize.py").write_text(DIE_IN_WRITE)
-    mark = tmp_path / "died_writing"
-    env = {"PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
-           "SPH_TEST_DIE_WRITING": str(mark), "SPH_TEST_DIE_IN": "f_0004"}
+    out = tmp_path / "frames"
+    env, mark = die_in_write_env(tmp_path, DIE_IN_WRITE, "f_0004")
 
     with workers_env(client, env):
         report = render_frames(client, FrameJob(script_args(data, out / "f_####.exr")))

@@ -20,9 +20,9 @@ distributed = pytest.importorskip("dask.distributed",
                                   reason="dask is not installed; run tools/setup.sh")
 
 from farm.dask_frames import FrameJob, FrameServer, render_frame, render_frames  # noqa: E402
-from sph_volume.demo import clustered_cloud  # noqa: E402
-from sph_volume.io.npz import write_npz  # noqa: E402
-from tests.farm.test_farm_dask import settle, stamps, worker_killer, workers_env  # noqa: E402
+from tests.farm.test_farm_dask import (die_in_write_env, run_script_in_one_process,  # noqa: E402
+                                       settle, stamps, worker_killer, workers_env,
+                                       write_series)
 
 ROOT = Path(__file__).resolve().parents[2]
 STEPS, FRAMES_PER_STEP = 8, 2
@@ -38,23 +38,14 @@ def bake_args(data, out, voxel=VOXEL):
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("series")
-    for i in range(STEPS):
-        write_npz(folder / f"snap_{i:04d}.npz", clustered_cloud(n=1500 + 500 * i, seed=70 + i))
-    return folder
+    return write_series(tmp_path_factory.mktemp("series"), STEPS)
 
 
 @pytest.fixture(scope="module")
 def reference(data, tmp_path_factory):
     """The folder tools/example_render_script.py --bake fills in one process."""
     out = tmp_path_factory.mktemp("one_process")
-    cmd = [sys.executable, "-X", "faulthandler",
-           str(ROOT / "tools" / "example_render_script.py"),
-           *bake_args(data, out / "vdb" / "fluid.vdb")]
-    # its own Blender user folder, as a farm node has: not the one this process's bpy holds
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(out / "user"))
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
-    assert done.returncode == 0, (done.returncode, done.stdout[-1000:], done.stderr[-2000:])
+    done = run_script_in_one_process(bake_args(data, out / "vdb" / "fluid.vdb"), out)
     assert f"{STEPS} written, 0 skipped" in done.stdout, done.stdout[-1000:]
     return out / "vdb"
 
@@ -237,12 +228,8 @@ def test_a_worker_killed_mid_write_leaves_no_partial_step(client, data, referenc
                                                           tmp_path):
     """A worker and its Blender die with step 7's .vdb half written: the half file is a
     temporary of another name, the step's own file is baked again whole (not found)."""
-    out, hook = tmp_path / "vdb", tmp_path / "hook"
-    hook.mkdir()
-    (hook / "sitecustomize.py").write_text(DIE_IN_WRITE)
-    mark = tmp_path / "died_writing"
-    env = {"PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")]),
-           "SPH_TEST_DIE_WRITING": str(mark), "SPH_TEST_DIE_IN": "fluid_0007"}
+    out = tmp_path / "vdb"
+    env, mark = die_in_write_env(tmp_path, DIE_IN_WRITE, "fluid_0007")
 
     with workers_env(client, env):
         report = render_frames(client, FrameJob(bake_args(data, out / "fluid.vdb")))
