@@ -183,3 +183,28 @@ def read_pixels(framebuffer, width, height, channels=4, slot=0):
     with framebuffer.bind():
         framebuffer.read_color(0, 0, width, height, channels, slot, "FLOAT", data=buf)
     return np.array(buf, dtype=np.float32).reshape(height, width, channels)
+
+
+def draw_into_offscreen(width, height, draw, view=None, projection=None, depth=None):
+    """(pixels, what ``draw()`` returned): ``draw`` run in a cleared RGBA32F offscreen of
+    ``width`` x ``height`` (depth cleared to ``depth`` where given) with the model-view
+    ``view`` and ``projection`` matrices loaded (mathutils; None: identity, and pixel
+    coordinates 0..width, 0..height), read back as (height, width, 4) float32 bottom-up."""
+    from mathutils import Matrix
+    if projection is None:
+        projection = Matrix(((2.0 / width, 0, 0, -1.0), (0, 2.0 / height, 0, -1.0),
+                             (0, 0, 1, 0), (0, 0, 0, 1)))
+    offscreen = gpu.types.GPUOffScreen(width, height, format="RGBA32F")
+    try:
+        with offscreen.bind():
+            framebuffer = gpu.state.active_framebuffer_get()
+            clear = {} if depth is None else {"depth": depth}
+            framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0), **clear)
+            gpu.state.viewport_set(0, 0, width, height)
+            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+                gpu.matrix.load_matrix(view if view is not None else Matrix.Identity(4))
+                gpu.matrix.load_projection_matrix(projection)
+                drawn = draw()
+            return read_pixels(framebuffer, width, height), drawn
+    finally:
+        offscreen.free()

@@ -17,7 +17,7 @@ import gpu
 import numpy as np
 from gpu_extras.batch import batch_for_shader
 
-from ..device.textures import read_pixels
+from ..device.textures import draw_into_offscreen
 from ..shaders import overlay_shader
 
 FONT = 0
@@ -106,28 +106,10 @@ def draw_colour_bar(layout, pixels, offset=(0, 0), target_size=None):
         gpu.state.blend_set(saved)
 
 
-def pixel_projection(width, height):
-    """The projection matrix that maps pixels (0..width, 0..height) to clip space."""
-    from mathutils import Matrix
-    return Matrix(((2.0 / width, 0, 0, -1.0), (0, 2.0 / height, 0, -1.0), (0, 0, 1, 0),
-                   (0, 0, 0, 1)))
-
-
 def render_colour_bar(layout, pixels):
     """The colour bar drawn into a float offscreen of the layout's size and read back:
     (height, width, 4) float32 premultiplied RGBA, rows bottom-up (as the layout's y)."""
-    from mathutils import Matrix
     w, h = layout.width, layout.height
-    offscreen = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-    try:
-        with offscreen.bind():
-            framebuffer = gpu.state.active_framebuffer_get()
-            framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0))
-            gpu.state.viewport_set(0, 0, w, h)
-            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
-                gpu.matrix.load_matrix(Matrix.Identity(4))
-                gpu.matrix.load_projection_matrix(pixel_projection(w, h))
-                draw_colour_bar(layout, pixels, (0, 0), (w, h))
-            return read_pixels(framebuffer, w, h)
-    finally:
-        offscreen.free()
+    image, _ = draw_into_offscreen(w, h, lambda: draw_colour_bar(layout, pixels, (0, 0),
+                                                                  (w, h)))
+    return image

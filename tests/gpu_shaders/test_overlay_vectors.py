@@ -7,10 +7,9 @@ import pytest
 
 from tests.gpu_helpers import bpy  # noqa: F401  (the GPU context)
 
-import gpu
 from mathutils import Matrix
 
-from sph_volume_render.gpu_shaders.device.textures import read_pixels
+from sph_volume_render.gpu_shaders.device.textures import draw_into_offscreen
 from sph_volume_render.gpu_shaders.overlay.vectors import draw_lines, line_batch, line_vertices
 from sph_volume_render.sph_volume.views.vectors import pixel_to_world
 
@@ -29,18 +28,11 @@ def ortho(x0, x1, y0, y1):
 
 
 def draw(polylines, view, projection, width):
-    offscreen = gpu.types.GPUOffScreen(COLS, ROWS, format="RGBA32F")
-    try:
-        with offscreen.bind():
-            fb = gpu.state.active_framebuffer_get()
-            fb.clear(color=(0.0, 0.0, 0.0, 0.0))
-            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
-                gpu.matrix.load_matrix(view)
-                gpu.matrix.load_projection_matrix(projection)
-                draw_lines(line_batch(polylines), (1.0, 0.5, 0.25, 1.0), width)
-            return read_pixels(fb, COLS, ROWS)     # bottom-up: row j is pixel y in [j, j + 1]
-    finally:
-        offscreen.free()
+    """The lines drawn into a cleared offscreen; rows bottom-up: row j is pixel y in
+    [j, j + 1]."""
+    image, _ = draw_into_offscreen(COLS, ROWS, lambda: draw_lines(
+        line_batch(polylines), (1.0, 0.5, 0.25, 1.0), width), view, projection)
+    return image
 
 
 def distance_to_segment(a, b):

@@ -225,25 +225,16 @@ def draw_viewport(scene, plane, shape, depth):
     """What the POST_VIEW handler draws, into an offscreen of the map's size, with the view
     matrix the plane's inverse and a projection of its square [-1, 1]^2 onto the offscreen
     (map pixel (x, y) is offscreen pixel (x, y)); depth cleared to ``depth``."""
-    import gpu
     from mathutils import Matrix
-    from sph_volume_render.gpu_shaders.device.textures import read_pixels
+    from sph_volume_render.gpu_shaders.device.textures import draw_into_offscreen
     rows, cols = shape
     m = np.array(plane.matrix_world, dtype=np.float64)
     projection = np.diag([1.0, 1.0, -0.1, 1.0])   # local z (the lift) into the depth range
     eye = m[:3, 3] + 3.0 * m[:3, 2]
-    offscreen = gpu.types.GPUOffScreen(cols, rows, format="RGBA32F")
-    try:
-        with offscreen.bind():
-            fb = gpu.state.active_framebuffer_get()
-            fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=depth)
-            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
-                gpu.matrix.load_matrix(Matrix(np.linalg.inv(m).tolist()))
-                gpu.matrix.load_projection_matrix(Matrix(projection.tolist()))
-                drawn = slice_vectors.draw_viewport_vectors(scene, eye)
-            return drawn, read_pixels(fb, cols, rows)   # rows bottom-up, as the map's
-    finally:
-        offscreen.free()
+    image, drawn = draw_into_offscreen(
+        cols, rows, lambda: slice_vectors.draw_viewport_vectors(scene, eye),
+        Matrix(np.linalg.inv(m).tolist()), Matrix(projection.tolist()), depth=depth)
+    return drawn, image   # rows bottom-up, as the map's
 
 
 def check_drawn_lines(scene, plane):

@@ -16,9 +16,8 @@ from tests.sph_volume.views.test_colour_bar import (FLOAT32_HALF_ULP, brute_cut,
                                                     position_rounding)
 
 from sph_volume_render.gpu_shaders.overlay.colour_bar import (draw_colour_bar,
-                                                              pixel_projection,
                                                               render_colour_bar, text_width)
-from sph_volume_render.gpu_shaders.device.textures import read_pixels
+from sph_volume_render.gpu_shaders.device.textures import draw_into_offscreen
 from sph_volume_render.operators import api, overlay, slice_plane
 from sph_volume_render.operators.datasets import file_particles
 from sph_volume_render.sph_volume.transfer import TransferFunction
@@ -68,24 +67,12 @@ def test_colour_bar_offscreen_holds_the_transfer_functions_colours():
 
 
 def test_colour_bar_drawn_at_an_offset_as_the_viewport_handler_does():
-    from mathutils import Matrix
-    import gpu
     tf = TransferFunction.preset("ocean", -3.0, 7.0, "linear")
     layout = colour_bar_layout(tf, 150, "u (code units)", measure=text_width(12))
     pixels = bar_pixels(tf, layout)
     w, h, ox, oy = 300, 200, 170, 23
-    offscreen = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-    try:
-        with offscreen.bind():
-            fb = gpu.state.active_framebuffer_get()
-            fb.clear(color=(0.0, 0.0, 0.0, 0.0))
-            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
-                gpu.matrix.load_matrix(Matrix.Identity(4))
-                gpu.matrix.load_projection_matrix(pixel_projection(w, h))
-                draw_colour_bar(layout, pixels, (ox, oy), (w, h))
-            image = read_pixels(fb, w, h)
-    finally:
-        offscreen.free()
+    image, _ = draw_into_offscreen(w, h, lambda: draw_colour_bar(layout, pixels, (ox, oy),
+                                                                  (w, h)))
     x0, y0, x1, y1 = layout.bar
     assert np.array_equal(image[oy + y0:oy + y1, ox + x0:ox + x1], pixels)
     assert image[:oy, :, 3].max() == 0 and image[:, :ox, 3].max() == 0   # nothing outside
@@ -95,8 +82,6 @@ def test_viewport_bars_of_the_datasets_that_ask(registered, cloud_file):
     """What the POST_PIXEL handler draws (Blender never calls it in background mode): the
     bars of the datasets and slice planes with Colour Bar on, from the right edge, at their
     pixels."""
-    from mathutils import Matrix
-    import gpu
     scene = empty_scene()
     scene, first = imported(cloud_file)
     scene, second = imported(cloud_file)
@@ -107,18 +92,7 @@ def test_viewport_bars_of_the_datasets_that_ask(registered, cloud_file):
     plane.sph_volume_slice.colour_bar = True
     slice_plane.update_slice(plane, force=True)
     w, h = 500, 240
-    offscreen = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-    try:
-        with offscreen.bind():
-            fb = gpu.state.active_framebuffer_get()
-            fb.clear(color=(0.0, 0.0, 0.0, 0.0))
-            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
-                gpu.matrix.load_matrix(Matrix.Identity(4))
-                gpu.matrix.load_projection_matrix(pixel_projection(w, h))
-                drawn = overlay.draw_viewport_bars(scene, w, h)
-            image = read_pixels(fb, w, h)
-    finally:
-        offscreen.free()
+    image, drawn = draw_into_offscreen(w, h, lambda: overlay.draw_viewport_bars(scene, w, h))
     assert [name for name, _ in drawn] == [second.name, plane.name]   # not the first
     tf = api.render_settings(second, file_particles(second)).transfer
     layout, pixels = overlay.colour_bar(second, tf, overlay.overlay_height(h))
