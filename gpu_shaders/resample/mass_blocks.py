@@ -1,7 +1,8 @@
-"""The pixel-mass rule's scratch: its instances draw a block of slices each, one colour
-target per slice (gpu_shaders/resample/mass_blocks_plan.py has why), into BLOCK_SLICES
-2D-array textures; then one pass adds them into the slab's layers. Per window of blocks:
-clear, the shares pass (each instance's slices' shares in depth), draw, add."""
+"""The software profile's block scratch: the pixel-mass rule's and the column rule's
+instances draw a block of slices each, one colour target per slice
+(gpu_shaders/resample/mass_blocks_plan.py has why), into BLOCK_SLICES 2D-array textures;
+then one pass adds them into the slab's layers. Per window of blocks: clear, the shares
+pass (pixel masses only: each instance's slices' shares in depth), draw, add."""
 from __future__ import annotations
 
 import gpu
@@ -20,15 +21,13 @@ SCRATCH_BYTES_PER_VOXEL = 8
 ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
 
 
-class MassBlockTargets:
+class BlockTargets:
     """The scratch of one dataset's slab resampler (``slab_depth`` slices from its
-    ``layer_offset`` in the slab texture), the shares pass before its draws and the pass
-    that adds it into the slab. ``boxes``: the pixel-mass boxes' rows per plan particle
-    (pixel_tiles_plan.PixelBoxes.rows): each block's add pass draws only its
-    particles' pixels. ``view_tex``, ``depth_tex``, ``line_tables``: the
+    ``layer_offset`` in the slab texture), the pixel masses' shares pass and the pass that
+    adds the scratch into the slab. ``view_tex``, ``depth_tex``, ``line_tables``: the
     resampler's particle, slice-depth and line-table textures."""
 
-    def __init__(self, grid, slab_depth, layered, layer_offset, boxes, kernel, view_tex,
+    def __init__(self, grid, slab_depth, layered, layer_offset, kernel, view_tex,
                  depth_tex, line_tables):
         self.grid, self.layered, self.layer_offset = grid, layered, int(layer_offset)
         self.res = (grid.res_x, grid.res_y)
@@ -40,7 +39,6 @@ class MassBlockTargets:
         self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
                                               format="RG32F")
                          for _ in range(BLOCK_SLICES)]
-        self.boxes = boxes
         self._framebuffers = {}   # scratch layer (None: all, layered) -> framebuffer
         self.shader = mass_add_shader(layered)
         self.batch = unit_quad(self.shader)
@@ -50,28 +48,31 @@ class MassBlockTargets:
                              "line_tables": line_tables}
         self._alive = []   # every texture a queued draw reads (freed early, Vulkan crashes)
 
-    def draw(self, pairs, layer_base, draw_instances, slab_target):
-        """Draw the pixel-mass ``pairs`` of a slab (first resident slice ``layer_base``)
+    def draw(self, pairs, layer_base, draw_instances, slab_target, boxes, shares_pass=True):
+        """Draw one rule's ``pairs`` of a slab (first resident slice ``layer_base``)
         block by block: ``draw_instances(framebuffer, rows, shares, first, count)``
         draws ``count`` instances from row ``first`` of a rows texture (with its shares'
-        two) into a scratch framebuffer; ``slab_target(layer)`` is the slab's framebuffer
-        for a layer (relative to the slab; the layered one whatever the layer where
-        ``layered``)."""
+        two, or None without ``shares_pass``: the column rule's) into a scratch framebuffer;
+        ``slab_target(layer)`` is the slab's framebuffer for a layer (relative to the
+        slab; the layered one whatever the layer where ``layered``). ``boxes``: the
+        rule's boxes, rows per plan particle (pixel_tiles_plan.PixelBoxes.rows): each
+        block's add pass draws only its particles' pixels."""
         blocks = mass_blocks.mass_blocks(pairs, layer_base)
         rows = blocks.rows(self.window_blocks)
         self._alive = []
-        for (lo, hi), layers, boxes in mass_blocks.windows(blocks, self.window_blocks,
-                                                           self.slab_depth, self.boxes):
+        for (lo, hi), layers, reach in mass_blocks.windows(blocks, self.window_blocks,
+                                                           self.slab_depth, boxes):
             for texture in self.textures:
                 texture.clear(format="FLOAT", value=(0.0, 0.0))
             for start in range(lo, hi, ROWS_PER_TEXTURE):
                 chunk = rows[start:min(start + ROWS_PER_TEXTURE, hi)]
                 rows_tex = data_texture(chunk, TEX_WIDTH)
-                shares = self._shares(rows_tex)   # once for every target's draw
-                self._alive += [rows_tex, *shares]
+                # (once for every target's draw)
+                shares = self._shares(rows_tex) if shares_pass else None
+                self._alive += [rows_tex, *(shares or ())]
                 for framebuffer, first, count in self._targets(chunk):
                     draw_instances(framebuffer, rows_tex, shares, first, count)
-            self._add_into_slab(*layers, data_texture(boxes, TEX_WIDTH), slab_target)
+            self._add_into_slab(*layers, data_texture(reach, TEX_WIDTH), slab_target)
 
     def _shares(self, rows_tex):
         """Each instance's slices' shares in depth (slices 0-3, 4-5 of its block), one

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import gpu
 import numpy as np
@@ -24,7 +24,7 @@ from ...sph_volume.plan.splatting import TEX_WIDTH
 
 from ..device.capabilities import capabilities
 from ..device.profile import device_profile
-from .mass_blocks import MassBlockTargets
+from .mass_blocks import BlockTargets
 from .pixel_tiles import PixelTiles
 from ..shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
 from ..device.textures import (data_texture, draw_instanced_rows, drawing, layer_framebuffer,
@@ -107,8 +107,11 @@ class SlabResampler:
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
-        # pixel masses as six-slice point-sprite blocks (software) or a quad per pair
-        self.mass_blocks = device_profile().pixel_mass_blocks
+        # pixel masses and columns as six-slice point-sprite blocks (software) or a quad
+        # per pair (gpu_shaders/device/profile.py)
+        profile = device_profile()
+        self.mass_blocks = profile.pixel_mass_blocks
+        self.column_blocks = profile.column_blocks and plan.footprint != "point"
         self.layered = caps.layered if layered is None else layered
         self.texture = texture if texture is not None else slab_texture(grid.res_x, grid.res_y,
                                                                          depth)
@@ -120,6 +123,7 @@ class SlabResampler:
         self.kernel = kernel
         self.mass_share = plan.mass_share
         self.centre_ray_share = plan.centre_ray_share
+        self.view = plan.view
         self.h = plan.view[:, 3].astype(np.float64)
         self.length_factor = plan.weights[:, 3].astype(np.float64)
         self.thickness = np.diff(grid.slice_edges())
@@ -131,7 +135,8 @@ class SlabResampler:
         # a box wider than the widest point is drawn as sprite_parts^2 squares
         self.sprite_parts = 1 if self.pixel_tiles is None else \
             max(1, -(-self.pixel_tiles.widest // int(self.max_point)))
-        self._block_targets = None   # the pixel-mass blocks' (mass_blocks.py), on first use
+        self._block_targets = None   # the blocks' scratch (mass_blocks.py), on first use
+        self._column_boxes = None    # (rows, texture, sprite parts), on first use
         self._shaders = {}   # rule -> shader, made on first use
         self._quads = {}     # ray rule -> its instanced quad
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
@@ -151,6 +156,7 @@ class SlabResampler:
         software profile): on either path every voxel sums in the same order."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
         pixel_mass_pairs = drawn.pop(footprint.MASS, None) if self.mass_blocks else None
+        column_pairs = drawn.pop(footprint.COLUMN, None) if self.column_blocks else None
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -161,8 +167,13 @@ class SlabResampler:
                 self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
                                  {key: mask[lo:hi] for key, mask in drawn.items()})
         if pixel_mass_pairs is not None and pixel_mass_pairs.any():
-            self._mass_block_targets().draw(pairs[pixel_mass_pairs], layer_base, self._draw_mass,
-                                      self._slab_target)
+            self._blocks().draw(pairs[pixel_mass_pairs], layer_base,
+                                partial(self._draw_block, footprint.MASS), self._slab_target,
+                                self.pixel_tiles.box_rows)
+        if column_pairs is not None and column_pairs.any():
+            self._blocks().draw(pairs[column_pairs], layer_base,
+                                partial(self._draw_block, footprint.COLUMN), self._slab_target,
+                                self._columns()[0], shares_pass=False)
         self.pairs_drawn += len(pairs)
         return self.texture
 
@@ -171,24 +182,38 @@ class SlabResampler:
         gl_Layer)."""
         return self.framebuffer if self.layered else self.layer_framebuffers()[layer]
 
-    def _mass_block_targets(self):
-        """The pixel-mass blocks' scratch, made when a slab first has pixel-mass pairs."""
+    def _blocks(self):
+        """The blocks' scratch, made when a slab first has pairs drawn in blocks."""
         if self._block_targets is None:
-            self._block_targets = MassBlockTargets(self.grid, self.depth, self.layered,
-                                        self.layer_offset, self.pixel_tiles.box_rows,
-                                        self.kernel, self.view_tex, self.depth_tex,
-                                        self._table("line_tables"))
+            self._block_targets = BlockTargets(self.grid, self.depth, self.layered,
+                                               self.layer_offset, self.kernel, self.view_tex,
+                                               self.depth_tex, self._table("line_tables"))
         return self._block_targets
+
+    def _columns(self):
+        """The column blocks' boxes (rows per plan particle: every pixel whose ray can meet
+        its support at any depth, the ray rules' margin), their texture and the sprites
+        per side that cover the widest; made when a slab first has column pairs."""
+        if self._column_boxes is None:
+            first, last = pixel_tiles.support_boxes(self.view, self.grid, self.kernel.support,
+                                                    self.margins[footprint.COLUMN])
+            extent = last - first + 1
+            rows = np.hstack([first, extent]).astype(np.float32)
+            parts = max(1, -(-int(extent.max(initial=1)) // int(self.max_point)))
+            self._column_boxes = rows, data_texture(rows, TEX_WIDTH), parts
+        return self._column_boxes
 
     def _shader(self, rule):
         """A rule's shader (compiled once per process), looked up when a slab first draws
         with it."""
         if rule not in self._shaders:
-            blocks = rule == footprint.MASS and self.mass_blocks
+            columns = rule == footprint.COLUMN and self.column_blocks
+            blocks = (rule == footprint.MASS and self.mass_blocks) or columns
             self._shaders[rule] = resample_shader(
                 self.kernel.glsl_id, self.kernel.support, TEX_WIDTH, self.layered, rule,
                 TABLE_SHAPE, self._tiled(rule), blocks and POINT_RULES.clip_by_centre,
-                mass_per_pair=rule == footprint.MASS and not self.mass_blocks)
+                mass_per_pair=rule == footprint.MASS and not self.mass_blocks,
+                column_blocks=columns)
         return self._shaders[rule]
 
     def _quad(self, rule):
@@ -267,21 +292,27 @@ class SlabResampler:
             self._pair_textures = draw_instanced_rows(batch, shader, "pairs", pairs,
                                                       TEX_WIDTH)
 
-    def _draw_mass(self, framebuffer, rows, shares, first, count):
-        """``count`` pixel-mass instances (a particle in a block of slices each:
-        mass_blocks.py) from row ``first`` of ``rows``, their texture; ``shares`` their
-        slices' shares in depth (the shares pass's two textures); a point sprite each."""
-        shader = self._shader(footprint.MASS)
-        with self._bound(framebuffer, shader, footprint.MASS):
-            self.pixel_tiles.bind(shader)
-            for name, texture in zip(("pairs", "slice_shares", "slice_shares_4_5"),
-                                     (rows, *shares)):
-                shader.uniform_sampler(name, texture)
+    def _draw_block(self, rule, framebuffer, rows, shares, first, count):
+        """``count`` block instances of ``rule`` (pixel masses or columns: a particle in a
+        block of slices each, mass_blocks.py) from row ``first`` of ``rows``, their
+        texture; ``shares`` the pixel masses' slices' shares in depth (the shares pass's
+        two textures); a point sprite each."""
+        shader = self._shader(rule)
+        with self._bound(framebuffer, shader, rule):
+            if rule == footprint.MASS:
+                self.pixel_tiles.bind(shader)
+                parts = self.sprite_parts
+                for name, texture in zip(("slice_shares", "slice_shares_4_5"), shares):
+                    shader.uniform_sampler(name, texture)
+            else:
+                _, boxes, parts = self._columns()
+                shader.uniform_sampler("column_boxes", boxes)
+            shader.uniform_sampler("pairs", rows)
             shader.uniform_int("first_instance", int(first))
-            shader.uniform_int("sprite_parts", self.sprite_parts)
+            shader.uniform_int("sprite_parts", parts)
             shader.uniform_float("max_point", float(self.max_point))
             gpu.state.program_point_size_set(True)
-            for part in range(self.sprite_parts ** 2):
+            for part in range(parts ** 2):
                 shader.uniform_int("sprite_part", part)
                 point_list(shader, count).draw_range(shader, elem_start=0, elem_count=count)
             gpu.state.program_point_size_set(False)
@@ -292,11 +323,12 @@ class SlabResampler:
         particle, slice and table textures and the view handed to it."""
         tiled = self._tiled(rule)
         per_pair = rule == footprint.MASS and not self.mass_blocks
+        columns = rule == footprint.COLUMN and self.column_blocks
         frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
                           "slice_depths": self.depth_tex}
         with drawing(framebuffer, (self.grid.res_x, self.grid.res_y), shader,
                      "ADDITIVE_PREMULT"):
-            for name in resample_samplers(rule, tiled, per_pair):
+            for name in resample_samplers(rule, tiled, per_pair, columns):
                 if name in frame_textures:
                     shader.uniform_sampler(name, frame_textures[name])
                 elif name in TABLES:

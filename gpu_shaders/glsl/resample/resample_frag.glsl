@@ -18,7 +18,9 @@
  *             cross-section: the image keeps the mass exactly and shows each pixel's
  *             average column. With MASS_TILES the pixel masses were
  *             computed once per particle into an atlas (gpu_shaders/resample/pixel_tiles_plan.py). */
-#if SEGMENT_RULE == RULE_COLUMN
+#if COLUMN_BLOCKS
+/* (a block of slices at once: the main below) */
+#elif SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
  * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */
 float segment_average(vec2 a)
@@ -70,6 +72,66 @@ float segment_average(vec2 a)
 #endif
 
 
+#if COLUMN_BLOCKS
+/* The column rule a block of slices at a time (column_block_vert.glsl): the ray's partial
+ * column G at each face of the block once, each drawn slice's average (G(s1) - G(s0)) /
+ * (s1 - s0) from its two faces, the same arithmetic as segment_average per pair. */
+float signed_column(int face, int used, float beta2, float inv_beta, float c, float offset,
+                    float s)
+{
+  /* int_0^s w along the ray (G is odd in s), where a drawn slice has this face */
+  return ((used >> face) & 1) != 0
+      ? sign(s) * partial_column_at(beta2, inv_beta, c, offset, abs(s)) : 0.0;
+}
+
+vec4 slice_sum(int slice, float g0, float g1, float s0, float s1)
+{
+  float w = ((v_drawn >> slice) & 1) != 0 ? (g1 - g0) / (s1 - s0) : 0.0;
+  /* (float32 cancellation near the support's edge can leave a difference a rounding
+   * below 0: dropped, as a pair's fragment with w <= 0 is) */
+  return vec4(v_weights * max(w, 0.0), 0.0, 0.0);
+}
+
+void main()
+{
+  vec2 pixel = gl_FragCoord.xy;
+  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
+    discard;   /* (another sprite part's pixel) */
+  }
+  vec2 a = ray_slope(pixel);
+  vec2 slope = a * perspective;
+  float L2 = 1.0 + dot(slope, slope);
+  float inv_L = inversesqrt(L2);
+  vec2 D = v_ray_centre.xy - a * v_ray_centre.z;
+  float s_c = dot(slope, D) * inv_L;
+  float beta2 = max(dot(D, D) - s_c * s_c, 0.0);
+  if (beta2 >= SUPPORT * SUPPORT) {
+    discard;   /* the ray misses the support at every depth */
+  }
+  float chord = sqrt(SUPPORT * SUPPORT - beta2);
+  vec4 s03 = v_faces_0_3 * (L2 * inv_L) - s_c;   /* the faces along the ray */
+  vec3 s46 = v_faces_4_6 * (L2 * inv_L) - s_c;
+  vec4 c03 = clamp(s03, -chord, chord);          /* their parts inside the support */
+  vec3 c46 = clamp(s46, -chord, chord);
+  float inv_beta = 1.0 / max(sqrt(beta2), 1e-30);
+  float c;
+  float offset = knot_offset(beta2, inv_beta, c);
+  int used = v_drawn | (v_drawn << 1);   /* the faces of the slices drawn */
+  vec4 g03 = vec4(signed_column(0, used, beta2, inv_beta, c, offset, c03.x),
+                  signed_column(1, used, beta2, inv_beta, c, offset, c03.y),
+                  signed_column(2, used, beta2, inv_beta, c, offset, c03.z),
+                  signed_column(3, used, beta2, inv_beta, c, offset, c03.w));
+  vec3 g46 = vec3(signed_column(4, used, beta2, inv_beta, c, offset, c46.x),
+                  signed_column(5, used, beta2, inv_beta, c, offset, c46.y),
+                  signed_column(6, used, beta2, inv_beta, c, offset, c46.z));
+  block_sum0 = slice_sum(0, g03.x, g03.y, s03.x, s03.y);
+  block_sum1 = slice_sum(1, g03.y, g03.z, s03.y, s03.z);
+  block_sum2 = slice_sum(2, g03.z, g03.w, s03.z, s03.w);
+  block_sum3 = slice_sum(3, g03.w, g46.x, s03.w, s46.x);
+  block_sum4 = slice_sum(4, g46.x, g46.y, s46.x, s46.y);
+  block_sum5 = slice_sum(5, g46.y, g46.z, s46.y, s46.z);
+}
+#else
 void main()
 {
   vec2 pixel = gl_FragCoord.xy;
@@ -109,3 +171,4 @@ void main()
   frag_sum = vec4(v_weights * w, 0.0, 0.0);
 #endif
 }
+#endif
