@@ -153,7 +153,8 @@ class SlabResampler:
     def draw(self, pairs, layer_base):
         """``resample`` without the clear (the texture shared by several datasets). The
         ray rules first, then the pixel-mass rule (its pairs, or its blocks on the
-        software profile): on either path every voxel sums in the same order."""
+        software profile), then on the software profile the column rule's blocks: on the
+        layered and the per-slice path every voxel sums in the same order."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
         pixel_mass_pairs = drawn.pop(footprint.MASS, None) if self.mass_blocks else None
         column_pairs = drawn.pop(footprint.COLUMN, None) if self.column_blocks else None
