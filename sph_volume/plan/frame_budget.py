@@ -10,8 +10,9 @@ every slice its support reaches). Two knobs trade them for accuracy:
 
 ``choose_detail`` spends the budget in that order of value: first the slices the small
 particles in view ask for (``needed_depth_scale``), as thin as the budget allows; if even
-cubic voxels do not fit, the smallest LOD threshold that brings the frame under it (the
-merges of the smallest particles, which change the image least, come first). A frame
+cubic voxels do not fit, the smallest LOD threshold of the ladder that brings the frame
+under it, found by bisection (the merges of the smallest particles, which change the image
+least, come first). A frame
 under the budget is never merged. Estimates are cheap (no grid, no splat plan): one pass
 over the particles per candidate.
 """
@@ -175,11 +176,19 @@ def _merged_detail(candidates, res_y, budget_pairs, depth_scale, total):
     coarsest = pairs_at(lod_max)   # first: a frame far over the budget needs no ladder
     if coarsest > budget_pairs:
         return Detail(depth_scale, lod_max, coarsest, over_budget=True)
-    for threshold in (t for t in LOD_LADDER if t < lod_max):
-        total = pairs_at(threshold)
+    # the pairs fall as the threshold grows: bisect the ladder for the finest that fits
+    # (each estimate walks the octree at its threshold, the finer the longer)
+    ladder = [t for t in LOD_LADDER if t < lod_max] + [lod_max]
+    fits, best = len(ladder) - 1, coarsest
+    too_fine = -1
+    while fits - too_fine > 1:
+        middle = (fits + too_fine + 1) // 2   # (rounded to the coarser: cheaper)
+        total = pairs_at(ladder[middle])
         if total <= budget_pairs:
-            return Detail(depth_scale, threshold, total)
-    return Detail(depth_scale, lod_max, coarsest)
+            fits, best = middle, total
+        else:
+            too_fine = middle
+    return Detail(depth_scale, ladder[fits], best)
 
 
 def frame_detail(layers, camera, grid_res_y):
