@@ -38,7 +38,7 @@ DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
                     table_shape=(1, 1), mass_tiles=False, emulate_point_clipping=False,
-                    mass_per_pair=False, column_blocks=False):
+                    mass_per_pair=False, ray_blocks=False):
     """The splatting shader of one footprint rule (sph_volume/plan/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
@@ -48,15 +48,16 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     centre is off the image, as a hardware GPU may. ``mass_per_pair`` (pixel-mass rule,
     the hardware profile: gpu_shaders/device/profile.py): an instanced quad per (particle,
     slice) pair straight into the slab, not a point sprite per block of slices.
-    ``column_blocks`` (column rule, the software profile): a point sprite per particle and
-    block of slices, like the pixel-mass rule's, not a quad per pair."""
+    ``ray_blocks`` (a rule of footprint.SEGMENT_RULES, the software profile): a point
+    sprite per particle and block of slices, like the pixel-mass rule's, not a quad per
+    pair."""
     if (mass_tiles or mass_per_pair) and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas or draws per pair")
-    if column_blocks and rule != footprint.COLUMN:
-        raise ValueError("only the column rule draws column blocks")
+    if ray_blocks and rule not in footprint.SEGMENT_RULES:
+        raise ValueError("only the rules that average along the ray draw ray blocks")
     mass = rule == footprint.MASS
     # the software profile's point-sprite blocks (a particle in a block of slices each)
-    blocks = (mass and not mass_per_pair) or bool(column_blocks)
+    blocks = (mass and not mass_per_pair) or bool(ray_blocks)
     # the rule segment_average integrates along the ray by (0: none in this shader)
     segment = rule if rule in footprint.SEGMENT_RULES else 0
     # the particle and slice as they are (the point rule's fragments and pixel masses
@@ -69,11 +70,11 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                 ("MASS_TILES", int(mass_tiles)), ("MASS_PER_PAIR", int(bool(mass_per_pair))),
                 ("EMULATE_POINT_CLIPPING", int(bool(emulate_point_clipping))),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw)),
-                ("COLUMN_BLOCKS", int(bool(column_blocks))), ("BLOCK_SLICES", BLOCK_SLICES)))
-    iface = _column_block_interface() if column_blocks else \
+                ("RAY_BLOCKS", int(bool(ray_blocks))), ("BLOCK_SLICES", BLOCK_SLICES)))
+    iface = _ray_block_interface() if ray_blocks else \
         _resample_interface(rule, mass_tiles, segment, raw, mass_per_pair)
     _instanced_quad(info, iface, *resample_samplers(rule, mass_tiles, mass_per_pair,
-                                                    column_blocks))
+                                                    ray_blocks))
     _view_push_constants(info)
     if not blocks and not mass:   # (the blocks' boxes come from the CPU)
         info.push_constant("FLOAT", "quad_margin")  # pixels around the support's box
@@ -93,33 +94,34 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     info.fragment_source(sources("common/kernels.glsl", "common/view_rays.glsl",
                                  *(("resample/partial_column.glsl",)
                                    if segment == footprint.COLUMN else ()),
-                                 *lateral, "resample/resample_frag.glsl"))
+                                 *lateral, "resample/gauss_nodes.glsl",
+                                 "resample/resample_frag.glsl"))
     return gpu.shader.create_from_info(info)
 
 
 def _resample_vertex(mass, blocks):
     """The vertex stage's GLSL files: a point sprite per block instance (the pixel-mass or
-    the column rule's), else a quad per pair (the pixel-mass rule's or a ray rule's)."""
+    a ray rule's), else a quad per pair (the pixel-mass rule's or a ray rule's)."""
     if blocks:
         return ("resample/block_sprite.glsl",
-                "resample/pixel_mass_vert.glsl" if mass else "resample/column_block_vert.glsl")
+                "resample/pixel_mass_vert.glsl" if mass else "resample/ray_block_vert.glsl")
     if mass:
         return ("resample/pair_of_instance.glsl", "resample/mass_lines.glsl",
                 "resample/pixel_mass_quad_vert.glsl")
     return ("resample/pair_of_instance.glsl", "resample/support_quad.glsl",
-            "resample/resample_vert.glsl")
+            "resample/gauss_nodes.glsl", "resample/resample_vert.glsl")
 
 
-def resample_samplers(rule, mass_tiles, mass_per_pair=False, column_blocks=False):
+def resample_samplers(rule, mass_tiles, mass_per_pair=False, ray_blocks=False):
     """The textures a resampling variant reads, in sampler slots 0, 1, ... ("pairs"
     first: the instances' rows). A pixel-mass instance is a particle in a block of
     slices with its slices' shares in depth (mass_shares_shader), or with
     ``mass_per_pair`` a (particle, slice) pair that computes its share itself; and either
     the atlas (``mass_tiles``) or what the fragments compute its pixel masses from. (A
     sampler a shader does not read is optimised away, and binding it then fails: only
-    these.) Column blocks read their particles' boxes too."""
-    if column_blocks:
-        return DATA_TEXTURES + ("column_boxes",)
+    these.) Ray blocks read their particles' boxes too."""
+    if ray_blocks:
+        return DATA_TEXTURES + ("ray_boxes",)
     if rule != footprint.MASS:
         return DATA_TEXTURES
     own = ("mass_tiles", "pixel_masses") if mass_tiles else \
@@ -183,9 +185,9 @@ def mass_add_shader(layered):
     return gpu.shader.create_from_info(info)
 
 
-def _column_block_interface():
-    """The flat values of a column block (column_block_vert.glsl) for its fragments."""
-    iface = gpu.types.GPUStageInterfaceInfo("sph_column_block_iface")
+def _ray_block_interface():
+    """The flat values of a ray rule's block (ray_block_vert.glsl) for its fragments."""
+    iface = gpu.types.GPUStageInterfaceInfo("sph_ray_block_iface")
     iface.flat("VEC2", "v_weights")
     iface.flat("VEC3", "v_ray_centre")   # the centre's x, y and spread, units of h
     iface.flat("VEC4", "v_faces_0_3")    # the block's faces, depth from the centre
@@ -218,10 +220,9 @@ def _resample_interface(rule, mass_tiles, segment, raw, mass_per_pair=False):
             iface.flat("VEC4", "v_depths")   # front, centre, back, thickness
     if segment:   # segment_average's, in units of h:
         iface.flat("VEC3", "v_ray_centre")    # the centre's x, y and spread
-    if segment == footprint.COLUMN:
-        iface.flat("VEC2", "v_faces")         # the slice's faces, depth from the centre
-    elif segment:
-        iface.flat("VEC3", "v_nodes")         # the Gauss nodes' depths from the centre
+    if segment:   # the slice's faces, depth from the centre (the Gauss rules' nodes are
+        # taken from them in the fragment stage, as the ray blocks' are)
+        iface.flat("VEC2", "v_faces")
     if mass_tiles:
         iface.flat("VEC2", "v_tile")          # grid pixel -> atlas texel
     return iface

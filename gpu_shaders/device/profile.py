@@ -6,9 +6,9 @@ whatever it writes. For the pixel-mass rule's sub-pixel particles (about 7 thin 
 each in exact mode) the "software" profile therefore draws one point sprite per particle
 and block of six slices (six colour targets into a scratch, then added into the slab),
 from a point list, with each block's depth shares from a fragment pass
-(gpu_shaders/resample/mass_blocks_plan.py); the column rule's particles, a slice or two
-deep, are drawn in the same blocks (each fragment takes the ray's partial column at the
-block's faces once). A hardware GPU runs vertices in wide batches
+(gpu_shaders/resample/mass_blocks_plan.py); the ray rules that average along a pixel's
+ray (the column and Gauss rules) are drawn in the same blocks, each fragment averaging its
+ray over every slice of the block. A hardware GPU runs vertices in wide batches
 and has no use for any of that, and its point sprites have limits llvmpipe never shows (a
 size limit; a point whose centre leaves the clip volume may be dropped). The "hardware"
 profile, the plain path, draws one instanced quad per (particle, slice) pair straight into
@@ -27,6 +27,8 @@ import os
 from contextlib import contextmanager
 from dataclasses import dataclass
 
+from ...sph_volume.plan import footprint
+
 ENVIRONMENT = "SPH_VOLUME_DEVICE_PROFILE"
 
 
@@ -38,21 +40,23 @@ class DeviceProfile:
     #: pixel-mass pairs as blocks of six slices per point sprite (a point list, a shares
     #: pass, a scratch added into the slab); False: an instanced quad per pair
     pixel_mass_blocks: bool
-    #: the column rule's pairs the same way (the partial column at a block's seven faces
-    #: per fragment); False: an instanced quad per pair
-    column_blocks: bool
+    #: the ray rules (footprint.SEGMENT_RULES) whose pairs are drawn the same way (each
+    #: fragment averages w along its ray over every slice of the block); the others an
+    #: instanced quad per pair
+    ray_block_rules: frozenset = frozenset()
 
     def describe(self):
         """One line for the panel and logs."""
         path = "six-slice point-sprite blocks" if self.pixel_mass_blocks else \
             "a quad per pair"
-        columns = "six-slice blocks" if self.column_blocks else "a quad per pair"
-        return f"{self.name} profile (pixel masses: {path}; columns: {columns})"
+        rays = ", ".join(footprint.RULE_NAMES[r] for r in sorted(self.ray_block_rules))
+        return f"{self.name} profile (pixel masses: {path}; " + \
+            (f"{rays} rules in blocks)" if rays else "ray rules: a quad per pair)")
 
 
-PROFILES = {"software": DeviceProfile("software", pixel_mass_blocks=True, column_blocks=True),
-            "hardware": DeviceProfile("hardware", pixel_mass_blocks=False,
-                                      column_blocks=False)}
+PROFILES = {"software": DeviceProfile("software", pixel_mass_blocks=True,
+                                      ray_block_rules=frozenset(footprint.SEGMENT_RULES)),
+            "hardware": DeviceProfile("hardware", pixel_mass_blocks=False)}
 
 _override = None
 

@@ -107,11 +107,12 @@ class SlabResampler:
         self.depth = depth
         caps = capabilities()
         check_float_blending(caps)
-        # pixel masses and columns as six-slice point-sprite blocks (software) or a quad
+        # pixel masses and ray rules as six-slice point-sprite blocks (software) or a quad
         # per pair (gpu_shaders/device/profile.py)
         profile = device_profile()
         self.mass_blocks = profile.pixel_mass_blocks
-        self.column_blocks = profile.column_blocks and plan.footprint != "point"
+        # (point sampling draws no ray rule that averages along the ray)
+        self.ray_blocks = profile.ray_block_rules if plan.footprint != "point" else ()
         self.layered = caps.layered if layered is None else layered
         self.texture = texture if texture is not None else slab_texture(grid.res_x, grid.res_y,
                                                                          depth)
@@ -136,7 +137,7 @@ class SlabResampler:
         self.sprite_parts = 1 if self.pixel_tiles is None else \
             max(1, -(-self.pixel_tiles.widest // int(self.max_point)))
         self._block_targets = None   # the blocks' scratch (mass_blocks.py), on first use
-        self._column_boxes = None    # (rows, texture, sprite parts), on first use
+        self._ray_boxes = None       # (rows, texture, sprite parts), on first use
         self._shaders = {}   # rule -> shader, made on first use
         self._quads = {}     # ray rule -> its instanced quad
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
@@ -153,11 +154,12 @@ class SlabResampler:
     def draw(self, pairs, layer_base):
         """``resample`` without the clear (the texture shared by several datasets). The
         ray rules first, then the pixel-mass rule (its pairs, or its blocks on the
-        software profile), then on the software profile the column rule's blocks: on the
+        software profile), then on the software profile the ray rules' blocks: on the
         layered and the per-slice path every voxel sums in the same order."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
         pixel_mass_pairs = drawn.pop(footprint.MASS, None) if self.mass_blocks else None
-        column_pairs = drawn.pop(footprint.COLUMN, None) if self.column_blocks else None
+        ray_block_pairs = {rule: drawn.pop(rule) for rule in footprint.SEGMENT_RULES
+                           if rule in self.ray_blocks and rule in drawn}
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -171,10 +173,11 @@ class SlabResampler:
             self._blocks().draw(pairs[pixel_mass_pairs], layer_base,
                                 partial(self._draw_block, footprint.MASS), self._slab_target,
                                 self.pixel_tiles.box_rows)
-        if column_pairs is not None and column_pairs.any():
-            self._blocks().draw(pairs[column_pairs], layer_base,
-                                partial(self._draw_block, footprint.COLUMN), self._slab_target,
-                                self._columns()[0], shares_pass=False)
+        for rule, mask in ray_block_pairs.items():
+            if mask.any():
+                self._blocks().draw(pairs[mask], layer_base, partial(self._draw_block, rule),
+                                    self._slab_target, self._ray_block_boxes()[0],
+                                    shares_pass=False)
         self.pairs_drawn += len(pairs)
         return self.texture
 
@@ -191,30 +194,30 @@ class SlabResampler:
                                                self.depth_tex, self._table("line_tables"))
         return self._block_targets
 
-    def _columns(self):
-        """The column blocks' boxes (rows per plan particle: every pixel whose ray can meet
+    def _ray_block_boxes(self):
+        """The ray blocks' boxes (rows per plan particle: every pixel whose ray can meet
         its support at any depth, the ray rules' margin), their texture and the sprites
-        per side that cover the widest; made when a slab first has column pairs."""
-        if self._column_boxes is None:
+        per side that cover the widest; made when a slab first has a ray block."""
+        if self._ray_boxes is None:
             first, last = pixel_tiles.support_boxes(self.view, self.grid, self.kernel.support,
                                                     self.margins[footprint.COLUMN])
             extent = last - first + 1
             rows = np.hstack([first, extent]).astype(np.float32)
             parts = max(1, -(-int(extent.max(initial=1)) // int(self.max_point)))
-            self._column_boxes = rows, data_texture(rows, TEX_WIDTH), parts
-        return self._column_boxes
+            self._ray_boxes = rows, data_texture(rows, TEX_WIDTH), parts
+        return self._ray_boxes
 
     def _shader(self, rule):
         """A rule's shader (compiled once per process), looked up when a slab first draws
         with it."""
         if rule not in self._shaders:
-            columns = rule == footprint.COLUMN and self.column_blocks
-            blocks = (rule == footprint.MASS and self.mass_blocks) or columns
+            rays = rule in self.ray_blocks
+            blocks = (rule == footprint.MASS and self.mass_blocks) or rays
             self._shaders[rule] = resample_shader(
                 self.kernel.glsl_id, self.kernel.support, TEX_WIDTH, self.layered, rule,
                 TABLE_SHAPE, self._tiled(rule), blocks and POINT_RULES.clip_by_centre,
                 mass_per_pair=rule == footprint.MASS and not self.mass_blocks,
-                column_blocks=columns)
+                ray_blocks=rays)
         return self._shaders[rule]
 
     def _quad(self, rule):
@@ -294,7 +297,7 @@ class SlabResampler:
                                                       TEX_WIDTH)
 
     def _draw_block(self, rule, framebuffer, rows, shares, first, count):
-        """``count`` block instances of ``rule`` (pixel masses or columns: a particle in a
+        """``count`` block instances of ``rule`` (pixel masses or a ray rule: a particle in a
         block of slices each, mass_blocks.py) from row ``first`` of ``rows``, their
         texture; ``shares`` the pixel masses' slices' shares in depth (the shares pass's
         two textures); a point sprite each."""
@@ -306,8 +309,8 @@ class SlabResampler:
                 for name, texture in zip(("slice_shares", "slice_shares_4_5"), shares):
                     shader.uniform_sampler(name, texture)
             else:
-                _, boxes, parts = self._columns()
-                shader.uniform_sampler("column_boxes", boxes)
+                _, boxes, parts = self._ray_block_boxes()
+                shader.uniform_sampler("ray_boxes", boxes)
             shader.uniform_sampler("pairs", rows)
             shader.uniform_int("first_instance", int(first))
             shader.uniform_int("sprite_parts", parts)
@@ -324,12 +327,12 @@ class SlabResampler:
         particle, slice and table textures and the view handed to it."""
         tiled = self._tiled(rule)
         per_pair = rule == footprint.MASS and not self.mass_blocks
-        columns = rule == footprint.COLUMN and self.column_blocks
+        rays = rule in self.ray_blocks
         frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
                           "slice_depths": self.depth_tex}
         with drawing(framebuffer, (self.grid.res_x, self.grid.res_y), shader,
                      "ADDITIVE_PREMULT"):
-            for name in resample_samplers(rule, tiled, per_pair, columns):
+            for name in resample_samplers(rule, tiled, per_pair, rays):
                 if name in frame_textures:
                     shader.uniform_sampler(name, frame_textures[name])
                 elif name in TABLES:

@@ -1,5 +1,5 @@
 /* The point sprite of one block instance (a particle in a block of BLOCK_SLICES slices:
- * pixel_mass_vert.glsl, column_block_vert.glsl) over its box of pixels (first x, y; width,
+ * pixel_mass_vert.glsl, ray_block_vert.glsl) over its box of pixels (first x, y; width,
  * height), and the box's part it covers (first x, y; stop x, y) for its fragments to
  * clip to. */
 vec4 block_sprite(vec4 box)

@@ -18,7 +18,31 @@
  *             cross-section: the image keeps the mass exactly and shows each pixel's
  *             average column. With MASS_TILES the pixel masses were
  *             computed once per particle into an atlas (gpu_shaders/resample/pixel_tiles_plan.py). */
-#if COLUMN_BLOCKS
+#if SEGMENT_RULE == RULE_GAUSS2 || SEGMENT_RULE == RULE_GAUSS3
+float node_w(vec2 offset, vec2 slope, float dz)
+{
+  /* w where the ray crosses the depth plane dz (units of h from the centre's depth) */
+  return kernel_w(length(vec3(offset + slope * dz, dz)));
+}
+
+/* average of w along the ray x = a g(z) between the slice's depths by Gauss-Legendre
+ * (SEGMENT_RULE GAUSS2 or GAUSS3). Arc length along a ray is depth times its length
+ * factor, so the nodes along every ray lie on the same depth planes (gauss_nodes.glsl):
+ * w at each node is a point sample, as cheap as RULE_POINT's. ``offset``: the ray at the
+ * centre's depth; ``slope``: its dx/dz, units of h. */
+float gauss_average(vec2 offset, vec2 slope, vec3 nodes)
+{
+#if SEGMENT_RULE == RULE_GAUSS3   /* weights 5/18, 8/18, 5/18 */
+  return 0.2777777777777778 * (node_w(offset, slope, nodes.x)
+                               + node_w(offset, slope, nodes.z))
+         + 0.4444444444444444 * node_w(offset, slope, nodes.y);
+#else   /* GAUSS2 */
+  return 0.5 * (node_w(offset, slope, nodes.x) + node_w(offset, slope, nodes.y));
+#endif
+}
+#endif
+
+#if RAY_BLOCKS
 /* (a block of slices at once: the main below) */
 #elif SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
@@ -47,33 +71,19 @@ float segment_average(vec2 a)
   return column_between(beta2, lo, hi) / (sigma.y - sigma.x);
 }
 #elif SEGMENT_RULE
-float node_w(vec2 offset, vec2 slope, float dz)
-{
-  /* w where the ray crosses the depth plane dz (units of h from the centre's depth) */
-  return kernel_w(length(vec3(offset + slope * dz, dz)));
-}
-
-/* average of w along the ray x = a g(z) between the slice's depths by Gauss-Legendre
- * (SEGMENT_RULE GAUSS2 or GAUSS3). Arc length along a ray is depth times its length
- * factor, so the nodes along every ray lie on the same depth planes, v_nodes (set once per
- * pair): w at each node is a point sample, as cheap as RULE_POINT's. */
+/* (the nodes' depth planes from the pair's faces here, not in the vertex stage: the ray
+ * blocks take them in their fragments, and a node an ulp off between the two stages moved
+ * w by 2e-6 of itself near the support's edge, where its relative slope is steep) */
 float segment_average(vec2 a)
 {
-  vec2 slope = a * perspective;                   /* dx/dz along the ray, units of h */
-  vec2 offset = a * v_ray_centre.z - v_ray_centre.xy;  /* the ray at the centre's depth */
-#if SEGMENT_RULE == RULE_GAUSS3   /* weights 5/18, 8/18, 5/18 */
-  return 0.2777777777777778 * (node_w(offset, slope, v_nodes.x)
-                               + node_w(offset, slope, v_nodes.z))
-         + 0.4444444444444444 * node_w(offset, slope, v_nodes.y);
-#else   /* GAUSS2 */
-  return 0.5 * (node_w(offset, slope, v_nodes.x) + node_w(offset, slope, v_nodes.y));
-#endif
+  return gauss_average(a * v_ray_centre.z - v_ray_centre.xy, a * perspective,
+                       gauss_nodes(v_faces));
 }
 #endif
 
 
-#if COLUMN_BLOCKS
-/* The column rule a block of slices at a time (column_block_vert.glsl): the ray's partial
+#if RAY_BLOCKS && SEGMENT_RULE == RULE_COLUMN
+/* The column rule a block of slices at a time (ray_block_vert.glsl): the ray's partial
  * column G at each face of the block once, each drawn slice's average (G(s1) - G(s0)) /
  * (s1 - s0) from its two faces, the same arithmetic as segment_average per pair. */
 float signed_column(int face, int used, float beta2, float inv_beta, float c, float offset,
@@ -130,6 +140,35 @@ void main()
   block_sum3 = slice_sum(3, g03.w, g46.x, s03.w, s46.x);
   block_sum4 = slice_sum(4, g46.x, g46.y, s46.x, s46.y);
   block_sum5 = slice_sum(5, g46.y, g46.z, s46.y, s46.z);
+}
+#elif RAY_BLOCKS
+/* A Gauss rule a block of slices at a time (ray_block_vert.glsl): each drawn slice's
+ * nodes from its two faces (gauss_nodes.glsl, as the per-pair vertex shader takes them) and
+ * the same weighted sum as segment_average per pair. */
+vec4 gauss_sum(int slice, vec2 offset, vec2 slope, vec2 faces)
+{
+  if (((v_drawn >> slice) & 1) == 0) {
+    return vec4(0.0);
+  }
+  float w = gauss_average(offset, slope, gauss_nodes(faces));
+  return vec4(v_weights * max(w, 0.0), 0.0, 0.0);   /* (w <= 0: a pair's fragment drops it) */
+}
+
+void main()
+{
+  vec2 pixel = gl_FragCoord.xy;
+  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
+    discard;   /* (another sprite part's pixel) */
+  }
+  vec2 a = ray_slope(pixel);
+  vec2 slope = a * perspective;
+  vec2 offset = a * v_ray_centre.z - v_ray_centre.xy;
+  block_sum0 = gauss_sum(0, offset, slope, v_faces_0_3.xy);
+  block_sum1 = gauss_sum(1, offset, slope, v_faces_0_3.yz);
+  block_sum2 = gauss_sum(2, offset, slope, v_faces_0_3.zw);
+  block_sum3 = gauss_sum(3, offset, slope, vec2(v_faces_0_3.w, v_faces_4_6.x));
+  block_sum4 = gauss_sum(4, offset, slope, v_faces_4_6.xy);
+  block_sum5 = gauss_sum(5, offset, slope, v_faces_4_6.yz);
 }
 #else
 void main()

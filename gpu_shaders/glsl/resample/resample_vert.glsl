@@ -24,13 +24,7 @@ void main()
 #if SEGMENT_RULE   /* segment_average's, in units of h */
   v_ray_centre = vec3(p.xy, plane_scale(p.z)) * inv_h;
   vec2 faces = (depths.xz - p.z) * inv_h;   /* the slice's, depth from the centre */
-#if SEGMENT_RULE == RULE_COLUMN
   v_faces = faces;
-#else   /* the Gauss-Legendre nodes' depth planes, outer ones in x and z (GAUSS2: y = z) */
-  float node = SEGMENT_RULE == RULE_GAUSS3 ? 0.3872983346207417 : 0.2886751345948129;
-  v_nodes = 0.5 * (faces.x + faces.y)
-            + vec3(-node, SEGMENT_RULE == RULE_GAUSS3 ? 0.0 : node, node) * (faces.y - faces.x);
-#endif
 #endif
   float R = SUPPORT * p.w;
 #if RULE == RULE_POINT   /* the centre plane only */
@@ -38,7 +32,8 @@ void main()
 #elif RULE == RULE_GAUSS2 || RULE == RULE_GAUSS3
   /* the outer Gauss nodes' planes: w is sampled nowhere else, so a ray that meets the
    * support only between them and the faces adds nothing */
-  float z_lo = p.z + v_nodes.x * p.w, z_hi = p.z + v_nodes.z * p.w;
+  vec3 nodes = gauss_nodes(faces);   /* (gauss_nodes.glsl) */
+  float z_lo = p.z + nodes.x * p.w, z_hi = p.z + nodes.z * p.w;
 #else
   float z_lo = depths.x, z_hi = depths.z;
 #endif

@@ -3,7 +3,8 @@ device gets, and that both profiles resample the same grid.
 
 The software profile draws the pixel-mass rule as point sprites, a block of six slices per
 particle into a scratch, with the depth shares from a pass of their own, and the column
-rule in the same blocks (the partial column at a block's seven faces per fragment); the
+rule and the Gauss rules in the same blocks (each fragment averages its ray over every
+slice of the block); the
 hardware profile draws a quad per (particle, slice) pair straight into the slab. They share
 the pixel masses (the atlas or pixel_mass.glsl), the depth-share function (mass_lines.glsl)
 and the partial column (partial_column.glsl), not the way a pair reaches its voxels:
@@ -34,9 +35,10 @@ W, H = 40, 30
 def test_the_profile_follows_the_self_test_unless_told(monkeypatch):
     monkeypatch.delenv(profile.ENVIRONMENT, raising=False)
     assert profile.profile_for(software=True).pixel_mass_blocks
-    assert profile.profile_for(software=True).column_blocks
+    assert profile.profile_for(software=True).ray_block_rules == set(
+        footprint_rules.SEGMENT_RULES)
     assert not profile.profile_for(software=False).pixel_mass_blocks
-    assert not profile.profile_for(software=False).column_blocks
+    assert not profile.profile_for(software=False).ray_block_rules
     # this device's self-test decides by default
     assert profile.device_profile().name == ("software" if capabilities().software
                                              else "hardware")
@@ -79,13 +81,13 @@ def grid_with(name, camera, footprint, particles, depth_scale=0.0, size=(W, H)):
     return res, res.read_grid()
 
 
-def column_pairs(res):
-    """How many of a render's pairs the column rule draws."""
+def rule_pairs(res, rule=footprint_rules.COLUMN):
+    """How many of a render's pairs ``rule`` draws."""
     plan, grid = res.plan, res.grid
     drawn = footprint_rules.pairs_by_variant(
         *_pair_inputs(plan, grid), plan.mass_share[plan.pairs[:, 0].astype(np.int64)],
         plan.centre_ray_share[plan.pairs[:, 0].astype(np.int64)], plan.footprint)
-    return int(drawn[footprint_rules.COLUMN].sum())
+    return int(drawn[rule].sum())
 
 
 def _pair_inputs(plan, grid):
@@ -95,8 +97,9 @@ def _pair_inputs(plan, grid):
         plan.weights[particle, 3].astype(np.float64)
 
 
-# (depth scale 0: exact mode's thin slices, mostly pixel masses; 2: slices twice as deep
-# as wide, where the 0.4-1.5 px particles are a slice or two deep: the column rule's)
+# (depth scale 0: exact mode's thin slices, pixel masses and with "average" the Gauss rules
+# for the larger particles; 2: slices twice as deep as wide, where the 0.4-1.5 px
+# particles are a slice or two deep: the column rule's)
 @pytest.mark.parametrize("camera", CAMERAS)
 @pytest.mark.parametrize("footprint, depth_scale", [("area", 0.0), ("average", 0.0),
                                                     ("average", 2.0)])
@@ -111,9 +114,12 @@ def test_both_profiles_resample_the_same_grid(camera, footprint, depth_scale):
     plan = blocks.plan
     pixel_mass = plan.mass_share[plan.pairs[:, 0].astype(np.int64)] > 0
     if depth_scale:   # the column rule is tested
-        assert column_pairs(blocks) > 700, column_pairs(blocks)
-    else:             # the pixel-mass rule is tested
+        assert rule_pairs(blocks) > 700, rule_pairs(blocks)
+    else:             # the pixel-mass rule is tested (and with "average" the Gauss rules)
         assert pixel_mass.sum() > 500, pixel_mass.sum()
+    if footprint == "average" and not depth_scale:
+        for rule in (footprint_rules.GAUSS2, footprint_rules.GAUSS3):
+            assert rule_pairs(blocks, rule) > 1000, footprint_rules.RULE_NAMES[rule]
     assert np.array_equal(plan.pairs, quads.plan.pairs)
     assert software[..., 1].max() > 0
     assert_same_grids_in_float32(software, hardware, plan.pairs,
@@ -141,6 +147,6 @@ def test_column_sprites_at_the_device_limits(monkeypatch, case):
                         resampler.PointRules(max_point_size=2, clip_by_centre=True))
     blocks, software = grid_with("software", camera, "average", particles, 2.0)
     quads, hardware = grid_with("hardware", camera, "average", particles, 2.0)
-    assert column_pairs(blocks) == len(blocks.plan.pairs) >= 2   # all by column blocks
+    assert rule_pairs(blocks) == len(blocks.plan.pairs) >= 2   # all by column blocks
     assert hardware[..., 1].sum() > 0
     assert_same_grids_in_float32(software, hardware, blocks.plan.pairs, what=case)

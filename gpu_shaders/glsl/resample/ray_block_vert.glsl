@@ -1,11 +1,13 @@
-/* One vertex of a point list = one particle in one block of BLOCK_SLICES slices of the
- * column rule (RULE_COLUMN) on the software profile (gpu_shaders/device/profile.py;
- * the pixel-mass rule's blocks: pixel_mass_vert.glsl): a point sprite over the particle's
- * box, every pixel whose ray can meet its support at any depth. Each fragment writes the
- * kernel's average along its ray over each slice of the block the instance's mask names
- * (resample_frag.glsl, COLUMN_BLOCKS: the partial column at the block's seven faces, not
- * two per slice) into that slice's scratch target, the block's scratch layer by gl_Layer
- * where LAYERED is 1. The same values as the per-pair quads of resample_vert.glsl. */
+/* One vertex of a point list = one particle in one block of BLOCK_SLICES slices of a ray
+ * rule that averages along the pixel's ray (the column and Gauss rules, SEGMENT_RULE) on
+ * the software profile (gpu_shaders/device/profile.py; the pixel-mass rule's blocks:
+ * pixel_mass_vert.glsl): a point sprite over the particle's box, every pixel whose ray
+ * can meet its support at any depth. Each fragment writes the kernel's average along its
+ * ray over each slice of the block the instance's mask names (resample_frag.glsl,
+ * RAY_BLOCKS: the column rule's partial column at the block's seven faces, not two per
+ * slice; the Gauss rules' nodes from each slice's faces) into that slice's scratch
+ * target, the block's scratch layer by gl_Layer where LAYERED is 1. The same values as
+ * the per-pair quads of resample_vert.glsl. */
 float face_depth(int slice, float centre_depth, float inv_h, bool back)
 {
   /* a slice's front (or back) face, depth from the particle's centre in units of h, as
@@ -43,7 +45,7 @@ void main()
   v_faces_0_3 = vec4(f[0], f[1], f[2], f[3]);
   v_faces_4_6 = vec3(f[4], f[5], f[6]);
   v_drawn = drawn;
-  v_box = block_sprite(texelFetch(column_boxes, texel_of(pid), 0));
+  v_box = block_sprite(texelFetch(ray_boxes, texel_of(pid), 0));
 #if LAYERED
   gl_Layer = int(row.w);
 #endif
