@@ -7,8 +7,9 @@ each in exact mode) the "software" profile therefore draws one point sprite per 
 and block of six slices (six colour targets into a scratch, then added into the slab),
 from a point list, with each block's depth shares from a fragment pass
 (gpu_shaders/resample/mass_blocks_plan.py); the ray rules that average along a pixel's
-ray (the column and Gauss rules) are drawn in the same blocks, each fragment averaging its
-ray over every slice of the block. A hardware GPU runs vertices in wide batches
+ray (the column and Gauss rules) are drawn in the same blocks where a particle is at most
+resampler.RAY_BLOCK_MAX_BOX pixels wide, each fragment averaging its ray over every slice
+of the block. A hardware GPU runs vertices in wide batches
 and has no use for any of that, and its point sprites have limits llvmpipe never shows (a
 size limit; a point whose centre leaves the clip volume may be dropped). The "hardware"
 profile, the plain path, draws one instanced quad per (particle, slice) pair straight into

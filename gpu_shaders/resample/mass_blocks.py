@@ -5,6 +5,9 @@ then one pass adds them into the slab's layers. Per window of blocks: clear, the
 pass (pixel masses only: each instance's slices' shares in depth), draw, add."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Callable
+
 import gpu
 import numpy as np
 
@@ -19,6 +22,21 @@ from ..device.textures import ROWS_PER_DRAW, data_texture, drawing, layer_frameb
 SCRATCH_BYTES_PER_VOXEL = 8
 #: Instances per rows texture (one shares pass and one draw each).
 ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
+
+
+@dataclass
+class BlockRule:
+    """One rule's pairs of a slab to draw in blocks: ``draw_instances(framebuffer, rows,
+    shares, first, count)`` draws ``count`` instances from row ``first`` of a rows
+    texture (with its shares' two textures, or None without ``shares_pass``: the ray
+    rules') into a scratch framebuffer; ``boxes``: the rule's boxes, rows per plan
+    particle (pixel_tiles_plan.PixelBoxes.rows): each block's add pass draws only its
+    particles' pixels."""
+
+    pairs: np.ndarray
+    draw_instances: Callable
+    boxes: np.ndarray
+    shares_pass: bool = True
 
 
 class BlockTargets:
@@ -48,31 +66,44 @@ class BlockTargets:
                              "line_tables": line_tables}
         self._alive = []   # every texture a queued draw reads (freed early, Vulkan crashes)
 
-    def draw(self, pairs, layer_base, draw_instances, slab_target, boxes, shares_pass=True):
-        """Draw one rule's ``pairs`` of a slab (first resident slice ``layer_base``)
-        block by block: ``draw_instances(framebuffer, rows, shares, first, count)``
-        draws ``count`` instances from row ``first`` of a rows texture (with its shares'
-        two, or None without ``shares_pass``: the column rule's) into a scratch framebuffer;
+    def draw(self, rules, layer_base, slab_target):
+        """Draw every block rule's pairs of a slab (first resident slice ``layer_base``),
+        window by window: each window's scratch is cleared once, every rule's blocks in
+        it drawn in ``rules``' order, and the scratch added into the slab once (a clear
+        and an add per rule cost 2x the frame at 512^2). ``rules``: BlockRule each;
         ``slab_target(layer)`` is the slab's framebuffer for a layer (relative to the
-        slab; the layered one whatever the layer where ``layered``). ``boxes``: the
-        rule's boxes, rows per plan particle (pixel_tiles_plan.PixelBoxes.rows): each
-        block's add pass draws only its particles' pixels."""
-        blocks = mass_blocks.mass_blocks(pairs, layer_base)
-        rows = blocks.rows(self.window_blocks)
+        slab; the layered one whatever the layer where ``layered``)."""
+        windows = {}   # window -> its rules' (rule, rows, instance range), reaches
+        span = BLOCK_SLICES * self.window_blocks
+        for rule in rules:
+            blocks = mass_blocks.mass_blocks(rule.pairs, layer_base)
+            rows = blocks.rows(self.window_blocks)
+            for (lo, hi), layers, reach in mass_blocks.windows(blocks, self.window_blocks,
+                                                               self.slab_depth, rule.boxes):
+                draws, reaches = windows.setdefault(layers[0] // span, ([], []))
+                draws.append((rule, rows, lo, hi))
+                reaches.append((layers, reach))
         self._alive = []
-        for (lo, hi), layers, reach in mass_blocks.windows(blocks, self.window_blocks,
-                                                           self.slab_depth, boxes):
+        for window in sorted(windows):
+            draws, reaches = windows[window]
             for texture in self.textures:
                 texture.clear(format="FLOAT", value=(0.0, 0.0))
-            for start in range(lo, hi, ROWS_PER_TEXTURE):
-                chunk = rows[start:min(start + ROWS_PER_TEXTURE, hi)]
-                rows_tex = data_texture(chunk, TEX_WIDTH)
-                # (once for every target's draw)
-                shares = self._shares(rows_tex) if shares_pass else None
-                self._alive += [rows_tex, *(shares or ())]
-                for framebuffer, first, count in self._targets(chunk):
-                    draw_instances(framebuffer, rows_tex, shares, first, count)
+            for rule, rows, lo, hi in draws:
+                self._draw_instances(rule, rows, lo, hi)
+            layers, reach = mass_blocks.union_reach(reaches)
             self._add_into_slab(*layers, data_texture(reach, TEX_WIDTH), slab_target)
+
+    def _draw_instances(self, rule, rows, lo, hi):
+        """Instances [lo, hi) of ``rows`` of ``rule`` into the scratch, a rows texture
+        (and for pixel masses its shares) at a time."""
+        for start in range(lo, hi, ROWS_PER_TEXTURE):
+            chunk = rows[start:min(start + ROWS_PER_TEXTURE, hi)]
+            rows_tex = data_texture(chunk, TEX_WIDTH)
+            # (once for every target's draw)
+            shares = self._shares(rows_tex) if rule.shares_pass else None
+            self._alive += [rows_tex, *(shares or ())]
+            for framebuffer, first, count in self._targets(chunk):
+                rule.draw_instances(framebuffer, rows_tex, shares, first, count)
 
     def _shares(self, rows_tex):
         """Each instance's slices' shares in depth (slices 0-3, 4-5 of its block), one

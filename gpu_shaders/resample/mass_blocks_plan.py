@@ -101,6 +101,25 @@ def windows(blocks, per_window, slab_depth, boxes):
         yield (int(lo), int(hi)), (first, stop), span
 
 
+def union_reach(reaches):
+    """One window's add pass for several rules' blocks: from each rule's ((first, stop),
+    block boxes) of that window (``windows``), the slab layers [first, stop) that cover
+    them all and per block from the first the union of the boxes (zeros where no rule's
+    block has instances)."""
+    first = min(layers[0] for layers, _ in reaches)
+    stop = max(layers[1] for layers, _ in reaches)
+    first_block = first // BLOCK_SLICES
+    union = np.zeros((-(-stop // BLOCK_SLICES) - first_block, 4), np.float32)
+    for (lo, _), boxes in reaches:
+        for block, box in enumerate(boxes, lo // BLOCK_SLICES - first_block):
+            if not box.any():
+                continue
+            mine = union[block]
+            union[block] = box if not mine.any() else \
+                np.r_[np.minimum(mine[:2], box[:2]), np.maximum(mine[2:], box[2:])]
+    return (first, stop), union
+
+
 def run_starts(values):
     """Where each run of equal ``values`` starts, and len(values) at the end."""
     return np.flatnonzero(np.r_[True, np.diff(values) != 0, True]) if len(values) \

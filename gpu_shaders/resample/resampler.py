@@ -24,7 +24,7 @@ from ...sph_volume.plan.splatting import TEX_WIDTH
 
 from ..device.capabilities import capabilities
 from ..device.profile import device_profile
-from .mass_blocks import BlockTargets
+from .mass_blocks import BlockRule, BlockTargets
 from .pixel_tiles import PixelTiles
 from ..shaders import TABLE_SHAPE, bind_view, resample_samplers, resample_shader
 from ..device.textures import (data_texture, draw_instanced_rows, drawing, layer_framebuffer,
@@ -35,6 +35,12 @@ GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_
 BYTES_PER_VOXEL = 8
 #: Layers of a 2D-array texture every backend we meet allows (OpenGL's guaranteed minimum).
 MAX_ARRAY_LAYERS = 2048
+#: Widest particle box (pixels) whose ray-rule pairs the software profile draws in
+#: blocks (gpu_shaders/device/profile.py; wider ones a quad per pair). On the 1M cloud
+#: (llvmpipe, defaults) blocks of every size took 1.5x the quads' frame at 512^2, where
+#: the particles are twice as wide in pixels as at 256^2; up to 16 pixels they are 0.8x
+#: at 256^2 and 0.93x at 512^2 (benchmarks/results/bench_scale_2026-12-24*.md).
+RAY_BLOCK_MAX_BOX = 16
 #: Pixels of margin around a pair's quad (the box of the rays that meet the support): far
 #: above float32 rounding of its corners (1e-5 px at 4096 px), so every pixel centre whose
 #: ray can meet the support stays inside, and the image is the same as with a 1-pixel
@@ -158,8 +164,7 @@ class SlabResampler:
         layered and the per-slice path every voxel sums in the same order."""
         drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
         pixel_mass_pairs = drawn.pop(footprint.MASS, None) if self.mass_blocks else None
-        ray_block_pairs = {rule: drawn.pop(rule) for rule in footprint.SEGMENT_RULES
-                           if rule in self.ray_blocks and rule in drawn}
+        ray_block_pairs = self._split_ray_blocks(pairs, drawn)
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -169,15 +174,16 @@ class SlabResampler:
                 lo, hi = bounds[layer], bounds[layer + 1]
                 self._draw_rules(self.layer_framebuffers()[layer], pairs[lo:hi],
                                  {key: mask[lo:hi] for key, mask in drawn.items()})
+        blocks = []
         if pixel_mass_pairs is not None and pixel_mass_pairs.any():
-            self._blocks().draw(pairs[pixel_mass_pairs], layer_base,
-                                partial(self._draw_block, footprint.MASS), self._slab_target,
-                                self.pixel_tiles.box_rows)
-        for rule, mask in ray_block_pairs.items():
-            if mask.any():
-                self._blocks().draw(pairs[mask], layer_base, partial(self._draw_block, rule),
-                                    self._slab_target, self._ray_block_boxes()[0],
-                                    shares_pass=False)
+            blocks.append(BlockRule(pairs[pixel_mass_pairs],
+                                    partial(self._draw_block, footprint.MASS),
+                                    self.pixel_tiles.box_rows))
+        blocks += [BlockRule(pairs[mask], partial(self._draw_block, rule),
+                             self._ray_block_boxes()[0], shares_pass=False)
+                   for rule, mask in ray_block_pairs.items() if mask.any()]
+        if blocks:
+            self._blocks().draw(blocks, layer_base, self._slab_target)
         self.pairs_drawn += len(pairs)
         return self.texture
 
@@ -194,31 +200,51 @@ class SlabResampler:
                                                self.depth_tex, self._table("line_tables"))
         return self._block_targets
 
+    def _split_ray_blocks(self, pairs, drawn):
+        """Per ray rule the profile draws in blocks, the pairs of ``drawn`` (rule -> mask)
+        whose particle's box is at most RAY_BLOCK_MAX_BOX pixels wide, taken out of
+        ``drawn``: where a quad is a few pixels, its set-up is most of its cost, which
+        the blocks share six ways; a wider box's fragments are the cost, and a block
+        shades its whole box for every slice where a pair's quad is its slice's part."""
+        rules = [rule for rule in footprint.SEGMENT_RULES
+                 if rule in self.ray_blocks and rule in drawn]
+        if not rules:
+            return {}
+        small = self._ray_block_boxes()[3][pairs[:, 0].astype(np.int64)]
+        split = {}
+        for rule in rules:
+            split[rule] = drawn[rule] & small
+            drawn[rule] = drawn[rule] & ~small
+        return split
+
     def _ray_block_boxes(self):
         """The ray blocks' boxes (rows per plan particle: every pixel whose ray can meet
-        its support at any depth, the ray rules' margin), their texture and the sprites
-        per side that cover the widest; made when a slab first has a ray block."""
+        its support at any depth, the ray rules' margin), their texture, the sprites per
+        side that cover the widest drawn in blocks, and which particles' boxes are small
+        enough for blocks; made when a slab first has ray-rule pairs."""
         if self._ray_boxes is None:
             first, last = pixel_tiles.support_boxes(self.view, self.grid, self.kernel.support,
                                                     self.margins[footprint.COLUMN])
             extent = last - first + 1
+            small = extent.max(axis=1) <= RAY_BLOCK_MAX_BOX
             rows = np.hstack([first, extent]).astype(np.float32)
-            parts = max(1, -(-int(extent.max(initial=1)) // int(self.max_point)))
-            self._ray_boxes = rows, data_texture(rows, TEX_WIDTH), parts
+            widest = int(extent[small].max(initial=1))
+            parts = max(1, -(-widest // int(self.max_point)))
+            self._ray_boxes = rows, data_texture(rows, TEX_WIDTH), parts, small
         return self._ray_boxes
 
-    def _shader(self, rule):
+    def _shader(self, rule, in_blocks=False):
         """A rule's shader (compiled once per process), looked up when a slab first draws
-        with it."""
-        if rule not in self._shaders:
-            rays = rule in self.ray_blocks
+        with it: its blocks' (``in_blocks``) or its quads'."""
+        if (rule, in_blocks) not in self._shaders:
+            rays = in_blocks and rule in footprint.SEGMENT_RULES
             blocks = (rule == footprint.MASS and self.mass_blocks) or rays
-            self._shaders[rule] = resample_shader(
+            self._shaders[rule, in_blocks] = resample_shader(
                 self.kernel.glsl_id, self.kernel.support, TEX_WIDTH, self.layered, rule,
                 TABLE_SHAPE, self._tiled(rule), blocks and POINT_RULES.clip_by_centre,
                 mass_per_pair=rule == footprint.MASS and not self.mass_blocks,
                 ray_blocks=rays)
-        return self._shaders[rule]
+        return self._shaders[rule, in_blocks]
 
     def _quad(self, rule):
         """A rule's instanced quad (the software profile's pixel-mass blocks draw point
@@ -301,15 +327,15 @@ class SlabResampler:
         block of slices each, mass_blocks.py) from row ``first`` of ``rows``, their
         texture; ``shares`` the pixel masses' slices' shares in depth (the shares pass's
         two textures); a point sprite each."""
-        shader = self._shader(rule)
-        with self._bound(framebuffer, shader, rule):
+        shader = self._shader(rule, in_blocks=True)
+        with self._bound(framebuffer, shader, rule, in_blocks=True):
             if rule == footprint.MASS:
                 self.pixel_tiles.bind(shader)
                 parts = self.sprite_parts
                 for name, texture in zip(("slice_shares", "slice_shares_4_5"), shares):
                     shader.uniform_sampler(name, texture)
             else:
-                _, boxes, parts = self._ray_block_boxes()
+                _, boxes, parts, _ = self._ray_block_boxes()
                 shader.uniform_sampler("ray_boxes", boxes)
             shader.uniform_sampler("pairs", rows)
             shader.uniform_int("first_instance", int(first))
@@ -322,12 +348,12 @@ class SlabResampler:
             gpu.state.program_point_size_set(False)
 
     @contextmanager
-    def _bound(self, framebuffer, shader, rule):
+    def _bound(self, framebuffer, shader, rule, in_blocks=False):
         """``framebuffer`` bound for additive splats with ``shader``, the frame's
         particle, slice and table textures and the view handed to it."""
         tiled = self._tiled(rule)
         per_pair = rule == footprint.MASS and not self.mass_blocks
-        rays = rule in self.ray_blocks
+        rays = in_blocks and rule in footprint.SEGMENT_RULES
         frame_textures = {"particle_view": self.view_tex, "particle_weight": self.weight_tex,
                           "slice_depths": self.depth_tex}
         with drawing(framebuffer, (self.grid.res_x, self.grid.res_y), shader,

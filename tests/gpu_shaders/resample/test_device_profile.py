@@ -23,7 +23,7 @@ from tests.gpu_helpers import assert_same_grids_in_float32, bpy  # noqa: F401  (
 from sph_volume_render.gpu_shaders.device import profile
 from sph_volume_render.gpu_shaders.device.capabilities import capabilities
 from sph_volume_render.gpu_shaders.render import render
-from sph_volume_render.gpu_shaders.resample import resampler
+from sph_volume_render.gpu_shaders.resample import pixel_tiles_plan, resampler
 from sph_volume_render.sph_volume.plan import footprint as footprint_rules
 from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.particles import Particles
@@ -150,3 +150,25 @@ def test_column_sprites_at_the_device_limits(monkeypatch, case):
     assert rule_pairs(blocks) == len(blocks.plan.pairs) >= 2   # all by column blocks
     assert hardware[..., 1].sum() > 0
     assert_same_grids_in_float32(software, hardware, blocks.plan.pairs, what=case)
+
+
+def test_ray_rules_split_between_blocks_and_quads_by_box(monkeypatch):
+    """The software profile draws a ray rule's pairs in blocks only where the particle's
+    box is at most RAY_BLOCK_MAX_BOX pixels, the others as quads, both in one slab: with
+    the limit at 4 pixels the cloud's Gauss and column pairs go both ways, and the grid
+    is still the hardware profile's to float32 rounding."""
+    monkeypatch.setattr(resampler, "RAY_BLOCK_MAX_BOX", 4)
+    particles = cloud()
+    blocks, software = grid_with("software", PINHOLE, "average", particles)
+    _, hardware = grid_with("hardware", PINHOLE, "average", particles)
+    plan, grid = blocks.plan, blocks.grid
+    first, last = pixel_tiles_plan.support_boxes(plan.view, grid, 2.0,
+                                                 resampler.QUAD_MARGIN[footprint_rules.COLUMN])
+    small = (last - first + 1).max(axis=1) <= 4
+    drawn = footprint_rules.pairs_by_variant(
+        *_pair_inputs(plan, grid), plan.mass_share[plan.pairs[:, 0].astype(np.int64)],
+        plan.centre_ray_share[plan.pairs[:, 0].astype(np.int64)], plan.footprint)
+    of_pair = small[plan.pairs[:, 0].astype(np.int64)]
+    for rule in (footprint_rules.GAUSS2, footprint_rules.GAUSS3):
+        assert (drawn[rule] & of_pair).sum() > 100 and (drawn[rule] & ~of_pair).sum() > 100
+    assert_same_grids_in_float32(software, hardware, plan.pairs, what="blocks and quads")

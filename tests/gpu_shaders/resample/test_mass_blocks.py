@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gpu_shaders.resample.mass_blocks_plan import (BLOCK_SLICES, SCRATCH_BYTES, SCRATCH_FRACTION,
-                                    mass_blocks, window_blocks, windows)
+                                    mass_blocks, union_reach, window_blocks, windows)
 
 
 def random_pairs(rng, n_particles, layer_base, depth):
@@ -92,3 +92,41 @@ def test_windows_add_back_every_slice_their_blocks_draw_and_the_pixels_they_reac
         added.update(range(first_layer, stop))
     assert seen == len(blocks.particle)
     assert {int(k) for k in pairs[:, 1]} <= added
+
+
+@pytest.mark.parametrize("per_window, depth", [(3, 40), (7, 171)])
+def test_one_add_per_window_covers_every_rules_blocks(per_window, depth):
+    """Several rules' blocks share each window's scratch and its one add pass
+    (union_reach): the layers cover every rule's, and each block's box is the union of
+    the rules' boxes there (zeros where none has instances)."""
+    rng = np.random.default_rng(depth)
+    rules = []
+    for n in (150, 60, 5):
+        pairs = random_pairs(rng, n, 0, depth)
+        boxes = np.hstack([rng.integers(0, 90, (n, 2)), rng.integers(1, 4, (n, 2))])
+        rules.append(list(windows(mass_blocks(pairs, 0), per_window, depth, boxes)))
+    by_window = {}
+    for rule in rules:
+        for _, layers, boxes in rule:
+            by_window.setdefault(layers[0] // (BLOCK_SLICES * per_window), []).append(
+                (layers, boxes))
+    for reaches in by_window.values():
+        (first, stop), union = union_reach(reaches)
+        assert first == min(lo for (lo, _), _ in reaches)
+        assert stop == max(hi for (_, hi), _ in reaches)
+        for (lo, _), boxes in reaches:
+            for block, box in enumerate(boxes, lo // BLOCK_SLICES - first // BLOCK_SLICES):
+                if box.any():
+                    assert np.all(union[block, :2] <= box[:2])
+                    assert np.all(union[block, 2:] >= box[2:])
+        # each union is the bounds of its blocks' boxes, nothing wider
+        for block in range(len(union)):
+            parts = [boxes[block - (lo // BLOCK_SLICES - first // BLOCK_SLICES)]
+                     for (lo, _), boxes in reaches
+                     if 0 <= block - (lo // BLOCK_SLICES - first // BLOCK_SLICES) < len(boxes)]
+            parts = [b for b in parts if b.any()]
+            if not parts:
+                assert not union[block].any()
+                continue
+            parts = np.array(parts)
+            assert np.array_equal(union[block], np.r_[parts[:, :2].min(0), parts[:, 2:].max(0)])
