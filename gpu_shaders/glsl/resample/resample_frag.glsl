@@ -44,6 +44,16 @@ float gauss_average(vec2 offset, vec2 slope, vec3 nodes)
 
 #if RAY_BLOCKS
 /* (a block of slices at once: the main below) */
+vec2 sprite_pixel_ray()
+{
+  /* the slope of this fragment's pixel-centre ray; a pixel of another sprite part's is
+   * discarded (a box wider than the widest point is several sprites) */
+  vec2 pixel = gl_FragCoord.xy;
+  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
+    discard;
+  }
+  return ray_slope(pixel);
+}
 #elif SEGMENT_RULE == RULE_COLUMN
 /* average of w along the ray x = a g(z) between the slice's depths, in units of h, from
  * the closed-form partial column (segments over GAUSS3_BELOW h long: no cancellation) */
@@ -104,11 +114,7 @@ vec4 slice_sum(int slice, float g0, float g1, float s0, float s1)
 
 void main()
 {
-  vec2 pixel = gl_FragCoord.xy;
-  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
-    discard;   /* (another sprite part's pixel) */
-  }
-  vec2 a = ray_slope(pixel);
+  vec2 a = sprite_pixel_ray();
   vec2 slope = a * perspective;
   float L2 = 1.0 + dot(slope, slope);
   float inv_L = inversesqrt(L2);
@@ -156,11 +162,7 @@ vec4 gauss_sum(int slice, vec2 offset, vec2 slope, vec2 faces)
 
 void main()
 {
-  vec2 pixel = gl_FragCoord.xy;
-  if (any(lessThan(pixel, v_box.xy)) || any(greaterThan(pixel, v_box.zw))) {
-    discard;   /* (another sprite part's pixel) */
-  }
-  vec2 a = ray_slope(pixel);
+  vec2 a = sprite_pixel_ray();
   vec2 slope = a * perspective;
   vec2 offset = a * v_ray_centre.z - v_ray_centre.xy;
   block_sum0 = gauss_sum(0, offset, slope, v_faces_0_3.xy);
