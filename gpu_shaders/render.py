@@ -203,10 +203,7 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
                              p.settings.footprint, drop_uncovered=SPEED.drop_uncovered)
     iso = frame.iso_table()
     n = len(prepared)
-    # pre-integration reconstructs voxel averages; point samples are best left to the
-    # midpoint rule they already are
-    preintegrate = frame.preintegrate and frame.mode != "iso" and all(
-        p.settings.footprint != "point" for p in prepared)
+    preintegrate = frame.preintegrate and _preintegration_pays(prepared, frame.mode)
     # iso normals reach two slices across a slab border, pre-integration the next slice:
     # keep them resident as ghosts
     layout = SlabLayout.from_budget(grid.res_x, grid.res_y, grid.res_z,
@@ -244,6 +241,7 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
              "cull_steps": slabs.cull_steps,
              "pairs_dropped": sum(p.plan.n_dropped for p in prepared),
              "ray_ranges": ranges is not None,
+             "preintegrated": preintegrate,
              "depth_scale": detail.depth_scale, "lod_threshold": detail.lod_threshold,
              "estimated_pairs": detail.estimated_pairs, "over_budget": detail.over_budget}
     results = [DatasetResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
@@ -251,6 +249,17 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
     first = results[0]
     return RenderResult(image, cam, grid, first.plan, first.transfer, timings,
                         first.grid_values, first.resampled, first.lod, stats, results, columns)
+
+
+def _preintegration_pays(prepared, mode):
+    """Whether pre-integrating the tables changes the frame. Not for iso-surfaces alone;
+    not where a footprint is point samples (they are the midpoint rule already, and
+    pre-integration reconstructs voxel averages); and not where every table is
+    log-scaled: there a slice's field is taken flat (raycast_frag.glsl), so the
+    integral is the table at the slice's value, and the ghost slices and the wider
+    shader would be paid for nothing."""
+    return mode != "iso" and all(p.settings.footprint != "point" for p in prepared) \
+        and any(p.transfer.scaling != "log" for p in prepared)
 
 
 class _Slabs:

@@ -106,3 +106,30 @@ def test_cubic_voxels_with_pre_integration_beat_thinner_slices_without(dam):
     assert pre[2].grid.res_z == flat[2].grid.res_z < 100
     assert pre[0] <= 4.5e-4 and pre[1] <= 9e-3
     assert flat[0] > 4 * pre[0] and flat[1] > 2 * pre[1]
+
+
+def test_log_scaled_tables_skip_pre_integration(cloud):
+    """Under log scaling a slice's field is taken flat, so pre-integration would give the
+    table at the slice's value: the frame skips it (no ghost slices, the plain shader),
+    and the image is the one it would have drawn. Measured against the pre-integrating
+    shader (forced on): 3.0e-8 of RGBA on every backend; bound 3e-7 (the two shaders'
+    tables, the extinction table against the colour table). A linear table keeps it."""
+    from sph_volume_render.gpu_shaders import render as render_module
+    camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45),
+                            near=1e-3, far=1e3)
+    top = float(np.quantile(cloud.density, 0.99))
+    log_tf = fire(top * 1e-3, top, "log", unit=0.05)
+    settings = RenderSettings(transfer=log_tf, memory_budget_mb=0.05, **EXACT)
+    skipped = render(cloud, camera, 40, 30, settings)
+    assert skipped.stats["preintegrated"] is False and skipped.stats["slabs"] > 10
+    pays = render_module._preintegration_pays
+    try:
+        render_module._preintegration_pays = lambda prepared, mode: True
+        forced = render(cloud, camera, 40, 30, settings)
+    finally:
+        render_module._preintegration_pays = pays
+    assert forced.stats["preintegrated"] is True
+    assert skipped.image.rgba[..., 3].max() > 0.3
+    assert np.abs(skipped.image.rgba - forced.image.rgba).max() <= 3e-7
+    linear = render(cloud, camera, 40, 30, RenderSettings(transfer=fire(0.0, top), **EXACT))
+    assert linear.stats["preintegrated"] is True
