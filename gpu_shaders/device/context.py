@@ -8,6 +8,8 @@ shared notes, "Getting a GPU context").
 import bpy
 import gpu
 
+from ...sph_volume.io.series import background_reads_paused
+
 def gpu_available():
     """Whether a GPU context is active now (a 1x1 texture can be made)."""
     try:
@@ -40,7 +42,8 @@ def ensure_gpu_context():
         scene.render.engine = "BLENDER_WORKBENCH"
         scene.render.resolution_x = scene.render.resolution_y = 4
         scene.render.resolution_percentage = 100
-        with bpy.context.temp_override(scene=scene):
+        # (with no series prefetch running Python beside it: that crashed Blender 4.5)
+        with bpy.context.temp_override(scene=scene), background_reads_paused():
             bpy.ops.render.render(write_still=False, scene=scene.name)
     finally:
         bpy.data.objects.remove(cam)

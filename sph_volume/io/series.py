@@ -30,9 +30,14 @@ import os
 import re
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import ReaderError
+
+#: Held by every background read while it runs; background_reads_paused() holds it to
+#: keep them all out of Python for a while.
+_BACKGROUND_READS = threading.Lock()
 
 _HASHES = re.compile(r"#+")
 _PRINTF = re.compile(r"%0?(\d*)d")
@@ -204,6 +209,10 @@ class Series:
         self.format = fmt   # detected once, from the first file that reads, for every step
         return parts
 
+    def _load_in_background(self, i):
+        with _BACKGROUND_READS:
+            return self._load(i)
+
     def read_step(self, i):
         """The particles of step ``i`` (of the last existing step before it, for a gap)."""
         if not 0 <= i < len(self):
@@ -221,7 +230,7 @@ class Series:
         if self._pool is not None and nxt is not None:
             with self._lock:
                 if nxt not in self._pending and nxt not in self._cache:
-                    self._pending = {nxt: self._pool.submit(self._load, nxt)}
+                    self._pending = {nxt: self._pool.submit(self._load_in_background, nxt)}
         return parts
 
     def read_frame(self, frame):
@@ -253,3 +262,14 @@ def numbered_pattern(path):
     m = runs[-1]
     return os.path.join(os.path.dirname(os.fspath(path)),
                         name[:m.start()] + "#" * len(m.group(0)) + name[m.end():])
+
+
+@contextmanager
+def background_reads_paused():
+    """While inside, no series reads a step in the background: each prefetch in progress
+    is finished first, and the next waits (in C, outside Python) until the end. For work
+    during which another Python thread must not run: Blender 4.5's throw-away render,
+    which makes a background process's GPU context, crashed about one time in three
+    with a prefetch reading beside it."""
+    with _BACKGROUND_READS:
+        yield

@@ -554,3 +554,23 @@ def test_series_prefetch(tmp_path):
             np.testing.assert_array_equal(s.read_frame(fr).positions, X + fr)
     finally:
         s.close()
+
+
+def test_background_reads_wait_while_paused(tmp_path):
+    """A prefetch asked for inside background_reads_paused() does not read until the pause
+    ends (Blender 4.5's throw-away render for a GPU context crashed with one reading
+    beside it: gpu_shaders/device/context.py), and then reads the right step."""
+    import time
+    from sph_volume.io.series import background_reads_paused
+    write_steps(tmp_path / "pause", range(3))
+    s = Series(tmp_path / "pause", prefetch=True, start_frame=0)
+    try:
+        with background_reads_paused():
+            s.read_step(0)   # submits step 1's read
+            (future,) = s._pending.values()
+            time.sleep(0.3)   # far longer than a 10-particle read
+            assert not future.done()
+        np.testing.assert_array_equal(future.result(timeout=30).positions, X + 1)
+        np.testing.assert_array_equal(s.read_step(1).positions, X + 1)
+    finally:
+        s.close()
