@@ -14,7 +14,8 @@ over the reference's RGB peak against the continuous reference
 (sph_volume.reference.continuous.continuous_like, exact settings, once per frame, on a
 window: the whole image for the small fluid frames, else the brightest window of the
 defaults image). Cloud frames also time swiftsimio's own deposition into a res^3 grid
-(bench_speed.swift_deposition) and give each row's time as a multiple of it.
+(bench_speed.swift_deposit) in every round, after the rows, so that it shares the machine's
+load with them, and give each row's time as a multiple of its fastest.
 
     .venv-py313/bin/python benchmarks/bench_scale.py [--quick | --full] [--particles N]
         [--repeat 2] [--extra 'label:name=value,...' ...]
@@ -35,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 # importing bench_speed loads the extension as sph_volume_render
-from bench_speed import DAM, cloud_scene, dam_break_scene, swift_deposition  # noqa: E402
+from bench_speed import DAM, cloud_scene, dam_break_scene, swift_deposit  # noqa: E402
 import load_extension  # noqa: E402  (on sys.path through bench_speed)
 from _report import cell, device, interpreter  # noqa: E402
 from sph_volume_render.gpu_shaders.render import frame_grid, render  # noqa: E402
@@ -182,11 +183,12 @@ def lod_used(res, settings):
     return f"{fmt(n)} / {fmt(m)}, threshold {thr:g}"
 
 
-def timed_rows(p, cam, w, h, rows, hier, repeat):
+def timed_rows(p, cam, w, h, rows, hier, repeat, deposit=None):
     """Each row's fastest of ``repeat`` renders, the rows alternated round-robin; per row
     the time, counts and image of that render (the result itself is dropped: its plan
-    holds every pair)."""
-    best = {}
+    holds every pair). ``deposit``: swiftsimio's deposition, timed once per round after
+    the rows; its fastest and every time are returned under None."""
+    best, swift_times = {}, []
     for r in range(repeat):
         for label, settings in rows:
             t = time.perf_counter()
@@ -198,6 +200,13 @@ def timed_rows(p, cam, w, h, rows, hier, repeat):
                 best[label] = dict(seconds=dt, pairs=res.stats["pairs"], slices=res.grid.res_z,
                                    lod=lod_used(res, settings), rgba=res.image.rgba.copy())
             del res
+        if deposit is not None:
+            t = time.perf_counter()
+            deposit()
+            swift_times.append(time.perf_counter() - t)
+            print(f"    round {r + 1}/{repeat}  {'swiftsimio deposition':28s} "
+                  f"{swift_times[-1]:7.2f} s", flush=True)
+    best[None] = dict(seconds=min(swift_times), times=swift_times) if swift_times else None
     return best
 
 
@@ -246,11 +255,10 @@ def run_frame(frame, args, rows, cache):
     size = tuple(args.ref_window) if frame["ref"] == "cloud" else frame["ref"]
     window = (0, 0, w, h) if size is None else brightest_window(warm.image.rgba, *size)
     del warm
-    best = timed_rows(p, cam, w, h, settings, hier, args.repeat)
+    deposit = swift_deposit(p, frame["swift"]) if frame.get("swift") else None
+    best = timed_rows(p, cam, w, h, settings, hier, args.repeat, deposit)
     ref, conv = reference(p, cam, w, h, kw, window)
-    swift = swift_deposition(p, frame["swift"]) if frame.get("swift") else None
-    if swift:
-        print(f"    swiftsimio {frame['swift']}^3 deposition {swift:.2f} s", flush=True)
+    swift = best[None]["seconds"] if best[None] else None
     title = (f"{name}, {w}x{h}, median h {h_vox:.2f} voxels, reference window "
              f"(x0, y0, x1, y1) = {window}")
     out = []
@@ -260,8 +268,9 @@ def run_frame(frame, args, rows, cache):
         out.append(dict(setting=label, seconds=b["seconds"], swift=swift, pairs=b["pairs"],
                         slices=b["slices"], lod=b["lod"], rms=rms, max=mx))
     if swift:
-        out.append(dict(setting=f"swiftsimio {frame['swift']}^3 deposition", seconds=swift,
-                        swift=swift))
+        times = ", ".join(f"{t:.2f}" for t in best[None]["times"])
+        out.append(dict(setting=f"swiftsimio {frame['swift']}^3 deposition (rounds: {times} s)",
+                        seconds=swift, swift=swift))
     note = (f"{name}, {w}x{h}: window {window}, {conv.summary()}")
     return dict(title=title, rows=out, note=note)
 
@@ -297,7 +306,9 @@ def header(args, rows):
              f"- Command: `{shlex.join([interpreter(ROOT), *sys.argv])}` "
              f"(commit {commit})",
              f"- Seconds: the faster of {args.repeat} frame(s) per setting, settings "
-             "alternated round-robin, after one untimed defaults frame per frame.",
+             "alternated round-robin, after one untimed defaults frame per frame; "
+             "swiftsimio's deposition likewise, once per round after the settings (every "
+             "round's time in its row).",
              f"- Defaults of this run (RenderSettings): {describe(shipped)}.",
              "- Settings (changes on top of the defaults): "
              + "; ".join(f"`{label}`: {describe(ch)}" for label, ch in rows) + ".",

@@ -154,9 +154,9 @@ def pair_costs(res, kernel_name="cubic_spline", bins=4, per_draw=(16, 4096)):
               f"{1e3 * dt / n_draws:.2f} ms/draw", flush=True)
 
 
-def swift_deposition(p, res):
-    """Seconds of swiftsimio's own voxel deposition of the cloud into res^3 (the faster of
-    two calls after one that compiles it), or None without swiftsimio."""
+def swift_deposit(p, res):
+    """A call that runs swiftsimio's own voxel deposition of the cloud into res^3 (compiled
+    on a few particles first), or None without swiftsimio."""
     try:
         from swiftsimio.visualisation.volume_render_backends import scatter
     except ImportError:
@@ -168,10 +168,19 @@ def swift_deposition(p, res):
     m = p.mass.astype(np.float32)
     h = (p.smoothing_length / size).astype(np.float32)
     scatter(x[:100], y[:100], z[:100], m[:100], h[:100], 8)
+    return lambda: scatter(x, y, z, m, h, res)
+
+
+def swift_deposition(p, res):
+    """Seconds of swiftsimio's deposition of the cloud into res^3 (the faster of two
+    calls after one that compiles it), or None without swiftsimio."""
+    deposit = swift_deposit(p, res)
+    if deposit is None:
+        return None
     best = np.inf
     for _ in range(2):
         t = time.perf_counter()
-        scatter(x, y, z, m, h, res)
+        deposit()
         best = min(best, time.perf_counter() - t)
     return best
 

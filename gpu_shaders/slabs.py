@@ -67,6 +67,8 @@ class SlabPairs:
 
     def __init__(self, pairs):
         slices = pairs[:, 1]
+        if len(slices) and slices.max() < 2 ** 16:   # NumPy radix-sorts 16-bit keys
+            slices = slices.astype(np.uint16)
         self.order = np.argsort(slices, kind="stable")
         self.pairs = pairs[self.order]
         self.slices = self.pairs[:, 1].astype(np.int64)
@@ -81,7 +83,7 @@ class SlabPairs:
         a, b = layout.resident(i)
         lo, hi = np.searchsorted(self.slices, [a, b], side="left")
         chunk = self.pairs[lo:hi]
-        if culled is not None and len(chunk):
+        if culled is not None and len(chunk) and culled.any():   # (else no copy)
             chunk = chunk[~culled[chunk[:, 0].astype(np.int64)]]
         return chunk
 

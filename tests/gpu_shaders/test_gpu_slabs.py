@@ -32,9 +32,9 @@ def camera():
     return Camera.look_at((0.6, -3.5, 0.9), (0, 0, 0), fov_y=np.radians(45), near=1e-3, far=1e3)
 
 
-def settings(cloud, unit_length=0.02, **kw):
+def settings(cloud, unit_length=0.02, scaling="log", **kw):
     tf = TransferFunction.preset("fire", np.quantile(cloud.density, 0.2), cloud.density.max(),
-                                 "log", unit_length=unit_length)
+                                 scaling, unit_length=unit_length)
     base = dict(transfer=tf, lod_threshold=0.0, terminate_transmittance=0.0,
                 occlusion_transmittance=0.0)
     base.update(kw)
@@ -42,13 +42,16 @@ def settings(cloud, unit_length=0.02, **kw):
 
 
 def test_many_slabs_render_what_one_slab_renders(cloud):
-    one = render(cloud, camera(), 32, 24, settings(cloud), keep_grid=True)
+    one = render(cloud, camera(), 32, 24, settings(cloud, scaling="linear"), keep_grid=True)
     per_slice = 32 * 24 * 8
     # a budget smaller than one slab of the grid: 7 slices per slab, borders everywhere
-    # (5 of them the slab's own and a ghost each side, which pre-integration reads)
-    many = render(cloud, camera(), 32, 24, settings(cloud, memory_budget_mb=7 * per_slice / 2**20),
+    # (5 of them the slab's own and a ghost each side, which pre-integration reads: a
+    # linear table, since log-scaled frames skip it)
+    many = render(cloud, camera(), 32, 24, settings(cloud, scaling="linear",
+                                                    memory_budget_mb=7 * per_slice / 2**20),
                   keep_grid=True)
-    assert one.stats["slabs"] == 1 and many.stats["slabs"] == -(-one.grid.res_z // 5)
+    assert one.stats["preintegrated"] and one.stats["slabs"] == 1
+    assert many.stats["slabs"] == -(-one.grid.res_z // 5)
     # the same shaders on the same values (module docstring): the same bits
     assert np.array_equal(one.grid_values, many.grid_values)
     for name in ("rgba", "transmittance", "depth"):
