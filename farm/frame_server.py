@@ -17,6 +17,7 @@ leave a Blender behind, holding a GPU, rendering frames nobody asked for any mor
 Keeping one Blender per worker for many frames pays Blender's start, the GPU context, the
 import and the hierarchy build once, not per frame.
 """
+import importlib
 import json
 import os
 import sys
@@ -80,11 +81,17 @@ def baker(api, args, scene, obj):
     return bake_step
 
 
-def serve(answer):
+def serve(answer, parent):
     args = script.script_args()
     script.check_farm_bake(args)    # a fixed voxel size, or each step's file another grid
     api, scene, obj = prepare(args)
     step = (baker if args.bake else renderer)(api, args, scene, obj)
+    # the GPU context before the orphan watch's thread: Blender 4.5 makes it with a
+    # throw-away render, which must not have another Python thread running beside it
+    # (a parent that died meanwhile is seen at the watch's first look)
+    package = api.__name__.rsplit(".", 2)[0]
+    importlib.import_module(package + ".gpu_shaders.device.context").ensure_gpu_context()
+    leave_when_orphaned(parent)
     answer({"status": READY, "pid": os.getpid()})
     for line in sys.stdin:
         if not line.strip():
@@ -107,7 +114,7 @@ def main():
     answers = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)
     sys.stdout = sys.stderr
-    leave_when_orphaned(os.getppid())
+    parent = os.getppid()
 
     def answer(message):
         try:
@@ -117,7 +124,7 @@ def main():
             os._exit(3)
 
     try:
-        serve(answer)
+        serve(answer, parent)
     except BaseException as exc:    # set-up failed: say why before leaving
         answer({"status": "failed", "error": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc()})
