@@ -219,16 +219,23 @@ class SlabResampler:
 
     def _ray_block_boxes(self):
         """The ray blocks' boxes (rows per plan particle: every pixel whose ray can meet
-        its support at any depth, the ray rules' margin), their texture, the sprites per
-        side that cover the widest drawn in blocks, and which particles' boxes are small
-        enough for blocks; made when a slab first has ray-rule pairs."""
+        its support at any depth, the ray rules' margin; zeros without a ray-rule share),
+        their texture, the sprites per side that cover the widest drawn in blocks, and
+        which particles' boxes are small enough for blocks; made when a slab first has
+        ray-rule pairs."""
         if self._ray_boxes is None:
-            first, last = pixel_tiles.support_boxes(self.view, self.grid, self.kernel.support,
+            # (only particles with a ray-rule share have ray-rule pairs)
+            rays = np.flatnonzero(footprint.ray_rule_shares(self.mass_share,
+                                                            self.centre_ray_share) > 0.0)
+            first, last = pixel_tiles.support_boxes(self.view[rays], self.grid,
+                                                    self.kernel.support,
                                                     self.margins[footprint.COLUMN])
             extent = last - first + 1
-            small = extent.max(axis=1) <= RAY_BLOCK_MAX_BOX
-            rows = np.hstack([first, extent]).astype(np.float32)
-            widest = int(extent[small].max(initial=1))
+            small = np.zeros(len(self.view), bool)
+            small[rays] = extent.max(axis=1) <= RAY_BLOCK_MAX_BOX
+            rows = np.zeros((len(self.view), 4), np.float32)
+            rows[rays] = np.hstack([first, extent])
+            widest = int(extent[small[rays]].max(initial=1))
             parts = max(1, -(-widest // int(self.max_point)))
             self._ray_boxes = rows, data_texture(rows, TEX_WIDTH), parts, small
         return self._ray_boxes
