@@ -10,6 +10,7 @@ import gpu
 
 from ...sph_volume.io.series import background_reads_paused
 
+
 def gpu_available():
     """Whether a GPU context is active now (a 1x1 texture can be made)."""
     try:
