@@ -277,7 +277,8 @@ def _table_defines(support, table_shape):
 def pixel_tiles_shader(support, tex_width, table_shape):
     """The pass that writes each pixel-mass particle's values in the pixels of its box
     into its K x K tile of the frame's R32F atlas (gpu_shaders/resample/pixel_tiles_plan.py):
-    one quad over the whole atlas, each fragment one texel of one particle's tile."""
+    one quad over each band of equal tiles, each fragment one texel of one particle's
+    tile."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, _table_defines(support, table_shape) + (("TEX_WIDTH", tex_width),))
     info.vertex_in(0, "VEC2", "corner")
@@ -287,9 +288,11 @@ def pixel_tiles_shader(support, tex_width, table_shape):
     info.sampler(5, "FLOAT_2D", "line_tables")
     info.sampler(6, "FLOAT_2D", "pixel_cdf")
     _view_push_constants(info)
-    info.push_constant("INT", "tile_size")      # K: each slot's tile is K x K texels
+    info.push_constant("INT", "tile_size")      # K: the band's tiles are K x K texels
     info.push_constant("INT", "tiles_per_row")
-    info.push_constant("INT", "tile_count")     # slots in use
+    info.push_constant("INT", "first_slot")     # the band's first slot
+    info.push_constant("INT", "tile_count")     # the band's slots
+    info.push_constant("INT", "first_row")      # the band's first atlas row
     info.fragment_out(0, "VEC4", "frag_mass")
     info.vertex_source(source("common/fullscreen_vert.glsl"))
     info.fragment_source(sources("common/texel_of.glsl", "common/view_rays.glsl",

@@ -31,8 +31,9 @@ class PixelTiles:
         self.tile_tex = data_texture(layout.rows(n_particles), TEX_WIDTH, fmt="RG32F")
         self.atlas = gpu.types.GPUTexture(layout.atlas_res, format="R32F")
         self.atlas.clear(format="FLOAT", value=(0.0,))
-        # slot -> plan index (the boxes' particles are in slot order)
-        self.slot_tex = data_texture(boxes.particles[:, None], TEX_WIDTH, fmt="RG32F")
+        # slot -> plan index
+        self.slot_tex = data_texture(boxes.particles[layout.slots, None], TEX_WIDTH,
+                                     fmt="RG32F")
         shader = pixel_tiles_shader(kernel.support, TEX_WIDTH, TABLE_SHAPE)
         # (the framebuffer and every texture a draw reads are kept alive on self: one freed
         # while Vulkan still has the draw queued crashes Blender)
@@ -45,11 +46,15 @@ class PixelTiles:
                                   ("pixel_cdf", table("pixel_cdf"))):
                 shader.uniform_sampler(name, texture)
             bind_view(shader, grid)
-            shader.uniform_int("tile_size", layout.size)
-            shader.uniform_int("tiles_per_row", layout.atlas_res[0] // layout.size)
-            shader.uniform_int("tile_count", len(boxes.particles))
-            self.batch = unit_quad(shader)   # one quad over the whole atlas
-            self.batch.draw(shader)
+            self.batch = unit_quad(shader)   # one quad over each band of equal tiles
+            for band in layout.bands:
+                gpu.state.viewport_set(0, band.first_row, layout.atlas_res[0], band.height)
+                shader.uniform_int("tile_size", band.size)
+                shader.uniform_int("tiles_per_row", band.per_row)
+                shader.uniform_int("first_slot", band.first_slot)
+                shader.uniform_int("tile_count", band.count)
+                shader.uniform_int("first_row", band.first_row)
+                self.batch.draw(shader)
 
     def bind(self, shader):
         """Hand the boxes (and the atlas, MASS_TILES) to a pixel-mass resampling shader."""

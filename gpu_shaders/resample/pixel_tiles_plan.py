@@ -6,8 +6,8 @@ only; each slice takes a share of it in depth. So the pixel masses are computed 
 particle per frame into a tile of a float32 atlas (one texel per pixel of the particle's
 box), and every (particle, slice) pair fetches them: one texel per fragment instead of
 about 36 (the 2D cumulative table's corners and the oblique edge correction). The boxes
-are computed here in float64 and handed to both passes: the tile pass (one quad over the
-whole atlas, each texel finding its slot's particle) writes each box, and each pair's
+are computed here in float64 and handed to both passes: the tile pass (one quad per band
+of equal tiles, each texel finding its slot's particle) writes each box, and each pair's
 quad is its particle's box, so the tile a pair reads is the one the particle's pass wrote,
 pixel for pixel."""
 from __future__ import annotations
@@ -41,13 +41,29 @@ class PixelBoxes:
 
 
 @dataclass
+class TileBand:
+    """The atlas rows [first_row, first_row + height) holding the tiles of one size: K x K
+    texels each, ``per_row`` to a row, of slots [first_slot, first_slot + count)."""
+
+    size: int
+    first_slot: int
+    count: int
+    first_row: int
+    height: int
+    per_row: int
+
+
+@dataclass
 class TileLayout:
-    """Where each pixel-mass particle's tile of pixel masses lies in the frame's atlas."""
+    """Where each pixel-mass particle's tile of pixel masses lies in the frame's atlas.
+    A tile is K x K texels, K its box's longer side (beyond the box its texels stay 0, the
+    masses there); tiles of one K share a band of rows, so small boxes are not padded to
+    the widest (707k sub-pixel boxes of 1-3 px: 2.6M texels, not 6.4M)."""
 
     boxes: PixelBoxes
-    atlas: np.ndarray       # (M, 2) int64: the tile's first texel (x, y) in the atlas
-    size: int               # K: every tile is K x K texels (the widest box; beyond a box
-                            # its texels stay 0, the masses there)
+    atlas: np.ndarray       # (M, 2) int64: each box's tile's first texel (x, y)
+    slots: np.ndarray       # (M,) int64: the boxes in slot order (by tile size)
+    bands: list             # TileBand per tile size, smallest first
     atlas_res: tuple        # (width, height) of the atlas in texels
 
     def rows(self, n_particles):
@@ -90,14 +106,27 @@ def pixel_boxes(view, mass_share, grid, support, margin):
 def tile_layout(boxes):
     """The atlas layout of the boxes, or None where it would not fit (MAX_TEXELS,
     MAX_SIDE) and the shader computes the masses per fragment."""
-    n = len(boxes.particles)
-    size = int(np.max(boxes.extent))
-    # about square: the tile pass is one quad over the atlas, rasterised in 4 x 4 blocks
-    # (a strip K texels tall left a quarter of each block empty; 20% slower on llvmpipe)
-    per_row = min(MAX_SIDE // size, int(np.ceil(np.sqrt(n))))
-    rows = -(-n // per_row) if per_row else MAX_SIDE + 1
-    if n * size * size > MAX_TEXELS or rows * size > MAX_SIDE:
+    size = boxes.extent.max(axis=1)
+    slots = np.argsort(size, kind="stable")
+    sizes, counts = np.unique(size[slots], return_counts=True)
+    texels = int(np.sum(counts * sizes * sizes))
+    if texels > MAX_TEXELS or sizes.max() > MAX_SIDE:
         return None
-    slot = np.arange(n)
-    atlas = np.column_stack([slot % per_row, slot // per_row]) * size
-    return TileLayout(boxes, atlas, size, (min(n, per_row) * size, rows * size))
+    # about square: each band is one quad, rasterised in 4 x 4 blocks (a strip K texels
+    # tall left a quarter of each block empty; 20% slower on llvmpipe), and each band's
+    # height a multiple of 4 so that no block straddles two bands
+    width = int(min(MAX_SIDE, max(sizes.max(), np.ceil(np.sqrt(texels)))))
+    atlas = np.zeros((len(slots), 2), np.int64)
+    bands, first_slot, row = [], 0, 0
+    for k, count in zip(sizes.tolist(), counts.tolist()):
+        per_row = width // k
+        cell = np.arange(count)
+        atlas[slots[first_slot:first_slot + count]] = np.column_stack(
+            [cell % per_row * k, row + cell // per_row * k])
+        rows = -(-count // per_row)
+        height = -(-rows * k // 4) * 4
+        bands.append(TileBand(k, first_slot, count, row, height, per_row))
+        first_slot, row = first_slot + count, row + height
+    if row > MAX_SIDE or width * row > MAX_TEXELS:
+        return None
+    return TileLayout(boxes, atlas, slots, bands, (width, row))

@@ -86,9 +86,34 @@ def test_the_layout_gives_every_particle_its_own_tile():
     # particle 0: support radius 0.02 = 0.2 px about x = 50 -> pixels 49..50 with margin
     assert list(boxes.first[0]) == [49, 49] and list(boxes.extent[0]) == [2, 2]
     layout = pixel_tiles.tile_layout(boxes)
-    tiles = {tuple(t) for t in layout.atlas}
-    assert len(tiles) == 2 and all(x % layout.size == 0 for t in tiles for x in t)
-    assert layout.size == boxes.extent.max()
+    assert len({tuple(t) for t in layout.atlas}) == 2
     rows = boxes.rows(3)
     assert np.all(rows[2] == 0) and list(rows[0]) == [49, 49, 2, 2]
     assert np.all(layout.rows(3)[2] == 0)
+
+
+def test_tiles_of_mixed_sizes_share_the_atlas_without_overlap():
+    """Boxes of 1-7 px, 5 000 of them: each tile is its box's longer side square, inside
+    the atlas and its band, no texel in two tiles, and the atlas holds little more than
+    the tiles themselves (measured 1.056x their texels; the widest box's square for all
+    would be 4x as many)."""
+    rng = np.random.default_rng(8)
+    extent = rng.choice([1, 2, 3, 7], size=(5000, 2), p=[0.3, 0.5, 0.15, 0.05])
+    boxes = pixel_tiles.PixelBoxes(np.arange(5000) * 2, np.zeros((5000, 2), np.int64),
+                                   extent)
+    layout = pixel_tiles.tile_layout(boxes)
+    width, height = layout.atlas_res
+    owner = np.full((height, width), -1)
+    side = extent.max(axis=1)
+    for i, ((x, y), k) in enumerate(zip(layout.atlas, side)):
+        assert 0 <= x and x + k <= width and 0 <= y and y + k <= height
+        assert np.all(owner[y:y + k, x:x + k] == -1), f"tile {i} overlaps another"
+        owner[y:y + k, x:x + k] = i
+    for band in layout.bands:   # its slots' tiles lie in its rows and have its size
+        mine = layout.slots[band.first_slot:band.first_slot + band.count]
+        assert np.all(side[mine] == band.size) and band.height % 4 == 0
+        assert np.all(layout.atlas[mine, 1] >= band.first_row)
+        assert np.all(layout.atlas[mine, 1] + band.size <= band.first_row + band.height)
+    assert sum(b.count for b in layout.bands) == 5000
+    tiles = int(np.sum(side ** 2))
+    assert width * height <= 1.1 * tiles < 0.3 * 5000 * 7 ** 2
