@@ -153,10 +153,10 @@ class PerspectiveGrid:
         radius = np.asarray(radius, np.float64)[:, None]
         g_lo = self.plane_scale(z_lo)[:, None]
         g_hi = self.plane_scale(view[:, 2] + radius[:, 0])[:, None]
-        c = view[:, :2]
+        below, above = view[:, :2] - radius, view[:, :2] + radius
         with np.errstate(over="ignore"):
-            lo = np.minimum((c - radius) / g_lo, (c - radius) / g_hi)
-            hi = np.maximum((c + radius) / g_lo, (c + radius) / g_hi)
+            lo = np.minimum(below / g_lo, below / g_hi)
+            hi = np.maximum(above / g_lo, above / g_hi)
         return lo, hi
 
     def plane_to_pixel(self, a):

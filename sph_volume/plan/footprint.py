@@ -241,11 +241,12 @@ def ray_length_factors(view, grid, support):
     radius = support * view[:, 3]
     # (a support that holds the eye: the window's edges bound it)
     lo, hi = grid.plane_box(view, radius, np.maximum(view[:, 2] - radius, grid.near * 1e-12))
-    window_lo = [grid.plane_x(0), grid.plane_y(0)]
-    window_hi = [grid.plane_x(grid.res_x), grid.plane_y(grid.res_y)]
-    a = np.maximum(np.abs(np.clip(lo, window_lo, window_hi)),
-                   np.abs(np.clip(hi, window_lo, window_hi)))
-    return np.sqrt(1.0 + np.sum(a * a, axis=1))
+    window_lo = np.array([grid.plane_x(0), grid.plane_y(0)])
+    window_hi = np.array([grid.plane_x(grid.res_x), grid.plane_y(grid.res_y)])
+    a = np.maximum(np.abs(np.clip(lo, window_lo, window_hi, out=lo)),
+                   np.abs(np.clip(hi, window_lo, window_hi, out=hi)))
+    a *= a
+    return np.sqrt(1.0 + (a[:, 0] + a[:, 1]))
 
 
 def shader_variants(footprint="average"):
