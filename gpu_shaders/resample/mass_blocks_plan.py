@@ -84,18 +84,21 @@ def windows(blocks, per_window, slab_depth, boxes):
     zeros for a block without instances: the add draws nothing there).
     ``boxes``: (particles, 4), each plan particle's box as its first pixel (x, y), width
     and height (pixel_tiles.PixelBoxes.rows)."""
+    if len(blocks.block) == 0:
+        return
     starts = run_starts(blocks.block)
     block_of_run = blocks.block[starts[:-1]]
+    # each block's box: the union of its particles' boxes
+    reach = boxes[blocks.particle]
+    block_box = np.hstack([np.minimum.reduceat(reach[:, :2], starts[:-1]),
+                           np.maximum.reduceat(reach[:, :2] + reach[:, 2:], starts[:-1])])
     window = block_of_run // per_window
     for w in np.unique(window):
         runs = np.flatnonzero(window == w)
         lo, hi = starts[runs[0]], starts[runs[-1] + 1]
         first_block = int(block_of_run[runs[0]])
         span = np.zeros((int(block_of_run[runs[-1]]) - first_block + 1, 4), np.float32)
-        for run in runs:
-            reach = boxes[blocks.particle[starts[run]:starts[run + 1]]]
-            span[block_of_run[run] - first_block] = np.r_[
-                reach[:, :2].min(axis=0), (reach[:, :2] + reach[:, 2:]).max(axis=0)]
+        span[block_of_run[runs] - first_block] = block_box[runs]
         first = first_block * BLOCK_SLICES
         stop = min((first_block + len(span)) * BLOCK_SLICES, int(slab_depth))
         yield (int(lo), int(hi)), (first, stop), span
