@@ -17,7 +17,6 @@ leave a Blender behind, holding a GPU, rendering frames nobody asked for any mor
 Keeping one Blender per worker for many frames pays Blender's start, the GPU context, the
 import and the hierarchy build once, not per frame.
 """
-import importlib
 import json
 import os
 import sys
@@ -89,8 +88,7 @@ def serve(answer, parent):
     # the GPU context before the orphan watch's thread: Blender 4.5 makes it with a
     # throw-away render, which must not have another Python thread running beside it
     # (a parent that died meanwhile is seen at the watch's first look)
-    package = api.__name__.rsplit(".", 2)[0]
-    importlib.import_module(package + ".gpu_shaders.device.context").ensure_gpu_context()
+    api.ensure_gpu_context()
     leave_when_orphaned(parent)
     answer({"status": READY, "pid": os.getpid()})
     for line in sys.stdin:

@@ -392,6 +392,8 @@ def render_animation(directory_or_pattern: Union[str, os.PathLike],
 
 from . import overlay  # noqa: E402  (colour bars; it reads render_settings above)
 from .bake import bake_openvdb  # noqa: E402,F401  (the scripting API's bake)
+# (for scripts that must make the GPU context before they start threads of their own)
+from ..gpu_shaders.device.context import ensure_gpu_context  # noqa: E402,F401
 from .framing import frame_camera  # noqa: E402,F401  (the scripting API's framing)
 from .slice_plane import (add_slice_plane, cut_to_csv,  # noqa: E402,F401  (slices, cuts)
                           render_slice_to_exr)

@@ -14,6 +14,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache, partial
+from typing import NamedTuple
 
 import gpu
 import numpy as np
@@ -47,6 +48,15 @@ RAY_BLOCK_MAX_BOX = 16
 #: margin (gpu_shaders.render.SPEED.tight_quads off), for fewer fragments. The pixel-mass
 #: rule draws every pixel whose area the support reaches: half a pixel more.
 QUAD_MARGIN = {**dict.fromkeys(footprint.RAY_RULES, 0.01), footprint.MASS: 0.51}
+
+
+class RayBoxes(NamedTuple):
+    """The ray blocks' boxes of a frame (SlabResampler._ray_block_boxes)."""
+
+    rows: np.ndarray       # (particles, 4) float32: first pixel x, y; width, height
+    texture: object        # the rows on the GPU
+    sprite_parts: int      # sprites per side that cover the widest box drawn in blocks
+    small: np.ndarray      # (particles,) bool: a box small enough for blocks
 
 
 @dataclass
@@ -180,7 +190,7 @@ class SlabResampler:
                                     partial(self._draw_block, footprint.MASS),
                                     self.pixel_tiles.box_rows))
         blocks += [BlockRule(pairs[mask], partial(self._draw_block, rule),
-                             self._ray_block_boxes()[0], shares_pass=False)
+                             self._ray_block_boxes().rows, shares_pass=False)
                    for rule, mask in ray_block_pairs.items() if mask.any()]
         if blocks:
             self._blocks().draw(blocks, layer_base, self._slab_target)
@@ -210,7 +220,7 @@ class SlabResampler:
                  if rule in self.ray_blocks and rule in drawn]
         if not rules:
             return {}
-        small = self._ray_block_boxes()[3][pairs[:, 0].astype(np.int64)]
+        small = self._ray_block_boxes().small[pairs[:, 0].astype(np.int64)]
         split = {}
         for rule in rules:
             split[rule] = drawn[rule] & small
@@ -237,7 +247,7 @@ class SlabResampler:
             rows[rays] = np.hstack([first, extent])
             widest = int(extent[small[rays]].max(initial=1))
             parts = max(1, -(-widest // int(self.max_point)))
-            self._ray_boxes = rows, data_texture(rows, TEX_WIDTH), parts, small
+            self._ray_boxes = RayBoxes(rows, data_texture(rows, TEX_WIDTH), parts, small)
         return self._ray_boxes
 
     def _shader(self, rule, in_blocks=False):
@@ -342,8 +352,9 @@ class SlabResampler:
                 for name, texture in zip(("slice_shares", "slice_shares_4_5"), shares):
                     shader.uniform_sampler(name, texture)
             else:
-                _, boxes, parts, _ = self._ray_block_boxes()
-                shader.uniform_sampler("ray_boxes", boxes)
+                boxes = self._ray_block_boxes()
+                parts = boxes.sprite_parts
+                shader.uniform_sampler("ray_boxes", boxes.texture)
             shader.uniform_sampler("pairs", rows)
             shader.uniform_int("first_instance", int(first))
             shader.uniform_int("sprite_parts", parts)
