@@ -231,11 +231,24 @@ if MARK:
 """
 
 
+def every_worker_up(client, timeout=120):
+    """The addresses of all the cluster's workers, once each answers. A worker killed by
+    an earlier test comes back under its nanny in its own time: a variable set while it
+    restarts misses it, and it renders the job's frames without it (CI once failed so)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        pids = client.run(os.getpid, on_error="ignore")      # the dead ones do not answer
+        if len(pids) == len(client.cluster.workers):
+            return list(pids)
+        assert time.monotonic() < deadline, f"only {len(pids)} workers came back"
+        time.sleep(0.1)
+
+
 @contextlib.contextmanager
 def workers_env(client, env):
-    """Environment variables set in every worker for the block: the frame servers they
-    start meanwhile inherit them. Restored after in the workers still alive (a killed
-    worker's replacement never had them)."""
+    """Environment variables set in every worker for the block, once all the cluster's
+    workers are up: the frame servers they start meanwhile inherit them. Restored after in
+    the workers still alive (a killed worker's replacement never had them)."""
     # nested, so it is sent by value: as a module-level function (sent by name) the
     # broadcast failed with CommClosedError on both workers here (cause not pinned down)
     def _set_env(values):
@@ -247,7 +260,7 @@ def workers_env(client, env):
                 os.environ[k] = v
         return saved
 
-    saved = client.run(_set_env, env)
+    saved = client.run(_set_env, env, workers=every_worker_up(client))
     try:
         yield
     finally:      # (a worker killed just before may still be listed: nothing to restore)
