@@ -70,8 +70,9 @@ class SlabPairs:
         if len(slices) and slices.max() < 2 ** 16:   # NumPy radix-sorts 16-bit keys
             slices = slices.astype(np.uint16)
         self.order = np.argsort(slices, kind="stable")
-        self.pairs = pairs[self.order]
-        self.slices = self.pairs[:, 1].astype(np.int64)
+        # (whole rows at a time: sph_volume/rows.py has why; this module stands alone)
+        self.pairs = np.take(pairs, self.order, axis=0)
+        self.slices = slices[self.order]
 
     def particles_from(self, slice_index):
         """Particles with a pair in slice ``slice_index`` or behind it."""
@@ -84,7 +85,7 @@ class SlabPairs:
         lo, hi = np.searchsorted(self.slices, [a, b], side="left")
         chunk = self.pairs[lo:hi]
         if culled is not None and len(chunk) and culled.any():   # (else no copy)
-            chunk = chunk[~culled[chunk[:, 0].astype(np.int64)]]
+            chunk = np.compress(~culled[chunk[:, 0].astype(np.int64)], chunk, axis=0)
         return chunk
 
 

@@ -89,7 +89,7 @@ def windows(blocks, per_window, slab_depth, boxes):
     starts = run_starts(blocks.block)
     block_of_run = blocks.block[starts[:-1]]
     # each block's box: the union of its particles' boxes
-    reach = boxes[blocks.particle]
+    reach = np.take(boxes, blocks.particle, axis=0)   # (rows at a time: sph_volume/rows.py)
     block_box = np.hstack([np.minimum.reduceat(reach[:, :2], starts[:-1]),
                            np.maximum.reduceat(reach[:, :2] + reach[:, 2:], starts[:-1])])
     window = block_of_run // per_window

@@ -99,7 +99,7 @@ def pixel_boxes(view, mass_share, grid, support, margin):
     particles = np.flatnonzero(np.asarray(mass_share) > 0.0)
     if len(particles) == 0:
         return None
-    first, last = support_boxes(np.asarray(view)[particles], grid, support, margin)
+    first, last = support_boxes(np.take(view, particles, axis=0), grid, support, margin)
     return PixelBoxes(particles, first, last - first + 1)
 
 

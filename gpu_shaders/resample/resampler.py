@@ -22,6 +22,7 @@ import numpy as np
 from ...sph_volume.plan import footprint
 from . import pixel_tiles_plan as pixel_tiles
 from ...sph_volume.plan.splatting import TEX_WIDTH
+from ...sph_volume.rows import take_rows
 
 from ..device.capabilities import capabilities
 from ..device.profile import device_profile
@@ -186,10 +187,10 @@ class SlabResampler:
                                  {key: mask[lo:hi] for key, mask in drawn.items()})
         blocks = []
         if pixel_mass_pairs is not None and pixel_mass_pairs.any():
-            blocks.append(BlockRule(pairs[pixel_mass_pairs],
+            blocks.append(BlockRule(take_rows(pairs, pixel_mass_pairs),
                                     partial(self._draw_block, footprint.MASS),
                                     self.pixel_tiles.box_rows))
-        blocks += [BlockRule(pairs[mask], partial(self._draw_block, rule),
+        blocks += [BlockRule(take_rows(pairs, mask), partial(self._draw_block, rule),
                              self._ray_block_boxes().rows, shares_pass=False)
                    for rule, mask in ray_block_pairs.items() if mask.any()]
         if blocks:
@@ -237,7 +238,7 @@ class SlabResampler:
             # (only particles with a ray-rule share have ray-rule pairs)
             rays = np.flatnonzero(footprint.ray_rule_shares(self.mass_share,
                                                             self.centre_ray_share) > 0.0)
-            first, last = pixel_tiles.support_boxes(self.view[rays], self.grid,
+            first, last = pixel_tiles.support_boxes(take_rows(self.view, rays), self.grid,
                                                     self.kernel.support,
                                                     self.margins[footprint.COLUMN])
             extent = last - first + 1
@@ -321,7 +322,7 @@ class SlabResampler:
         """Each rule's pairs with its own shader, in a fixed order: every voxel sums its
         contributions in the same order on the layered and the per-slice path."""
         for rule, mask in drawn.items():
-            self._draw(framebuffer, pairs[mask], rule, layer_base)
+            self._draw(framebuffer, take_rows(pairs, mask), rule, layer_base)
 
     def _draw(self, framebuffer, pairs, rule, layer_base=0):
         """A rule's pairs, one instance each (the pixel-mass rule's on the hardware

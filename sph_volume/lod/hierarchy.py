@@ -67,6 +67,7 @@ from typing import Optional
 import numpy as np
 
 from ..particles import Particles
+from ..rows import take_rows
 
 #: Bits per axis of the Morton keys (3 x 21 = 63 bits in a uint64).
 MORTON_BITS = 21
@@ -266,12 +267,10 @@ class Hierarchy:
         pos = np.empty((m, 3))
         cols = [np.empty(m) for _ in range(3 + len(self.field_names))]
         which = [_H, _M, _RHO] + [_F + i for i in range(len(self.field_names))]
-        step = 1 << 18      # row gathers in chunks small enough for malloc to recycle
-        for c in range(0, m, step):
-            rec = self.records[index[c:c + step]]
-            pos[c:c + step] = rec[:, _X]
+        for c, rec in self._record_chunks(index):
+            pos[c:c + len(rec)] = rec[:, _X]
             for out, j in zip(cols, which):
-                out[c:c + step] = rec[:, j]
+                out[c:c + len(rec)] = rec[:, j]
         fields = dict(zip(self.field_names, cols[3:]))
         return Particles(pos, cols[0], cols[1], cols[2], fields,
                          source=self.source, attributes=dict(self.attributes or {}))
@@ -279,7 +278,17 @@ class Hierarchy:
     def spheres(self, index):
         """(centres, smoothing lengths) of the items ``index``: two columns of ``items``."""
         index = np.asarray(index)
-        return self.records[index, _X], self.records[index, _H]
+        centres, h = np.empty((len(index), 3)), np.empty(len(index))
+        for c, rec in self._record_chunks(index):
+            centres[c:c + len(rec)] = rec[:, _X]
+            h[c:c + len(rec)] = rec[:, _H]
+        return centres, h
+
+    def _record_chunks(self, index, step=1 << 18):
+        """(start, records of index[start:start + step]) in turn: row gathers in chunks
+        small enough for malloc to recycle."""
+        for c in range(0, len(index), step):
+            yield c, take_rows(self.records, index[c:c + step])
 
     def originals(self):
         """All original particles, in Morton order (``order`` maps back to the input)."""

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..frustum.camera import side_planes
+from ..rows import take_rows
 from .hierarchy import _range_index
 
 
@@ -138,7 +139,8 @@ def select(hierarchy, camera, res_y, threshold=1.0):
     visited = culled = 0
     while len(frontier):
         visited += len(frontier)
-        vis, zmin = _cull_and_depth(camera, planes, bound_lo[frontier], bound_hi[frontier])
+        vis, zmin = _cull_and_depth(camera, planes, take_rows(bound_lo, frontier),
+                                     take_rows(bound_hi, frontier))
         culled += int(len(frontier) - vis.sum())
         frontier, zmin = frontier[vis], zmin[vis]
         if threshold > 0.0:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..frustum.camera import in_frustum
+from ..rows import take_rows
 from .footprint import centre_ray_shares, mass_shares, ray_length_factors
 
 #: Width of the float textures that carry particle and pair data to the shaders.
@@ -88,13 +89,10 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     wv = vol * inv_h3
     fs, vs = _common_scale(wf), _common_scale(wv)
 
-    counts = (last[idx] - first[idx] + 1).astype(np.int64)
-    local = np.repeat(np.arange(len(idx)), counts)
-    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    slices = first[idx][local] + offsets
+    pairs = _pairs(first[idx], last[idx])
 
     v4 = np.empty((len(idx), 4), np.float32)
-    v4[:, :3] = view[idx]
+    v4[:, :3] = take_rows(view, idx)
     v4[:, 3] = h_vis
     w4 = np.zeros((len(idx), 4), np.float32)
     w4[:, 0] = wf / fs
@@ -103,12 +101,23 @@ def plan_splats(particles, field, camera, grid, kernel, footprint="point", drop_
     w4[:, 2] = mass_share   # read by the shaders: MASS draws this share, the rays the rest
     if footprint != "point":   # the ray rules' segment lengths (point sampling has none)
         w4[:, 3] = ray_length_factors(v4, grid, kernel.support)
-    pairs = np.column_stack([local, slices]).astype(np.float32)
     n_all = len(pairs)
     if drop_uncovered and footprint == "point":
         pairs = _drop_uncovered(v4, pairs, grid, kernel.support)
     return SplatPlan(v4, w4, pairs, mass_share, centre_ray_shares(mass_share, footprint),
                      footprint, fs, vs, len(particles), len(idx), n_all - len(pairs))
+
+
+def _pairs(first, last):
+    """(P, 2) float32 (plan index, slice) pairs of particles spanning slices [first, last]
+    each, grouped by particle, slices ascending (integers below 2^24, exact)."""
+    counts = (last - first + 1).astype(np.int64)
+    starts = np.cumsum(counts) - counts
+    pairs = np.empty((int(counts.sum()), 2), np.float32)
+    pairs[:, 0] = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
+    # a pair's slice: its place in the list less its particle's start, plus its first
+    pairs[:, 1] = np.arange(len(pairs), dtype=np.int64) - np.repeat(starts - first, counts)
+    return pairs
 
 
 #: Grid pixels of slack in covers_pixel_centre: a centre this close to a quad keeps the
@@ -134,8 +143,8 @@ def _drop_uncovered(view, pairs, grid, support):
         return pairs
     test = np.flatnonzero(small[pairs[:, 0].astype(np.int64)])
     keep = np.ones(len(pairs), bool)
-    keep[test] = covers_pixel_centre(view, pairs[test], grid, support)
-    return pairs[keep]
+    keep[test] = covers_pixel_centre(view, take_rows(pairs, test), grid, support)
+    return take_rows(pairs, keep)
 
 
 def centre_plane_boxes(view, pairs, grid, support):
