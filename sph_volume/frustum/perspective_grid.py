@@ -150,13 +150,24 @@ class PerspectiveGrid:
         (lo, hi), each (N, 2), float64. Corners of the sphere's box seen from both depths
         (z_lo > 0; a tiny one gives huge slopes, for the caller to clip to the window)."""
         view = np.asarray(view, np.float64)
-        radius = np.asarray(radius, np.float64)[:, None]
-        g_lo = self.plane_scale(z_lo)[:, None]
-        g_hi = self.plane_scale(view[:, 2] + radius[:, 0])[:, None]
-        below, above = view[:, :2] - radius, view[:, :2] + radius
+        radius = np.asarray(radius, np.float64)
+        g_lo = self.plane_scale(z_lo)
+        g_hi = self.plane_scale(view[:, 2] + radius)
         with np.errstate(over="ignore"):
-            lo = np.minimum(below / g_lo, below / g_hi)
-            hi = np.maximum(above / g_lo, above / g_hi)
+            if not (np.all(g_lo > 0.0) and np.all(g_hi >= g_lo)):
+                below = view[:, :2] - radius[:, None]
+                above = view[:, :2] + radius[:, None]
+                g_lo, g_hi = g_lo[:, None], g_hi[:, None]
+                return (np.minimum(below / g_lo, below / g_hi),
+                        np.maximum(above / g_lo, above / g_hi))
+            # 0 < g_lo <= g_hi: of c / g_lo and c / g_hi the smaller is c / g_hi where
+            # c >= 0 and c / g_lo where c < 0, so one division per corner gives the same bits
+            lo, hi = np.empty((len(view), 2)), np.empty((len(view), 2))
+            for k in range(2):
+                corner = view[:, k] - radius
+                np.divide(corner, np.where(corner >= 0.0, g_hi, g_lo), out=lo[:, k])
+                corner = view[:, k] + radius
+                np.divide(corner, np.where(corner >= 0.0, g_lo, g_hi), out=hi[:, k])
         return lo, hi
 
     def plane_to_pixel(self, a):

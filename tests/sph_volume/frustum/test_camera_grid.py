@@ -305,3 +305,46 @@ def test_a_moved_camera_sees_the_moved_data_in_the_same_pixels(kind):
     assert np.allclose(moved.to_ndc(v_file), cam.to_ndc(v), rtol=0, atol=1e-12)
     assert np.allclose(v_file[:, 2] * s, v[:, 2], rtol=1e-12)
     assert np.allclose(np.array(moved.clip) * s, cam.clip) and np.isclose(moved.far * s, cam.far)
+
+
+
+@pytest.mark.parametrize("kind", ["persp", "shifted", "ortho"])
+def test_plane_box_holds_every_ray_that_meets_the_support(kind):
+    """plane_box's image-plane box (x, y over plane_scale) of spheres between depths z_lo
+    and z + r holds the image-plane point of every sampled point of each sphere in that
+    depth range (the rays through it), and no face is more than 40% of the box's size
+    beyond the samples' extremes (it is the corners of the sphere's box seen from both
+    depths, loose by about half the slope where the sphere is: up to 31% here; 600
+    directions per sphere). The one-division path and the plain min/max of four
+    quotients (taken where some z_lo is not above 0) agree to the bit."""
+    grid = PerspectiveGrid.from_camera(lens_camera(kind), 48, 32)
+    rng = np.random.default_rng(11)
+    n = 2000
+    view = np.column_stack([rng.normal(0, 4, (n, 2)), rng.uniform(1.0, 40.0, n)])
+    radius = rng.lognormal(-1.0, 1.0, n)
+    z_lo = np.maximum(view[:, 2] - radius, 0.5 * view[:, 2])
+    lo, hi = grid.plane_box(view, radius, z_lo)
+
+    u = rng.normal(size=(600, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    points = view[:, None, :] + radius[:, None, None] * u
+    inside = (points[..., 2] >= z_lo[:, None]) \
+        & (points[..., 2] <= (view[:, 2] + radius)[:, None])
+    a = points[..., :2] / grid.plane_scale(points[..., 2])[..., None]
+    assert np.all(~inside[..., None] | (a >= lo[:, None] - 1e-12) & (a <= hi[:, None] + 1e-12))
+    seen = inside.sum(axis=1) > 50
+    size = (hi - lo)[seen]
+    reach_lo = np.where(inside[..., None], a, np.inf).min(axis=1)[seen]
+    reach_hi = np.where(inside[..., None], a, -np.inf).max(axis=1)[seen]
+    assert seen.sum() > 1000
+    assert np.all(reach_lo - lo[seen] < 0.4 * size) and np.all(hi[seen] - reach_hi < 0.4 * size)
+
+    g_lo = grid.plane_scale(z_lo)[:, None]
+    g_hi = grid.plane_scale(view[:, 2] + radius)[:, None]
+    below, above = view[:, :2] - radius[:, None], view[:, :2] + radius[:, None]
+    assert np.array_equal(lo, np.minimum(below / g_lo, below / g_hi))
+    assert np.array_equal(hi, np.maximum(above / g_lo, above / g_hi))
+    if not grid.ortho:   # one z_lo below 0 sends all through the general path
+        z_any = np.r_[-1.0, z_lo[1:]]
+        lo2, hi2 = grid.plane_box(view, radius, z_any)
+        assert np.array_equal(lo2[1:], lo[1:]) and np.array_equal(hi2[1:], hi[1:])
