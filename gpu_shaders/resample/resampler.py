@@ -155,6 +155,7 @@ class SlabResampler:
             max(1, -(-self.pixel_tiles.widest // int(self.max_point)))
         self._block_targets = None   # the blocks' scratch (mass_blocks.py), on first use
         self._ray_boxes = None       # (rows, texture, sprite parts), on first use
+        self._shares = None          # _has_shares, on first use
         self._shaders = {}   # rule -> shader, made on first use
         self._quads = {}     # ray rule -> its instanced quad
         # the grid's slice depths (a frame's ray caster and resamplers share one upload)
@@ -236,8 +237,7 @@ class SlabResampler:
         ray-rule pairs."""
         if self._ray_boxes is None:
             # (only particles with a ray-rule share have ray-rule pairs)
-            rays = np.flatnonzero(footprint.ray_rule_shares(self.mass_share,
-                                                            self.centre_ray_share) > 0.0)
+            rays = np.flatnonzero(self._has_shares()[1])
             first, last = pixel_tiles.support_boxes(take_rows(self.view, rays), self.grid,
                                                     self.kernel.support,
                                                     self.margins[footprint.COLUMN])
@@ -275,10 +275,19 @@ class SlabResampler:
         """Per rule, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
         particle = pairs[:, 0].astype(np.int64)
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
-        return footprint.pairs_by_variant(self.h[particle], thickness,
-                                          self.length_factor[particle],
-                                          self.mass_share[particle],
-                                          self.centre_ray_share[particle], self.footprint)
+        massive, rays = self._has_shares()
+        return footprint.rule_masks(
+            footprint.ray_rules(self.h[particle], thickness, self.length_factor[particle],
+                                self.footprint),
+            massive[particle], rays[particle], self.footprint)
+
+    def _has_shares(self):
+        """Per plan particle (made once, gathered per pair): whether it has a pixel-mass
+        share, and whether it has a ray-rule share."""
+        if self._shares is None:
+            self._shares = (self.mass_share > 0.0, footprint.ray_rule_shares(
+                self.mass_share, self.centre_ray_share) > 0.0)
+        return self._shares
 
     def _pixel_tiles(self, plan):
         """The frame's pixel-mass boxes and atlas (once per frame), or None: no particle

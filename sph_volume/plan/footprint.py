@@ -264,9 +264,14 @@ def pairs_by_variant(h, thickness, length_factor, mass_share, centre_ray_share,
     particle h, length factor, pixel-mass and centre-ray shares and its slice's thickness:
     the pixel-mass rule every pair of a particle with a mass share, the ray rules those
     with a ray-rule share (ray_rule_shares), each by the pair's rule."""
-    rules = ray_rules(h, thickness, length_factor, footprint)
-    massive = np.asarray(mass_share) > 0.0
-    rays = ray_rule_shares(mass_share, centre_ray_share) > 0.0
+    return rule_masks(ray_rules(h, thickness, length_factor, footprint),
+                      np.asarray(mass_share) > 0.0,
+                      ray_rule_shares(mass_share, centre_ray_share) > 0.0, footprint)
+
+
+def rule_masks(rules, massive, rays, footprint="average"):
+    """pairs_by_variant from each pair's ray rule and whether its particle has a pixel-mass
+    share (``massive``) and a ray-rule share (``rays``)."""
     return {rule: massive if rule == MASS else (rules == rule) & rays
             for rule in shader_variants(footprint)}
 
@@ -277,7 +282,11 @@ def ray_rules(h, thickness, length_factor, footprint="average"):
     thickness x L / h long in units of h from the slice, L at most the length factor."""
     if footprint == "point":
         return np.full(len(h), POINT, np.int8)
-    ratio = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
-    length = ratio * length_factor   # the longest segment any of the pair's rays cuts
-    return np.select([length < MIDPOINT_BELOW, length < GAUSS2_BELOW, length < GAUSS3_BELOW],
-                     [POINT, GAUSS2, GAUSS3], COLUMN).astype(np.int8)
+    length = np.asarray(thickness, np.float64) / np.asarray(h, np.float64)
+    length *= length_factor   # the longest segment any of the pair's rays cuts
+    # POINT, GAUSS2, GAUSS3, COLUMN are 0-3: a pair's rule is how many of the bounds its
+    # length is not below (NaN: all of them, the exact column)
+    rules = np.zeros(length.shape, np.int8)
+    for bound in (MIDPOINT_BELOW, GAUSS2_BELOW, GAUSS3_BELOW):
+        rules += ~(length < bound)
+    return rules

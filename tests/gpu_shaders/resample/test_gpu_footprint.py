@@ -330,6 +330,10 @@ def test_rules_follow_the_particles_size():
     rules = footprint.ray_rules(np.array([0.01, 0.02, 0.05, 2.0]), np.full(4, 0.01),
                                 grid.max_length_factor())
     assert [footprint.RULE_NAMES[r] for r in rules] == ["column", "gauss 3", "gauss 2", "point"]
+    # each band holds its lower bound: a segment exactly at a bound takes the next rule
+    bounds = [footprint.MIDPOINT_BELOW, footprint.GAUSS2_BELOW, footprint.GAUSS3_BELOW]
+    rules = footprint.ray_rules(np.ones(4), np.array([0.0, *bounds]), 1.0)
+    assert list(rules) == [footprint.POINT, footprint.GAUSS2, footprint.GAUSS3, footprint.COLUMN]
     assert not footprint.mass_shares(view, grid, "point").any()
     # "area": pixel masses alone up to 1.5 px, blended into one ray up to 2 px
     view = np.array([[0, 0, 1.0, h * pixel] for h in (0.45, 1.4, 1.6, 1.8, 2.01, 3.0)],
