@@ -111,7 +111,11 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                            "particles under a pixel can vanish between pixel centres"),
         ("area", "Voxel Average, Pixel Area", "Pixel masses up to 2 pixels: the mass exact "
                                               "at every size, the box-filtered picture; "
-                                              "slower where particles are 1-2 pixels")],
+                                              "slower where particles are 1-2 pixels"),
+        ("ray", "Voxel Average, Centre Rays", "Kernel averaged over each voxel's depth along "
+                                              "the pixel-centre ray at every size: the "
+                                              "continuous reference's picture; particles "
+                                              "under a pixel can fall between the rays")],
         default=RenderSettings.footprint)
     min_footprint_voxels: FloatProperty(name="Min Footprint", min=0.0, max=4.0,
                                         default=RenderSettings.min_footprint_voxels,

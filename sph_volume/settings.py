@@ -55,7 +55,11 @@ TOOLTIPS = {
                  "pixel can vanish between pixel centres. Voxel average, pixel area: pixel "
                  "masses up to 2 pixels, the mass exact at every size (one ray per pixel "
                  "holds it only to the kernel's lattice sum, 30% off at 0.5 pixel), the "
-                 "box-filtered picture; slower where particles are 1-2 pixels wide",
+                 "box-filtered picture; slower where particles are 1-2 pixels wide. "
+                 "Voxel average, centre rays: the voxel average at every size, no pixel "
+                 "masses: the image of one ray through each pixel's centre, which the "
+                 "continuous reference integrates (the exact picture to compare with); "
+                 "particles under a pixel can fall between the rays and flicker",
     "min_footprint_voxels": "Smallest kernel, in voxels: smaller particles are widened to this "
                             "size (mass kept, shape changed). Only with point sampling, "
                             "which loses sub-voxel particles between voxel centres (voxel "
@@ -92,7 +96,7 @@ EXACT_MODE = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_
 DEFAULT_PAIR_BUDGET = 2_000_000
 
 MODES = ("dvr", "iso", "hybrid")
-FOOTPRINTS = ("average", "point", "area")
+FOOTPRINTS = ("average", "point", "area", "ray")
 MAX_ISO = 4
 
 
@@ -113,7 +117,7 @@ class RenderSettings:
     terminate_transmittance: float = 1e-4
     lod_threshold: float = 1.0             # the coarsest merging the budget may use
     pair_budget: float = DEFAULT_PAIR_BUDGET   # 0 = none: always merge at lod_threshold
-    footprint: str = "average"             # "average" (voxel-averaged), "point" or "area"
+    footprint: str = "average"             # "average" (voxel-averaged), "point", "area", "ray"
     min_footprint_voxels: float = 0.0
     normalise: bool = False
     preintegrate: bool = True              # DVR: the table integrated over linear segments

@@ -169,6 +169,9 @@ GAUSS3_BELOW = 0.7
 #: - "area" draws pixel masses up to 1.5 px, for mass-exact images and column densities
 #:   at every size.
 #: - "point" is the paper's point sampling at every size (none).
+#: - "ray" is the voxel average along the pixel-centre ray at every size (none): the
+#:   picture the continuous reference (sph_volume.reference) integrates, one ray through
+#:   each pixel's centre, so a particle between two rays is not seen.
 #: In the band each pixel gets the blend of both pictures: the pixel-mass rule draws its
 #: share of the weight, and the rest goes
 #: - under CENTRE_RAY_BELOW ("average"'s band) into the same fragments, as the kernel's
@@ -204,7 +207,7 @@ def mass_shares(view, grid, footprint="average"):
     """The fraction of each particle's weight drawn as pixel masses, from its view-space
     (x, y, depth, h): 1 below the footprint's band, 0 above, smooth between (the rest as
     one ray per pixel)."""
-    if footprint == "point":
+    if footprint not in PIXEL_MASS_BAND:   # "point", "ray": one ray per pixel at every size
         return np.zeros(len(view), np.float32)
     until, ends = PIXEL_MASS_BAND[footprint]
     return _smoothstep((ends - h_pixels(view, grid)) / (ends - until)).astype(np.float32)
@@ -255,7 +258,7 @@ def shader_variants(footprint="average"):
     path): the ray rules, then the pixel-mass rule (which draws the blend band too)."""
     if footprint == "point":
         return [POINT]
-    return [*RAY_RULES, MASS]
+    return list(RAY_RULES) if footprint == "ray" else [*RAY_RULES, MASS]
 
 
 def pairs_by_variant(h, thickness, length_factor, mass_share, centre_ray_share,

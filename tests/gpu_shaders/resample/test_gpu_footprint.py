@@ -36,13 +36,15 @@ VOLUME = 0.5          # m / rho of the test particle
 
 
 def one_particle(h_voxels, depth, kernel, seed, rule="area", slope=(0.0, 0.0), size=(W, H),
-                 depth_scale=0.0):
+                 depth_scale=0.0, at=None):
     """Render one particle h_voxels wide (at its depth) near the ray of ``slope`` (x / depth,
-    y / depth; the view axis by default); return the render, the particle's view-space
+    y / depth; the view axis by default), up to half a voxel off it at random (``at``:
+    that many voxels off, x, depth, y); return the render, the particle's view-space
     centre and h."""
     camera = Camera.look_at((0, -depth, 0), (0, 0, 0), fov_y=FOV, near=1e-6, far=1e9)
     voxel = 2.0 * depth * np.tan(FOV / 2) / size[1]
-    offset = np.random.default_rng(seed).uniform(-0.5, 0.5, 3) * voxel
+    offset = (np.random.default_rng(seed).uniform(-0.5, 0.5, 3) if at is None
+              else np.asarray(at, float)) * voxel
     offset += depth * np.array([slope[0], 0.0, slope[1]])   # world x right, z up
     h = h_voxels * voxel
     p = Particles(offset[None, :], np.array([h]), np.array([1.0]), np.array([1.0 / VOLUME]), {})
@@ -130,6 +132,26 @@ def test_columns_through_the_grid_are_the_analytic_columns(kernel, depth, h_voxe
     assert not res.plan.mass_share.any()   # one ray per pixel
     gpu, expected, central = columns(res, centre, h, kernel, sub=1)
     assert np.abs(gpu - expected).max() <= 2e-5 * central
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("h_voxels", [0.05, 0.15, 0.3])
+def test_centre_rays_are_the_analytic_columns_at_every_size(kernel, h_voxels):
+    """footprint="ray": no pixel masses even far under a pixel, so every pixel's column is
+    its centre ray's analytic one, as for "average" above 0.4 px (bound 2e-5 of the
+    central column, as there), also where that ray misses the particle (zero); the
+    particle sits 0.036 voxel from a pixel centre (the axis is a pixel corner) so that a
+    ray meets it. "average" draws the same particle as pixel masses (or blended): its
+    columns differ from the centre rays' by far more."""
+    at = (0.53, 0.0, 0.48)
+    res, centre, h = one_particle(h_voxels, 300.0, kernel, seed=3, rule="ray", at=at)
+    assert not res.plan.mass_share.any()
+    gpu, expected, central = columns(res, centre, h, kernel, sub=1)
+    assert expected.max() > 0.05 * central     # a centre ray meets the particle
+    assert np.abs(gpu - expected).max() <= 2e-5 * central
+    average, _, _ = one_particle(h_voxels, 300.0, kernel, seed=3, rule="average", at=at)
+    assert np.abs(columns(average, centre, h, kernel, sub=1)[0] - expected).max() \
+        > 0.05 * central
 
 
 #: Per voxel, the documented bound of each ray rule against the exact average (footprint.py:
