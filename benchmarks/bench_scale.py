@@ -62,6 +62,11 @@ SETTINGS = [
     ("quarter slices, no LOD, no pre-integration", dict(depth_scale=0.25, lod_threshold=0.0,
                                                         preintegrate=False)),
     ("point", dict(footprint="point")),
+    # the continuous reference's own picture: one ray per pixel centre at every size
+    ("exact, centre rays", dict(EXACT_MODE, footprint="ray")),
+    ("exact, centre rays, half slices", dict(EXACT_MODE, footprint="ray", depth_scale=0.5)),
+    ("exact, centre rays, slices as thin as needed (no budget)",
+     dict(EXACT_MODE, footprint="ray", pair_budget=0)),
 ]
 
 #: The frames, in run order. scale: cloud particles as a multiple of --particles; ref: the
