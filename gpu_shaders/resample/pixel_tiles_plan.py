@@ -26,10 +26,11 @@ MAX_SIDE = 16384
 
 @dataclass
 class PixelBoxes:
-    """The pixel-mass particles' boxes: the pixels whose area each one's support can reach
-    (float64 here: every pass that draws a particle's pixel masses draws exactly these)."""
+    """Particles' boxes of pixels: for the pixel-mass particles the pixels whose area each
+    one's support can reach (float64 here: every pass that draws a particle's pixel masses
+    draws exactly these); the ray blocks keep theirs in the same form (resampler.py)."""
 
-    particles: np.ndarray   # (M,) int64: plan indices of the particles with pixel masses
+    particles: np.ndarray   # (M,) int64: the boxes' particles (plan indices)
     first: np.ndarray       # (M, 2) int64: each box's first pixel (x, y)
     extent: np.ndarray      # (M, 2) int64: each box's width and height in pixels
 

@@ -174,9 +174,10 @@ class SlabResampler:
         ray rules first, then the pixel-mass rule (its pairs, or its blocks on the
         software profile), then on the software profile the ray rules' blocks: on the
         layered and the per-slice path every voxel sums in the same order."""
-        drawn = self._drawn_by_rule(pairs)   # once per slab, for either path
+        particle = pairs[:, 0].astype(np.int64)
+        drawn = self._drawn_by_rule(pairs, particle)   # once per slab, for either path
         pixel_mass_pairs = drawn.pop(footprint.MASS, None) if self.mass_blocks else None
-        ray_block_pairs = self._split_ray_blocks(pairs, drawn)
+        ray_block_pairs = self._split_ray_blocks(particle, drawn)
         if self.layered:   # gl_Layer = slice - base lands in this dataset's layers
             self._draw_rules(self.framebuffer, pairs, drawn, layer_base - self.layer_offset)
         else:   # one single-layer attachment per slice that has pairs
@@ -212,8 +213,9 @@ class SlabResampler:
                                                self.depth_tex, self._table("line_tables"))
         return self._block_targets
 
-    def _split_ray_blocks(self, pairs, drawn):
-        """Per ray rule the profile draws in blocks, the pairs of ``drawn`` (rule -> mask)
+    def _split_ray_blocks(self, particle, drawn):
+        """Per ray rule the profile draws in blocks, the pairs of ``drawn`` (rule -> mask;
+        ``particle``: each pair's plan index)
         whose particle's box is at most RAY_BLOCK_MAX_BOX pixels wide, taken out of
         ``drawn``: where a quad is a few pixels, its set-up is most of its cost, which
         the blocks share six ways; a wider box's fragments are the cost, and a block
@@ -222,7 +224,7 @@ class SlabResampler:
                  if rule in self.ray_blocks and rule in drawn]
         if not rules:
             return {}
-        small = self._ray_block_boxes().small[pairs[:, 0].astype(np.int64)]
+        small = self._ray_block_boxes().small[particle]
         split = {}
         for rule in rules:
             split[rule] = drawn[rule] & small
@@ -244,8 +246,7 @@ class SlabResampler:
             extent = last - first + 1
             small = np.zeros(len(self.view), bool)
             small[rays] = extent.max(axis=1) <= RAY_BLOCK_MAX_BOX
-            rows = np.zeros((len(self.view), 4), np.float32)
-            rows[rays] = np.hstack([first, extent])
+            rows = pixel_tiles.PixelBoxes(rays, first, extent).rows(len(self.view))
             widest = int(extent[small[rays]].max(initial=1))
             parts = max(1, -(-widest // int(self.max_point)))
             self._ray_boxes = RayBoxes(rows, data_texture(rows, TEX_WIDTH), parts, small)
@@ -271,9 +272,9 @@ class SlabResampler:
             self._quads[rule] = unit_quad(self._shader(rule))
         return self._quads[rule]
 
-    def _drawn_by_rule(self, pairs):
-        """Per rule, which of ``pairs`` it draws (footprint.pairs_by_variant)."""
-        particle = pairs[:, 0].astype(np.int64)
+    def _drawn_by_rule(self, pairs, particle):
+        """Per rule, which of ``pairs`` (``particle``: their plan indices) it draws
+        (footprint.pairs_by_variant)."""
         thickness = self.thickness[pairs[:, 1].astype(np.int64)]
         massive, rays = self._has_shares()
         return footprint.rule_masks(
