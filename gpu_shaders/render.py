@@ -254,12 +254,8 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
 def _preintegration_pays(prepared, mode):
     """Whether pre-integrating the tables changes the frame. Not for iso-surfaces alone;
     not where a footprint is point samples (they are the midpoint rule already, and
-    pre-integration reconstructs voxel averages); and not where every table is
-    log-scaled: there a slice's field is taken flat (raycast_frag.glsl), so the
-    integral is the table at the slice's value, and the ghost slices and the wider
-    shader would be paid for nothing."""
-    return mode != "iso" and all(p.settings.footprint != "point" for p in prepared) \
-        and any(p.transfer.scaling != "log" for p in prepared)
+    pre-integration reconstructs voxel averages)."""
+    return mode != "iso" and all(p.settings.footprint != "point" for p in prepared)
 
 
 class _Slabs:

@@ -10,6 +10,7 @@ import numpy as np
 from ..sph_volume.plan import footprint
 from .resample.mass_blocks_plan import BLOCK_SLICES
 from ..sph_volume.plan.splatting import TEX_WIDTH
+from ..sph_volume.transfer import MAX_LOG_RISE
 
 GLSL = Path(__file__).with_name("glsl")
 
@@ -330,6 +331,7 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
                     ("SAME_RES", int(bool(same_res))),
                     ("RANGES", int(range_tile > 0)), ("RANGE_TILE", max(int(range_tile), 1)),
                     ("PREINTEGRATE", int(bool(preintegrate and dvr))),
+                    ("MAX_LOG_RISE", f"{MAX_LOG_RISE:.9e}"),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance))),

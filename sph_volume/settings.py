@@ -70,8 +70,8 @@ TOOLTIPS = {
                     "integrated over it (Engel et al. 2001), so a slice's colour follows "
                     "the field's change inside it: 5-7x closer to the true image on a "
                     "fluid frame, cubic voxels as close as half-voxel slices without it. "
-                    "Log-scaled tables take each slice flat, so frames whose tables are "
-                    "all log-scaled skip it (the same image, faster). "
+                    "Under a log-scaled table the field is taken exponential across the "
+                    "slice instead (its log slope from the neighbours). "
                     "Off: the table at each slice's value (the paper's)",
     "normalise": "Shepard normalisation: divide the field by the kernel-weight sum "
                  "(sum m/rho W). Removes the fall-off at free surfaces and sparse edges, "

@@ -16,6 +16,34 @@ import numpy as np
 SCALINGS = ("linear", "log")
 #: Entries of the pre-integration tables (TransferFunction.extinction_table).
 INTEGRAL_ENTRIES = 4096
+#: The steepest exponential profile a slice is given under log scaling: ln(back / front)
+#: at most this (a factor 256 across one slice), so a neighbour near 0 cannot make one.
+MAX_LOG_RISE = float(np.log(256.0))
+
+
+def slice_profile(before, here, after, scaling):
+    """(front, back): the field at a slice's two edges for pre-integration, from its own
+    mean ``here`` and its neighbours' (0 beyond the grid). Linear scaling: linear in depth,
+    the central slope, limited so that neither edge goes below 0. Log scaling: exponential
+    in depth (t then linear, so the table's pre-integral is exact for it), the central log
+    slope (one-sided where a neighbour is 0, capped at MAX_LOG_RISE), its level such that
+    the mean over the slice is ``here``; a clump's rise and fall across a few slices then
+    sits where it is in each slice instead of spread flat over it. Twin of the GPU's
+    exponential_edges (raycast_frag.glsl)."""
+    before, here, after = (np.asarray(v, np.float64) for v in (before, here, after))
+    if scaling != "log":
+        half_rise = np.clip(0.25 * (after - before), -np.abs(here), np.abs(here))
+        return here - half_rise, here + half_rise
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ln_b, ln_h, ln_a = (np.log(np.where(v > 0, v, 1.0)) for v in (before, here, after))
+        rise = np.where(before > 0, np.where(after > 0, 0.5 * (ln_a - ln_b), ln_h - ln_b),
+                        np.where(after > 0, ln_a - ln_h, 0.0))
+    half = 0.5 * np.clip(rise, -MAX_LOG_RISE, MAX_LOG_RISE)
+    x = np.abs(half)   # the profile's mean over the slice is centre x sinh(x) / x
+    level = np.where(x < 1e-3, 1.0 - x * x / 6.0, x / np.sinh(np.maximum(x, 1e-3)))
+    centre = np.where(here > 0, here * level, here)
+    half = np.where(here > 0, half, 0.0)
+    return centre * np.exp(-half), centre * np.exp(half)
 
 
 @dataclass

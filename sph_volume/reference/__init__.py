@@ -16,7 +16,7 @@ import numpy as np
 
 from ..kernels import get_kernel
 from ..neighbours import sph_sum
-from ..transfer import corrected_opacity
+from ..transfer import corrected_opacity, slice_profile
 
 #: Channels of a resampled grid, on the GPU and here alike.
 GRID_CHANNELS = ("field", "weight")   # sum A m/rho W, and the Shepard sum m/rho W
@@ -134,10 +134,9 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
 
     Each slice is one ray segment from its front edge to its back edge; the opacity is
     corrected for the segment's length along the ray. With ``preintegrate`` (for grids of
-    voxel averages) the field inside each slice is taken linear in depth, its mean the
-    slice's value and its slope the central difference of the neighbours (0 beyond the
-    grid), limited so that neither edge goes below 0 (flat under log scaling, where a
-    linear rise from near 0 is a poor model), and the table is integrated over the slice
+    voxel averages) the field inside each slice is taken linear (exponential under log
+    scaling) in depth, its mean the slice's value and its slope from its neighbours (0
+    beyond the grid: transfer.slice_profile), and the table is integrated over the slice
     (the GPU's PREINTEGRATE); without, the slice is sampled at its centre plane. A ray stops
     (adds nothing more) once its transmittance is below ``terminate_transmittance``."""
     w = grid.res_x if image_width is None else int(image_width)
@@ -152,11 +151,8 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
         if not preintegrate:
             rays.add(cols[k], (edges[k + 1] - edges[k]) * length, centres[k])
             continue
-        here = cols[k]
-        half_rise = np.zeros_like(here) if tf.scaling == "log" else \
-            np.clip(0.25 * (padded[k + 2] - padded[k]), -np.abs(here), np.abs(here))
-        rays.add_linear(here - half_rise, here + half_rise, (edges[k + 1] - edges[k]) * length,
-                        centres[k])
+        front, back = slice_profile(padded[k], cols[k], padded[k + 2], tf.scaling)
+        rays.add_linear(front, back, (edges[k + 1] - edges[k]) * length, centres[k])
     return rays.image(flip_rows=True)   # grid rows are bottom-up, images top-down
 
 

@@ -32,7 +32,8 @@ def check(particles, camera, field="density", w=24, h=18, tol=GRID_TOL, **kw):
         peak = np.abs(ref[..., 0]).max()
         if peak > 0:
             assert np.abs(grid[..., 0] - ref[..., 0]).max() <= tol * peak
-        cpu = raycast_grid(res.grid, grid[..., 0], res.transfer, w, h)
+        cpu = raycast_grid(res.grid, grid[..., 0], res.transfer, w, h,
+                           preintegrate=res.stats["preintegrated"])
         assert np.abs(cpu.rgba - img.rgba).max() < 2e-5
     return res
 

@@ -136,6 +136,33 @@ vec4 segment_mean(float ta, float tb, int d, int size)
   return total > 0.0 ? sum / total : mix(fa0, fa1, ua);
 }
 
+void exponential_edges(float before, float here, float after, out float front, out float back)
+{
+  /* the field at the slice's edges under log scaling: exponential in depth, the mean
+   * ``here``, the neighbours' log slope (one-sided where one is 0) capped at MAX_LOG_RISE:
+   * twin of sph_volume.transfer.slice_profile, which says why */
+  if (here <= 0.0) {
+    front = here;
+    back = here;
+    return;
+  }
+  float g = 0.0;   /* ln(back / front) */
+  if (before > 0.0 && after > 0.0) {
+    g = 0.5 * (log(after) - log(before));
+  }
+  else if (before > 0.0) {
+    g = log(here) - log(before);
+  }
+  else if (after > 0.0) {
+    g = log(after) - log(here);
+  }
+  float half_g = 0.5 * clamp(g, -MAX_LOG_RISE, MAX_LOG_RISE);
+  float x = abs(half_g);   /* the mean of e^(2 half_g u), u in [-1/2, 1/2], is sinh(x) / x */
+  float centre = x < 1e-3 ? here * (1.0 - x * x / 6.0) : here * (x / sinh(x));
+  front = centre * exp(-half_g);
+  back = centre * exp(half_g);
+}
+
 void add_linear_segment(float va[N_LAYERS], float vb[N_LAYERS], float ds, vec4 params[N_LAYERS],
                         vec4 flags[N_LAYERS], inout vec3 colour, inout vec2 tau,
                         inout float trans)
@@ -340,17 +367,22 @@ void main()
 #if DVR && PREINTEGRATE
     /* the slice's value is its field's mean over the slice: the field is taken linear in
      * depth across it, with that mean and the central slope of its neighbours, limited so
-     * that neither edge goes negative (flat under log scaling: a linear rise from near 0
-     * would spread over decades of t where the table is transparent, a poor model) */
+     * that neither edge goes negative; exponential under log scaling (a linear rise from
+     * near 0 would spread over decades of t where the table is transparent) */
     float v_after[N_LAYERS];
     float v_front[N_LAYERS];
     float v_back[N_LAYERS];
     for (int d = 0; d < N_LAYERS; d++) {
       v_after[d] = fetch_column(i0, i1, f, k + 1, d, params[d].w);
-      float half_rise = flags[d].y > 0.5 ? 0.0 :
-                        clamp(0.25 * (v_after[d] - v_before[d]), -abs(v_here[d]), abs(v_here[d]));
-      v_front[d] = v_here[d] - half_rise;
-      v_back[d] = v_here[d] + half_rise;
+      if (flags[d].y > 0.5) {
+        exponential_edges(v_before[d], v_here[d], v_after[d], v_front[d], v_back[d]);
+      }
+      else {
+        float half_rise = clamp(0.25 * (v_after[d] - v_before[d]), -abs(v_here[d]),
+                                abs(v_here[d]));
+        v_front[d] = v_here[d] - half_rise;
+        v_back[d] = v_here[d] + half_rise;
+      }
     }
     if (live) {
       float ds_slice = slice.w * length_factor;
@@ -358,8 +390,10 @@ void main()
       if (stop < slice.z) {   /* a surface inside the slice ends it there */
         float cut = (stop - slice.x) / (slice.z - slice.x);
         ds_slice = (stop - slice.x) * length_factor;
-        for (int d = 0; d < N_LAYERS; d++) {
-          v_back[d] = mix(v_front[d], v_back[d], cut);
+        for (int d = 0; d < N_LAYERS; d++) {   /* (exponential under log scaling) */
+          v_back[d] = flags[d].y > 0.5 && v_front[d] > 0.0 ?
+                      v_front[d] * pow(v_back[d] / v_front[d], cut) :
+                      mix(v_front[d], v_back[d], cut);
         }
       }
 #endif

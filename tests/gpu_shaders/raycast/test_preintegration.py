@@ -14,7 +14,7 @@ from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
 from sph_volume_render.sph_volume.reference import FrontToBack, raycast_grid
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings, data_extent
-from sph_volume_render.sph_volume.transfer import TransferFunction
+from sph_volume_render.sph_volume.transfer import MAX_LOG_RISE, TransferFunction, slice_profile
 
 
 def fire(vmin, vmax, scaling="linear", unit=1.0):
@@ -56,18 +56,64 @@ def test_a_flat_segment_is_the_table_rule():
     assert np.array_equal(a.colour, b.colour) and np.array_equal(a.trans, b.trans)
 
 
+def test_an_exponential_field_is_rebuilt_exactly_under_log_scaling():
+    """Slice means of v = e^(g s) (exact: e^(g k) (e^g - 1) / g): the log profile of every
+    inner slice has the field's own edge values, so the pre-integrated slice is exact for
+    it. Measured 4.4e-16 relative; bound 1e-12 (float64 logs and sinh). The linear rule's
+    edges are off by far more (8e-3 of the values at g = 0.7)."""
+    for g in (-3.0, -0.7, 1e-5, 0.7, 3.0):
+        k = np.arange(12.0)
+        means = np.exp(g * k) * (np.expm1(g) / g)
+        front, back = slice_profile(means[:-2], means[1:-1], means[2:], "log")
+        assert np.abs(front / np.exp(g * k[1:-1]) - 1).max() <= 1e-12
+        assert np.abs(back / np.exp(g * k[2:]) - 1).max() <= 1e-12
+        lin_front, _ = slice_profile(means[:-2], means[1:-1], means[2:], "linear")
+        assert abs(g) < 0.1 or np.abs(lin_front / np.exp(g * k[1:-1]) - 1).max() > 5e-3
+
+
+def test_the_log_profile_keeps_each_slice_mean():
+    """Whatever the neighbours (0 on either side, both, decades apart: the cap), the
+    exponential profile's mean over the slice, by the trapezoid rule on 20 001 points, is
+    the slice's own mean, and its log rise is at most MAX_LOG_RISE. Measured 6.4e-9
+    relative, the trapezoid rule's own error at the cap (rise^2 / 12 n^2); bound 3e-8. A
+    slice at or below 0 stays flat."""
+    rng = np.random.default_rng(3)
+    here = 10.0 ** rng.uniform(-3, 3, 200)
+    before = np.where(rng.random(200) < 0.2, 0.0, 10.0 ** rng.uniform(-6, 6, 200))
+    after = np.where(rng.random(200) < 0.2, 0.0, 10.0 ** rng.uniform(-6, 6, 200))
+    front, back = slice_profile(before, here, after, "log")
+    u = np.linspace(0.0, 1.0, 20_001)[:, None]
+    profile = front * (back / front) ** u
+    mean = 0.5 * (profile[1:] + profile[:-1]).mean(axis=0)
+    assert np.abs(mean / here - 1).max() <= 3e-8
+    rise = np.log(back / front)
+    assert np.abs(rise).max() <= MAX_LOG_RISE * (1 + 1e-12)
+    assert (np.abs(rise) > 0.99 * MAX_LOG_RISE).any()   # (the cap was reached)
+    one_sided = (before == 0) & (after > 0)   # the rise from here to the slice after
+    assert np.allclose(rise[one_sided], np.clip(np.log(after / here)[one_sided],
+                                                -MAX_LOG_RISE, MAX_LOG_RISE))
+    f0, b0 = slice_profile(np.array([5.0, 0.0]), np.array([0.0, -1.0]),
+                           np.array([2.0, 3.0]), "log")
+    assert np.array_equal(f0, [0.0, -1.0]) and np.array_equal(b0, [0.0, -1.0])
+
+
 @pytest.fixture(scope="module")
 def cloud():
     return clustered_cloud(n=2000, seed=4)
 
 
 @pytest.mark.parametrize("slab_mb", [256.0, 0.05])
-def test_gpu_matches_its_float64_counterpart(cloud, slab_mb):
-    """A linear table (the slopes are used: under log scaling slices stay flat), one slab
-    and slabs of a few slices (the neighbours come from ghost slices): the GPU image
-    against raycast_grid(preintegrate=True) on the GPU's own grid. Measured 3.1e-7 of
-    RGBA with one slab and with 342 (float32 sums against float64); bound 3e-6."""
-    tf = fire(0.0, float(np.quantile(cloud.density, 0.9)), unit=0.05)
+@pytest.mark.parametrize("scaling", ["linear", "log"])
+def test_gpu_matches_its_float64_counterpart(cloud, slab_mb, scaling):
+    """A linear table (linear slices) and a log one (exponential slices), one slab and
+    slabs of a few slices (the neighbours come from ghost slices): the GPU image against
+    raycast_grid(preintegrate=True) on the GPU's own grid. Measured 3.1e-7 of RGBA
+    (linear) and 4.7e-6 (log: 23 of 1200 pixels above 1e-6, the GPU's float32 logs,
+    exponentials and table sums against float64), the same with one slab and with 342;
+    bounds 3e-6 and 3e-5."""
+    top = float(np.quantile(cloud.density, 0.9))
+    tf = fire(0.0, top, unit=0.05) if scaling == "linear" else \
+        fire(top * 1e-3, top, "log", unit=0.05)
     settings = RenderSettings(transfer=tf, memory_budget_mb=slab_mb,
                               **dict(EXACT, depth_scale=0.25))
     res = render(cloud, Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45),
@@ -75,7 +121,7 @@ def test_gpu_matches_its_float64_counterpart(cloud, slab_mb):
     counterpart = raycast_grid(res.grid, res.read_grid()[..., 0], res.transfer, 40, 30)
     assert res.image.rgba[..., 3].max() > 0.5   # opaque enough for the slopes to matter
     assert (res.stats["slabs"] > 100) == (slab_mb < 1)
-    assert np.abs(res.image.rgba - counterpart.rgba).max() <= 3e-6
+    assert np.abs(res.image.rgba - counterpart.rgba).max() <= (3e-6 if scaling == "linear" else 3e-5)
 
 
 @pytest.fixture(scope="module")
@@ -106,30 +152,3 @@ def test_cubic_voxels_with_pre_integration_beat_thinner_slices_without(dam):
     assert pre[2].grid.res_z == flat[2].grid.res_z < 100
     assert pre[0] <= 4.5e-4 and pre[1] <= 9e-3
     assert flat[0] > 4 * pre[0] and flat[1] > 2 * pre[1]
-
-
-def test_log_scaled_tables_skip_pre_integration(cloud):
-    """Under log scaling a slice's field is taken flat, so pre-integration would give the
-    table at the slice's value: the frame skips it (no ghost slices, the plain shader),
-    and the image is the one it would have drawn. Measured against the pre-integrating
-    shader (forced on): 3.0e-8 of RGBA on every backend; bound 3e-7 (the two shaders'
-    tables, the extinction table against the colour table). A linear table keeps it."""
-    from sph_volume_render.gpu_shaders import render as render_module
-    camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45),
-                            near=1e-3, far=1e3)
-    top = float(np.quantile(cloud.density, 0.99))
-    log_tf = fire(top * 1e-3, top, "log", unit=0.05)
-    settings = RenderSettings(transfer=log_tf, memory_budget_mb=0.05, **EXACT)
-    skipped = render(cloud, camera, 40, 30, settings)
-    assert skipped.stats["preintegrated"] is False and skipped.stats["slabs"] > 10
-    pays = render_module._preintegration_pays
-    try:
-        render_module._preintegration_pays = lambda prepared, mode: True
-        forced = render(cloud, camera, 40, 30, settings)
-    finally:
-        render_module._preintegration_pays = pays
-    assert forced.stats["preintegrated"] is True
-    assert skipped.image.rgba[..., 3].max() > 0.3
-    assert np.abs(skipped.image.rgba - forced.image.rgba).max() <= 3e-7
-    linear = render(cloud, camera, 40, 30, RenderSettings(transfer=fire(0.0, top), **EXACT))
-    assert linear.stats["preintegrated"] is True

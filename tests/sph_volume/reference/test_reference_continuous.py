@@ -176,7 +176,8 @@ def test_the_grid_caster_converges_to_it_as_slices_get_thin():
     errs = []
     for ds in (0.5, 0.25, 0.125):
         grid = PerspectiveGrid.from_camera(cam, w, w, depth_scale=ds, max_slices=None)
-        img = raycast_grid(grid, reference_grid(p, "density", cam, grid)[..., 0], tf)
+        img = raycast_grid(grid, reference_grid(p, "density", cam, grid)[..., 0], tf,
+                           preintegrate=False)
         errs.append(np.abs(img.rgba - ref.rgba).max())
     assert errs[-1] > 100 * conv.error_estimate
     assert np.all(np.array(errs[:-1]) / errs[1:] > 3.0), errs     # order >= 1.6
