@@ -121,7 +121,8 @@ def test_gpu_matches_its_float64_counterpart(cloud, slab_mb, scaling):
     counterpart = raycast_grid(res.grid, res.read_grid()[..., 0], res.transfer, 40, 30)
     assert res.image.rgba[..., 3].max() > 0.5   # opaque enough for the slopes to matter
     assert (res.stats["slabs"] > 100) == (slab_mb < 1)
-    assert np.abs(res.image.rgba - counterpart.rgba).max() <= (3e-6 if scaling == "linear" else 3e-5)
+    bound = 3e-6 if scaling == "linear" else 3e-5
+    assert np.abs(res.image.rgba - counterpart.rgba).max() <= bound
 
 
 @pytest.fixture(scope="module")
