@@ -29,7 +29,7 @@ def slice_profile(before, here, after, scaling):
     slope (one-sided where a neighbour is 0, capped at MAX_LOG_RISE), its level such that
     the mean over the slice is ``here``; a clump's rise and fall across a few slices then
     sits where it is in each slice instead of spread flat over it. Twin of the GPU's
-    exponential_edges (raycast_frag.glsl)."""
+    exponential_t (raycast_frag.glsl)."""
     before, here, after = (np.asarray(v, np.float64) for v in (before, here, after))
     if scaling != "log":
         half_rise = np.clip(0.25 * (after - before), -np.abs(here), np.abs(here))

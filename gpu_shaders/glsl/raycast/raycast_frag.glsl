@@ -136,56 +136,68 @@ vec4 segment_mean(float ta, float tb, int d, int size)
   return total > 0.0 ? sum / total : mix(fa0, fa1, ua);
 }
 
-void exponential_edges(float before, float here, float after, out float front, out float back)
+float ln_or_zero(float v)
 {
-  /* the field at the slice's edges under log scaling: exponential in depth, the mean
-   * ``here``, the neighbours' log slope (one-sided where one is 0) capped at MAX_LOG_RISE:
-   * twin of sph_volume.transfer.slice_profile, which says why */
+  return v > 0.0 ? log(v) : 0.0;
+}
+
+void exponential_t(float before, float here, float after, vec3 ln_v, vec4 p, out float ta,
+                   out float tb)
+{
+  /* the table positions t at the slice's front and back edges under log scaling, from the
+   * field at the centres of the slice before, this one and the next and their logs
+   * ``ln_v`` (0 where a value is <= 0): the field exponential in depth with the mean
+   * ``here``, the neighbours' log slope (one-sided where one is 0) capped at MAX_LOG_RISE,
+   * so t runs linearly across the slice. Twin of sph_volume.transfer.slice_profile, which
+   * says why. The logs come in from the ray's loop: one per slice, not three. */
   if (here <= 0.0) {
-    front = here;
-    back = here;
+    ta = 0.0;   /* (scale_value's t of v <= 0 under log scaling) */
+    tb = 0.0;
     return;
   }
   float g = 0.0;   /* ln(back / front) */
   if (before > 0.0 && after > 0.0) {
-    g = 0.5 * (log(after) - log(before));
+    g = 0.5 * (ln_v.z - ln_v.x);
   }
   else if (before > 0.0) {
-    g = log(here) - log(before);
+    g = ln_v.y - ln_v.x;
   }
   else if (after > 0.0) {
-    g = log(after) - log(here);
+    g = ln_v.z - ln_v.y;
   }
   float half_g = 0.5 * clamp(g, -MAX_LOG_RISE, MAX_LOG_RISE);
   float x = abs(half_g);   /* the mean of e^(2 half_g u), u in [-1/2, 1/2], is sinh(x) / x */
-  float centre = x < 1e-3 ? here * (1.0 - x * x / 6.0) : here * (x / sinh(x));
-  front = centre * exp(-half_g);
-  back = centre * exp(half_g);
+  float x2 = x * x;        /* ln(x / sinh x): its series below 0.1 (the next term 4e-10) */
+  float e = exp(x);
+  float ln_level = x < 0.1 ? x2 * (-1.0 / 6.0 + x2 * (1.0 / 180.0 - x2 / 2835.0))
+                           : log(2.0 * x / (e - 1.0 / e));
+  float per_ln = p.x * 1.4426950408889634;   /* t per unit of ln v (scale_value: log2) */
+  float t_centre = (ln_v.y + ln_level) * per_ln + p.y;
+  ta = t_centre - half_g * per_ln;
+  tb = t_centre + half_g * per_ln;
 }
 
-void add_linear_segment(float va[N_LAYERS], float vb[N_LAYERS], float ds, vec4 params[N_LAYERS],
+void add_linear_segment(float ta[N_LAYERS], float tb[N_LAYERS], float ds, vec4 params[N_LAYERS],
                         vec4 flags[N_LAYERS], inout vec3 colour, inout vec2 tau,
                         inout float trans)
 {
-  /* one ray segment of length ds along which each dataset's field runs linearly from va
-   * to vb: mean extinction and extinction-weighted colour, mixed as the media are */
+  /* one ray segment of length ds along which each dataset's table position runs linearly
+   * from ta to tb: mean extinction and extinction-weighted colour, mixed as the media are */
   float dtau = 0.0;
   vec3 emitted = vec3(0.0);   /* sum dtau_d rgb_d */
   for (int d = 0; d < N_LAYERS; d++) {
-    float ta = scale_value(va[d], params[d], flags[d].y > 0.5);
-    float tb = scale_value(vb[d], params[d], flags[d].y > 0.5);
-    if (flags[d].z > 0.5 && ta <= 0.0 && tb <= 0.0) {
+    if (flags[d].z > 0.5 && ta[d] <= 0.0 && tb[d] <= 0.0) {
       continue; /* below the range and the table starts transparent: nothing to add */
     }
     float length = ds * params[d].z;   /* in units of the opacity length */
-    if (ta == tb) {   /* a flat segment: the table's own rule, as without pre-integration */
-      vec4 rgba = lut_lookup(ta, d, int(flags[d].x));
+    if (ta[d] == tb[d]) {   /* a flat segment: the table's own rule, as without pre-integration */
+      vec4 rgba = lut_lookup(ta[d], d, int(flags[d].x));
       float dtau_d = optical_depth(rgba.a, length);
       dtau += dtau_d;
       emitted += dtau_d * rgba.rgb;
       continue;
     }
-    vec4 mean = segment_mean(ta, tb, d, textureSize(tf_integrals, 0).x);
+    vec4 mean = segment_mean(ta[d], tb[d], d, textureSize(tf_integrals, 0).x);
     dtau += mean.a * length;
     emitted += mean.rgb * length;
   }
@@ -303,9 +315,12 @@ void main()
   /* the field at the centres of the slice before, this one and the next (ghosts) */
   float v_before[N_LAYERS];
   float v_here[N_LAYERS];
+  vec2 ln_v[N_LAYERS];   /* their logs under log scaling (ln_or_zero) */
   for (int d = 0; d < N_LAYERS; d++) {
     v_before[d] = fetch_column(i0, i1, f, begin - 1, d, params[d].w);
     v_here[d] = fetch_column(i0, i1, f, begin, d, params[d].w);
+    ln_v[d] = flags[d].y > 0.5 ? vec2(ln_or_zero(v_before[d]), ln_or_zero(v_here[d]))
+                               : vec2(0.0);
   }
 #endif
   for (int k = begin; k < end; k++) {
@@ -370,34 +385,37 @@ void main()
      * that neither edge goes negative; exponential under log scaling (a linear rise from
      * near 0 would spread over decades of t where the table is transparent) */
     float v_after[N_LAYERS];
-    float v_front[N_LAYERS];
-    float v_back[N_LAYERS];
+    float ln_after[N_LAYERS];
     for (int d = 0; d < N_LAYERS; d++) {
       v_after[d] = fetch_column(i0, i1, f, k + 1, d, params[d].w);
-      if (flags[d].y > 0.5) {
-        exponential_edges(v_before[d], v_here[d], v_after[d], v_front[d], v_back[d]);
-      }
-      else {
-        float half_rise = clamp(0.25 * (v_after[d] - v_before[d]), -abs(v_here[d]),
-                                abs(v_here[d]));
-        v_front[d] = v_here[d] - half_rise;
-        v_back[d] = v_here[d] + half_rise;
-      }
+      ln_after[d] = flags[d].y > 0.5 ? ln_or_zero(v_after[d]) : 0.0;
     }
     if (live) {
+      float t_front[N_LAYERS];
+      float t_back[N_LAYERS];
+      for (int d = 0; d < N_LAYERS; d++) {
+        if (flags[d].y > 0.5) {
+          exponential_t(v_before[d], v_here[d], v_after[d], vec3(ln_v[d], ln_after[d]),
+                        params[d], t_front[d], t_back[d]);
+        }
+        else {
+          float half_rise = clamp(0.25 * (v_after[d] - v_before[d]), -abs(v_here[d]),
+                                  abs(v_here[d]));
+          t_front[d] = scale_value(v_here[d] - half_rise, params[d], false);
+          t_back[d] = scale_value(v_here[d] + half_rise, params[d], false);
+        }
+      }
       float ds_slice = slice.w * length_factor;
 #if STOP_DEPTH
       if (stop < slice.z) {   /* a surface inside the slice ends it there */
         float cut = (stop - slice.x) / (slice.z - slice.x);
         ds_slice = (stop - slice.x) * length_factor;
-        for (int d = 0; d < N_LAYERS; d++) {   /* (exponential under log scaling) */
-          v_back[d] = flags[d].y > 0.5 && v_front[d] > 0.0 ?
-                      v_front[d] * pow(v_back[d] / v_front[d], cut) :
-                      mix(v_front[d], v_back[d], cut);
+        for (int d = 0; d < N_LAYERS; d++) {   /* (t is linear across the slice) */
+          t_back[d] = mix(t_front[d], t_back[d], cut);
         }
       }
 #endif
-      add_linear_segment(v_front, v_back, ds_slice, params, flags, colour, tau, trans);
+      add_linear_segment(t_front, t_back, ds_slice, params, flags, colour, tau, trans);
       if (depth == BACKGROUND_DEPTH && trans < DEPTH_TRANSMITTANCE) {
         depth = depth_here;
       }
@@ -405,6 +423,7 @@ void main()
     for (int d = 0; d < N_LAYERS; d++) {
       v_before[d] = v_here[d];
       v_here[d] = v_after[d];
+      ln_v[d] = vec2(ln_v[d].y, ln_after[d]);
     }
 #endif
 #if (DVR && !PREINTEGRATE) || COLUMN

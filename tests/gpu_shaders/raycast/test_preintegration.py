@@ -108,7 +108,7 @@ def test_gpu_matches_its_float64_counterpart(cloud, slab_mb, scaling):
     """A linear table (linear slices) and a log one (exponential slices), one slab and
     slabs of a few slices (the neighbours come from ghost slices): the GPU image against
     raycast_grid(preintegrate=True) on the GPU's own grid. Measured 3.1e-7 of RGBA
-    (linear) and 4.7e-6 (log: 23 of 1200 pixels above 1e-6, the GPU's float32 logs,
+    (linear) and 4.0e-6 (log: 8 of 1200 pixels above 1e-6, the GPU's float32 logs,
     exponentials and table sums against float64), the same with one slab and with 342;
     bounds 3e-6 and 3e-5."""
     top = float(np.quantile(cloud.density, 0.9))
