@@ -40,8 +40,10 @@ MIN_DEPTH_SCALE = 0.25
 #: in the image instead left the smallest particles of a 600-particle frame under-sampled:
 #: 3.3e-3 RMS against 1.1e-3; where thin slices cost, the budget thickens them.)
 SMALL_QUANTILE = 0.05
-#: LOD thresholds (voxels) tried, finest first, when cubic voxels are over the budget.
-LOD_LADDER = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+#: LOD thresholds (voxels) tried, finest first, when cubic voxels are over the budget: a
+#: factor sqrt(2) apart, so that a frame a little over the budget at one threshold is not
+#: merged at twice it.
+LOD_LADDER = tuple(round(2.0 ** (k / 2), 2) for k in range(-4, 9))   # 0.25, 0.35, ... 16
 #: Particles an estimate looks at: more are thinned to every k-th (their sums scaled by
 #: k), so that a frame of millions is planned in a fraction of its drawing time. The
 #: estimate is a sum over particles: a 1/k sample's relative error falls as the square
