@@ -17,7 +17,7 @@ import bpy
 import gpu
 import numpy as np
 
-from ..gpu_shaders.raycast.raycaster import raycast
+from ..gpu_shaders.raycast.raycaster import ghosted, raycast
 from ..gpu_shaders.render import render
 from ..gpu_shaders.shaders import composite_shader
 from ..gpu_shaders.device.textures import array_texture, unit_quad
@@ -118,7 +118,8 @@ class VolumeCache:
                 self.image = self.raycast_fn(self._grid_texture, self.result.grid,
                                              tf or self.result.transfer, int(width),
                                              int(height), self.result.plan.field_scale,
-                                             settings.terminate_transmittance)
+                                             settings.terminate_transmittance,
+                                             bool(self.result.stats.get("preintegrated")))
                 self.raycasts += 1
                 self._transfer_key = transfer_key
                 return self.image
@@ -134,15 +135,15 @@ class VolumeCache:
 
     @staticmethod
     def _kept_grid(result):
-        """The whole grid as one RG32F 2D-array texture for raycast(), or None when it is not
-        complete (occlusion culling skipped particles or slabs behind opaque pixels: a
-        less opaque transfer function would show the holes) or there is none."""
+        """The whole grid, ghosted, as one RG32F 2D-array texture for raycast(), or None
+        when it is not complete (occlusion culling skipped particles or slabs behind opaque
+        pixels: a less opaque transfer function would show the holes) or there is none."""
         values = getattr(result, "grid_values", None)
         stats = getattr(result, "stats", {}) or {}
         if values is None or stats.get("particles_culled", 0) \
                 or stats.get("slabs_rendered", 1) < stats.get("slabs", 1):
             return None
-        return array_texture(values)
+        return array_texture(ghosted(values))
 
     def textures(self, image):
         """(colour, depth) GPU textures of ``image``, uploaded once per image (bottom-up)."""

@@ -186,8 +186,19 @@ class SlabRayCaster:
         return out
 
 
-def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0):
-    """Image (top-down) of a whole-grid texture as seen through ``tf`` at width x height."""
-    caster = SlabRayCaster(grid, [Shading(tf, field_scale)], width, height, terminate_transmittance)
-    caster.composite(grid_texture, 0, grid.res_z, 0)
+def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0,
+            preintegrate=False):
+    """Image (top-down) of a whole-grid texture as seen through ``tf`` at width x height.
+    The texture holds slices -1 .. res_z, an empty ghost slice at each end (ghosted), as
+    pre-integration reads each slice's neighbours; ``preintegrate`` as the render did."""
+    caster = SlabRayCaster(grid, [Shading(tf, field_scale)], width, height, terminate_transmittance,
+                           preintegrate=preintegrate)
+    caster.composite(grid_texture, 0, grid.res_z, -1)
     return caster.image()
+
+
+def ghosted(values):
+    """Grid values (res_z, ...) with an empty slice before and after: what raycast reads."""
+    values = np.asarray(values, dtype=np.float32)
+    empty = np.zeros_like(values[:1])
+    return np.concatenate([empty, values, empty])

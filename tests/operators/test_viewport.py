@@ -292,22 +292,31 @@ def test_cache_redoes_only_what_a_change_needs(blender, registered, cloud_file):
     assert calls == {"render": 1, "raycast": 1}
     full = render(particles, camera, W, H, replace(settings, transfer=new_tf))
     assert full.stats["particles_culled"] == 0
+    assert full.stats["preintegrated"]
     assert np.abs(recast.rgba - full.image.rgba).max() < 1e-5
     assert np.abs(recast.rgba - first.rgba).max() > 0.05
+    # a linear table too (its slices' slopes are used), then the first table again
+    linear = TransferFunction.preset("fire", 0.0, tf.vmax, "linear", tf.unit_length)
+    recast = cache.get(particles, camera, W, H, replace(settings, transfer=linear))
+    full = render(particles, camera, W, H, replace(settings, transfer=linear))
+    assert calls == {"render": 1, "raycast": 2}
+    assert np.abs(recast.rgba - full.image.rgba).max() < 1e-5
+    cache.get(particles, camera, W, H, replace(settings, transfer=new_tf))
+    assert calls == {"render": 1, "raycast": 3}
     # a new camera: resample; new particles (another frame's step): resample
     moved = replace(camera, position=camera.position + (0.05, 0.0, 0.0))
     cache.get(particles, moved, W, H, replace(settings, transfer=new_tf))
-    assert calls == {"render": 2, "raycast": 1}
+    assert calls == {"render": 2, "raycast": 3}
     from sph_volume_render.sph_volume.particles import Particles
     other = Particles(particles.positions, particles.smoothing_length, particles.mass,
                       particles.density, particles.fields)
     cache.get(other, moved, W, H, replace(settings, transfer=new_tf))
-    assert calls == {"render": 3, "raycast": 1}
+    assert calls == {"render": 3, "raycast": 3}
     # a render without a kept grid (the coarse one while moving): a transfer change resamples
     cache.get(other, camera, W, H, settings, keep_grid=False)
     cache.get(other, camera, W, H, replace(settings, transfer=new_tf), keep_grid=False)
-    assert calls == {"render": 5, "raycast": 1}
-    assert cache.resamples == 5 and cache.raycasts == 1
+    assert calls == {"render": 5, "raycast": 3}
+    assert cache.resamples == 5 and cache.raycasts == 3
 
 
 def test_draw_handler_callback_draws_coarse_then_refines(blender, registered, cloud_file,
