@@ -189,8 +189,9 @@ class SlabRayCaster:
 def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0,
             preintegrate=False):
     """Image (top-down) of a whole-grid texture as seen through ``tf`` at width x height.
-    The texture holds slices -1 .. res_z, an empty ghost slice at each end (ghosted), as
-    pre-integration reads each slice's neighbours; ``preintegrate`` as the render did."""
+    The texture holds slices -1 .. res_z, an empty ghost slice at each end (``ghosted``
+    makes it), as a slab texture does: pre-integration reads each slice's neighbours.
+    ``preintegrate``: as the render that made the grid did."""
     caster = SlabRayCaster(grid, [Shading(tf, field_scale)], width, height, terminate_transmittance,
                            preintegrate=preintegrate)
     caster.composite(grid_texture, 0, grid.res_z, -1)

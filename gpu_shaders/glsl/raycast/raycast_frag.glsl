@@ -167,10 +167,15 @@ void exponential_t(float before, float here, float after, vec3 ln_v, vec4 p, out
   }
   float half_g = 0.5 * clamp(g, -MAX_LOG_RISE, MAX_LOG_RISE);
   float x = abs(half_g);   /* the mean of e^(2 half_g u), u in [-1/2, 1/2], is sinh(x) / x */
-  float x2 = x * x;        /* ln(x / sinh x): its series below 0.1 (the next term 4e-10) */
-  float e = exp(x);
-  float ln_level = x < 0.1 ? x2 * (-1.0 / 6.0 + x2 * (1.0 / 180.0 - x2 / 2835.0))
-                           : log(2.0 * x / (e - 1.0 / e));
+  float ln_level;          /* ln(x / sinh x): its series below 0.1 (the next term 4e-10) */
+  if (x < 0.1) {
+    float x2 = x * x;
+    ln_level = x2 * (-1.0 / 6.0 + x2 * (1.0 / 180.0 - x2 / 2835.0));
+  }
+  else {
+    float e = exp(x);
+    ln_level = log(2.0 * x / (e - 1.0 / e));
+  }
   float per_ln = p.x * 1.4426950408889634;   /* t per unit of ln v (scale_value: log2) */
   float t_centre = (ln_v.y + ln_level) * per_ln + p.y;
   ta = t_centre - half_g * per_ln;

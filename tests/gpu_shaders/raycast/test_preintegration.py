@@ -90,8 +90,9 @@ def test_the_log_profile_keeps_each_slice_mean():
     assert np.abs(rise).max() <= MAX_LOG_RISE * (1 + 1e-12)
     assert (np.abs(rise) > 0.99 * MAX_LOG_RISE).any()   # (the cap was reached)
     one_sided = (before == 0) & (after > 0)   # the rise from here to the slice after
-    assert np.allclose(rise[one_sided], np.clip(np.log(after / here)[one_sided],
-                                                -MAX_LOG_RISE, MAX_LOG_RISE))
+    with np.errstate(divide="ignore"):   # (log 0 where after is 0: not looked at)
+        one_sided_rise = np.log(after / here)[one_sided]
+    assert np.allclose(rise[one_sided], np.clip(one_sided_rise, -MAX_LOG_RISE, MAX_LOG_RISE))
     f0, b0 = slice_profile(np.array([5.0, 0.0]), np.array([0.0, -1.0]),
                            np.array([2.0, 3.0]), "log")
     assert np.array_equal(f0, [0.0, -1.0]) and np.array_equal(b0, [0.0, -1.0])
