@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_speed import DAM, cloud_scene, dam_break_scene, swift_deposit  # noqa: E402
 import load_extension  # noqa: E402  (on sys.path through bench_speed)
 from _report import cell, device, interpreter  # noqa: E402
+from sph_volume_render.gpu_shaders import render as render_module  # noqa: E402
 from sph_volume_render.gpu_shaders.render import frame_grid, render  # noqa: E402
 from sph_volume_render.sph_volume.lod.hierarchy import build  # noqa: E402
 from sph_volume_render.sph_volume.reference.continuous import continuous_like  # noqa: E402
@@ -64,6 +65,8 @@ SETTINGS = [
     ("point", dict(footprint="point")),
     # the continuous reference's own picture: one ray per pixel centre at every size
     ("exact, centre rays", dict(EXACT_MODE, footprint="ray")),
+    ("exact, centre rays, neighbours' slopes (no depth moments)",
+     dict(EXACT_MODE, footprint="ray", depth_moments=False)),
     ("exact, centre rays, half slices", dict(EXACT_MODE, footprint="ray", depth_scale=0.5)),
     ("exact, centre rays, slices as thin as needed (no budget)",
      dict(EXACT_MODE, footprint="ray", pair_budget=0)),
@@ -188,6 +191,14 @@ def lod_used(res, settings):
     return f"{fmt(n)} / {fmt(m)}, threshold {thr:g}"
 
 
+def _row_settings(kw, changes):
+    """(RenderSettings, depth moments on) of a row: ``depth_moments`` is not a setting but
+    the renderer's switch (render.DEPTH_MOMENTS)."""
+    changes = dict(changes)
+    moments = changes.pop("depth_moments", True)
+    return RenderSettings(**dict(kw, **changes)), moments
+
+
 def timed_rows(p, cam, w, h, rows, hier, repeat, deposit=None):
     """Each row's fastest of ``repeat`` renders, the rows alternated round-robin; per row
     the time, counts and image of that render (the result itself is dropped: its plan
@@ -195,10 +206,12 @@ def timed_rows(p, cam, w, h, rows, hier, repeat, deposit=None):
     the rows; its fastest and every time are returned under None."""
     best, swift_times = {}, []
     for r in range(repeat):
-        for label, settings in rows:
+        for label, (settings, moments) in rows:
+            render_module.DEPTH_MOMENTS = moments
             t = time.perf_counter()
             res = render(p, cam, w, h, settings, hierarchy=hier)
             dt = time.perf_counter() - t
+            render_module.DEPTH_MOMENTS = True
             print(f"    round {r + 1}/{repeat}  {label:28s} {dt:7.2f} s  "
                   f"{res.stats['pairs']:,} pairs, {res.grid.res_z} slices", flush=True)
             if label not in best or dt < best[label]["seconds"]:
@@ -253,7 +266,7 @@ def run_frame(frame, args, rows, cache):
     p, cam, kw, hier, name = scene(frame, args, cache)
     h_vox = median_h_voxels(p, cam, h)
     print(f"  median h = {h_vox:.2f} voxels", flush=True)
-    settings = [(label, RenderSettings(**dict(kw, **changes))) for label, changes in rows]
+    settings = [(label, _row_settings(kw, changes)) for label, changes in rows]
     t = time.perf_counter()
     warm = render(p, cam, w, h, RenderSettings(**kw), hierarchy=hier)   # compiles shaders
     print(f"  warm-up (defaults, untimed) {time.perf_counter() - t:.2f} s", flush=True)

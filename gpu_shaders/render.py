@@ -19,6 +19,7 @@ from ..sph_volume.datasets import (Dataset, camera_in_dataset, check_datasets, m
                                    moved_settings, stop_depths)
 from ..sph_volume.plan.frame_budget import frame_detail
 from ..sph_volume.frustum.perspective_grid import PerspectiveGrid
+from ..sph_volume.reference import MOMENT_CHANNEL
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.plan.splatting import plan_splats, with_min_footprint
 
@@ -27,7 +28,7 @@ from .culling.occlusion import occluded, opacity_mipmap
 from .slabs import SlabLayout, SlabPairs
 from .culling.opacity import FIRST_LEVEL, OpacityTiles
 from .raycast.raycaster import Shading, SlabRayCaster
-from .resample.resampler import (BYTES_PER_VOXEL, MAX_ARRAY_LAYERS, SlabResampler, clear,
+from .resample.resampler import (GRID_FORMATS, MAX_ARRAY_LAYERS, SlabResampler, clear,
                                  slab_texture)
 from .raycast.skipping import circles_of, ray_ranges, zero_adds_nothing
 
@@ -49,11 +50,17 @@ class SpeedPaths:
 
 SPEED = SpeedPaths()
 
+#: Centre Rays frames carry each slice's depth moment for pre-integration (_depth_moments);
+#: tests and benchmarks turn it off to compare with the neighbours' slopes.
+DEPTH_MOMENTS = True
+
 
 def _true_grid(grid_values, plan):
     raw = grid_values.astype(np.float64)
     raw[..., 0] *= plan.field_scale
     raw[..., 1] *= plan.volume_scale
+    if raw.shape[-1] > MOMENT_CHANNEL:
+        raw[..., MOMENT_CHANNEL] *= plan.field_scale
     return raw
 
 
@@ -67,10 +74,11 @@ class DatasetResult:
     transfer: object              # TransferFunction used (opacity length in common units)
     resampled: object             # the Particles that were splatted (LOD selection, moved)
     lod: dict = field(default_factory=dict)
-    grid_values: object = None    # (res_z, res_y, res_x, 2) float32, only with keep_grid=True
+    grid_values: object = None    # (res_z, res_y, res_x, 2 or 4) float32, only with keep_grid=True
 
     def read_grid(self):
-        """The resampled grid in true units: (res_z, res_y, res_x, 2) float64."""
+        """The resampled grid in true units: (res_z, res_y, res_x, 2) float64 (4 with the
+        depth moment: reference.MOMENT_CHANNEL)."""
         return _true_grid(self.grid_values, self.plan)
 
 
@@ -84,7 +92,7 @@ class RenderResult:
     plan: object                  # SplatPlan (the first dataset's)
     transfer: object              # TransferFunction used (the first dataset's)
     timings: dict = field(default_factory=dict)
-    grid_values: object = None    # (res_z, res_y, res_x, 2) float32, only with keep_grid=True
+    grid_values: object = None    # (res_z, res_y, res_x, 2 or 4) float32, only with keep_grid=True
     resampled: object = None      # the Particles that were splatted (the LOD selection)
     lod: dict = field(default_factory=dict)     # counts from the selection
     stats: dict = field(default_factory=dict)   # slabs, pairs drawn, particles culled
@@ -92,7 +100,8 @@ class RenderResult:
     column_density: object = None  # (datasets, H, W) float64 top-down, when asked for
 
     def read_grid(self):
-        """The resampled grid in true units: (res_z, res_y, res_x, 2) float64."""
+        """The resampled grid in true units: (res_z, res_y, res_x, 2) float64 (4 with the
+        depth moment: reference.MOMENT_CHANNEL)."""
         return _true_grid(self.grid_values, self.plan)
 
 
@@ -204,11 +213,13 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
     iso = frame.iso_table()
     n = len(prepared)
     preintegrate = frame.preintegrate and _preintegration_pays(prepared, frame.mode)
-    # iso normals reach two slices across a slab border, pre-integration the next slice:
-    # keep them resident as ghosts
+    moments = preintegrate and _depth_moments(prepared)
+    # iso normals reach two slices across a slab border, pre-integration from the
+    # neighbours the next slice: keep them resident as ghosts
     layout = SlabLayout.from_budget(grid.res_x, grid.res_y, grid.res_z,
-                                    frame.memory_budget_mb * 2 ** 20 / n, BYTES_PER_VOXEL,
-                                    overlap=2 if iso[0] else int(preintegrate),
+                                    frame.memory_budget_mb * 2 ** 20 / n,
+                                    GRID_FORMATS[moments].bytes_per_voxel,
+                                    overlap=2 if iso[0] else int(preintegrate and not moments),
                                     max_depth=MAX_ARRAY_LAYERS // n)
     t1 = time.perf_counter()
     shadings = [Shading(p.transfer, p.plan.field_scale,
@@ -224,8 +235,8 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
         if empty_clear and SPEED.column_ranges else None
     caster = SlabRayCaster(grid, shadings, width, height, frame.terminate_transmittance,
                            frame.mode != "iso", iso, stop, column_density, ranges,
-                           preintegrate)
-    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid, stop)
+                           preintegrate, moments)
+    slabs = _Slabs(prepared, grid, layout, caster, width, height, keep_grid, stop, moments)
     slabs.run(frame, culling, circles, empty_clear)
     image = caster.image()
     columns = caster.column_density()
@@ -241,7 +252,7 @@ def render_datasets(datasets, camera, width, height, stop_depth=None, column_den
              "cull_steps": slabs.cull_steps,
              "pairs_dropped": sum(p.plan.n_dropped for p in prepared),
              "ray_ranges": ranges is not None,
-             "preintegrated": preintegrate,
+             "preintegrated": preintegrate, "depth_moments": moments,
              "depth_scale": detail.depth_scale, "lod_threshold": detail.lod_threshold,
              "estimated_pairs": detail.estimated_pairs, "over_budget": detail.over_budget}
     results = [DatasetResult(p.name, p.settings, p.plan, p.transfer, p.resampled, p.lod, g)
@@ -258,6 +269,15 @@ def _preintegration_pays(prepared, mode):
     return mode != "iso" and all(p.settings.footprint != "point" for p in prepared)
 
 
+def _depth_moments(prepared):
+    """Whether the grid carries each slice's depth moment for pre-integration
+    (reference.MOMENT_CHANNEL). Where every footprint is Centre Rays: only the ray rules
+    write it (the pixel-mass rule of "average" and "area" does not); and no Shepard
+    normalisation, whose ratio's profile is not the field sum's."""
+    return DEPTH_MOMENTS and all(p.settings.footprint == "ray" and not p.settings.normalise
+                                 for p in prepared)
+
+
 class _Slabs:
     """The front-to-back slab loop of a frame: every dataset resampled into its layers of
     the shared slab texture, then one ray-casting pass over all of them."""
@@ -267,20 +287,24 @@ class _Slabs:
     #: something waits, and the wait would book earlier stages' work to a later one).
     sync_stages = False
 
-    def __init__(self, prepared, grid, layout, caster, width, height, keep_grid, stop=None):
+    def __init__(self, prepared, grid, layout, caster, width, height, keep_grid, stop=None,
+                 depth_moments=False):
         self.prepared, self.grid, self.layout, self.caster = prepared, grid, layout, caster
         self.stop = None if stop is None else stop[::-1]   # bottom-up, as the GPU's rows
         self.width, self.height = int(width), int(height)
         depth = layout.texture_depth
-        self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared))
+        self.texture = slab_texture(grid.res_x, grid.res_y, depth * len(prepared),
+                                    depth_moments)
         t0 = time.perf_counter()
         self.resamplers = [SlabResampler(p.plan, grid, p.kernel, depth, texture=self.texture,
                                          layer_offset=d * depth, tight_quads=SPEED.tight_quads,
-                                         depth_texture=caster.depth_tex)
+                                         depth_texture=caster.depth_tex,
+                                         depth_moments=depth_moments)
                            for d, p in enumerate(prepared)]
         self.pairs = [SlabPairs(p.plan.pairs) for p in prepared]
         self.culled = [np.zeros(p.plan.n_visible, bool) for p in prepared]
-        self.grid_values = [np.zeros(grid.shape + (2,), np.float32) if keep_grid else None
+        channels = GRID_FORMATS[depth_moments].channels
+        self.grid_values = [np.zeros(grid.shape + (channels,), np.float32) if keep_grid else None
                             for _ in prepared]
         self._wait()   # the particles' upload and pixel-mass tiles: resampling's too
         self.t_resample = time.perf_counter() - t0

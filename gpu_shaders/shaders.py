@@ -10,7 +10,7 @@ import numpy as np
 from ..sph_volume.plan import footprint
 from .resample.mass_blocks_plan import BLOCK_SLICES
 from ..sph_volume.plan.splatting import TEX_WIDTH
-from ..sph_volume.transfer import MAX_LOG_RISE
+from ..sph_volume.transfer import MAX_LOG_RISE, MAX_MOMENT_RATIO, MAX_PIECE_TAU, MAX_PIECES
 
 GLSL = Path(__file__).with_name("glsl")
 
@@ -39,7 +39,7 @@ DATA_TEXTURES = ("pairs", "particle_view", "particle_weight", "slice_depths")
 @lru_cache(maxsize=None)
 def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT,
                     table_shape=(1, 1), mass_tiles=False, emulate_point_clipping=False,
-                    mass_per_pair=False, ray_blocks=False):
+                    mass_per_pair=False, ray_blocks=False, depth_moment=False):
     """The splatting shader of one footprint rule (sph_volume/plan/footprint.py); ``layered``
     builds the gl_Layer variant (only where the backend's self-test showed it works:
     Metal's declares no layer output for Python shaders). ``table_shape`` = (line-table
@@ -51,7 +51,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
     slice) pair straight into the slab, not a point sprite per block of slices.
     ``ray_blocks`` (a rule of footprint.SEGMENT_RULES, the software profile): a point
     sprite per particle and block of slices, like the pixel-mass rule's, not a quad per
-    pair."""
+    pair. ``depth_moment``: the ray rules also write the field's depth moment into B
+    (sph_volume.reference.MOMENT_CHANNEL)."""
     if (mass_tiles or mass_per_pair) and rule != footprint.MASS:
         raise ValueError("only the pixel-mass rule reads the atlas or draws per pair")
     if ray_blocks and rule not in footprint.SEGMENT_RULES:
@@ -71,7 +72,8 @@ def resample_shader(kernel_id, support, tex_width, layered, rule=footprint.POINT
                 ("MASS_TILES", int(mass_tiles)), ("MASS_PER_PAIR", int(bool(mass_per_pair))),
                 ("EMULATE_POINT_CLIPPING", int(bool(emulate_point_clipping))),
                 ("SEGMENT_RULE", int(segment)), ("RAW_PAIR", int(raw)),
-                ("RAY_BLOCKS", int(bool(ray_blocks))), ("BLOCK_SLICES", BLOCK_SLICES)))
+                ("RAY_BLOCKS", int(bool(ray_blocks))), ("BLOCK_SLICES", BLOCK_SLICES),
+                ("DEPTH_MOMENT", int(bool(depth_moment)))))
     iface = _ray_block_interface() if ray_blocks else \
         _resample_interface(rule, mass_tiles, segment, raw, mass_per_pair)
     _instanced_quad(info, iface, *resample_samplers(rule, mass_tiles, mass_per_pair,
@@ -318,12 +320,14 @@ def edge_nodes_glsl():
 @lru_cache(maxsize=None)
 def raycast_shader(same_res, background_depth, depth_transmittance, terminate_transmittance,
                    dvr=True, iso_count=0, ambient=0.3, n_layers=1, stop_depth=False,
-                   column=False, range_tile=0, preintegrate=False):
+                   column=False, range_tile=0, preintegrate=False, depth_moments=False):
     """The slab ray caster of ``n_layers`` datasets sharing the slices (per-dataset value
     mappings and transfer functions come in textures); ``stop_depth`` reads a per-pixel
     view depth to stop at, ``column`` adds the column-density targets; ``range_tile`` > 0
     reads each range_tile x range_tile pixel tile's (first, stop) slice from slice_ranges;
-    ``preintegrate`` integrates the tables over linear segments (tf_integrals; DVR)."""
+    ``preintegrate`` integrates the tables over linear segments (tf_integrals; DVR), across
+    each slice from its neighbours or, with ``depth_moments``, from its own depth moment
+    (the grid's B: sph_volume.reference.MOMENT_CHANNEL)."""
     info = gpu.types.GPUShaderCreateInfo()
     _defines(info, (("DVR", int(bool(dvr))), ("ISO_COUNT", int(iso_count)),
                     ("AMBIENT", repr(float(ambient))), ("N_LAYERS", int(n_layers)),
@@ -331,7 +335,10 @@ def raycast_shader(same_res, background_depth, depth_transmittance, terminate_tr
                     ("SAME_RES", int(bool(same_res))),
                     ("RANGES", int(range_tile > 0)), ("RANGE_TILE", max(int(range_tile), 1)),
                     ("PREINTEGRATE", int(bool(preintegrate and dvr))),
+                    ("DEPTH_MOMENTS", int(bool(preintegrate and dvr and depth_moments))),
                     ("MAX_LOG_RISE", f"{MAX_LOG_RISE:.9e}"),
+                    ("MAX_MOMENT_RATIO", f"{MAX_MOMENT_RATIO:.9e}"),
+                    ("MAX_PIECE_TAU", f"{MAX_PIECE_TAU:.9e}"), ("MAX_PIECES", MAX_PIECES),
                     ("TERMINATE_TRANSMITTANCE", repr(float(terminate_transmittance))),
                     ("BACKGROUND_DEPTH", f"{float(background_depth):.1f}"),
                     ("DEPTH_TRANSMITTANCE", repr(float(depth_transmittance))),

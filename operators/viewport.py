@@ -119,7 +119,8 @@ class VolumeCache:
                                              tf or self.result.transfer, int(width),
                                              int(height), self.result.plan.field_scale,
                                              settings.terminate_transmittance,
-                                             bool(self.result.stats.get("preintegrated")))
+                                             bool(self.result.stats.get("preintegrated")),
+                                             bool(self.result.stats.get("depth_moments")))
                 self.raycasts += 1
                 self._transfer_key = transfer_key
                 return self.image
@@ -135,7 +136,8 @@ class VolumeCache:
 
     @staticmethod
     def _kept_grid(result):
-        """The whole grid, ghosted, as one RG32F 2D-array texture for raycast(), or None
+        """The whole grid, ghosted, as one 2D-array texture for raycast() (RG32F, or RGBA32F
+        with the depth moment), or None
         when it is not complete (occlusion culling skipped particles or slabs behind opaque
         pixels: a less opaque transfer function would show the holes) or there is none."""
         values = getattr(result, "grid_values", None)
@@ -143,7 +145,7 @@ class VolumeCache:
         if values is None or stats.get("particles_culled", 0) \
                 or stats.get("slabs_rendered", 1) < stats.get("slabs", 1):
             return None
-        return array_texture(ghosted(values))
+        return array_texture(ghosted(values), "RGBA32F" if values.shape[-1] == 4 else "RG32F")
 
     def textures(self, image):
         """(colour, depth) GPU textures of ``image``, uploaded once per image (bottom-up)."""

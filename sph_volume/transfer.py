@@ -19,6 +19,14 @@ INTEGRAL_ENTRIES = 4096
 #: The steepest exponential profile a slice is given under log scaling: ln(back / front)
 #: at most this (a factor 256 across one slice), so a neighbour near 0 cannot make one.
 MAX_LOG_RISE = float(np.log(256.0))
+#: |2 moment / mean| is below 1 for any field >= 0 in the slice; the Pade approximant's
+#: pole is at 1 and the cap's ratio is 0.65, so this only keeps the division finite.
+MAX_MOMENT_RATIO = 0.99
+#: A pre-integrated segment is one mean medium, which forgets the order of what is inside
+#: it; one optically thicker than MAX_PIECE_TAU is composited in pieces of about that
+#: optical depth (at most MAX_PIECES), front to back (reference.FrontToBack.add_linear).
+MAX_PIECE_TAU = 0.1
+MAX_PIECES = 16
 
 
 def slice_profile(before, here, after, scaling):
@@ -32,12 +40,57 @@ def slice_profile(before, here, after, scaling):
     exponential_t (raycast_frag.glsl)."""
     before, here, after = (np.asarray(v, np.float64) for v in (before, here, after))
     if scaling != "log":
-        half_rise = np.clip(0.25 * (after - before), -np.abs(here), np.abs(here))
-        return here - half_rise, here + half_rise
+        return _linear_edges(here, 0.25 * (after - before))
     with np.errstate(divide="ignore", invalid="ignore"):
         ln_b, ln_h, ln_a = (np.log(np.where(v > 0, v, 1.0)) for v in (before, here, after))
         rise = np.where(before > 0, np.where(after > 0, 0.5 * (ln_a - ln_b), ln_h - ln_b),
                         np.where(after > 0, ln_a - ln_h, 0.0))
+    return _exponential_edges(here, rise)
+
+
+def moment_profile(mean, moment, scaling):
+    """(front, back) as slice_profile, from the slice's own mean and first moment in depth
+    instead of its neighbours: ``moment`` is the slice's average of v u, u the depth across
+    it from -1/2 (front) to 1/2 (back), which the resampler sums per voxel like the mean
+    (the depth-moment channel). It tells where inside the slice the field sits, which no
+    neighbour can: a clump a fifth of a slice deep is at the front or the back of it.
+    Linear scaling: v = mean + 12 moment u, limited as slice_profile's. Log scaling: the
+    exponential with that mean and moment: its rise g = ln(back / front) solves
+    moment / mean = coth(g / 2) / 2 - 1 / g (Cohen's Pade approximant of the inverse
+    Langevin function, 4% off below the cap, then one Newton step: 1e-3), capped at
+    MAX_LOG_RISE. Twin of the GPU's moment_t (raycast_frag.glsl)."""
+    mean, moment = np.asarray(mean, np.float64), np.asarray(moment, np.float64)
+    if scaling != "log":
+        return _linear_edges(mean, 6.0 * moment)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        y = np.clip(np.where(mean > 0, 2.0 * moment / np.where(mean > 0, mean, 1.0), 0.0),
+                    -MAX_MOMENT_RATIO, MAX_MOMENT_RATIO)
+    rise = np.clip(2.0 * y * (3.0 - y * y) / (1.0 - y * y), -MAX_LOG_RISE, MAX_LOG_RISE)
+    ratio, slope = _exponential_moment(rise)
+    return _exponential_edges(mean, rise - (ratio - 0.5 * y) / slope)
+
+
+def _exponential_moment(g):
+    """(coth(g / 2) / 2 - 1 / g, its derivative in g): an exponential's moment over mean
+    at rise g (series below 0.5, where the closed form cancels)."""
+    small = np.abs(g) < 0.5
+    gs = np.where(small, 1.0, g)
+    g2 = g * g
+    ratio = np.where(small, g * (1.0 / 12.0 - g2 * (1.0 / 720.0 - g2 / 30240.0)),
+                     0.5 / np.tanh(0.5 * gs) - 1.0 / gs)
+    slope = np.where(small, 1.0 / 12.0 - g2 * (1.0 / 240.0 - g2 / 6048.0),
+                     1.0 / (gs * gs) - 0.25 / np.sinh(0.5 * gs) ** 2)
+    return ratio, slope
+
+
+def _linear_edges(here, half_rise):
+    half_rise = np.clip(half_rise, -np.abs(here), np.abs(here))
+    return here - half_rise, here + half_rise
+
+
+def _exponential_edges(here, rise):
+    """The edges of the exponential with mean ``here`` and ln(back / front) ``rise``
+    (capped at MAX_LOG_RISE; flat where here <= 0)."""
     half = 0.5 * np.clip(rise, -MAX_LOG_RISE, MAX_LOG_RISE)
     x = np.abs(half)   # the profile's mean over the slice is centre x sinh(x) / x
     level = np.where(x < 1e-3, 1.0 - x * x / 6.0, x / np.sinh(np.maximum(x, 1e-3)))

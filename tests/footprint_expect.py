@@ -7,8 +7,10 @@ import numpy as np
 _X, _W = np.polynomial.legendre.leggauss(48)
 
 
-def ray_columns(kernel, centre, h, a, z_near, z_far):
-    """int W ds along the rays (a_x z, a_y z, z), z in [z_near, z_far]; a is (..., 2)."""
+def ray_columns(kernel, centre, h, a, z_near, z_far, moment=False):
+    """int W ds along the rays (a_x z, a_y z, z), z in [z_near, z_far]; a is (..., 2).
+    ``moment``: int W u ds instead, u the depth across [z_near, z_far] from -1/2 to 1/2
+    (arc length is linear in depth along a ray)."""
     a = np.asarray(a, np.float64)
     d = np.concatenate([a, np.ones(a.shape[:-1] + (1,))], -1)
     L = np.linalg.norm(d, axis=-1)
@@ -20,8 +22,13 @@ def ray_columns(kernel, centre, h, a, z_near, z_far):
     for radius in [k * h for k in kernel.knots()] + [kernel.support * h]:
         half = np.sqrt(np.maximum(radius ** 2 - b2, 0.0))
         breaks += [t_c - half, t_c + half]
-    return _gauss_pieces(lambda t: kernel(np.sqrt(b2[..., None] + (t - t_c[..., None]) ** 2),
-                                          h), t_lo, t_hi, np.stack(breaks, -1))
+    def along(t):
+        w = kernel(np.sqrt(b2[..., None] + (t - t_c[..., None]) ** 2), h)
+        if not moment:
+            return w
+        return w * ((t - 0.5 * (t_lo + t_hi)[..., None]) / (t_hi - t_lo)[..., None])
+
+    return _gauss_pieces(along, t_lo, t_hi, np.stack(breaks, -1))
 
 
 def pixel_rays(grid, sub=1):

@@ -58,11 +58,13 @@ class SlabRayCaster:
     ``ranges`` = (tile, (tiles_y, tiles_x, 2) bottom-up (first, stop) slices): each ray
     loops only over its tile's slices (where values elsewhere add nothing);
     ``preintegrate`` integrates each table over the half slices (the field linear between
-    slice centres): the slab texture must then hold a ghost slice on each side."""
+    slice centres): the slab texture must then hold a ghost slice on each side; with
+    ``depth_moments`` each slice's profile is its own, from the grid's depth moment
+    (reference.MOMENT_CHANNEL), and no ghost is read."""
 
     def __init__(self, grid, shadings, width, height, terminate_transmittance=0.0, dvr=True,
                  iso=((), ()), stop_depth=None, column_density=False, ranges=None,
-                 preintegrate=False):
+                 preintegrate=False, depth_moments=False):
         self.grid, self.width, self.height = grid, int(width), int(height)
         self.shadings, self.dvr, self.columns = list(shadings), dvr, bool(column_density)
         same_res = (grid.res_x, grid.res_y) == (self.width, self.height)
@@ -72,7 +74,7 @@ class SlabRayCaster:
                                      n_layers=len(self.shadings), stop_depth=stop_depth is not None,
                                      column=self.columns,
                                      range_tile=ranges[0] if ranges is not None else 0,
-                                     preintegrate=preintegrate)
+                                     preintegrate=preintegrate, depth_moments=depth_moments)
         self.integrals = None
         if preintegrate and dvr:   # rows 2d, 2d + 1: extinction table, running integrals
             self.integrals = lut_rows_texture([table for look in self.shadings for table in
@@ -187,13 +189,13 @@ class SlabRayCaster:
 
 
 def raycast(grid_texture, grid, tf, width, height, field_scale, terminate_transmittance=0.0,
-            preintegrate=False):
+            preintegrate=False, depth_moments=False):
     """Image (top-down) of a whole-grid texture as seen through ``tf`` at width x height.
     The texture holds slices -1 .. res_z, an empty ghost slice at each end (``ghosted``
     makes it), as a slab texture does: pre-integration reads each slice's neighbours.
-    ``preintegrate``: as the render that made the grid did."""
+    ``preintegrate``, ``depth_moments``: as the render that made the grid did."""
     caster = SlabRayCaster(grid, [Shading(tf, field_scale)], width, height, terminate_transmittance,
-                           preintegrate=preintegrate)
+                           preintegrate=preintegrate, depth_moments=depth_moments)
     caster.composite(grid_texture, 0, grid.res_z, -1)
     return caster.image()
 

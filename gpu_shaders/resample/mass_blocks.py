@@ -18,8 +18,6 @@ from ...sph_volume.plan.splatting import TEX_WIDTH
 from ..shaders import TABLE_SHAPE, bind_view, mass_add_shader, mass_shares_shader
 from ..device.textures import ROWS_PER_DRAW, data_texture, drawing, layer_framebuffer, unit_quad
 
-#: The scratch's voxels are the slab's: RG32F (resample.GRID_FORMAT).
-SCRATCH_BYTES_PER_VOXEL = 8
 #: Instances per rows texture (one shares pass and one draw each).
 ROWS_PER_TEXTURE = TEX_WIDTH * ROWS_PER_DRAW
 
@@ -43,19 +41,21 @@ class BlockTargets:
     """The scratch of one dataset's slab resampler (``slab_depth`` slices from its
     ``layer_offset`` in the slab texture), the pixel masses' shares pass and the pass that
     adds the scratch into the slab. ``view_tex``, ``depth_tex``, ``line_tables``: the
-    resampler's particle, slice-depth and line-table textures."""
+    resampler's particle, slice-depth and line-table textures; ``grid_format``: the slab's
+    (resampler.GRID_FORMATS), which the scratch's voxels are too."""
 
     def __init__(self, grid, slab_depth, layered, layer_offset, kernel, view_tex,
-                 depth_tex, line_tables):
+                 depth_tex, line_tables, grid_format):
         self.grid, self.layered, self.layer_offset = grid, layered, int(layer_offset)
         self.res = (grid.res_x, grid.res_y)
         self.slab_depth = int(slab_depth)
+        self.channels = grid_format.channels
         self.window_blocks = mass_blocks.window_blocks(
-            slab_depth, self.res[0] * self.res[1] * SCRATCH_BYTES_PER_VOXEL)
+            slab_depth, self.res[0] * self.res[1] * grid_format.bytes_per_voxel)
         # (made per frame: kept from one render to the next, the render engine's F12
         # and viewport images came out wrong on OpenGL; tests/operators/test_render_engine.py)
         self.textures = [gpu.types.GPUTexture(self.res, layers=self.window_blocks,
-                                              format="RG32F")
+                                              format=grid_format.name)
                          for _ in range(BLOCK_SLICES)]
         self._framebuffers = {}   # scratch layer (None: all, layered) -> framebuffer
         self.shader = mass_add_shader(layered)
@@ -87,7 +87,7 @@ class BlockTargets:
         for window in sorted(windows):
             draws, reaches = windows[window]
             for texture in self.textures:
-                texture.clear(format="FLOAT", value=(0.0, 0.0))
+                texture.clear(format="FLOAT", value=(0.0,) * self.channels)
             for rule, rows, lo, hi in draws:
                 self._draw_instances(rule, rows, lo, hi)
             layers, reach = mass_blocks.union_reach(reaches)

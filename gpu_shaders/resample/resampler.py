@@ -33,8 +33,20 @@ from ..device.textures import (data_texture, draw_instanced_rows, drawing, layer
                        neighbour_table_texture, point_list, read_layers, read_pixels,
                        slice_depth_texture, unit_quad)
 
-GRID_FORMAT = "RG32F"      # R: field sum, G: volume-weight sum (reference.GRID_CHANNELS)
-BYTES_PER_VOXEL = 8
+
+
+class GridFormat(NamedTuple):
+    """The slab texture's voxels: R the field sum, G the volume-weight sum
+    (reference.GRID_CHANNELS), and with the depth moment B (reference.MOMENT_CHANNEL)."""
+
+    name: str
+    bytes_per_voxel: int
+    channels: int
+
+
+#: Without and with the depth-moment channel (no three-channel float target is renderable
+#: everywhere: the fourth channel stays 0).
+GRID_FORMATS = {False: GridFormat("RG32F", 8, 2), True: GridFormat("RGBA32F", 16, 4)}
 #: Layers of a 2D-array texture every backend we meet allows (OpenGL's guaranteed minimum).
 MAX_ARRAY_LAYERS = 2048
 #: Widest particle box (pixels) whose ray-rule pairs the software profile draws in
@@ -93,16 +105,18 @@ def table_texture(name, kernel):
     return neighbour_table_texture(TABLES[name](kernel), TABLE_AXES[name])
 
 
-def slab_texture(res_x, res_y, depth):
-    """A cleared RG32F 2D-array texture of ``depth`` layers (one per resident slice)."""
-    texture = gpu.types.GPUTexture((res_x, res_y), layers=depth, format=GRID_FORMAT)
+def slab_texture(res_x, res_y, depth, depth_moments=False):
+    """A cleared 2D-array texture of ``depth`` layers (one per resident slice), with the
+    depth-moment channel where ``depth_moments``."""
+    texture = gpu.types.GPUTexture((res_x, res_y), layers=depth,
+                                   format=GRID_FORMATS[bool(depth_moments)].name)
     clear(texture)
     return texture
 
 
 def clear(texture):
     """Zero every layer (a framebuffer clear on Vulkan touches layer 0 only)."""
-    texture.clear(format="FLOAT", value=(0.0, 0.0))
+    texture.clear(format="FLOAT", value=(0.0,) * (4 if texture.format == "RGBA32F" else 2))
 
 
 def check_float_blending(caps):
@@ -115,10 +129,11 @@ def check_float_blending(caps):
 class SlabResampler:
     """The frame's particle textures of one dataset, and the slab texture it splats into:
     its own, or (several datasets in one frame) ``depth`` layers of a shared one from
-    ``layer_offset`` on, which the caller clears once per slab."""
+    ``layer_offset`` on, which the caller clears once per slab. ``depth_moments``: the ray
+    rules also write the field's depth moment (the texture must have the channel)."""
 
     def __init__(self, plan, grid, kernel, depth, layered=None, texture=None, layer_offset=0,
-                 tight_quads=True, depth_texture=None):
+                 tight_quads=True, depth_texture=None, depth_moments=False):
         self.grid = grid
         self.margins = QUAD_MARGIN if tight_quads else dict.fromkeys(QUAD_MARGIN, 1.0)
         self.depth = depth
@@ -131,8 +146,9 @@ class SlabResampler:
         # (point sampling draws no ray rule that averages along the ray)
         self.ray_blocks = profile.ray_block_rules if plan.footprint != "point" else ()
         self.layered = caps.layered if layered is None else layered
-        self.texture = texture if texture is not None else slab_texture(grid.res_x, grid.res_y,
-                                                                         depth)
+        self.depth_moments = bool(depth_moments)
+        self.texture = texture if texture is not None else slab_texture(
+            grid.res_x, grid.res_y, depth, depth_moments)
         self.layer_offset = int(layer_offset)
         self.framebuffer = gpu.types.GPUFrameBuffer(color_slots=(self.texture,)) \
             if self.layered else None
@@ -210,7 +226,8 @@ class SlabResampler:
         if self._block_targets is None:
             self._block_targets = BlockTargets(self.grid, self.depth, self.layered,
                                                self.layer_offset, self.kernel, self.view_tex,
-                                               self.depth_tex, self._table("line_tables"))
+                                               self.depth_tex, self._table("line_tables"),
+                                               GRID_FORMATS[self.depth_moments])
         return self._block_targets
 
     def _split_ray_blocks(self, particle, drawn):
@@ -262,7 +279,8 @@ class SlabResampler:
                 self.kernel.glsl_id, self.kernel.support, TEX_WIDTH, self.layered, rule,
                 TABLE_SHAPE, self._tiled(rule), blocks and POINT_RULES.clip_by_centre,
                 mass_per_pair=rule == footprint.MASS and not self.mass_blocks,
-                ray_blocks=rays)
+                ray_blocks=rays,
+                depth_moment=self.depth_moments and rule in footprint.RAY_RULES)
         return self._shaders[rule, in_blocks]
 
     def _quad(self, rule):
@@ -324,9 +342,10 @@ class SlabResampler:
         read_pixels(self.framebuffer or self.layer_framebuffers()[0], 1, 1, 2)
 
     def read_layers(self, first, stop):
-        """Layers [first, stop) of the slab texture: (stop - first, res_y, res_x, 2)."""
+        """Layers [first, stop) of the slab texture: (stop - first, res_y, res_x, 2), or
+        4 channels with the depth moment."""
         return read_layers(self.layer_framebuffers()[first:stop], self.grid.res_x,
-                           self.grid.res_y, 2)
+                           self.grid.res_y, GRID_FORMATS[self.depth_moments].channels)
 
     def _draw_rules(self, framebuffer, pairs, drawn, layer_base=0):
         """Each rule's pairs with its own shader, in a fixed order: every voxel sums its

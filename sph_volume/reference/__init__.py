@@ -16,10 +16,16 @@ import numpy as np
 
 from ..kernels import get_kernel
 from ..neighbours import sph_sum
-from ..transfer import corrected_opacity, slice_profile
+from ..transfer import (MAX_PIECE_TAU, MAX_PIECES, corrected_opacity, moment_profile,
+                        slice_profile)
 
 #: Channels of a resampled grid, on the GPU and here alike.
 GRID_CHANNELS = ("field", "weight")   # sum A m/rho W, and the Shepard sum m/rho W
+#: ... and where the frame has it (Centre Rays, no Shepard: gpu_shaders/render.py) a third,
+#: the field's first moment in depth across each slice: sum A m/rho <W u>, u from -1/2 at
+#: the slice's front to 1/2 at its back (transfer.moment_profile); then four channels on
+#: the GPU (RGBA32F), the fourth 0.
+MOMENT_CHANNEL = 2
 
 #: Depth written for a pixel whose transmittance never falls to DEPTH_OPACITY.
 BACKGROUND_DEPTH = 1e10
@@ -102,21 +108,47 @@ class FrontToBack:
     def add_linear(self, values_a, values_b, ds, depth):
         """Composite one segment per ray along which the field runs linearly from
         ``values_a`` to ``values_b``: the table pre-integrated over it (its mean extinction
-        and extinction-weighted colour, TransferFunction.segment_means)."""
+        and extinction-weighted colour, TransferFunction.segment_means). Where that mean
+        medium is optically thicker than MAX_PIECE_TAU, in pieces front to back (t runs
+        linearly, so each piece is a part of t's range: transfer.MAX_PIECE_TAU)."""
         tf = self.tf
         t_a, t_b = tf.position(values_a), tf.position(values_b)
+        ds = np.broadcast_to(ds, np.shape(t_a))
+        live = self.trans >= self.terminate   # (a ray ends between segments, not pieces)
+        tau, alpha, rgb = self._medium(t_a, t_b, ds)
+        with np.errstate(invalid="ignore"):   # (a flat segment is one medium: whole)
+            pieces = np.where((tau > MAX_PIECE_TAU) & (t_a != t_b),
+                              np.minimum(np.ceil(tau / MAX_PIECE_TAU), MAX_PIECES), 1.0)
+        whole = pieces == 1
+        self._composite(np.where(whole, alpha, 0.0), rgb, depth, live)
+        step = 1.0 / pieces
+        for j in range(int(pieces.max())):
+            a = t_a * (1.0 - j * step) + t_b * (j * step)
+            b = np.where(j == pieces - 1, t_b, t_a * (1.0 - (j + 1) * step)
+                         + t_b * ((j + 1) * step))
+            _, alpha_j, rgb_j = self._medium(a, b, ds * step)
+            self._composite(np.where(~whole & (j < pieces), alpha_j, 0.0), rgb_j, depth, live)
+
+    def _medium(self, t_a, t_b, ds):
+        """(optical depth, opacity, colour) of segments of length ``ds`` along which t runs
+        linearly from ``t_a`` to ``t_b``, each one mean medium (the table's own rule where
+        flat, as ``add``)."""
+        tf = self.tf
         mean = tf.segment_means(t_a, t_b)
         kappa = mean[..., 3]
         with np.errstate(invalid="ignore", divide="ignore"):
             rgb = np.where(kappa[..., None] > 0, mean[..., :3] / kappa[..., None], 0.0)
-        alpha = -np.expm1(-kappa * ds / tf.unit_length)
-        flat = t_a == t_b   # the table's own rule there, as ``add``
-        rgba = tf.lookup(np.clip(t_a, 0.0, 1.0))
-        alpha = np.where(flat, corrected_opacity(rgba[..., 3], ds, tf.unit_length), alpha)
-        self._composite(alpha, np.where(flat[..., None], rgba[..., :3], rgb), depth)
+            flat = t_a == t_b
+            rgba = tf.lookup(np.clip(t_a, 0.0, 1.0))
+            tau_flat = -np.log1p(-np.minimum(rgba[..., 3], 1.0)) * ds / tf.unit_length
+        tau = np.where(flat, tau_flat, kappa * ds / tf.unit_length)
+        alpha = np.where(flat, corrected_opacity(rgba[..., 3], ds, tf.unit_length),
+                         -np.expm1(-tau))
+        return tau, alpha, np.where(flat[..., None], rgba[..., :3], rgb)
 
-    def _composite(self, alpha, rgb, depth):
-        alpha = np.where(self.trans < self.terminate, 0.0, alpha)
+    def _composite(self, alpha, rgb, depth, live=None):
+        live = self.trans >= self.terminate if live is None else live
+        alpha = np.where(live, alpha, 0.0)
         self.colour += (self.trans * alpha)[..., None] * rgb
         self.trans *= 1.0 - alpha
         hit = (self.depth == BACKGROUND_DEPTH) & (self.trans < DEPTH_TRANSMITTANCE)
@@ -129,7 +161,7 @@ class FrontToBack:
 
 
 def raycast_grid(grid, values, tf, image_width=None, image_height=None,
-                 terminate_transmittance=0.0, preintegrate=True):
+                 terminate_transmittance=0.0, preintegrate=True, moments=None):
     """Front-to-back emission-absorption through the slices of ``values`` (res_z, res_y, res_x).
 
     Each slice is one ray segment from its front edge to its back edge; the opacity is
@@ -137,8 +169,11 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
     voxel averages) the field inside each slice is taken linear (exponential under log
     scaling) in depth, its mean the slice's value and its slope from its neighbours (0
     beyond the grid: transfer.slice_profile), and the table is integrated over the slice
-    (the GPU's PREINTEGRATE); without, the slice is sampled at its centre plane. A ray stops
-    (adds nothing more) once its transmittance is below ``terminate_transmittance``."""
+    (the GPU's PREINTEGRATE); with ``moments`` (the grid's depth-moment channel, shaped
+    like ``values``) the profile is the slice's own mean and moment's
+    (transfer.moment_profile: the GPU's DEPTH_MOMENTS). Without ``preintegrate`` the slice
+    is sampled at its centre plane. A ray stops (adds nothing more) once its
+    transmittance is below ``terminate_transmittance``."""
     w = grid.res_x if image_width is None else int(image_width)
     h = grid.res_y if image_height is None else int(image_height)
     cols, sx, sy = sample_columns(grid, np.asarray(values, dtype=np.float64), w, h)
@@ -147,11 +182,16 @@ def raycast_grid(grid, values, tf, image_width=None, image_height=None,
     centres = grid.slice_centres()
     rays = FrontToBack((h, w), tf, terminate_transmittance)
     padded = np.concatenate([np.zeros_like(cols[:1]), cols, np.zeros_like(cols[:1])])
+    if moments is not None:   # (bilinear like the means, as the GPU's fetches)
+        moments = sample_columns(grid, np.asarray(moments, dtype=np.float64), w, h)[0]
     for k in range(grid.res_z):
         if not preintegrate:
             rays.add(cols[k], (edges[k + 1] - edges[k]) * length, centres[k])
             continue
-        front, back = slice_profile(padded[k], cols[k], padded[k + 2], tf.scaling)
+        if moments is not None:
+            front, back = moment_profile(cols[k], moments[k], tf.scaling)
+        else:
+            front, back = slice_profile(padded[k], cols[k], padded[k + 2], tf.scaling)
         rays.add_linear(front, back, (edges[k + 1] - edges[k]) * length, centres[k])
     return rays.image(flip_rows=True)   # grid rows are bottom-up, images top-down
 

@@ -319,6 +319,40 @@ def test_cache_redoes_only_what_a_change_needs(blender, registered, cloud_file):
     assert cache.resamples == 5 and cache.raycasts == 3
 
 
+def test_a_centre_rays_grid_is_recast_with_its_depth_moments(blender, registered, cloud_file):
+    """Centre Rays frames keep the depth-moment channel in the kept grid (RGBA32F), and a
+    transfer change ray casts it from each slice's own moment as the render did: the
+    recast is a full render's image (bound 1e-5, as above) for a log and a linear table;
+    without the moment channel it would be far off (the grid's slopes from neighbours)."""
+    from sph_volume_render.gpu_shaders.raycast.raycaster import raycast
+    from sph_volume_render.gpu_shaders.render import render
+    from sph_volume_render.operators.viewport import VolumeCache
+    from sph_volume_render.sph_volume.transfer import TransferFunction
+    bpy = blender
+    scene, obj, cam = _scene(bpy, cloud_file)
+    particles, settings, _ = _preview_inputs(obj)
+    settings = replace(settings, footprint="ray")
+    casts = []
+    cache = VolumeCache(render, lambda *a, **k: casts.append(a[-1]) or raycast(*a, **k))
+    camera = Camera.look_at((0.5, -5.0, 1.5), (0.0, 0.2, 0.0), fov_y=0.6, aspect=W / H,
+                            near=0.01, far=100.0)
+    first = cache.get(particles, camera, W, H, settings)
+    assert cache.result.stats["depth_moments"] and cache.result.grid_values.shape[-1] == 4
+    tf = settings.transfer
+    for new_tf in (TransferFunction.preset("grey", tf.vmin, tf.vmax * 0.5, tf.scaling,
+                                           tf.unit_length * 0.5),
+                   TransferFunction.preset("fire", 0.0, tf.vmax, "linear", tf.unit_length)):
+        recast = cache.get(particles, camera, W, H, replace(settings, transfer=new_tf))
+        full = render(particles, camera, W, H, replace(settings, transfer=new_tf))
+        assert np.abs(recast.rgba - full.image.rgba).max() < 1e-5
+        assert np.abs(recast.rgba - first.rgba).max() > 0.05
+        neighbours = raycast(cache._grid_texture, full.grid, new_tf, W, H,
+                             full.plan.field_scale, settings.terminate_transmittance, True,
+                             False)
+        assert np.abs(neighbours.rgba - full.image.rgba).max() > 1e-3
+    assert casts == [True, True] and cache.raycasts == 2
+
+
 def test_draw_handler_callback_draws_coarse_then_refines(blender, registered, cloud_file,
                                                          monkeypatch):
     """Blender never calls draw handlers in background mode: call the callback with a

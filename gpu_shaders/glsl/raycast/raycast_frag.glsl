@@ -141,6 +141,27 @@ float ln_or_zero(float v)
   return v > 0.0 ? log(v) : 0.0;
 }
 
+void exponential_edges(float ln_here, float g, vec4 p, out float ta, out float tb)
+{
+  /* t at the front and back edges of the exponential whose mean is e^ln_here and whose
+   * ln(back / front) is g (capped at MAX_LOG_RISE) */
+  float half_g = 0.5 * clamp(g, -MAX_LOG_RISE, MAX_LOG_RISE);
+  float x = abs(half_g);   /* the mean of e^(2 half_g u), u in [-1/2, 1/2], is sinh(x) / x */
+  float ln_level;          /* ln(x / sinh x): its series below 0.1 (the next term 4e-10) */
+  if (x < 0.1) {
+    float x2 = x * x;
+    ln_level = x2 * (-1.0 / 6.0 + x2 * (1.0 / 180.0 - x2 / 2835.0));
+  }
+  else {
+    float e = exp(x);
+    ln_level = log(2.0 * x / (e - 1.0 / e));
+  }
+  float per_ln = p.x * 1.4426950408889634;   /* t per unit of ln v (scale_value: log2) */
+  float t_centre = (ln_here + ln_level) * per_ln + p.y;
+  ta = t_centre - half_g * per_ln;
+  tb = t_centre + half_g * per_ln;
+}
+
 void exponential_t(float before, float here, float after, vec3 ln_v, vec4 p, out float ta,
                    out float tb)
 {
@@ -165,31 +186,54 @@ void exponential_t(float before, float here, float after, vec3 ln_v, vec4 p, out
   else if (after > 0.0) {
     g = ln_v.z - ln_v.y;
   }
-  float half_g = 0.5 * clamp(g, -MAX_LOG_RISE, MAX_LOG_RISE);
-  float x = abs(half_g);   /* the mean of e^(2 half_g u), u in [-1/2, 1/2], is sinh(x) / x */
-  float ln_level;          /* ln(x / sinh x): its series below 0.1 (the next term 4e-10) */
-  if (x < 0.1) {
-    float x2 = x * x;
-    ln_level = x2 * (-1.0 / 6.0 + x2 * (1.0 / 180.0 - x2 / 2835.0));
-  }
-  else {
-    float e = exp(x);
-    ln_level = log(2.0 * x / (e - 1.0 / e));
-  }
-  float per_ln = p.x * 1.4426950408889634;   /* t per unit of ln v (scale_value: log2) */
-  float t_centre = (ln_v.y + ln_level) * per_ln + p.y;
-  ta = t_centre - half_g * per_ln;
-  tb = t_centre + half_g * per_ln;
+  exponential_edges(ln_v.y, g, p, ta, tb);
 }
 
-void add_linear_segment(float ta[N_LAYERS], float tb[N_LAYERS], float ds, vec4 params[N_LAYERS],
-                        vec4 flags[N_LAYERS], inout vec3 colour, inout vec2 tau,
-                        inout float trans)
+#if DEPTH_MOMENTS
+void moment_t(float here, float moment, vec4 p, bool log_scale, out float ta, out float tb)
 {
-  /* one ray segment of length ds along which each dataset's table position runs linearly
-   * from ta to tb: mean extinction and extinction-weighted colour, mixed as the media are */
-  float dtau = 0.0;
-  vec3 emitted = vec3(0.0);   /* sum dtau_d rgb_d */
+  /* the table positions t at the slice's edges from its own mean and depth moment (the
+   * grid's B: the average of v u, u from -1/2 to 1/2 across the slice). Linear: v = here
+   * + 12 moment u, limited so that neither edge goes negative; log: the exponential with
+   * that mean and moment, ln(back / front) from Cohen's Pade approximant of the inverse
+   * Langevin function and one Newton step. Twin of sph_volume.transfer.moment_profile,
+   * which says why. */
+  if (!log_scale) {
+    float half_rise = clamp(6.0 * moment, -abs(here), abs(here));
+    ta = scale_value(here - half_rise, p, false);
+    tb = scale_value(here + half_rise, p, false);
+    return;
+  }
+  if (here <= 0.0) {
+    ta = 0.0;   /* (scale_value's t of v <= 0 under log scaling) */
+    tb = 0.0;
+    return;
+  }
+  float y = clamp(2.0 * moment / here, -MAX_MOMENT_RATIO, MAX_MOMENT_RATIO);
+  float g = clamp(2.0 * y * (3.0 - y * y) / (1.0 - y * y), -MAX_LOG_RISE, MAX_LOG_RISE);
+  float g2 = g * g;
+  float ratio, slope;   /* coth(g / 2) / 2 - 1 / g and its derivative (series below 0.5) */
+  if (abs(g) < 0.5) {
+    ratio = g * (1.0 / 12.0 - g2 * (1.0 / 720.0 - g2 / 30240.0));
+    slope = 1.0 / 12.0 - g2 * (1.0 / 240.0 - g2 / 6048.0);
+  }
+  else {
+    float s = sinh(0.5 * g);
+    ratio = 0.5 / tanh(0.5 * g) - 1.0 / g;
+    slope = 1.0 / g2 - 0.25 / (s * s);
+  }
+  exponential_edges(log(here), g - (ratio - 0.5 * y) / slope, p, ta, tb);
+}
+#endif
+
+void segment_medium(float ta[N_LAYERS], float tb[N_LAYERS], float ds, vec4 params[N_LAYERS],
+                    vec4 flags[N_LAYERS], out float dtau, out vec3 emitted)
+{
+  /* a ray segment of length ds along which each dataset's table position runs linearly
+   * from ta to tb as one mean medium: its optical depth and sum dtau_d rgb_d (mean
+   * extinction and extinction-weighted colour, mixed as the media are) */
+  dtau = 0.0;
+  emitted = vec3(0.0);
   for (int d = 0; d < N_LAYERS; d++) {
     if (flags[d].z > 0.5 && ta[d] <= 0.0 && tb[d] <= 0.0) {
       continue; /* below the range and the table starts transparent: nothing to add */
@@ -206,16 +250,58 @@ void add_linear_segment(float ta[N_LAYERS], float tb[N_LAYERS], float ds, vec4 p
     dtau += mean.a * length;
     emitted += mean.rgb * length;
   }
+}
+
+void add_medium(float dtau, vec3 emitted, inout vec3 colour, inout vec2 tau, inout float trans)
+{
   if (dtau > 0.0) {
     colour += trans * one_minus_exp(dtau) * (emitted / dtau);
     add_optical_depth(tau, dtau);
     trans = exp(-tau.x);
   }
 }
+
+void add_linear_segment(float ta[N_LAYERS], float tb[N_LAYERS], float ds, vec4 params[N_LAYERS],
+                        vec4 flags[N_LAYERS], inout vec3 colour, inout vec2 tau,
+                        inout float trans)
+{
+  /* one ray segment along which each dataset's t runs linearly from ta to tb. A mean
+   * medium forgets the order of what is inside it: where the segment is optically thick
+   * the light of its back is seen through its front. There it is cut into pieces of
+   * optical depth up to about MAX_PIECE_TAU (at most MAX_PIECES), each its own mean
+   * medium, front to back (flat segments are one medium: whole). Twin of
+   * sph_volume.reference.FrontToBack.add_linear. */
+  float dtau;
+  vec3 emitted;
+  segment_medium(ta, tb, ds, params, flags, dtau, emitted);
+  bool sloped = false;
+  for (int d = 0; d < N_LAYERS; d++) {
+    sloped = sloped || ta[d] != tb[d];
+  }
+  int pieces = sloped && dtau > MAX_PIECE_TAU ? min(int(ceil(dtau / MAX_PIECE_TAU)), MAX_PIECES)
+                                              : 1;
+  if (pieces == 1) {
+    add_medium(dtau, emitted, colour, tau, trans);
+    return;
+  }
+  float step = 1.0 / float(pieces);
+  for (int j = 0; j < pieces; j++) {
+    float a[N_LAYERS];
+    float b[N_LAYERS];
+    for (int d = 0; d < N_LAYERS; d++) {
+      a[d] = mix(ta[d], tb[d], float(j) * step);
+      b[d] = j == pieces - 1 ? tb[d] : mix(ta[d], tb[d], float(j + 1) * step);
+    }
+    segment_medium(a, b, ds * step, params, flags, dtau, emitted);
+    add_medium(dtau, emitted, colour, tau, trans);
+  }
+}
 #endif
 
-float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d, float weight_scale)
+vec3 fetch_sums(ivec2 i0, ivec2 i1, vec2 f, int slice, int d)
 {
+  /* the grid's channels at the pixel's column (bilinear; the depth moment in z where the
+   * grid has it) */
 #if N_LAYERS > 1
   int k = d * layer_stride + slice - layer_base;
 #else
@@ -223,14 +309,18 @@ float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d, float weight_sc
 #endif
 #if SAME_RES
   /* image pixel = grid column: the voxel itself (what bilinear gives at its centre) */
-  return field_value(texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).xy, weight_scale);
+  return texelFetch(grid, ivec3(ivec2(gl_FragCoord.xy), k), 0).xyz;
 #endif
-  vec2 a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).xy;
-  vec2 b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).xy;
-  vec2 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xy;
-  vec2 d4 = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xy;
-  return field_value(mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d4 * f.x, f.y),
-                     weight_scale);
+  vec3 a = texelFetch(grid, ivec3(i0.x, i0.y, k), 0).xyz;
+  vec3 b = texelFetch(grid, ivec3(i1.x, i0.y, k), 0).xyz;
+  vec3 c = texelFetch(grid, ivec3(i0.x, i1.y, k), 0).xyz;
+  vec3 d4 = texelFetch(grid, ivec3(i1.x, i1.y, k), 0).xyz;
+  return mix(a * (1.0 - f.x) + b * f.x, c * (1.0 - f.x) + d4 * f.x, f.y);
+}
+
+float fetch_column(ivec2 i0, ivec2 i1, vec2 f, int slice, int d, float weight_scale)
+{
+  return field_value(fetch_sums(i0, i1, f, slice, d).xy, weight_scale);
 }
 
 #if ISO_COUNT > 0
@@ -316,7 +406,7 @@ void main()
   vec3 ray_dir = normalize(vec3(a * perspective, 1.0));
   float previous = fetch_column(i0, i1, f, max(begin - 1, 0), 0, params[0].w);
 #endif
-#if DVR && PREINTEGRATE
+#if DVR && PREINTEGRATE && !DEPTH_MOMENTS
   /* the field at the centres of the slice before, this one and the next (ghosts) */
   float v_before[N_LAYERS];
   float v_here[N_LAYERS];
@@ -388,7 +478,19 @@ void main()
     /* the slice's value is its field's mean over the slice: the field is taken linear in
      * depth across it, with that mean and the central slope of its neighbours, limited so
      * that neither edge goes negative; exponential under log scaling (a linear rise from
-     * near 0 would spread over decades of t where the table is transparent) */
+     * near 0 would spread over decades of t where the table is transparent). With
+     * DEPTH_MOMENTS the slope is the slice's own, from its depth moment. */
+    float t_front[N_LAYERS];
+    float t_back[N_LAYERS];
+#if DEPTH_MOMENTS
+    if (live) {
+      for (int d = 0; d < N_LAYERS; d++) {
+        vec3 sums = fetch_sums(i0, i1, f, k, d);
+        moment_t(field_value(sums.xy, params[d].w), sums.z, params[d], flags[d].y > 0.5,
+                 t_front[d], t_back[d]);
+      }
+    }
+#else
     float v_after[N_LAYERS];
     float ln_after[N_LAYERS];
     for (int d = 0; d < N_LAYERS; d++) {
@@ -396,8 +498,6 @@ void main()
       ln_after[d] = flags[d].y > 0.5 ? ln_or_zero(v_after[d]) : 0.0;
     }
     if (live) {
-      float t_front[N_LAYERS];
-      float t_back[N_LAYERS];
       for (int d = 0; d < N_LAYERS; d++) {
         if (flags[d].y > 0.5) {
           exponential_t(v_before[d], v_here[d], v_after[d], vec3(ln_v[d], ln_after[d]),
@@ -410,6 +510,9 @@ void main()
           t_back[d] = scale_value(v_here[d] + half_rise, params[d], false);
         }
       }
+    }
+#endif
+    if (live) {
       float ds_slice = slice.w * length_factor;
 #if STOP_DEPTH
       if (stop < slice.z) {   /* a surface inside the slice ends it there */
@@ -425,11 +528,13 @@ void main()
         depth = depth_here;
       }
     }
+#if !DEPTH_MOMENTS
     for (int d = 0; d < N_LAYERS; d++) {
       v_before[d] = v_here[d];
       v_here[d] = v_after[d];
       ln_v[d] = vec2(ln_v[d].y, ln_after[d]);
     }
+#endif
 #endif
 #if (DVR && !PREINTEGRATE) || COLUMN
     float dtau = 0.0;

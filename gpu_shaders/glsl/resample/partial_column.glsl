@@ -61,6 +61,28 @@ float partial_column_at(float b, float inv_beta, float c, float offset, float u)
 }
 #endif
 
+/* The first moment's tail: T(q) = int_q^2 w(r) r dr. Along the line r dr = s ds, so
+ * int_s0^s1 s w ds = T(q(s0)) - T(q(s1)): the depth moment of the column rule
+ * (resample_frag.glsl, DEPTH_MOMENT). Kept as a tail: near the support's edge, where w is
+ * small, its digits are the moment's own. */
+float moment_tail(float q)
+{
+#if KERNEL == 0   /* outside q = 1: t^4 / 2 - t^5 / 5 (t = 2 - q) over 4 pi; inside: the
+                   * outer piece's 0.3 / (4 pi) plus int_q^1 (1 - 3/2 r^2 + 3/4 r^3) r dr / pi */
+  if (q >= 1.0) {
+    float t = max(2.0 - q, 0.0);
+    float t4 = t * t * t * t;
+    return 0.07957747154594767 * t4 * (0.5 - 0.2 * t);
+  }
+  float q2 = q * q;
+  return 0.3183098861837907 * (0.35 - q2 * (0.5 - q2 * (0.375 - 0.15 * q)));
+#else   /* 21 / (16 pi) (4 t^5 - 6 t^6 + 16 t^7 / 7), t = 1 - q / 2 */
+  float t = max(1.0 - 0.5 * q, 0.0);
+  float t5 = t * t * t * t * t;
+  return 0.4177817256162589 * t5 * (4.0 - t * (6.0 - 2.2857142857142856 * t));
+#endif
+}
+
 /* int_lo^hi w along the line (lo < hi inside the support): G is odd in s */
 float column_between(float beta2, float lo, float hi)
 {

@@ -9,12 +9,15 @@ import pytest
 from tests.gpu_helpers import bpy, reference_errors  # noqa: F401  (sets up the GPU context)
 from tests.shared_data import shared_data
 
+from sph_volume_render.gpu_shaders import render as render_module
 from sph_volume_render.gpu_shaders.render import render
 from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.demo import clustered_cloud
-from sph_volume_render.sph_volume.reference import FrontToBack, raycast_grid
+from sph_volume_render.sph_volume import reference as reference_module
+from sph_volume_render.sph_volume.reference import MOMENT_CHANNEL, FrontToBack, raycast_grid
 from sph_volume_render.sph_volume.settings import EXACT_MODE as EXACT, RenderSettings, data_extent
-from sph_volume_render.sph_volume.transfer import MAX_LOG_RISE, TransferFunction, slice_profile
+from sph_volume_render.sph_volume.transfer import (MAX_LOG_RISE, TransferFunction, moment_profile,
+                                                   slice_profile)
 
 
 def fire(vmin, vmax, scaling="linear", unit=1.0):
@@ -98,6 +101,87 @@ def test_the_log_profile_keeps_each_slice_mean():
     assert np.array_equal(f0, [0.0, -1.0]) and np.array_equal(b0, [0.0, -1.0])
 
 
+def _slice_mean_and_moment(f):
+    """(mean of f(u), mean of f(u) u) over u in [-1/2, 1/2], 40-point Gauss-Legendre."""
+    x, w = np.polynomial.legendre.leggauss(40)
+    u = 0.5 * x
+    values = f(u[:, None])
+    return 0.5 * (w @ values), 0.5 * (w @ (values * u[:, None]))
+
+
+def test_the_moment_profile_rebuilds_exponential_and_linear_fields():
+    """From a slice's own mean and depth moment (no neighbours): v = e^(g u) gets its own
+    edge values under log scaling, to the inverse's accuracy (Pade and one Newton step:
+    measured 2.3e-4 relative at the steepest, g = 5.5, a factor 245 across the slice;
+    bound 1e-3), and v = c + b u exactly under linear scaling (measured 1.8e-14: the
+    quadrature's sums; bound 1e-12). Without the moment (0) the same slices come out
+    flat, far off."""
+    g = np.array([-5.5, -3.0, -0.7, 1e-5, 0.7, 3.0, 5.5])
+    mean, moment = _slice_mean_and_moment(lambda u: np.exp(g * u))
+    front, back = moment_profile(mean, moment, "log")
+    assert np.abs(front / np.exp(-0.5 * g) - 1).max() <= 1e-3
+    assert np.abs(back / np.exp(0.5 * g) - 1).max() <= 1e-3
+    flat, _ = moment_profile(mean, 0.0 * moment, "log")
+    assert np.abs(flat / np.exp(-0.5 * g) - 1).max() > 0.5
+    c, b = np.array([1.0, 2.0, 5.0, 1.0]), np.array([-2.0, 0.5, 3.0, 0.0])
+    mean, moment = _slice_mean_and_moment(lambda u: c + b * u)
+    front, back = moment_profile(mean, moment, "linear")
+    assert np.abs(front - (c - 0.5 * b)).max() <= 1e-12
+    assert np.abs(back - (c + 0.5 * b)).max() <= 1e-12
+
+
+def test_the_moment_profile_keeps_each_slice_mean():
+    """Whatever the moment a slice's voxels sum to (any in (-1/2, 1/2) of the mean, the
+    float32 sums' rounding past the ends included), the log profile's mean is the slice's
+    own (the trapezoid rule's 6.4e-9, as the neighbours' profile's: bound 3e-8), its rise
+    at most MAX_LOG_RISE, and a slice at or below 0 stays flat; the linear one's edges
+    stay at or above 0."""
+    rng = np.random.default_rng(5)
+    here = 10.0 ** rng.uniform(-3, 3, 200)
+    moment = here * rng.uniform(-0.55, 0.55, 200)
+    front, back = moment_profile(here, moment, "log")
+    u = np.linspace(0.0, 1.0, 20_001)[:, None]
+    profile = front * (back / front) ** u
+    mean = 0.5 * (profile[1:] + profile[:-1]).mean(axis=0)
+    assert np.abs(mean / here - 1).max() <= 3e-8
+    rise = np.log(back / front)
+    assert np.abs(rise).max() <= MAX_LOG_RISE * (1 + 1e-12)
+    assert (np.abs(rise) > 0.99 * MAX_LOG_RISE).any()   # (the cap was reached)
+    f0, b0 = moment_profile(np.array([0.0, -1.0]), np.array([0.3, 0.2]), "log")
+    assert np.array_equal(f0, [0.0, -1.0]) and np.array_equal(b0, [0.0, -1.0])
+    front, back = moment_profile(here, moment, "linear")
+    assert front.min() >= 0.0 and back.min() >= 0.0
+
+
+def test_thick_segments_are_composited_in_order(monkeypatch):
+    """One segment whose t rises from 0.15 to 0.95 (dark and thin in front, bright and
+    thick at the back), at optical depths from 0.014 to 4.1: add_linear against the
+    segment cut into 20 000 flat pieces (add, in order). A mean medium forgets that the
+    back's light is seen through the front; pieces of MAX_PIECE_TAU (at most MAX_PIECES)
+    keep it. Measured 2.7e-3 of the brightest light (the floor, 7e-4 with pieces of 0.05,
+    is add's table rule against the extinction table's); bound 5e-3. Whole (one piece):
+    up to 0.28. A flat segment stays whole (test_a_flat_segment_is_the_table_rule)."""
+    tf = fire(0.0, 1.0, unit=1.0)
+    lengths = np.array([0.1, 1.0, 3.0, 10.0, 30.0]) / tf.extinction_table()[-1, 3]
+    n = 20_000
+    fine = FrontToBack(lengths.shape, tf)
+    for j in range(n):
+        fine.add(np.full(lengths.shape, 0.15 + 0.8 * (j + 0.5) / n), lengths / n, 1.0)
+    assert -np.log(fine.trans.min()) > 4.0
+
+    def linear():
+        rays = FrontToBack(lengths.shape, tf)
+        rays.add_linear(np.full(lengths.shape, 0.15), np.full(lengths.shape, 0.95), lengths,
+                        1.0)
+        return rays
+
+    pieces = linear()
+    assert np.abs(pieces.colour - fine.colour).max() <= 5e-3 * fine.colour.max()
+    assert np.abs(pieces.trans - fine.trans).max() <= 1e-6   # (the optical depth is exact)
+    monkeypatch.setattr(reference_module, "MAX_PIECES", 1)
+    assert np.abs(linear().colour - fine.colour).max() > 0.1 * fine.colour.max()
+
+
 @pytest.fixture(scope="module")
 def cloud():
     return clustered_cloud(n=2000, seed=4)
@@ -105,21 +189,27 @@ def cloud():
 
 @pytest.mark.parametrize("slab_mb", [256.0, 0.05])
 @pytest.mark.parametrize("scaling", ["linear", "log"])
-def test_gpu_matches_its_float64_counterpart(cloud, slab_mb, scaling):
+@pytest.mark.parametrize("footprint", ["average", "ray"])
+def test_gpu_matches_its_float64_counterpart(cloud, slab_mb, scaling, footprint):
     """A linear table (linear slices) and a log one (exponential slices), one slab and
-    slabs of a few slices (the neighbours come from ghost slices): the GPU image against
-    raycast_grid(preintegrate=True) on the GPU's own grid. Measured 3.1e-7 of RGBA
-    (linear) and 4.0e-6 (log: 8 of 1200 pixels above 1e-6, the GPU's float32 logs,
-    exponentials and table sums against float64), the same with one slab and with 342;
-    bounds 3e-6 and 3e-5."""
+    slabs of a few slices (the neighbours come from ghost slices), the slopes from the
+    neighbours (Voxel Average) or from each slice's depth moment (Centre Rays), thick
+    slices in pieces (with the GPU's in one, every case fails): the GPU image against
+    raycast_grid(preintegrate=True) on the GPU's own grid. Measured 7.7e-7 of RGBA
+    (linear) and 2.0e-6 (log: the GPU's float32 logs, exponentials and table sums against
+    float64), the same with one slab and with 342; with the moments 8.5e-7 and 2.3e-6 (the
+    neighbours' twin is 2.5e-2 and 5.6e-3 off those images); bounds 3e-6 and 3e-5."""
     top = float(np.quantile(cloud.density, 0.9))
     tf = fire(0.0, top, unit=0.05) if scaling == "linear" else \
         fire(top * 1e-3, top, "log", unit=0.05)
     settings = RenderSettings(transfer=tf, memory_budget_mb=slab_mb,
-                              **dict(EXACT, depth_scale=0.25))
+                              **dict(EXACT, depth_scale=0.25, footprint=footprint))
     res = render(cloud, Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45),
                                        near=1e-3, far=1e3), 40, 30, settings, keep_grid=True)
-    counterpart = raycast_grid(res.grid, res.read_grid()[..., 0], res.transfer, 40, 30)
+    grid = res.read_grid()
+    assert res.stats["depth_moments"] == (footprint == "ray")
+    moments = grid[..., MOMENT_CHANNEL] if footprint == "ray" else None
+    counterpart = raycast_grid(res.grid, grid[..., 0], res.transfer, 40, 30, moments=moments)
     assert res.image.rgba[..., 3].max() > 0.5   # opaque enough for the slopes to matter
     assert (res.stats["slabs"] > 100) == (slab_mb < 1)
     bound = 3e-6 if scaling == "linear" else 3e-5
@@ -154,3 +244,25 @@ def test_cubic_voxels_with_pre_integration_beat_thinner_slices_without(dam):
     assert pre[2].grid.res_z == flat[2].grid.res_z < 100
     assert pre[0] <= 4.5e-4 and pre[1] <= 9e-3
     assert flat[0] > 4 * pre[0] and flat[1] > 2 * pre[1]
+
+
+def test_depth_moments_beat_the_neighbours_slopes_at_cubic_slices(monkeypatch):
+    """A clumpy cloud (5000 particles at 48x36, clumps a fraction of a slice deep) through
+    a log table at cubic slices, exact with Centre Rays, against the continuous
+    reference: each slice's profile from its own depth moment, 5.1e-4 RMS / 2.7e-2 max of
+    the peak; from its neighbours' means, 1.6e-3 / 5.5e-2 (measured, llvmpipe; before
+    thick slices went in pieces 1.6e-3 / 8.4e-2 and 1.9e-3 / 6.7e-2). Bounds 2x the
+    moments' and the neighbours at least 2x worse in RMS."""
+    cloud = clustered_cloud(n=5000, seed=7)
+    top = float(np.quantile(cloud.density, 0.9))
+    settings = RenderSettings(transfer=fire(top * 1e-3, top, "log", unit=0.05),
+                              **dict(EXACT, depth_scale=1.0, footprint="ray"))
+    camera = Camera.look_at((0.3, -4.0, 0.8), (0, 0, 0), fov_y=np.radians(45), near=1e-3,
+                            far=1e3)
+    rms, mx, res, _ = reference_errors(cloud, camera, settings, 48, 36)
+    assert res.stats["depth_moments"]
+    monkeypatch.setattr(render_module, "DEPTH_MOMENTS", False)
+    rms_nb, mx_nb, res_nb, _ = reference_errors(cloud, camera, settings, 48, 36)
+    assert not res_nb.stats["depth_moments"]
+    assert rms <= 1e-3 and mx <= 5.5e-2
+    assert rms_nb > 2 * rms

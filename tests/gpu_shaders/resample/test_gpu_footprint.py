@@ -25,6 +25,7 @@ from sph_volume_render.sph_volume.plan import footprint
 from sph_volume_render.sph_volume.frustum.camera import Camera
 from sph_volume_render.sph_volume.kernels import get_kernel
 from sph_volume_render.sph_volume.particles import Particles
+from sph_volume_render.sph_volume.reference import MOMENT_CHANNEL
 from sph_volume_render.sph_volume.frustum.perspective_grid import PerspectiveGrid
 from sph_volume_render.sph_volume.settings import EXACT_MODE, RenderSettings
 from tests.footprint_expect import (depth_shares, gauss_average, grid_columns, grid_integral,
@@ -435,3 +436,53 @@ def test_pixel_mass_table_agrees_with_the_marginal_tails(kernel):
     ring = 2 * np.pi * b * column
     mass = np.sum(0.5 * (ring[1:] + ring[:-1]) * np.diff(b))   # trapezoid: 1e-8 here
     assert mass == pytest.approx(1.0, abs=1e-7)
+
+
+def _moment_errors(res, centre, h, kernel):
+    """Per ray rule, the largest |GPU depth moment - exact| over W(0) among the voxels of
+    every drawn slice, and the largest exact moment over W(0). The exact moment is the
+    average of W u along each pixel-centre ray over the slice (u from -1/2 at its front to
+    1/2 at its back), by Gauss-Legendre on the kernel's pieces (tests/footprint_expect)."""
+    grid, k = res.grid, get_kernel(kernel)
+    moments = res.read_grid()[..., MOMENT_CHANNEL]   # A m / rho <W u>, A m / rho = 1 here
+    edges, a = grid.slice_edges(), pixel_rays(grid, 1)[:, :, 0]
+    length = np.sqrt(1.0 + np.sum(a * a, axis=-1))
+    errors, largest = {}, 0.0
+    w0 = k(0.0, h)
+    for s in np.unique(res.plan.pairs[:, 1].astype(np.int64)):
+        z0, z1 = edges[s], edges[s + 1]
+        exact = ray_columns(k, centre, h, a, z0, z1, moment=True) / (length * (z1 - z0))
+        rule = int(footprint.ray_rules(np.array([h]), np.array([z1 - z0]),
+                                       res.plan.weights[0, 3])[0])
+        errors[rule] = max(errors.get(rule, 0.0), np.abs(moments[s] - exact).max() / w0)
+        largest = max(largest, np.abs(exact).max() / w0)
+    return errors, largest
+
+
+#: Per voxel over W(0), the depth moment's bound against the exact one, per ray rule: the
+#: measured maxima over the cases below (2 nodes 1.6e-4 and 3 nodes 7.4e-5, both Wendland
+#: C2 at h 4 and 1.5 voxels: the kernel's kinks, as their averages'; the closed form
+#: 1.2e-5, float32 cancellation of its three terms) x 2-3. The largest moments are 0.06.
+MOMENT_BOUND = {footprint.GAUSS2: 3e-4, footprint.GAUSS3: 1.5e-4, footprint.COLUMN: 3e-5}
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+@pytest.mark.parametrize("depth", [5.0, 300.0])
+@pytest.mark.parametrize("h_voxels,depth_scale", [(0.5, 1.0), (1.0, 1.0), (1.5, 1.0),
+                                                  (4.0, 1.0), (12.0, 1.0), (6.0, 6.0)])
+@pytest.mark.parametrize("slope", [(0.0, 0.0), (0.15, 0.1)])
+def test_centre_rays_hold_each_voxels_depth_moment(kernel, depth, h_voxels, depth_scale,
+                                                   slope):
+    """footprint="ray" grids carry a third channel, the field's first moment in depth
+    across each slice (what pre-integration reads to place the field inside the slice):
+    every voxel's against the exact moment along its pixel-centre ray, the column rule
+    (h under 1.4 voxels: in closed form) and the 2- and 3-node rules (from their nodes),
+    the ray blocks (boxes up to 16 px) and the quads (wider: 12 voxels, and 6 voxels in
+    slices 6 deep for the column rule's), on and off the view axis."""
+    res, centre, h = one_particle(h_voxels, depth, kernel, seed=23, rule="ray", slope=slope,
+                                  depth_scale=depth_scale)
+    assert res.stats["depth_moments"] and res.grid_values.shape[-1] == 4
+    errors, largest = _moment_errors(res, centre, h, kernel)
+    assert largest > 5e-3   # the moments are not all near 0
+    for rule, error in errors.items():
+        assert error <= MOMENT_BOUND.get(rule, 0.0), (footprint.RULE_NAMES[rule], error)
