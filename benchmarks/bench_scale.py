@@ -310,6 +310,18 @@ def table(frames):
     return "\n".join(L)
 
 
+def _versions():
+    """The versions of what the baseline's time depends on (its numba-compiled deposition)."""
+    from importlib.metadata import PackageNotFoundError, version
+    found = []
+    for name in ("swiftsimio", "numba", "numpy"):
+        try:
+            found.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            found.append(f"no {name}")
+    return ", ".join(found)
+
+
 def header(args, rows):
     """Date, device, command line and what the rows and errors mean."""
     try:
@@ -322,7 +334,7 @@ def header(args, rows):
     lines = [f"# bench_scale, {datetime.date.today().isoformat()}", "",
              f"- Device: {device()}",
              f"- Command: `{shlex.join([interpreter(ROOT), *sys.argv])}` "
-             f"(commit {commit})",
+             f"(commit {commit}); {_versions()}",
              f"- Seconds: the faster of {args.repeat} frame(s) per setting, settings "
              "alternated round-robin, after one untimed defaults frame per frame; "
              "swiftsimio's deposition likewise, once per round after the settings (every "

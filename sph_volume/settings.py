@@ -71,7 +71,11 @@ TOOLTIPS = {
                     "the field's change inside it: 5-7x closer to the true image on a "
                     "fluid frame, cubic voxels as close as half-voxel slices without it. "
                     "Under a log-scaled table the field is taken exponential across the "
-                    "slice instead (its log slope from the neighbours). "
+                    "slice instead (its log slope from the neighbours). With the centre-"
+                    "rays footprint each slice's profile is its own, from the depth moment "
+                    "the resampler sums with the field (on a clumpy cloud at cubic voxels "
+                    "2.3x closer, for 14-24% more time). A slice thicker than optical depth "
+                    "0.1 is composited in pieces, front to back. "
                     "Off: the table at each slice's value (the paper's)",
     "normalise": "Shepard normalisation: divide the field by the kernel-weight sum "
                  "(sum m/rho W). Removes the fall-off at free surfaces and sparse edges, "

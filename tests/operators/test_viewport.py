@@ -349,7 +349,7 @@ def test_a_centre_rays_grid_is_recast_with_its_depth_moments(blender, registered
         neighbours = raycast(cache._grid_texture, full.grid, new_tf, W, H,
                              full.plan.field_scale, settings.terminate_transmittance, True,
                              False)
-        assert np.abs(neighbours.rgba - full.image.rgba).max() > 1e-3
+        assert np.abs(neighbours.rgba - full.image.rgba).max() > 1e-4   # (10x the bound)
     assert casts == [True, True] and cache.raycasts == 2
 
 

@@ -74,6 +74,20 @@ def test_an_exponential_field_is_rebuilt_exactly_under_log_scaling():
         assert abs(g) < 0.1 or np.abs(lin_front / np.exp(g * k[1:-1]) - 1).max() > 5e-3
 
 
+def _check_log_profile(front, back, here):
+    """Assert that the exponentials from ``front`` to ``back`` have the mean ``here`` (the
+    trapezoid rule on 20 001 points, bound 3e-8) and rises within MAX_LOG_RISE, the cap
+    reached by some; return the rises."""
+    u = np.linspace(0.0, 1.0, 20_001)[:, None]
+    profile = front * (back / front) ** u
+    mean = 0.5 * (profile[1:] + profile[:-1]).mean(axis=0)
+    assert np.abs(mean / here - 1).max() <= 3e-8
+    rise = np.log(back / front)
+    assert np.abs(rise).max() <= MAX_LOG_RISE * (1 + 1e-12)
+    assert (np.abs(rise) > 0.99 * MAX_LOG_RISE).any()   # (the cap was reached)
+    return rise
+
+
 def test_the_log_profile_keeps_each_slice_mean():
     """Whatever the neighbours (0 on either side, both, decades apart: the cap), the
     exponential profile's mean over the slice, by the trapezoid rule on 20 001 points, is
@@ -85,13 +99,7 @@ def test_the_log_profile_keeps_each_slice_mean():
     before = np.where(rng.random(200) < 0.2, 0.0, 10.0 ** rng.uniform(-6, 6, 200))
     after = np.where(rng.random(200) < 0.2, 0.0, 10.0 ** rng.uniform(-6, 6, 200))
     front, back = slice_profile(before, here, after, "log")
-    u = np.linspace(0.0, 1.0, 20_001)[:, None]
-    profile = front * (back / front) ** u
-    mean = 0.5 * (profile[1:] + profile[:-1]).mean(axis=0)
-    assert np.abs(mean / here - 1).max() <= 3e-8
-    rise = np.log(back / front)
-    assert np.abs(rise).max() <= MAX_LOG_RISE * (1 + 1e-12)
-    assert (np.abs(rise) > 0.99 * MAX_LOG_RISE).any()   # (the cap was reached)
+    rise = _check_log_profile(front, back, here)
     one_sided = (before == 0) & (after > 0)   # the rise from here to the slice after
     with np.errstate(divide="ignore"):   # (log 0 where after is 0: not looked at)
         one_sided_rise = np.log(after / here)[one_sided]
@@ -140,13 +148,7 @@ def test_the_moment_profile_keeps_each_slice_mean():
     here = 10.0 ** rng.uniform(-3, 3, 200)
     moment = here * rng.uniform(-0.55, 0.55, 200)
     front, back = moment_profile(here, moment, "log")
-    u = np.linspace(0.0, 1.0, 20_001)[:, None]
-    profile = front * (back / front) ** u
-    mean = 0.5 * (profile[1:] + profile[:-1]).mean(axis=0)
-    assert np.abs(mean / here - 1).max() <= 3e-8
-    rise = np.log(back / front)
-    assert np.abs(rise).max() <= MAX_LOG_RISE * (1 + 1e-12)
-    assert (np.abs(rise) > 0.99 * MAX_LOG_RISE).any()   # (the cap was reached)
+    _check_log_profile(front, back, here)
     f0, b0 = moment_profile(np.array([0.0, -1.0]), np.array([0.3, 0.2]), "log")
     assert np.array_equal(f0, [0.0, -1.0]) and np.array_equal(b0, [0.0, -1.0])
     front, back = moment_profile(here, moment, "linear")
