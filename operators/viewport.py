@@ -19,6 +19,7 @@ import numpy as np
 
 from ..gpu_shaders.raycast.raycaster import ghosted, raycast
 from ..gpu_shaders.render import render
+from ..gpu_shaders.resample.resampler import GRID_FORMATS
 from ..gpu_shaders.shaders import composite_shader
 from ..gpu_shaders.device.textures import array_texture, unit_quad
 from ..sph_volume.errors import SPHVolumeError
@@ -145,7 +146,7 @@ class VolumeCache:
         if values is None or stats.get("particles_culled", 0) \
                 or stats.get("slabs_rendered", 1) < stats.get("slabs", 1):
             return None
-        return array_texture(ghosted(values), "RGBA32F" if values.shape[-1] == 4 else "RG32F")
+        return array_texture(ghosted(values), GRID_FORMATS[values.shape[-1] > 2].name)
 
     def textures(self, image):
         """(colour, depth) GPU textures of ``image``, uploaded once per image (bottom-up)."""

@@ -34,7 +34,6 @@ from ..device.textures import (data_texture, draw_instanced_rows, drawing, layer
                        slice_depth_texture, unit_quad)
 
 
-
 class GridFormat(NamedTuple):
     """The slab texture's voxels: R the field sum, G the volume-weight sum
     (reference.GRID_CHANNELS), and with the depth moment B (reference.MOMENT_CHANNEL)."""
@@ -47,6 +46,7 @@ class GridFormat(NamedTuple):
 #: Without and with the depth-moment channel (no three-channel float target is renderable
 #: everywhere: the fourth channel stays 0).
 GRID_FORMATS = {False: GridFormat("RG32F", 8, 2), True: GridFormat("RGBA32F", 16, 4)}
+_CHANNELS = {f.name: f.channels for f in GRID_FORMATS.values()}
 #: Layers of a 2D-array texture every backend we meet allows (OpenGL's guaranteed minimum).
 MAX_ARRAY_LAYERS = 2048
 #: Widest particle box (pixels) whose ray-rule pairs the software profile draws in
@@ -116,7 +116,7 @@ def slab_texture(res_x, res_y, depth, depth_moments=False):
 
 def clear(texture):
     """Zero every layer (a framebuffer clear on Vulkan touches layer 0 only)."""
-    texture.clear(format="FLOAT", value=(0.0,) * (4 if texture.format == "RGBA32F" else 2))
+    texture.clear(format="FLOAT", value=(0.0,) * _CHANNELS[texture.format])
 
 
 def check_float_blending(caps):
@@ -280,7 +280,7 @@ class SlabResampler:
                 TABLE_SHAPE, self._tiled(rule), blocks and POINT_RULES.clip_by_centre,
                 mass_per_pair=rule == footprint.MASS and not self.mass_blocks,
                 ray_blocks=rays,
-                depth_moment=self.depth_moments and rule in footprint.RAY_RULES)
+                depth_moment=self.depth_moments and rule in footprint.SEGMENT_RULES)
         return self._shaders[rule, in_blocks]
 
     def _quad(self, rule):

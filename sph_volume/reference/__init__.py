@@ -132,16 +132,15 @@ class FrontToBack:
     def _medium(self, t_a, t_b, ds):
         """(optical depth, opacity, colour) of segments of length ``ds`` along which t runs
         linearly from ``t_a`` to ``t_b``, each one mean medium (the table's own rule where
-        flat, as ``add``)."""
+        flat, as ``add``; the optical depth is only read where not flat, to cut pieces)."""
         tf = self.tf
         mean = tf.segment_means(t_a, t_b)
         kappa = mean[..., 3]
         with np.errstate(invalid="ignore", divide="ignore"):
             rgb = np.where(kappa[..., None] > 0, mean[..., :3] / kappa[..., None], 0.0)
-            flat = t_a == t_b
-            rgba = tf.lookup(np.clip(t_a, 0.0, 1.0))
-            tau_flat = -np.log1p(-np.minimum(rgba[..., 3], 1.0)) * ds / tf.unit_length
-        tau = np.where(flat, tau_flat, kappa * ds / tf.unit_length)
+        flat = t_a == t_b
+        rgba = tf.lookup(np.clip(t_a, 0.0, 1.0))
+        tau = kappa * ds / tf.unit_length
         alpha = np.where(flat, corrected_opacity(rgba[..., 3], ds, tf.unit_length),
                          -np.expm1(-tau))
         return tau, alpha, np.where(flat[..., None], rgba[..., :3], rgb)

@@ -23,7 +23,7 @@
  * back; sph_volume.transfer.moment_profile has what the ray caster makes of it): the Gauss
  * rules from their nodes, the column rule in closed form (moment_tail), and 0 from the
  * point rule, whose slices are under MIDPOINT_BELOW h deep (its moment under 1e-3 of
- * its mean). */
+ * its mean: it is built without DEPTH_MOMENT). */
 vec4 voxel_sum(float w, float moment)
 {
   return vec4(v_weights * w, DEPTH_MOMENT != 0 ? v_weights.x * moment : 0.0, 0.0);
