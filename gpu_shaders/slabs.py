@@ -74,15 +74,23 @@ class SlabPairs:
         self.pairs = np.take(pairs, self.order, axis=0)
         self.slices = slices[self.order]
 
+    def _key(self, slices):
+        """Slice indices in the sorted slices' own type: searchsorted with any other casts
+        the whole array (every pair) for each lookup."""
+        key = np.asarray(slices, np.int64)
+        fits = np.iinfo(self.slices.dtype)
+        return key.astype(self.slices.dtype) if fits.min <= key.min() and \
+            key.max() <= fits.max else key
+
     def particles_from(self, slice_index):
         """Particles with a pair in slice ``slice_index`` or behind it."""
-        start = np.searchsorted(self.slices, slice_index, side="left")
+        start = np.searchsorted(self.slices, self._key(slice_index), side="left")
         return np.unique(self.pairs[start:, 0].astype(np.int64))
 
     def for_slab(self, layout, i, culled=None):
         """The pairs whose slices are resident in slab ``i`` (less the ``culled`` particles)."""
         a, b = layout.resident(i)
-        lo, hi = np.searchsorted(self.slices, [a, b], side="left")
+        lo, hi = np.searchsorted(self.slices, self._key([a, b]), side="left")
         chunk = self.pairs[lo:hi]
         if culled is not None and len(chunk) and culled.any():   # (else no copy)
             chunk = np.compress(~culled[chunk[:, 0].astype(np.int64)], chunk, axis=0)

@@ -39,6 +39,16 @@ def test_slab_pairs_are_the_pairs_of_resident_slices():
     assert all((sp.for_slab(lay, i, culled)[:, 0] >= 25).all() for i in range(lay.n_slabs))
 
 
+def test_slab_pairs_hold_the_last_slice_of_a_16_bit_grid():
+    # slices up to 2^16 - 1 are kept as 16-bit keys; the last slab's end, 2^16, is not one
+    pairs = np.array([[0, 65534], [1, 65535], [2, 65535], [3, 3]], np.float32)
+    lay = SlabLayout(65536, 4)
+    sp = SlabPairs(pairs)
+    assert sp.slices.dtype == np.uint16
+    assert sorted(sp.for_slab(lay, lay.n_slabs - 1)[:, 0]) == [0, 1, 2]
+    assert list(sp.particles_from(65535)) == [1, 2]
+
+
 @pytest.mark.parametrize("shape", [(1, 1), (5, 7), (33, 17), (64, 64)])
 def test_mipmap_texel_is_opaque_iff_all_its_pixels_are(shape):
     rng = np.random.default_rng(1)
