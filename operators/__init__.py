@@ -7,11 +7,11 @@ handlers, panels of other engines) also has register() / unregister()."""
 import bpy
 
 from . import (bake_ops, frame_cost, framing, handlers, import_ops, overlay, panels,
-               properties, render_engine, render_ops, slice_plane, slice_vectors,
+               properties, quality, render_engine, render_ops, slice_plane, slice_vectors,
                viewport)
 
-_MODULES = (properties, import_ops, render_ops, bake_ops, framing, frame_cost, render_engine,
-            handlers, viewport, overlay, slice_plane, slice_vectors, panels)
+_MODULES = (properties, import_ops, render_ops, bake_ops, framing, frame_cost, quality,
+            render_engine, handlers, viewport, overlay, slice_plane, slice_vectors, panels)
 
 
 def register():

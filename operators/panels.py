@@ -4,8 +4,10 @@ import bpy
 from ..gpu_shaders.device.capabilities import cached_capabilities
 from ..gpu_shaders.device.profile import profile_for
 from ..sph_volume.errors import SPHVolumeError
+from ..sph_volume.settings import QUALITY_PRESETS
 from .bake import estimate
 from .frame_cost import estimate_line, frame_estimate
+from .quality import current_preset
 from .framing import camera_warning
 
 
@@ -96,6 +98,11 @@ class SPHVOLUME_PT_dataset(bpy.types.Panel):
         col.prop(s, "max_opacity")
         col.prop(s, "unit_length")
         col.separator()
+        row = col.row(align=True)   # (the preset the knobs are now shows pressed)
+        current = current_preset(context.object)
+        for name, (label, _, _) in QUALITY_PRESETS.items():
+            row.operator("sph_volume.quality_preset", text=label,
+                         depress=name == current).preset = name
         col.prop(s, "pair_budget_millions")
         col.prop(s, "lod_threshold")
         if s.last_frame:   # what the budget chose for the last render of this dataset

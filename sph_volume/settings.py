@@ -99,6 +99,51 @@ EXACT_MODE = dict(lod_threshold=0.0, occlusion_transmittance=0.0, min_footprint_
 #: llvmpipe (2 cores) about 1 us a pair, so about 2 s of resampling.
 DEFAULT_PAIR_BUDGET = 2_000_000
 
+#: The knobs that trade speed for accuracy: a quality preset sets every one of them.
+QUALITY_KNOBS = ("grid_scale", "depth_scale", "lod_threshold", "pair_budget",
+                 "occlusion_transmittance", "terminate_transmittance", "footprint",
+                 "min_footprint_voxels", "preintegrate")
+
+#: Quality presets (the panel's Quality buttons): name -> (label, tooltip, changes on top of
+#: the defaults). The tooltips quote benchmarks/results/bench_scale_2026-12-24_moments.md
+#: (1M clustered particles, llvmpipe; error as RGB RMS / max of the peak against the
+#: continuous reference along pixel-centre rays).
+QUALITY_PRESETS = {
+    "default": ("Default", "Merge particles and thicken slices only where the frame would "
+                "pass the pair budget; cull hidden particles, stop rays at 1e-4 light. "
+                "1M particles at 256x256: 0.4% / 12%, most of it the sub-pixel particles' "
+                "pixel-area picture", {}),
+    "exact": ("Exact", "Nothing merged, culled or stopped; one ray per pixel centre with "
+              "each slice's depth moment (the Centre Rays footprint); slices cubic where the "
+              "budget needs. 1M particles: 2.2x the default's time at 256x256 (0.05% / "
+              "1.2%), 1.4x at 512x512 (0.06% / 2.3%); particles under a pixel can fall "
+              "between the rays", dict(EXACT_MODE, footprint="ray")),
+    "thin_slices": ("Exact, Thin Slices", "As Exact, and slices as thin as the small "
+                    "particles in view need whatever the pairs (no pair budget). 1M "
+                    "particles: 4.6x the default's time at 256x256 (0.014% / 0.4%), 3.4x "
+                    "at 512x512 (0.017% / 0.6%); a large frame can take minutes",
+                    dict(EXACT_MODE, footprint="ray", pair_budget=0)),
+}
+
+
+def quality_knobs(preset: str) -> dict:
+    """Every QUALITY_KNOBS value as ``preset`` (a QUALITY_PRESETS name) sets it."""
+    defaults = RenderSettings()
+    changes = QUALITY_PRESETS[preset][2]
+    return {k: changes.get(k, getattr(defaults, k)) for k in QUALITY_KNOBS}
+
+
+def matching_preset(knobs: dict) -> Optional[str]:
+    """The QUALITY_PRESETS name whose knobs are ``knobs`` (name -> value, floats to 1e-6
+    relative: the panel keeps them in float32), or None for a mix of one's own."""
+    def same(a, b):
+        return a == b if isinstance(b, (str, bool)) else abs(a - b) <= 1e-6 * max(abs(b), 1e-30)
+    for name in QUALITY_PRESETS:
+        if all(same(knobs[k], v) for k, v in quality_knobs(name).items()):
+            return name
+    return None
+
+
 MODES = ("dvr", "iso", "hybrid")
 FOOTPRINTS = ("average", "point", "area", "ray")
 MAX_ISO = 4
