@@ -105,9 +105,9 @@ QUALITY_KNOBS = ("grid_scale", "depth_scale", "lod_threshold", "pair_budget",
                  "min_footprint_voxels", "preintegrate")
 
 #: Quality presets (the panel's Quality buttons): name -> (label, tooltip, changes on top of
-#: the defaults). The tooltips quote benchmarks/results/bench_scale_2026-12-24_moments.md
-#: (1M clustered particles, llvmpipe; error as RGB RMS / max of the peak against the
-#: continuous reference along pixel-centre rays).
+#: the defaults). The tooltips quote benchmarks/results/bench_scale_2026-12-24_presets.md
+#: (1M clustered particles, llvmpipe, times as ratios from one run; error as RGB RMS / max
+#: of the peak against the continuous reference along pixel-centre rays).
 QUALITY_PRESETS = {
     "default": ("Default", "Merge particles and thicken slices only where the frame would "
                 "pass the pair budget; cull hidden particles, stop rays at 1e-4 light. "
@@ -115,12 +115,12 @@ QUALITY_PRESETS = {
                 "pixel-area picture", {}),
     "exact": ("Exact", "Nothing merged, culled or stopped; one ray per pixel centre with "
               "each slice's depth moment (the Centre Rays footprint); slices cubic where the "
-              "budget needs. 1M particles: 2.2x the default's time at 256x256 (0.05% / "
-              "1.2%), 1.4x at 512x512 (0.06% / 2.3%); particles under a pixel can fall "
+              "budget needs. 1M particles: 1.7x the default's time at 256x256 (0.05% / "
+              "1.2%), 1.6x at 512x512 (0.06% / 2.3%); particles under a pixel can fall "
               "between the rays", dict(EXACT_MODE, footprint="ray")),
     "thin_slices": ("Exact, Thin Slices", "As Exact, and slices as thin as the small "
                     "particles in view need whatever the pairs (no pair budget). 1M "
-                    "particles: 4.6x the default's time at 256x256 (0.014% / 0.4%), 3.4x "
+                    "particles: 4.2x the default's time at 256x256 (0.014% / 0.4%), 3.6x "
                     "at 512x512 (0.017% / 0.6%); a large frame can take minutes",
                     dict(EXACT_MODE, footprint="ray", pair_budget=0)),
 }
