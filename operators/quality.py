@@ -9,24 +9,26 @@ import bpy
 
 from ..sph_volume.settings import QUALITY_KNOBS, QUALITY_PRESETS, matching_preset, quality_knobs
 
-#: RenderSettings' knob -> (the panel property, RenderSettings' value -> the property's);
-#: the rest are the same name and value.
-_PANEL = {"pair_budget": ("pair_budget_millions", lambda pairs: pairs / 1e6)}
+#: RenderSettings' knob -> (the panel property, the setting's value per unit of the
+#: property's); the other knobs are properties of the same name and unit.
+_PANEL = {"pair_budget": ("pair_budget_millions", 1e6)}
 
 
 def apply_preset(obj: bpy.types.Object, preset: str) -> None:
     """Set every QUALITY_KNOBS property of dataset ``obj`` as ``preset`` has it."""
     s = obj.sph_volume
     for knob, value in quality_knobs(preset).items():
-        name, convert = _PANEL.get(knob, (knob, lambda v: v))
-        setattr(s, name, convert(value))
+        name, unit = _PANEL.get(knob, (knob, None))
+        setattr(s, name, value if unit is None else value / unit)
 
 
 def current_preset(obj: bpy.types.Object) -> Optional[str]:
     """The preset dataset ``obj``'s knobs match, or None (a mix of the user's own)."""
-    s = obj.sph_volume
-    knobs = {k: getattr(s, k) for k in QUALITY_KNOBS if k not in _PANEL}
-    knobs["pair_budget"] = s.pair_budget_millions * 1e6
+    knobs = {}
+    for knob in QUALITY_KNOBS:
+        name, unit = _PANEL.get(knob, (knob, None))
+        value = getattr(obj.sph_volume, name)
+        knobs[knob] = value if unit is None else value * unit
     return matching_preset(knobs)
 
 
