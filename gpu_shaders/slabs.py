@@ -76,8 +76,11 @@ class SlabPairs:
 
     def _key(self, slices):
         """Slice indices in the sorted slices' own type: searchsorted with any other casts
-        the whole array (every pair) for each lookup."""
+        the whole array (every pair) for each lookup. (Slices stay the plan's float32,
+        exact below 2^24, where there are no pairs or too many slices for 16 bits.)"""
         key = np.asarray(slices, np.int64)
+        if not np.issubdtype(self.slices.dtype, np.integer):
+            return key.astype(self.slices.dtype)
         fits = np.iinfo(self.slices.dtype)
         return key.astype(self.slices.dtype) if fits.min <= key.min() and \
             key.max() <= fits.max else key

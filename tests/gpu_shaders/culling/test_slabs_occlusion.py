@@ -47,6 +47,9 @@ def test_slab_pairs_hold_the_last_slice_of_a_16_bit_grid():
     assert sp.slices.dtype == np.uint16
     assert sorted(sp.for_slab(lay, lay.n_slabs - 1)[:, 0]) == [0, 1, 2]
     assert list(sp.particles_from(65535)) == [1, 2]
+    # no pairs at all (nothing in view): every slab is empty
+    none = SlabPairs(np.zeros((0, 2), np.float32))
+    assert len(none.for_slab(lay, 3)) == 0 and len(none.particles_from(0)) == 0
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (5, 7), (33, 17), (64, 64)])
