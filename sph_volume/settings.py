@@ -116,8 +116,9 @@ QUALITY_PRESETS = {
     "exact": ("Exact", "Nothing merged, culled or stopped; one ray per pixel centre with "
               "each slice's depth moment (the Centre Rays footprint); slices cubic where the "
               "budget needs. 1M particles: 1.7x the default's time at 256x256 (0.05% / "
-              "1.2%), 1.6x at 512x512 (0.06% / 2.3%); particles under a pixel can fall "
-              "between the rays", dict(EXACT_MODE, footprint="ray")),
+              "1.2%), 1.6x at 512x512 (0.06% / 2.3%). Particles under a pixel fall between "
+              "the rays: panned by eighths of a pixel, that cloud's flux moves 3.5% "
+              "(the default's 0.12%)", dict(EXACT_MODE, footprint="ray")),
     "thin_slices": ("Exact, Thin Slices", "As Exact, and slices as thin as the small "
                     "particles in view need whatever the pairs (no pair budget). 1M "
                     "particles: 4.2x the default's time at 256x256 (0.014% / 0.4%), 3.6x "
