@@ -24,6 +24,7 @@ from ..sph_volume.reference import BACKGROUND_DEPTH
 from ..sph_volume.write.png import to_srgb8, write_png
 from ..sph_volume.settings import RenderSettings, auto_transfer, data_extent
 from ..sph_volume.transfer import TransferFunction
+from .properties import PAIR_BUDGET_UNIT
 from .datasets import (create_dataset_object, dataset_objects, dataset_particles,
                        file_particles, object_motion, particle_hierarchy, particles_source,
                        similarity_parts)
@@ -96,7 +97,7 @@ def render_settings(obj: bpy.types.Object, particles: Particles) -> RenderSettin
     return RenderSettings(field=s.field, kernel=s.kernel, grid_scale=s.grid_scale,
                           depth_scale=s.depth_scale, max_slices=s.max_slices,
                           lod_threshold=s.lod_threshold, memory_budget_mb=s.memory_budget_mb,
-                          pair_budget=s.pair_budget_millions * 1e6,
+                          pair_budget=s.pair_budget_millions * PAIR_BUDGET_UNIT,
                           occlusion_transmittance=s.occlusion_transmittance,
                           terminate_transmittance=s.terminate_transmittance,
                           cull_every=s.cull_every, footprint=s.footprint,

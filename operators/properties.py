@@ -8,6 +8,10 @@ from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorPro
 from ..sph_volume.kernels import KERNELS
 from ..sph_volume.settings import DEFAULT_PAIR_BUDGET, TOOLTIPS, RenderSettings
 
+#: Pairs per unit of the panel's Pair Budget (millions): RenderSettings.pair_budget is
+#: pair_budget_millions x this.
+PAIR_BUDGET_UNIT = 1e6
+
 # Blender keeps only pointers to dynamic enum strings: hold them here so they stay alive
 _field_items = {}
 
@@ -87,7 +91,7 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
     lod_threshold: FloatProperty(name="LOD Threshold", default=1.0, min=0.0, max=16.0,
                                  description=TOOLTIPS["lod_threshold"])
     pair_budget_millions: FloatProperty(name="Pair Budget (millions)", min=0.0,
-                                        default=DEFAULT_PAIR_BUDGET / 1e6, precision=2,
+                                        default=DEFAULT_PAIR_BUDGET / PAIR_BUDGET_UNIT, precision=2,
                                         description=TOOLTIPS["pair_budget"])
     max_slices: IntProperty(name="Max Slices", default=1024, min=1, max=100000,
                             description=TOOLTIPS["max_slices"])

@@ -8,10 +8,11 @@ from typing import Optional
 import bpy
 
 from ..sph_volume.settings import QUALITY_KNOBS, QUALITY_PRESETS, matching_preset, quality_knobs
+from .properties import PAIR_BUDGET_UNIT
 
 #: RenderSettings' knob -> (the panel property, the setting's value per unit of the
 #: property's); the other knobs are properties of the same name and unit.
-_PANEL = {"pair_budget": ("pair_budget_millions", 1e6)}
+_PANEL = {"pair_budget": ("pair_budget_millions", PAIR_BUDGET_UNIT)}
 
 
 def apply_preset(obj: bpy.types.Object, preset: str) -> None:
