@@ -67,23 +67,20 @@ class SlabPairs:
 
     def __init__(self, pairs):
         slices = pairs[:, 1]
-        if len(slices) and slices.max() < 2 ** 16:   # NumPy radix-sorts 16-bit keys
-            slices = slices.astype(np.uint16)
+        # 16-bit keys where they fit (NumPy radix-sorts them), but only below 2^16 - 1, so
+        # that a lookup's key clipped to 2^16 - 1 (the last slab's end) finds the same place
+        small = len(slices) == 0 or slices.max() < 2 ** 16 - 1
+        slices = slices.astype(np.uint16 if small else np.int64)
         self.order = np.argsort(slices, kind="stable")
         # (whole rows at a time: sph_volume/rows.py has why; this module stands alone)
         self.pairs = np.take(pairs, self.order, axis=0)
         self.slices = slices[self.order]
 
     def _key(self, slices):
-        """Slice indices in the sorted slices' own type: searchsorted with any other casts
-        the whole array (every pair) for each lookup. (Slices stay the plan's float32,
-        exact below 2^24, where there are no pairs or too many slices for 16 bits.)"""
-        key = np.asarray(slices, np.int64)
-        if not np.issubdtype(self.slices.dtype, np.integer):
-            return key.astype(self.slices.dtype)
+        """Slice indices in the sorted slices' own type, clipped to it: searchsorted with
+        any other type casts the whole array (every pair) for each lookup."""
         fits = np.iinfo(self.slices.dtype)
-        return key.astype(self.slices.dtype) if fits.min <= key.min() and \
-            key.max() <= fits.max else key
+        return np.clip(np.asarray(slices, np.int64), fits.min, fits.max).astype(fits.dtype)
 
     def particles_from(self, slice_index):
         """Particles with a pair in slice ``slice_index`` or behind it."""

@@ -39,12 +39,18 @@ def test_slab_pairs_are_the_pairs_of_resident_slices():
     assert all((sp.for_slab(lay, i, culled)[:, 0] >= 25).all() for i in range(lay.n_slabs))
 
 
-def test_slab_pairs_hold_the_last_slice_of_a_16_bit_grid():
-    # slices up to 2^16 - 1 are kept as 16-bit keys; the last slab's end, 2^16, is not one
-    pairs = np.array([[0, 65534], [1, 65535], [2, 65535], [3, 3]], np.float32)
-    lay = SlabLayout(65536, 4)
+def test_slab_pairs_hold_the_last_slices_of_a_16_bit_grid():
+    # slices below 2^16 - 1 are kept as 16-bit keys: the last slab's end (2^16 + 2 here)
+    # is clipped to 2^16 - 1, past every slice
+    pairs = np.array([[0, 65533], [1, 65534], [2, 65534], [3, 3]], np.float32)
+    lay = SlabLayout(65538, 6)   # the last slab: slices [65532, 65538)
     sp = SlabPairs(pairs)
     assert sp.slices.dtype == np.uint16
+    assert sorted(sp.for_slab(lay, lay.n_slabs - 1)[:, 0]) == [0, 1, 2]
+    assert list(sp.particles_from(65534)) == [1, 2] and len(sp.particles_from(65535)) == 0
+    # a slice at 2^16 - 1, which a clipped key could not pass: 64-bit keys
+    pairs[1:3, 1] = 65535
+    sp = SlabPairs(pairs)
     assert sorted(sp.for_slab(lay, lay.n_slabs - 1)[:, 0]) == [0, 1, 2]
     assert list(sp.particles_from(65535)) == [1, 2]
     # no pairs at all (nothing in view): every slab is empty
