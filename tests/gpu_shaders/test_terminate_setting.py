@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from tests import panel_layout
 from tests.blender_scene import add_camera, bpy, empty_scene, set_resolution
 from tests.gpu_helpers import assert_same_in_float32, image_roundings
 
@@ -9,19 +10,6 @@ from sph_volume_render.operators.api import render_dataset, render_settings
 from sph_volume_render.operators.datasets import dataset_particles
 from sph_volume_render.operators.panels import SPHVOLUME_PT_dataset
 from sph_volume_render.sph_volume.settings import RenderSettings
-
-
-class Layout:
-    """Stands in for a UI layout: records every property the panel draws."""
-
-    def __init__(self, drawn):
-        self.drawn = drawn
-
-    def prop(self, data, name, **kw):
-        self.drawn.append(name)
-
-    def __getattr__(self, name):            # box(), column(), row(), label(), operator() ...
-        return lambda *a, **kw: Layout(self.drawn)
 
 
 def imported(cloud_file):
@@ -45,10 +33,7 @@ def test_a_script_can_turn_ray_termination_off(registered, cloud_file):
 
 def test_the_panel_draws_it(registered, cloud_file):
     scene, obj = imported(cloud_file)
-    drawn = []
-    panel = type("P", (), {"layout": Layout(drawn)})()
-    context = type("C", (), {"object": obj, "scene": scene})()
-    SPHVOLUME_PT_dataset.draw(panel, context)
+    drawn = panel_layout.draw(SPHVOLUME_PT_dataset, object=obj, scene=scene).all_props()
     assert "terminate_transmittance" in drawn and "occlusion_transmittance" in drawn
 
 

@@ -4,6 +4,7 @@ closer to the continuous reference than the default's."""
 import numpy as np
 import pytest
 
+from tests import panel_layout
 from tests.blender_scene import CLOUD_PARTICLES, add_camera, bpy, empty_scene, set_resolution
 
 from sph_volume_render.operators.api import camera_from_scene, render_dataset, render_settings
@@ -84,33 +85,14 @@ def test_the_exact_preset_draws_the_continuous_references_picture(registered, cl
     assert np.array_equal(images["thin_slices"], images["exact"])
 
 
-class Recorder:
-    """Stands in for a panel's layout: every sub-layout records into the same list, and
-    operator() records the button (its text, pressed or not) and its properties."""
-
-    def __init__(self, buttons):
-        self.buttons = buttons
-
-    def operator(self, idname, text="", depress=False, icon="NONE"):
-        from types import SimpleNamespace
-        self.buttons.append((idname, text, depress, SimpleNamespace()))
-        return self.buttons[-1][3]
-
-    def __getattr__(self, name):   # box(), row(), column(): more of the same
-        return lambda *args, **kwargs: self
-
-
 def test_the_panel_shows_the_preset_the_knobs_are(registered, cloud_file):
     """The dataset panel's Quality buttons: one per preset, each setting its preset, and
     only the one the knobs now match pressed (none after a knob of the user's own)."""
-    from types import SimpleNamespace
     from sph_volume_render.operators.panels import SPHVOLUME_PT_dataset
     scene, obj = imported(cloud_file)
 
     def pressed():
-        buttons = []
-        SPHVOLUME_PT_dataset.draw(SimpleNamespace(layout=Recorder(buttons)),
-                                  SimpleNamespace(object=obj, scene=scene))
+        buttons = panel_layout.draw(SPHVOLUME_PT_dataset, object=obj, scene=scene).all_buttons()
         presets = [(b[3].preset, b[1], b[2]) for b in buttons
                    if b[0] == "sph_volume.quality_preset"]
         assert [(p, label) for p, label, _ in presets] == \

@@ -7,6 +7,7 @@ Small on purpose (2000 particles, maps <= 40x64): seconds on llvmpipe / lavapipe
 import numpy as np
 import pytest
 
+from tests import panel_layout
 from tests.blender_scene import bpy, empty_scene, imported
 from tests.operators.test_views_blender import decode_png, moved_dataset, to_file
 from tests.sph_volume.views.test_vectors import ref_slice_vector
@@ -97,7 +98,7 @@ def test_exr_vector_layer_inks_the_arrows_of_the_plane_in_file_space(registered,
     ink = alpha > 0   # premultiplied: the colour times its coverage
     np.testing.assert_allclose(rgb[ink], np.outer(alpha[ink], COLOUR[:3]), rtol=1e-6)
     layout = draw_panel(plane)                     # the panel's vectors block, enabled
-    assert layout.rows[0].enabled and layout.rows[1].enabled and layout.labels == []
+    assert layout.children[0].enabled and layout.children[1].enabled and layout.labels == []
     png = decode_png(out["png"])[::-1]         # no colour bar on 40 rows: vectors over the map
     full = alpha == 1.0
     assert full.sum() > 50
@@ -174,8 +175,8 @@ def test_a_file_without_vectors_says_so(registered, cloud_file, tmp_path, monkey
     plane = slice_plane.add_slice_plane(bpy.context, obj)
     plane.sph_volume_slice.resolution = 16
     layout = draw_panel(plane)                     # nothing to choose, and why
-    assert layout.rows[0].props == ["vectors"] and layout.rows[0].enabled is False
-    assert layout.rows[1].enabled is False
+    assert layout.children[0].props == ["vectors"] and layout.children[0].enabled is False
+    assert layout.children[1].enabled is False
     assert layout.labels == [(slice_vectors.vector_status(plane)[1], "INFO")]
     plane.sph_volume_slice.vectors = "arrows"
     maps = slice_plane.computed["count"]
@@ -189,36 +190,13 @@ def test_a_file_without_vectors_says_so(registered, cloud_file, tmp_path, monkey
                                              "vectors available: none"):
         api.render_slice_to_exr(plane, tmp_path / "x.exr", (16, 16))
     layout = draw_panel(plane)                     # on (set before): it can be turned off
-    assert layout.rows[0].enabled is True and layout.rows[1].enabled is False
-
-
-class Layout:
-    """Records what a panel's draw() asks of its layout."""
-
-    def __init__(self):
-        self.props, self.rows, self.labels, self.enabled = [], [], [], True
-
-    def prop(self, data, name):
-        self.props.append(name)
-
-    def row(self):
-        self.rows.append(Layout())
-        return self.rows[-1]
-
-    column = row
-
-    def label(self, text, icon="NONE"):
-        self.labels.append((text, icon))
+    assert layout.children[0].enabled is True and layout.children[1].enabled is False
 
 
 def draw_panel(plane):
-    """The plane's SPH Slice panel drawn into a Layout: its vectors block is rows[0] (the
-    Vectors row) and rows[1] (the rest), under column()."""
-    from types import SimpleNamespace
-    top = Layout()
-    slice_plane.SPHVOLUME_PT_slice.draw(SimpleNamespace(layout=top),
-                                        SimpleNamespace(object=plane))
-    return top.rows[0]
+    """The plane's SPH Slice panel's vectors block, under its column(): children[0] (the
+    Vectors row) and children[1] (the rest)."""
+    return panel_layout.draw(slice_plane.SPHVOLUME_PT_slice, object=plane).children[0]
 
 
 def draw_viewport(scene, plane, shape, depth):
