@@ -18,7 +18,11 @@ defaults image). Cloud frames also time swiftsimio's own deposition into a res^3
 load with them, and give each row's time as a multiple of its fastest.
 
     .venv-py313/bin/python benchmarks/bench_scale.py [--quick | --full] [--particles N]
-        [--repeat 2] [--extra 'label:name=value,...' ...]
+        [--repeat 2] [--extra 'label:name=value,...' ...] [--area-reference N]
+
+--area-reference N also judges every row against the box-filtered reference, N x N rays
+averaged over each pixel's area (what a sensor pixel collects), and gives how far the two
+references are apart.
 
 Prints one markdown table and writes it (date, device, command line) to
 benchmarks/results/bench_scale_<YYYY-MM-DD>.md.
@@ -239,15 +243,17 @@ def brightest_window(rgba, ww, wh):
     return int(x), int(y), int(x + ww), int(y + wh)
 
 
-def reference(p, cam, w, h, kw, window):
-    """The continuous reference of ``window`` with the exact settings. Its camera is the
-    exact render's (near/far fitted to every particle's support, on the CPU), so it shares
-    nothing with any render's grid."""
+def reference(p, cam, w, h, kw, window, supersample=1):
+    """The continuous reference of ``window`` with the exact settings: one ray through each
+    pixel centre, or the mean of ``supersample`` x ``supersample`` rays over each pixel's
+    area (the box-filtered picture). Its camera is the exact render's (near/far fitted to
+    every particle's support, on the CPU), so it shares nothing with any render's grid."""
     exact = RenderSettings(**dict(kw, **EXACT_MODE))
     fitted, _, _ = frame_grid(p, replace(cam, aspect=w / h), w, h, exact)
     ref, conv = continuous_like(p, exact, fitted, w, h, window=window, tol=REF_TOL,
-                                max_levels=REF_MAX_LEVELS)
-    print(f"    continuous reference of {window}: {conv.summary()}", flush=True)
+                                max_levels=REF_MAX_LEVELS, supersample=supersample)
+    area = f" ({supersample}x{supersample} rays a pixel)" if supersample > 1 else ""
+    print(f"    continuous reference{area} of {window}: {conv.summary()}", flush=True)
     return ref.rgba, conv
 
 
@@ -276,6 +282,8 @@ def run_frame(frame, args, rows, cache):
     deposit = swift_deposit(p, frame["swift"]) if frame.get("swift") else None
     best = timed_rows(p, cam, w, h, settings, hier, args.repeat, deposit)
     ref, conv = reference(p, cam, w, h, kw, window)
+    n = args.area_reference
+    area, area_conv = reference(p, cam, w, h, kw, window, n) if n > 1 else (None, None)
     swift = best[None]["seconds"] if best[None] else None
     title = (f"{name}, {w}x{h}, median h {h_vox:.2f} voxels, reference window "
              f"(x0, y0, x1, y1) = {window}")
@@ -285,28 +293,40 @@ def run_frame(frame, args, rows, cache):
         rms, mx = errors(b["rgba"], ref, window)
         out.append(dict(setting=label, seconds=b["seconds"], swift=swift, pairs=b["pairs"],
                         slices=b["slices"], lod=b["lod"], rms=rms, max=mx))
+        if area is not None:
+            out[-1]["area_rms"], out[-1]["area_max"] = errors(b["rgba"], area, window)
     if swift:
         times = ", ".join(f"{t:.2f}" for t in best[None]["times"])
         out.append(dict(setting=f"swiftsimio {frame['swift']}^3 deposition (rounds: {times} s)",
                         seconds=swift, swift=swift))
     note = (f"{name}, {w}x{h}: window {window}, {conv.summary()}")
+    if area is not None:
+        whole = np.zeros((h, w, 4))
+        whole[window[1]:window[3], window[0]:window[2]] = ref
+        apart = "RMS {:.2e} / max {:.2e}".format(*errors(whole, area, window))
+        note += (f"; {n}x{n} rays a pixel: {area_conv.summary()}; the two references "
+                 f"differ by {apart}")
     return dict(title=title, rows=out, note=note)
 
 
 # --------------------------------------------------------------------------- output
 
-def table(frames):
-    """One markdown table, a row group per frame (its first row names the frame)."""
+def table(frames, area=0):
+    """One markdown table, a row group per frame (its first row names the frame); with
+    ``area`` (n > 1), also the errors against the n x n rays a pixel reference."""
+    extra = f" RGB RMS / max vs {area}x{area} pixel area |" if area > 1 else ""
     L = ["| frame | setting | seconds | x swiftsimio | particle-slice pairs | slices | "
-         "LOD: resampled / represented, threshold | RGB RMS / peak | RGB max / peak |",
-         "|---|---|---|---|---|---|---|---|---|"]
+         "LOD: resampled / represented, threshold | RGB RMS / peak | RGB max / peak |" + extra,
+         "|---|---|---|---|---|---|---|---|---|" + ("---|" if extra else "")]
     for fr in frames:
         for i, r in enumerate(fr["rows"]):
             ratio = r["seconds"] / r["swift"] if r.get("swift") else None
+            more = (f" {cell(r.get('area_rms'), '.2e')} / {cell(r.get('area_max'), '.2e')} |"
+                    if extra else "")
             L.append(f"| {fr['title'] if i == 0 else ''} | {r['setting']} | "
                      f"{r['seconds']:.3f} | {cell(ratio, '.2f')} | {cell(r.get('pairs'), ',')} | "
                      f"{cell(r.get('slices'), 'd')} | {r.get('lod', '-')} | "
-                     f"{cell(r.get('rms'), '.2e')} | {cell(r.get('max'), '.2e')} |")
+                     f"{cell(r.get('rms'), '.2e')} | {cell(r.get('max'), '.2e')} |" + more)
     return "\n".join(L)
 
 
@@ -363,6 +383,9 @@ def main():
                     help="the cloud frames' reference window size")
     ap.add_argument("--only", nargs="+", type=int, metavar="I",
                     help="only these FRAMES (indices, 0-based), e.g. to rerun one")
+    ap.add_argument("--area-reference", type=int, default=0, metavar="N",
+                    help="also judge every row against the N x N rays a pixel reference "
+                    "(the box-filtered picture; N^2 times the reference's cost)")
     ap.add_argument("--tag", default="", help="suffix of the results file (runs of a day)")
     ap.add_argument("--rows", nargs="+", type=int, metavar="I",
                     help="only these SETTINGS rows (indices, 0-based; extras always run)")
@@ -382,7 +405,7 @@ def main():
     cache = {}
     frames = [run_frame(f, args, rows, cache) for f in todo]
     text = header(args, rows) + "\n\nReferences:\n\n" + "\n".join(
-        f"- {fr['note']}" for fr in frames) + "\n\n" + table(frames) + "\n"
+        f"- {fr['note']}" for fr in frames) + "\n\n" + table(frames, args.area_reference) + "\n"
     print("\n" + text, flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
     tag = f"_{args.tag}" if args.tag else ""

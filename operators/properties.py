@@ -114,8 +114,10 @@ class SPHVolumeDataset(bpy.types.PropertyGroup):
                            "the pixel-centre image under non-linear transfer functions; "
                            "particles under a pixel can vanish between pixel centres"),
         ("area", "Voxel Average, Pixel Area", "Pixel masses up to 2 pixels: the mass exact "
-                                              "at every size, the box-filtered picture; "
-                                              "slower where particles are 1-2 pixels"),
+                                              "at every size, each pixel's column its "
+                                              "area's mean (box-filtered under a linear "
+                                              "table); slower where particles are 1-2 "
+                                              "pixels"),
         ("ray", "Voxel Average, Centre Rays", "Kernel averaged over each voxel's depth along "
                                               "the pixel-centre ray at every size: the "
                                               "continuous reference's picture; particles "
