@@ -23,6 +23,8 @@ load with them, and give each row's time as a multiple of its fastest.
 --area-reference N also judges every row against the box-filtered reference, N x N rays
 averaged over each pixel's area (what a sensor pixel collects), and gives how far the two
 references are apart.
+A row's changes may also be render_scale=N: rendered at N x the resolution and each
+N x N block averaged (what Blender's resolution % and scaling the image down give).
 
 Prints one markdown table and writes it (date, device, command line) to
 benchmarks/results/bench_scale_<YYYY-MM-DD>.md.
@@ -33,7 +35,7 @@ import shlex
 import subprocess
 import sys
 import time
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -121,17 +123,17 @@ def parse_extra(spec):
     RenderSettings' fields now rather than after an hour of frames."""
     head, sep, tail = spec.partition(":")
     label, body = (head, tail) if sep and "=" not in head else (spec, spec)
-    defaults = RenderSettings()
-    known = {f.name for f in fields(RenderSettings)}
+    defaults = dict(vars(RenderSettings()), **ROW_SWITCHES)
     changes = {}
     for item in filter(None, body.split(",")):
         name, eq, text = item.partition("=")
         name = name.strip()
-        if not eq or name not in known:
+        if not eq or name not in defaults:
             raise SystemExit(f"--extra {spec!r}: {item!r} is not name=value with a "
-                             f"RenderSettings field ({', '.join(sorted(known))})")
-        changes[name] = parse_value(text.strip(), getattr(defaults, name))
-    RenderSettings(**changes)   # raises now on a bad value
+                             f"RenderSettings field or {' or '.join(ROW_SWITCHES)} "
+                             f"({', '.join(sorted(defaults))})")
+        changes[name] = parse_value(text.strip(), defaults[name])
+    _row_settings({}, changes)   # raises now on a bad value
     return label, changes
 
 
@@ -195,12 +197,24 @@ def lod_used(res, settings):
     return f"{fmt(n)} / {fmt(m)}, threshold {thr:g}"
 
 
+#: Row changes that are not RenderSettings fields: the renderer's depth-moments switch
+#: (render.DEPTH_MOMENTS), and rendering at render_scale x the resolution, box-filtered
+#: down to it (what a user gets from Blender's resolution % and scaling the image down).
+ROW_SWITCHES = {"depth_moments": True, "render_scale": 1}
+
+
 def _row_settings(kw, changes):
-    """(RenderSettings, depth moments on) of a row: ``depth_moments`` is not a setting but
-    the renderer's switch (render.DEPTH_MOMENTS)."""
+    """(RenderSettings, depth moments on, render scale) of a row (ROW_SWITCHES)."""
     changes = dict(changes)
-    moments = changes.pop("depth_moments", True)
-    return RenderSettings(**dict(kw, **changes)), moments
+    switches = [changes.pop(name, default) for name, default in ROW_SWITCHES.items()]
+    return (RenderSettings(**dict(kw, **changes)), *switches)
+
+
+def scaled_down(rgba, n):
+    """An image rendered at n x the resolution, each n x n block of pixels averaged (a box
+    filter; premultiplied RGBA averages as the light does)."""
+    h, w = rgba.shape[0] // n, rgba.shape[1] // n
+    return rgba.reshape(h, n, w, n, rgba.shape[2]).mean(axis=(1, 3))
 
 
 def timed_rows(p, cam, w, h, rows, hier, repeat, deposit=None):
@@ -210,17 +224,18 @@ def timed_rows(p, cam, w, h, rows, hier, repeat, deposit=None):
     the rows; its fastest and every time are returned under None."""
     best, swift_times = {}, []
     for r in range(repeat):
-        for label, (settings, moments) in rows:
+        for label, (settings, moments, scale) in rows:
             render_module.DEPTH_MOMENTS = moments
             t = time.perf_counter()
-            res = render(p, cam, w, h, settings, hierarchy=hier)
+            res = render(p, cam, scale * w, scale * h, settings, hierarchy=hier)
             dt = time.perf_counter() - t
             render_module.DEPTH_MOMENTS = True
             print(f"    round {r + 1}/{repeat}  {label:28s} {dt:7.2f} s  "
                   f"{res.stats['pairs']:,} pairs, {res.grid.res_z} slices", flush=True)
             if label not in best or dt < best[label]["seconds"]:
                 best[label] = dict(seconds=dt, pairs=res.stats["pairs"], slices=res.grid.res_z,
-                                   lod=lod_used(res, settings), rgba=res.image.rgba.copy())
+                                   lod=lod_used(res, settings),
+                                   rgba=scaled_down(res.image.rgba, scale))
             del res
         if deposit is not None:
             t = time.perf_counter()
@@ -378,7 +393,8 @@ def main():
                     help="cloud particles (the 10M frame has 10x this)")
     ap.add_argument("--repeat", type=int, default=2, help="timed frames per setting")
     ap.add_argument("--extra", "--settings", action="append", default=[], metavar="SPEC",
-                    help="extra row 'label:name=value,...' (RenderSettings fields)")
+                    help="extra row 'label:name=value,...' (RenderSettings fields, "
+                    "depth_moments, render_scale)")
     ap.add_argument("--ref-window", type=int, nargs=2, default=(48, 48), metavar=("W", "H"),
                     help="the cloud frames' reference window size")
     ap.add_argument("--only", nargs="+", type=int, metavar="I",
