@@ -35,8 +35,7 @@ SHIFTS = np.arange(9) / 8.0   # pixels
 
 def fluxes(p, cam, hier, kw, knobs, res):
     """The image's RGB sum at each pan of SHIFTS pixels along the camera's right axis."""
-    centre = p.positions.mean(axis=0)
-    pixel = 2.0 * np.linalg.norm(cam.position - centre) * np.tan(cam.fov_y / 2) / res
+    pixel = float(cam.voxel_width_at(p.positions.mean(axis=0)[None], res)[0])
     settings = RenderSettings(**dict(kw, **knobs))
     out = []
     for shift in SHIFTS:

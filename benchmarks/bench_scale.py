@@ -316,9 +316,8 @@ def run_frame(frame, args, rows, cache):
                         seconds=swift, swift=swift))
     note = (f"{name}, {w}x{h}: window {window}, {conv.summary()}")
     if area is not None:
-        whole = np.zeros((h, w, 4))
-        whole[window[1]:window[3], window[0]:window[2]] = ref
-        apart = "RMS {:.2e} / max {:.2e}".format(*errors(whole, area, window))
+        both = (0, 0, ref.shape[1], ref.shape[0])   # (both are the window's pixels)
+        apart = "RMS {:.2e} / max {:.2e}".format(*errors(ref, area, both))
         note += (f"; {n}x{n} rays a pixel: {area_conv.summary()}; the two references "
                  f"differ by {apart}")
     return dict(title=title, rows=out, note=note)
